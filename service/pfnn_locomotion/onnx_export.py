@@ -1,0 +1,151 @@
+"""Export the PFNN to ONNX models (opset 17), normalisation folded into the first and last layers.
+
+Three model families, all with a dynamic batch axis `B`:
+
+* constant: one model per phase bin, `x[B,342] -> y[B,311]` (50 files).
+* linear: one model per pair of neighbouring bins of the 10-bin set (bins 0, 5, ..., 45), inputs
+  `x[B,342]` and `mix[B,1]`; every layer is `(1-mix) * (W_a h + b_a) + mix * (W_b h + b_b)`, which equals
+  the reference runtime's interpolated weights because each layer is linear in its weights (10 files).
+* cubic: one model holding the 4 Catmull-Rom control points side by side, inputs `x[B,342]` and
+  `coef[B,4]` (spline coefficients of each row's phase); each layer is one `[in, 4*out]` product, then a
+  per-row weighted sum over the 4 blocks: the exact spline at any mix of phases in one call (1 file).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import onnx
+from onnx import TensorProto, helper, numpy_helper
+
+from . import weights as weights_mod
+
+OPSET = 17
+FORMAT_VERSION = 1
+LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
+
+
+def fold_normalisation(layers, Xmean, Xstd, Ymean, Ystd):
+    """Fold `(x - Xmean)/Xstd` into layer 0 and `y*Ystd + Ymean` into layer 2 (float64 in, float64 out).
+
+    `layers` is `[(W [..., out, in], b [..., out]) x 3]`; returns the same structure.
+    """
+    (W0, b0), (W1, b1), (W2, b2) = layers
+    inv = 1.0 / Xstd.astype(np.float64)
+    W0f = W0 * inv
+    b0f = b0 - np.einsum("...oi,i->...o", W0f, Xmean.astype(np.float64))
+    W2f = W2 * Ystd.astype(np.float64)[:, None]
+    b2f = b2 * Ystd.astype(np.float64) + Ymean.astype(np.float64)
+    return [(W0f, b0f), (W1, b1), (W2f, b2f)]
+
+
+def _init(name, arr):
+    return numpy_helper.from_array(np.ascontiguousarray(arr, dtype=np.float32), name)
+
+
+def _model(nodes, inputs, inits, name):
+    y = helper.make_tensor_value_info("y", TensorProto.FLOAT, ["B", weights_mod.Y_DIM])
+    graph = helper.make_graph(nodes, name, inputs, [y], initializer=inits)
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="pfnn-locomotion")
+    model.ir_version = 8
+    onnx.checker.check_model(model)
+    return model
+
+
+def _x_input():
+    return helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", weights_mod.X_DIM])
+
+
+def constant_model(layers, name: str) -> onnx.ModelProto:
+    """One bin: three Gemm layers with ELU between. `layers` = folded [(W [out,in], b [out]) x 3]."""
+    nodes, inits, prev = [], [], "x"
+    for k, (W, b) in enumerate(layers):
+        inits += [_init(f"W{k}", W.T), _init(f"b{k}", b)]
+        out = "y" if k == 2 else f"z{k}"
+        nodes.append(helper.make_node("Gemm", [prev, f"W{k}", f"b{k}"], [out]))
+        if k < 2:
+            nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
+            prev = f"h{k}"
+    return _model(nodes, [_x_input()], inits, name)
+
+
+def mixed_model(layers, n_points: int, coef_name: str, name: str) -> onnx.ModelProto:
+    """`n_points` weight sets side by side, mixed per row by `coef[B, n_points]`.
+
+    `layers` = folded [(W [n, out, in], b [n, out]) x 3].
+    """
+    coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
+    nodes, inits, prev = [], [], "x"
+    nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
+    inits.append(numpy_helper.from_array(np.array([2], np.int64), "axis2"))
+    inits.append(numpy_helper.from_array(np.array([1], np.int64), "axis1"))
+    for k, (W, b) in enumerate(layers):
+        n, out_dim, in_dim = W.shape
+        wide = np.transpose(W, (2, 0, 1)).reshape(in_dim, n * out_dim)  # [in, n*out], block-major columns
+        inits += [_init(f"W{k}", wide), _init(f"b{k}", b.reshape(n * out_dim)),
+                  numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}")]
+        nodes += [
+            helper.make_node("Gemm", [prev, f"W{k}", f"b{k}"], [f"wide{k}"]),
+            helper.make_node("Reshape", [f"wide{k}", f"shape{k}"], [f"blocks{k}"]),
+            helper.make_node("Mul", [f"blocks{k}", "coef3"], [f"weighted{k}"]),
+        ]
+        out = "y" if k == 2 else f"z{k}"
+        nodes.append(helper.make_node("ReduceSum", [f"weighted{k}", "axis1"], [out], keepdims=0))
+        if k < 2:
+            nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
+            prev = f"h{k}"
+    return _model(nodes, [_x_input(), coef], inits, name)
+
+
+def onnx_cache_dir(w: weights_mod.PFNNWeights) -> Path:
+    return weights_mod.cache_dir() / "onnx" / f"v{FORMAT_VERSION}-{w.sha256[:16]}"
+
+
+def model_paths(out_dir: Path) -> dict[str, list[Path]]:
+    return {
+        "constant": [out_dir / f"constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
+        "linear": [out_dir / f"linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
+        "cubic": [out_dir / "cubic.onnx"],
+    }
+
+
+def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict[str, list[Path]]:
+    """Write every model into `out_dir` (atomically, file by file) plus an `export.json` description."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = model_paths(out_dir)
+    norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
+    bins = fold_normalisation([(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()], *norm)
+    jobs = []
+    for i, p in enumerate(paths["constant"]):
+        jobs.append((p, lambda i=i: constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")))
+    for j, p in enumerate(paths["linear"]):
+        a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
+        jobs.append((p, lambda a=a, c=c, j=j: mixed_model([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2",
+                                                          f"pfnn_linear_{j:02d}")))
+    cp = weights_mod.recover_control_points(w)
+    cubic_layers = fold_normalisation(cp.layers, *norm)
+    jobs.append((paths["cubic"][0], lambda: mixed_model(cubic_layers, 4, "coef", "pfnn_cubic")))
+    for n, (p, make) in enumerate(jobs):
+        tmp = p.with_suffix(".tmp")
+        onnx.save_model(make(), str(tmp))
+        os.replace(tmp, p)
+        if progress:
+            progress(n + 1, len(jobs), p.name)
+    (out_dir / "export.json").write_text(json.dumps({
+        "format_version": FORMAT_VERSION, "opset": OPSET, "weights_sha256": w.sha256,
+        "control_point_reconstruction_error": cp.max_abs_error,
+        "linear_bins": LINEAR_BINS,
+        "inputs": {"constant": ["x[B,342]"], "linear": ["x[B,342]", "mix2[B,2]"], "cubic": ["x[B,342]", "coef[B,4]"]},
+    }, indent=1))
+    return paths
+
+
+def ensure_exported(w: weights_mod.PFNNWeights, progress=None) -> Path:
+    """Export into the cache keyed by the weights' hash on first use; return the directory."""
+    out_dir = onnx_cache_dir(w)
+    if not (out_dir / "export.json").is_file() or not all(p.is_file() for ps in model_paths(out_dir).values() for p in ps):
+        export_all(w, out_dir, progress)
+    return out_dir

@@ -1,0 +1,130 @@
+"""Unit quaternions `(w, x, y, z)` over any leading shape, float64 numpy. Rotations act on column vectors."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def normalize(q):
+    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+
+
+def mul(a, b):
+    """Hamilton product `a * b` (apply b, then a)."""
+    aw, ax, ay, az = np.moveaxis(a, -1, 0)
+    bw, bx, by, bz = np.moveaxis(b, -1, 0)
+    return np.stack([
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    ], axis=-1)
+
+
+def conj(q):
+    return q * np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def rotate(q, v):
+    """Rotate vectors `v[...,3]` by `q[...,4]` (broadcasting)."""
+    w = q[..., :1]
+    u = q[..., 1:]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
+def from_yaw(yaw_rad):
+    """Rotation by `yaw_rad` about +Y."""
+    h = 0.5 * np.asarray(yaw_rad, np.float64)
+    z = np.zeros_like(h)
+    return np.stack([np.cos(h), z, np.sin(h), z], axis=-1)
+
+
+def from_axis_angle(axis, angle):
+    h = 0.5 * np.asarray(angle, np.float64)[..., None]
+    return np.concatenate([np.cos(h), axis * np.sin(h)], axis=-1)
+
+
+def from_network_expmap(v):
+    """The PFNN's rotation output `v[...,3]`: `w = cos|v|, xyz = v sin|v|/|v|`, identity below |v| = 0.01."""
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    small = n < 0.01
+    safe = np.where(small, 1.0, n)
+    q = np.concatenate([np.cos(n), v * (np.sin(n) / safe)], axis=-1)
+    q = np.where(small, np.array([1.0, 0.0, 0.0, 0.0]), q)
+    return normalize(q)
+
+
+def to_matrix(q):
+    w, x, y, z = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1),
+    ], -2)
+
+
+def from_matrix(m):
+    """Rotation matrices `[...,3,3]` to quaternions (Shepperd's method, w >= 0)."""
+    m = np.asarray(m, np.float64)
+    tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]
+    cands = np.stack([
+        np.stack([1 + tr, m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]], -1),
+        np.stack([m[..., 2, 1] - m[..., 1, 2], 1 + m[..., 0, 0] - m[..., 1, 1] - m[..., 2, 2],
+                  m[..., 0, 1] + m[..., 1, 0], m[..., 0, 2] + m[..., 2, 0]], -1),
+        np.stack([m[..., 0, 2] - m[..., 2, 0], m[..., 0, 1] + m[..., 1, 0],
+                  1 - m[..., 0, 0] + m[..., 1, 1] - m[..., 2, 2], m[..., 1, 2] + m[..., 2, 1]], -1),
+        np.stack([m[..., 1, 0] - m[..., 0, 1], m[..., 0, 2] + m[..., 2, 0], m[..., 1, 2] + m[..., 2, 1],
+                  1 - m[..., 0, 0] - m[..., 1, 1] + m[..., 2, 2]], -1),
+    ], -2)
+    diag = np.stack([tr, m[..., 0, 0], m[..., 1, 1], m[..., 2, 2]], -1)
+    best = np.argmax(diag, axis=-1)
+    q = np.take_along_axis(cands, best[..., None, None], -2)[..., 0, :]
+    q = normalize(q)
+    return q * np.where(q[..., :1] < 0, -1.0, 1.0)
+
+
+def between(u, v):
+    """The shortest rotation taking direction `u` to direction `v` (both `[...,3]`, any length)."""
+    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
+    v = v / np.linalg.norm(v, axis=-1, keepdims=True)
+    c = np.cross(u, v)
+    d = np.sum(u * v, axis=-1, keepdims=True)
+    q = np.concatenate([1.0 + d, c], axis=-1)
+    # Opposite vectors: rotate by pi about any axis perpendicular to u.
+    opposite = (1.0 + d)[..., 0] < 1e-9
+    if np.any(opposite):
+        perp = np.cross(u, np.array([1.0, 0.0, 0.0]))
+        perp = np.where(np.linalg.norm(perp, axis=-1, keepdims=True) < 1e-6, np.cross(u, [0.0, 1.0, 0.0]), perp)
+        q = np.where(opposite[..., None], np.concatenate([np.zeros_like(d), perp], -1), q)
+    return normalize(q)
+
+
+def slerp(a, b, t):
+    """Spherical interpolation from `a` to `b` by `t` (shortest arc)."""
+    t = np.asarray(t, np.float64)[..., None]
+    d = np.sum(a * b, axis=-1, keepdims=True)
+    b = np.where(d < 0, -b, b)
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    s = np.sin(theta)
+    near = s < 1e-6
+    safe = np.where(near, 1.0, s)
+    wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(near, t, np.sin(t * theta) / safe)
+    return normalize(wa * a + wb * b)
+
+
+def make_continuous(q, axis=0):
+    """Flip signs along `axis` (time) so consecutive quaternions lie in one hemisphere (no DCC flips)."""
+    q = np.moveaxis(np.array(q, np.float64), axis, 0)
+    for t in range(1, len(q)):
+        flip = np.sum(q[t] * q[t - 1], axis=-1, keepdims=True) < 0
+        q[t] = np.where(flip, -q[t], q[t])
+    return np.moveaxis(q, 0, axis)
+
+
+def yaw_of(q):
+    """Heading about +Y of the rotated +Z axis, `atan2(d.x, d.z)`."""
+    d = rotate(q, np.array([0.0, 0.0, 1.0]))
+    return np.arctan2(d[..., 0], d[..., 2])

@@ -1,0 +1,112 @@
+"""The network's 31-joint skeleton and batched forward kinematics.
+
+The skeleton is ours: names (the order of `rest.bvh`), parents and rest local transforms (translation =
+BVH offset x 5.644 cm, rest rotation) come from the PFNN release and ship as `data/skeleton.json`.
+All functions take any leading batch shape.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from functools import lru_cache
+from importlib import resources
+
+import numpy as np
+
+from . import quat
+
+N_JOINTS = 31
+HEEL_L, TOE_L, HEEL_R, TOE_R = 4, 5, 9, 10
+HIP_L, KNEE_L, HIP_R, KNEE_R = 2, 3, 7, 8
+FOOT_JOINTS = (HEEL_L, TOE_L, HEEL_R, TOE_R)  # the order of the network's 4 contact outputs
+# Joints that sit on their parent or are finger stubs; they carry almost no weight in training.
+WEAK_JOINTS = (1, 6, 11, 14, 17, 21, 22, 23, 24, 28, 29, 30)
+
+
+@dataclasses.dataclass(frozen=True)
+class Skeleton:
+    names: tuple[str, ...]
+    parents: np.ndarray  # [31] int, -1 for the root
+    rest_translation_cm: np.ndarray  # [31,3] local offset from the parent
+    rest_rotation: np.ndarray  # [31,4] local rest rotation (w,x,y,z)
+
+    @property
+    def bone_lengths_cm(self) -> np.ndarray:
+        return np.linalg.norm(self.rest_translation_cm, axis=-1)
+
+    def children(self, j: int) -> list[int]:
+        return [i for i in range(N_JOINTS) if self.parents[i] == j]
+
+    def rest_global(self):
+        """Rest pose global rotations `[31,4]` and positions `[31,3]` (root at the origin of its rest offset)."""
+        return forward_kinematics(self, self.rest_translation_cm[0], self.rest_rotation)
+
+
+@lru_cache(maxsize=1)
+def default_skeleton() -> Skeleton:
+    data = json.loads(resources.files("pfnn_locomotion").joinpath("data/skeleton.json").read_text())
+    return Skeleton(
+        names=tuple(data["joint_names"]),
+        parents=np.array(data["parents"], np.int64),
+        rest_translation_cm=np.array(data["rest_translation_cm"], np.float64),
+        rest_rotation=quat.normalize(np.array(data["rest_rotation_wxyz"], np.float64)),
+    )
+
+
+def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=None):
+    """Global rotations `[...,31,4]` and positions `[...,31,3]` from the root (joint 0) world position
+    `[...,3]` and local rotations `[...,31,4]`; joint 0's local rotation is its global one."""
+    offsets = sk.rest_translation_cm if offsets_cm is None else offsets_cm
+    local_rotation = np.asarray(local_rotation, np.float64)
+    g_rot = np.empty_like(local_rotation)
+    g_pos = np.empty(local_rotation.shape[:-1] + (3,))
+    g_rot[..., 0, :] = local_rotation[..., 0, :]
+    g_pos[..., 0, :] = root_position
+    for j in range(1, N_JOINTS):
+        p = sk.parents[j]
+        g_rot[..., j, :] = quat.mul(g_rot[..., p, :], local_rotation[..., j, :])
+        g_pos[..., j, :] = g_pos[..., p, :] + quat.rotate(g_rot[..., p, :], offsets[j])
+    return g_rot, g_pos
+
+
+def global_to_local(sk: Skeleton, global_rotation):
+    """Local rotations `[...,31,4]` = inverse(parent global) * global; the root keeps its global rotation."""
+    parent_rot = global_rotation[..., np.maximum(sk.parents, 0), :]
+    local = quat.mul(quat.conj(parent_rot), global_rotation)
+    local[..., 0, :] = global_rotation[..., 0, :]
+    return quat.normalize(local)
+
+
+def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
+    """Adjust the network's global joint rotations so that FK with the skeleton's fixed bone offsets lands
+    each single child exactly on its predicted position (bone lengths kept), and rotates multi-child joints
+    by the average swing toward their children. Returns corrected global rotations `[...,31,4]`.
+
+    The network predicts positions and rotations separately; they disagree by a few cm. Positions are the
+    better signal (they drive contacts), rotations are what a rig needs, so rotations are bent to fit.
+    """
+    g_rot = np.array(global_rotation, np.float64)
+    fitted_pos = np.array(positions, np.float64)
+    for j in range(N_JOINTS):
+        kids = [c for c in sk.children(j) if sk.bone_lengths_cm[c] > 1e-3]
+        if not kids:
+            continue
+        parent = sk.parents[j]
+        if parent >= 0:
+            # Propagate the already-corrected parent so the joint's actual FK position is used.
+            fitted_pos[..., j, :] = fitted_pos[..., parent, :] + quat.rotate(g_rot[..., parent, :],
+                                                                               sk.rest_translation_cm[j])
+        swings = []
+        for c in kids:
+            cur = quat.rotate(g_rot[..., j, :], sk.rest_translation_cm[c])
+            want = positions[..., c, :] - fitted_pos[..., j, :]
+            swings.append(quat.between(cur, want))
+        if len(swings) == 1:
+            swing = swings[0]
+        else:
+            s = np.stack(swings, 0)
+            s = s * np.where(np.sum(s * s[:1], -1, keepdims=True) < 0, -1.0, 1.0)
+            swing = quat.normalize(s.mean(0))
+        g_rot[..., j, :] = quat.normalize(quat.mul(swing, g_rot[..., j, :]))
+    return g_rot
