@@ -1,0 +1,146 @@
+#!/usr/bin/env bash
+# End-to-end smoke test of the container image, as CI runs it (as root, podman, no registry to pull from):
+#   1. make the local python:3.11-slim base (debootstrap) when missing, build deploy/Dockerfile
+#   2. run it like production: read-only root filesystem, uid 10001, no capabilities, TLS + token from a
+#      mounted secret directory, the PFNN weights mounted read-only at /weights, the ONNX cache on a volume,
+#      listening on 0.0.0.0 inside its own network namespace and published on 127.0.0.1 only
+#   3. wait for the image's HEALTHCHECK (grpc.health.v1) to report SERVING
+#   4. animate one character through the published port (a client container on the host network);
+#      a call without the token must be refused
+#   5. SIGTERM: the server must drain and exit 0 within the grace period
+#   6. remove what it made (containers, volume, secrets, the image; the base image stays as a cache)
+#
+# Usage: deploy/smoke-test.sh            (from anywhere; exit 0 = passed)
+# Environment:
+#   PFNN_WEIGHTS_DIR            weights directory or data root (default: ../shared/pfnn beside the repository,
+#                               then /work/shared/pfnn)
+#   PFNN_SMOKE_NETWORK          slirp4netns (default: own network namespace, -p 127.0.0.1:PORT:50051) or
+#                               host (the server then binds 127.0.0.1:PORT, never 0.0.0.0)
+#   PFNN_SMOKE_READY_TIMEOUT    seconds to wait for SERVING (default 420: the first start exports ONNX models)
+#   PFNN_SMOKE_KEEP=1           keep the image (and print the container's log) at the end
+#   PFNN_SMOKE_IMAGE            image tag to build (default localhost/pfnn-locomotion:smoke)
+set -euo pipefail
+here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
+repo=$(cd "$here/.." && pwd)
+# shellcheck source=podman-env.sh
+. "$here/podman-env.sh"
+
+t0=$(date +%s)
+step() { log "---- [$(( $(date +%s) - t0 ))s] $*"; }
+image=${PFNN_SMOKE_IMAGE:-localhost/pfnn-locomotion:smoke}
+network=${PFNN_SMOKE_NETWORK:-slirp4netns}
+ready_timeout=${PFNN_SMOKE_READY_TIMEOUT:-420}
+keep=${PFNN_SMOKE_KEEP:-0}
+name=pfnn-smoke-$$
+volume=pfnn-smoke-cache-$$
+work=""
+
+[ "$(id -u)" = 0 ] || die "run as root (podman here runs rootful)"
+
+step "preflight"
+weights=""
+for d in "${PFNN_WEIGHTS_DIR:-}" "$repo/../shared/pfnn" /work/shared/pfnn; do
+    [ -n "$d" ] || continue
+    if [ -f "$d/Xmean.bin" ] || [ -f "$d/network/pfnn/Xmean.bin" ]; then weights=$(cd "$d" && pwd); break; fi
+    [ -n "${PFNN_WEIGHTS_DIR:-}" ] && [ "$d" = "$PFNN_WEIGHTS_DIR" ] && die "PFNN_WEIGHTS_DIR=$d holds no Xmean.bin (nor network/pfnn/Xmean.bin)"
+done
+[ -n "$weights" ] || die "no PFNN weights found: set PFNN_WEIGHTS_DIR to a weights directory or data root"
+log "weights: $weights (mounted read-only at /weights)"
+tools=(podman:podman runc:runc openssl:openssl python3:python3)
+[ "$network" = slirp4netns ] && tools+=(slirp4netns:slirp4netns)
+need_tools "${tools[@]}"
+setup_podman
+log "podman $(podman version --format '{{.Client.Version}}'), storage $PFNN_PODMAN_ROOT, network mode $network"
+
+cleanup() {
+    local rc=$?
+    set +e
+    if [ -n "$work" ] && podman container exists "$name" 2>/dev/null; then
+        if [ $rc != 0 ] || [ "$keep" = 1 ]; then
+            log "server log (last 40 lines):"; podman logs --tail 40 "$name" 2>&1 | sed 's/^/    | /' >&2
+        fi
+        podman rm -f -t 0 "$name" >/dev/null 2>&1
+    fi
+    podman rm -f -t 0 "$name-client" >/dev/null 2>&1
+    podman volume rm -f "$volume" >/dev/null 2>&1
+    if [ "$keep" != 1 ]; then
+        podman rmi -f "$image" >/dev/null 2>&1
+        podman image prune -f >/dev/null 2>&1   # the build stage left behind (private storage root)
+    fi
+    [ -n "$work" ] && rm -rf "$work"
+    if [ $rc = 0 ]; then step "smoke test PASSED"; else log "smoke test FAILED (exit $rc) after $(( $(date +%s) - t0 ))s"; fi
+    exit $rc
+}
+trap cleanup EXIT
+trap 'exit 130' INT TERM
+
+step "base image + build"
+"$here/build-image.sh" "$image"
+log "image size: $(podman image inspect --format '{{.Size}}' "$image" | awk '{printf "%.0f MB", $1/1e6}')"
+
+step "secrets: self-signed TLS certificate for localhost + bearer token"
+work=$(mktemp -d /var/tmp/pfnn-smoke.XXXXXX)
+mkdir -p "$work/secrets" "$work/client"
+openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost \
+    -addext "subjectAltName=DNS:localhost,IP:127.0.0.1" \
+    -keyout "$work/secrets/tls.key" -out "$work/secrets/tls.crt" >/dev/null 2>&1 || die "openssl failed"
+openssl rand -hex 24 > "$work/secrets/token"
+# uid 10001 in the container reads them, as from a Kubernetes Secret volume (test-only material)
+chmod 755 "$work" "$work/secrets" "$work/client"; chmod 644 "$work/secrets/"*
+cp "$here/smoke/smoke_client.py" "$here/smoke/request.json" "$work/secrets/tls.crt" "$work/secrets/token" "$work/client/"
+chmod 644 "$work/client/"*
+
+port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
+run_args=(-d --name "$name"
+          --read-only --tmpfs /tmp:rw,size=64m --cap-drop ALL --security-opt no-new-privileges
+          -v "$weights:/weights:ro" -v "$volume:/cache" -v "$work/secrets:/run/secrets/pfnn:ro")
+serve_args=(serve --port 50051
+            --tls-cert /run/secrets/pfnn/tls.crt --tls-key /run/secrets/pfnn/tls.key
+            --token-file /run/secrets/pfnn/token)
+if [ "$network" = slirp4netns ]; then
+    run_args+=(--network slirp4netns -p "127.0.0.1:$port:50051")
+    serve_args+=(--host 0.0.0.0)
+else
+    # the host's own network: bind loopback only, never every address of the machine
+    run_args+=(--network host)
+    serve_args=(serve --host 127.0.0.1 --port "$port" "${serve_args[@]:3}")
+fi
+
+step "start the server container ($network, 127.0.0.1:$port)"
+podman run "${run_args[@]}" "$image" "${serve_args[@]}" > "$work/run.out" 2>&1 \
+    || { cat "$work/run.out" >&2; die "podman run failed"; }
+ss -ltn 2>/dev/null | grep -q ":$port " && log "listening: $(ss -ltn | awk -v p=":$port" '$4 ~ p {print $4}' | tr '\n' ' ')"
+
+step "wait for SERVING (HEALTHCHECK, up to ${ready_timeout}s)"
+ready_start=$(date +%s); last_note=0
+while :; do
+    state=$(podman inspect --format '{{.State.Status}}' "$name" 2>/dev/null || echo gone)
+    [ "$state" = running ] || die "the server container stopped before SERVING (state: $state)"
+    if podman healthcheck run "$name" >/dev/null 2>&1; then break; fi
+    waited=$(( $(date +%s) - ready_start ))
+    [ "$waited" -lt "$ready_timeout" ] || die "not SERVING after ${ready_timeout}s"
+    if [ $(( waited - last_note )) -ge 15 ]; then
+        last_note=$waited
+        log "  still starting after ${waited}s: $(podman logs --tail 1 "$name" 2>&1 | cut -c1-160)"
+    fi
+    sleep 2
+done
+log "SERVING after $(( $(date +%s) - ready_start ))s; HEALTHCHECK status: $(podman inspect --format '{{.State.Health.Status}}' "$name" 2>/dev/null || echo '?')"
+user=$(podman top "$name" user 2>/dev/null | sed -n 2p | tr -d ' ')
+log "process user in the container: ${user:-?}"
+[ -z "$user" ] || [ "$user" != root ] || die "the server runs as root"
+
+step "animate one character through 127.0.0.1:$port"
+podman run --rm --name "$name-client" --network host --read-only --cap-drop ALL --no-healthcheck \
+    -v "$work/client:/smoke:ro" --entrypoint python "$image" /smoke/smoke_client.py \
+    --target "127.0.0.1:$port" --ca /smoke/tls.crt --token-file /smoke/token --request /smoke/request.json \
+    2>&1 | sed 's/^/    /' >&2
+[ "${PIPESTATUS[0]}" = 0 ] || die "the animate call failed"
+
+step "SIGTERM: drain and exit"
+term_start=$(date +%s)
+podman kill --signal TERM "$name" >/dev/null
+code=$(timeout 60 podman wait "$name" 2>/dev/null) || die "the server did not exit within 60s of SIGTERM"
+log "exited with code $code in $(( $(date +%s) - term_start ))s"
+[ "$code" = 0 ] || die "exit code $code after SIGTERM (want 0)"
+podman logs --tail 3 "$name" 2>&1 | sed 's/^/    | /' >&2
