@@ -1,0 +1,244 @@
+"""The typed Python client of the pfnn-locomotion gRPC service (grpc and protobuf only, no numpy).
+
+    client = LocomotionClient("127.0.0.1:50051", token=None, tls=None)
+    response = client.animate(request, progress=lambda p: print(p.frames_done, p.frames_total))
+
+Calls are retried on UNAVAILABLE (server starting, restarting or draining) and on a busy server's
+RESOURCE_EXHAUSTED that carries a retry hint; a request naming an uploaded terrain the server has
+evicted (NOT_FOUND) uploads it again and retries. Other failures raise `RemoteError`.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from pathlib import Path
+from typing import Callable, Iterator
+
+import grpc
+
+from ..proto import locomotion_pb2 as pb
+from ..proto import locomotion_pb2_grpc as pb_grpc
+
+RETRY_AFTER_KEY = "retry-after-ms"
+CHUNK_BYTES = 1 << 20
+MAX_MESSAGE_BYTES = 256 * 1024 * 1024
+
+
+class RemoteError(RuntimeError):
+    """A call the service answered with a non-OK status. `code` is the status name ("INVALID_ARGUMENT"),
+    `details` the server's message (it names the request field at fault)."""
+
+    def __init__(self, code: str, details: str, retry_after_ms: int | None = None):
+        super().__init__(f"{code}: {details}")
+        self.code = code
+        self.details = details
+        self.retry_after_ms = retry_after_ms
+
+    @classmethod
+    def of(cls, err: grpc.RpcError) -> "RemoteError":
+        return cls(err.code().name, err.details() or "", _retry_after_ms(err))
+
+
+def _retry_after_ms(err: grpc.RpcError) -> int | None:
+    try:
+        trailing = err.trailing_metadata() or ()
+    except Exception:  # an error raised before any call, e.g. a channel that could not be made
+        return None
+    for key, value in trailing:
+        if key == RETRY_AFTER_KEY:
+            try:
+                return int(value)
+            except ValueError:
+                return None
+    return None
+
+
+def _terrain_id_of(request: pb.AnimateRequest) -> str | None:
+    if request.HasField("terrain") and request.terrain.WhichOneof("kind") == "terrain_id":
+        return request.terrain.terrain_id
+    return None
+
+
+class _Assembler:
+    """Puts a stream's frame chunks back together into one AnimateResponse (same as the unary reply)."""
+
+    def __init__(self, n_characters: int):
+        self.results = [pb.CharacterResult() for _ in range(n_characters)]
+        self.seen = [False] * n_characters
+        self.stats = pb.AnimateStats()
+
+    def add(self, chunk: pb.FrameChunk) -> None:
+        i = chunk.character_index
+        if not 0 <= i < len(self.results):
+            raise RemoteError("INTERNAL", f"stream: chunk for character {i}, the request has {len(self.results)}")
+        result, frames = self.results[i], chunk.frames
+        if not self.seen[i]:
+            result.CopyFrom(frames)
+            self.seen[i] = True
+            return
+        # Later chunks carry frame arrays; the header (id, fps, total frames, offsets) stays the first's.
+        for name in ("root_position_cm", "root_yaw_rad", "joint_positions_cm", "joint_rotations", "contacts",
+                     "phase_rad", "path_distance_cm"):
+            getattr(result, name).extend(getattr(frames, name))
+        if not result.bone_offsets_cm:
+            result.bone_offsets_cm.extend(frames.bone_offsets_cm)
+        result.warnings.extend(w for w in frames.warnings if w not in result.warnings)
+
+    def response(self) -> pb.AnimateResponse:
+        return pb.AnimateResponse(characters=self.results, stats=self.stats)
+
+
+class LocomotionClient:
+    """A connection to one pfnn-locomotion server.
+
+    target: "host:port". token: the bearer token (default: env PFNN_TOKEN, else none).
+    tls: None/False for plaintext, True for TLS with the system's roots, or a CA certificate (a PEM path
+    or PEM bytes) to trust, e.g. the server's self-signed certificate. server_name overrides the name
+    checked in the server certificate. timeout: default deadline of each call in seconds (None: none).
+    retries: attempts after the first on UNAVAILABLE / busy.
+    """
+
+    def __init__(self, target: str, token: str | None = None, tls: bool | str | bytes | None = None, *,
+                 server_name: str | None = None, timeout: float | None = None, retries: int = 4,
+                 backoff_s: float = 0.25):
+        self.target = target
+        self.timeout = timeout
+        self.retries = retries
+        self.backoff_s = backoff_s
+        token = token if token is not None else os.environ.get("PFNN_TOKEN")
+        self._metadata = (("authorization", f"Bearer {token}"),) if token else ()
+        options = [("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
+                   ("grpc.max_send_message_length", MAX_MESSAGE_BYTES)]
+        if server_name:
+            options.append(("grpc.ssl_target_name_override", server_name))
+        if tls:
+            roots = None
+            if isinstance(tls, bytes):
+                roots = tls
+            elif isinstance(tls, (str, os.PathLike)):
+                roots = Path(tls).read_bytes()
+            self._channel = grpc.secure_channel(target, grpc.ssl_channel_credentials(root_certificates=roots),
+                                                options)
+        else:
+            self._channel = grpc.insecure_channel(target, options)
+        self._stub = pb_grpc.LocomotionStub(self._channel)
+        self._uploaded: dict[str, pb.Terrain] = {}
+
+    def close(self) -> None:
+        self._channel.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    # --- plumbing -----------------------------------------------------------------------------------------
+    def _timeout(self, timeout):
+        return self.timeout if timeout is None else timeout
+
+    def _call(self, attempt: Callable, request: pb.AnimateRequest | None = None):
+        """Run `attempt()` with the retry policy; RemoteError when it fails for good."""
+        reuploaded = False
+        for n in range(self.retries + 1):
+            try:
+                return attempt()
+            except grpc.RpcError as err:
+                code, hint = err.code(), _retry_after_ms(err)
+                terrain_id = _terrain_id_of(request) if request is not None else None
+                if code == grpc.StatusCode.NOT_FOUND and terrain_id in self._uploaded and not reuploaded:
+                    self.put_terrain(self._uploaded[terrain_id])
+                    reuploaded = True
+                    continue
+                busy = code == grpc.StatusCode.RESOURCE_EXHAUSTED and hint is not None
+                if n == self.retries or not (code == grpc.StatusCode.UNAVAILABLE or busy):
+                    raise RemoteError.of(err) from None
+                time.sleep(min(hint / 1000, 10.0) if busy else self.backoff_s * 2 ** n)
+        raise AssertionError("unreachable")
+
+    # --- RPCs ---------------------------------------------------------------------------------------------
+    def health(self, service: str = "", timeout: float = 5.0) -> str:
+        """The grpc.health.v1 status name ("SERVING", "NOT_SERVING", ...), no retry."""
+        from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+        try:
+            reply = health_pb2_grpc.HealthStub(self._channel).Check(
+                health_pb2.HealthCheckRequest(service=service), timeout=timeout, metadata=self._metadata)
+        except grpc.RpcError as err:
+            raise RemoteError.of(err) from None
+        return health_pb2.HealthCheckResponse.ServingStatus.Name(reply.status)
+
+    def wait_until_serving(self, timeout: float = 120.0) -> None:
+        """Block until health is SERVING; RemoteError DEADLINE_EXCEEDED past `timeout` seconds."""
+        give_up = time.monotonic() + timeout
+        last = "no answer"
+        while time.monotonic() < give_up:
+            try:
+                last = self.health(timeout=min(5.0, max(give_up - time.monotonic(), 0.1)))
+                if last == "SERVING":
+                    return
+            except RemoteError as err:
+                last = str(err)
+            time.sleep(0.1)
+        raise RemoteError("DEADLINE_EXCEEDED", f"{self.target} not SERVING after {timeout:.0f} s ({last})")
+
+    def skeleton(self, timeout: float | None = None) -> pb.Skeleton:
+        return self._call(lambda: self._stub.GetSkeleton(pb.GetSkeletonRequest(), timeout=self._timeout(timeout),
+                                                         metadata=self._metadata))
+
+    def server_info(self, timeout: float | None = None) -> pb.ServerInfo:
+        return self._call(lambda: self._stub.GetServerInfo(pb.GetServerInfoRequest(),
+                                                           timeout=self._timeout(timeout),
+                                                           metadata=self._metadata))
+
+    def put_terrain(self, terrain: pb.Terrain, timeout: float | None = None) -> pb.TerrainRef:
+        """Upload `terrain` (flat, heightfield or mesh) in chunks; returns its content-addressed reference.
+        The client remembers it, to upload it again if the server later answers NOT_FOUND."""
+        data = terrain.SerializeToString(deterministic=True)
+
+        def chunks():
+            for start in range(0, max(len(data), 1), CHUNK_BYTES):
+                yield pb.TerrainChunk(data=data[start:start + CHUNK_BYTES])
+
+        ref = self._call(lambda: self._stub.PutTerrain(chunks(), timeout=self._timeout(timeout),
+                                                       metadata=self._metadata))
+        self._uploaded[ref.terrain_id] = terrain
+        return ref
+
+    def terrain_reference(self, terrain: pb.Terrain) -> pb.Terrain:
+        """Upload `terrain` once and return a Terrain that references it, for many requests over one ground."""
+        return pb.Terrain(terrain_id=self.put_terrain(terrain).terrain_id)
+
+    def animate(self, request: pb.AnimateRequest, progress: Callable[[pb.Progress], None] | None = None,
+                timeout: float | None = None, cancel: Callable[[], bool] | None = None) -> pb.AnimateResponse:
+        """Animate every character of `request`. Without `progress`, one unary call; with it, the stream:
+        `progress(pb.Progress)` is called as the server steps, and the chunks are reassembled into the same
+        AnimateResponse. `cancel()` returning True (checked at each event) cancels the call: RemoteError
+        CANCELLED."""
+        if progress is None and cancel is None:
+            return self._call(lambda: self._stub.Animate(request, timeout=self._timeout(timeout),
+                                                         metadata=self._metadata), request)
+        return self._call(lambda: self._animate_stream(request, progress, cancel, timeout), request)
+
+    def animate_events(self, request: pb.AnimateRequest, timeout: float | None = None):
+        """The raw AnimateStream call: iterate it for AnimateEvents, `.cancel()` it to stop the server's work.
+        No retry."""
+        return self._stub.AnimateStream(request, timeout=self._timeout(timeout), metadata=self._metadata)
+
+    def _animate_stream(self, request, progress, cancel, timeout) -> pb.AnimateResponse:
+        call = self.animate_events(request, timeout)
+        assembler = _Assembler(len(request.characters))
+        events: Iterator[pb.AnimateEvent] = call
+        for event in events:
+            if cancel is not None and cancel():
+                call.cancel()
+                raise RemoteError("CANCELLED", "cancelled by the caller")
+            kind = event.WhichOneof("event")
+            if kind == "progress" and progress is not None:
+                progress(event.progress)
+            elif kind == "chunk":
+                assembler.add(event.chunk)
+            elif kind == "done":
+                assembler.stats.CopyFrom(event.done)
+        return assembler.response()
