@@ -6,12 +6,14 @@ HEALTHCHECK and of a Kubernetes exec probe.
 
 Inside the container it needs no arguments: it reads the port, TLS and token settings from the server's own
 command line (`serve --port ... --tls-cert ... --token-file ...`, found among /proc/*/cmdline) and connects
-to 127.0.0.1. Flags or environment variables override what it finds:
+to 127.0.0.1: to the plaintext health-only port when the server has one (`--health-port`), else to the
+serving port (TLS when the server serves TLS). Flags or environment variables override what it finds:
 
   --target HOST:PORT        PFNN_HEALTH_TARGET
   --tls / --no-tls          PFNN_HEALTH_TLS=1|0
   --tls-ca FILE             PFNN_HEALTH_CA      roots to trust (default: ca.crt beside the server certificate,
-                                               else the server certificate itself, i.e. self-signed)
+                                               else the certificate itself when self-signed, else the
+                                               system roots)
   --server-name NAME        PFNN_HEALTH_SERVER_NAME  name to verify in the certificate (default: its first DNS
                                                name, else localhost)
   --token-file FILE         PFNN_HEALTH_TOKEN_FILE   bearer token to send (health normally needs none)
@@ -51,15 +53,20 @@ def parse_serve(argv: list[str]) -> dict:
     p.add_argument("--tls-key")
     p.add_argument("--token-file")
     p.add_argument("--insecure", action="store_true")
+    p.add_argument("--health-port", type=int)
     known, _ = p.parse_known_args(argv)
     return vars(known)
 
 
-def first_dns_name(cert_path: str) -> str | None:
+def decode_cert(cert_path: str) -> dict:
     try:  # CPython's own certificate decoder (no third-party package needed in the image)
-        decoded = ssl._ssl._test_decode_cert(cert_path)  # type: ignore[attr-defined]
+        return ssl._ssl._test_decode_cert(cert_path)  # type: ignore[attr-defined]
     except Exception:
-        return None
+        return {}
+
+
+def first_dns_name(cert_path: str) -> str | None:
+    decoded = decode_cert(cert_path)
     for kind, value in decoded.get("subjectAltName", ()):
         if kind == "DNS" and "*" not in value:
             return value
@@ -82,8 +89,11 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
 
     serve = parse_serve(server_args())
-    target = args.target or f"127.0.0.1:{serve['port']}"
+    health_port = serve["health_port"]
+    target = args.target or f"127.0.0.1:{health_port or serve['port']}"
     use_tls = args.tls
+    if use_tls is None and health_port and not args.target:
+        use_tls = False
     if use_tls is None and env("PFNN_HEALTH_TLS") in ("0", "1"):
         use_tls = env("PFNN_HEALTH_TLS") == "1"
     if use_tls is None:
@@ -99,7 +109,11 @@ def main(argv: list[str] | None = None) -> int:
         cert = serve["tls_cert"]
         if not ca and cert:
             beside = Path(cert).with_name("ca.crt")
-            ca = str(beside) if beside.is_file() else cert
+            decoded = decode_cert(cert)
+            if beside.is_file():
+                ca = str(beside)
+            elif decoded and decoded.get("issuer") == decoded.get("subject"):
+                ca = cert  # self-signed: it is its own root
         roots = Path(ca).read_bytes() if ca else None
         name = args.server_name or (first_dns_name(cert) if cert else None) or "localhost"
         options.append(("grpc.ssl_target_name_override", name))
