@@ -1,0 +1,85 @@
+"""What the PFNN window holds, as plain data (pure Python), and the text form of a gait row.
+
+A gait row reads `<gait> <start>[%] [speed] [stand seconds]`: the gait from that point along the path
+on (in scene units, or percent of the path), e.g. `walk 0`, `jog 40% 1.2`, `stand 300 1 2`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from pfnn_locomotion.client.dcc_core import GAIT_NAMES, MODE_NAMES, SUPPORTED_OUTPUT_FPS, GaitMark
+
+from .errors import UserError
+
+DEFAULT_SERVER = "127.0.0.1:50051"
+
+
+@dataclasses.dataclass
+class Settings:
+    server: str = DEFAULT_SERVER
+    token: str = ""
+    character_root: str = ""
+    path_curve: str = ""
+    terrain_mesh: str = ""                  # empty: flat ground at height 0
+    gait_rows: list = dataclasses.field(default_factory=lambda: ["walk 0"])
+    mode: str = "CONSTANT"                  # one of MODE_NAMES
+    foot_ik: bool = True
+    start_frame: float | None = None        # None: the playback range's start
+    fps: int = 0                            # output frame rate; 0: the scene's
+
+
+def parse_gait_row(row: str, index: int = 0) -> GaitMark:
+    """A gait row -> GaitMark with `start` still in scene units (or percent). UserError naming the row."""
+    where = f"gait row {index + 1} ('{row}')"
+    parts = row.split()
+    if not parts:
+        raise UserError(f"{where} is empty: write e.g. 'walk 0' or 'jog 50%'")
+    gait = parts[0].upper()
+    if gait not in GAIT_NAMES:
+        raise UserError(f"{where}: unknown gait '{parts[0]}', use one of {', '.join(g.lower() for g in GAIT_NAMES)}")
+    try:
+        start_text = parts[1] if len(parts) > 1 else "0"
+        percent = start_text.endswith("%")
+        start = float(start_text.rstrip("%"))
+        speed = float(parts[2]) if len(parts) > 2 else 1.0
+        stand = float(parts[3]) if len(parts) > 3 else 0.0
+    except ValueError:
+        raise UserError(f"{where}: write '<gait> <start>[%] [speed] [stand seconds]' with numbers, "
+                        f"e.g. 'jog 40% 1.2'") from None
+    if len(parts) > 4:
+        raise UserError(f"{where}: too many values; the form is '<gait> <start>[%] [speed] [stand seconds]'")
+    if start < 0 or (percent and start > 100):
+        raise UserError(f"{where}: the start must be between 0 and {'100%' if percent else 'the path length'}")
+    if not 0.5 <= speed <= 1.5:
+        raise UserError(f"{where}: speed {speed:g} is outside 0.5..1.5 (1 is the gait's natural speed)")
+    if stand < 0 or (stand and gait != "STAND"):
+        raise UserError(f"{where}: stand seconds apply to 'stand' rows only and must be positive")
+    return GaitMark(gait, start, percent, speed, stand)
+
+
+def format_gait_row(gait: str, start: float, percent: bool = False, speed: float = 1.0,
+                    stand_seconds: float = 0.0) -> str:
+    row = f"{gait.lower()} {start:g}{'%' if percent else ''}"
+    if speed != 1.0 or stand_seconds:
+        row += f" {speed:g}"
+    if stand_seconds:
+        row += f" {stand_seconds:g}"
+    return row
+
+
+def validate(settings: Settings) -> None:
+    """Field checks that need no scene or server; UserError naming the field."""
+    if ":" not in settings.server:
+        raise UserError(f"Server '{settings.server}' needs a port: write host:port, e.g. {DEFAULT_SERVER}")
+    if settings.mode not in MODE_NAMES:
+        raise UserError(f"Mode '{settings.mode}' is not one of {', '.join(MODE_NAMES)}")
+    if settings.fps and settings.fps not in SUPPORTED_OUTPUT_FPS:
+        raise UserError(f"Fps {settings.fps} is not supported: use 0 (the scene's) or one of "
+                        f"{', '.join(map(str, SUPPORTED_OUTPUT_FPS))}")
+    if not settings.character_root:
+        raise UserError("Character root is empty: select the skeleton's root joint and press '<', or "
+                        "press 'Create PFNN skeleton'")
+    if not settings.path_curve:
+        raise UserError("Path curve is empty: draw a NURBS curve from the character's feet, select it and "
+                        "press '<'")

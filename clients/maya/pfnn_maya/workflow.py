@@ -1,0 +1,165 @@
+"""The two actions of the PFNN window: "Create PFNN skeleton" and "Generate". They read the scene
+(`maya_scene`), talk to the service (`LocomotionClient`), plan the keys (`keying`) and key them
+(`maya_keys`) in one undo step. Anything an artist can fix comes back as a UserError whose text says what
+to do; the scene is changed only after the server's result is complete, and not at all on an error.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from pfnn_locomotion.client import LocomotionClient, RemoteError
+from pfnn_locomotion.client import dcc_core
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+
+from . import keying, maya_keys, maya_scene
+from .errors import UserError
+from .settings import Settings, parse_gait_row, validate
+
+PATH_SPACING_CM = 5.0        # curve sampling step; the service resamples anyway
+CALL_TIMEOUT_S = 15.0        # skeleton, server info, terrain upload
+ANIMATE_TIMEOUT_S = 900.0
+
+
+@dataclasses.dataclass
+class Outcome:
+    """What a generate run did, for the status line and the tests."""
+    frames: int
+    first_frame: float
+    last_frame: float
+    keys: int
+    channels: int
+    fps: int
+    path_length_cm: float
+    warnings: list
+    result: object           # the CharacterResult
+
+
+def explain(err: RemoteError, target: str) -> str:
+    """A service error as a sentence that says what to do."""
+    details = err.details.replace("characters[0].", "")
+    for i in range(64):
+        details = details.replace(f"segments[{i}]", f"gait segment {i + 1} (rows sorted by start)")
+    details = details.replace("path_xz_cm", "path curve")
+    if err.code == "UNAVAILABLE":
+        return (f"cannot reach the PFNN server at {target}: start it with 'pfnn-locomotion serve --port "
+                f"{target.rpartition(':')[2]}' or correct the Server field (host:port)")
+    if err.code in ("UNAUTHENTICATED", "PERMISSION_DENIED"):
+        return f"the server at {target} refused the token: paste the server's token into the Token field"
+    if err.code == "INVALID_ARGUMENT":
+        return f"the server rejected the request: {details}"
+    if err.code == "RESOURCE_EXHAUSTED":
+        return f"the server is busy or the request is too large ({details}): try again, or shorten the path"
+    if err.code == "DEADLINE_EXCEEDED":
+        return f"the server did not answer in time ({details}): try again, or shorten the path"
+    if err.code == "CANCELLED":
+        return "cancelled: the scene was left as it was"
+    return f"the server failed ({err.code}: {details}): the scene was left as it was; report it if it repeats"
+
+
+def _client(settings: Settings) -> LocomotionClient:
+    return LocomotionClient(settings.server.strip(), token=settings.token.strip() or None, retries=2)
+
+
+def create_skeleton(settings: Settings, name_prefix: str = "") -> str:
+    """Build the 31 network joints at the origin (rest pose from the server, or the bundled skeleton when
+    the server cannot be reached). Returns the root joint, also stored in `settings.character_root`."""
+    units = maya_scene.read_units()
+    try:
+        with _client(settings) as client:
+            sk = dcc_core.SkeletonDef.from_message(client.skeleton(timeout=CALL_TIMEOUT_S))
+    except RemoteError:
+        sk = dcc_core.SkeletonDef.bundled()
+    root = maya_keys.create_skeleton(sk, units, name_prefix)
+    settings.character_root = root
+    return root
+
+
+def _terrain(settings, units, limits):
+    if not settings.terrain_mesh:
+        return None
+    points, indices = maya_scene.mesh_triangles(settings.terrain_mesh)
+    triangles = len(indices) // 3
+    if limits.max_mesh_triangles and triangles > limits.max_mesh_triangles:
+        raise UserError(f"terrain mesh '{settings.terrain_mesh}' has {triangles} triangles, the server takes at "
+                        f"most {limits.max_mesh_triangles}: reduce it (Mesh > Reduce) or use a proxy")
+    if not triangles:
+        raise UserError(f"terrain mesh '{settings.terrain_mesh}' has no faces: pick a polygon mesh")
+    flat = []
+    for p in points:
+        flat.extend(units.space.point_to_service(p))
+    return dcc_core.mesh_terrain(pb, flat, indices)
+
+
+def build_request(settings: Settings, sk, weak_joints, info, units):
+    """Read the scene into an AnimateRequest (`sk`: SkeletonDef, `weak_joints`: the joints a rig may
+    omit, `info`: ServerInfo). Returns (request, rig, path_length_cm)."""
+    weak = set(weak_joints)
+    nodes = keying.match_joints(sk.names, weak, maya_scene.joint_candidates(settings.character_root))
+    rig = maya_scene.read_rig(nodes, units)
+    max_points = info.limits.max_path_points or 4096
+    points, _ = maya_scene.sample_curve(settings.path_curve, PATH_SPACING_CM, max_points)
+    path_xz = []
+    for p in points:
+        x, _, z = units.space.point_to_service(p)
+        path_xz.extend((x, z))
+    length = dcc_core.polyline_length(path_xz)
+    marks = []
+    for i, row in enumerate(settings.gait_rows):
+        mark = parse_gait_row(row, i)
+        if not mark.percent:
+            mark.start *= units.linear_cm
+            if mark.start > length + 1e-3:
+                raise UserError(f"gait row {i + 1} ('{row}') starts at {mark.start / units.linear_cm:g}, past the "
+                                f"path's end at {length / units.linear_cm:.4g} (scene units): lower it or use %")
+        marks.append(mark)
+    fps = settings.fps or int(round(units.fps))
+    if abs(fps - units.fps) > 1e-3 and not settings.fps:
+        raise UserError(f"the scene runs at {units.fps:.4g} fps, which the service cannot produce: set Fps to one "
+                        f"of {', '.join(map(str, dcc_core.SUPPORTED_OUTPUT_FPS))} (keys are spread to fit)")
+    try:
+        request = dcc_core.build_animate_request(
+            pb, path_xz, marks, character_id=settings.character_root.split("|")[-1], output_fps=fps,
+            mode=settings.mode, foot_ik=settings.foot_ik, joint_positions_cm=keying.pose_service_cm(rig),
+            scale=keying.character_scale(sk, rig), terrain=_terrain(settings, units, info.limits))
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    return request, rig, length
+
+
+def generate(settings: Settings) -> Outcome:
+    """Animate the character along the path and key the result (replacing an earlier one) in one undo
+    step. UserError on anything that stops it; the scene is then unchanged."""
+    validate(settings)
+    units = maya_scene.read_units()
+    start = units.playback_start if settings.start_frame is None else float(settings.start_frame)
+    progress = maya_keys.Progress("PFNN locomotion", f"asking {settings.server} ...")
+    try:
+        with _client(settings) as client:
+            try:
+                skeleton = client.skeleton(timeout=CALL_TIMEOUT_S)
+                sk = dcc_core.SkeletonDef.from_message(skeleton)
+                info = client.server_info(timeout=CALL_TIMEOUT_S)
+                request, rig, length = build_request(settings, sk, skeleton.weak_joints, info, units)
+                if request.terrain.WhichOneof("kind") == "mesh":
+                    request.terrain.CopyFrom(client.terrain_reference(request.terrain))
+                progress.step(0.0, "generating motion (Esc cancels)")
+
+                def on_progress(p):
+                    total = max(p.frames_total, 1)
+                    progress.update(0.8 * p.frames_done / total, f"generating frame {p.frames_done}/{total} "
+                                                                 f"(Esc cancels)")
+
+                response = client.animate(request, progress=on_progress, cancel=progress.cancelled,
+                                          timeout=ANIMATE_TIMEOUT_S)
+            except RemoteError as err:
+                raise UserError(explain(err, settings.server)) from None
+        result = response.characters[0]
+        plan = keying.key_plan(sk, rig, result, start, units.fps)
+        with maya_keys.undo_chunk():
+            keys = maya_keys.apply_plan(plan, units, progress)
+    finally:
+        progress.close()
+    maya_keys.set_playback_to_cover(plan.frames[0], plan.frames[-1])
+    return Outcome(int(result.frame_count), plan.frames[0], plan.frames[-1], keys, len(plan.channels),
+                   int(result.fps), length, list(result.warnings), result)

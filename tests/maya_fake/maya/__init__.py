@@ -1,0 +1,1 @@
+"""Fake `maya` package for tests (see tests/maya_fake/scene.py)."""

@@ -1,0 +1,275 @@
+"""The recorder's scene graph: what the fake `maya.cmds` / OpenMaya 2.0 calls read and change.
+
+Kept as Maya keeps it: attribute values in internal units (centimetres, radians), `cmds` converting to
+and from the UI units of `currentUnit`, the API seeing internal units. Joints compose their local matrix
+(column vectors) as `T * JO * R * RA`, transforms as `T * R * S`; rotate orders as Maya's enum. Anim curves
+drive their destination attribute at `current_time` (linear between keys). Undo: an open chunk snapshots the
+scene; `cmds.undo()` restores the last snapshot. Changes through the API are not undoable (as in Maya).
+Every call lands in `SCENE.calls` with the undo chunk it ran in.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+
+import numpy as np
+
+ORDERS = ("xyz", "yzx", "zxy", "xzy", "yxz", "zyx")
+LINEAR_CM = {"mm": 0.1, "cm": 1.0, "m": 100.0, "in": 2.54, "ft": 30.48, "yd": 91.44}
+TIME_FPS = {"game": 15.0, "film": 24.0, "pal": 25.0, "ntsc": 30.0, "show": 48.0, "palf": 50.0, "ntscf": 60.0}
+LINEAR_ATTRS = ("translate",)
+ANGULAR_ATTRS = ("rotate", "jointOrient", "rotateAxis")
+
+
+@dataclasses.dataclass
+class Call:
+    api: str           # "cmds", "OpenMaya", "OpenMayaAnim"
+    name: str
+    args: tuple
+    kwargs: dict
+    chunk: int | None  # the open undo chunk's serial number, None outside any
+
+
+@dataclasses.dataclass
+class Node:
+    name: str
+    type: str
+    parent: str | None = None
+    attrs: dict = dataclasses.field(default_factory=dict)
+    cvs: list | None = None        # nurbsCurve: object-space control points (degree 1)
+    points: list | None = None     # mesh: object-space vertices
+    triangles: list | None = None  # mesh: [T,3] vertex indices
+    keys: list | None = None       # animCurve: [(frame_in_ui_time_unit, internal value)]
+
+
+def axis_matrix(axis: int, angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    m = np.eye(3)
+    a, b = [(1, 2), (2, 0), (0, 1)][axis]
+    m[a, a], m[a, b], m[b, a], m[b, b] = c, -s, s, c
+    return m
+
+
+def euler_matrix(angles, order: str = "xyz") -> np.ndarray:
+    m = np.eye(3)
+    for ax in order:
+        i = "xyz".index(ax)
+        m = axis_matrix(i, angles[i]) @ m
+    return m
+
+
+class Scene:
+    def __init__(self):
+        self.reset()
+
+    def reset(self):
+        self.nodes: dict[str, Node] = {}
+        self.connections: dict[str, str] = {}  # destination plug -> source plug
+        self.units = {"linear": "cm", "time": "film", "angle": "deg"}
+        self.up_axis = "y"
+        self.playback = {"minTime": 1.0, "maxTime": 120.0, "animationStartTime": 1.0, "animationEndTime": 120.0}
+        self.current_time = 1.0
+        self.calls: list[Call] = []
+        self.undo_stack: list[dict] = []
+        self.chunk_depth = 0
+        self.chunk_serial = 0
+        self.open_chunk: int | None = None
+        self._chunk_snapshot = None
+        self.progress = {"active": False, "cancel_after_edits": None, "edits": 0, "cancelled": False}
+        self.ui: dict[str, dict] = {}
+        self.ui_parent: str | None = None
+        self.ui_option_menu: str | None = None
+        self.selection: list[str] = []
+        self.dialogs: list[dict] = []
+        self.fail_on: dict[str, int] = {}  # cmds name -> raise RuntimeError on that call number (1-based)
+
+    # --- recording and undo -------------------------------------------------------------------
+    def record(self, api, name, args, kwargs):
+        self.calls.append(Call(api, name, args, dict(kwargs), self.open_chunk))
+        if name in self.fail_on:
+            self.fail_on[name] -= 1
+            if self.fail_on[name] == 0:
+                raise RuntimeError(f"fake Maya: injected failure in {name}")
+
+    def state(self) -> dict:
+        return {"nodes": self.nodes, "connections": self.connections}
+
+    def snapshot(self) -> dict:
+        return copy.deepcopy(self.state())
+
+    def before_change(self):
+        """Called by undoable cmds before they modify the scene."""
+        if self.chunk_depth == 0:
+            self.undo_stack.append(self.snapshot())
+
+    def open(self):
+        if self.chunk_depth == 0:
+            self.chunk_serial += 1
+            self.open_chunk = self.chunk_serial
+            self._chunk_snapshot = self.snapshot()
+        self.chunk_depth += 1
+
+    def close(self):
+        self.chunk_depth = max(0, self.chunk_depth - 1)
+        if self.chunk_depth == 0 and self._chunk_snapshot is not None:
+            self.undo_stack.append(self._chunk_snapshot)
+            self._chunk_snapshot = None
+            self.open_chunk = None
+
+    def undo(self):
+        if self.undo_stack:
+            s = self.undo_stack.pop()
+            self.nodes, self.connections = s["nodes"], s["connections"]
+
+    # --- nodes -------------------------------------------------------------------------------
+    def resolve(self, name: str) -> Node:
+        short = name.split(".")[0].split("|")[-1]
+        if short not in self.nodes:
+            raise RuntimeError(f"No object matches name: {name}")
+        return self.nodes[short]
+
+    def exists(self, name: str) -> bool:
+        return name.split("|")[-1] in self.nodes
+
+    def unique_name(self, base: str) -> str:
+        if base not in self.nodes:
+            return base
+        base = base.rstrip("0123456789") or base
+        n = 1
+        while f"{base}{n}" in self.nodes:
+            n += 1
+        return f"{base}{n}"
+
+    def add(self, type_: str, name: str, parent: str | None = None) -> Node:
+        node = Node(self.unique_name(name), type_, self.resolve(parent).name if parent else None)
+        if type_ in ("joint", "transform"):
+            node.attrs.update({"translate": [0.0, 0.0, 0.0], "rotate": [0.0, 0.0, 0.0], "rotateOrder": 0,
+                               "scale": [1.0, 1.0, 1.0]})
+        if type_ == "joint":
+            node.attrs.update({"jointOrient": [0.0, 0.0, 0.0], "rotateAxis": [0.0, 0.0, 0.0]})
+        if type_.startswith("animCurve"):
+            node.keys = []
+        self.nodes[node.name] = node
+        return node
+
+    def full_path(self, name: str) -> str:
+        node = self.resolve(name)
+        parts = [node.name]
+        while node.parent:
+            node = self.nodes[node.parent]
+            parts.append(node.name)
+        return "|" + "|".join(reversed(parts))
+
+    def children(self, name: str | None) -> list[Node]:
+        short = self.resolve(name).name if name else None
+        return [n for n in self.nodes.values() if n.parent == short]
+
+    def delete(self, name: str):
+        node = self.resolve(name)
+        for c in self.children(node.name):
+            self.delete(c.name)
+        del self.nodes[node.name]
+        for dst, src in list(self.connections.items()):
+            if dst.split(".")[0] == node.name or src.split(".")[0] == node.name:
+                del self.connections[dst]
+
+    # --- attributes (internal units) -----------------------------------------------------------
+    @staticmethod
+    def split_plug(plug: str):
+        node, attr = plug.split("|")[-1].split(".", 1)
+        comp = None
+        for base in ("translate", "rotate", "jointOrient", "rotateAxis", "scale"):
+            if attr.startswith(base) and attr[len(base):] in ("X", "Y", "Z"):
+                comp = "XYZ".index(attr[len(base):])
+                attr = base
+        return node, attr, comp
+
+    def evaluate(self, curve: Node, time: float) -> float:
+        keys = sorted(curve.keys)
+        if not keys:
+            return 0.0
+        if time <= keys[0][0]:
+            return keys[0][1]
+        for (t0, v0), (t1, v1) in zip(keys, keys[1:]):
+            if time <= t1:
+                return v0 + (v1 - v0) * (time - t0) / (t1 - t0)
+        return keys[-1][1]
+
+    def value(self, node: Node, attr: str, comp=None):
+        """Internal-unit value of `node.attr[comp]`, evaluated through any input anim curve."""
+        if attr not in node.attrs:
+            raise RuntimeError(f"No attribute '{attr}' on {node.name}")
+        v = node.attrs[attr]
+        if isinstance(v, list):
+            v = list(v)
+            for i, axis in enumerate("XYZ"):
+                src = self.connections.get(f"{node.name}.{attr}{axis}")
+                if src:
+                    v[i] = self.evaluate(self.nodes[src.split(".")[0]], self.current_time)
+            return v if comp is None else v[comp]
+        return v
+
+    def local_matrix(self, node: Node) -> np.ndarray:
+        m = np.eye(4)
+        if node.type not in ("joint", "transform"):
+            return m
+        r = euler_matrix(self.value(node, "rotate"), ORDERS[node.attrs["rotateOrder"]])
+        if node.type == "joint":
+            r = euler_matrix(self.value(node, "jointOrient")) @ r @ euler_matrix(self.value(node, "rotateAxis"))
+        m[:3, :3] = r @ np.diag(self.value(node, "scale"))
+        m[:3, 3] = self.value(node, "translate")
+        return m
+
+    def world_matrix(self, name: str) -> np.ndarray:
+        """Column-vector 4x4 world matrix of a node (cm)."""
+        node = self.resolve(name)
+        m = self.local_matrix(node)
+        while node.parent:
+            node = self.nodes[node.parent]
+            m = self.local_matrix(node) @ m
+        return m
+
+    # --- unit conversion for cmds ---------------------------------------------------------------
+    def to_ui(self, attr: str, v):
+        k = self.ui_factor(attr)
+        return [x / k for x in v] if isinstance(v, list) else v / k
+
+    def to_internal(self, attr: str, v):
+        k = self.ui_factor(attr)
+        return [x * k for x in v] if isinstance(v, list) else v * k
+
+    def ui_factor(self, attr: str) -> float:
+        if attr in LINEAR_ATTRS:
+            return LINEAR_CM[self.units["linear"]]
+        if attr in ANGULAR_ATTRS:
+            return math.pi / 180.0 if self.units["angle"] == "deg" else 1.0
+        return 1.0
+
+    # --- helpers for tests (not Maya calls) -----------------------------------------------------
+    def make_curve(self, name: str, cvs_cm, parent_translate_cm=(0.0, 0.0, 0.0)) -> str:
+        """A degree-1 NURBS curve: transform `name` with shape `nameShape` (cvs in object space, cm)."""
+        t = self.add("transform", name)
+        t.attrs["translate"] = list(parent_translate_cm)
+        shape = self.add("nurbsCurve", name + "Shape", t.name)
+        shape.cvs = [list(map(float, p)) for p in cvs_cm]
+        return t.name
+
+    def make_mesh(self, name: str, points_cm, triangles) -> str:
+        t = self.add("transform", name)
+        shape = self.add("mesh", name + "Shape", t.name)
+        shape.points = [list(map(float, p)) for p in points_cm]
+        shape.triangles = [list(map(int, f)) for f in triangles]
+        return t.name
+
+    def calls_named(self, name: str) -> list[Call]:
+        return [c for c in self.calls if c.name == name]
+
+    def anim_curves(self) -> dict[str, Node]:
+        """Destination plug -> anim curve node, for every connected curve."""
+        return {dst: self.nodes[src.split(".")[0]] for dst, src in self.connections.items()
+                if self.nodes[src.split(".")[0]].type.startswith("animCurve")}
+
+
+SCENE = Scene()
