@@ -29,15 +29,17 @@ from .errors import Cancelled, RequestError
 from .proto import locomotion_pb2 as pb
 from .proto import locomotion_pb2_grpc as pb_grpc
 from .server_auth import TokenInterceptor, load_token
-from .server_limits import RETRY_AFTER_KEY, JobSlots, ServiceError, ServiceLimits, check_request_size, \
-    check_terrain_size
+from .server_limits import RETRY_AFTER_KEY, JobSlots, ServiceError, check_request_size, check_terrain_size, \
+    limits_proto
 from .server_metrics import Metrics, log_event
 from .server_terrain import TerrainCache
+from .validate import Limits
 
 SERVICE_NAME = pb.DESCRIPTOR.services_by_name["Locomotion"].full_name
 OUTPUT_FPS = (24, 25, 30, 50, 60)
 MODES = (pb.PHASE_MODE_CONSTANT, pb.PHASE_MODE_LINEAR, pb.PHASE_MODE_CUBIC)
 STREAM_CHUNK_FRAMES = 240
+DEFAULT_MAX_QUEUE = 16
 
 
 def warmup_request() -> pb.AnimateRequest:
@@ -103,9 +105,9 @@ class _Call:
 
 
 class LocomotionService(pb_grpc.LocomotionServicer):
-    def __init__(self, limits: ServiceLimits):
+    def __init__(self, limits: Limits, max_queue: int):
         self.limits = limits
-        self.jobs = JobSlots(limits.max_concurrent_jobs, limits.max_queue)
+        self.jobs = JobSlots(limits.max_concurrent_jobs, max_queue)
         self.metrics = Metrics(self.jobs)
         self.terrains = TerrainCache(limits.max_cached_terrains)
         self.engine = None  # set by load_engine once warm
@@ -115,7 +117,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         from .animate import Engine
 
         started = time.monotonic()
-        engine = Engine(weights=weights)
+        engine = Engine(weights=weights, limits=self.limits)
         engine.animate(warmup_request())
         self.engine = engine
         log_event("engine_ready", seconds=round(time.monotonic() - started, 2),
@@ -137,7 +139,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         engine = self._ready_engine()
         call.fields["characters"] = len(request.characters)
         check_request_size(request, self.limits)
-        validate_request(request, self.limits.to_proto())
+        validate_request(request, self.limits)
         return engine
 
     # --- RPCs -------------------------------------------------------------------------------------------
@@ -157,7 +159,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         try:
             engine = self._ready_engine()
             reply = pb.ServerInfo(version=__version__, weights_sha256=engine.weights_sha256, modes=MODES,
-                                  gaits=engine.server_info_gaits(), limits=self.limits.to_proto(),
+                                  gaits=engine.server_info_gaits(), limits=limits_proto(self.limits),
                                   internal_fps=60, output_fps=OUTPUT_FPS)
         except Exception as exc:
             call.fail(exc)
@@ -250,7 +252,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 # --- the process -----------------------------------------------------------------------------------------
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The `serve` subcommand's options."""
-    d = ServiceLimits()
+    d = Limits()
     p.add_argument("--host", default="127.0.0.1",
                    help="address to listen on (default 127.0.0.1; any other needs --tls-cert/--tls-key and a "
                         "token, or --insecure)")
@@ -262,8 +264,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="allow a non-loopback address without TLS and a token (trusted networks only)")
     p.add_argument("--max-concurrent", type=int, default=d.max_concurrent_jobs,
                    help=f"jobs generating at once (default {d.max_concurrent_jobs})")
-    p.add_argument("--max-queue", type=int, default=d.max_queue,
-                   help=f"calls that may wait for a job slot; past it RESOURCE_EXHAUSTED (default {d.max_queue})")
+    p.add_argument("--max-queue", type=int, default=DEFAULT_MAX_QUEUE,
+                   help=f"calls that may wait for a job slot; past it RESOURCE_EXHAUSTED (default {DEFAULT_MAX_QUEUE})")
     p.add_argument("--max-characters", type=int, default=d.max_characters, help="characters per request")
     p.add_argument("--max-frames", type=int, default=d.max_frames, help="frames per character at 60 fps")
     p.add_argument("--max-path-points", type=int, default=d.max_path_points, help="path points per character")
@@ -274,6 +276,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="uploaded terrains kept (LRU)")
     p.add_argument("--metrics-port", type=int, help="serve Prometheus /metrics on this port (0: a free one)")
     p.add_argument("--metrics-host", default="127.0.0.1", help="address of the metrics endpoint")
+    p.add_argument("--health-port", type=int,
+                   help="also serve grpc.health.v1 alone, plaintext and without a token, on this port of --host "
+                        "(for probes that cannot speak TLS, e.g. the kubelet's gRPC probe)")
     p.add_argument("--drain-seconds", type=float, default=30.0,
                    help="on SIGTERM, how long calls in flight may take to finish (default 30)")
 
@@ -287,12 +292,11 @@ def is_loopback(host: str) -> bool:
         return False
 
 
-def limits_from_args(args) -> ServiceLimits:
-    return ServiceLimits(max_characters=args.max_characters, max_frames=args.max_frames,
-                         max_path_points=args.max_path_points, max_mesh_triangles=args.max_mesh_triangles,
-                         max_message_bytes=int(args.max_message_mb * 2**20),
-                         max_concurrent_jobs=args.max_concurrent, max_queue=args.max_queue,
-                         max_cached_terrains=args.cached_terrains)
+def limits_from_args(args) -> Limits:
+    return Limits(max_characters=args.max_characters, max_frames=args.max_frames,
+                  max_path_points=args.max_path_points, max_mesh_triangles=args.max_mesh_triangles,
+                  max_message_bytes=int(args.max_message_mb * 2**20), max_concurrent_jobs=args.max_concurrent,
+                  max_cached_terrains=args.cached_terrains)
 
 
 def _fail(message: str) -> int:
@@ -318,14 +322,14 @@ def run(args) -> int:
         return _fail("--max-concurrent, --max-characters, --max-frames and --cached-terrains must be >= 1, "
                      "--max-queue >= 0")
     limits = limits_from_args(args)
-    service = LocomotionService(limits)
+    service = LocomotionService(limits, args.max_queue)
 
     def refused(method, why):
         service.metrics.observe(method.rsplit("/", 1)[-1], "UNAUTHENTICATED", 0.0)
         log_event("call", method=method.rsplit("/", 1)[-1], code="UNAUTHENTICATED", token=why)
 
     server = grpc.server(
-        futures.ThreadPoolExecutor(max_workers=limits.max_concurrent_jobs + limits.max_queue + 16,
+        futures.ThreadPoolExecutor(max_workers=limits.max_concurrent_jobs + args.max_queue + 16,
                                    thread_name_prefix="rpc"),
         interceptors=[TokenInterceptor(token, refused)] if token else [],
         options=[("grpc.max_receive_message_length", limits.max_message_bytes),
@@ -348,6 +352,15 @@ def run(args) -> int:
             port = server.add_insecure_port(address)
     except (OSError, RuntimeError, ValueError) as exc:
         return _fail(f"cannot listen on {address}: {exc}")
+    health_server, health_port = None, None
+    if args.health_port is not None:
+        health_server = grpc.server(futures.ThreadPoolExecutor(max_workers=4, thread_name_prefix="health"))
+        health_pb2_grpc.add_HealthServicer_to_server(health_servicer, health_server)
+        health_address = f"[{args.host}]:{args.health_port}" if ":" in args.host else f"{args.host}:{args.health_port}"
+        try:
+            health_port = health_server.add_insecure_port(health_address)
+        except (OSError, RuntimeError) as exc:
+            return _fail(f"--health-port: cannot listen on {health_address}: {exc}")
     metrics_port = None
     if args.metrics_port is not None:
         try:
@@ -365,8 +378,11 @@ def run(args) -> int:
     signal.signal(signal.SIGTERM, on_signal)
     signal.signal(signal.SIGINT, on_signal)
     server.start()
+    if health_server is not None:
+        health_server.start()
     log_event("listening", host=args.host, port=port, tls=tls, auth=bool(token), metrics_port=metrics_port,
-              limits=limits.__dict__)
+              health_port=health_port,
+              max_queue=args.max_queue, limits=limits.__dict__)
 
     def load():
         try:
@@ -386,6 +402,8 @@ def run(args) -> int:
     log_event("draining", running=service.jobs.running, queued=service.jobs.queued,
               grace_seconds=args.drain_seconds)
     server.stop(args.drain_seconds).wait()
+    if health_server is not None:
+        health_server.stop(0).wait()
     log_event("stopped", rc=outcome["rc"])
     return outcome["rc"]
 

@@ -9,11 +9,11 @@ retry hint, so latency stays bounded instead of piling up.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import threading
 import time
 
 from .proto import locomotion_pb2 as pb
+from .validate import Limits
 
 RETRY_AFTER_KEY = "retry-after-ms"
 
@@ -27,23 +27,12 @@ class ServiceError(Exception):
         self.trailing = trailing
 
 
-@dataclasses.dataclass(frozen=True)
-class ServiceLimits:
-    max_characters: int = 64
-    max_frames: int = 36_000  # per character at 60 fps: 10 minutes
-    max_path_points: int = 100_000
-    max_mesh_triangles: int = 2_000_000
-    max_message_bytes: int = 64 * 1024 * 1024
-    max_concurrent_jobs: int = 2
-    max_queue: int = 16
-    max_cached_terrains: int = 32
-
-    def to_proto(self) -> pb.Limits:
-        return pb.Limits(max_characters=self.max_characters, max_frames=self.max_frames,
-                         max_path_points=self.max_path_points, max_mesh_triangles=self.max_mesh_triangles,
-                         max_message_bytes=self.max_message_bytes,
-                         max_concurrent_jobs=self.max_concurrent_jobs,
-                         max_cached_terrains=self.max_cached_terrains)
+def limits_proto(limits: Limits) -> pb.Limits:
+    """The limits as GetServerInfo reports them."""
+    return pb.Limits(max_characters=limits.max_characters, max_frames=limits.max_frames,
+                     max_path_points=limits.max_path_points, max_mesh_triangles=limits.max_mesh_triangles,
+                     max_message_bytes=limits.max_message_bytes, max_concurrent_jobs=limits.max_concurrent_jobs,
+                     max_cached_terrains=limits.max_cached_terrains)
 
 
 def terrain_triangles(terrain: pb.Terrain) -> int:
@@ -57,7 +46,7 @@ def terrain_triangles(terrain: pb.Terrain) -> int:
     return 0
 
 
-def check_terrain_size(terrain: pb.Terrain, limits: ServiceLimits, field: str = "terrain") -> int:
+def check_terrain_size(terrain: pb.Terrain, limits: Limits, field: str = "terrain") -> int:
     """The terrain's triangle count; ServiceError RESOURCE_EXHAUSTED past `max_mesh_triangles`."""
     triangles = terrain_triangles(terrain)
     if triangles > limits.max_mesh_triangles:
@@ -69,7 +58,7 @@ def check_terrain_size(terrain: pb.Terrain, limits: ServiceLimits, field: str = 
     return triangles
 
 
-def check_request_size(request: pb.AnimateRequest, limits: ServiceLimits) -> None:
+def check_request_size(request: pb.AnimateRequest, limits: Limits) -> None:
     """Refuse a request whose size alone is past the limits (characters, path points, terrain triangles)."""
     n = len(request.characters)
     if n > limits.max_characters:

@@ -1,0 +1,216 @@
+"""One network step for a whole batch of characters following their paths.
+
+The path decides *where* (the future trajectory is read from the eased path at the planned distances);
+the network decides *how* (root motion, turning, phase and pose come from its output). The root moves by
+the network's own velocity and is kept within `MAX_LATERAL_CM` of the path, so feet and root agree.
+Every array has a leading batch axis `B`; nothing loops over characters inside a frame.
+
+Ground-plane points and directions are complex numbers `x + i*z`: with `e = exp(i*yaw)`, a world vector
+`v` is `v * e` in the root's frame and a local vector `l` is `l / e` in the world (yaw about +Y, the
+facing `(sin yaw, cos yaw)` is `1j / e`... see `facing()`). One complex multiply replaces a 2x2 rotation.
+Layouts follow `pfnn-runtime.md`: 12 trajectory samples at frame offsets -60..+50 (sample 6 is now).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from . import gaits
+from .skeleton import N_JOINTS
+
+HISTORY = 64  # ring buffer of past frames (needs 61)
+SAMPLE_OFFSETS = np.arange(-60, 60, 10)  # 12 samples
+FUTURE_OFFSETS = SAMPLE_OFFSETS[7:]  # +10..+50
+PAST_RING = SAMPLE_OFFSETS[:6]  # -60..-10
+SIDE_CM = 25.0
+MAX_LATERAL_CM = 10.0
+LAG_HOLD_CM = 25.0  # the plan waits for a character that lags this far behind it
+CATCH_UP_FRAMES = 30.0  # a lag is made up over this many frames of the future trajectory
+PROJECT_BACK, PROJECT_AHEAD = 10, 40  # path samples searched around the last projection
+JOINT_BLEND = 0.5
+TWO_PI = 2.0 * np.pi
+
+# Output vector slices.
+Y_VEL, Y_TURN, Y_DPHASE = slice(0, 2), 2, 3
+Y_CONTACT = slice(4, 8)
+Y_POS = slice(32, 125)
+Y_JVEL = slice(125, 218)
+Y_ROT = slice(218, 311)
+# Plan look-up columns: now, the 5 future samples, and next frame.
+LOOKUP_OFFSETS = np.r_[0, FUTURE_OFFSETS, 1].astype(np.float64)
+
+
+def heading(yaw):
+    """`exp(i*yaw)`: multiply a world vector by it to get it in the frame of a root with that yaw."""
+    return np.exp(1j * yaw)
+
+
+def facing(yaw):
+    """The unit facing `(sin yaw, cos yaw)` as `x + i*z`."""
+    return np.sin(yaw) + 1j * np.cos(yaw)
+
+
+@dataclasses.dataclass
+class Batch:
+    """Everything the frame loop needs, padded to the batch. Distances are along each eased path, whose
+    samples are `path_spacing` apart."""
+
+    path_xz: np.ndarray  # [B,M] complex
+    path_dir: np.ndarray  # [B,M] complex unit tangents
+    path_spacing: np.ndarray  # [B]
+    path_n: np.ndarray  # [B] valid samples
+    plan_dist: np.ndarray  # [B,P] padded with the last value
+    plan_gait: np.ndarray  # [B,P,6]
+    plan_len: np.ndarray  # [B]
+    scale: np.ndarray  # [B] character size / network size
+    heights_world: object  # callable (x, z) world arrays -> heights
+
+
+class Controller:
+    """State of B characters; `step()` advances all of them by one 60 fps frame and returns its record."""
+
+    def __init__(self, network, mode: str, batch: Batch, root_xz, root_yaw, joints_local_pos, joints_local_vel):
+        self.net = network
+        self.mode = mode
+        self.b = batch
+        B = len(root_xz)
+        self.B = B
+        self.rows = np.arange(B)
+        self.r1 = self.rows[:, None]
+        self.root = np.asarray(root_xz, np.float64) @ np.array([1.0, 1j])
+        self.yaw = np.array(root_yaw, np.float64)
+        h0 = self.heights(self.root)
+        lp = np.asarray(joints_local_pos, np.float64)
+        lv = np.asarray(joints_local_vel, np.float64)
+        inv = 1.0 / heading(self.yaw)[:, None]
+        self.j_xz = (lp[..., 0] + 1j * lp[..., 2]) * inv + self.root[:, None]
+        self.j_y = lp[..., 1] + h0[:, None]
+        self.v_xz = (lv[..., 0] + 1j * lv[..., 2]) * inv
+        self.v_y = lv[..., 1].copy()
+        self.phase = np.zeros(B)
+        self.tau = np.zeros(B)  # plan time (frames)
+        self.progress = np.zeros(B)  # distance along the eased path
+        self.path_idx = np.zeros(B, np.int64)
+        self.gait_now = batch.plan_gait[:, 0].copy()
+        # Past trajectory: standing still at the start for a full window.
+        self.hist_xz = np.repeat(self.root[:, None], HISTORY, 1)
+        self.hist_dir = np.repeat(facing(self.yaw)[:, None], HISTORY, 1)
+        self.hist_h = np.repeat(h0[:, None], HISTORY, 1)
+        self.hist_gait = np.repeat(self.gait_now[:, None], HISTORY, 1)
+        self.head = 0  # ring index of the current frame
+        self.x = np.zeros((B, 342), np.float32)
+        self.end_cm = (batch.path_n - 1) * batch.path_spacing
+        self.scale_col = batch.scale[:, None]
+        self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
+
+    def heights(self, xz):
+        """Terrain heights under network-scale points `xz` (complex, `[B, ...]`), in network scale."""
+        sc = self.b.scale.reshape((-1,) + (1,) * (xz.ndim - 1))
+        w = xz * sc
+        return self.b.heights_world(w.real, w.imag) / sc
+
+    def _plan_lookup(self):
+        """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_OFFSETS (linear in time)."""
+        P = self.b.plan_len[:, None] - 1
+        t = np.minimum(self.tau[:, None] + LOOKUP_OFFSETS, P)
+        i0 = t.astype(np.int64)
+        i1 = np.minimum(i0 + 1, P)
+        f = t - i0
+        d = self.b.plan_dist[self.r1, i0] * (1 - f) + self.b.plan_dist[self.r1, i1] * f
+        f3 = f[..., None]
+        g = self.b.plan_gait[self.r1, i0] * (1 - f3) + self.b.plan_gait[self.r1, i1] * f3
+        return d, g
+
+    def _path_at(self, d):
+        """Eased path positions and unit directions (complex) at distances `d[B,K]`."""
+        n = self.b.path_n[:, None]
+        gi = np.clip(d / self.b.path_spacing[:, None], 0, n - 1)
+        i0 = np.minimum(gi.astype(np.int64), np.maximum(n - 2, 0))
+        i1 = np.minimum(i0 + 1, n - 1)
+        f = gi - i0
+        pos = self.b.path_xz[self.r1, i0] * (1 - f) + self.b.path_xz[self.r1, i1] * f
+        dv = self.b.path_dir[self.r1, i0] * (1 - f) + self.b.path_dir[self.r1, i1] * f
+        return pos, dv / np.maximum(np.abs(dv), 1e-9)
+
+    def step(self):
+        """Advance every character one frame. Returns the record of this frame (dict of [B,...] arrays)."""
+        B, x = self.B, self.x
+        e = heading(self.yaw)
+        # --- trajectory: past from history, now = root, future from the path at the planned distances
+        past = (self.head + PAST_RING) % HISTORY
+        plan_d, plan_g = self._plan_lookup()
+        lag = np.clip(plan_d[:, 0] - self.progress, -LAG_HOLD_CM, LAG_HOLD_CM)
+        fut_d = (self.progress[:, None] + (plan_d[:, 1:6] - plan_d[:, :1])
+                 + lag[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0))
+        fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
+        traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
+        traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
+        # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
+        side = -1j * SIDE_CM * traj_dir
+        hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36]
+        root_h = hs[:, 12:24].mean(1)
+        self.hist_h[:, self.head] = root_h
+        ec = e[:, None]
+        lp = (traj_xz - self.root[:, None]) * ec
+        ld = traj_dir * ec
+        x[:, 0:12] = lp.real
+        x[:, 12:24] = lp.imag
+        x[:, 24:36] = ld.real
+        x[:, 36:48] = ld.imag
+        gait = x[:, 48:120].reshape(B, 6, 12)
+        gait[:, :, :6] = self.hist_gait[:, past].transpose(0, 2, 1)
+        gait[:, :, 6] = self.gait_now
+        gait[:, :, 7:] = plan_g[:, 1:6].transpose(0, 2, 1)
+        # --- joints relative to the previous frame's root
+        prev = (self.head - 1) % HISTORY
+        pe = 1j / self.hist_dir[:, prev:prev + 1]  # exp(i*yaw_prev) = 1j / facing
+        jl = (self.j_xz - self.hist_xz[:, prev:prev + 1]) * pe
+        vl = self.v_xz * pe
+        x[:, 120:213:3] = jl.real
+        x[:, 121:213:3] = self.j_y - self.hist_h[:, prev:prev + 1]
+        x[:, 122:213:3] = jl.imag
+        x[:, 213:306:3] = vl.real
+        x[:, 214:306:3] = self.v_y
+        x[:, 215:306:3] = vl.imag
+        x[:, 306:342] = hs - root_h[:, None]
+        # --- network
+        y = self.net.evaluate(x, self.phase, self.mode)
+        # --- pose in the current root frame, blended with the previous pose moved by the velocities
+        inv = 1.0 / ec
+        w_xz = (y[:, 32:125:3] + 1j * y[:, 34:125:3]) * inv + self.root[:, None]
+        w_y = y[:, 33:125:3] + root_h[:, None]
+        v_xz = (y[:, 125:218:3] + 1j * y[:, 127:218:3]) * inv
+        v_y = y[:, 126:218:3]
+        self.j_xz = (1 - JOINT_BLEND) * (self.j_xz + v_xz) + JOINT_BLEND * w_xz
+        self.j_y = (1 - JOINT_BLEND) * (self.j_y + v_y) + JOINT_BLEND * w_y
+        self.v_xz, self.v_y = v_xz, v_y
+        record = {"root": self.root, "root_h": root_h, "yaw": self.yaw, "j_xz": self.j_xz, "j_y": self.j_y,
+                  "rot": y[:, Y_ROT], "contacts": y[:, Y_CONTACT], "phase": self.phase, "progress": self.progress,
+                  "gait": self.gait_now}
+        # --- root: moved by the network's own velocity (reference post_render), kept near the path
+        stand_amount = np.sqrt(np.sqrt(np.clip(1.0 - self.gait_now[:, gaits.STAND], 0.0, 1.0)))
+        new_root = self.root + (y[:, 0] + 1j * y[:, 1]) * inv[:, 0] * stand_amount
+        self.yaw = self.yaw - stand_amount * y[:, Y_TURN]
+        idx = np.clip(self.path_idx[:, None] + self.project_window, 0, (self.b.path_n - 1)[:, None])
+        cand = self.b.path_xz[self.r1, idx]
+        diff = new_root[:, None] - cand
+        best = np.argmin(diff.real ** 2 + diff.imag ** 2, axis=1)
+        self.path_idx = idx[self.rows, best]
+        off = diff[self.rows, best]
+        dist = np.abs(off)
+        pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
+        self.root = new_root - off * pull
+        self.progress = self.path_idx * self.b.path_spacing
+        self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, Y_DPHASE], TWO_PI)
+        # --- plan time: advance unless the character lags far behind the plan
+        hold = (plan_d[:, 6] - self.progress) > LAG_HOLD_CM
+        self.tau = np.where(hold, self.tau, self.tau + 1)
+        self.gait_now = np.where(hold[:, None], plan_g[:, 0], plan_g[:, 6])
+        # --- history
+        self.head = (self.head + 1) % HISTORY
+        self.hist_xz[:, self.head] = self.root
+        self.hist_dir[:, self.head] = facing(self.yaw)
+        self.hist_gait[:, self.head] = self.gait_now
+        return record

@@ -1,0 +1,154 @@
+"""Foot IK: contact-driven foot locking, two-joint leg IK, feet kept above the terrain.
+
+Runs on a whole animation at once (frames are the batch axis), after the rotations have been fitted to the
+network's pose. For each foot: while its heel (or, at push-off, its toe) is in contact, the foot is held
+where it touched down; on release the hold fades out over `FADE_FRAMES`. The heel target is also kept
+`HEEL_CLEARANCE_CM` above the terrain and the toe `TOE_CLEARANCE_CM`; hip and knee are solved analytically
+in the leg's own plane (Holden's two-joint IK), the foot keeps its animated world orientation, then is
+pitched about the heel if the toe would go through the ground. Output rotations and positions stay
+consistent: positions are always rebuilt by FK from the rotations.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import quat
+from . import skeleton as S
+
+CONTACT_THRESHOLD = 0.5
+FADE_FRAMES = 10
+HEEL_CLEARANCE_CM = 6.0
+TOE_CLEARANCE_CM = 3.0
+# (hip, knee, heel, toe, heel contact index, toe contact index) per leg; contacts are [lh, lt, rh, rt].
+LEGS = ((S.HIP_L, S.KNEE_L, S.HEEL_L, S.TOE_L, 0, 1), (S.HIP_R, S.KNEE_R, S.HEEL_R, S.TOE_R, 2, 3))
+
+
+def _unit(v):
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+def _angle(u, v):
+    return np.arccos(np.clip(np.sum(_unit(u) * _unit(v), -1), -1.0, 1.0))
+
+
+def two_joint(a, b, c, t, a_gr, b_gr, a_lr, b_lr, eps=0.01):
+    """Local rotations of joints a (hip) and b (knee) that bring c (heel) to t, keeping the leg's plane.
+    All arrays have a leading batch shape; positions `[...,3]`, rotations `[...,4]`."""
+    lab = np.linalg.norm(b - a, axis=-1)
+    lcb = np.linalg.norm(b - c, axis=-1)
+    lat = np.clip(np.linalg.norm(t - a, axis=-1), eps, lab + lcb - eps)
+    ac_ab_0 = _angle(c - a, b - a)
+    ba_bc_0 = _angle(a - b, c - b)
+    ac_at_0 = _angle(c - a, t - a)
+    ac_ab_1 = np.arccos(np.clip((lcb * lcb - lab * lab - lat * lat) / (-2 * lab * lat), -1, 1))
+    ba_bc_1 = np.arccos(np.clip((lat * lat - lab * lab - lcb * lcb) / (-2 * lab * lcb), -1, 1))
+    axis0 = _unit(np.cross(c - a, b - a))
+    axis1 = np.cross(c - a, t - a)
+    n1 = np.linalg.norm(axis1, axis=-1, keepdims=True)
+    axis1 = np.where(n1 > 1e-9, axis1 / np.maximum(n1, 1e-12), axis0)
+    r0 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis0), ac_ab_1 - ac_ab_0)
+    r1 = quat.from_axis_angle(quat.rotate(quat.conj(b_gr), axis0), ba_bc_1 - ba_bc_0)
+    r2 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis1), ac_at_0)
+    return quat.normalize(quat.mul(quat.mul(a_lr, r0), r2)), quat.normalize(quat.mul(b_lr, r1))
+
+
+def foot_anchor_offsets(heel, toe, contacts):
+    """Per frame, how far to move each foot so its locked joint stays where it touched down.
+
+    `heel`, `toe` `[T,2,3]` animated positions of both feet; `contacts [T,4]`. Returns offsets `[T,2,3]`."""
+    T = len(heel)
+    off = np.zeros((T, 2, 3))
+    lock_pos = np.zeros((2, 3))
+    locked = np.zeros(2, bool)
+    anchor_is_toe = np.zeros(2, bool)
+    fade = np.zeros((2, 3))  # offset being faded out after a release
+    fade_w = np.zeros(2)
+    hc = contacts[:, [0, 2]] > CONTACT_THRESHOLD
+    tc = contacts[:, [1, 3]] > CONTACT_THRESHOLD
+    for f in range(T):
+        for leg in range(2):
+            if locked[leg]:
+                keep = hc[f, leg] if not anchor_is_toe[leg] else tc[f, leg]
+                if not keep and not anchor_is_toe[leg] and tc[f, leg]:
+                    # Heel lifts while the toe stays down: pivot onto the toe, continuing the current offset.
+                    anchor_is_toe[leg] = True
+                    lock_pos[leg] = toe[f, leg] + off[f - 1, leg]
+                    keep = True
+                if not keep:
+                    locked[leg] = False
+                    fade[leg] = off[f - 1, leg]
+                    fade_w[leg] = 1.0
+            if not locked[leg] and (hc[f, leg] or tc[f, leg]):
+                locked[leg] = True
+                anchor_is_toe[leg] = not hc[f, leg]
+                prev = off[f - 1, leg] * fade_w[leg] if f else np.zeros(3)
+                lock_pos[leg] = (toe if anchor_is_toe[leg] else heel)[f, leg] + prev
+                fade_w[leg] = 0.0
+            if locked[leg]:
+                anchor = toe[f, leg] if anchor_is_toe[leg] else heel[f, leg]
+                off[f, leg] = lock_pos[leg] - anchor
+            elif fade_w[leg] > 0:
+                fade_w[leg] = max(0.0, fade_w[leg] - 1.0 / FADE_FRAMES)
+                off[f, leg] = fade[leg] * fade_w[leg]
+    # Locks hold the foot horizontally; its height stays the animated one (the terrain clamp comes after).
+    off[..., 1] = 0.0
+    return off
+
+
+def solve(sk, hips, local, contacts, heights_fn):
+    """Foot IK over a whole animation. `hips [T,3]`, `local [T,31,4]`, `contacts [T,4]`,
+    `heights_fn(xz[...,2]) -> [...]` (network scale). Returns new (local rotations, hips)."""
+    local = np.array(local, np.float64)
+    g_rot, g_pos = S.forward_kinematics(sk, hips, local)
+    heel = g_pos[:, [S.HEEL_L, S.HEEL_R]]
+    toe = g_pos[:, [S.TOE_L, S.TOE_R]]
+    off = foot_anchor_offsets(heel, toe, contacts)
+    target_heel = heel + off
+    target_toe = toe + off
+    # Keep heel and toe above the ground (on slopes the network's feet follow the mean trajectory height).
+    ground_heel = heights_fn(target_heel[..., [0, 2]])
+    ground_toe = heights_fn(target_toe[..., [0, 2]])
+    lift = np.maximum(np.maximum(ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
+                                 ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]), 0.0)
+    lift = _smooth_lift(lift)
+    target_heel[..., 1] += lift
+    for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
+        foot_global = g_rot[:, heel_j].copy()
+        a_lr, b_lr = two_joint(g_pos[:, hip], g_pos[:, knee], g_pos[:, heel_j], target_heel[:, leg],
+                               g_rot[:, hip], g_rot[:, knee], local[:, hip], local[:, knee])
+        local[:, hip], local[:, knee] = a_lr, b_lr
+        g_rot, g_pos = S.forward_kinematics(sk, hips, local)
+        # The foot keeps its animated world orientation.
+        local[:, heel_j] = quat.mul(quat.conj(g_rot[:, knee]), foot_global)
+    g_rot, g_pos = S.forward_kinematics(sk, hips, local)
+    for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
+        # Pitch the foot about the heel when the toe would go through the ground.
+        h, t = g_pos[:, heel_j], g_pos[:, toe_j]
+        ground = heights_fn(t[:, [0, 2]]) + TOE_CLEARANCE_CM
+        need = ground - t[:, 1]
+        fix = need > 0
+        if np.any(fix):
+            v = t - h
+            L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
+            horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
+            new_y = np.minimum(v[:, 1] + need, L * 0.95)
+            angle = np.where(fix, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9)))
+                             - np.arctan2(v[:, 1], horiz), 0.0)
+            axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
+            # Rotating about (v x up) by a negative angle lifts v; build the world rotation and apply it.
+            rw = quat.from_axis_angle(axis, -angle)
+            new_foot = quat.mul(rw, g_rot[:, heel_j])
+            local[:, heel_j] = quat.normalize(quat.mul(quat.conj(g_rot[:, knee]), new_foot))
+    return local, hips
+
+
+def _smooth_lift(lift, half=3):
+    """Spread a lift over neighbouring frames (a running max, then a box filter) so clamping never pops."""
+    T = len(lift)
+    if T < 3:
+        return lift
+    pad = np.pad(lift, ((half, half), (0, 0)), mode="edge")
+    runmax = np.max(np.stack([pad[i:i + T] for i in range(2 * half + 1)]), 0)
+    pad2 = np.pad(runmax, ((half, half), (0, 0)), mode="edge")
+    return np.mean(np.stack([pad2[i:i + T] for i in range(2 * half + 1)]), 0)

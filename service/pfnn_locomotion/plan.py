@@ -1,0 +1,154 @@
+"""A character's plan: where along the (eased) path it should be, and in which gait, at every frame.
+
+Built once per character before the frame loop. Speeds come from the gait segments (the gait's natural
+speed x its speed scale); starts and stops respect an acceleration limit (a forward and a backward pass
+over the distance grid); a stand segment is a pause at its start; gait weights change linearly over
+`TRANSITION_FRAMES`. Arrival frames scale the cruise speed of the stretch before them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from . import gaits
+from .errors import RequestError
+from .geometry.path import EasedPath
+
+START_STAND_FRAMES = 12
+
+
+@dataclasses.dataclass
+class Segment:
+    gait: str
+    start_cm: float  # along the eased path
+    end_cm: float
+    speed_scale: float = 1.0
+    stand_frames: int = 0
+    arrival_frame_60: float | None = None  # plan frame at which end_cm must be reached
+    index: int = -1  # position in the request, for error messages
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    distance_cm: np.ndarray  # [T] target distance along the eased path per frame
+    gait: np.ndarray  # [T,6] gait input weights per frame
+    frames: int  # T
+    arrival_frames: dict  # segment index -> plan frame of its end
+
+
+def _speed_profile(path: EasedPath, segments: list[Segment], scale_per_segment: np.ndarray):
+    """Target speed and gait name per distance-grid sample, plus the indices where the character stops."""
+    s = path.s
+    speed = np.full(len(s), gaits.NATURAL_SPEED["walk"])
+    gait_idx = np.full(len(s), 1)  # walk in gaps
+    stops: list[tuple[int, int]] = []  # (grid index, stand frames)
+    for k, seg in enumerate(segments):
+        if seg.gait == "stand":
+            stops.append((int(np.searchsorted(s, seg.start_cm)), seg.stand_frames))
+            continue
+        m = (s >= seg.start_cm) & (s < seg.end_cm)
+        speed[m] = gaits.NATURAL_SPEED[seg.gait] * seg.speed_scale * scale_per_segment[k]
+        gait_idx[m] = gaits.NAMES.index(seg.gait)
+    return speed, gait_idx, stops
+
+
+def _limit_acceleration(speed: np.ndarray, ds: np.ndarray, stop_idx: list[int], accel: float) -> np.ndarray:
+    v = speed.copy()
+    v[0] = 0.0
+    v[-1] = 0.0
+    for i in stop_idx:
+        v[min(i, len(v) - 1)] = 0.0
+    stop_set = set(stop_idx) | {0, len(v) - 1}
+    two_a = 2.0 * accel
+    for i in range(1, len(v)):
+        if i not in stop_set:
+            v[i] = min(v[i], np.sqrt(v[i - 1] ** 2 + two_a * ds[i - 1]))
+    for i in range(len(v) - 2, -1, -1):
+        if i not in stop_set:
+            v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + two_a * ds[i]))
+    return v
+
+
+def _timeline(path, segments, scales, settle_frames):
+    speed, gait_idx, stops = _speed_profile(path, segments, scales)
+    ds = np.diff(path.s)
+    v = _limit_acceleration(speed, ds, [i for i, _ in stops], gaits.ACCELERATION)
+    dt = 2.0 * ds / np.maximum(v[1:] + v[:-1], 1e-6)
+    t = START_STAND_FRAMES + np.concatenate([[0.0], np.cumsum(dt)])
+    # Pauses: every grid time after a stop is pushed back by its stand time.
+    for i, frames in stops:
+        t[i + 1:] += frames
+    times = [0.0]
+    dists = [0.0]
+    names = [0]  # stand before starting
+    pause_after = {i: f for i, f in stops}
+    for i in range(len(t)):
+        times.append(t[i])
+        dists.append(path.s[i])
+        names.append(gait_idx[i])
+        if i in pause_after:
+            times.append(t[i] + 1e-6 + pause_after[i])
+            dists.append(path.s[i])
+            names.append(0)
+    times.append(t[-1] + settle_frames)
+    dists.append(path.s[-1])
+    names.append(0)
+    return np.array(times), np.array(dists), np.array(names), stops
+
+
+def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, field: str) -> Plan:
+    """The per-frame plan of one character; raises RequestError when an arrival frame cannot be met."""
+    scales = np.ones(len(segments))
+    lo, hi = gaits.SPEED_SCALE_RANGE
+    prev_end_idx = -1
+    for k, seg in enumerate(segments):
+        if seg.arrival_frame_60 is None:
+            continue
+        if seg.gait == "stand":
+            raise RequestError(f"{field}.segments[{seg.index}].arrival_frame",
+                               "applies to moving segments; put it on the segment before the stand")
+        span = slice(prev_end_idx + 1, k + 1)
+        movers = [j for j in range(span.start, span.stop) if segments[j].gait != "stand"]
+
+        def arrival(c):
+            trial = scales.copy()
+            trial[movers] = c
+            times, dists, _, _ = _timeline(path, segments, trial, settle_frames)
+            return float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
+        target = seg.arrival_frame_60
+        t_lo, t_hi = arrival(hi), arrival(lo)  # faster arrives earlier
+        if not (t_lo - 0.5 <= target <= t_hi + 0.5):
+            raise RequestError(
+                f"{field}.segments[{seg.index}].arrival_frame",
+                f"cannot be met within the gaits' natural speed range: at 60 fps the end of this segment can be "
+                f"reached between frames {t_lo:.0f} and {t_hi:.0f}, asked {target:.0f}; move the frame or "
+                f"change the gait")
+        a, b = lo, hi
+        for _ in range(30):  # bisection: arrival time decreases with speed
+            c = 0.5 * (a + b)
+            if arrival(c) > target:
+                a = c
+            else:
+                b = c
+            if b - a < 1e-4:
+                break
+        scales[movers] = 0.5 * (a + b)
+        prev_end_idx = k
+
+    times, dists, names, stops = _timeline(path, segments, scales, settle_frames)
+    T = int(np.ceil(times[-1])) + 1
+    frame_t = np.arange(T, dtype=np.float64)
+    distance = np.interp(frame_t, times, dists)
+    # Gait per frame: the gait of the interval each frame falls in, then a linear transition.
+    which = np.clip(np.searchsorted(times, frame_t, side="right") - 1, 0, len(names) - 1)
+    onehot = np.stack([gaits.WEIGHTS[gaits.NAMES[n]] for n in names[which]])
+    w = gaits.TRANSITION_FRAMES
+    pad = np.concatenate([np.repeat(onehot[:1], w, 0), onehot, np.repeat(onehot[-1:], w, 0)])
+    c = np.cumsum(np.vstack([np.zeros((1, 6)), pad]), 0)
+    smooth = (c[w:] - c[:-w]) / w  # box of w frames, centred (half before, half after)
+    gait = smooth[w // 2: w // 2 + T]
+    arrivals = {seg.index: float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
+                for seg in segments if seg.arrival_frame_60 is not None}
+    return Plan(distance_cm=distance, gait=gait, frames=T, arrival_frames=arrivals)
