@@ -1,0 +1,115 @@
+"""Reading the Blender scene into plain lists in the service's space (cm, Y up). Thin: every conversion
+is the shared core's."""
+
+from __future__ import annotations
+
+from ._deps import dcc_core as core
+
+
+class SceneError(ValueError):
+    """The scene cannot make a request; the message tells the artist what to change."""
+
+
+def path_xz_cm(curve_obj, depsgraph):
+    """The evaluated curve (Bezier, NURBS or poly, with modifiers) as a dense world polyline:
+    flat `[N*2]` service x,z in cm. One spline only; a cyclic spline is closed by repeating its start."""
+    if curve_obj is None or curve_obj.type != "CURVE":
+        raise SceneError("pick a path curve (a Bezier, NURBS or poly curve object) in the PFNN panel")
+    splines = curve_obj.data.splines
+    if len(splines) != 1:
+        raise SceneError(f"the path curve '{curve_obj.name}' has {len(splines)} splines: it needs exactly one "
+                         "(join or separate them in Edit Mode)")
+    evaluated = curve_obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        mw = evaluated.matrix_world
+        pts = [mw @ v.co for v in mesh.vertices]
+    finally:
+        evaluated.to_mesh_clear()
+    if splines[0].use_cyclic_u and pts:
+        pts.append(pts[0])
+    out = []
+    for p in pts:
+        x, _, z = core.service_cm_from_blender_m(p)
+        if len(out) >= 2 and abs(out[-2] - x) < 1e-4 and abs(out[-1] - z) < 1e-4:
+            continue
+        out.extend((x, z))
+    if len(out) < 4 or core.polyline_length(out) <= 1.0:
+        raise SceneError(f"the path curve '{curve_obj.name}' is shorter than 1 cm on the ground: "
+                         "draw it across the floor (x/y), not straight up")
+    return out
+
+
+def terrain_triangles_cm(mesh_obj, depsgraph):
+    """The evaluated terrain mesh in world space: (flat `[V*3]` service cm, flat `[T*3]` indices)."""
+    if mesh_obj.type != "MESH":
+        raise SceneError(f"the terrain '{mesh_obj.name}' is a {mesh_obj.type.lower()}, not a mesh")
+    evaluated = mesh_obj.evaluated_get(depsgraph)
+    mesh = evaluated.to_mesh()
+    try:
+        mesh.transform(evaluated.matrix_world)
+        mesh.calc_loop_triangles()
+        co = [0.0] * (3 * len(mesh.vertices))
+        mesh.vertices.foreach_get("co", co)
+        tris = [0] * (3 * len(mesh.loop_triangles))
+        mesh.loop_triangles.foreach_get("vertices", tris)
+    finally:
+        evaluated.to_mesh_clear()
+    if not tris:
+        raise SceneError(f"the terrain mesh '{mesh_obj.name}' has no faces")
+    return core.service_cm_from_blender_m_flat(co), tris
+
+
+def rig_bones(armature_obj, names):
+    """The armature's rest data the keys depend on: per network joint, the bone's armature-space rest
+    rotation `(w,x,y,z)`, and the root bone's rest head in armature space (metres).
+    Raises SceneError naming the missing bones."""
+    bones = armature_obj.data.bones
+    missing = [n for n in names if n not in bones]
+    if missing:
+        raise SceneError(f"the armature '{armature_obj.name}' lacks the bones {', '.join(missing[:6])}"
+                         f"{' ...' if len(missing) > 6 else ''}: use 'Create PFNN character'")
+    rotations = [tuple(bones[n].matrix_local.to_quaternion()) for n in names]
+    return rotations, tuple(bones[names[0]].head_local)
+
+
+def object_transform(obj):
+    """(rotation (w,x,y,z), location (m), uniform scale) of an object's world matrix. Raises SceneError
+    for a non-uniform scale, which no rigid skeleton can follow."""
+    loc, rot, scale = obj.matrix_world.decompose()
+    s = sum(scale) / 3.0
+    if max(abs(c - s) for c in scale) > 1e-4 * max(1.0, abs(s)):
+        raise SceneError(f"'{obj.name}' has a non-uniform scale {tuple(round(c, 3) for c in scale)}: "
+                         "apply it or make it uniform")
+    return tuple(rot), tuple(loc), s
+
+
+def pose_joint_positions_cm(armature_obj, names, depsgraph):
+    """The character's current (evaluated) pose: world head positions of the joints' bones, flat
+    `[31*3]` service cm."""
+    evaluated = armature_obj.evaluated_get(depsgraph)
+    mw = evaluated.matrix_world
+    out = []
+    for n in names:
+        out.extend(core.service_cm_from_blender_m(mw @ evaluated.pose.bones[n].head))
+    return out
+
+
+def pose_bone_world_heads_m(armature_obj, names, depsgraph):
+    """World head positions (metres) of the joints' bones in the evaluated pose: [31] of (x, y, z)."""
+    evaluated = armature_obj.evaluated_get(depsgraph)
+    mw = evaluated.matrix_world
+    return [tuple(mw @ evaluated.pose.bones[n].head) for n in names]
+
+
+def gait_marks(settings):
+    """The panel's gait segment list as core GaitMarks (start in cm or percent)."""
+    return [core.GaitMark(gait=s.gait, start=s.start_percent if s.start_unit == "PERCENT" else s.start_m * core.CM_PER_M,
+                          percent=s.start_unit == "PERCENT", speed_scale=s.speed_scale,
+                          stand_seconds=s.stand_seconds if s.gait == "STAND" else 0.0)
+            for s in settings.segments]
+
+
+def output_fps(scene):
+    """The scene's frame rate as an integer (fps / fps_base), rounded to 1/1000."""
+    return round(scene.render.fps / scene.render.fps_base, 3)

@@ -1,0 +1,152 @@
+"""Talking to the server from a DCC without blocking it: cached connections (skeleton, server info and
+uploaded terrains per server) and an animate job that runs the streaming call on a worker thread or,
+for scripts and headless tests, synchronously on the caller's -- the same code either way.
+No bpy here: the operator polls a job and applies its result on Blender's main thread."""
+
+from __future__ import annotations
+
+import threading
+
+from ._deps import dcc_core as core
+from ._deps import pb2, remote
+
+
+def explain(err: BaseException, target: str) -> str:
+    """A message for the artist: what went wrong and what to do."""
+    code = getattr(err, "code", None)
+    details = getattr(err, "details", str(err))
+    if code == "UNAVAILABLE":
+        port = target.rsplit(":", 1)[-1]
+        return (f"No PFNN server answers at {target}: start one with 'pfnn-locomotion serve --port {port}', "
+                "or set the address in Preferences > Add-ons > PFNN Locomotion. The scene is unchanged")
+    if code in ("UNAUTHENTICATED", "PERMISSION_DENIED"):
+        return (f"The server at {target} refused the token ({details}): set the token in Preferences > "
+                "Add-ons > PFNN Locomotion. The scene is unchanged")
+    if code in ("INVALID_ARGUMENT", "FAILED_PRECONDITION", "OUT_OF_RANGE"):
+        return f"The server rejected the scene: {details}. The scene is unchanged"
+    if code == "RESOURCE_EXHAUSTED":
+        return f"The server is busy or the scene is too large: {details}. Try again or shorten the path"
+    if code == "DEADLINE_EXCEEDED":
+        return f"The server at {target} took too long ({details}). The scene is unchanged"
+    if code == "CANCELLED":
+        return "Cancelled. The scene is unchanged"
+    if code is not None:
+        return f"The server at {target} failed: {code}: {details}. The scene is unchanged"
+    return f"{type(err).__name__}: {err}. The scene is unchanged"
+
+
+class Connection:
+    """One server: a `LocomotionClient` plus what is worth asking only once (skeleton, server info,
+    terrain ids by content hash)."""
+
+    def __init__(self, target: str, token: str | None = None, tls=None, retries: int = 2):
+        self.target = target
+        self.client = remote.LocomotionClient(target, token=token or None, tls=tls or None, retries=retries,
+                                              backoff_s=0.2)
+        self._skeleton = None
+        self._info = None
+        self._terrain_ids: dict[str, str] = {}
+        self.uploads = 0
+
+    def skeleton(self, timeout: float = 10.0) -> core.SkeletonDef:
+        if self._skeleton is None:
+            self._skeleton = core.SkeletonDef.from_message(self.client.skeleton(timeout=timeout))
+        return self._skeleton
+
+    def server_info(self, timeout: float = 10.0):
+        if self._info is None:
+            self._info = self.client.server_info(timeout=timeout)
+        return self._info
+
+    def cached_speeds(self) -> dict:
+        """Natural gait speeds (cm per 60 fps frame) by gait name, if the server was asked already."""
+        if self._info is None:
+            return {}
+        return {pb2.Gait.Name(g.gait).removeprefix("GAIT_"): g.natural_speed_cm_per_frame for g in self._info.gaits}
+
+    def terrain_reference(self, terrain):
+        """`terrain` uploaded once per content hash; returns a Terrain that references it."""
+        key = core.terrain_content_hash(terrain)
+        if key not in self._terrain_ids:
+            self._terrain_ids[key] = self.client.put_terrain(terrain).terrain_id
+            self.uploads += 1
+        return pb2.Terrain(terrain_id=self._terrain_ids[key])
+
+    def close(self):
+        self.client.close()
+
+
+_connections: dict[tuple, Connection] = {}
+
+
+def connection(target: str, token: str | None = None, tls=None) -> Connection:
+    """The cached connection for these settings (a new one when any of them changed)."""
+    key = (target, token or None, tls or None)
+    if key not in _connections:
+        _connections[key] = Connection(target, token, tls)
+    return _connections[key]
+
+
+def close_all():
+    for c in _connections.values():
+        c.close()
+    _connections.clear()
+
+
+class AnimateJob:
+    """One animate call: uploads the terrain (once per content), streams the request with progress, and
+    keeps the result or the error. `run()` blocks; `start()` runs it on a daemon thread; `cancel()` stops
+    the call at the next event from the server."""
+
+    def __init__(self, conn: Connection, request, terrain=None):
+        self.conn = conn
+        self.request = request
+        self.terrain = terrain
+        self.frames_done = 0
+        self.frames_total = 0
+        self.response = None
+        self.skeleton = None
+        self.error: BaseException | None = None
+        self._cancel = threading.Event()
+        self._done = threading.Event()
+        self._thread = None
+
+    @property
+    def done(self) -> bool:
+        return self._done.is_set()
+
+    @property
+    def fraction(self) -> float:
+        return min(1.0, self.frames_done / self.frames_total) if self.frames_total else 0.0
+
+    def cancel(self):
+        self._cancel.set()
+
+    def _progress(self, p):
+        self.frames_done, self.frames_total = p.frames_done, p.frames_total
+
+    def run(self):
+        try:
+            self.skeleton = self.conn.skeleton()
+            if self.terrain is not None:
+                self.request.terrain.CopyFrom(self.conn.terrain_reference(self.terrain))
+            if self._cancel.is_set():
+                raise remote.RemoteError("CANCELLED", "cancelled by the artist")
+            self.response = self.conn.client.animate(self.request, progress=self._progress,
+                                                     cancel=self._cancel.is_set)
+        except Exception as err:  # noqa: BLE001 -- every failure becomes a report, never a traceback
+            self.error = err
+        finally:
+            self._done.set()
+        return self
+
+    def start(self):
+        self._thread = threading.Thread(target=self.run, name="pfnn-animate", daemon=True)
+        self._thread.start()
+        return self
+
+    def wait(self, timeout=None) -> bool:
+        return self._done.wait(timeout)
+
+    def message(self) -> str:
+        return explain(self.error, self.conn.target) if self.error is not None else ""

@@ -1,0 +1,102 @@
+"""The sidebar panel (3D View > Sidebar > PFNN) and the gait segment list."""
+
+from __future__ import annotations
+
+import bpy
+
+from ._deps import dcc_core as core
+
+RUNNING = {"job": None}  # the animate job in flight (at most one), for the panel's progress bar
+
+
+def redraw(context):
+    screen = context.screen
+    if screen is None:
+        return
+    for area in screen.areas:
+        if area.type == "VIEW_3D":
+            area.tag_redraw()
+
+
+def expected_frames(context):
+    """(frame count, exact?) the service should return for the panel's settings, or None when the
+    path cannot be read. Uses the server's gait speeds once 'Check Server' or a run fetched them."""
+    from . import current_connection, scene_read
+    s = context.scene.pfnn
+    if s.path is None:
+        return None
+    try:
+        path = scene_read.path_xz_cm(s.path, context.evaluated_depsgraph_get())
+    except ValueError:
+        return None
+    length = core.polyline_length(path)
+    speeds = current_connection(context).cached_speeds()
+    fps = scene_read.output_fps(context.scene)
+    frames = core.estimate_frame_count(length, core.gait_segments(scene_read.gait_marks(s), length), fps, speeds)
+    return frames, length, bool(speeds)
+
+
+class PFNN_UL_segments(bpy.types.UIList):
+    bl_idname = "PFNN_UL_segments"
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        row = layout.row(align=True)
+        row.prop(item, "gait", text="")
+        row.prop(item, "start_percent" if item.start_unit == "PERCENT" else "start_m", text="from")
+        row.prop(item, "start_unit", text="")
+        if item.gait == "STAND":
+            row.prop(item, "stand_seconds", text="s")
+        else:
+            row.prop(item, "speed_scale", text="x")
+
+
+class PFNN_PT_locomotion(bpy.types.Panel):
+    bl_idname = "PFNN_PT_locomotion"
+    bl_label = "PFNN Locomotion"
+    bl_space_type = "VIEW_3D"
+    bl_region_type = "UI"
+    bl_category = "PFNN"
+
+    def draw(self, context):
+        from . import current_connection
+        layout = self.layout
+        s = context.scene.pfnn
+        row = layout.row(align=True)
+        row.label(text=current_connection(context).target, icon="URL")
+        row.operator("pfnn.check_server", text="", icon="FILE_REFRESH")
+        layout.operator("pfnn.create_character", icon="ARMATURE_DATA")
+
+        col = layout.column()
+        col.prop(s, "armature")
+        col.prop(s, "path")
+        col.prop(s, "terrain")
+
+        layout.label(text="Gaits along the path (none: walk)")
+        row = layout.row()
+        row.template_list("PFNN_UL_segments", "", s, "segments", s, "segment_index", rows=3)
+        sub = row.column(align=True)
+        sub.operator("pfnn.segment_add", text="", icon="ADD")
+        sub.operator("pfnn.segment_remove", text="", icon="REMOVE")
+
+        col = layout.column()
+        col.prop(s, "mode")
+        col.prop(s, "foot_ik")
+        col.prop(s, "use_current_pose")
+        scene = context.scene
+        col.label(text=f"Start frame {scene.frame_current}, {scene.render.fps / scene.render.fps_base:g} fps")
+        estimate = expected_frames(context)
+        if estimate is not None:
+            frames, length_cm, exact = estimate
+            col.label(text=f"Path {length_cm / 100:.2f} m: {'' if exact else '~'}{frames} frames expected")
+
+        job = RUNNING["job"]
+        if job is not None:
+            layout.progress(factor=job.fraction, type="BAR",
+                            text=f"{job.frames_done}/{job.frames_total or '?'} frames (Esc to cancel)")
+        else:
+            layout.operator("pfnn.animate_along_path", icon="PLAY")
+        if s.result_frames:
+            layout.label(text=f"Last result: {s.result_frames} frames from {s.result_start}", icon="ACTION")
+
+
+classes = (PFNN_UL_segments, PFNN_PT_locomotion)
