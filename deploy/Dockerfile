@@ -55,12 +55,13 @@ ENV PATH=/opt/pfnn/bin:$PATH \
 VOLUME ["/cache"]
 USER 10001:10001
 WORKDIR /home/pfnn
-EXPOSE 50051
+EXPOSE 50051 50052
 # Asks the standard grpc.health.v1 service (SERVING only once the models are loaded); the probe reads the
-# port, TLS and token settings from the server's own command line. The first start exports the ONNX models.
+# ports and TLS settings from the server's own command line (the plaintext --health-port when given, else
+# the serving port over TLS). The first start exports the ONNX models.
 HEALTHCHECK --interval=15s --timeout=5s --start-period=180s --retries=3 CMD ["pfnn-healthcheck"]
 STOPSIGNAL SIGTERM
 ENTRYPOINT ["tini", "--", "pfnn-entrypoint"]
 CMD ["serve", "--host", "0.0.0.0", "--port", "50051", \
      "--tls-cert", "/run/secrets/pfnn/tls.crt", "--tls-key", "/run/secrets/pfnn/tls.key", \
-     "--token-file", "/run/secrets/pfnn/token"]
+     "--token-file", "/run/secrets/pfnn/token", "--health-port", "50052"]

@@ -132,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     status = health_pb2.HealthCheckResponse.ServingStatus.Name(reply.status)
     if args.verbose or reply.status != health_pb2.HealthCheckResponse.SERVING:
-        print(f"pfnn-healthcheck: {target}: {status}", file=sys.stderr if reply.status else sys.stdout)
+        print(f"pfnn-healthcheck: {target}: {status}", file=sys.stdout if reply.status == health_pb2.HealthCheckResponse.SERVING else sys.stderr)
     return 0 if reply.status == health_pb2.HealthCheckResponse.SERVING else 1
 
 

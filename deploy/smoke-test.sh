@@ -19,6 +19,8 @@
 #   PFNN_SMOKE_READY_TIMEOUT    seconds to wait for SERVING (default 420: the first start exports ONNX models)
 #   PFNN_SMOKE_KEEP=1           keep the image (and print the container's log) at the end
 #   PFNN_SMOKE_IMAGE            image tag to build (default localhost/pfnn-locomotion:smoke)
+#   PFNN_SMOKE_RUN_ARGS         extra `podman run` options for the server, e.g. "--cpus 1 --memory 1g"
+#   PFNN_SMOKE_BATCH            characters in the second, throughput-measuring request (default 16; 0: none)
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 repo=$(cd "$here/.." && pwd)
@@ -94,16 +96,21 @@ port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); p
 run_args=(-d --name "$name"
           --read-only --tmpfs /tmp:rw,size=64m --cap-drop ALL --security-opt no-new-privileges
           -v "$weights:/weights:ro" -v "$volume:/cache" -v "$work/secrets:/run/secrets/pfnn:ro")
-serve_args=(serve --port 50051
-            --tls-cert /run/secrets/pfnn/tls.crt --tls-key /run/secrets/pfnn/tls.key
-            --token-file /run/secrets/pfnn/token)
+# shellcheck disable=SC2206  # e.g. PFNN_SMOKE_RUN_ARGS="--cpus 1 --memory 1g" to measure sizing
+run_args+=(${PFNN_SMOKE_RUN_ARGS:-})
+secret_args=(--tls-cert /run/secrets/pfnn/tls.crt --tls-key /run/secrets/pfnn/tls.key
+             --token-file /run/secrets/pfnn/token)
 if [ "$network" = slirp4netns ]; then
-    run_args+=(--network slirp4netns -p "127.0.0.1:$port:50051")
-    serve_args+=(--host 0.0.0.0)
+    # its own network namespace: listen on every address there, publish on the host's loopback only
+    inner_port=50051
+    run_args+=(--network slirp4netns -p "127.0.0.1:$port:$inner_port")
+    serve_args=(serve --host 0.0.0.0 --port "$inner_port" "${secret_args[@]}" --health-port 50052)
 else
     # the host's own network: bind loopback only, never every address of the machine
+    inner_port=$port
+    hport=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
     run_args+=(--network host)
-    serve_args=(serve --host 127.0.0.1 --port "$port" "${serve_args[@]:3}")
+    serve_args=(serve --host 127.0.0.1 --port "$port" "${secret_args[@]}" --health-port "$hport")
 fi
 
 step "start the server container ($network, 127.0.0.1:$port)"
@@ -126,16 +133,24 @@ while :; do
     sleep 2
 done
 log "SERVING after $(( $(date +%s) - ready_start ))s; HEALTHCHECK status: $(podman inspect --format '{{.State.Health.Status}}' "$name" 2>/dev/null || echo '?')"
+podman exec "$name" pfnn-healthcheck --verbose >&2 || die "the probe on the health-only port failed"
+podman exec "$name" pfnn-healthcheck --verbose --tls --target "127.0.0.1:$inner_port" >&2 \
+    || die "the probe over TLS on the serving port failed"
 user=$(podman top "$name" user 2>/dev/null | sed -n 2p | tr -d ' ')
 log "process user in the container: ${user:-?}"
 [ -z "$user" ] || [ "$user" != root ] || die "the server runs as root"
 
 step "animate one character through 127.0.0.1:$port"
-podman run --rm --name "$name-client" --network host --read-only --cap-drop ALL --no-healthcheck \
+if ! podman run --rm --name "$name-client" --network host --read-only --cap-drop ALL --no-healthcheck \
     -v "$work/client:/smoke:ro" --entrypoint python "$image" /smoke/smoke_client.py \
     --target "127.0.0.1:$port" --ca /smoke/tls.crt --token-file /smoke/token --request /smoke/request.json \
-    2>&1 | sed 's/^/    /' >&2
-[ "${PIPESTATUS[0]}" = 0 ] || die "the animate call failed"
+    --batch "${PFNN_SMOKE_BATCH:-16}" \
+    > "$work/client.out" 2>&1; then
+    sed 's/^/    /' "$work/client.out" >&2
+    die "the animate call failed"
+fi
+sed 's/^/    /' "$work/client.out" >&2
+log "server container memory after the calls: $(podman stats --no-stream --format '{{.MemUsage}}' "$name" 2>/dev/null || echo '?')"
 
 step "SIGTERM: drain and exit"
 term_start=$(date +%s)

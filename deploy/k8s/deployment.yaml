@@ -59,6 +59,7 @@ spec:
             - --token-file=/run/secrets/pfnn/token
             - --max-concurrent=4
             - --metrics-port=9100
+            - --metrics-host=0.0.0.0
             - --health-port=50052
           env:
             - name: PFNN_WEIGHTS

@@ -34,6 +34,8 @@ def main() -> int:
     ap.add_argument("--token-file", required=True)
     ap.add_argument("--request", required=True)
     ap.add_argument("--timeout", type=float, default=120.0)
+    ap.add_argument("--batch", type=int, default=0,
+                    help="then animate N copies in one request and report character-frames per second")
     args = ap.parse_args()
 
     token = Path(args.token_file).read_text().strip()
@@ -76,8 +78,28 @@ def main() -> int:
         return fail(f"the character ended {miss:.0f} cm from the path end (root at {end[0]:.0f}, {end[2]:.0f})")
     print(f"smoke-client: animated {ch.id}: {f} frames at {ch.fps} fps in {seconds:.2f} s, "
           f"ended {miss:.1f} cm from the path end, {reply.stats.character_frames} character-frames")
-    print(json.dumps({"frames": f, "fps": ch.fps, "seconds": round(seconds, 3),
-                      "end_miss_cm": round(miss, 1)}))
+    summary = {"frames": f, "fps": ch.fps, "seconds": round(seconds, 3), "end_miss_cm": round(miss, 1)}
+    if args.batch > 0:
+        batch = pb.AnimateRequest()
+        batch.CopyFrom(request)
+        del batch.characters[:]
+        for i in range(args.batch):
+            c = batch.characters.add()
+            c.CopyFrom(request.characters[0])
+            c.id = f"walker-{i}"
+            c.path_xz_cm[:] = [v + (200.0 * i if k % 2 == 0 else 0.0) for k, v in enumerate(c.path_xz_cm)]
+        start = time.perf_counter()
+        reply = stub.Animate(batch, timeout=args.timeout, metadata=auth)
+        wall = time.perf_counter() - start
+        if len(reply.characters) != args.batch:
+            return fail(f"batch: expected {args.batch} characters, got {len(reply.characters)}")
+        cf = reply.stats.character_frames
+        print(f"smoke-client: batch of {args.batch}: {cf} character-frames (60 fps) in {wall:.2f} s wall "
+              f"= {cf / wall:.0f} character-frames/s (server: {reply.stats.seconds:.2f} s, network "
+              f"{reply.stats.network_seconds:.2f} s)")
+        summary.update(batch=args.batch, batch_character_frames=cf, batch_seconds=round(wall, 3),
+                       character_frames_per_second=round(cf / wall))
+    print(json.dumps(summary))
     return 0
 
 
