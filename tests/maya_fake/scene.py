@@ -233,6 +233,8 @@ class Scene:
 
     # --- unit conversion for cmds ---------------------------------------------------------------
     def to_ui(self, attr: str, v):
+        if attr not in LINEAR_ATTRS + ANGULAR_ATTRS:
+            return v
         k = self.ui_factor(attr)
         return [x / k for x in v] if isinstance(v, list) else v / k
 

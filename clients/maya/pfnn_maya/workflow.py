@@ -156,8 +156,12 @@ def generate(settings: Settings) -> Outcome:
                 raise UserError(explain(err, settings.server)) from None
         result = response.characters[0]
         plan = keying.key_plan(sk, rig, result, start, units.fps)
-        with maya_keys.undo_chunk():
-            keys = maya_keys.apply_plan(plan, units, progress)
+        try:
+            with maya_keys.undo_chunk():
+                keys = maya_keys.apply_plan(plan, units, progress)
+        except RuntimeError as err:  # Maya refused a change (a locked or referenced attribute)
+            raise UserError(f"Maya refused to key the character ({err}); the scene was restored: unlock or "
+                            f"disconnect the character's translate/rotate attributes and run again") from None
     finally:
         progress.close()
     maya_keys.set_playback_to_cover(plan.frames[0], plan.frames[-1])

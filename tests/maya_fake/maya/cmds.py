@@ -81,7 +81,7 @@ def nodeType(name):
 @_recorded()
 def ls(*names, long=False, selection=False, type=None):
     if selection:
-        return list(SCENE.selection)
+        return [SCENE.full_path(n) if long else n for n in SCENE.selection]
     out = []
     for n in names:
         if SCENE.exists(n):
@@ -279,6 +279,9 @@ def menuItem(*args, label=None, parent=None, command=None, **flags):
 
 @_recorded()
 def setParent(*args, menu=False):
+    if menu:
+        SCENE.ui_option_menu = None
+        return
     if args and args[0] == "..":
         parent = SCENE.ui.get(SCENE.ui_parent, {}).get("parent")
         SCENE.ui_parent = parent

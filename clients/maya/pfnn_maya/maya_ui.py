@@ -1,0 +1,161 @@
+"""The PFNN window and menu (maya.cmds UI). Maya-facing; it only moves values between the controls and
+`Settings` and calls `workflow`. Every UserError is shown in a dialog, never raised into Maya.
+"""
+
+from __future__ import annotations
+
+from maya import cmds
+
+from pfnn_locomotion.client.dcc_core import GAIT_NAMES, MODE_NAMES, SUPPORTED_OUTPUT_FPS
+
+from . import maya_keys, workflow
+from .errors import UserError
+from .settings import Settings, parse_gait_row
+
+WINDOW = "pfnnLocomotionWindow"
+MENU = "pfnnLocomotionMenu"
+C = {  # control names
+    "server": "pfnnServer", "token": "pfnnToken", "root": "pfnnRoot", "curve": "pfnnCurve",
+    "terrain": "pfnnTerrain", "gaits": "pfnnGaits", "gait_row": "pfnnGaitRow", "mode": "pfnnMode",
+    "foot_ik": "pfnnFootIk", "start": "pfnnStartFrame", "fps": "pfnnFps", "status": "pfnnStatus",
+}
+SCENE_FPS = "scene"
+
+
+def _pick(field: str):
+    def pick(*_):
+        sel = cmds.ls(selection=True, long=True) or []
+        cmds.textFieldButtonGrp(C[field], edit=True, text=sel[0] if sel else "")
+    return pick
+
+
+def _add_gait_row(*_):
+    row = cmds.textFieldButtonGrp(C["gait_row"], query=True, text=True).strip()
+    try:
+        parse_gait_row(row)
+    except UserError as err:
+        maya_keys.show_error(str(err))
+        return
+    cmds.textScrollList(C["gaits"], edit=True, append=row)
+
+
+def _remove_gait_row(*_):
+    for index in sorted(cmds.textScrollList(C["gaits"], query=True, selectIndexedItem=True) or [], reverse=True):
+        cmds.textScrollList(C["gaits"], edit=True, removeIndexedItem=index)
+
+
+def read_settings() -> Settings:
+    """The window's fields as Settings."""
+    fps = cmds.optionMenuGrp(C["fps"], query=True, value=True)
+    start = cmds.intFieldGrp(C["start"], query=True, value1=True)
+    return Settings(
+        server=cmds.textFieldGrp(C["server"], query=True, text=True),
+        token=cmds.textFieldGrp(C["token"], query=True, text=True),
+        character_root=cmds.textFieldButtonGrp(C["root"], query=True, text=True),
+        path_curve=cmds.textFieldButtonGrp(C["curve"], query=True, text=True),
+        terrain_mesh=cmds.textFieldButtonGrp(C["terrain"], query=True, text=True),
+        gait_rows=list(cmds.textScrollList(C["gaits"], query=True, allItems=True) or []),
+        mode=cmds.optionMenuGrp(C["mode"], query=True, value=True),
+        foot_ik=bool(cmds.checkBoxGrp(C["foot_ik"], query=True, value1=True)),
+        start_frame=float(start),
+        fps=0 if fps == SCENE_FPS else int(fps),
+    )
+
+
+def _status(text: str) -> None:
+    cmds.text(C["status"], edit=True, label=text)
+
+
+def on_create_skeleton(*_):
+    try:
+        root = workflow.create_skeleton(read_settings())
+    except UserError as err:
+        maya_keys.show_error(str(err))
+        return
+    cmds.textFieldButtonGrp(C["root"], edit=True, text=root)
+    _status(f"created the PFNN skeleton under {root.split('|')[-1]}")
+
+
+def on_generate(*_):
+    try:
+        outcome = workflow.generate(read_settings())
+    except UserError as err:
+        _status("nothing changed: " + str(err).split(":")[0])
+        maya_keys.show_error(str(err))
+        return
+    text = (f"keyed {outcome.frames} frames ({outcome.first_frame:g}-{outcome.last_frame:g}) at "
+            f"{outcome.fps} fps, {outcome.keys} keys; Ctrl+Z undoes it")
+    if outcome.warnings:
+        text += "; server: " + "; ".join(outcome.warnings)
+    _status(text)
+    maya_keys.show_info(text)
+
+
+def show(settings: Settings | None = None) -> str:
+    """Open (or reopen) the PFNN window, filled from `settings`."""
+    s = settings or Settings()
+    if cmds.window(WINDOW, exists=True):
+        cmds.deleteUI(WINDOW, window=True)
+    cmds.window(WINDOW, title="PFNN locomotion", widthHeight=(460, 560))
+    cmds.columnLayout(adjustableColumn=True, rowSpacing=4)
+    cmds.frameLayout(label="Server", collapsable=False, marginWidth=6)
+    cmds.columnLayout(adjustableColumn=True)
+    cmds.textFieldGrp(C["server"], label="Server address", text=s.server)
+    cmds.textFieldGrp(C["token"], label="Token", text=s.token)
+    cmds.setParent("..")
+    cmds.setParent("..")
+    cmds.frameLayout(label="Scene", collapsable=False, marginWidth=6)
+    cmds.columnLayout(adjustableColumn=True)
+    for field, label, value in (("root", "Character root", s.character_root), ("curve", "Path curve", s.path_curve),
+                                ("terrain", "Terrain mesh (optional)", s.terrain_mesh)):
+        cmds.textFieldButtonGrp(C[field], label=label, text=value, buttonLabel="<", buttonCommand=_pick(field))
+    cmds.button(label="Create PFNN skeleton", command=on_create_skeleton)
+    cmds.setParent("..")
+    cmds.setParent("..")
+    cmds.frameLayout(label="Gaits along the path: <gait> <start>[%] [speed] [stand seconds]", marginWidth=6)
+    cmds.columnLayout(adjustableColumn=True)
+    cmds.textScrollList(C["gaits"], numberOfRows=5, allowMultiSelection=True, append=list(s.gait_rows))
+    cmds.textFieldButtonGrp(C["gait_row"], label="Add row", text="jog 50%", buttonLabel="Add",
+                            buttonCommand=_add_gait_row)
+    cmds.button(label="Remove selected rows", command=_remove_gait_row)
+    cmds.text(label="gaits: " + ", ".join(g.lower() for g in GAIT_NAMES), align="left")
+    cmds.setParent("..")
+    cmds.setParent("..")
+    cmds.frameLayout(label="Motion", marginWidth=6)
+    cmds.columnLayout(adjustableColumn=True)
+    cmds.optionMenuGrp(C["mode"], label="Mode")
+    for mode in MODE_NAMES:
+        cmds.menuItem(label=mode)
+    cmds.optionMenuGrp(C["mode"], edit=True, value=s.mode)
+    cmds.checkBoxGrp(C["foot_ik"], label="Foot IK", value1=s.foot_ik)
+    start = s.start_frame if s.start_frame is not None else cmds.playbackOptions(query=True, minTime=True)
+    cmds.intFieldGrp(C["start"], label="Start frame", value1=int(start))
+    cmds.optionMenuGrp(C["fps"], label="Fps")
+    for fps in (SCENE_FPS,) + tuple(map(str, SUPPORTED_OUTPUT_FPS)):
+        cmds.menuItem(label=fps)
+    cmds.optionMenuGrp(C["fps"], edit=True, value=str(s.fps) if s.fps else SCENE_FPS)
+    cmds.setParent("..")
+    cmds.setParent("..")
+    cmds.button(label="Generate", height=36, command=on_generate)
+    cmds.text(C["status"], label="", align="left")
+    cmds.showWindow(WINDOW)
+    return WINDOW
+
+
+def install_menu() -> str:
+    """A "PFNN" menu in Maya's main window with the window entry (idempotent)."""
+    if cmds.menu(MENU, exists=True):
+        cmds.deleteUI(MENU)
+    cmds.menu(MENU, label="PFNN", parent="MayaWindow", tearOff=True)
+    cmds.menuItem(label="Locomotion...", command=lambda *_: show(), parent=MENU)
+    cmds.menuItem(label="Create PFNN skeleton", command=on_create_skeleton_from_menu, parent=MENU)
+    return MENU
+
+
+def on_create_skeleton_from_menu(*_):
+    try:
+        root = workflow.create_skeleton(Settings())
+    except UserError as err:
+        maya_keys.show_error(str(err))
+        return
+    maya_keys.show_info(f"created the PFNN skeleton under {root.split('|')[-1]}")
