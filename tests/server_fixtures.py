@@ -65,7 +65,7 @@ class ServerProcess:
                "--metrics-port", "0", *self.serve_args]
         self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      env=server_env(env), cwd=str(ROOT))
-        self.port = self.metrics_port = None
+        self.port = self.metrics_port = self.health_port = None
         if wait:
             self.wait_until_serving()
 
@@ -79,6 +79,7 @@ class ServerProcess:
         while self.port is None:
             for event in self.log_events("listening"):
                 self.port, self.metrics_port = event["port"], event["metrics_port"]
+                self.health_port = event.get("health_port")
             if self.port is None:
                 self._check_alive()
                 if time.monotonic() > give_up:

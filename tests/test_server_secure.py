@@ -41,6 +41,7 @@ def server(certs):
                        "--token-file", str(certs / "token"), "--max-concurrent", "1", "--max-queue", "1",
                        "--max-characters", "2", "--max-frames", str(MAX_FRAMES), "--max-mesh-triangles", "100",
                        "--max-message-mb", "1", "--cached-terrains", "2", "--drain-seconds", "60",
+                       "--health-port", "0",
                        token=TOKEN, tls_ca=str(certs / "server.crt")) as proc:
         yield proc
 
@@ -85,6 +86,16 @@ def test_missing_or_wrong_token_is_unauthenticated(server, certs, rpc, metadata)
 def test_health_needs_no_token(server):
     with server.client(token="") as client:
         assert client.health() == "SERVING"
+
+
+def test_the_health_only_port_answers_plaintext_and_serves_nothing_else(server):
+    from pfnn_locomotion.client import LocomotionClient
+
+    with LocomotionClient(f"127.0.0.1:{server.health_port}", retries=0) as probe:
+        assert probe.health() == "SERVING"
+        with pytest.raises(RemoteError) as err:
+            probe.skeleton(timeout=5)
+    assert err.value.code == "UNIMPLEMENTED"
 
 
 def test_plaintext_client_cannot_reach_the_tls_server(server):
