@@ -345,3 +345,30 @@ def test_window_drives_generate_and_shows_errors(scene, running_server):
     generate()
     assert "needs a port" in scene.dialogs[-1]["message"]
     assert len(scene.anim_curves()) == 96                           # the earlier result stays
+
+
+def test_install_places_a_self_contained_client(tmp_path):
+    """install.py with a stand-in mayapy: pip is asked for grpcio/protobuf, and the scripts dir alone
+    (no repo on the path) imports the client without numpy or the engine."""
+    import subprocess
+
+    log = tmp_path / "pip.log"
+    mayapy = tmp_path / "mayapy"
+    mayapy.write_text(f"#!/bin/sh\necho \"$@\" >> {log}\n")
+    mayapy.chmod(0o755)
+    scripts = tmp_path / "scripts"
+    subprocess.run([sys.executable, str(ROOT / "clients" / "maya" / "install.py"), "--mayapy", str(mayapy),
+                    "--scripts-dir", str(scripts)], check=True, capture_output=True)
+    assert "-m pip install --upgrade grpcio>=1.86" in log.read_text()
+    assert "install_menu()" in (scripts / "userSetup.py").read_text()
+    probe = ("import sys; sys.path.insert(0, sys.argv[1])\n"
+             "import pfnn_maya.keying, pfnn_maya.settings, pfnn_locomotion.client.remote, pfnn_locomotion\n"
+             "from pfnn_locomotion.client import dcc_core\n"
+             "assert pfnn_locomotion.__file__.startswith(sys.argv[1]), pfnn_locomotion.__file__\n"
+             "assert len(dcc_core.SkeletonDef.bundled().names) == 31\n"
+             "assert 'numpy' not in sys.modules and 'onnxruntime' not in sys.modules\n"
+             "sys.path[1:1] = [sys.argv[2], sys.argv[3]]  # now the Maya recorder\n"
+             "import pfnn_maya.workflow, pfnn_maya.maya_ui\n")
+    env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
+    subprocess.run([sys.executable, "-c", probe, str(scripts), str(ROOT / "tests" / "maya_fake"),
+                    str(ROOT / "tests")], check=True, env=env, cwd=str(tmp_path))
