@@ -268,13 +268,14 @@ def rest_bones_blender(sk: SkeletonDef, min_length_cm: float = 4.0):
     bones = []
     for j, name in enumerate(sk.names):
         d = _bone_direction_service(sk, g_pos, j)
-        # bone frame = joint frame, turned so that its Y axis (the bone's length) points along d
+        # bone frame = joint frame, turned so that its Y axis (the bone's length) points along d; as a
+        # matrix it takes bone-local vectors to service space, and C then to Blender's armature space
         local_d = quat_rotate(quat_conj(g_rot[j]), d)
         frame_service = quat_mul(g_rot[j], quat_between((0.0, 1.0, 0.0), local_d))
         length_cm = max(min_length_cm, math.sqrt(sum(v * v for v in d)) if sk.parents[j] >= 0 else 10.0)
         head = tuple(g_pos[j][k] - origin[k] for k in range(3))
         bones.append(RestBone(name, sk.parents[j], blender_m_from_service_cm(head),
-                              blender_quat_from_service(frame_service), length_cm / CM_PER_M))
+                              quat_mul(Q_BLENDER_FROM_SERVICE, frame_service), length_cm / CM_PER_M))
     return bones, origin
 
 

@@ -1,0 +1,1 @@
+"""Blender client tests (real bpy); see conftest.py."""
