@@ -29,6 +29,7 @@ services:
     environment:
       PFNN_WEIGHTS: /weights
       PFNN_CACHE: /cache
+      PFNN_THREADS: "2"              # onnxruntime threads, = the CPU limit below
     read_only: true
     tmpfs:
       - /tmp:size=64m

@@ -116,6 +116,9 @@ def test_deployment_resources(server):
     assert mem(res["limits"]["memory"]) >= mem(res["requests"]["memory"]) >= 512 * 2**20
     # --max-concurrent jobs each need a core's worth of onnxruntime at most twice over
     assert int(flag_values(server["args"])["--max-concurrent"]) <= 2 * cpu(res["limits"]["cpu"])
+    # onnxruntime sizes its thread pool from PFNN_THREADS, else the node's cores: pin it to the limit
+    env = {e["name"]: e["value"] for e in server["env"]}
+    assert int(env["PFNN_THREADS"]) == int(cpu(res["limits"]["cpu"]))
 
 
 def test_probes_are_native_grpc_on_the_health_port(server):
@@ -277,10 +280,11 @@ def test_dockerfile_runtime_stage():
     assert any("pfnn-healthcheck" in h for h in instr["HEALTHCHECK"])
     assert instr["ENTRYPOINT"][0].startswith('["tini", "--"')
     assert '["/cache"]' in instr["VOLUME"]
-    assert "EXPOSE" in instr and "50051" in instr["EXPOSE"]
+    assert {"50051", "50052"} <= set(" ".join(instr["EXPOSE"]).split())
     assert not any("/weights" in c and ("COPY" in c or "ADD" in c) for c in final)
     cmd = instr["CMD"][0]
     assert '"--insecure"' not in cmd and '"--tls-cert"' in cmd and '"--token-file"' in cmd
+    assert '"--health-port", "50052"' in cmd
 
 
 def test_dockerignore_keeps_weights_and_git_out():

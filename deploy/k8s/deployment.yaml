@@ -66,6 +66,8 @@ spec:
               value: /weights
             - name: PFNN_CACHE
               value: /cache
+            - name: PFNN_THREADS        # onnxruntime threads: the CPU limit, not the node's core count
+              value: "2"
           ports:
             - name: grpc
               containerPort: 50051

@@ -40,7 +40,8 @@ def main() -> int:
 
     token = Path(args.token_file).read_text().strip()
     creds = grpc.ssl_channel_credentials(root_certificates=Path(args.ca).read_bytes())
-    channel = grpc.secure_channel(args.target, creds, [("grpc.ssl_target_name_override", args.server_name)])
+    channel = grpc.secure_channel(args.target, creds, [("grpc.ssl_target_name_override", args.server_name),
+                                                       ("grpc.max_receive_message_length", 256 << 20)])
     stub = pb_grpc.LocomotionStub(channel)
     auth = [("authorization", f"Bearer {token}")]
 
