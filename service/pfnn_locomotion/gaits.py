@@ -23,7 +23,7 @@ WEIGHTS = {
 }
 
 # cm per 60 fps frame at network scale (measured; see module docstring).
-NATURAL_SPEED = {"stand": 0.0, "walk": 1.78, "jog": 2.88, "crouch": 1.20, "jump": 2.88}
+NATURAL_SPEED = {"stand": 0.0, "walk": 1.76, "jog": 2.87, "crouch": 1.69, "jump": 2.81}
 # The range the engine may use to meet arrival frames, as a multiple of the natural speed.
 SPEED_SCALE_RANGE = (0.7, 1.3)
 # Range accepted for a segment's speed_scale.

@@ -8,6 +8,7 @@ retry hint, so latency stays bounded instead of piling up.
 
 from __future__ import annotations
 
+import collections
 import contextlib
 import threading
 import time
@@ -88,6 +89,7 @@ class JobSlots:
         self.queued = 0
         self._mean_seconds = 1.0
         self._cond = threading.Condition()
+        self._waiting: collections.deque = collections.deque()  # first come, first served
 
     def retry_after_ms(self) -> int:
         """A guess at when a slot frees up: the queue ahead of the caller times the mean job time."""
@@ -106,9 +108,11 @@ class JobSlots:
                                    f"limit; retry in {hint / 1000:.1f} s",
                                    ((RETRY_AFTER_KEY, str(hint)),))
             self.queued += 1
+            ticket = object()
+            self._waiting.append(ticket)
             give_up = None if timeout_s is None else time.monotonic() + timeout_s
             try:
-                while self.running >= self.max_concurrent:
+                while self.running >= self.max_concurrent or self._waiting[0] is not ticket:
                     if not is_active():
                         raise ServiceError("CANCELLED", "cancelled while queued")
                     wait = 0.05 if give_up is None else min(0.05, give_up - time.monotonic())
@@ -119,6 +123,8 @@ class JobSlots:
                     self._cond.wait(wait)
             finally:
                 self.queued -= 1
+                self._waiting.remove(ticket)
+                self._cond.notify_all()
             self.running += 1
         started = time.monotonic()
         try:
@@ -127,4 +133,4 @@ class JobSlots:
             with self._cond:
                 self.running -= 1
                 self._mean_seconds = 0.8 * self._mean_seconds + 0.2 * (time.monotonic() - started)
-                self._cond.notify()
+                self._cond.notify_all()

@@ -1,0 +1,219 @@
+"""`pfnn-locomotion`: the engine without a DCC. Subcommands: demo, animate, serve, weights, export-onnx.
+
+Requests and responses are the service's protobuf messages; files use protobuf's JSON mapping.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from . import __version__
+from .errors import Cancelled, RequestError
+
+
+def _progress_bar(label: str):
+    start = time.perf_counter()
+
+    def show(p):
+        total = max(p.frames_total, 1)
+        width = 30
+        filled = int(width * min(p.frames_done / total, 1.0))
+        rate = p.frames_done / max(time.perf_counter() - start, 1e-9)
+        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {p.frames_done}/{total} frames "
+                         f"({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)")
+        if p.frames_done >= total and p.characters_done >= p.characters_total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+    return show
+
+
+def load_request(path: str):
+    from google.protobuf import json_format
+
+    from .proto import locomotion_pb2 as pb
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise RequestError("REQUEST", f"cannot read {path}: {exc.strerror}") from None
+    try:
+        return json_format.Parse(text, pb.AnimateRequest())
+    except json_format.ParseError as exc:
+        raise RequestError("REQUEST", f"{path} is not an AnimateRequest in protobuf JSON: {exc}") from None
+
+
+def _animate(request, args):
+    if getattr(args, "server", None):
+        from .client import LocomotionClient
+        token = Path(args.token_file).read_text().strip() if args.token_file else None
+        client = LocomotionClient(args.server, token=token)
+        return client.animate(request, progress=_progress_bar("animating (remote)"))
+    from .animate import Engine
+    engine = Engine(args.weights)
+    return engine.animate(request, progress=_progress_bar("animating"))
+
+
+def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=None, note=""):
+    import numpy as np
+    from google.protobuf import json_format
+
+    from .geometry.terrain import terrain_from_proto
+    from .io.bvh import write_bvh
+    from .skeleton import default_skeleton
+    written = []
+    sk = default_skeleton()
+    for i, res in enumerate(response.characters):
+        if out_bvh:
+            p = Path(out_bvh)
+            if len(response.characters) > 1:
+                p = p.with_name(f"{p.stem}_{res.id}{p.suffix}")
+            F = res.frame_count
+            joints = np.asarray(res.joint_positions_cm).reshape(F, 31, 3)
+            rot = np.asarray(res.joint_rotations).reshape(F, 31, 4)
+            write_bvh(p, sk.names, sk.parents, np.asarray(res.bone_offsets_cm).reshape(31, 3), joints[:, 0], rot, res.fps)
+            written.append(str(p))
+    if out_json:
+        Path(out_json).write_text(json.dumps(json_format.MessageToDict(response, preserving_proto_field_name=True)))
+        written.append(out_json)
+    if out_preview:
+        from .io.preview import render_preview
+        terrain = terrain_from_proto(request.terrain if request.HasField("terrain") else None)
+        paths = [np.asarray(c.path_xz_cm).reshape(-1, 2) for c in request.characters]
+        render_preview(list(response.characters), paths, terrain.heights, out_preview, title=note)
+        written.append(out_preview)
+    return written
+
+
+def cmd_animate(args) -> int:
+    request = load_request(args.request)
+    response = _animate(request, args)
+    written = write_outputs(request, response, args.out, args.json, args.preview)
+    _summary(response, written)
+    return 0
+
+
+def _summary(response, written):
+    for res in response.characters:
+        warn = f"  warnings: {'; '.join(res.warnings)}" if res.warnings else ""
+        print(f"{res.id}: {res.frame_count} frames at {res.fps} fps{warn}")
+    st = response.stats
+    if st.seconds:
+        print(f"{st.character_frames} character-frames in {st.seconds:.2f} s "
+              f"({st.character_frames / max(st.seconds, 1e-9):.0f} per second)")
+    for w in written:
+        print(f"wrote {w}")
+
+
+def cmd_demo(args) -> int:
+    from .scenes import demo_request
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    request, note = demo_request(args.weights)
+    from google.protobuf import json_format
+    (out / "demo_request.json").write_text(json_format.MessageToJson(request, preserving_proto_field_name=True))
+    print(f"demo scene: walk, jog, stand, crouch, walk along an S-curve over {note}")
+    response = _animate(request, args)
+    written = write_outputs(request, response, out / "demo.bvh", out / "demo.json", out / "demo.png", note="demo")
+    _summary(response, [str(out / "demo_request.json")] + written)
+    return 0
+
+
+def cmd_weights(args) -> int:
+    from . import weights as w
+    if args.action == "verify":
+        target = args.dir or str(w.resolve_weights_dir(args.weights))
+        rep = w.verify(target, progress=lambda d, t: w.print_progress(d, t, "sha256"))
+        print(f"{rep.root}: {len(rep.ok)} files match the manifest, {len(rep.missing)} missing, "
+              f"{len(rep.mismatched)} mismatched")
+        for m in rep.mismatched:
+            print(f"  MISMATCH {m}")
+        if not rep.weights_ok:
+            print("the weights are incomplete or modified: fix with `pfnn-locomotion weights fetch`")
+            return 1
+        return 0
+    if args.action == "link":
+        if not args.dir:
+            raise RequestError("DIR", "weights link needs the directory to link, e.g. ../shared/pfnn")
+        dest = w.link(args.dir)
+        print(f"verified and linked {Path(args.dir).resolve()} -> {dest}")
+        return 0
+    dest = w.fetch(args.base_url, progress=lambda d, t, name: w.print_progress(d, t, name))
+    print(f"fetched the release into {dest}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from . import onnx_export
+    from . import weights as w
+    weights = w.load(args.weights)
+    paths = onnx_export.export_all(weights, Path(args.out), progress=lambda d, t, n: w.print_progress(d, t, n))
+    print(f"wrote {sum(len(v) for v in paths.values())} models to {args.out} (opset {onnx_export.OPSET}, "
+          f"weights {weights.sha256[:12]})")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="pfnn-locomotion", description=__doc__)
+    ap.add_argument("--version", action="version", version=__version__)
+    ap.add_argument("--weights", help="weights directory or data root (else PFNN_WEIGHTS, else the user cache)")
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    def remote(p):
+        p.add_argument("--server", help="HOST:PORT of a running service (default: run the engine in-process)")
+        p.add_argument("--token-file", help="bearer token for --server")
+
+    p = sub.add_parser("demo", help="animate the built-in scene and write BVH, JSON and a preview PNG")
+    p.add_argument("--out", default="demo_out")
+    remote(p)
+    p.set_defaults(func=cmd_demo)
+
+    p = sub.add_parser("animate", help="animate a request (AnimateRequest in protobuf JSON)")
+    p.add_argument("request")
+    p.add_argument("--out", help="BVH file (one per character when there are several)")
+    p.add_argument("--json", help="the AnimateResponse as JSON")
+    p.add_argument("--preview", help="PNG: top view and foot heights")
+    remote(p)
+    p.set_defaults(func=cmd_animate)
+
+    p = sub.add_parser("weights", help="verify, link or fetch the PFNN weights")
+    p.add_argument("action", choices=["verify", "link", "fetch"])
+    p.add_argument("dir", nargs="?", help="the directory to verify or link (a data root or network/pfnn)")
+    p.add_argument("--base-url", help="fetch from this mirror instead of the pinned upstream commit")
+    p.set_defaults(func=cmd_weights)
+
+    p = sub.add_parser("export-onnx", help="export the ONNX models (constant, linear, cubic) to a directory")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_export)
+
+    try:
+        from . import server
+    except ImportError:
+        server = None
+    if server is not None and hasattr(server, "add_arguments"):
+        p = sub.add_parser("serve", help="run the gRPC service")
+        server.add_arguments(p)
+        p.set_defaults(func=server.run)
+    return ap
+
+
+def main(argv=None) -> int:
+    from .weights import WeightsError
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except (RequestError, WeightsError) as exc:
+        sys.stderr.write(f"\nerror: {exc}\n")
+        return 2
+    except Cancelled:
+        sys.stderr.write("\ncancelled\n")
+        return 130
+    except KeyboardInterrupt:
+        sys.stderr.write("\ninterrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
