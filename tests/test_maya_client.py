@@ -168,7 +168,7 @@ def test_keys_rebuild_the_service_motion_by_fk(scene, running_server, linear, ti
         got = _fk_from_keys(sk, f) * lin
         want = np.array([_maya_axes(p, up) for p in pos[f]])
         worst = max(worst, float(np.abs(got - want).max()))
-    print(f"FK from keys vs service joints ({linear}, {time_unit}, {up}-up): worst {worst:.4f} cm")
+    print(f"FK from keys vs service joints ({linear}, {time_unit}, {up}-up): worst {worst:.2e} cm")
     assert worst < TOLERANCE_CM, f"FK from the keys is {worst:.3f} cm off the service joints"
     # the character went along the path: the last root is near the path end (ground plane)
     end = np.array(_maya_axes(PATH_CM[-1], up))
@@ -372,3 +372,16 @@ def test_install_places_a_self_contained_client(tmp_path):
     env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
     subprocess.run([sys.executable, "-c", probe, str(scripts), str(ROOT / "tests" / "maya_fake"),
                     str(ROOT / "tests")], check=True, env=env, cwd=str(tmp_path))
+
+
+def test_menu_entries_open_the_window_and_refuse_a_second_skeleton(scene, running_server):
+    _setup(running_server)
+    maya_ui.install_menu()
+    items = {v["label"]: v["command"] for v in scene.ui.values()
+             if v["kind"] == "menuItem" and v["parent"] == maya_ui.MENU}
+    items["Locomotion..."]()
+    assert maya_ui.WINDOW in scene.ui
+    n_joints = sum(n.type == "joint" for n in scene.nodes.values())
+    items["Create PFNN skeleton"]()
+    assert "'Hips' already exists" in scene.dialogs[-1]["message"]
+    assert sum(n.type == "joint" for n in scene.nodes.values()) == n_joints == 31

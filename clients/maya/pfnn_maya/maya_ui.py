@@ -66,14 +66,20 @@ def _status(text: str) -> None:
     cmds.text(C["status"], edit=True, label=text)
 
 
-def on_create_skeleton(*_):
+def _create_skeleton(settings: Settings) -> str | None:
     try:
-        root = workflow.create_skeleton(read_settings())
+        root = workflow.create_skeleton(settings)
     except UserError as err:
         maya_keys.show_error(str(err))
-        return
-    cmds.textFieldButtonGrp(C["root"], edit=True, text=root)
-    _status(f"created the PFNN skeleton under {root.split('|')[-1]}")
+        return None
+    maya_keys.show_info(f"created the PFNN skeleton: {root.split('|')[-1]}")
+    return root
+
+
+def on_create_skeleton(*_):
+    root = _create_skeleton(read_settings())
+    if root:
+        cmds.textFieldButtonGrp(C["root"], edit=True, text=root)
 
 
 def on_generate(*_):
@@ -148,14 +154,5 @@ def install_menu() -> str:
         cmds.deleteUI(MENU)
     cmds.menu(MENU, label="PFNN", parent="MayaWindow", tearOff=True)
     cmds.menuItem(label="Locomotion...", command=lambda *_: show(), parent=MENU)
-    cmds.menuItem(label="Create PFNN skeleton", command=on_create_skeleton_from_menu, parent=MENU)
+    cmds.menuItem(label="Create PFNN skeleton", command=lambda *_: _create_skeleton(Settings()), parent=MENU)
     return MENU
-
-
-def on_create_skeleton_from_menu(*_):
-    try:
-        root = workflow.create_skeleton(Settings())
-    except UserError as err:
-        maya_keys.show_error(str(err))
-        return
-    maya_keys.show_info(f"created the PFNN skeleton under {root.split('|')[-1]}")
