@@ -1,0 +1,154 @@
+"""The whole client against a real server process: create the character, draw a curve, animate."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import bpy
+import pytest
+
+from pfnn_locomotion.client import dcc_core as core
+
+from .conftest import installed_module
+from .test_character import HAS_MESH, dead_target
+from .test_keying import TOLERANCE_M, channelbag, max_head_error_m
+from .test_scene_read import curve_object
+
+
+def set_up(scene, points=((0, 0, 0), (1.5, -1.5, 0), (3.0, -1.0, 0)), with_mesh=False):
+    assert bpy.ops.pfnn.create_character(with_mesh=with_mesh) == {"FINISHED"}
+    scene.pfnn.path = curve_object("BEZIER", list(points))
+    scene.frame_set(1)
+    return scene.pfnn.armature
+
+
+def pfnn_actions():
+    return [a for a in bpy.data.actions if a.get("pfnn_locomotion")]
+
+
+def test_animated_bones_sit_on_the_services_joints_at_every_checked_frame(live, server):
+    arm = set_up(live, with_mesh=HAS_MESH)
+    live.frame_set(11)
+    request = installed_module().prepare_request(bpy.context).request  # what the operator sends
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    with server.client() as client:
+        result = client.animate(request).characters[0]
+    F = result.frame_count
+    assert F > 60 and live.pfnn.result_frames == F and live.pfnn.result_start == 11
+    action = arm.animation_data.action
+    assert {len(fc.keyframe_points) for fc in channelbag(action).fcurves} == {F}
+    assert len(channelbag(action).fcurves) == 3 + 4 * core.N_JOINTS
+    assert max_head_error_m(arm, result, [0, F // 4, F // 2, 3 * F // 4, F - 1], first_frame=11) < TOLERANCE_M
+    # and it walked the path: from the curve's start to near its end
+    sk = core.SkeletonDef.bundled()
+    heads = installed_module("scene_read").pose_bone_world_heads_m(arm, sk.names,
+                                                                    bpy.context.evaluated_depsgraph_get())
+    assert math.dist(heads[0][:2], (3.0, -1.0)) < 0.5
+
+
+def test_undo_takes_the_animation_back_in_one_step(live):
+    set_up(live)
+    bpy.ops.ed.undo_push(message="scene ready")
+    # as from a button: the second argument asks for the operator's undo push, as the UI does
+    assert bpy.ops.pfnn.animate_along_path("EXEC_DEFAULT", True) == {"FINISHED"}
+    assert pfnn_actions() and bpy.data.objects["PFNN Character"].animation_data.action is not None
+    bpy.ops.ed.undo()
+    arm = bpy.data.objects["PFNN Character"]
+    assert not pfnn_actions()
+    assert arm.animation_data is None or arm.animation_data.action is None
+    assert "path" in bpy.data.objects  # only the animation went
+    assert all(tuple(pb.rotation_quaternion) == (1.0, 0.0, 0.0, 0.0) for pb in arm.pose.bones)
+    bpy.ops.ed.redo()
+    assert pfnn_actions()
+
+
+def test_a_second_run_replaces_the_action(live):
+    arm = set_up(live)
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    first, first_frames = arm.animation_data.action, live.pfnn.result_frames
+    live.pfnn.path = curve_object("POLY", [(0, 0, 0), (0.0, -1.0, 0)], name="short path")
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    assert pfnn_actions() == [first] and arm.animation_data.action == first
+    second_frames = live.pfnn.result_frames
+    assert second_frames < first_frames
+    assert {len(fc.keyframe_points) for fc in channelbag(first).fcurves} == {second_frames}
+
+
+def scene_state():
+    return ({o.name for o in bpy.data.objects}, {a.name for a in bpy.data.actions},
+            [tuple(pb.rotation_quaternion) + tuple(pb.location)
+             for o in bpy.data.objects if o.type == "ARMATURE" for pb in o.pose.bones],
+            [(o.name, o.animation_data.action if o.animation_data else None) for o in bpy.data.objects])
+
+
+def test_a_dead_server_leaves_the_scene_unchanged_with_a_report_that_says_what_to_do(scene, prefs):
+    prefs.server = target = dead_target()
+    set_up(scene)
+    before = scene_state()
+    with pytest.raises(RuntimeError, match=f"No PFNN server answers at {target}: start one with "
+                                           f"'pfnn-locomotion serve --port {target.split(':')[1]}'"):
+        bpy.ops.pfnn.animate_along_path()
+    assert scene_state() == before
+
+
+def test_a_bad_scene_is_reported_before_any_call(live):
+    set_up(live)
+    live.render.fps, live.render.fps_base = 24000, 1001
+    before = scene_state()
+    with pytest.raises(RuntimeError, match="23.976 fps is not supported: set the scene to one of 24, 25, 30"):
+        bpy.ops.pfnn.animate_along_path()
+    live.render.fps, live.render.fps_base = 24, 1.0
+    live.pfnn.path = None
+    with pytest.raises(RuntimeError, match="pick a path curve"):
+        bpy.ops.pfnn.animate_along_path()
+    assert scene_state() == before
+
+
+def test_output_follows_the_scene_frame_rate(live, server):
+    set_up(live)
+    live.render.fps = 24
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    frames_24 = live.pfnn.result_frames
+    live.render.fps = 60
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    assert abs(frames_24 / live.pfnn.result_frames - 24 / 60) < 0.03
+
+
+def test_terrain_is_uploaded_once_and_walked_on(live):
+    arm = set_up(live)
+    bpy.ops.mesh.primitive_plane_add(size=12.0, location=(1.5, -1.0, 0.4))
+    live.pfnn.terrain = bpy.context.object
+    conn = installed_module().current_connection(bpy.context)
+    uploads = conn.uploads
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    assert conn.uploads == uploads + 1
+    live.frame_set(live.pfnn.result_frames // 2)
+    sk = core.SkeletonDef.bundled()
+    heads = installed_module("scene_read").pose_bone_world_heads_m(arm, sk.names,
+                                                                    bpy.context.evaluated_depsgraph_get())
+    feet = min(heads[j][2] for j in (4, 5, 9, 10))
+    assert 0.3 < feet < 0.55 and 1.1 < heads[0][2] < 1.6  # on the 0.4 m ground, hips about 0.9 m above it
+
+
+def test_the_background_job_reports_progress_and_cancels_mid_stream(live):
+    set_up(live, points=((0, 0, 0), (4.0, -4.0, 0), (8.0, 0, 0), (12.0, -4.0, 0)))
+    session = installed_module("session")
+    prepared = installed_module().prepare_request(bpy.context)
+    conn = installed_module().current_connection(bpy.context)
+
+    job = session.AnimateJob(conn, prepared.request).start()
+    assert job.wait(120) and job.error is None, job.message()
+    assert job.frames_total > 0 and job.fraction == pytest.approx(1.0, abs=0.05)
+    assert job.response.characters[0].frame_count > 0
+
+    job = session.AnimateJob(conn, prepared.request).start()
+    give_up = time.monotonic() + 60
+    while job.frames_done == 0 and not job.done and time.monotonic() < give_up:
+        time.sleep(0.005)
+    job.cancel()
+    assert job.wait(60)
+    if job.error is None:
+        pytest.skip("the server finished before the cancel reached it")
+    assert job.error.code == "CANCELLED" and job.message() == "Cancelled. The scene is unchanged"
