@@ -45,9 +45,7 @@ def server_env(extra: dict | None = None) -> dict:
 
 def serve_command() -> list[str]:
     """argv that starts `pfnn-locomotion serve` from this source tree (add the serve options)."""
-    if (SERVICE_DIR / "pfnn_locomotion" / "cli.py").exists():
-        return [sys.executable, "-m", "pfnn_locomotion", "serve"]
-    return [sys.executable, "-m", "pfnn_locomotion.server"]  # until the CLI lands
+    return [sys.executable, "-m", "pfnn_locomotion", "serve"]
 
 
 class ServerProcess:

@@ -143,38 +143,32 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         return engine
 
     # --- RPCs -------------------------------------------------------------------------------------------
-    def GetSkeleton(self, request, context):
-        call = _Call(self, "GetSkeleton", context)
-        reply = pb.Skeleton()
+    def _answer(self, method: str, context, work, empty):
+        """One unary call: `work(call)` gives the reply; any failure becomes the call's status."""
+        call = _Call(self, method, context)
+        reply = empty
         try:
-            reply = self._ready_engine().skeleton_proto()
+            reply = work(call)
         except Exception as exc:
             call.fail(exc)
         call.finish()
         return reply
+
+    def GetSkeleton(self, request, context):
+        return self._answer("GetSkeleton", context, lambda call: self._ready_engine().skeleton_proto(),
+                            pb.Skeleton())
 
     def GetServerInfo(self, request, context):
-        call = _Call(self, "GetServerInfo", context)
-        reply = pb.ServerInfo()
-        try:
+        def work(call):
             engine = self._ready_engine()
-            reply = pb.ServerInfo(version=__version__, weights_sha256=engine.weights_sha256, modes=MODES,
-                                  gaits=engine.server_info_gaits(), limits=limits_proto(self.limits),
-                                  internal_fps=60, output_fps=OUTPUT_FPS)
-        except Exception as exc:
-            call.fail(exc)
-        call.finish()
-        return reply
+            return pb.ServerInfo(version=__version__, weights_sha256=engine.weights_sha256, modes=MODES,
+                                 gaits=engine.server_info_gaits(), limits=limits_proto(self.limits),
+                                 internal_fps=60, output_fps=OUTPUT_FPS)
+        return self._answer("GetServerInfo", context, work, pb.ServerInfo())
 
     def PutTerrain(self, request_iterator, context):
-        call = _Call(self, "PutTerrain", context)
-        reply = pb.TerrainRef()
-        try:
-            reply = self._put_terrain(request_iterator, call)
-        except Exception as exc:
-            call.fail(exc)
-        call.finish()
-        return reply
+        return self._answer("PutTerrain", context, lambda call: self._put_terrain(request_iterator, call),
+                            pb.TerrainRef())
 
     def _put_terrain(self, chunks, call: _Call) -> pb.TerrainRef:
         from google.protobuf.message import DecodeError
@@ -208,24 +202,21 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         return pb.TerrainRef(terrain_id=terrain_id, triangles=triangles, already_cached=already)
 
     def Animate(self, request, context):
-        call = _Call(self, "Animate", context)
-        reply = pb.AnimateResponse()
-        try:
-            engine = self._admit(request, call)
-            with self.jobs.slot(context.is_active, _deadline_seconds(context)):
-                reply = engine.animate(request, cancel=lambda: not context.is_active(),
-                                       terrain_resolver=self._resolve_terrain)
-            call.fields["character_frames"] = reply.stats.character_frames
-            size = reply.ByteSize()
-            if size > self.limits.max_message_bytes:
-                reply = pb.AnimateResponse()
-                raise ServiceError("RESOURCE_EXHAUSTED",
-                                   f"characters: the response would be {size} bytes, over this server's limit "
-                                   f"of {self.limits.max_message_bytes}; use AnimateStream, or send fewer "
-                                   f"characters per request")
-        except Exception as exc:
-            call.fail(exc)
-        call.finish()
+        return self._answer("Animate", context, lambda call: self._animate(request, context, call),
+                            pb.AnimateResponse())
+
+    def _animate(self, request, context, call: _Call) -> pb.AnimateResponse:
+        engine = self._admit(request, call)
+        with self.jobs.slot(context.is_active, _deadline_seconds(context)):
+            reply = engine.animate(request, cancel=lambda: not context.is_active(),
+                                   terrain_resolver=self._resolve_terrain)
+        call.fields["character_frames"] = reply.stats.character_frames
+        size = reply.ByteSize()
+        if size > self.limits.max_message_bytes:
+            raise ServiceError("RESOURCE_EXHAUSTED",
+                               f"characters: the response would be {size} bytes, over this server's limit "
+                               f"of {self.limits.max_message_bytes}; use AnimateStream, or send fewer "
+                               f"characters per request")
         return reply
 
     def AnimateStream(self, request, context):
@@ -407,13 +398,3 @@ def run(args) -> int:
     log_event("stopped", rc=outcome["rc"])
     return outcome["rc"]
 
-
-def main(argv=None) -> int:
-    """`python -m pfnn_locomotion.server`: the same as `pfnn-locomotion serve`."""
-    p = argparse.ArgumentParser(prog="pfnn-locomotion serve", description=__doc__.splitlines()[0])
-    add_arguments(p)
-    return run(p.parse_args(argv))
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
