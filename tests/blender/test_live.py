@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
+import os
+import subprocess
 import time
 
 import bpy
 import pytest
+from google.protobuf import json_format
 
 from pfnn_locomotion.client import dcc_core as core
 
-from .conftest import installed_module
+from .conftest import ROOT, installed_module, server_fixtures
 from .test_character import HAS_MESH, dead_target
 from .test_keying import TOLERANCE_M, channelbag, max_head_error_m
 from .test_scene_read import curve_object
@@ -152,3 +155,39 @@ def test_the_background_job_reports_progress_and_cancels_mid_stream(live):
     if job.error is None:
         pytest.skip("the server finished before the cancel reached it")
     assert job.error.code == "CANCELLED" and job.message() == "Cancelled. The scene is unchanged"
+
+
+@pytest.mark.skipif(not os.environ.get("PFNN_SERVER_PYTHON"), reason="needs the main environment (PFNN_SERVER_PYTHON)")
+def test_the_engines_bvh_imports_with_blenders_importer_and_matches_the_keyed_character(live, tmp_path):
+    arm = set_up(live)
+    live.render.fps = 30
+    request = installed_module().prepare_request(bpy.context).request
+    request_json, bvh = tmp_path / "request.json", tmp_path / "anim.bvh"
+    request_json.write_text(json_format.MessageToJson(request))
+    subprocess.run([os.environ["PFNN_SERVER_PYTHON"], "-m", "pfnn_locomotion", "animate", str(request_json),
+                    "--out", str(bvh)], env=server_fixtures.server_env(), cwd=str(ROOT), check=True,
+                   timeout=300, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    frames = live.pfnn.result_frames
+
+    before = set(bpy.data.objects)
+    # BVH is Y up in centimetres: the importer's default axes (-Z forward, Y up) and 1/100 give Blender's space
+    assert bpy.ops.import_anim.bvh(filepath=str(bvh), global_scale=0.01, frame_start=1, use_fps_scale=False,
+                                   update_scene_fps=False, update_scene_duration=False, rotate_mode="NATIVE",
+                                   axis_forward="-Z", axis_up="Y") == {"FINISHED"}
+    (imported,) = set(bpy.data.objects) - before
+    assert imported.type == "ARMATURE"
+    action = imported.animation_data.action
+    assert int(action.frame_range[1]) == frames  # the same number of frames, starting at 1
+    names = core.SkeletonDef.bundled().names
+    scene_read = installed_module("scene_read")
+    worst, hips = 0.0, []
+    for f in (1, frames // 3, 2 * frames // 3, frames):
+        live.frame_set(f)
+        depsgraph = bpy.context.evaluated_depsgraph_get()
+        ours = scene_read.pose_bone_world_heads_m(arm, names, depsgraph)
+        theirs = scene_read.pose_bone_world_heads_m(imported, names, depsgraph)
+        worst = max(worst, max(math.dist(a, b) for a, b in zip(ours, theirs)))
+        hips.append(theirs[0])
+    assert worst < TOLERANCE_M
+    assert math.dist(hips[0], hips[-1]) > 2.0  # the imported motion walks the 3 m path
