@@ -128,6 +128,7 @@ class AnimateJob:
     def run(self):
         try:
             self.skeleton = self.conn.skeleton()
+            self.conn.server_info()  # cached: the panel's frame estimate uses its gait speeds from now on
             if self.terrain is not None:
                 self.request.terrain.CopyFrom(self.conn.terrain_reference(self.terrain))
             if self._cancel.is_set():

@@ -191,3 +191,51 @@ def test_the_engines_bvh_imports_with_blenders_importer_and_matches_the_keyed_ch
         hips.append(theirs[0])
     assert worst < TOLERANCE_M
     assert math.dist(hips[0], hips[-1]) > 2.0  # the imported motion walks the 3 m path
+
+
+def test_gait_segments_from_the_panel_reach_the_server_and_the_estimate_is_close(live):
+    set_up(live, points=((0, 0, 0), (3.0, -3.0, 0), (6.0, 0, 0)))
+    live.render.fps = 30
+    assert bpy.ops.pfnn.check_server() == {"FINISHED"}  # the panel's estimate then uses the server's speeds
+    bpy.ops.pfnn.segment_add()
+    bpy.ops.pfnn.segment_add()
+    jog = live.pfnn.segments[1]
+    jog.gait, jog.start_unit, jog.start_percent, jog.speed_scale = "JOG", "PERCENT", 50.0, 1.2
+    request = installed_module().prepare_request(bpy.context).request
+    segs = request.characters[0].segments
+    length = core.polyline_length(list(request.characters[0].path_xz_cm))
+    assert [(s.gait, round(s.start_cm, 3), round(s.end_cm, 3)) for s in segs] == \
+        [(2, 0.0, round(length / 2, 3)), (3, round(length / 2, 3), round(length, 3))]
+    assert segs[1].speed_scale == pytest.approx(1.2)
+    estimate, _, exact = installed_module("ui").expected_frames(bpy.context)
+    assert exact
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    frames = live.pfnn.result_frames
+    assert abs(estimate - frames) < 0.2 * frames
+    live.pfnn.segments.clear()
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    assert live.pfnn.result_frames > frames  # walking all the way takes longer than jogging half of it
+
+
+def test_starting_from_the_current_pose_sends_it(live):
+    arm = set_up(live)
+    live.pfnn.use_current_pose = True
+    request = installed_module().prepare_request(bpy.context).request
+    pose = list(request.characters[0].joint_positions_cm)
+    assert len(pose) == 3 * core.N_JOINTS
+    assert pose[1] == pytest.approx(100 * arm.pose.bones["Hips"].head.z + 100 * arm.location.z, abs=1e-3)
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+
+
+def test_a_wrong_token_is_reported_and_the_scene_is_unchanged(scene, prefs, tmp_path):
+    token_file = tmp_path / "token"
+    token_file.write_text("the-right-token\n")
+    with server_fixtures.ServerProcess("--token-file", str(token_file), token="the-right-token") as secured:
+        prefs.server, prefs.token = secured.target, "a-wrong-token"
+        set_up(scene)
+        before = scene_state()
+        with pytest.raises(RuntimeError, match=f"The server at {secured.target} refused the token"):
+            bpy.ops.pfnn.animate_along_path()
+        assert scene_state() == before
+        prefs.token = "the-right-token"
+        assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
