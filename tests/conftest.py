@@ -10,10 +10,17 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SHARED = ROOT.parent / "shared" / "pfnn"
-if str(ROOT / "service") not in sys.path:
-    sys.path.insert(0, str(ROOT / "service"))
+for p in (ROOT / "service", ROOT):
+    if str(p) not in sys.path:
+        sys.path.insert(0, str(p))
 if not os.environ.get("PFNN_WEIGHTS") and SHARED.is_dir():
     os.environ["PFNN_WEIGHTS"] = str(SHARED)
+
+
+# One module for the server fixtures whichever way a test imports them (one shared server per run).
+import tests.server_fixtures as _server_fixtures  # noqa: E402
+
+sys.modules.setdefault("server_fixtures", _server_fixtures)
 
 
 @pytest.fixture(scope="session")

@@ -230,19 +230,41 @@ class Engine:
         return raws, timed_out, step_t
 
     # ---- post-processing
-    def finish(self, p: Prepared, raw: dict, terrain, timed_out: bool) -> pb.CharacterResult:
+    def finish_all(self, prepared: list[Prepared], raws: list[dict], terrain, timed_out) -> list:
+        """Rotations fitted to the pose, foot IK and FK for all characters at once (their frames side by
+        side), then per character: output frame rate, continuous quaternions, the result message."""
         sk = self.skeleton
-        sc = p.spec.scale
-        root_q = quat.from_yaw(raw["yaw"])  # [T,4]
-        g_rot = quat.mul(root_q[:, None], quat.from_network_expmap(raw["rot"].reshape(-1, 31, 3)))
-        positions = np.stack([raw["j_xz"].real, raw["j_y"], raw["j_xz"].imag], -1)  # [T,31,3] network scale
+        lengths = np.array([len(r["yaw"]) for r in raws])
+        ends = np.cumsum(lengths)
+        bounds = list(zip(ends - lengths, ends))
+        cat = {k: np.concatenate([r[k] for r in raws]) for k in raws[0]}
+        scale = np.repeat([p.spec.scale for p in prepared], lengths)
+        g_rot = quat.mul(quat.from_yaw(cat["yaw"])[:, None], quat.from_network_expmap(cat["rot"].reshape(-1, 31, 3)))
+        positions = np.stack([cat["j_xz"].real, cat["j_y"], cat["j_xz"].imag], -1)  # [N,31,3] network scale
         g_rot = sk_mod.fit_rotations_to_positions(sk, g_rot, positions)
         local = sk_mod.global_to_local(sk, g_rot)
         hips = positions[:, 0].copy()
-        if p.spec.foot_ik:
+        use_ik = [i for i, p in enumerate(prepared) if p.spec.foot_ik]
+        if use_ik:
+            rows = np.concatenate([np.arange(*bounds[i]) for i in use_ik])
+            sub_ends = np.cumsum(lengths[use_ik])
+            sub_scale = scale[rows]
+
             def heights_net(xz):
-                return terrain.heights(xz * sc) / sc
-            local, hips = ik.solve(sk, hips, local, raw["contacts"], heights_net)
+                sc = sub_scale.reshape((-1,) + (1,) * (xz.ndim - 1))
+                return terrain.heights(xz * sc) / sc[..., 0]
+            local[rows], hips[rows] = ik.solve(sk, hips[rows], local[rows], cat["contacts"][rows], heights_net,
+                                               list(zip(sub_ends - lengths[use_ik], sub_ends)))
+        results = []
+        for i, p in enumerate(prepared):
+            a, b = bounds[i]
+            results.append(self._result(p, {k: v[a:b] for k, v in cat.items()}, hips[a:b], local[a:b],
+                                        bool(timed_out[i])))
+        return results
+
+    def _result(self, p: Prepared, raw: dict, hips, local, timed_out: bool) -> pb.CharacterResult:
+        sk = self.skeleton
+        sc = p.spec.scale
         root = np.stack([raw["root"].real, raw["root_h"], raw["root"].imag], -1)
         fps = p.spec.output_fps
         series = {"root": root * sc, "hips": hips * sc, "yaw": np.unwrap(raw["yaw"]), "contacts": raw["contacts"],
@@ -250,23 +272,21 @@ class Engine:
         series = resample(series, fps)
         local = quat.make_continuous(series["local"], axis=0)
         _, joints = sk_mod.forward_kinematics(sk, series["hips"], local, sk.rest_translation_cm * sc)
-        F = len(local)
         progress = np.maximum(series["progress"] - p.lead_in_cm, 0.0)
         warnings = []
         if timed_out:
             warnings.append("did not reach the end of the path in time; check the path for spots the character "
                             "cannot pass (very sharp turns, steep terrain)")
-        return pb.CharacterResult(
-            id=p.spec.id, fps=fps, frame_count=F,
-            root_position_cm=series["root"].astype(np.float32).reshape(-1).tolist(),
-            root_yaw_rad=(np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi).astype(np.float32).tolist(),
-            joint_positions_cm=joints.astype(np.float32).reshape(-1).tolist(),
-            joint_rotations=local.astype(np.float32).reshape(-1).tolist(),
-            contacts=np.clip(series["contacts"], 0, 1).astype(np.float32).reshape(-1).tolist(),
-            phase_rad=np.mod(series["phase"], 2 * np.pi).astype(np.float32).tolist(),
-            path_distance_cm=progress.astype(np.float32).tolist(),
-            warnings=warnings,
-            bone_offsets_cm=(sk.rest_translation_cm * sc).astype(np.float32).reshape(-1).tolist())
+        res = pb.CharacterResult(id=p.spec.id, fps=fps, frame_count=len(local), warnings=warnings)
+        res.root_position_cm[:] = _floats(series["root"])
+        res.root_yaw_rad[:] = _floats(np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi)
+        res.joint_positions_cm[:] = _floats(joints)
+        res.joint_rotations[:] = _floats(local)
+        res.contacts[:] = _floats(np.clip(series["contacts"], 0, 1))
+        res.phase_rad[:] = _floats(np.mod(series["phase"], 2 * np.pi))
+        res.path_distance_cm[:] = _floats(progress)
+        res.bone_offsets_cm[:] = _floats(sk.rest_translation_cm * sc)
+        return res
 
     # ---- entry points
     def animate(self, request, progress: Callable | None = None, cancel: Callable | None = None,
@@ -274,7 +294,7 @@ class Engine:
         t0 = time.perf_counter()
         prepared, terrain, loop_terrain = self.prepare(request, terrain_resolver)
         raws, timed_out, step_t = self.run(prepared, loop_terrain, progress, cancel)
-        results = [self.finish(p, r, terrain, t) for p, r, t in zip(prepared, raws, timed_out)]
+        results = self.finish_all(prepared, raws, terrain, timed_out)
         stats = pb.AnimateStats(character_frames=int(sum(len(r["yaw"]) for r in raws)),
                                 seconds=time.perf_counter() - t0, network_seconds=step_t,
                                 weights_sha256=self.weights_sha256)
@@ -316,6 +336,11 @@ class Engine:
                 yield pb.AnimateEvent(chunk=pb.FrameChunk(character_index=ci, first_frame=first,
                                                           frames=slice_result(res, first, first + chunk_frames)))
         yield pb.AnimateEvent(done=resp.stats)
+
+
+def _floats(arr) -> list:
+    """float32-rounded values as a Python list (the fast path into a repeated float field)."""
+    return np.asarray(arr, np.float32).reshape(-1).tolist()
 
 
 PER_FRAME = {"root_position_cm": 3, "root_yaw_rad": 1, "joint_positions_cm": 93, "joint_rotations": 124,

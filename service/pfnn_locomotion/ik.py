@@ -53,57 +53,69 @@ def two_joint(a, b, c, t, a_gr, b_gr, a_lr, b_lr, eps=0.01):
     return quat.normalize(quat.mul(quat.mul(a_lr, r0), r2)), quat.normalize(quat.mul(b_lr, r1))
 
 
-def foot_anchor_offsets(heel, toe, contacts):
-    """Per frame, how far to move each foot so its locked joint stays where it touched down.
+def _leg_offsets(heel, toe, hc, tc):
+    """One leg of one animation: `heel`, `toe` `[T,3]`, contacts `hc`, `tc` `[T]` bool -> offsets `[T,3]`.
 
-    `heel`, `toe` `[T,2,3]` animated positions of both feet; `contacts [T,4]`. Returns offsets `[T,2,3]`."""
+    Loops over contact intervals (a few per second), not frames."""
     T = len(heel)
-    off = np.zeros((T, 2, 3))
-    lock_pos = np.zeros((2, 3))
-    locked = np.zeros(2, bool)
-    anchor_is_toe = np.zeros(2, bool)
-    fade = np.zeros((2, 3))  # offset being faded out after a release
-    fade_w = np.zeros(2)
+    off = np.zeros((T, 3))
+    inc = hc | tc
+    edges = np.flatnonzero(np.diff(np.r_[0, inc.astype(np.int8), 0]))
+    starts, ends = edges[::2], edges[1::2]
+    carry_from, carry_end = None, -1
+    for k, (a, b) in enumerate(zip(starts, ends)):
+        carry = np.zeros(3)
+        if carry_from is not None and a < carry_end + FADE_FRAMES:
+            carry = carry_from * max(0.0, 1.0 - (a - carry_end + 1) / FADE_FRAMES)
+        if hc[a]:
+            lift = np.flatnonzero(~hc[a:b])
+            h_end = a + (lift[0] if len(lift) else b - a)
+            off[a:h_end] = heel[a] + carry - heel[a:h_end]
+            toe_lock = toe[h_end] + off[h_end - 1] if h_end < b else None
+        else:
+            h_end = a
+            toe_lock = toe[a] + carry
+        if h_end < b:
+            off[h_end:b] = toe_lock - toe[h_end:b]
+        # Release: fade the last offset out, up to the next touchdown.
+        nxt = starts[k + 1] if k + 1 < len(starts) else T
+        n = min(FADE_FRAMES, nxt - b)
+        if n > 0:
+            w = 1.0 - np.arange(1, n + 1) / FADE_FRAMES
+            off[b:b + n] = off[b - 1] * w[:, None]
+        carry_from, carry_end = off[b - 1].copy(), b
+    return off
+
+
+def foot_anchor_offsets(heel, toe, contacts, bounds=None):
+    """How far to move each foot, per frame, so its locked joint stays where it touched down.
+
+    `heel`, `toe` `[N,2,3]` animated positions of both feet, `contacts [N,4]`; `bounds` splits the frames
+    into separate animations (`[(start, end), ...]`; locks never cross them). Returns offsets `[N,2,3]`;
+    the vertical part is zero (locks hold a foot horizontally, the terrain clamp comes after).
+    While the heel is down the heel is held; when the heel lifts with the toe still down, the toe is held
+    from there on (the foot rolls over it); on release the hold fades out over `FADE_FRAMES`."""
+    N = len(heel)
+    bounds = bounds or [(0, N)]
+    off = np.zeros((N, 2, 3))
     hc = contacts[:, [0, 2]] > CONTACT_THRESHOLD
     tc = contacts[:, [1, 3]] > CONTACT_THRESHOLD
-    for f in range(T):
+    for a, b in bounds:
         for leg in range(2):
-            if locked[leg]:
-                keep = hc[f, leg] if not anchor_is_toe[leg] else tc[f, leg]
-                if not keep and not anchor_is_toe[leg] and tc[f, leg]:
-                    # Heel lifts while the toe stays down: pivot onto the toe, continuing the current offset.
-                    anchor_is_toe[leg] = True
-                    lock_pos[leg] = toe[f, leg] + off[f - 1, leg]
-                    keep = True
-                if not keep:
-                    locked[leg] = False
-                    fade[leg] = off[f - 1, leg]
-                    fade_w[leg] = 1.0
-            if not locked[leg] and (hc[f, leg] or tc[f, leg]):
-                locked[leg] = True
-                anchor_is_toe[leg] = not hc[f, leg]
-                prev = off[f - 1, leg] * fade_w[leg] if f else np.zeros(3)
-                lock_pos[leg] = (toe if anchor_is_toe[leg] else heel)[f, leg] + prev
-                fade_w[leg] = 0.0
-            if locked[leg]:
-                anchor = toe[f, leg] if anchor_is_toe[leg] else heel[f, leg]
-                off[f, leg] = lock_pos[leg] - anchor
-            elif fade_w[leg] > 0:
-                fade_w[leg] = max(0.0, fade_w[leg] - 1.0 / FADE_FRAMES)
-                off[f, leg] = fade[leg] * fade_w[leg]
-    # Locks hold the foot horizontally; its height stays the animated one (the terrain clamp comes after).
+            off[a:b, leg] = _leg_offsets(heel[a:b, leg], toe[a:b, leg], hc[a:b, leg], tc[a:b, leg])
     off[..., 1] = 0.0
     return off
 
 
-def solve(sk, hips, local, contacts, heights_fn):
-    """Foot IK over a whole animation. `hips [T,3]`, `local [T,31,4]`, `contacts [T,4]`,
-    `heights_fn(xz[...,2]) -> [...]` (network scale). Returns new (local rotations, hips)."""
+def solve(sk, hips, local, contacts, heights_fn, bounds=None):
+    """Foot IK over whole animations. `hips [N,3]`, `local [N,31,4]`, `contacts [N,4]`,
+    `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`.
+    Returns new (local rotations, hips)."""
     local = np.array(local, np.float64)
     g_rot, g_pos = S.forward_kinematics(sk, hips, local)
     heel = g_pos[:, [S.HEEL_L, S.HEEL_R]]
     toe = g_pos[:, [S.TOE_L, S.TOE_R]]
-    off = foot_anchor_offsets(heel, toe, contacts)
+    off = foot_anchor_offsets(heel, toe, contacts, bounds)
     target_heel = heel + off
     target_toe = toe + off
     # Keep heel and toe above the ground (on slopes the network's feet follow the mean trajectory height).
@@ -111,7 +123,7 @@ def solve(sk, hips, local, contacts, heights_fn):
     ground_toe = heights_fn(target_toe[..., [0, 2]])
     lift = np.maximum(np.maximum(ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
                                  ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]), 0.0)
-    lift = _smooth_lift(lift)
+    lift = np.concatenate([_smooth_lift(lift[a:b]) for a, b in (bounds or [(0, len(lift))])])
     target_heel[..., 1] += lift
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         foot_global = g_rot[:, heel_j].copy()

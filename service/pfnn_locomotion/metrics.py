@@ -122,3 +122,95 @@ def mocap_positions(names, parents, offsets_cm, root_cm, local_rot, scale=5.644)
     order = [names.index(n) for n in sk.names]
     _, pos = forward_kinematics(sk, root_cm * scale, local_rot[:, order], np.asarray(offsets_cm)[order] * scale)
     return pos
+
+
+# ---- helpers for the quality table (benchmarks/quality.py) and its tests
+
+STAND_TOL_CM = 1.0  # a stand pause is "reached" within this distance of its spot
+
+
+def despike(x: np.ndarray) -> np.ndarray:
+    """Median of each frame and its two neighbours (first and last frame kept), for mocap `[F,...]`: removes
+    the clips' single-frame joint glitches and leaves smooth motion unchanged (a monotone stretch is its own
+    3-median)."""
+    x = np.asarray(x, np.float64)
+    out = x.copy()
+    if len(x) >= 3:
+        out[1:-1] = np.median(np.stack([x[:-2], x[1:-1], x[2:]]), 0)
+    return out
+
+
+def gait_pieces(segments, length_cm: float) -> list:
+    """The path as consecutive `(gait, start_cm, end_cm)` pieces: the given segments (tuples of name, start,
+    end), gaps filled with walk (as the engine does); stand segments stay as zero-length pieces."""
+    pieces, at = [], 0.0
+    for gait, a, b in segments:
+        if a > at + STAND_TOL_CM:
+            pieces.append(("walk", at, a))
+        pieces.append((gait, a, b))
+        at = max(at, b)
+    if at < length_cm - STAND_TOL_CM:
+        pieces.append(("walk", at, length_cm))
+    return pieces
+
+
+def gait_change_frames(progress_cm, segments, length_cm: float) -> list[int]:
+    """Frames where the requested gait changes, from the progress along the path `[F]` (cm): the first frame
+    past each boundary between moving pieces of different gaits, and for each stand pause the frame it is
+    reached and the frame it is left (a pause at the very start or end adds only one of them)."""
+    prog = np.asarray(progress_cm, np.float64)
+    pieces = gait_pieces(segments, length_cm)
+    frames = []
+
+    def first_at(d):
+        hit = np.flatnonzero(prog >= d)
+        return int(hit[0]) if hit.size else None
+
+    prev = None
+    for gait, a, b in pieces:
+        if gait == "stand":
+            if a > STAND_TOL_CM:
+                frames.append(first_at(a - STAND_TOL_CM))
+            if a < length_cm - STAND_TOL_CM:
+                frames.append(first_at(a + STAND_TOL_CM))
+        elif prev is not None and prev != "stand" and prev != gait:
+            frames.append(first_at(a))
+        prev = gait
+    return sorted({f for f in frames if f is not None})
+
+
+def crossing_frame(progress_cm, distance_cm: float) -> float | None:
+    """Fractional frame at which the progress `[F]` first reaches `distance_cm` (linear between frames)."""
+    prog = np.asarray(progress_cm, np.float64)
+    hit = np.flatnonzero(prog >= distance_cm)
+    if not hit.size:
+        return None
+    i = int(hit[0])
+    if i == 0:
+        return 0.0
+    step = prog[i] - prog[i - 1]
+    return float(i - 1 + (distance_cm - prog[i - 1]) / step) if step > 0 else float(i)
+
+
+def cadence_and_speed(root_xz, contacts, mask, fps: int = 60, min_frames: int = 30) -> dict | None:
+    """Steps per second and mean horizontal root speed (m/s) over the frames in `mask [F]`, taken as
+    contiguous stretches of at least `min_frames`; None when there are none."""
+    mask = np.asarray(mask, bool)
+    edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
+    steps = dist = frames = 0.0
+    for a, b in zip(edges[::2], edges[1::2]):
+        if b - a < min_frames:
+            continue
+        steps += cadence_steps_per_s(contacts[a:b], fps) * (b - a) / fps
+        dist += float(np.sum(np.linalg.norm(np.diff(root_xz[a:b], axis=0), axis=-1)))
+        frames += b - a - 1
+    if frames == 0:
+        return None
+    return {"cadence_steps_per_s": steps / ((frames + 1) / fps), "speed_mps": dist / frames * fps / 100.0}
+
+
+def fk_mismatch_cm(joints, local_rot, offsets_cm) -> float:
+    """Largest distance between the returned joint positions `[F,31,3]` and FK of the returned local rotations
+    `[F,31,4]` with the returned bone offsets `[31,3]` (rotations and positions must tell the same motion)."""
+    _, pos = forward_kinematics(default_skeleton(), joints[:, 0], local_rot, offsets_cm)
+    return float(np.abs(pos - joints).max())

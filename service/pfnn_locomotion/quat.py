@@ -11,14 +11,15 @@ def normalize(q):
 
 def mul(a, b):
     """Hamilton product `a * b` (apply b, then a)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack([
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    ], axis=-1)
+    a, b = np.broadcast_arrays(np.asarray(a, np.float64), np.asarray(b, np.float64))
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(a.shape)
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def conj(q):
@@ -27,10 +28,19 @@ def conj(q):
 
 def rotate(q, v):
     """Rotate vectors `v[...,3]` by `q[...,4]` (broadcasting)."""
-    w = q[..., :1]
-    u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    q, v = np.asarray(q, np.float64), np.asarray(v, np.float64)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
+    # t = 2 * cross(u, v); v' = v + w t + cross(u, t)
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    shape = np.broadcast_shapes(q.shape[:-1], v.shape[:-1]) + (3,)
+    out = np.empty(shape)
+    out[..., 0] = vx + w * tx + (y * tz - z * ty)
+    out[..., 1] = vy + w * ty + (z * tx - x * tz)
+    out[..., 2] = vz + w * tz + (x * ty - y * tx)
+    return out
 
 
 def from_yaw(yaw_rad):
@@ -118,9 +128,10 @@ def slerp(a, b, t):
 def make_continuous(q, axis=0):
     """Flip signs along `axis` (time) so consecutive quaternions lie in one hemisphere (no DCC flips)."""
     q = np.moveaxis(np.array(q, np.float64), axis, 0)
-    for t in range(1, len(q)):
-        flip = np.sum(q[t] * q[t - 1], axis=-1, keepdims=True) < 0
-        q[t] = np.where(flip, -q[t], q[t])
+    if len(q) > 1:
+        step = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0)
+        sign = np.concatenate([np.ones((1,) + step.shape[1:]), np.cumprod(step, axis=0)])
+        q = q * sign[..., None]
     return np.moveaxis(q, 0, axis)
 
 

@@ -57,17 +57,20 @@ def default_skeleton() -> Skeleton:
 def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=None):
     """Global rotations `[...,31,4]` and positions `[...,31,3]` from the root (joint 0) world position
     `[...,3]` and local rotations `[...,31,4]`; joint 0's local rotation is its global one."""
-    offsets = sk.rest_translation_cm if offsets_cm is None else offsets_cm
+    offsets = sk.rest_translation_cm if offsets_cm is None else np.asarray(offsets_cm, np.float64)
     local_rotation = np.asarray(local_rotation, np.float64)
-    g_rot = np.empty_like(local_rotation)
-    g_pos = np.empty(local_rotation.shape[:-1] + (3,))
-    g_rot[..., 0, :] = local_rotation[..., 0, :]
-    g_pos[..., 0, :] = root_position
+    lead = local_rotation.shape[:-2]
+    # Joint-major, contiguous per joint: the loop below touches one joint's frames at a time.
+    loc = np.ascontiguousarray(np.moveaxis(local_rotation, -2, 0))
+    g_rot = np.empty_like(loc)
+    g_pos = np.empty(loc.shape[:-1] + (3,))
+    g_rot[0] = loc[0]
+    g_pos[0] = np.broadcast_to(root_position, lead + (3,))
     for j in range(1, N_JOINTS):
         p = sk.parents[j]
-        g_rot[..., j, :] = quat.mul(g_rot[..., p, :], local_rotation[..., j, :])
-        g_pos[..., j, :] = g_pos[..., p, :] + quat.rotate(g_rot[..., p, :], offsets[j])
-    return g_rot, g_pos
+        g_rot[j] = quat.mul(g_rot[p], loc[j])
+        g_pos[j] = g_pos[p] + quat.rotate(g_rot[p], offsets[j])
+    return np.moveaxis(g_rot, 0, -2), np.moveaxis(g_pos, 0, -2)
 
 
 def global_to_local(sk: Skeleton, global_rotation):

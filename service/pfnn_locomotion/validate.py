@@ -58,11 +58,15 @@ class CharacterSpec:
     previous_pose: np.ndarray | None
 
 
+MAX_COORD_CM = 1e7  # 100 km: anything farther out is a unit mistake, not a scene
+
+
 def _finite(values: np.ndarray, field: str):
-    bad = ~np.isfinite(values)
+    bad = ~np.isfinite(values) | (np.abs(values) > MAX_COORD_CM)
     if bad.any():
         i = int(np.argmax(bad))
-        raise RequestError(field, f"value {i} is {values[i]}: every number must be finite")
+        raise RequestError(field, f"value {i} is {values[i]}: every number must be finite and within "
+                                  f"+-{MAX_COORD_CM:.0e} cm (check the scene's units)")
 
 
 def _pose(values, field: str) -> np.ndarray | None:
@@ -95,6 +99,10 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
     if length < 1.0:
         raise RequestError(f"{f}.path_xz_cm", f"is {length:.3f} cm long; a path must be at least 1 cm long")
     opts = ch.options
+    fastest = max(gaits.NATURAL_SPEED.values()) * gaits.USER_SPEED_SCALE_RANGE[1] * (float(ch.scale) or 1.0)
+    if length / fastest > limits.max_frames:
+        raise RequestError(f"{f}.path_xz_cm", f"is {length:.0f} cm long: at least {length / fastest:.0f} frames at "
+                                              f"60 fps, the limit is {limits.max_frames}; shorten or split the path")
     if opts.mode not in MODE_NAMES:
         raise RequestError(f"{f}.options.mode", f"unknown value {opts.mode}; use PHASE_MODE_CONSTANT, "
                                                 "PHASE_MODE_LINEAR or PHASE_MODE_CUBIC")

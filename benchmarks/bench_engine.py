@@ -1,0 +1,80 @@
+"""End-to-end engine throughput: whole requests through `Engine.animate`, next to the network alone.
+
+    python benchmarks/bench_engine.py [--json FILE] [--modes constant,cubic]
+
+Rows: 1 character x 1000 frames per mode (frames per second), and 16/64/256 characters on different paths
+(character-frames per second). `network_only_char_frames_per_s` is `Network.evaluate` alone on the same
+batch size and mode with phases advancing as in the run, timed in the same process. JSON:
+`{"rows": [{"mode", "characters", "frames", "char_frames_per_s", "network_only_char_frames_per_s"}]}`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from pfnn_locomotion.animate import Engine
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+from pfnn_locomotion.scenes import character
+
+WALK_SPEED = 1.76
+
+
+def request(n_chars: int, frames: int, mode: str) -> pb.AnimateRequest:
+    """n characters walking straight, side by side, each long enough for about `frames` frames."""
+    length = WALK_SPEED * (frames - 150)  # start and stop take about 150 frames of the total
+    chars = [character([[150.0 * i, 0.0], [150.0 * i + 40.0 * np.sin(i), length]], [("walk", 0, length)],
+                       id=f"c{i}", mode=mode) for i in range(n_chars)]
+    return pb.AnimateRequest(characters=chars)
+
+
+def network_only(engine, batch, frames, mode):
+    rng = np.random.default_rng(0)
+    w = engine.network.weights
+    x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((batch, 342))).astype(np.float32)
+    p = rng.uniform(0, 2 * np.pi, batch)
+    engine.network.evaluate(x, p, mode)
+    t0 = time.perf_counter()
+    for _ in range(frames):
+        engine.network.evaluate(x, p, mode)
+        p = np.mod(p + 2 * np.pi * 0.0146, 2 * np.pi)
+    return batch * frames / (time.perf_counter() - t0)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json")
+    ap.add_argument("--weights")
+    ap.add_argument("--modes", default="constant,linear,cubic")
+    ap.add_argument("--batches", default="16,64,256")
+    args = ap.parse_args()
+    engine = Engine(args.weights)
+    modes = args.modes.split(",")
+    plans = [(m, 1, 1000) for m in modes] + [(m, int(b), 400) for m in modes for b in args.batches.split(",")]
+    rows = []
+    engine.animate(request(2, 200, modes[0]))  # warm up
+    for mode, n, frames in plans:
+        req = request(n, frames, mode)
+        t0 = time.perf_counter()
+        resp = engine.animate(req)
+        el = time.perf_counter() - t0
+        cf = resp.stats.character_frames
+        steps = max(c.frame_count for c in resp.characters)
+        rows.append({"mode": mode, "characters": n, "frames": steps, "char_frames_per_s": round(cf / el, 1),
+                     "loop_char_frames_per_s": round(cf / resp.stats.network_seconds, 1),
+                     "network_only_char_frames_per_s": round(network_only(engine, n, min(steps, 300), mode), 1)})
+    print(f"{'mode':9} {'chars':>5} {'frames':>6} {'char-frames/s':>14} {'loop only':>10} {'network only':>13} {'share':>6}")
+    for r in rows:
+        print(f"{r['mode']:9} {r['characters']:5d} {r['frames']:6d} {r['char_frames_per_s']:14.0f} "
+              f"{r['loop_char_frames_per_s']:10.0f} {r['network_only_char_frames_per_s']:13.0f} "
+              f"{r['char_frames_per_s'] / r['network_only_char_frames_per_s']:6.2f}")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump({"rows": rows}, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
