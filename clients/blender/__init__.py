@@ -325,16 +325,15 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         ui.redraw(context)
 
     def modal(self, context, event):
-        if event.type == "ESC" and event.value == "PRESS":
-            self._job.cancel()
-        if event.type != "TIMER":
-            return {"RUNNING_MODAL"} if event.type == "ESC" else {"PASS_THROUGH"}
+        step = session.modal_step(self._job, event.type, event.value)
+        if step == "pass":
+            return {"PASS_THROUGH"}
         context.window_manager.progress_update(self._job.fraction)
         if context.workspace is not None:
             context.workspace.status_text_set(
                 f"PFNN: {self._job.frames_done}/{self._job.frames_total or '?'} frames (Esc to cancel)")
         ui.redraw(context)
-        if not self._job.done:
+        if step == "wait":
             return {"RUNNING_MODAL"}
         self._cleanup(context)
         return self._finish(context)

@@ -151,3 +151,17 @@ class AnimateJob:
 
     def message(self) -> str:
         return explain(self.error, self.conn.target) if self.error is not None else ""
+
+
+def modal_step(job: AnimateJob, event_type: str, event_value: str) -> str:
+    """What a modal operator polling `job` does with one UI event: "pass" it on, "wait" (keep running:
+    redraw the progress), or "finish" (the job is done: apply or report). Esc cancels the job; the
+    operator then waits for the call to stop, so the scene is only touched once, by "finish"."""
+    if event_type == "ESC":
+        if event_value == "PRESS":
+            job.cancel()
+        return "wait"
+    if event_type != "TIMER":
+        return "pass"
+    return "finish" if job.done else "wait"
+

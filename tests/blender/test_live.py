@@ -239,3 +239,24 @@ def test_a_wrong_token_is_reported_and_the_scene_is_unchanged(scene, prefs, tmp_
         assert scene_state() == before
         prefs.token = "the-right-token"
         assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+
+
+def test_the_modal_loop_waits_on_timers_passes_other_events_and_esc_cancels(live):
+    """The event logic of the modal operator (which runs only with a UI event loop) on a real stream."""
+    set_up(live, points=((0, 0, 0), (4.0, -4.0, 0), (8.0, 0, 0), (12.0, -4.0, 0)))
+    session = installed_module("session")
+    prepared = installed_module().prepare_request(bpy.context)
+    job = session.AnimateJob(installed_module().current_connection(bpy.context), prepared.request).start()
+    assert session.modal_step(job, "MOUSEMOVE", "NOTHING") == "pass"
+    give_up = time.monotonic() + 60
+    while job.frames_done == 0 and not job.done and time.monotonic() < give_up:
+        assert session.modal_step(job, "TIMER", "NOTHING") == "wait"
+        time.sleep(0.005)
+    assert session.modal_step(job, "ESC", "PRESS") == "wait"
+    while session.modal_step(job, "TIMER", "NOTHING") != "finish":
+        assert time.monotonic() < give_up
+        time.sleep(0.01)
+    if job.error is None:
+        pytest.skip("the server finished before the cancel reached it")
+    assert job.error.code == "CANCELLED"
+    assert pfnn_actions() == []
