@@ -46,14 +46,16 @@ rm -rf "$rootfs"/var/lib/apt/lists/* "$rootfs"/var/cache/apt/*.bin "$rootfs"/var
 # Same apt sources as the host's Debian mirror, so `apt-get install` in a Dockerfile stage works.
 printf 'deb %s bookworm main\ndeb %s bookworm-updates main\n' "$mirror" "$mirror" > "$rootfs/etc/apt/sources.list"
 # Ask the image itself, not the host, whether it is what the Dockerfile expects.
-chroot "$rootfs" /bin/sh -c 'python3.11 --version && python --version && pip --version && python -m venv --help >/dev/null && test -x /usr/bin/tini' >&2 \
-    || die "the bootstrapped root filesystem lacks python3.11/python/pip/venv/tini"
+versions=$(chroot "$rootfs" /bin/sh -c 'python3.11 --version && python --version && pip --version && python -m venv --help >/dev/null && test -x /usr/bin/tini && command -v useradd' 2>&1) \
+    || { printf '%s\n' "$versions" >&2; die "the bootstrapped root filesystem lacks python3.11/python/pip/venv/tini/useradd"; }
+log "  $(printf '%s' "$versions" | head -1), $(printf '%s' "$versions" | sed -n 3p | cut -d' ' -f1-2)"
 
 log "importing as $image"
 tar -C "$rootfs" --numeric-owner -cf - . | podman import \
     --change 'ENV PATH=/usr/local/sbin:/usr/local/bin:/usr/sbin:/usr/bin:/sbin:/bin' \
     --change 'ENV LANG=C.UTF-8' \
     --change 'CMD ["python3"]' \
-    - "$image" >/dev/null
+    - "$image" >/dev/null 2>"$rootfs.import.log" || { cat "$rootfs.import.log" >&2; die "podman import failed"; }
+rm -f "$rootfs.import.log"
 podman tag "$image" docker.io/library/python:3.11-slim
 log "base image $image ready in $(( $(date +%s) - start ))s ($(podman image inspect --format '{{.Size}}' "$image" | awk '{printf "%.0f MB", $1/1e6}'))"

@@ -23,7 +23,7 @@ need_tools() {
     log "installing Debian packages: ${missing[*]}"
     if [ -z "${_PFNN_APT_UPDATED:-}" ]; then
         apt-get update -qq >/dev/null || die "apt-get update failed"
-        _PFNN_APT_UPDATED=1
+        export _PFNN_APT_UPDATED=1
     fi
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null \
         || die "apt-get install ${missing[*]} failed"

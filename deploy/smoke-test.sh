@@ -48,7 +48,7 @@ for d in "${PFNN_WEIGHTS_DIR:-}" "$repo/../shared/pfnn" /work/shared/pfnn; do
 done
 [ -n "$weights" ] || die "no PFNN weights found: set PFNN_WEIGHTS_DIR to a weights directory or data root"
 log "weights: $weights (mounted read-only at /weights)"
-tools=(podman:podman runc:runc openssl:openssl python3:python3)
+tools=(podman:podman runc:runc openssl:openssl python3:python3 debootstrap:debootstrap ss:iproute2)
 [ "$network" = slirp4netns ] && tools+=(slirp4netns:slirp4netns)
 need_tools "${tools[@]}"
 setup_podman
@@ -91,6 +91,13 @@ openssl rand -hex 24 > "$work/secrets/token"
 chmod 755 "$work" "$work/secrets" "$work/client"; chmod 644 "$work/secrets/"*
 cp "$here/smoke/smoke_client.py" "$here/smoke/request.json" "$work/secrets/tls.crt" "$work/secrets/token" "$work/client/"
 chmod 644 "$work/client/"*
+
+if [ -n "$(find "$weights/" \( -type f ! -perm -o=r \) -o \( -type d ! -perm -o=rx \) | head -1)" ]; then
+    # the container's uid 10001 must read them, as a Kubernetes volume with fsGroup would allow
+    log "some weight files are not world-readable: using a readable copy"
+    cp -r "$weights/." "$work/weights" && chmod -R a+rX "$work/weights"
+    weights=$work/weights
+fi
 
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
 run_args=(-d --name "$name"

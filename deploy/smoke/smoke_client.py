@@ -1,6 +1,7 @@
 """Client half of deploy/smoke-test.sh: one Animate call through the published port, checked.
 
-Runs in a throw-away container of the image under test (so the host needs no Python packages) with the
+The first call uses the generated stubs directly (and checks that a call without the token is refused),
+the batch goes through the package's LocomotionClient and the streaming RPC. Runs in a throw-away container of the image under test (so the host needs no Python packages) with the
 host network, i.e. it reaches the server only through the port published on 127.0.0.1.
 
   python smoke_client.py --target 127.0.0.1:PORT --ca tls.crt --token-file token --request request.json
@@ -89,13 +90,21 @@ def main() -> int:
             c.CopyFrom(request.characters[0])
             c.id = f"walker-{i}"
             c.path_xz_cm[:] = [v + (200.0 * i if k % 2 == 0 else 0.0) for k, v in enumerate(c.path_xz_cm)]
+        # through the package's own client and the streaming RPC (progress events, then frame chunks)
+        from pfnn_locomotion.client import LocomotionClient
+
+        client = LocomotionClient(args.target, token=token, tls=args.ca, server_name=args.server_name)
+        events = []
         start = time.perf_counter()
-        reply = stub.Animate(batch, timeout=args.timeout, metadata=auth)
+        reply = client.animate(batch, progress=events.append, timeout=args.timeout)
         wall = time.perf_counter() - start
+        if not events:
+            return fail("batch: the stream sent no progress event")
         if len(reply.characters) != args.batch:
             return fail(f"batch: expected {args.batch} characters, got {len(reply.characters)}")
         cf = reply.stats.character_frames
-        print(f"smoke-client: batch of {args.batch}: {cf} character-frames (60 fps) in {wall:.2f} s wall "
+        print(f"smoke-client: batch of {args.batch} via LocomotionClient + AnimateStream ({len(events)} progress "
+              f"events): {cf} character-frames (60 fps) in {wall:.2f} s wall "
               f"= {cf / wall:.0f} character-frames/s (server: {reply.stats.seconds:.2f} s, network "
               f"{reply.stats.network_seconds:.2f} s)")
         summary.update(batch=args.batch, batch_character_frames=cf, batch_seconds=round(wall, 3),
