@@ -161,13 +161,17 @@ def test_progress_events_and_cancel(engine):
 
 
 def test_stream_events_reassemble_to_the_unary_result(engine):
-    from pfnn_locomotion.animate import merge_chunks
+    from pfnn_locomotion.client.remote import StreamAssembler
     req = pb.AnimateRequest(characters=[character([[0, 0], [0, 400]], [("walk", 0, 400)])])
     unary = engine.animate(req).characters[0]
     events = list(engine.animate_events(req, chunk_frames=100))
     kinds = [e.WhichOneof("event") for e in events]
     assert kinds[0] == "progress" and kinds[-1] == "done" and "chunk" in kinds
-    merged = merge_chunks([e.chunk for e in events if e.WhichOneof("event") == "chunk"])[0]
+    asm = StreamAssembler(1)
+    for e in events:
+        if e.WhichOneof("event") == "chunk":
+            asm.add(e.chunk)
+    merged = asm.response().characters[0]
     assert merged.SerializeToString() == unary.SerializeToString()
 
 

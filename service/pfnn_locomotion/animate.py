@@ -21,6 +21,7 @@ from .geometry import path as path_mod
 from .geometry import terrain as terrain_mod
 from .network import MODES, shared_network
 from .plan import Segment, build_plan
+from .frames import FRAME_FIELDS
 from .proto import locomotion_pb2 as pb
 from .validate import CharacterSpec, Limits, validate_request
 
@@ -343,38 +344,16 @@ def _floats(arr) -> list:
     return np.asarray(arr, np.float32).reshape(-1).tolist()
 
 
-PER_FRAME = {"root_position_cm": 3, "root_yaw_rad": 1, "joint_positions_cm": 93, "joint_rotations": 124,
-             "contacts": 4, "phase_rad": 1, "path_distance_cm": 1}
-
-
 def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:
     """Frames [a, b) of a result (the first slice also carries warnings and bone offsets)."""
     b = min(b, res.frame_count)
     part = pb.CharacterResult(id=res.id, fps=res.fps, frame_count=res.frame_count)
-    for name, width in PER_FRAME.items():
+    for name, width in FRAME_FIELDS.items():
         getattr(part, name).extend(getattr(res, name)[a * width:b * width])
     if a == 0:
         part.warnings.extend(res.warnings)
         part.bone_offsets_cm.extend(res.bone_offsets_cm)
     return part
-
-
-def merge_chunks(chunks: list[pb.FrameChunk]) -> list[pb.CharacterResult]:
-    """Reassemble the per-character results of a stream (chunks in any order)."""
-    by_char: dict[int, list] = {}
-    for ch in chunks:
-        by_char.setdefault(ch.character_index, []).append(ch)
-    out = []
-    for ci in sorted(by_char):
-        parts = sorted(by_char[ci], key=lambda c: c.first_frame)
-        res = pb.CharacterResult(id=parts[0].frames.id, fps=parts[0].frames.fps, frame_count=parts[0].frames.frame_count)
-        for c in parts:
-            for name in PER_FRAME:
-                getattr(res, name).extend(getattr(c.frames, name))
-            res.warnings.extend(c.frames.warnings)
-            res.bone_offsets_cm.extend(c.frames.bone_offsets_cm)
-        out.append(res)
-    return out
 
 
 def resample(series: dict, fps: int) -> dict:

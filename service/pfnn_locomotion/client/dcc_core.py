@@ -383,7 +383,7 @@ def joint_world_positions_blender(result, frame: int):
 GAIT_NAMES = ("STAND", "WALK", "JOG", "CROUCH", "JUMP")  # the contract's Gait values 1..5, in order
 MODE_NAMES = ("CONSTANT", "LINEAR", "CUBIC")              # PhaseMode 1..3
 # Fallback natural speeds (cm per 60 fps frame) for the frame-count estimate before the server was asked.
-FALLBACK_SPEED_CM_PER_FRAME = {"WALK": 2.3, "JOG": 4.5, "CROUCH": 1.3, "JUMP": 4.5, "STAND": 0.0}
+FALLBACK_SPEED_CM_PER_FRAME = {"WALK": 1.76, "JOG": 2.87, "CROUCH": 1.69, "JUMP": 2.81, "STAND": 0.0}  # gaits.py
 
 
 @dataclasses.dataclass

@@ -17,6 +17,7 @@ from typing import Callable, Iterator
 
 import grpc
 
+from ..frames import FRAME_FIELDS
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
 
@@ -60,7 +61,7 @@ def _terrain_id_of(request: pb.AnimateRequest) -> str | None:
     return None
 
 
-class _Assembler:
+class StreamAssembler:
     """Puts a stream's frame chunks back together into one AnimateResponse (same as the unary reply)."""
 
     def __init__(self, n_characters: int):
@@ -78,8 +79,7 @@ class _Assembler:
             self.seen[i] = True
             return
         # Later chunks carry frame arrays; the header (id, fps, total frames, offsets) stays the first's.
-        for name in ("root_position_cm", "root_yaw_rad", "joint_positions_cm", "joint_rotations", "contacts",
-                     "phase_rad", "path_distance_cm"):
+        for name in FRAME_FIELDS:
             getattr(result, name).extend(getattr(frames, name))
         if not result.bone_offsets_cm:
             result.bone_offsets_cm.extend(frames.bone_offsets_cm)
@@ -228,7 +228,7 @@ class LocomotionClient:
 
     def _animate_stream(self, request, progress, cancel, timeout) -> pb.AnimateResponse:
         call = self.animate_events(request, timeout)
-        assembler = _Assembler(len(request.characters))
+        assembler = StreamAssembler(len(request.characters))
         events: Iterator[pb.AnimateEvent] = call
         for event in events:
             if cancel is not None and cancel():
