@@ -16,16 +16,26 @@ from .errors import Cancelled, RequestError
 
 
 def _progress_bar(label: str):
+    """A progress line on stderr: redrawn in place on a terminal, every 10% in a log."""
     start = time.perf_counter()
+    tty = sys.stderr.isatty()
+    last = {"t": 0.0, "decile": -1}
 
     def show(p):
         total = max(p.frames_total, 1)
+        final = p.frames_done >= total and p.characters_done >= p.characters_total
+        now = time.perf_counter()
+        decile = int(10 * p.frames_done / total)
+        if not final and ((tty and now - last["t"] < 0.1) or (not tty and decile == last["decile"])):
+            return
+        last["t"], last["decile"] = now, decile
         width = 30
         filled = int(width * min(p.frames_done / total, 1.0))
         rate = p.frames_done / max(time.perf_counter() - start, 1e-9)
-        sys.stderr.write(f"\r{label} [{'#' * filled}{'.' * (width - filled)}] {p.frames_done}/{total} frames "
-                         f"({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)")
-        if p.frames_done >= total and p.characters_done >= p.characters_total:
+        cr = "\r" if tty else ""
+        sys.stderr.write(f"{cr}{label} [{'#' * filled}{'.' * (width - filled)}] {p.frames_done}/{total} "
+                         f"frames ({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)")
+        if final or not tty:
             sys.stderr.write("\n")
         sys.stderr.flush()
     return show
@@ -200,6 +210,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from .client import RemoteError
     from .weights import WeightsError
     args = build_parser().parse_args(argv)
     try:
@@ -207,6 +218,9 @@ def main(argv=None) -> int:
     except (RequestError, WeightsError) as exc:
         sys.stderr.write(f"\nerror: {exc}\n")
         return 2
+    except RemoteError as exc:
+        sys.stderr.write(f"\nerror from {getattr(args, 'server', 'the server')}: {exc}\n")
+        return 1
     except Cancelled:
         sys.stderr.write("\ncancelled\n")
         return 130
