@@ -30,6 +30,7 @@ RUN set -eu; \
     for v in PIP_CERT PIP_INDEX_URL PIP_EXTRA_INDEX_URL; do eval "[ -n \"\${$v}\" ] || unset $v"; done; \
     /opt/pfnn/bin/pip install --no-deps . ; \
     /opt/pfnn/bin/pip check; \
+    /opt/pfnn/bin/python -m pip uninstall -q -y pip setuptools wheel; \
     install -m 0755 deploy/healthcheck.py /opt/pfnn/bin/pfnn-healthcheck; \
     install -m 0755 deploy/entrypoint.sh /opt/pfnn/bin/pfnn-entrypoint; \
     sed -i '1s|.*|#!/opt/pfnn/bin/python|' /opt/pfnn/bin/pfnn-healthcheck; \

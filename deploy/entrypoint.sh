@@ -1,14 +1,19 @@
 #!/bin/sh
 # Container entrypoint (run by tini as PID 1, which forwards SIGTERM). Checks the mounts, optionally
 # fetches the weights, then execs the CLI so that the server itself receives the signals.
-#   PFNN_FETCH_WEIGHTS=1   when /weights holds no weights, download the public release into /cache first
+#   PFNN_FETCH_WEIGHTS=1       when /weights holds no weights, download the public release into /cache first
+#   PFNN_WEIGHTS_BASE_URL=URL  fetch from this mirror instead of the pinned upstream commit
 set -eu
 
 if [ "${1:-}" = serve ]; then
     if [ ! -f "${PFNN_WEIGHTS:-/weights}/Xmean.bin" ] && [ ! -f "${PFNN_WEIGHTS:-/weights}/network/pfnn/Xmean.bin" ]; then
         if [ "${PFNN_FETCH_WEIGHTS:-0}" = 1 ]; then
             echo "pfnn-entrypoint: no weights in ${PFNN_WEIGHTS:-/weights}; fetching the public release into ${PFNN_CACHE:-/cache}" >&2
-            pfnn-locomotion weights fetch
+            if [ -n "${PFNN_WEIGHTS_BASE_URL:-}" ]; then
+                pfnn-locomotion weights fetch --base-url "$PFNN_WEIGHTS_BASE_URL"
+            else
+                pfnn-locomotion weights fetch
+            fi
         else
             echo "pfnn-entrypoint: no weights in ${PFNN_WEIGHTS:-/weights}. Fix: mount a verified copy there" \
                  "(podman run -v /path/to/pfnn:/weights:ro ...), or set PFNN_FETCH_WEIGHTS=1 to download it" >&2

@@ -18,7 +18,7 @@
 #                               host (the server then binds 127.0.0.1:PORT, never 0.0.0.0)
 #   PFNN_SMOKE_READY_TIMEOUT    seconds to wait for SERVING (default 420: the first start exports ONNX models)
 #   PFNN_SMOKE_KEEP=1           keep the image (and print the container's log) at the end
-#   PFNN_SMOKE_IMAGE            image tag to build (default localhost/pfnn-locomotion:smoke)
+#   PFNN_SMOKE_IMAGE            image tag to build (default localhost/pfnn-locomotion:smoke-<pid>)
 #   PFNN_SMOKE_RUN_ARGS         extra `podman run` options for the server, e.g. "--cpus 1 --memory 1g"
 #   PFNN_SMOKE_BATCH            characters in the second, throughput-measuring request (default 16; 0: none)
 set -euo pipefail
@@ -29,7 +29,7 @@ repo=$(cd "$here/.." && pwd)
 
 t0=$(date +%s)
 step() { log "---- [$(( $(date +%s) - t0 ))s] $*"; }
-image=${PFNN_SMOKE_IMAGE:-localhost/pfnn-locomotion:smoke}
+image=${PFNN_SMOKE_IMAGE:-localhost/pfnn-locomotion:smoke-$$}
 network=${PFNN_SMOKE_NETWORK:-slirp4netns}
 ready_timeout=${PFNN_SMOKE_READY_TIMEOUT:-420}
 keep=${PFNN_SMOKE_KEEP:-0}
@@ -66,7 +66,7 @@ cleanup() {
     podman rm -f -t 0 "$name-client" >/dev/null 2>&1
     podman volume rm -f "$volume" >/dev/null 2>&1
     if [ "$keep" != 1 ]; then
-        podman rmi -f "$image" >/dev/null 2>&1
+        podman rmi "$image" >/dev/null 2>&1    # not -f: never remove another run's containers
         podman image prune -f >/dev/null 2>&1   # the build stage left behind (private storage root)
     fi
     [ -n "$work" ] && rm -rf "$work"

@@ -314,6 +314,11 @@ def test_entrypoint_refuses_an_unwritable_cache_and_execs_the_cli(tmp_path):
                         capture_output=True, text=True)
     assert ok.returncode == 0 and ok.stdout.strip() == "cli:serve --port 1"
     assert "no weights" in ok.stderr
+    fetch = subprocess.run(["sh", str(DEPLOY / "entrypoint.sh"), "serve"],
+                           env={**env, "PFNN_FETCH_WEIGHTS": "1", "PFNN_WEIGHTS_BASE_URL": "http://mirror/x"},
+                           capture_output=True, text=True)
+    assert fetch.returncode == 0
+    assert fetch.stdout.split("\n")[:2] == ["cli:weights fetch --base-url http://mirror/x", "cli:serve"]
     if os.geteuid() != 0:  # root writes anywhere
         ro = tmp_path / "ro"
         ro.mkdir(mode=0o555)

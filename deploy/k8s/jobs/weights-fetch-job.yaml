@@ -35,6 +35,8 @@ spec:
           env:
             - name: PFNN_CACHE
               value: /target
+            # - name: PFNN_WEIGHTS_BASE_URL   # a mirror of the upstream layout (data/..., demo/network/...)
+            #   value: http://mirror.internal/pfnn   (then use args: ["weights", "fetch", "--base-url", "$(PFNN_WEIGHTS_BASE_URL)"])
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true
