@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .geometry.path import resample
 from .skeleton import FOOT_JOINTS, default_skeleton, forward_kinematics
 
 MOCAP_CONTACT_DISP2 = 0.15  # cm^2 per frame: a mocap foot joint slower than this is in contact
@@ -192,10 +193,13 @@ def crossing_frame(progress_cm, distance_cm: float) -> float | None:
     return float(i - 1 + (distance_cm - prog[i - 1]) / step) if step > 0 else float(i)
 
 
-def cadence_and_speed(root_xz, contacts, mask, fps: int = 60, min_frames: int = 30) -> dict | None:
+def cadence_and_speed(root_xz, contacts, mask, fps: int = 60, min_frames: int = 30,
+                      debounce_frames: int = 3) -> dict | None:
     """Steps per second and mean horizontal root speed (m/s) over the frames in `mask [F]`, taken as
-    contiguous stretches of at least `min_frames`; None when there are none."""
+    contiguous stretches of at least `min_frames`; None when there are none. Contacts are debounced first
+    (`debounce_contacts`), so a flickering contact does not count as extra steps."""
     mask = np.asarray(mask, bool)
+    contacts = debounce_contacts(contacts, debounce_frames)
     edges = np.flatnonzero(np.diff(np.r_[0, mask.astype(np.int8), 0]))
     steps = dist = frames = 0.0
     for a, b in zip(edges[::2], edges[1::2]):
@@ -209,8 +213,38 @@ def cadence_and_speed(root_xz, contacts, mask, fps: int = 60, min_frames: int = 
     return {"cadence_steps_per_s": steps / ((frames + 1) / fps), "speed_mps": dist / frames * fps / 100.0}
 
 
+def distance_along_path(root_xz, path_xz, window_cm: float = 100.0) -> np.ndarray:
+    """Distance along the polyline `[N,2]` of its point nearest to each root position `[F,2]` (cm, to 0.5 cm),
+    searched within `window_cm` of the previous frame's answer, so a path that passes near itself again (a
+    circle, a square) is followed in order."""
+    pts, s = resample(np.asarray(path_xz, np.float64), 0.5)
+    out = np.empty(len(root_xz))
+    prev = 0.0
+    for f, p in enumerate(np.asarray(root_xz, np.float64)):
+        lo, hi = np.searchsorted(s, [prev - window_cm, prev + window_cm])
+        i = lo + int(np.argmin(np.sum((pts[lo:hi + 1] - p) ** 2, -1)))
+        prev = out[f] = s[i]
+    return out
+
+
 def fk_mismatch_cm(joints, local_rot, offsets_cm) -> float:
     """Largest distance between the returned joint positions `[F,31,3]` and FK of the returned local rotations
     `[F,31,4]` with the returned bone offsets `[31,3]` (rotations and positions must tell the same motion)."""
     _, pos = forward_kinematics(default_skeleton(), joints[:, 0], local_rot, offsets_cm)
     return float(np.abs(pos - joints).max())
+
+
+def debounce_contacts(contacts, min_frames: int) -> np.ndarray:
+    """Contacts `[F,4]` (bool) without flicker: gaps shorter than `min_frames` inside a contact are filled,
+    then contacts shorter than `min_frames` are dropped (mocap's speed-threshold contacts flicker when a
+    foot rolls or lands slowly)."""
+    c = np.asarray(contacts) > 0.5
+    out = c.copy()
+    for k in range(c.shape[1]):
+        for value in (False, True):  # fill short gaps, then drop short contacts
+            col = out[:, k]
+            edges = np.flatnonzero(np.diff(np.r_[~value, col == value, ~value].astype(np.int8)))
+            for a, b in zip(edges[::2], edges[1::2]):
+                if b - a < min_frames and a > 0 and b < len(col):
+                    col[a:b] = not value
+    return out

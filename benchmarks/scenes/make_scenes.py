@@ -1,0 +1,150 @@
+"""Writes the quality scenes of `docs/quality.md` (shared/docs) as AnimateRequest JSON (protobuf JSON mapping).
+
+    python benchmarks/scenes/make_scenes.py          # rewrites benchmarks/scenes/*.json
+
+Every scene is one request on flat ground or on a small synthetic heightfield; `foot_ik` is left unset
+(`benchmarks/quality.py` runs each scene with IK off and on). The rough-terrain scene is cut from the
+release's `hmap_001_smooth.txt` and is derived data, so it is not written here: `ROUGH` holds its
+definition and `rough_request()` builds it at run time from the data root.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from google.protobuf import json_format
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent.parent / "service"))
+
+from pfnn_locomotion.geometry.path import polyline_length  # noqa: E402
+from pfnn_locomotion.geometry.terrain import HeightfieldTerrain, load_reference_heightmap  # noqa: E402
+from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
+from pfnn_locomotion.scenes import character, heightfield_proto  # noqa: E402
+
+
+def _length(path) -> float:
+    return float(polyline_length(np.asarray(path, np.float64))[-1])
+
+
+def _request(chars, terrain=None) -> pb.AnimateRequest:
+    req = pb.AnimateRequest(characters=list(chars))
+    if terrain is not None:
+        req.terrain.CopyFrom(terrain)
+    return req
+
+
+def _walk(path, gait: str = "walk", **kw) -> pb.CharacterRequest:
+    path = np.round(np.asarray(path, np.float64), 1)
+    return character(path, [(gait, 0.0, _length(path))], **kw)
+
+
+def straight_walk():
+    return _request([_walk([[0, 0], [0, 1200]])])
+
+
+def circle():
+    t = np.linspace(0.0, 2 * np.pi, 121)
+    return _request([_walk(np.stack([300 - 300 * np.cos(t), 300 * np.sin(t)], -1))])
+
+
+def s_curve():
+    t = np.linspace(0.0, 1.0, 141)
+    return _request([_walk(np.stack([200 * np.sin(2 * np.pi * t), 1400 * t], -1))])
+
+
+def square():
+    return _request([_walk([[0, 0], [0, 400], [400, 400], [400, 0], [0, 0]])])
+
+
+def zigzag():
+    return _request([_walk([[150 * (k % 2), 150 * k] for k in range(7)])])  # 90-degree turns every 212 cm
+
+
+def gait_sequence():
+    """Stand, walk, jog, crouch, walk, stand on one straight path."""
+    segs = [dict(gait="stand", start_cm=0, end_cm=0, stand_seconds=1.5), ("walk", 0, 500), ("jog", 500, 1100),
+            ("crouch", 1100, 1600), ("walk", 1600, 2200),
+            dict(gait="stand", start_cm=2200, end_cm=2200, stand_seconds=1.5)]
+    return _request([character([[0, 0], [0, 2200]], segs)])
+
+
+def _slope(degrees: float, rise_cm: float):
+    """A ramp of `degrees` from z = 300 up to a plateau `rise_cm` high, walked straight up to the plateau."""
+    z = np.arange(-100.0, 1601.0, 10.0)
+    run = rise_cm / np.tan(np.radians(degrees))
+    h = np.tan(np.radians(degrees)) * np.clip(z - 300.0, 0.0, run)
+    terrain = HeightfieldTerrain(-200.0, -100.0, 10.0, np.tile(h[:, None], (1, 41)))
+    return _request([_walk([[0, 0], [0, 300 + run + 300]])], heightfield_proto(terrain))
+
+
+def slope_10():
+    return _slope(10.0, 100.0)
+
+
+def slope_30():
+    return _slope(30.0, 230.0)
+
+
+def crowd_64():
+    """64 characters on an 8 x 8 grid (5 m apart), each on its own smooth curve, gait and phase mode."""
+    rng = np.random.default_rng(64)
+    gaits_cycle, modes = ("walk", "jog", "walk", "crouch"), ("constant", "linear", "cubic")
+    chars = []
+    for i in range(64):
+        origin = np.array([500.0 * (i % 8), 500.0 * (i // 8)])
+        heading = rng.uniform(0, 2 * np.pi)
+        bend = rng.uniform(-0.004, 0.004)  # curvature, 1/cm (radius 250 cm or more)
+        length = rng.uniform(500, 900)
+        s = np.linspace(0, length, 41)
+        ang = heading + bend * s
+        steps = np.stack([np.sin(ang), np.cos(ang)], -1) * (s[1] - s[0])
+        path = origin + np.vstack([[0, 0], np.cumsum(steps[:-1], 0)])
+        chars.append(_walk(path, gaits_cycle[i % 4], id=f"c{i:02d}", mode=modes[i % 3]))
+    return _request(chars)
+
+
+def arrival():
+    """Walk, jog, walk; the ends of the first two segments have arrival frames the plan can meet (the walk a
+    little slower than natural, the jog a little faster)."""
+    segs = [dict(gait="walk", start_cm=0, end_cm=600, arrival_frame=390),
+            dict(gait="jog", start_cm=600, end_cm=1300, arrival_frame=620), ("walk", 1300, 1600)]
+    return _request([character([[0, 0], [0, 1600]], segs)])
+
+
+def jump():
+    return _request([character([[0, 0], [0, 1100]], [("jog", 0, 500), ("jump", 500, 650), ("jog", 650, 1100)])])
+
+
+SCENES = {f.__name__: f for f in (straight_walk, circle, s_curve, square, zigzag, gait_sequence, slope_10, slope_30,
+                                  crowd_64, arrival, jump)}
+
+# Rough terrain: a region of the release's heightmap (x, z ranges in its centred frame, cm), an S-curve across it.
+ROUGH = {"heightmap": "heightmaps/hmap_001_smooth.txt", "x_cm": (-700.0, 700.0), "z_cm": (-450.0, 450.0),
+         "path": lambda t: np.stack([-600.0 + 1200.0 * t, 250.0 * np.sin(2.0 * np.pi * t)], -1),
+         "segments": lambda d: [("walk", 0.0, 0.6 * d), ("jog", 0.6 * d, d)]}
+
+
+def rough_request(heightmap_file) -> pb.AnimateRequest:
+    """The rough-terrain scene from the release's heightmap file (its path on this machine)."""
+    full = load_reference_heightmap(heightmap_file)
+    c0, c1 = ((np.array(ROUGH["x_cm"]) - full.origin[0]) / full.cell).astype(int)
+    r0, r1 = ((np.array(ROUGH["z_cm"]) - full.origin[1]) / full.cell).astype(int)
+    cut = HeightfieldTerrain(full.origin[0] + c0 * full.cell, full.origin[1] + r0 * full.cell, full.cell,
+                             full.h[r0:r1 + 1, c0:c1 + 1])
+    path = np.round(ROUGH["path"](np.linspace(0.0, 1.0, 121)), 1)
+    return _request([character(path, ROUGH["segments"](_length(path)))], heightfield_proto(cut))
+
+
+def main():
+    for name, build in SCENES.items():
+        text = json_format.MessageToJson(build(), indent=1)
+        (HERE / f"{name}.json").write_text(text + "\n")
+        print(f"wrote {name}.json ({len(json.loads(text)['characters'])} characters)")
+
+
+if __name__ == "__main__":
+    main()
