@@ -243,7 +243,7 @@ def debounce_contacts(contacts, min_frames: int) -> np.ndarray:
     for k in range(c.shape[1]):
         for value in (False, True):  # fill short gaps, then drop short contacts
             col = out[:, k]
-            edges = np.flatnonzero(np.diff(np.r_[~value, col == value, ~value].astype(np.int8)))
+            edges = np.flatnonzero(np.diff(np.r_[False, col == value, False].astype(np.int8)))
             for a, b in zip(edges[::2], edges[1::2]):
                 if b - a < min_frames and a > 0 and b < len(col):
                     col[a:b] = not value
