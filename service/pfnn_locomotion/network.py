@@ -117,14 +117,29 @@ class Network:
         return self.weights.sha256
 
     def _run(self, sess, feeds: dict) -> np.ndarray:
-        """One session call through I/O binding into a fresh output buffer (half the cost of `run`)."""
-        binding = sess.io_binding()
+        """One session call through I/O binding (half the cost of `run`). Bindings with their input and
+        output buffers are kept per thread, session and batch size, so a call only copies the inputs in."""
+        rows = len(next(iter(feeds.values())))
+        cache = getattr(self._local, "bindings", None)
+        if cache is None:
+            cache = self._local.bindings = {}
+        key = (id(sess), rows)
+        bound = cache.get(key)
+        if bound is None:
+            if len(cache) > 256:
+                cache.clear()
+            buffers = {name: np.empty(arr.shape, np.float32) for name, arr in feeds.items()}
+            out = np.empty((rows, weights_mod.Y_DIM), np.float32)
+            binding = sess.io_binding()
+            for name, buf in buffers.items():
+                binding.bind_cpu_input(name, buf)
+            binding.bind_output("y", "cpu", 0, np.float32, out.shape, out.ctypes.data)
+            bound = cache[key] = (binding, buffers, out)
+        binding, buffers, out = bound
         for name, arr in feeds.items():
-            binding.bind_cpu_input(name, arr)
-        out = np.empty((len(next(iter(feeds.values()))), weights_mod.Y_DIM), np.float32)
-        binding.bind_output("y", "cpu", 0, np.float32, out.shape, out.ctypes.data)
-        sess.run_with_iobinding(binding)
-        return out
+            np.copyto(buffers[name], arr)
+        sess._sess.run_with_iobinding(binding._iobinding, None)
+        return out.copy()
 
     def evaluate(self, x: np.ndarray, phase_rad: np.ndarray, mode: str = "constant") -> np.ndarray:
         """`x[B,342]` float, `phase_rad[B]` -> `y[B,311]` float32."""
