@@ -11,13 +11,13 @@ services:
     build:
       context: ..
       dockerfile: deploy/Dockerfile
-    image: localhost/pfnn-locomotion:latest
+    image: ${PFNN_IMAGE:-localhost/pfnn-locomotion:latest}
     command: ["serve", "--host", "0.0.0.0", "--port", "50051", "--insecure",
               "--metrics-port", "9100", "--metrics-host", "0.0.0.0"]
     ports:
       # gRPC on this host's loopback only; PFNN_PUBLISH_ADDRESS=0.0.0.0 only together with compose.tls.yaml
-      - "${PFNN_PUBLISH_ADDRESS:-127.0.0.1}:50051:50051"
-      - "127.0.0.1:9100:9100"        # Prometheus /metrics
+      - "${PFNN_PUBLISH_ADDRESS:-127.0.0.1}:${PFNN_PORT:-50051}:50051"
+      - "127.0.0.1:${PFNN_METRICS_PORT:-9100}:9100"   # Prometheus /metrics
     volumes:
       # a verified copy of the PFNN release (a data root or its network/pfnn), read-only
       - type: bind
@@ -36,8 +36,9 @@ services:
     user: "10001:10001"
     cap_drop: ["ALL"]
     security_opt: ["no-new-privileges:true"]
-    ulimits:
+    ulimits:                         # both: podman replaces all its defaults when one is given
       nofile: {soft: 20000, hard: 20000}
+      nproc: {soft: 4096, hard: 4096}
     healthcheck:
       test: ["CMD", "pfnn-healthcheck"]
       interval: 15s

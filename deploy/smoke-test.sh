@@ -8,7 +8,9 @@
 #   4. animate one character through the published port (a client container on the host network);
 #      a call without the token must be refused
 #   5. SIGTERM: the server must drain and exit 0 within the grace period
-#   6. remove what it made (containers, volume, secrets, the image; the base image stays as a cache)
+#   6. compose.yaml with podman-compose: up, SERVING, published on 127.0.0.1 only, the real
+#      `pfnn-locomotion animate --server` through it, stop with exit 0, down
+#   7. remove what it made (containers, volumes, networks, secrets, the image; the base image stays as a cache)
 #
 # Usage: deploy/smoke-test.sh            (from anywhere; exit 0 = passed)
 # Environment:
@@ -20,6 +22,7 @@
 #   PFNN_SMOKE_KEEP=1           keep the image (and print the container's log) at the end
 #   PFNN_SMOKE_IMAGE            image tag to build (default localhost/pfnn-locomotion:smoke-<pid>)
 #   PFNN_SMOKE_RUN_ARGS         extra `podman run` options for the server, e.g. "--cpus 1 --memory 1g"
+#   PFNN_SMOKE_COMPOSE=0        skip the compose step
 #   PFNN_SMOKE_BATCH            characters in the second, throughput-measuring request (default 16; 0: none)
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
@@ -35,6 +38,7 @@ ready_timeout=${PFNN_SMOKE_READY_TIMEOUT:-420}
 keep=${PFNN_SMOKE_KEEP:-0}
 name=pfnn-smoke-$$
 volume=pfnn-smoke-cache-$$
+project=pfnnsmoke$$
 work=""
 
 [ "$(id -u)" = 0 ] || die "run as root (podman here runs rootful)"
@@ -50,6 +54,8 @@ done
 log "weights: $weights (mounted read-only at /weights)"
 tools=(podman:podman runc:runc openssl:openssl python3:python3 debootstrap:debootstrap ss:iproute2)
 [ "$network" = slirp4netns ] && tools+=(slirp4netns:slirp4netns)
+compose=${PFNN_SMOKE_COMPOSE:-1}
+[ "$compose" = 1 ] && tools+=(podman-compose:podman-compose)
 need_tools "${tools[@]}"
 setup_podman
 log "podman $(podman version --format '{{.Client.Version}}'), storage $PFNN_PODMAN_ROOT, network mode $network"
@@ -63,7 +69,12 @@ cleanup() {
         fi
         podman rm -f -t 0 "$name" >/dev/null 2>&1
     fi
-    podman rm -f -t 0 "$name-client" >/dev/null 2>&1
+    podman rm -f -t 0 "$name-client" "$name-cli" >/dev/null 2>&1
+    if [ "$compose" = 1 ] && [ -n "$work" ]; then
+        podman-compose -p "$project" -f "$here/compose.yaml" down >/dev/null 2>&1
+        podman volume rm -f "${project}_pfnn-cache" >/dev/null 2>&1
+        podman network rm -f "${project}_default" >/dev/null 2>&1
+    fi
     podman volume rm -f "$volume" >/dev/null 2>&1
     if [ "$keep" != 1 ]; then
         podman rmi "$image" >/dev/null 2>&1    # not -f: never remove another run's containers
@@ -166,3 +177,41 @@ code=$(timeout 60 podman wait "$name" 2>/dev/null) || die "the server did not ex
 log "exited with code $code in $(( $(date +%s) - term_start ))s"
 [ "$code" = 0 ] || die "exit code $code after SIGTERM (want 0)"
 podman logs --tail 3 "$name" 2>&1 | sed 's/^/    | /' >&2
+
+free_port() { python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])'; }
+if [ "$compose" = 1 ]; then
+    step "compose: podman-compose up (project $project)"
+    cport=$(free_port); mport=$(free_port)
+    export PFNN_IMAGE=$image PFNN_PORT=$cport PFNN_METRICS_PORT=$mport PFNN_WEIGHTS_DIR=$weights
+    podman-compose -p "$project" -f "$here/compose.yaml" up -d --no-build > "$work/compose.out" 2>&1 \
+        || { tail -20 "$work/compose.out" >&2; die "podman-compose up failed"; }
+    cname=$(podman ps -q --filter "label=com.docker.compose.project=$project" | head -1)
+    [ -n "$cname" ] || { tail -20 "$work/compose.out" >&2; die "podman-compose started no container"; }
+    binds=$(ss -ltn | awk -v p=":$cport\$" '$4 ~ p {print $4}' | sort -u | tr '\n' ' ')
+    log "published: $binds"
+    case "$binds" in 127.0.0.1:$cport\ ) ;; *) die "compose publishes gRPC on '$binds', want 127.0.0.1:$cport only" ;; esac
+    ready_start=$(date +%s)
+    until podman healthcheck run "$cname" >/dev/null 2>&1; do
+        [ "$(podman inspect --format '{{.State.Status}}' "$cname")" = running ] || die "the compose service stopped"
+        [ $(( $(date +%s) - ready_start )) -lt "$ready_timeout" ] || die "compose service not SERVING"
+        sleep 2
+    done
+    log "compose service SERVING after $(( $(date +%s) - ready_start ))s"
+    if ! podman run --rm --name "$name-cli" --network host --read-only --cap-drop ALL --no-healthcheck \
+        -v "$work/client:/smoke:ro" --entrypoint pfnn-locomotion "$image" \
+        animate /smoke/request.json --server "127.0.0.1:$cport" > "$work/cli.out" 2>&1; then
+        sed 's/^/    /' "$work/cli.out" >&2; die "pfnn-locomotion animate --server through compose failed"
+    fi
+    tr '\r' '\n' < "$work/cli.out" | grep -v '^animating' | grep -v '^$' | sed 's/^/    /' >&2
+    python3 - "$mport" <<'PY' || die "no Prometheus metrics on 127.0.0.1:$mport"
+import sys, urllib.request
+text = urllib.request.urlopen(f"http://127.0.0.1:{sys.argv[1]}/metrics", timeout=10).read().decode()
+assert "pfnn_requests_total" in text, text[:300]
+PY
+    log "metrics on 127.0.0.1:$mport count the call"
+    podman stop -t 45 "$cname" >/dev/null 2>&1
+    ccode=$(podman inspect --format '{{.State.ExitCode}}' "$cname")
+    [ "$ccode" = 0 ] || die "compose service exit code $ccode after stop (want 0)"
+    log "compose service stopped with exit code 0"
+    podman-compose -p "$project" -f "$here/compose.yaml" down >/dev/null 2>&1 || true
+fi
