@@ -7,7 +7,7 @@ metadata:
     app.kubernetes.io/name: pfnn-locomotion
     app.kubernetes.io/component: server
 spec:
-  replicas: 2                       # the HPA owns this from here on (min 2, max 10)
+  # no `replicas:` here: the HorizontalPodAutoscaler owns the count (2 to 10), and a re-apply must not reset it
   revisionHistoryLimit: 5
   selector:
     matchLabels:
