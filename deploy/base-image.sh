@@ -31,7 +31,7 @@ start=$(date +%s)
 rootfs=$(mktemp -d /var/tmp/pfnn-rootfs.XXXXXX)
 trap 'rm -rf "$rootfs"' EXIT
 log "debootstrap bookworm (minbase + python3.11) into $rootfs from $mirror"
-debootstrap --variant=minbase \
+timeout "${PFNN_DEBOOTSTRAP_TIMEOUT:-900}" debootstrap --variant=minbase \
     --include=passwd,python3.11,python3,python3-pip,python3-venv,python-is-python3,ca-certificates,tini \
     bookworm "$rootfs" "$mirror" > "$rootfs.log" 2>&1 || { tail -30 "$rootfs.log" >&2; die "debootstrap failed (log: $rootfs.log)"; }
 rm -f "$rootfs.log"

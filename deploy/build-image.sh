@@ -6,7 +6,8 @@
 # Makes the local python:3.11-slim first when it is missing (deploy/base-image.sh), then builds
 # deploy/Dockerfile with the repository as context, the host network, and the host's pip trust and index
 # settings passed in for the build only (package downloads here go through a proxy with its own CA).
-# Environment: PFNN_BUILD_CONTEXT (default: the repository root), PFNN_BASE_IMAGE, and podman-env.sh's.
+# Environment: PFNN_BUILD_CONTEXT (default: the repository root), PFNN_BASE_IMAGE, PFNN_BUILD_TIMEOUT
+# (seconds, default 1500), and podman-env.sh's.
 set -euo pipefail
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)
 # shellcheck source=podman-env.sh
@@ -51,7 +52,7 @@ fi
 log "building $image from $context (base $base${ca:+, pip CA $ca}${index:+, index $index})"
 start=$(date +%s)
 buildlog=$(mktemp /var/tmp/pfnn-build.XXXXXX.log)
-if ! podman build "${args[@]}" "$context" > "$buildlog" 2>&1; then
+if ! timeout "${PFNN_BUILD_TIMEOUT:-1500}" podman build "${args[@]}" "$context" > "$buildlog" 2>&1; then
     tail -40 "$buildlog" >&2
     die "podman build failed (full log: $buildlog)"
 fi

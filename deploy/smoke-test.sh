@@ -71,7 +71,7 @@ cleanup() {
     fi
     podman rm -f -t 0 "$name-client" "$name-cli" >/dev/null 2>&1
     if [ "$compose" = 1 ] && [ -n "$work" ]; then
-        podman-compose -p "$project" -f "$here/compose.yaml" down >/dev/null 2>&1
+        timeout 120 podman-compose -p "$project" -f "$here/compose.yaml" down >/dev/null 2>&1
         podman volume rm -f "${project}_pfnn-cache" >/dev/null 2>&1
         podman network rm -f "${project}_default" >/dev/null 2>&1
     fi
@@ -159,7 +159,7 @@ log "process user in the container: ${user:-?}"
 [ -z "$user" ] || [ "$user" != root ] || die "the server runs as root"
 
 step "animate one character through 127.0.0.1:$port"
-if ! podman run --rm --name "$name-client" --network host --read-only --cap-drop ALL --no-healthcheck \
+if ! timeout 600 podman run --rm --name "$name-client" --network host --read-only --cap-drop ALL --no-healthcheck \
     -v "$work/client:/smoke:ro" --entrypoint python "$image" /smoke/smoke_client.py \
     --target "127.0.0.1:$port" --ca /smoke/tls.crt --token-file /smoke/token --request /smoke/request.json \
     --batch "${PFNN_SMOKE_BATCH:-16}" \
@@ -183,7 +183,7 @@ if [ "$compose" = 1 ]; then
     step "compose: podman-compose up (project $project)"
     cport=$(free_port); mport=$(free_port)
     export PFNN_IMAGE=$image PFNN_PORT=$cport PFNN_METRICS_PORT=$mport PFNN_WEIGHTS_DIR=$weights
-    podman-compose -p "$project" -f "$here/compose.yaml" up -d --no-build > "$work/compose.out" 2>&1 \
+    timeout 300 podman-compose -p "$project" -f "$here/compose.yaml" up -d --no-build > "$work/compose.out" 2>&1 \
         || { tail -20 "$work/compose.out" >&2; die "podman-compose up failed"; }
     cname=$(podman ps -q --filter "label=com.docker.compose.project=$project" | head -1)
     [ -n "$cname" ] || { tail -20 "$work/compose.out" >&2; die "podman-compose started no container"; }
@@ -197,7 +197,7 @@ if [ "$compose" = 1 ]; then
         sleep 2
     done
     log "compose service SERVING after $(( $(date +%s) - ready_start ))s"
-    if ! podman run --rm --name "$name-cli" --network host --read-only --cap-drop ALL --no-healthcheck \
+    if ! timeout 300 podman run --rm --name "$name-cli" --network host --read-only --cap-drop ALL --no-healthcheck \
         -v "$work/client:/smoke:ro" --entrypoint pfnn-locomotion "$image" \
         animate /smoke/request.json --server "127.0.0.1:$cport" > "$work/cli.out" 2>&1; then
         sed 's/^/    /' "$work/cli.out" >&2; die "pfnn-locomotion animate --server through compose failed"
@@ -213,5 +213,5 @@ PY
     ccode=$(podman inspect --format '{{.State.ExitCode}}' "$cname")
     [ "$ccode" = 0 ] || die "compose service exit code $ccode after stop (want 0)"
     log "compose service stopped with exit code 0"
-    podman-compose -p "$project" -f "$here/compose.yaml" down >/dev/null 2>&1 || true
+    timeout 120 podman-compose -p "$project" -f "$here/compose.yaml" down >/dev/null 2>&1 || true
 fi
