@@ -164,7 +164,7 @@ class Engine:
         P = max(p.plan.frames for p in group)
         B = len(group)
         pxz, pdir = np.zeros((B, M), complex), np.zeros((B, M), complex)
-        pd, pg = np.zeros((B, P)), np.zeros((B, P, 6))
+        pd, pg, pgain = np.zeros((B, P)), np.zeros((B, P, 6)), np.ones((B, P))
         for i, p in enumerate(group):
             n, t = len(p.path.s), p.plan.frames
             c_xz = p.path.xz @ np.array([1.0, 1j])
@@ -173,9 +173,10 @@ class Engine:
             pdir[i, :n], pdir[i, n:] = c_dir, c_dir[-1]
             pd[i, :t], pd[i, t:] = p.plan.distance_cm, p.plan.distance_cm[-1]
             pg[i, :t], pg[i, t:] = p.plan.gait, p.plan.gait[-1]
+            pgain[i, :t] = p.plan.show_gain
         return Batch(path_xz=pxz, path_dir=pdir, path_spacing=np.array([p.path.spacing for p in group]),
                      path_n=np.array([len(p.path.s) for p in group]),
-                     plan_dist=pd, plan_gait=pg, plan_len=np.array([p.plan.frames for p in group]),
+                     plan_dist=pd, plan_gait=pg, plan_gain=pgain, plan_len=np.array([p.plan.frames for p in group]),
                      scale=np.array([p.spec.scale for p in group]), heights_world=loop_terrain.heights_xz)
 
     def run(self, prepared: list[Prepared], loop_terrain, progress=None, cancel=None):
@@ -255,7 +256,8 @@ class Engine:
                 sc = sub_scale.reshape((-1,) + (1,) * (xz.ndim - 1))
                 return terrain.heights(xz * sc) / sc[..., 0]
             local[rows], hips[rows] = ik.solve(sk, hips[rows], local[rows], cat["contacts"][rows], heights_net,
-                                               list(zip(sub_ends - lengths[use_ik], sub_ends)))
+                                               list(zip(sub_ends - lengths[use_ik], sub_ends)),
+                                               ground_ref=cat["root_h"][rows])
         results = []
         for i, p in enumerate(prepared):
             a, b = bounds[i]

@@ -28,6 +28,8 @@ SIDE_CM = 25.0
 MAX_LATERAL_CM = 10.0
 LAG_HOLD_CM = 25.0  # the plan waits for a character that lags this far behind it
 CATCH_UP_FRAMES = 30.0  # a lag is made up over this many frames of the future trajectory
+LAG_INTEGRAL_GAIN = 0.03  # a lag that persists (the network slower than shown) is remembered and added
+CROSS_TRACK = 0.5  # the future trajectory aims this share of the root's sideways offset past the path
 PROJECT_BACK, PROJECT_AHEAD = 10, 40  # path samples searched around the last projection
 JOINT_BLEND = 0.5
 TWO_PI = 2.0 * np.pi
@@ -63,6 +65,7 @@ class Batch:
     path_n: np.ndarray  # [B] valid samples
     plan_dist: np.ndarray  # [B,P] padded with the last value
     plan_gait: np.ndarray  # [B,P,6]
+    plan_gain: np.ndarray  # [B,P] future trajectory speed-up (plan.Plan.show_gain)
     plan_len: np.ndarray  # [B]
     scale: np.ndarray  # [B] character size / network size
     heights_world: object  # callable (x, z) world arrays -> heights
@@ -93,6 +96,8 @@ class Controller:
         self.tau = np.zeros(B)  # plan time (frames)
         self.progress = np.zeros(B)  # distance along the eased path
         self.path_idx = np.zeros(B, np.int64)
+        self.lag_sum = np.zeros(B)
+        self.cross = np.zeros(B, complex)  # root minus its nearest path point
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
         self.hist_xz = np.repeat(self.root[:, None], HISTORY, 1)
@@ -112,7 +117,8 @@ class Controller:
         return self.b.heights_world(w.real, w.imag) / sc
 
     def _plan_lookup(self):
-        """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_OFFSETS (linear in time)."""
+        """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_OFFSETS (linear in time), and
+        the speed-up of the shown trajectory `[B]` now."""
         P = self.b.plan_len[:, None] - 1
         t = np.minimum(self.tau[:, None] + LOOKUP_OFFSETS, P)
         i0 = t.astype(np.int64)
@@ -121,7 +127,7 @@ class Controller:
         d = self.b.plan_dist[self.r1, i0] * (1 - f) + self.b.plan_dist[self.r1, i1] * f
         f3 = f[..., None]
         g = self.b.plan_gait[self.r1, i0] * (1 - f3) + self.b.plan_gait[self.r1, i1] * f3
-        return d, g
+        return d, g, self.b.plan_gain[self.rows, i0[:, 0]]
 
     def _path_at(self, d):
         """Eased path positions and unit directions (complex) at distances `d[B,K]`."""
@@ -140,11 +146,13 @@ class Controller:
         e = heading(self.yaw)
         # --- trajectory: past from history, now = root, future from the path at the planned distances
         past = (self.head + PAST_RING) % HISTORY
-        plan_d, plan_g = self._plan_lookup()
+        plan_d, plan_g, gain = self._plan_lookup()
         lag = np.clip(plan_d[:, 0] - self.progress, -LAG_HOLD_CM, LAG_HOLD_CM)
-        fut_d = (self.progress[:, None] + (plan_d[:, 1:6] - plan_d[:, :1])
-                 + lag[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0))
+        self.lag_sum = np.clip(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM, LAG_HOLD_CM)
+        fut_d = (self.progress[:, None] + (plan_d[:, 1:6] - plan_d[:, :1]) * gain[:, None]
+                 + (lag + self.lag_sum)[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0))
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
+        fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
         traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
@@ -202,6 +210,7 @@ class Controller:
         dist = np.abs(off)
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
+        self.cross = off * (1.0 - pull)
         self.progress = self.path_idx * self.b.path_spacing
         self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan

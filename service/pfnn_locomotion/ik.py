@@ -107,24 +107,43 @@ def foot_anchor_offsets(heel, toe, contacts, bounds=None):
     return off
 
 
-def solve(sk, hips, local, contacts, heights_fn, bounds=None):
+def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     """Foot IK over whole animations. `hips [N,3]`, `local [N,31,4]`, `contacts [N,4]`,
-    `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`.
-    Returns new (local rotations, hips)."""
+    `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`,
+    `ground_ref [N]` the ground height the network posed the feet against (its root height: the mean
+    terrain height under the trajectory). Returns new (local rotations, hips)."""
     local = np.array(local, np.float64)
+    hips = np.array(hips, np.float64)
+    bounds = bounds or [(0, len(hips))]
     g_rot, g_pos = S.forward_kinematics(sk, hips, local)
     heel = g_pos[:, [S.HEEL_L, S.HEEL_R]]
     toe = g_pos[:, [S.TOE_L, S.TOE_R]]
     off = foot_anchor_offsets(heel, toe, contacts, bounds)
     target_heel = heel + off
     target_toe = toe + off
-    # Keep heel and toe above the ground (on slopes the network's feet follow the mean trajectory height).
     ground_heel = heights_fn(target_heel[..., [0, 2]])
     ground_toe = heights_fn(target_toe[..., [0, 2]])
+    if ground_ref is not None:
+        # A planted foot stands on the terrain under it, not on the network's averaged ground: move it by
+        # the difference while in contact (fading in and out with the contact).
+        planted = _per_animation(_contact_weight, (contacts[:, [0, 2]] > CONTACT_THRESHOLD)
+                                 | (contacts[:, [1, 3]] > CONTACT_THRESHOLD), bounds)
+        delta = planted * (np.minimum(ground_heel, ground_toe) - ground_ref[:, None])
+        target_heel[..., 1] += delta
+        target_toe[..., 1] += delta
+    # Keep heel and toe above the ground.
     lift = np.maximum(np.maximum(ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
                                  ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]), 0.0)
-    lift = np.concatenate([_smooth_lift(lift[a:b]) for a, b in (bounds or [(0, len(lift))])])
+    lift = _per_animation(_smooth_lift, lift, bounds)
     target_heel[..., 1] += lift
+    # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).
+    reach = np.stack([sk.bone_lengths_cm[knee] + sk.bone_lengths_cm[heel_j] for _, knee, heel_j, *_ in LEGS])
+    hip_pos = g_pos[:, [S.HIP_L, S.HIP_R]]
+    excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - 0.995 * reach[None]
+    drop = _per_animation(_smooth_lift, np.maximum(excess.max(1, keepdims=True), 0.0), bounds)[:, 0]
+    if np.any(drop > 0):
+        hips[:, 1] -= drop
+        g_rot, g_pos = S.forward_kinematics(sk, hips, local)
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         foot_global = g_rot[:, heel_j].copy()
         a_lr, b_lr = two_joint(g_pos[:, hip], g_pos[:, knee], g_pos[:, heel_j], target_heel[:, leg],
@@ -135,24 +154,35 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None):
         local[:, heel_j] = quat.mul(quat.conj(g_rot[:, knee]), foot_global)
     g_rot, g_pos = S.forward_kinematics(sk, hips, local)
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
-        # Pitch the foot about the heel when the toe would go through the ground.
+        # Pitch the foot about the heel where the toe would go through the ground (a foot on an upslope).
         h, t = g_pos[:, heel_j], g_pos[:, toe_j]
-        ground = heights_fn(t[:, [0, 2]]) + TOE_CLEARANCE_CM
-        need = ground - t[:, 1]
-        fix = need > 0
-        if np.any(fix):
-            v = t - h
-            L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
-            horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
-            new_y = np.minimum(v[:, 1] + need, L * 0.95)
-            angle = np.where(fix, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9)))
-                             - np.arctan2(v[:, 1], horiz), 0.0)
-            axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
-            # Rotating about (v x up) by a negative angle lifts v; build the world rotation and apply it.
-            rw = quat.from_axis_angle(axis, -angle)
-            new_foot = quat.mul(rw, g_rot[:, heel_j])
-            local[:, heel_j] = quat.normalize(quat.mul(quat.conj(g_rot[:, knee]), new_foot))
+        want = np.maximum(t[:, 1], heights_fn(t[:, [0, 2]]) + TOE_CLEARANCE_CM)
+        v = t - h
+        L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
+        horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
+        new_y = np.clip(want - h[:, 1], -0.6 * L, 0.6 * L)  # at most about 37 degrees of pitch
+        angle = np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9))) - np.arctan2(v[:, 1], horiz)
+        axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
+        # A positive rotation about (v x up) lifts v.
+        new_foot = quat.mul(quat.from_axis_angle(axis, angle), g_rot[:, heel_j])
+        local[:, heel_j] = quat.normalize(quat.mul(quat.conj(g_rot[:, knee]), new_foot))
     return local, hips
+
+
+def _per_animation(fn, values, bounds):
+    """Apply a time filter to each animation's frames separately."""
+    return np.concatenate([fn(values[a:b]) for a, b in bounds])
+
+
+def _contact_weight(on, fade=FADE_FRAMES // 2):
+    """0..1 per frame and foot: 1 in contact, ramping linearly over `fade` frames on either side."""
+    w = on.astype(np.float64)
+    if len(w) < 3:
+        return w
+    pad = np.pad(w, ((fade, fade), (0, 0)), mode="edge")
+    runmax = np.max(np.stack([pad[i:i + len(w)] for i in range(2 * fade + 1)]), 0)
+    pad2 = np.pad(runmax, ((fade, fade), (0, 0)), mode="edge")
+    return np.mean(np.stack([pad2[i:i + len(w)] for i in range(2 * fade + 1)]), 0)
 
 
 def _smooth_lift(lift, half=3):

@@ -36,6 +36,7 @@ class Plan:
     gait: np.ndarray  # [T,6] gait input weights per frame
     frames: int  # T
     arrival_frames: dict  # segment index -> plan frame of its end
+    show_gain: np.ndarray  # [T] trajectory speed shown to the network / planned speed (see gaits.shown_speed)
 
 
 def _speed_profile(path: EasedPath, segments: list[Segment], scale_per_segment: np.ndarray):
@@ -151,4 +152,19 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
     gait = smooth[w // 2: w // 2 + T]
     arrivals = {seg.index: float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
                 for seg in segments if seg.arrival_frame_60 is not None}
-    return Plan(distance_cm=distance, gait=gait, frames=T, arrival_frames=arrivals)
+    return Plan(distance_cm=distance, gait=gait, frames=T, arrival_frames=arrivals,
+                show_gain=_show_gain(distance, gait))
+
+
+def _show_gain(distance: np.ndarray, gait: np.ndarray) -> np.ndarray:
+    """Per frame, how much faster than planned the future trajectory must be shown so that the network's
+    root really moves at the planned speed (the moving gaits' response curves, blended by gait weight)."""
+    speed = np.gradient(distance) if len(distance) > 1 else np.zeros(len(distance))
+    w = gait[:, [gaits.WALK, gaits.JOG, gaits.CROUCH]]
+    jog_like = np.where(gait[:, gaits.JUMP] > 0.5, gaits.shown_speed("jump", speed), gaits.shown_speed("jog", speed))
+    shown = w[:, 0] * gaits.shown_speed("walk", speed) + w[:, 1] * jog_like + w[:, 2] * gaits.shown_speed("crouch", speed)
+    total = w.sum(1)
+    gain = np.where((total > 1e-6) & (speed > 0.3), shown / np.maximum(total * speed, 1e-9), 1.0)
+    k = gaits.TRANSITION_FRAMES  # smoothed like the gaits, so the shown speed never jumps
+    pad = np.pad(gain, (k // 2, k - k // 2 - 1), mode="edge")
+    return np.convolve(pad, np.ones(k) / k, mode="valid")

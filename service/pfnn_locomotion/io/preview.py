@@ -24,7 +24,9 @@ def render_preview(results, paths_xz, heights_fn, out_path, title: str = "") -> 
     img = Image.new("RGB", (W, TOP_H + SIDE_H), "white")
     d = ImageDraw.Draw(img)
     allpts = np.vstack([p for p in paths_xz] + [_arrays(r)[0][:, [0, 2]] for r in results])
-    lo, hi = allpts.min(0) - 30, allpts.max(0) + 30
+    centre = (allpts.min(0) + allpts.max(0)) / 2
+    half = np.maximum((allpts.max(0) - allpts.min(0)) / 2 + 30, 150.0)  # at least 3 m across
+    lo, hi = centre - half, centre + half
     s = min((W - 2 * M) / max(hi[0] - lo[0], 1), (TOP_H - 2 * M) / max(hi[1] - lo[1], 1))
 
     def top(xz):
@@ -39,7 +41,7 @@ def render_preview(results, paths_xz, heights_fn, out_path, title: str = "") -> 
         root, joints, contacts = _arrays(r)
         d.line(top(root[:, [0, 2]]), fill="black", width=1)
         for joint, ci, color in ((HEEL_L, 0, LEFT), (HEEL_R, 2, RIGHT)):
-            on = contacts[:, ci] > 0.5
+            on = (contacts[:, ci] > 0.5) | (contacts[:, ci + 1] > 0.5)  # heel or toe lands first
             starts = np.flatnonzero(on & ~np.r_[False, on[:-1]])
             for f in starts:
                 x, y = top(joints[f:f + 1, joint, [0, 2]])[0]
@@ -50,7 +52,7 @@ def render_preview(results, paths_xz, heights_fn, out_path, title: str = "") -> 
     y0 = TOP_H
     d.line([(0, y0), (W, y0)], fill=(200, 200, 200))
     d.text((M, y0 + 6), "side view (first character): heel/toe height above the terrain under it, cm; "
-                        "grey bars = contact", fill="black")
+                        "bars = contact", fill="black")
     feet = [(HEEL_L, LEFT, 0), (TOE_L, (120, 170, 250), 1), (HEEL_R, RIGHT, 2), (TOE_R, (250, 150, 140), 3)]
     rel = np.stack([joints[:, j, 1] - heights_fn(joints[:, j, [0, 2]]) for j, _, _ in feet], 1)
     top_cm = max(30.0, float(np.percentile(rel, 99)))

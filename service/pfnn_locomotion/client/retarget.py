@@ -1,0 +1,461 @@
+"""Retargeting the network's motion onto an artist's own rig: plain Python, shared by both DCC clients.
+
+Why here and not in the service: the rig's rest pose, bone orientations and hierarchy live in the DCC
+and differ per scene, while the service only needs one number from them (`CharacterRequest.scale`, the
+rig's leg length over the network's), so it stays rig-agnostic, its results stay cacheable and
+comparable, and a map edit never needs a new server. The client reads its rig into a `RigRest` (service
+space: cm, Y up, world), picks a joint map (`rig_presets`, auto-detected by bone names, or the artist's
+own), and `Retarget.solve` turns a `CharacterResult` into per-bone rotations for that rig.
+
+How (per frame):
+1. Rest poses are matched once: the rig is turned about +Y to face the network's +Z (from its thighs),
+   and each mapped bone gets a swing `A_j` taking its rest direction onto the network's rest direction
+   of the same limb (an A-pose arm onto the network's near T-pose arm).
+2. Rotations carry over as world-space offsets from rest: `G_b(t) = R_j(t) R0_j^-1 A_j Y S_b` (R: the
+   network joint's global rotation, R0 its rest; S_b: the rig bone's rest frame), so the rig keeps its
+   own bone orientations, rolls and proportions. Unmapped bones keep their rest local rotation.
+3. The hips bone is placed so that the middle of the rig's hip joints sits on the network's (whose motion
+   the service already scaled by `scale`).
+4. Feet: a two-joint IK turns thigh and shin so that each ankle lands on the network's ankle; the foot
+   keeps its retargeted orientation. Bone lengths never change (rotations only, plus the hips' location).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+from . import rig_presets
+from .dcc_core import IDENTITY, quat_between, quat_conj, quat_from_yaw, quat_mul, quat_rotate
+
+MAP_PROPERTY = "pfnn_joint_map"     # Blender: custom property of the armature object (JSON text)
+MAYA_MAP_ATTRIBUTE = "pfnnJointMap"  # Maya: string attribute of the rig's root joint (JSON text)
+_EPS_CM = 0.01
+
+
+class MapError(ValueError):
+    """The joint map does not fit the rig; the message names the bones and says what to do."""
+
+
+# ------------------------------------------------------------------------------------------ joint maps
+
+@dataclasses.dataclass(frozen=True)
+class Detection:
+    """A preset resolved on a rig's bone names."""
+    preset: str
+    prefix: str
+    joint_map: dict               # network joint -> rig bone, only bones the rig has
+    missing_required: dict        # required network joint -> the bone name the preset expected
+    score: float
+
+
+def _table(preset: str, joint_names):
+    if preset not in rig_presets.PRESETS:
+        raise MapError(f"unknown rig preset '{preset}': use one of {', '.join(rig_presets.PRESETS)}")
+    table, prefix = rig_presets.PRESETS[preset]
+    return ({n: n for n in joint_names} if table is None else table), prefix
+
+
+def resolve_preset(preset: str, joint_names, bone_names, prefix: str | None = None) -> Detection:
+    """The preset's map on this rig with `prefix` before every bone name (None: its usual prefix)."""
+    table, usual = _table(preset, joint_names)
+    prefix = usual if prefix is None else prefix
+    bones = set(bone_names)
+    found = {j: prefix + b for j, b in table.items() if prefix + b in bones}
+    missing = {j: prefix + table[j] for j in rig_presets.REQUIRED_JOINTS if j not in found}
+    score = len(found) - 0.5 * (len(table) - len(found)) + (0.25 if prefix == usual else 0.0)
+    return Detection(preset, prefix, found, missing, score)
+
+
+def detect_preset(joint_names, bone_names) -> Detection:
+    """The preset (and name prefix) that fits the rig's bone names best: every required joint found
+    first, then the most names found with the fewest missing. The prefix is the preset's usual one or
+    whatever the rig puts before the preset's hips bone (`mixamorig1:`, `Character1_`)."""
+    best = None
+    for preset in rig_presets.PRESETS:
+        table, usual = _table(preset, joint_names)
+        hips = table["Hips"]
+        prefixes = {usual, ""} | {b[: len(b) - len(hips)] for b in bone_names if b.endswith(hips)}
+        for prefix in sorted(prefixes):
+            d = resolve_preset(preset, joint_names, bone_names, prefix)
+            key = (not d.missing_required, d.score)
+            if best is None or key > (not best.missing_required, best.score):
+                best = d
+    return best
+
+
+def check_map(joint_map: dict, joint_names, bone_names, rig_name: str = "the rig") -> dict:
+    """`joint_map` checked against the network's joints and the rig's bones; returns it without empty
+    entries. MapError naming every missing required joint, unknown bone or bone used twice."""
+    known = set(joint_names)
+    bones = set(bone_names)
+    out = {j: b for j, b in joint_map.items() if b}
+    unknown_joints = sorted(set(out) - known)
+    if unknown_joints:
+        raise MapError(f"the joint map names {', '.join(unknown_joints)}, which the network does not have: "
+                       f"map the network joints {', '.join(joint_names[:5])}, ...")
+    missing = [j for j in rig_presets.REQUIRED_JOINTS if j not in out]
+    absent = sorted(f"'{b}' ({j})" for j, b in out.items() if b not in bones)
+    problems = []
+    if absent:
+        problems.append(f"{rig_name} has no bone {', '.join(absent)}")
+    if missing:
+        problems.append(f"no rig bone is mapped to the required joint(s) {', '.join(missing)}")
+    used = {}
+    for j, b in out.items():
+        used.setdefault(b, []).append(j)
+    twice = [f"'{b}' ({' and '.join(js)})" for b, js in used.items() if len(js) > 1]
+    if twice:
+        problems.append(f"bones mapped twice: {', '.join(twice)}")
+    if problems:
+        raise MapError("; ".join(problems) + ": pick the bones in the joint map, or another preset")
+    return out
+
+
+def missing_bones_message(detection: Detection, rig_name: str) -> str:
+    """What to tell the artist when a preset lacks required bones on this rig."""
+    names = ", ".join(f"'{b}' ({j})" for j, b in detection.missing_required.items())
+    return (f"{rig_name} has no bone {names} for the '{detection.preset}' preset: add or rename the bones, "
+            "pick the bones in the joint map, or choose another preset")
+
+
+def map_to_json(joint_map: dict, preset: str = "custom", **extra) -> str:
+    """The map as the JSON text stored with the scene: `{"preset", "joints": {joint: bone}, ...extra}`."""
+    return json.dumps({"preset": preset, "joints": dict(joint_map), **extra}, sort_keys=True)
+
+
+def map_from_json(text: str, where: str = "the stored joint map") -> dict:
+    """The dict stored by `map_to_json`; MapError when the text is not such a map."""
+    try:
+        data = json.loads(text)
+    except ValueError as err:
+        raise MapError(f"{where} is not valid JSON ({err}): re-detect the map or fix the text") from None
+    if not isinstance(data, dict) or not isinstance(data.get("joints"), dict) or \
+            not all(isinstance(k, str) and isinstance(v, str) for k, v in data["joints"].items()):
+        raise MapError(f"{where} must be {{\"joints\": {{network joint: bone name}}}}: re-detect the map")
+    return data
+
+
+def mapping_rows(joint_map: dict, joint_names):
+    """For the clients' map view: `(joint, bone or "", required)` for each network joint, in order."""
+    return [(j, joint_map.get(j, ""), j in rig_presets.REQUIRED_JOINTS) for j in joint_names]
+
+
+# -------------------------------------------------------------------------------------- the rig's rest
+
+@dataclasses.dataclass(frozen=True)
+class RigRest:
+    """A rig in its bind/rest pose, in service space (cm, Y up, world).
+
+    `frames[b]`: the bone's rest frame (w,x,y,z), taking bone-local vectors to world; `heads_cm[b]`: its
+    head (the joint it turns about); `tails_cm[b]`: a point down the bone (Blender's tail, the mean of a
+    Maya joint's children) or None; `parents[b]`: index or -1, in any order."""
+    names: tuple
+    parents: tuple
+    frames: tuple
+    heads_cm: tuple
+    tails_cm: tuple
+
+    def index(self, name: str) -> int:
+        return self.names.index(name)
+
+
+def _sub(a, b):
+    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
+
+
+def _add(a, b):
+    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
+
+
+def _norm(v):
+    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+def _mean(points):
+    n = float(len(points))
+    return (sum(p[0] for p in points) / n, sum(p[1] for p in points) / n, sum(p[2] for p in points) / n)
+
+
+def _cross(a, b):
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _axis_angle(axis, angle):
+    n = _norm(axis)
+    s = math.sin(0.5 * angle) / n
+    return (math.cos(0.5 * angle), axis[0] * s, axis[1] * s, axis[2] * s)
+
+
+def _angle(u, v):
+    c = (u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / (_norm(u) * _norm(v))
+    return math.acos(max(-1.0, min(1.0, c)))
+
+
+def _yaw(v):
+    return math.atan2(v[0], v[2])
+
+
+def _continuous(qs):
+    for i in range(1, len(qs)):
+        a, b = qs[i - 1], qs[i]
+        if a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0.0:
+            qs[i] = (-b[0], -b[1], -b[2], -b[3])
+
+
+def leg_length(heads, chains) -> float:
+    """Summed thigh + shin lengths (cm) of `chains` [(hip, knee, ankle) indices] over `heads`."""
+    return sum(_norm(_sub(heads[k], heads[h])) + _norm(_sub(heads[a], heads[k])) for h, k, a in chains)
+
+
+def two_joint_ik(G, P, a, b, c, target, bend_forward):
+    """Turn the world rotations `G[a]` (upper bone, head `P[a]`) and `G[b]` (lower, head `P[b]`) so that
+    the end `P[c]` reaches `target` (as close as the bone lengths allow), keeping the bend plane; a
+    straight limb bends towards `bend_forward`. Changes G in place; positions are left to the caller's FK."""
+    pa, pb, pc = P[a], P[b], P[c]
+    u, v = _sub(pa, pb), _sub(pc, pb)
+    lab, lbc = _norm(u), _norm(v)
+    to_target = _sub(target, pa)
+    dist = _norm(to_target)
+    if lab < _EPS_CM or lbc < _EPS_CM or dist < _EPS_CM:
+        return
+    lat = min(max(dist, abs(lab - lbc) + 1e-4), lab + lbc - 1e-4)
+    want = math.acos(max(-1.0, min(1.0, (lab * lab + lbc * lbc - lat * lat) / (2.0 * lab * lbc))))
+    n = _cross(u, v)
+    if _norm(n) < 1e-6 * lab * lbc:
+        n = _cross(v, bend_forward)
+        if _norm(n) < 1e-9:
+            return
+    w1 = _axis_angle(n, want - _angle(u, v))
+    pc1 = _add(pb, quat_rotate(w1, v))
+    w2 = quat_between(_sub(pc1, pa), to_target)
+    G[a] = quat_mul(w2, G[a])
+    G[b] = quat_mul(w2, quat_mul(w1, G[b]))
+
+
+# ---------------------------------------------------------------------------------------- retargeting
+
+@dataclasses.dataclass
+class RetargetFrames:
+    """A result solved for a rig. `bones`: the keyed bone indices (the hips bone first: mapped bones and
+    the unmapped ones between them); `local_rotations[k][f]`: bone k's frame in its parent's frame
+    (`G_parent^-1 G_bone`, the parent's rest frame for the hips' parent); `hips_head_cm[f]`: the hips
+    bone's world head; `heads_cm[f][b]`: every bone's world head (for checks and benchmarks)."""
+    bones: tuple
+    names: tuple
+    local_rotations: list
+    hips_head_cm: list
+    heads_cm: list
+
+    @property
+    def frame_count(self) -> int:
+        return len(self.hips_head_cm)
+
+
+class Retarget:
+    """The constants that carry the network's motion onto one rig with one joint map.
+
+    `sk`: the network `SkeletonDef`; `rig`: its `RigRest`; `joint_map`: {network joint: rig bone}, checked
+    by `check_map`. `scale` is what the request's `CharacterRequest.scale` must be (leg length ratio)."""
+
+    def __init__(self, sk, rig: RigRest, joint_map: dict, rig_name: str = "the rig"):
+        self.sk, self.rig = sk, rig
+        joint_map = check_map(joint_map, sk.names, rig.names, rig_name)
+        j_index = {n: i for i, n in enumerate(sk.names)}
+        self.bone_joint = {rig.index(b): j_index[j] for j, b in joint_map.items()}   # rig bone -> net joint
+        self.joint_bone = {j: b for b, j in self.bone_joint.items()}
+        self.hips = self.joint_bone[0]
+        n = len(rig.names)
+        children = [[] for _ in range(n)]
+        for b, p in enumerate(rig.parents):
+            if p >= 0:
+                children[p].append(b)
+        self.order = []
+        todo = [b for b in range(n) if rig.parents[b] < 0]
+        while todo:
+            b = todo.pop()
+            self.order.append(b)
+            todo.extend(children[b])
+        self.under = set()
+        todo = [self.hips]
+        while todo:
+            b = todo.pop()
+            self.under.add(b)
+            todo.extend(children[b])
+        outside = [rig.names[b] for b in self.bone_joint if b not in self.under]
+        if outside:
+            raise MapError(f"the bones {', '.join(outside)} are not under the hips bone '{rig.names[self.hips]}' in "
+                           f"{rig_name}'s hierarchy: map bones of one skeleton, with the hips as their root")
+        self._rest_constants(j_index, rig_name)
+
+    def _rest_constants(self, j_index, rig_name):
+        sk, rig = self.sk, self.rig
+        g0, p0 = sk.rest_global()
+        self.legs = [tuple(self.joint_bone[j_index[n]] for n in chain) for chain in rig_presets.LEG_CHAINS]
+        net_legs = [tuple(j_index[n] for n in chain) for chain in rig_presets.LEG_CHAINS]
+        net_len = leg_length(p0, net_legs)
+        rig_len = leg_length(rig.heads_cm, self.legs)
+        if rig_len < 1.0:
+            raise MapError(f"{rig_name}'s legs ({', '.join(rig.names[b] for b in self.legs[0])}) have no length: "
+                           "check the leg bones' heads")
+        ratio = rig_len / net_len
+        self.scale = 1.0 if abs(ratio - 1.0) < 1e-4 else ratio
+        # the rig turned about +Y to face the network's +Z (left side on +X), from the hip joints
+        lat_rig = _sub(rig.heads_cm[self.legs[0][0]], rig.heads_cm[self.legs[1][0]])
+        lat_net = _sub(p0[net_legs[0][0]], p0[net_legs[1][0]])
+        self.turn = quat_from_yaw(_yaw((-lat_net[2], 0.0, lat_net[0])) - _yaw((-lat_rig[2], 0.0, lat_rig[0])))
+        swing = {}
+        for j in range(len(sk.names)):  # parents first: an end joint inherits its parent's swing
+            if j not in self.joint_bone:
+                continue
+            swing[j] = IDENTITY if j == 0 else self._swing(j, g0, p0, swing)
+        self.m_const = {}
+        for b, j in self.bone_joint.items():
+            k = quat_mul(swing[j], quat_mul(self.turn, rig.frames[b]))
+            self.m_const[b] = quat_mul(quat_conj(g0[j]), k)
+        self.rest_local, self.offset = {}, {}
+        for b in range(len(rig.names)):
+            p = rig.parents[b]
+            parent_frame = rig.frames[p] if p >= 0 else IDENTITY
+            self.rest_local[b] = quat_mul(quat_conj(parent_frame), rig.frames[b])
+            if p >= 0:
+                self.offset[b] = quat_rotate(quat_conj(parent_frame), _sub(rig.heads_cm[b], rig.heads_cm[p]))
+        keyed = set(self.bone_joint)
+        for b in list(self.bone_joint):
+            p = rig.parents[b]
+            while b != self.hips and p >= 0 and p not in keyed:
+                keyed.add(p)
+                b, p = p, rig.parents[p]
+        self.keyed = tuple([self.hips] + [b for b in self.order if b in keyed and b != self.hips])
+
+    def _swing(self, j, g0, p0, swing):
+        """Rest swing of joint j's rig bone onto the network's limb direction (see the module text)."""
+        sk, rig = self.sk, self.rig
+        b = self.joint_bone[j]
+        head = rig.heads_cm[b]
+        targets, todo = [], list(sk.children(j))
+        while todo:
+            c = todo.pop()
+            cb = self.joint_bone.get(c)
+            if cb is not None and _norm(_sub(p0[c], p0[j])) > _EPS_CM and \
+                    _norm(_sub(rig.heads_cm[cb], head)) > _EPS_CM:
+                targets.append(c)
+            else:
+                todo.extend(sk.children(c))
+        d_net = d_rig = None
+        if targets:
+            d_net = _sub(_mean([p0[c] for c in targets]), p0[j])
+            d_rig = _sub(_mean([rig.heads_cm[self.joint_bone[c]] for c in targets]), head)
+        elif rig.tails_cm[b] is not None and _norm(_sub(rig.tails_cm[b], head)) > _EPS_CM:
+            ends, todo = [], list(sk.children(j))
+            while todo:
+                c = todo.pop()
+                if _norm(_sub(p0[c], p0[j])) > _EPS_CM:
+                    ends.append(p0[c])
+                else:
+                    todo.extend(sk.children(c))
+            if ends:
+                d_net, d_rig = _sub(_mean(ends), p0[j]), _sub(rig.tails_cm[b], head)
+        if d_net is None or _norm(d_net) < _EPS_CM or _norm(d_rig) < _EPS_CM:
+            p = sk.parents[j]
+            while p >= 0 and p not in swing:
+                p = sk.parents[p]
+            return swing[p] if p >= 0 else IDENTITY
+        return quat_between(quat_rotate(self.turn, d_rig), d_net)
+
+    # ---- per frame
+    def _fk(self, G, P, hips_head):
+        rig = self.rig
+        for b in self.order:
+            p = rig.parents[b]
+            if b not in self.bone_joint:
+                G[b] = quat_mul(G[p], self.rest_local[b]) if b in self.under else rig.frames[b]
+            if b == self.hips:
+                P[b] = hips_head
+            elif b in self.under:
+                P[b] = _add(P[p], quat_rotate(G[p], self.offset[b]))
+            else:
+                P[b] = rig.heads_cm[b]
+
+    def solve(self, result, foot_ik: bool = True) -> RetargetFrames:
+        """Per-frame rotations of the keyed bones and the hips' head for `result` (a CharacterResult of a
+        request sent with `scale=self.scale`). ValueError on an incomplete result."""
+        sk, rig = self.sk, self.rig
+        nj = len(sk.names)
+        F = int(result.frame_count)
+        rot, pos = result.joint_rotations, result.joint_positions_cm
+        if len(rot) != F * nj * 4 or len(pos) != F * nj * 3:
+            raise ValueError(f"result '{result.id}': expected {F} frames of {nj} joints, got "
+                             f"{len(rot) // (4 * nj)} rotations and {len(pos) // (3 * nj)} positions")
+        ups = [self.sk.names.index(c[0]) for c in rig_presets.LEG_CHAINS]
+        ankles = [self.sk.names.index(c[2]) for c in rig_presets.LEG_CHAINS]
+        g0_root_inv = quat_conj(sk.rest_global()[0][0])
+        n = len(rig.names)
+        locals_ = [[None] * F for _ in self.keyed]
+        hips_heads, heads = [None] * F, [None] * F
+        gn = [IDENTITY] * nj
+        for f in range(F):
+            o = 4 * f * nj
+            for j in range(nj):
+                q = (rot[o + 4 * j], rot[o + 4 * j + 1], rot[o + 4 * j + 2], rot[o + 4 * j + 3])
+                gn[j] = q if j == 0 else quat_mul(gn[sk.parents[j]], q)
+            net_pos = lambda j: (pos[3 * (f * nj + j)], pos[3 * (f * nj + j) + 1], pos[3 * (f * nj + j) + 2])  # noqa: E731
+            G, P = [IDENTITY] * n, [None] * n
+            for b, j in self.bone_joint.items():
+                G[b] = quat_mul(gn[j], self.m_const[b])
+            self._fk(G, P, (0.0, 0.0, 0.0))
+            shift = _sub(_mean([net_pos(j) for j in ups]), _mean([P[leg[0]] for leg in self.legs]))
+            if foot_ik:
+                for b in self.under:
+                    P[b] = _add(P[b], shift)
+                forward = quat_rotate(quat_mul(gn[0], g0_root_inv), (0.0, 0.0, 1.0))
+                for (a, k, c), ankle in zip(self.legs, ankles):
+                    two_joint_ik(G, P, a, k, c, net_pos(ankle), forward)
+            self._fk(G, P, shift)
+            for i, b in enumerate(self.keyed):
+                p = rig.parents[b]
+                parent = G[p] if p >= 0 else IDENTITY
+                locals_[i][f] = quat_mul(quat_conj(parent), G[b])
+            hips_heads[f] = P[self.hips]
+            heads[f] = P
+        for series in locals_:
+            _continuous(series)
+        return RetargetFrames(self.keyed, tuple(rig.names[b] for b in self.keyed), locals_, hips_heads, heads)
+
+    def blender_keys(self, frames: RetargetFrames, object_scale: float = 1.0, first_frame: int = 1):
+        """`dcc_core.PoseKeys` for Blender pose bones `frames.names` (hips first): quaternions relative to
+        each bone's rest (`rest_local^-1 local`) and the hips' pose location (bone rest axes, armature
+        units) for an armature object of uniform `object_scale`."""
+        from .dcc_core import PoseKeys
+
+        F = frames.frame_count
+        rotations = []
+        for i, b in enumerate(frames.bones):
+            inv = quat_conj(self.rest_local[b])
+            qs = [quat_mul(inv, q) for q in frames.local_rotations[i]]
+            rotations.append([[q[c] for q in qs] for c in range(4)])
+        to_bone = quat_conj(self.rig.frames[self.hips])
+        rest = self.rig.heads_cm[self.hips]
+        k = 1.0 / (100.0 * object_scale)
+        loc = [[0.0] * F for _ in range(3)]
+        for f, head in enumerate(frames.hips_head_cm):
+            d = quat_rotate(to_bone, _sub(head, rest))
+            loc[0][f], loc[1][f], loc[2][f] = d[0] * k, d[1] * k, d[2] * k
+        return PoseKeys(list(range(first_frame, first_frame + F)), loc, rotations)
+
+
+def choose_map(joint_names, bone_names, preset: str = "auto", stored: dict | None = None,
+               rig_name: str = "the rig"):
+    """The joint map to animate with: the one stored with the scene when there is one, else the preset's
+    (`"auto"`: detected from the bone names). Returns `(joint_map, preset name)`; MapError naming the
+    missing bones."""
+    if stored is not None:
+        return check_map(stored["joints"], joint_names, bone_names, rig_name), str(stored.get("preset", "custom"))
+    if preset == "auto":
+        d = detect_preset(joint_names, bone_names)
+    else:
+        d = resolve_preset(preset, joint_names, bone_names)
+    if d.missing_required:
+        raise MapError(missing_bones_message(d, rig_name))
+    return d.joint_map, d.preset
