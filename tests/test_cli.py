@@ -11,6 +11,8 @@ import sys
 import threading
 from pathlib import Path
 
+from server_fixtures import running_server  # noqa: F401  (the session's real server)
+
 import numpy as np
 import pytest
 
@@ -114,3 +116,23 @@ def test_generated_stubs_are_fresh():
     pytest.importorskip("grpc_tools")
     r = subprocess.run([sys.executable, str(ROOT / "tools" / "gen_proto.py"), "--check"], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_animate_through_a_running_server_matches_in_process(tmp_path, running_server):
+    req = {"characters": [{"id": "remote", "path_xz_cm": [0, 0, 0, 250],
+                           "segments": [{"gait": "GAIT_WALK", "start_cm": 0, "end_cm": 250}]}]}
+    (tmp_path / "req.json").write_text(json.dumps(req))
+    r = cli("animate", str(tmp_path / "req.json"), "--json", str(tmp_path / "remote.json"),
+            "--server", running_server.target)
+    assert r.returncode == 0, r.stderr
+    r = cli("animate", str(tmp_path / "req.json"), "--json", str(tmp_path / "local.json"))
+    assert r.returncode == 0, r.stderr
+    remote = json.loads((tmp_path / "remote.json").read_text())["characters"]
+    local = json.loads((tmp_path / "local.json").read_text())["characters"]
+    assert remote == local
+
+
+def test_unreachable_server_is_one_clear_line(tmp_path):
+    (tmp_path / "req.json").write_text(json.dumps({"characters": [{"path_xz_cm": [0, 0, 0, 100]}]}))
+    r = cli("animate", str(tmp_path / "req.json"), "--server", "127.0.0.1:9")
+    assert r.returncode == 1 and "Traceback" not in r.stderr and "127.0.0.1:9" in r.stderr

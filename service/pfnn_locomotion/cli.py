@@ -59,7 +59,8 @@ def _animate(request, args):
     if getattr(args, "server", None):
         from .client import LocomotionClient
         token = Path(args.token_file).read_text().strip() if args.token_file else None
-        client = LocomotionClient(args.server, token=token)
+        tls = args.tls_ca or None
+        client = LocomotionClient(args.server, token=token, tls=tls, server_name=args.server_name)
         return client.animate(request, progress=_progress_bar("animating (remote)"))
     from .animate import Engine
     engine = Engine(args.weights)
@@ -174,6 +175,8 @@ def build_parser() -> argparse.ArgumentParser:
     def remote(p):
         p.add_argument("--server", help="HOST:PORT of a running service (default: run the engine in-process)")
         p.add_argument("--token-file", help="bearer token for --server")
+        p.add_argument("--tls-ca", help="CA certificate (PEM) to trust for a TLS --server")
+        p.add_argument("--server-name", help="TLS name to expect when it differs from the --server host")
 
     p = sub.add_parser("demo", help="animate the built-in scene and write BVH, JSON and a preview PNG")
     p.add_argument("--out", default="demo_out")
