@@ -15,10 +15,12 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
 
 from . import character, keying, scene_read, session, ui
 from ._deps import dcc_core as core
-from ._deps import pb2
+from ._deps import pb2, retarget
 
 DEFAULT_SERVER = "127.0.0.1:50051"
 GAIT_ITEMS = [(g, g.title(), "") for g in core.GAIT_NAMES]
+PRESET_ITEMS = [("AUTO", "Auto-detect", "Pick the preset that matches the most bone names")] + \
+    [(name.upper(), label, f"The {label} bone names") for name, label in retarget.rig_presets.PRESET_LABELS.items()]
 MODE_ITEMS = [("CONSTANT", "Constant", "Nearest of 50 precomputed phase bins (fastest)"),
               ("LINEAR", "Linear", "Linear interpolation between 10 phase bins"),
               ("CUBIC", "Cubic", "The exact cubic phase function (slowest, smoothest)")]
@@ -85,6 +87,66 @@ class PFNN_GaitSegment(bpy.types.PropertyGroup):
     stand_seconds: FloatProperty(name="Seconds", min=0.0, default=2.0, description="How long to stand")
 
 
+class PFNN_MapRow(bpy.types.PropertyGroup):
+    """One network joint of the armature's joint map, as the panel lists it."""
+    joint: StringProperty(name="Joint")
+    required: BoolProperty(name="Required")
+
+    def _write(self, context):
+        s = context.scene.pfnn
+        if s.armature is not None and not s.map_loading:
+            rows = {r.joint: r.bone for r in s.map_rows if r.bone}
+            s.armature[retarget.MAP_PROPERTY] = retarget.map_to_json(rows, "custom")
+
+    bone: StringProperty(name="Bone", update=_write, description="The rig bone that takes this network joint")
+
+
+def load_map_rows(settings):
+    """Fill the panel's map list from the armature's stored map (empty when there is none)."""
+    settings.map_loading = True
+    try:
+        settings.map_rows.clear()
+        arm = settings.armature
+        stored = None
+        if arm is not None and arm.type == "ARMATURE":
+            try:
+                stored = scene_read.stored_joint_map(arm)
+            except ValueError:
+                stored = None
+        if stored is None:
+            return
+        for joint, bone, required in retarget.mapping_rows(stored["joints"], core.SkeletonDef.bundled().names):
+            row = settings.map_rows.add()
+            row.joint, row.bone, row.required = joint, bone, required
+    finally:
+        settings.map_loading = False
+
+
+def store_joint_map(armature_obj, preset: str) -> str:
+    """Resolve `preset` ("AUTO" or a preset name) on the armature's bones and save the map on it.
+    Returns the preset used; MapError naming the missing bones."""
+    rig = scene_read.rig_rest(armature_obj)
+    joint_map, used = retarget.choose_map(core.SkeletonDef.bundled().names, rig.names, preset.lower(),
+                                          rig_name=f"the armature '{armature_obj.name}'")
+    armature_obj[retarget.MAP_PROPERTY] = retarget.map_to_json(joint_map, used)
+    return used
+
+
+def _armature_changed(self, context):
+    load_map_rows(self)
+
+
+def _preset_changed(self, context):
+    if self.armature is None:
+        return
+    try:
+        store_joint_map(self.armature, self.rig_preset)
+    except ValueError:
+        if retarget.MAP_PROPERTY in self.armature:
+            del self.armature[retarget.MAP_PROPERTY]
+    load_map_rows(self)
+
+
 def _is_armature(_self, obj):
     return obj.type == "ARMATURE"
 
@@ -98,8 +160,14 @@ def _is_mesh(_self, obj):
 
 
 class PFNN_Settings(bpy.types.PropertyGroup):
-    armature: PointerProperty(name="Character", type=bpy.types.Object, poll=_is_armature,
-                              description="The PFNN character armature to animate")
+    armature: PointerProperty(name="Character", type=bpy.types.Object, poll=_is_armature, update=_armature_changed,
+                              description="The armature to animate: the PFNN character or your own rig "
+                                          "(Mixamo, HumanIK, Rigify, Unreal names, or any with a joint map)")
+    rig_preset: EnumProperty(name="Rig", items=PRESET_ITEMS, default="AUTO", update=_preset_changed,
+                             description="Bone names of the rig: choosing one saves its joint map on the armature")
+    map_rows: CollectionProperty(type=PFNN_MapRow)
+    map_index: IntProperty(default=0)
+    map_loading: BoolProperty(default=False, options={"SKIP_SAVE"})
     path: PointerProperty(name="Path", type=bpy.types.Object, poll=_is_curve,
                           description="The curve the character follows (Bezier, NURBS or poly)")
     terrain: PointerProperty(name="Terrain", type=bpy.types.Object, poll=_is_mesh,
@@ -207,14 +275,40 @@ class PFNN_OT_check_server(bpy.types.Operator):
         return {"FINISHED"}
 
 
+class PFNN_OT_detect_rig_map(bpy.types.Operator):
+    """Match the network's joints to the armature's bones by the chosen preset (or auto-detect) and save
+    the joint map on the armature"""
+    bl_idname = "pfnn.detect_rig_map"
+    bl_label = "Detect Joint Map"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        return context.scene.pfnn.armature is not None
+
+    def execute(self, context):
+        s = context.scene.pfnn
+        try:
+            used = store_joint_map(s.armature, s.rig_preset)
+        except ValueError as err:
+            self.report({"ERROR"}, f"{err}. The scene is unchanged")
+            return {"CANCELLED"}
+        load_map_rows(s)
+        mapped = sum(1 for r in s.map_rows if r.bone)
+        self.report({"INFO"}, f"'{s.armature.name}': {used} preset, {mapped} of {len(s.map_rows)} joints mapped")
+        return {"FINISHED"}
+
+
 class _Prepared:
     """What the operator read from the scene before the call."""
 
-    def __init__(self, armature, first_frame, request, terrain):
+    def __init__(self, armature, first_frame, request, terrain, rig, preset):
         self.armature_name = armature.name
         self.first_frame = first_frame
         self.request = request
         self.terrain = terrain
+        self.rig = rig          # retarget.Retarget of the armature's rest pose and joint map
+        self.preset = preset
 
 
 def prepare_request(context) -> _Prepared:
@@ -223,36 +317,45 @@ def prepare_request(context) -> _Prepared:
     arm = s.armature
     if arm is None:
         raise scene_read.SceneError("pick the character armature in the PFNN panel (or 'Create PFNN Character')")
-    names = core.SkeletonDef.bundled().names
-    scene_read.rig_bones(arm, names)
+    sk = core.SkeletonDef.bundled()
+    names = sk.names
+    rig_name = f"the armature '{arm.name}'"
+    rest = scene_read.rig_rest(arm)
+    joint_map, preset = retarget.choose_map(names, rest.names, s.rig_preset.lower(),
+                                            scene_read.stored_joint_map(arm), rig_name)
+    rig = retarget.Retarget(sk, rest, joint_map, rig_name)
+    if s.use_current_pose and any(joint_map.get(n) != n for n in names):
+        raise scene_read.SceneError(f"'Start from current pose' needs the 31 PFNN joints; '{arm.name}' uses the "
+                                    f"{preset} joint map: untick it (the character starts at the path start)")
     depsgraph = context.evaluated_depsgraph_get()
     path = scene_read.path_xz_cm(s.path, depsgraph)
     terrain = None
     if s.terrain is not None:
         terrain = core.mesh_terrain(pb2, *scene_read.terrain_triangles_cm(s.terrain, depsgraph))
-    _, _, scale = scene_read.object_transform(arm)
     pose = scene_read.pose_joint_positions_cm(arm, names, depsgraph) if s.use_current_pose else None
     fps = scene_read.output_fps(context.scene)
     request = core.build_animate_request(pb2, path, scene_read.gait_marks(s), character_id=arm.name,
                                          output_fps=int(fps) if fps == int(fps) else fps, mode=s.mode,
-                                         foot_ik=s.foot_ik, joint_positions_cm=pose, scale=scale)
-    return _Prepared(arm, context.scene.frame_current, request, terrain)
+                                         foot_ik=s.foot_ik, joint_positions_cm=pose, scale=rig.scale)
+    return _Prepared(arm, context.scene.frame_current, request, terrain, rig, preset)
 
 
 def apply_result(context, prepared: _Prepared, job: session.AnimateJob) -> str:
     """Key the job's result onto the armature; returns the report text."""
     arm = bpy.data.objects[prepared.armature_name]
     result = job.response.characters[0]
-    sk = job.skeleton
-    rest_rotations, root_head = scene_read.rig_bones(arm, sk.names)
-    o_rot, o_loc, o_scale = scene_read.object_transform(arm)
-    keys = core.pose_keys_from_result(sk, result, rest_rotations, root_head, o_rot, o_loc, o_scale,
-                                      first_frame=prepared.first_frame)
-    keying.apply_keys(arm, sk.names, keys)
+    _, _, o_scale = scene_read.object_transform(arm)
+    frames = prepared.rig.solve(result)
+    keys = prepared.rig.blender_keys(frames, o_scale, first_frame=prepared.first_frame)
+    keying.apply_keys(arm, frames.names, keys)
+    if retarget.MAP_PROPERTY not in arm:
+        rig = prepared.rig
+        arm[retarget.MAP_PROPERTY] = retarget.map_to_json(
+            {rig.sk.names[j]: rig.rig.names[b] for j, b in rig.joint_bone.items()}, prepared.preset)
     s = context.scene.pfnn
     s.result_frames, s.result_start = keys.frame_count, prepared.first_frame
     text = (f"Keyed {keys.frame_count} frames ({prepared.first_frame}-{prepared.first_frame + keys.frame_count - 1}) "
-            f"on '{arm.name}'")
+            f"on '{arm.name}' ({prepared.preset} joint map, {len(frames.names)} bones)")
     if result.warnings:
         text += "; server warnings: " + "; ".join(result.warnings)
     return text
@@ -343,8 +446,9 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         self._cleanup(context)
 
 
-classes = (PFNN_Preferences, PFNN_GaitSegment, PFNN_Settings, PFNN_OT_create_character, PFNN_OT_segment_add,
-           PFNN_OT_segment_remove, PFNN_OT_check_server, PFNN_OT_animate_along_path) + ui.classes
+classes = (PFNN_Preferences, PFNN_GaitSegment, PFNN_MapRow, PFNN_Settings, PFNN_OT_create_character,
+           PFNN_OT_segment_add, PFNN_OT_segment_remove, PFNN_OT_check_server, PFNN_OT_detect_rig_map,
+           PFNN_OT_animate_along_path) + ui.classes
 
 
 def register():

@@ -4,6 +4,7 @@ is the shared core's."""
 from __future__ import annotations
 
 from ._deps import dcc_core as core
+from ._deps import retarget
 
 
 class SceneError(ValueError):
@@ -71,6 +72,29 @@ def rig_bones(armature_obj, names):
                          f"{' ...' if len(missing) > 6 else ''}: use 'Create PFNN character'")
     rotations = [tuple(bones[n].matrix_local.to_quaternion()) for n in names]
     return rotations, tuple(bones[names[0]].head_local)
+
+
+def rig_rest(armature_obj):
+    """The armature in its rest pose as a `retarget.RigRest` (service space, world cm): every bone's rest
+    frame (`matrix_local` under the object's world rotation), head and tail."""
+    mw = armature_obj.matrix_world
+    o_rot, _, _ = object_transform(armature_obj)
+    bones = list(armature_obj.data.bones)
+    index = {b.name: i for i, b in enumerate(bones)}
+    frames = tuple(core.quat_mul(core.Q_SERVICE_FROM_BLENDER, core.quat_mul(o_rot, tuple(b.matrix_local.to_quaternion())))
+                   for b in bones)
+    return retarget.RigRest(tuple(b.name for b in bones),
+                            tuple(index[b.parent.name] if b.parent else -1 for b in bones), frames,
+                            tuple(core.service_cm_from_blender_m(mw @ b.head_local) for b in bones),
+                            tuple(core.service_cm_from_blender_m(mw @ b.tail_local) for b in bones))
+
+
+def stored_joint_map(armature_obj):
+    """The joint map saved on the armature (`retarget.MAP_PROPERTY`, JSON), or None."""
+    text = armature_obj.get(retarget.MAP_PROPERTY)
+    if not text:
+        return None
+    return retarget.map_from_json(str(text), f"the joint map saved on '{armature_obj.name}'")
 
 
 def object_transform(obj):

@@ -50,6 +50,30 @@ class PFNN_UL_segments(bpy.types.UIList):
             row.prop(item, "speed_scale", text="x")
 
 
+class PFNN_UL_joint_map(bpy.types.UIList):
+    """The armature's joint map: network joint (* required) -> rig bone, picked from the armature's bones."""
+    bl_idname = "PFNN_UL_joint_map"
+
+    def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
+        row = layout.row(align=True)
+        row.label(text=item.joint + (" *" if item.required else ""), icon="BONE_DATA" if item.bone else "BLANK1")
+        arm = context.scene.pfnn.armature
+        if arm is not None and arm.type == "ARMATURE":
+            row.prop_search(item, "bone", arm.data, "bones", text="")
+        else:
+            row.prop(item, "bone", text="")
+
+
+def map_summary(settings) -> str:
+    """One line for the panel: how many joints are mapped and which required ones are not."""
+    rows = settings.map_rows
+    if not len(rows):
+        return "Joint map: detected on Animate (or press the bone button)"
+    missing = [r.joint for r in rows if r.required and not r.bone]
+    text = f"{sum(1 for r in rows if r.bone)} of {len(rows)} joints mapped (* required)"
+    return text + (f"; missing {', '.join(missing)}" if missing else "")
+
+
 class PFNN_PT_locomotion(bpy.types.Panel):
     bl_idname = "PFNN_PT_locomotion"
     bl_label = "PFNN Locomotion"
@@ -68,6 +92,14 @@ class PFNN_PT_locomotion(bpy.types.Panel):
 
         col = layout.column()
         col.prop(s, "armature")
+        if s.armature is not None:
+            box = col.box()
+            row = box.row(align=True)
+            row.prop(s, "rig_preset")
+            row.operator("pfnn.detect_rig_map", text="", icon="BONE_DATA")
+            box.label(text=map_summary(s))
+            if len(s.map_rows):
+                box.template_list("PFNN_UL_joint_map", "", s, "map_rows", s, "map_index", rows=4)
         col.prop(s, "path")
         col.prop(s, "terrain")
 
@@ -99,4 +131,4 @@ class PFNN_PT_locomotion(bpy.types.Panel):
             layout.label(text=f"Last result: {s.result_frames} frames from {s.result_start}", icon="ACTION")
 
 
-classes = (PFNN_UL_segments, PFNN_PT_locomotion)
+classes = (PFNN_UL_segments, PFNN_UL_joint_map, PFNN_PT_locomotion)

@@ -1,0 +1,273 @@
+"""An artist's own rig, animated against a real server: two armatures built here from public naming schemes
+(a Mixamo-named T-pose rig at 0.9x the network's size, imported the FBX way: Y-up centimetre bones under a
+90-degree, 0.01-scale object; a Rigify-named A-pose rig with twist segments, bent elbows and its own
+proportions). Their ankles must follow the network's ankles (the service's result for the leg-length scale
+the client sends) within 2 cm, bones keep their lengths and quaternion keys never flip."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import bpy
+import pytest
+from mathutils import Matrix, Quaternion, Vector
+
+from pfnn_locomotion.client import dcc_core as core
+from pfnn_locomotion.client import retarget
+
+from .conftest import installed_module
+from .test_keying import channelbag
+from .test_live import scene_state
+from .test_scene_read import curve_object
+
+FOOT_TOLERANCE_M = 0.02
+
+
+def humanoid(names: dict, k: float, arm_down_deg: float, thigh: float, shin: float, elbow_deg: float = 0.0,
+             twist_segments: bool = False, extras=()):
+    """Bones `(name, parent, head, tail)` in a Z-up, -Y-facing armature space (metres) for a humanoid of size
+    `k` (1 ~ the network), thigh/shin lengths in metres, arms `arm_down_deg` below horizontal."""
+    ankle_z = 0.08 * k
+    knee_z = ankle_z + shin
+    hip_z = knee_z + thigh
+    pelvis_z = hip_z + 0.07 * k
+    out = []
+
+    def bone(role, parent_role, head, tail):
+        out.append((names[role], names[parent_role] if parent_role else None, head, tail))
+
+    spine = [pelvis_z, pelvis_z + 0.10 * k, pelvis_z + 0.22 * k, pelvis_z + 0.34 * k, pelvis_z + 0.47 * k,
+             pelvis_z + 0.53 * k, pelvis_z + 0.60 * k, pelvis_z + 0.80 * k]
+    roles = ["hips", "spine0", "spine1", "spine2", "neck", "neck1", "head"]
+    present = [i for i, role in enumerate(roles) if role in names]
+    for n, i in enumerate(present):
+        tail = spine[present[n + 1]] if n + 1 < len(present) else spine[-1]
+        bone(roles[i], roles[present[n - 1]] if n else None, (0, 0, spine[i]), (0, 0, tail))
+    a = math.radians(arm_down_deg)
+    e = math.radians(elbow_deg)
+    for side, x in (("L", 1.0), ("R", -1.0)):
+        w = 0.09 * k
+        thigh_mid = (x * w, -0.01 * k, hip_z - 0.5 * thigh)
+        knee = (x * w, -0.02 * k, knee_z)
+        ankle = (x * w, 0.0, ankle_z)
+        if twist_segments:
+            bone("thigh" + side, "hips", (x * w, 0, hip_z), thigh_mid)
+            bone("thigh_b" + side, "thigh" + side, thigh_mid, knee)
+            shin_mid = (x * w, -0.01 * k, ankle_z + 0.5 * shin)
+            bone("shin" + side, "thigh_b" + side, knee, shin_mid)
+            bone("shin_b" + side, "shin" + side, shin_mid, ankle)
+            bone("foot" + side, "shin_b" + side, ankle, (x * w, -0.13 * k, 0.02 * k))
+        else:
+            bone("thigh" + side, "hips", (x * w, 0, hip_z), knee)
+            bone("shin" + side, "thigh" + side, knee, ankle)
+            bone("foot" + side, "shin" + side, ankle, (x * w, -0.13 * k, 0.02 * k))
+        bone("toe" + side, "foot" + side, (x * w, -0.13 * k, 0.02 * k), (x * w, -0.2 * k, 0.02 * k))
+        sh_z = pelvis_z + 0.46 * k
+        shoulder = (x * 0.03 * k, -0.01 * k, sh_z)
+        arm = (x * 0.17 * k, 0.01 * k, sh_z)
+        d = (x * math.cos(a), 0.0, -math.sin(a))
+        elbow = tuple(arm[i] + 0.28 * k * d[i] for i in range(3))
+        d2 = (x * math.cos(a + 0.0) * math.cos(e), -math.sin(e), -math.sin(a) * math.cos(e))
+        wrist = tuple(elbow[i] + 0.26 * k * d2[i] for i in range(3))
+        hand_tail = tuple(wrist[i] + 0.18 * k * d2[i] for i in range(3))
+        bone("shoulder" + side, "spine2", shoulder, arm)
+        if twist_segments:
+            arm_mid = tuple(0.5 * (arm[i] + elbow[i]) for i in range(3))
+            fore_mid = tuple(0.5 * (elbow[i] + wrist[i]) for i in range(3))
+            bone("arm" + side, "shoulder" + side, arm, arm_mid)
+            bone("arm_b" + side, "arm" + side, arm_mid, elbow)
+            bone("fore" + side, "arm_b" + side, elbow, fore_mid)
+            bone("fore_b" + side, "fore" + side, fore_mid, wrist)
+            bone("hand" + side, "fore_b" + side, wrist, hand_tail)
+        else:
+            bone("arm" + side, "shoulder" + side, arm, elbow)
+            bone("fore" + side, "arm" + side, elbow, wrist)
+            bone("hand" + side, "fore" + side, wrist, hand_tail)
+    for name, parent_role, head_fn in extras:
+        head = head_fn(dict((n, h) for n, _, h, _ in out))
+        out.append((name, names[parent_role], head, (head[0], head[1], head[2] + 0.05 * k)))
+    return out
+
+
+MIXAMO = {"hips": "Hips", "spine0": "Spine", "spine1": "Spine1", "spine2": "Spine2", "neck": "Neck",
+          "head": "Head"}
+for _s, _side in (("L", "Left"), ("R", "Right")):
+    MIXAMO.update({"thigh" + _s: _side + "UpLeg", "shin" + _s: _side + "Leg", "foot" + _s: _side + "Foot",
+                   "toe" + _s: _side + "ToeBase", "shoulder" + _s: _side + "Shoulder", "arm" + _s: _side + "Arm",
+                   "fore" + _s: _side + "ForeArm", "hand" + _s: _side + "Hand"})
+MIXAMO = {k: "mixamorig:" + v for k, v in MIXAMO.items()}
+
+RIGIFY = {"hips": "DEF-spine", "spine0": "DEF-spine.001", "spine1": "DEF-spine.002", "spine2": "DEF-spine.003",
+          "neck": "DEF-spine.004", "neck1": "DEF-spine.005", "head": "DEF-spine.006"}
+for _s in ("L", "R"):
+    RIGIFY.update({"thigh" + _s: f"DEF-thigh.{_s}", "thigh_b" + _s: f"DEF-thigh.{_s}.001",
+                   "shin" + _s: f"DEF-shin.{_s}", "shin_b" + _s: f"DEF-shin.{_s}.001", "foot" + _s: f"DEF-foot.{_s}",
+                   "toe" + _s: f"DEF-toe.{_s}", "shoulder" + _s: f"DEF-shoulder.{_s}",
+                   "arm" + _s: f"DEF-upper_arm.{_s}", "arm_b" + _s: f"DEF-upper_arm.{_s}.001",
+                   "fore" + _s: f"DEF-forearm.{_s}", "fore_b" + _s: f"DEF-forearm.{_s}.001",
+                   "hand" + _s: f"DEF-hand.{_s}"})
+
+
+def build_armature(name, bones, matrix=Matrix.Identity(4), to_data=lambda p: p, roll=0.0):
+    """An armature object made with edit bones; `to_data` maps the Z-up metre layout into its data space."""
+    arm = bpy.data.armatures.new(name)
+    obj = bpy.data.objects.new(name, arm)
+    bpy.context.collection.objects.link(obj)
+    obj.matrix_world = matrix
+    bpy.context.view_layer.objects.active = obj
+    bpy.ops.object.mode_set(mode="EDIT")
+    made = {}
+    for i, (bone_name, parent, head, tail) in enumerate(bones):
+        eb = arm.edit_bones.new(bone_name)
+        eb.head, eb.tail = Vector(to_data(head)), Vector(to_data(tail))
+        eb.roll = roll * (i % 3 - 1)
+        if parent:
+            eb.parent = made[parent]
+        made[bone_name] = eb
+    bpy.ops.object.mode_set(mode="OBJECT")
+    return obj
+
+
+def mixamo_rig():
+    """Mixamo names, T-pose, 0.9x the network; the FBX importer's layout: Y-up cm bones, object turned
+    +90 degrees about X and scaled 0.01."""
+    extras = [("mixamorig:HeadTop_End", "head", lambda h: (0, 0, h["mixamorig:Head"][2] + 0.18)),
+              ("mixamorig:LeftHandIndex1", "handL", lambda h: (h["mixamorig:LeftHand"][0] + 0.09, 0, 1.3))]
+    bones = humanoid(MIXAMO, 0.9, 0.0, thigh=0.36, shin=0.40, extras=extras)
+    matrix = Matrix.LocRotScale(Vector((0, 0, 0)), Quaternion((1, 0, 0), math.radians(90)), Vector((0.01,) * 3))
+    return build_armature("Mixamo Rig", bones, matrix, lambda p: (100 * p[0], 100 * p[2], -100 * p[1]))
+
+
+def rigify_rig(drop=()):
+    """Rigify deform names, A-pose (arms 45 degrees down, elbows bent 12 degrees), twist segments, 1.05x,
+    bone rolls, standing 1 m to the side of the origin."""
+    extras = [("DEF-pelvis.L", "hips", lambda h: (0.05, 0.0, h["DEF-spine"][2]))]
+    bones = humanoid(RIGIFY, 1.05, 45.0, thigh=0.45, shin=0.41, elbow_deg=12.0, twist_segments=True,
+                     extras=extras)
+    bones = [b for b in bones if b[0] not in drop]
+    return build_armature("Rigify Rig", bones, Matrix.Translation((1.0, 0.5, 0.0)), roll=0.4)
+
+
+def rest_lengths(obj):
+    return {b.name: b.length for b in obj.data.bones}
+
+
+def expected_ankles_m(result, frame):
+    sk = core.SkeletonDef.bundled()
+    heads = core.joint_world_positions_blender(result, frame)
+    return [heads[sk.names.index(n)] for n in ("LeftFoot", "RightFoot")]
+
+
+def animate_rig(live, server, obj, points=((0, 0, 0), (1.2, -1.0, 0), (2.2, -1.0, 0))):
+    live.pfnn.armature = obj
+    live.pfnn.path = curve_object("BEZIER", list(points))
+    live.frame_set(1)
+    request = installed_module().prepare_request(bpy.context).request
+    assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
+    with server.client() as client:
+        return request, client.animate(request).characters[0]
+
+
+def worst_limb_angle_deg(obj, result, frame, joint_map):
+    """Largest angle between a rig limb (upper arm, forearm, thigh) and the network's, at one frame."""
+    sk = core.SkeletonDef.bundled()
+    net = core.joint_world_positions_blender(result, frame)
+    mw = obj.matrix_world
+    worst = 0.0
+    for a, b in (("LeftArm", "LeftForeArm"), ("LeftForeArm", "LeftHand"), ("RightArm", "RightForeArm"),
+                 ("RightForeArm", "RightHand"), ("Spine", "Spine1")):
+        rig_d = mw @ obj.pose.bones[joint_map[b]].head - mw @ obj.pose.bones[joint_map[a]].head
+        net_d = Vector(net[sk.names.index(b)]) - Vector(net[sk.names.index(a)])
+        worst = max(worst, math.degrees(rig_d.angle(net_d)))
+    return worst
+
+
+def check_rig(live, obj, result, ankle_bones):
+    """Worst ankle distance (m) to the network's ankles over every 3rd frame; asserts lengths and that no
+    consecutive quaternion keys flip sign (the short way between keys is the intended one). The network's
+    own feet may turn fast (up to ~70 degrees per 24 fps frame after its foot IK), so no bound on the step."""
+    lengths = rest_lengths(obj)
+    worst = 0.0
+    for f in range(0, result.frame_count, 3):
+        live.frame_set(1 + f)
+        want = expected_ankles_m(result, f)
+        mw = obj.matrix_world
+        for bone, target in zip(ankle_bones, want):
+            worst = max(worst, math.dist(mw @ obj.pose.bones[bone].head, target))
+        # rest poses matched: the A-pose arms and the rig's own spine point along the network's limbs
+        assert worst_limb_angle_deg(obj, result, f, json.loads(obj[retarget.MAP_PROPERTY])["joints"]) < 1.0
+        for pb in obj.pose.bones:
+            assert (pb.tail - pb.head).length == pytest.approx(lengths[pb.name], rel=1e-4), pb.name
+    quats = {}
+    for fc in channelbag(obj.animation_data.action).fcurves:
+        if fc.data_path.endswith("rotation_quaternion"):
+            values = [0.0] * (2 * len(fc.keyframe_points))
+            fc.keyframe_points.foreach_get("co", values)
+            quats.setdefault(fc.data_path, [None] * 4)[fc.array_index] = values[1::2]
+    assert quats
+    for path, comps in quats.items():
+        series = list(zip(*comps))
+        for a, b in zip(series, series[1:]):
+            dot = sum(x * y for x, y in zip(a, b))
+            assert dot > 0.0, f"{path}: consecutive quaternion keys flip sign ({dot:.3f})"
+    return worst
+
+
+def test_auto_detection_picks_the_rigs_preset(scene):
+    names = core.SkeletonDef.bundled().names
+    mix, rig = mixamo_rig(), rigify_rig()
+    assert retarget.detect_preset(names, [b.name for b in mix.data.bones]).preset == "mixamo"
+    assert retarget.detect_preset(names, [b.name for b in rig.data.bones]).preset == "rigify"
+    bpy.ops.pfnn.create_character(with_mesh=False)
+    pfnn = bpy.context.scene.pfnn.armature
+    assert retarget.detect_preset(names, [b.name for b in pfnn.data.bones]).preset == "pfnn"
+
+
+@pytest.mark.parametrize("make,ankles,preset", [
+    (mixamo_rig, ("mixamorig:LeftFoot", "mixamorig:RightFoot"), "mixamo"),
+    (rigify_rig, ("DEF-foot.L", "DEF-foot.R"), "rigify"),
+])
+def test_an_artists_rig_walks_with_its_feet_on_the_networks_scaled_ankles(live, server, make, ankles, preset):
+    obj = make()
+    request, result = animate_rig(live, server, obj)
+    scale = request.characters[0].scale
+    assert scale == pytest.approx({"mixamo": 0.76 / 0.8268, "rigify": 0.86 / 0.8268}[preset], rel=0.01)
+    stored = json.loads(obj[retarget.MAP_PROPERTY])
+    assert stored["preset"] == preset and stored["joints"]["LeftFoot"] == ankles[0]
+    worst = check_rig(live, obj, result, ankles)
+    print(f"{preset}: scale {scale:.3f}, {result.frame_count} frames, worst ankle error {100 * worst:.2f} cm")
+    assert worst < FOOT_TOLERANCE_M
+    # it walked the path: the hips end near the path's end
+    live.frame_set(result.frame_count)
+    hips = obj.matrix_world @ obj.pose.bones[stored["joints"]["Hips"]].head
+    assert math.dist(hips[:2], (2.2, -1.0)) < 0.5
+
+
+def test_a_rig_missing_a_leg_bone_is_refused_by_name_and_the_scene_is_unchanged(live):
+    obj = rigify_rig(drop=("DEF-shin.L", "DEF-shin.L.001", "DEF-foot.L", "DEF-toe.L"))
+    live.pfnn.armature = obj
+    live.pfnn.path = curve_object("POLY", [(0, 0, 0), (0, -2.0, 0)])
+    before = scene_state()
+    with pytest.raises(RuntimeError, match=r"has no bone 'DEF-shin.L' \(LeftLeg\), 'DEF-foot.L' \(LeftFoot\)"):
+        bpy.ops.pfnn.animate_along_path()
+    assert scene_state() == before and retarget.MAP_PROPERTY not in obj
+
+
+def test_the_panel_preset_and_an_edited_map_are_saved_on_the_armature(live):
+    obj = mixamo_rig()
+    s = live.pfnn
+    s.armature = obj
+    assert bpy.ops.pfnn.detect_rig_map() == {"FINISHED"}
+    assert json.loads(obj[retarget.MAP_PROPERTY])["preset"] == "mixamo"
+    rows = {r.joint: r for r in s.map_rows}
+    assert rows["LeftLeg"].bone == "mixamorig:LeftLeg" and rows["LeftLeg"].required
+    assert rows["LHipJoint"].bone == "" and not rows["LHipJoint"].required
+    assert "0 of" not in installed_module("ui").map_summary(s)
+    rows["LeftToeBase"].bone = ""                      # the artist unmaps the toe
+    stored = json.loads(obj[retarget.MAP_PROPERTY])
+    assert stored["preset"] == "custom" and "LeftToeBase" not in stored["joints"]
+    s.rig_preset = "UNREAL"                            # a preset the rig does not fit: no map saved
+    assert retarget.MAP_PROPERTY not in obj and len(s.map_rows) == 0
+    s.rig_preset = "MIXAMO"
+    assert json.loads(obj[retarget.MAP_PROPERTY])["joints"]["LeftToeBase"] == "mixamorig:LeftToeBase"
