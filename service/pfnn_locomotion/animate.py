@@ -258,37 +258,42 @@ class Engine:
             local[rows], hips[rows] = ik.solve(sk, hips[rows], local[rows], cat["contacts"][rows], heights_net,
                                                list(zip(sub_ends - lengths[use_ik], sub_ends)),
                                                ground_ref=cat["root_h"][rows])
-        results = []
+        # Per character: output frame rate and continuous quaternions; then one FK for everyone.
+        series = []
         for i, p in enumerate(prepared):
             a, b = bounds[i]
-            results.append(self._result(p, {k: v[a:b] for k, v in cat.items()}, hips[a:b], local[a:b],
-                                        bool(timed_out[i])))
-        return results
+            raw = {k: v[a:b] for k, v in cat.items()}
+            root = np.stack([raw["root"].real, raw["root_h"], raw["root"].imag], -1)
+            sc = p.spec.scale
+            s = resample({"root": root * sc, "hips": hips[a:b] * sc, "yaw": np.unwrap(raw["yaw"]),
+                          "contacts": raw["contacts"], "phase": np.unwrap(raw["phase"]),
+                          "progress": raw["progress"] * sc, "local": local[a:b]}, p.spec.output_fps)
+            s["local"] = quat.make_continuous(s["local"], axis=0)
+            series.append(s)
+        out_len = np.array([len(s["local"]) for s in series])
+        offsets = np.repeat(np.stack([sk.rest_translation_cm * p.spec.scale for p in prepared]), out_len, 0)
+        _, joints = sk_mod.forward_kinematics(sk, np.concatenate([s["hips"] for s in series]),
+                                              np.concatenate([s["local"] for s in series]), offsets)
+        out_end = np.cumsum(out_len)
+        return [self._result(p, s, joints[e - n:e], bool(t))
+                for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)]
 
-    def _result(self, p: Prepared, raw: dict, hips, local, timed_out: bool) -> pb.CharacterResult:
+    def _result(self, p: Prepared, series: dict, joints, timed_out: bool) -> pb.CharacterResult:
         sk = self.skeleton
-        sc = p.spec.scale
-        root = np.stack([raw["root"].real, raw["root_h"], raw["root"].imag], -1)
-        fps = p.spec.output_fps
-        series = {"root": root * sc, "hips": hips * sc, "yaw": np.unwrap(raw["yaw"]), "contacts": raw["contacts"],
-                  "phase": np.unwrap(raw["phase"]), "progress": raw["progress"] * sc, "local": local}
-        series = resample(series, fps)
-        local = quat.make_continuous(series["local"], axis=0)
-        _, joints = sk_mod.forward_kinematics(sk, series["hips"], local, sk.rest_translation_cm * sc)
         progress = np.maximum(series["progress"] - p.lead_in_cm, 0.0)
         warnings = []
         if timed_out:
             warnings.append("did not reach the end of the path in time; check the path for spots the character "
                             "cannot pass (very sharp turns, steep terrain)")
-        res = pb.CharacterResult(id=p.spec.id, fps=fps, frame_count=len(local), warnings=warnings)
+        res = pb.CharacterResult(id=p.spec.id, fps=p.spec.output_fps, frame_count=len(joints), warnings=warnings)
         res.root_position_cm[:] = _floats(series["root"])
         res.root_yaw_rad[:] = _floats(np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi)
         res.joint_positions_cm[:] = _floats(joints)
-        res.joint_rotations[:] = _floats(local)
+        res.joint_rotations[:] = _floats(series["local"])
         res.contacts[:] = _floats(np.clip(series["contacts"], 0, 1))
         res.phase_rad[:] = _floats(np.mod(series["phase"], 2 * np.pi))
         res.path_distance_cm[:] = _floats(progress)
-        res.bone_offsets_cm[:] = _floats(sk.rest_translation_cm * sc)
+        res.bone_offsets_cm[:] = _floats(sk.rest_translation_cm * p.spec.scale)
         return res
 
     # ---- entry points

@@ -115,7 +115,7 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     local = np.array(local, np.float64)
     hips = np.array(hips, np.float64)
     bounds = bounds or [(0, len(hips))]
-    g_rot, g_pos = S.forward_kinematics(sk, hips, local)
+    g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     heel = g_pos[:, [S.HEEL_L, S.HEEL_R]]
     toe = g_pos[:, [S.TOE_L, S.TOE_R]]
     off = foot_anchor_offsets(heel, toe, contacts, bounds)
@@ -143,16 +143,16 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     drop = _per_animation(_smooth_lift, np.maximum(excess.max(1, keepdims=True), 0.0), bounds)[:, 0]
     if np.any(drop > 0):
         hips[:, 1] -= drop
-        g_rot, g_pos = S.forward_kinematics(sk, hips, local)
+        g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         foot_global = g_rot[:, heel_j].copy()
         a_lr, b_lr = two_joint(g_pos[:, hip], g_pos[:, knee], g_pos[:, heel_j], target_heel[:, leg],
                                g_rot[:, hip], g_rot[:, knee], local[:, hip], local[:, knee])
         local[:, hip], local[:, knee] = a_lr, b_lr
-        g_rot, g_pos = S.forward_kinematics(sk, hips, local)
+        g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
         # The foot keeps its animated world orientation.
         local[:, heel_j] = quat.mul(quat.conj(g_rot[:, knee]), foot_global)
-    g_rot, g_pos = S.forward_kinematics(sk, hips, local)
+    g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         # Pitch the foot about the heel where the toe would go through the ground (a foot on an upslope).
         h, t = g_pos[:, heel_j], g_pos[:, toe_j]

@@ -85,7 +85,9 @@ def _set_global_pool(threads: int) -> None:
 
 
 def default_threads() -> int:
-    return int(os.environ.get("PFNN_THREADS") or min(2, os.cpu_count() or 1))
+    """Intra-op threads of the shared pool. One by default: measured faster at every batch size on 2 cores
+    (an idle spinning worker competes with the Python side and with concurrent requests)."""
+    return int(os.environ.get("PFNN_THREADS") or 1)
 
 
 class Network:

@@ -17,6 +17,7 @@ import numpy as np
 from . import quat
 
 N_JOINTS = 31
+LEG_JOINTS_END = 11  # joints 0..10: hips, both legs (all a foot IK needs)
 HEEL_L, TOE_L, HEEL_R, TOE_R = 4, 5, 9, 10
 HIP_L, KNEE_L, HIP_R, KNEE_R = 2, 3, 7, 8
 FOOT_JOINTS = (HEEL_L, TOE_L, HEEL_R, TOE_R)  # the order of the network's 4 contact outputs
@@ -54,22 +55,26 @@ def default_skeleton() -> Skeleton:
     )
 
 
-def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=None):
+def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=None, upto: int = N_JOINTS):
     """Global rotations `[...,31,4]` and positions `[...,31,3]` from the root (joint 0) world position
-    `[...,3]` and local rotations `[...,31,4]`; joint 0's local rotation is its global one."""
+    `[...,3]` and local rotations `[...,31,4]`; joint 0's local rotation is its global one.
+
+    `offsets_cm` is `[31,3]` or per frame `[...,31,3]`; with `upto=k` only joints 0..k-1 are computed
+    (the legs are joints 0-10), the rest of the output is left undefined."""
     offsets = sk.rest_translation_cm if offsets_cm is None else np.asarray(offsets_cm, np.float64)
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
     # Joint-major, contiguous per joint: the loop below touches one joint's frames at a time.
     loc = np.ascontiguousarray(np.moveaxis(local_rotation, -2, 0))
+    offs = np.moveaxis(offsets, -2, 0) if offsets.ndim > 2 else offsets
     g_rot = np.empty_like(loc)
     g_pos = np.empty(loc.shape[:-1] + (3,))
     g_rot[0] = loc[0]
     g_pos[0] = np.broadcast_to(root_position, lead + (3,))
-    for j in range(1, N_JOINTS):
+    for j in range(1, upto):
         p = sk.parents[j]
         g_rot[j] = quat.mul(g_rot[p], loc[j])
-        g_pos[j] = g_pos[p] + quat.rotate(g_rot[p], offsets[j])
+        g_pos[j] = g_pos[p] + quat.rotate(g_rot[p], offs[j])
     return np.moveaxis(g_rot, 0, -2), np.moveaxis(g_pos, 0, -2)
 
 
