@@ -41,7 +41,7 @@ Y_POS = slice(32, 125)
 Y_JVEL = slice(125, 218)
 Y_ROT = slice(218, 311)
 # Plan look-up columns: now, the 5 future samples, and next frame.
-LOOKUP_OFFSETS = np.r_[0, FUTURE_OFFSETS, 1].astype(np.float64)
+LOOKUP_INT = np.r_[0, FUTURE_OFFSETS, 1].astype(np.int64)
 
 
 def heading(yaw):
@@ -81,7 +81,6 @@ class Controller:
         B = len(root_xz)
         self.B = B
         self.rows = np.arange(B)
-        self.r1 = self.rows[:, None]
         self.root = np.asarray(root_xz, np.float64) @ np.array([1.0, 1j])
         self.yaw = np.array(root_yaw, np.float64)
         h0 = self.heights(self.root)
@@ -107,6 +106,19 @@ class Controller:
         self.head = 0  # ring index of the current frame
         self.x = np.zeros((B, 342), np.float32)
         self.end_cm = (batch.path_n - 1) * batch.path_spacing
+        self.last_idx = (batch.path_n - 1)[:, None]
+        # Flat views for 1-D `take` (much cheaper than 2-D fancy indexing on small arrays).
+        M, P = batch.path_xz.shape[1], batch.plan_dist.shape[1]
+        self.path_base = self.rows[:, None] * M
+        self.path_xz_flat = np.append(batch.path_xz.reshape(-1), batch.path_xz[-1, -1])
+        self.path_dir_flat = np.append(batch.path_dir.reshape(-1), batch.path_dir[-1, -1])
+        self.inv_spacing = 1.0 / batch.path_spacing[:, None]
+        self.last_seg = np.maximum(batch.path_n - 2, 0)[:, None]
+        self.plan_base = self.rows[:, None] * P
+        self.plan_last = (batch.plan_len - 1)[:, None]
+        self.plan_dist_flat = batch.plan_dist.reshape(-1)
+        self.plan_gait_flat = batch.plan_gait.reshape(-1, 6)
+        self.plan_gain_flat = batch.plan_gain.reshape(-1)
         self.scale_col = batch.scale[:, None]
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
 
@@ -117,28 +129,21 @@ class Controller:
         return self.b.heights_world(w.real, w.imag) / sc
 
     def _plan_lookup(self):
-        """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_OFFSETS (linear in time), and
-        the speed-up of the shown trajectory `[B]` now."""
-        P = self.b.plan_len[:, None] - 1
-        t = np.minimum(self.tau[:, None] + LOOKUP_OFFSETS, P)
-        i0 = t.astype(np.int64)
-        i1 = np.minimum(i0 + 1, P)
-        f = t - i0
-        d = self.b.plan_dist[self.r1, i0] * (1 - f) + self.b.plan_dist[self.r1, i1] * f
-        f3 = f[..., None]
-        g = self.b.plan_gait[self.r1, i0] * (1 - f3) + self.b.plan_gait[self.r1, i1] * f3
-        return d, g, self.b.plan_gain[self.rows, i0[:, 0]]
+        """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_INT (tau is a whole
+        frame), and the speed-up of the shown trajectory `[B]` now."""
+        i = np.minimum(self.tau.astype(np.int64)[:, None] + LOOKUP_INT, self.plan_last) + self.plan_base
+        return self.plan_dist_flat.take(i), self.plan_gait_flat[i], self.plan_gain_flat.take(i[:, 0])
 
     def _path_at(self, d):
         """Eased path positions and unit directions (complex) at distances `d[B,K]`."""
-        n = self.b.path_n[:, None]
-        gi = np.clip(d / self.b.path_spacing[:, None], 0, n - 1)
-        i0 = np.minimum(gi.astype(np.int64), np.maximum(n - 2, 0))
-        i1 = np.minimum(i0 + 1, n - 1)
+        gi = np.minimum(np.maximum(d * self.inv_spacing, 0.0), self.last_idx)
+        i0 = np.minimum(gi.astype(np.int64), self.last_seg)
         f = gi - i0
-        pos = self.b.path_xz[self.r1, i0] * (1 - f) + self.b.path_xz[self.r1, i1] * f
-        dv = self.b.path_dir[self.r1, i0] * (1 - f) + self.b.path_dir[self.r1, i1] * f
-        return pos, dv / np.maximum(np.abs(dv), 1e-9)
+        i0 = i0 + self.path_base
+        a, b = self.path_xz_flat.take(i0), self.path_xz_flat.take(i0 + 1)
+        da, db = self.path_dir_flat.take(i0), self.path_dir_flat.take(i0 + 1)
+        dv = da + (db - da) * f
+        return a + (b - a) * f, dv / np.abs(dv)
 
     def step(self):
         """Advance every character one frame. Returns the record of this frame (dict of [B,...] arrays)."""
@@ -147,8 +152,8 @@ class Controller:
         # --- trajectory: past from history, now = root, future from the path at the planned distances
         past = (self.head + PAST_RING) % HISTORY
         plan_d, plan_g, gain = self._plan_lookup()
-        lag = np.clip(plan_d[:, 0] - self.progress, -LAG_HOLD_CM, LAG_HOLD_CM)
-        self.lag_sum = np.clip(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM, LAG_HOLD_CM)
+        lag = np.minimum(np.maximum(plan_d[:, 0] - self.progress, -LAG_HOLD_CM), LAG_HOLD_CM)
+        self.lag_sum = np.minimum(np.maximum(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM), LAG_HOLD_CM)
         fut_d = (self.progress[:, None] + (plan_d[:, 1:6] - plan_d[:, :1]) * gain[:, None]
                  + (lag + self.lag_sum)[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0))
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
@@ -158,7 +163,7 @@ class Controller:
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         side = -1j * SIDE_CM * traj_dir
         hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36]
-        root_h = hs[:, 12:24].mean(1)
+        root_h = hs[:, 12:24].sum(1) * (1.0 / 12.0)
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec
@@ -198,11 +203,11 @@ class Controller:
                   "rot": y[:, Y_ROT], "contacts": y[:, Y_CONTACT], "phase": self.phase, "progress": self.progress,
                   "gait": self.gait_now}
         # --- root: moved by the network's own velocity (reference post_render), kept near the path
-        stand_amount = np.sqrt(np.sqrt(np.clip(1.0 - self.gait_now[:, gaits.STAND], 0.0, 1.0)))
+        stand_amount = np.sqrt(np.sqrt(np.maximum(1.0 - self.gait_now[:, gaits.STAND], 0.0)))
         new_root = self.root + (y[:, 0] + 1j * y[:, 1]) * inv[:, 0] * stand_amount
         self.yaw = self.yaw - stand_amount * y[:, Y_TURN]
-        idx = np.clip(self.path_idx[:, None] + self.project_window, 0, (self.b.path_n - 1)[:, None])
-        cand = self.b.path_xz[self.r1, idx]
+        idx = np.minimum(np.maximum(self.path_idx[:, None] + self.project_window, 0), self.last_idx)
+        cand = self.path_xz_flat.take(idx + self.path_base)
         diff = new_root[:, None] - cand
         best = np.argmin(diff.real ** 2 + diff.imag ** 2, axis=1)
         self.path_idx = idx[self.rows, best]

@@ -64,7 +64,8 @@ def resolve_preset(preset: str, joint_names, bone_names, prefix: str | None = No
     bones = set(bone_names)
     found = {j: prefix + b for j, b in table.items() if prefix + b in bones}
     missing = {j: prefix + table[j] for j in rig_presets.REQUIRED_JOINTS if j not in found}
-    score = len(found) - 0.5 * (len(table) - len(found)) + (0.25 if prefix == usual else 0.0)
+    # ties between presets sharing a table (Mixamo/HumanIK): their usual prefix wins, else the bare one
+    score = len(found) - 0.5 * (len(table) - len(found)) + (0.25 if prefix == usual else 0.1 if not usual else 0.0)
     return Detection(preset, prefix, found, missing, score)
 
 

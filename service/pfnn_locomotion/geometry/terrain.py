@@ -52,8 +52,8 @@ class HeightfieldTerrain:
 
     def heights_xz(self, x, z):
         """Heights at separate x and z arrays of any (equal) shape."""
-        gx = np.clip((x - self.origin[0]) / self.cell, 0.0, self.cols - 1.0)
-        gz = np.clip((z - self.origin[1]) / self.cell, 0.0, self.rows - 1.0)
+        gx = np.minimum(np.maximum((x - self.origin[0]) * (1.0 / self.cell), 0.0), self.cols - 1.0)
+        gz = np.minimum(np.maximum((z - self.origin[1]) * (1.0 / self.cell), 0.0), self.rows - 1.0)
         c0 = np.minimum(gx.astype(np.int64), self.cols - 2)
         r0 = np.minimum(gz.astype(np.int64), self.rows - 2)
         ax = gx - c0
