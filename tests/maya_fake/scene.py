@@ -239,6 +239,8 @@ class Scene:
         return [x / k for x in v] if isinstance(v, list) else v / k
 
     def to_internal(self, attr: str, v):
+        if attr not in LINEAR_ATTRS + ANGULAR_ATTRS:
+            return v
         k = self.ui_factor(attr)
         return [x * k for x in v] if isinstance(v, list) else v * k
 

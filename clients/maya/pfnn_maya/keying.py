@@ -1,16 +1,17 @@
-"""From a service result to Maya key channels, and from a Maya rig to the request's pose: pure Python.
+"""From a Maya rig to the retargeting's rest pose, and from solved frames to Maya key channels: pure Python.
 
-The rig is read into a `Rig` (plain values, API units: cm, radians) by `maya_scene`; this module decides
-what to key. Per frame: the root joint's `translate` (parent space) and every present joint's `rotate`,
-as `inverse(jointOrient) * local * inverse(rotateAxis)` in the joint's own rotate order.
+The rig (the PFNN skeleton or an artist's: Mixamo, HumanIK, ...) is read into a `Rig` (plain values, API
+units: cm, radians) by `maya_scene`; the shared `retarget` core solves the motion for it; this module
+decides what to key. Per frame: the hips joint's `translate` (parent space) and every keyed joint's
+`rotate`, as `inverse(jointOrient) * local * inverse(rotateAxis)` in the joint's own rotate order.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 
-from pfnn_locomotion.client.dcc_core import IDENTITY, N_JOINTS, quat_conj, quat_mul, quat_rotate
+from pfnn_locomotion.client import retarget
+from pfnn_locomotion.client.dcc_core import IDENTITY, quat_conj, quat_mul, quat_rotate
 
 from . import rig_math
 from .errors import UserError
@@ -32,23 +33,95 @@ class Transform:
 
 @dataclasses.dataclass(frozen=True)
 class RigJoint:
+    """One joint's attributes as read (API units: cm, radians); `parent` indexes `Rig.joints`, -1 for a
+    joint whose parent is not a joint of the rig."""
     node: str                   # the Maya node name (full path)
+    name: str                   # its short name, namespace included (`mixamorig:Hips`)
+    parent: int
+    translate_cm: tuple
+    rotate: tuple               # Euler radians in `rotate_order`
     rotate_order: int           # Maya's enum, 0 = xyz
     joint_orient: tuple         # quaternion of `jointOrient`
     rotate_axis: tuple          # quaternion of `rotateAxis`
-    world_position_cm: tuple    # Maya world space, cm (API units)
 
 
 @dataclasses.dataclass(frozen=True)
 class Rig:
-    """The network's 31 joints found on a Maya rig; `joints[j]` is None for an omitted weak joint."""
+    """The joints at and under the character root; `top_parents[i]` is the world transform of joint i's
+    parent when that parent is not a joint of the rig (identity under the world)."""
     joints: tuple
-    root_parent: Transform      # world transform of the root joint's parent (identity under the world)
+    top_parents: dict
     space: Space
 
     @property
-    def root(self) -> RigJoint:
-        return self.joints[0]
+    def names(self) -> tuple:
+        return tuple(j.name for j in self.joints)
+
+
+def _local_rotation(joint: RigJoint, rotate=None):
+    r = rig_math.quat_from_euler(joint.rotate if rotate is None else rotate,
+                                 rig_math.ROTATE_ORDERS[joint.rotate_order])
+    return quat_mul(quat_mul(joint.joint_orient, r), joint.rotate_axis)
+
+
+def world_transforms(rig: Rig, rest: dict | None = None):
+    """Maya-world rotation and position (cm) of every joint: with its current attributes, or with the
+    `translate`/`rotate` values in `rest` ({name: [tx, ty, tz, rx, ry, rz]}, cm and radians) where given."""
+    rest = rest or {}
+    n = len(rig.joints)
+    rot, pos = [None] * n, [None] * n
+    done = 0
+    while done < n:
+        for i, j in enumerate(rig.joints):
+            if rot[i] is not None or (j.parent >= 0 and rot[j.parent] is None):
+                continue
+            values = rest.get(j.name)
+            t = tuple(values[:3]) if values else j.translate_cm
+            q = _local_rotation(j, tuple(values[3:]) if values else None)
+            if j.parent >= 0:
+                p_rot, p_pos, p_scale = rot[j.parent], pos[j.parent], 1.0
+            else:
+                top = rig.top_parents[i]
+                p_rot, p_pos, p_scale = top.rotation, top.translation_cm, top.scale
+            rot[i] = quat_mul(p_rot, q)
+            off = quat_rotate(p_rot, t)
+            pos[i] = tuple(p_pos[k] + p_scale * off[k] for k in range(3))
+            done += 1
+    return rot, pos
+
+
+def rig_rest(rig: Rig, rest: dict | None = None) -> retarget.RigRest:
+    """The rig's rest pose in service space for the retargeting (see `world_transforms` for `rest`); a
+    joint's tail is the mean of its children's heads."""
+    rot, pos = world_transforms(rig, rest)
+    basis = rig.space.basis_q
+    heads = tuple(rig.space.point_to_service(p) for p in pos)
+    kids = {}
+    for i, j in enumerate(rig.joints):
+        if j.parent >= 0:
+            kids.setdefault(j.parent, []).append(heads[i])
+    tails = tuple(tuple(sum(c[k] for c in kids[i]) / len(kids[i]) for k in range(3)) if i in kids else None
+                  for i in range(len(rig.joints)))
+    return retarget.RigRest(rig.names, tuple(j.parent for j in rig.joints),
+                            tuple(quat_mul(basis, q) for q in rot), heads, tails)
+
+
+def rest_values(rig: Rig, indices) -> dict:
+    """{name: [tx, ty, tz, rx, ry, rz]} of the given joints now (cm, radians), to store as their rest."""
+    return {rig.joints[i].name: list(rig.joints[i].translate_cm) + list(rig.joints[i].rotate) for i in indices}
+
+
+def pose_service_cm(sk, rig: Rig, joint_map: dict):
+    """Flat [31*3] current world positions of the network's joints in service space when every joint is
+    mapped (the PFNN skeleton), else None (the service then starts from its rest pose at the path start)."""
+    if len(joint_map) != len(sk.names):
+        return None
+    _, pos = world_transforms(rig)
+    index = {n: i for i, n in enumerate(rig.names)}
+    out = []
+    for name in sk.names:
+        out.extend(rig.space.point_to_service(pos[index[joint_map[name]]]))
+    return out
 
 
 @dataclasses.dataclass
@@ -69,108 +142,41 @@ class KeyPlan:
         return len(self.frames) * len(self.channels)
 
 
-def match_joints(names, weak_joints, candidates):
-    """Map the network's joint names onto Maya nodes.
-
-    `candidates`: {short name (namespace stripped): node} of the joints under the character root. A rig
-    may prefix every name the same way (`pfnn_Hips`): the prefix is what precedes `Hips`. Returns [31]
-    node names, None for a missing weak joint; a missing other joint is a UserError naming it."""
-    prefix = None
-    for short in candidates:
-        if short.endswith(names[0]):
-            prefix = short[: len(short) - len(names[0])]
-            break
-    if prefix is None:
-        raise UserError(f"no joint named '{names[0]}' under the character root: pick the root of a skeleton "
-                        f"made by 'Create PFNN skeleton' (or one with the same 31 joint names)")
-    out, missing = [], []
-    for j, name in enumerate(names):
-        node = candidates.get(prefix + name)
-        if node is None and j not in weak_joints:
-            missing.append(prefix + name)
-        out.append(node)
-    if missing:
-        raise UserError(f"the character is missing {len(missing)} joint(s): {', '.join(missing)}; rebuild it "
-                        f"with 'Create PFNN skeleton'")
-    return out
-
-
-def character_scale(sk, rig: Rig) -> float:
-    """Rig size / network size from the legs' world lengths (hip to knee to heel, both sides); 1.0 when
-    within half a percent."""
-    chains = [(2, 3, 4), (7, 8, 9)]
-    rig_len, net_len = 0.0, 0.0
-    for chain in chains:
-        for a, b in zip(chain, chain[1:]):
-            if rig.joints[a] is None or rig.joints[b] is None:
-                return 1.0
-            pa, pb = rig.joints[a].world_position_cm, rig.joints[b].world_position_cm
-            rig_len += math.dist(pa, pb)
-            net_len += math.sqrt(sum(c * c for c in sk.rest_translation_cm[b]))
-    ratio = rig_len / net_len if net_len > 0 else 1.0
-    if ratio <= 1e-3:
-        raise UserError("the character's legs have no length: check the joints' translations")
-    return 1.0 if abs(ratio - 1.0) < 0.005 else ratio
-
-
-def pose_service_cm(rig: Rig):
-    """Flat [31*3] world joint positions in service space, or None when a weak joint is omitted (the
-    service then starts from its rest pose at the path start)."""
-    if any(j is None for j in rig.joints):
-        return None
-    out = []
-    for j in rig.joints:
-        out.extend(rig.space.point_to_service(j.world_position_cm))
-    return out
-
-
-def _rig_local_rotations(sk, rig: Rig, rot, f):
-    """Frame f's local rotation for each present rig joint: the network local rotation composed with
-    those of omitted ancestors between it and its rig parent; joint 0's in its parent's space."""
-    base = 4 * f * N_JOINTS
-    net = [tuple(rot[base + 4 * j: base + 4 * j + 4]) for j in range(N_JOINTS)]
-    out = [None] * N_JOINTS
-    # Root: the service's global rotation into Maya world (B^-1), then into the root parent's space.
-    to_maya = quat_conj(rig.space.basis_q)
-    out[0] = quat_mul(quat_conj(rig.root_parent.rotation), quat_mul(to_maya, net[0]))
-    for j in range(1, N_JOINTS):
-        if rig.joints[j] is None:
-            continue
-        q, p = net[j], sk.parents[j]
-        while p > 0 and rig.joints[p] is None:
-            q = quat_mul(net[p], q)
-            p = sk.parents[p]
-        out[j] = q
-    return out
-
-
-def key_plan(sk, rig: Rig, result, start_frame: float, scene_fps: float) -> KeyPlan:
-    """Key channels reproducing `result` (a CharacterResult) on `rig`, its frame 0 at `start_frame`.
-    Result frames at `result.fps` land on scene frames `start_frame + f * scene_fps / result.fps`."""
-    F = int(result.frame_count)
-    rot, pos = result.joint_rotations, result.joint_positions_cm
-    if F < 1 or len(rot) != F * N_JOINTS * 4 or len(pos) != F * N_JOINTS * 3:
-        raise UserError(f"the server sent an incomplete result ({F} frames, {len(rot) // (4 * N_JOINTS)} "
-                        f"rotations): run again, and report it if it repeats")
+def key_plan(solver: retarget.Retarget, frames: retarget.RetargetFrames, rig: Rig, result, start_frame: float,
+             scene_fps: float, rest: dict | None = None) -> KeyPlan:
+    """Key channels for `frames` (solved by `solver` from `result`) on `rig`: the hips joint's `translate`
+    (parent space) and every keyed joint's `rotate`, as `inverse(jointOrient) * local * inverse(rotateAxis)`
+    in its own rotate order, Euler-continuous. Result frames at `result.fps` land on scene frames
+    `start_frame + f * scene_fps / result.fps`."""
+    F = frames.frame_count
+    if F < 1:
+        raise UserError("the server sent an empty result: run again, and report it if it repeats")
     fps = result.fps or 60
-    frames = [start_frame + f * scene_fps / fps for f in range(F)]
+    times = [start_frame + f * scene_fps / fps for f in range(F)]
+    hips = solver.hips
+    rot, pos = world_transforms(rig, rest)
+    hj = rig.joints[hips]
+    if hj.parent >= 0:
+        parent = Transform(rot[hj.parent], pos[hj.parent], 1.0)
+    else:
+        parent = rig.top_parents[hips]
+    # a top-level hips: its solved local is relative to world (service axes), rotate it into the parent's
+    to_parent = quat_conj(quat_mul(rig.space.basis_q, parent.rotation)) if hj.parent < 0 else IDENTITY
     root_t = [[0.0] * F for _ in range(3)]
-    eulers = {j: [] for j in range(N_JOINTS) if rig.joints[j] is not None}
-    for f in range(F):
-        o = 3 * f * N_JOINTS
-        world = rig.space.point_from_service((pos[o], pos[o + 1], pos[o + 2]))
-        local = rig.root_parent.inverse_point(world)
+    for f, head in enumerate(frames.hips_head_cm):
+        local = parent.inverse_point(rig.space.point_from_service(head))
         for k in range(3):
             root_t[k][f] = local[k]
-        locals_ = _rig_local_rotations(sk, rig, rot, f)
-        for j, series in eulers.items():
-            rj = rig.joints[j]
-            order = rig_math.ROTATE_ORDERS[rj.rotate_order]
-            e = rig_math.euler_from_quat(rig_math.rotate_values(locals_[j], rj.joint_orient, rj.rotate_axis),
-                                         order)
+    channels = [Channel(hj.node, "translate" + "XYZ"[k], False, root_t[k]) for k in range(3)]
+    for i, b in enumerate(frames.bones):
+        rj = rig.joints[b]
+        order = rig_math.ROTATE_ORDERS[rj.rotate_order]
+        series = []
+        for q in frames.local_rotations[i]:
+            if b == hips:
+                q = quat_mul(to_parent, q)
+            e = rig_math.euler_from_quat(rig_math.rotate_values(q, rj.joint_orient, rj.rotate_axis), order)
             series.append(rig_math.euler_near(e, series[-1], order) if series else e)
-    channels = [Channel(rig.root.node, "translate" + "XYZ"[k], False, root_t[k]) for k in range(3)]
-    for j, series in eulers.items():
         for k in range(3):
-            channels.append(Channel(rig.joints[j].node, "rotate" + "XYZ"[k], True, [e[k] for e in series]))
-    return KeyPlan(frames, channels)
+            channels.append(Channel(rj.node, "rotate" + "XYZ"[k], True, [e[k] for e in series]))
+    return KeyPlan(times, channels)

@@ -17,6 +17,7 @@ from maya.api import OpenMaya as om
 from maya.api import OpenMayaAnim as oma
 
 from pfnn_locomotion.client.dcc_core import quat_conj, quat_mul
+from pfnn_locomotion.client.retarget import MAYA_MAP_ATTRIBUTE
 
 from . import rig_math
 from .errors import UserError
@@ -119,6 +120,13 @@ def apply_plan(plan, units, progress: Progress | None = None) -> int:
         fn.addKeys(times, om.MDoubleArray(ch.values), oma.MFnAnimCurve.kTangentAuto,
                    oma.MFnAnimCurve.kTangentAuto)
     return plan.key_count
+
+
+def write_map_attribute(node: str, text: str) -> None:
+    """Store the joint map's JSON text on `node` as a string attribute (added when missing). Undoable."""
+    if not cmds.attributeQuery(MAYA_MAP_ATTRIBUTE, node=node, exists=True):
+        cmds.addAttr(node, longName=MAYA_MAP_ATTRIBUTE, dataType="string")
+    cmds.setAttr(f"{node}.{MAYA_MAP_ATTRIBUTE}", text, type="string")
 
 
 def set_playback_to_cover(first: float, last: float) -> None:

@@ -13,6 +13,7 @@ from maya import cmds
 from maya.api import OpenMaya as om
 
 from pfnn_locomotion.client.dcc_core import quat_from_matrix3
+from pfnn_locomotion.client.retarget import MAYA_MAP_ATTRIBUTE
 
 from . import rig_math
 from .errors import UserError
@@ -59,36 +60,38 @@ def _world_transform(matrix) -> Transform:
     return Transform(quat_from_matrix3(col), (matrix[12], matrix[13], matrix[14]), s)
 
 
-def _short(name: str) -> str:
-    return name.split("|")[-1].split(":")[-1]
-
-
-def joint_candidates(root: str) -> dict:
-    """{short name without namespace: full path} of the joints at and under `root`."""
+def read_rig(root: str, units: SceneUnits) -> Rig:
+    """The joints at and under `root` (a joint or a group) with their attributes in API units, and the
+    world transforms of the top joints' parents."""
     if not root or not cmds.objExists(root):
         raise UserError(f"character root '{root}' does not exist: select the skeleton's root joint (or "
                         f"its group) and press '<' next to Character root")
-    nodes = cmds.listRelatives(root, allDescendents=True, type="joint", fullPath=True) or []
-    if cmds.nodeType(root) == "joint":
-        nodes.append(cmds.ls(root, long=True)[0])
-    return {_short(n): n for n in nodes}
-
-
-def read_rig(nodes, units: SceneUnits) -> Rig:
-    """The rig's joint attributes and world positions; `nodes`: [31] full paths (None when omitted)."""
-    joints = []
-    for node in nodes:
-        if node is None:
-            joints.append(None)
-            continue
+    nodes = [cmds.ls(root, long=True)[0]] if cmds.nodeType(root) == "joint" else []
+    nodes += cmds.listRelatives(root, allDescendents=True, type="joint", fullPath=True) or []
+    if not nodes:
+        raise UserError(f"there are no joints under '{root}': pick the root joint of the character's skeleton")
+    index = {n: i for i, n in enumerate(nodes)}
+    joints, top_parents = [], {}
+    for i, node in enumerate(nodes):
+        parent = (cmds.listRelatives(node, parent=True, fullPath=True) or [None])[0]
+        p = index.get(parent, -1)
+        if p < 0:
+            top_parents[i] = _world_transform(_dag_path(node).exclusiveMatrix())
         order = int(cmds.getAttr(node + ".rotateOrder"))
         jo = [a * units.angle_rad for a in cmds.getAttr(node + ".jointOrient")[0]]
         ra = [a * units.angle_rad for a in cmds.getAttr(node + ".rotateAxis")[0]]
-        m = _dag_path(node).inclusiveMatrix()
-        joints.append(RigJoint(node, order, rig_math.quat_from_euler(jo), rig_math.quat_from_euler(ra),
-                               (m[12], m[13], m[14])))
-    root_parent = _world_transform(_dag_path(nodes[0]).exclusiveMatrix())
-    return Rig(tuple(joints), root_parent, units.space)
+        joints.append(RigJoint(node, node.split("|")[-1], p,
+                               tuple(v * units.linear_cm for v in cmds.getAttr(node + ".translate")[0]),
+                               tuple(a * units.angle_rad for a in cmds.getAttr(node + ".rotate")[0]), order,
+                               rig_math.quat_from_euler(jo), rig_math.quat_from_euler(ra)))
+    return Rig(tuple(joints), top_parents, units.space)
+
+
+def read_map_attribute(node: str):
+    """The JSON text of the joint map stored on `node` (`retarget.MAYA_MAP_ATTRIBUTE`), or None."""
+    if not cmds.attributeQuery(MAYA_MAP_ATTRIBUTE, node=node, exists=True):
+        return None
+    return cmds.getAttr(f"{node}.{MAYA_MAP_ATTRIBUTE}") or None
 
 
 def _shape(name: str, kind: str, what: str) -> str:

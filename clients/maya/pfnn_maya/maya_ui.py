@@ -10,7 +10,7 @@ from pfnn_locomotion.client.dcc_core import GAIT_NAMES, MODE_NAMES, SUPPORTED_OU
 
 from . import maya_keys, workflow
 from .errors import UserError
-from .settings import Settings, parse_gait_row
+from .settings import RIG_PRESETS, Settings, parse_gait_row
 
 WINDOW = "pfnnLocomotionWindow"
 MENU = "pfnnLocomotionMenu"
@@ -18,6 +18,7 @@ C = {  # control names
     "server": "pfnnServer", "token": "pfnnToken", "root": "pfnnRoot", "curve": "pfnnCurve",
     "terrain": "pfnnTerrain", "gaits": "pfnnGaits", "gait_row": "pfnnGaitRow", "mode": "pfnnMode",
     "foot_ik": "pfnnFootIk", "start": "pfnnStartFrame", "fps": "pfnnFps", "status": "pfnnStatus",
+    "preset": "pfnnRigPreset", "map": "pfnnJointMapList", "map_row": "pfnnMapRow",
 }
 SCENE_FPS = "scene"
 
@@ -59,6 +60,7 @@ def read_settings() -> Settings:
         foot_ik=bool(cmds.checkBoxGrp(C["foot_ik"], query=True, value1=True)),
         start_frame=float(start),
         fps=0 if fps == SCENE_FPS else int(fps),
+        rig_preset=cmds.optionMenuGrp(C["preset"], query=True, value=True),
     )
 
 
@@ -82,6 +84,30 @@ def on_create_skeleton(*_):
         cmds.textFieldButtonGrp(C["root"], edit=True, text=root)
 
 
+def _show_map(rows) -> None:
+    cmds.textScrollList(C["map"], edit=True, removeAll=True)
+    for row in rows:
+        cmds.textScrollList(C["map"], edit=True, append=row)
+    mapped = sum(1 for r in rows if not r.endswith("(unmapped)"))
+    _status(f"joint map: {mapped} of {len(rows)} joints mapped (* required), stored on the character root")
+
+
+def on_detect_map(*_):
+    try:
+        _show_map(workflow.detect_map(read_settings()))
+    except UserError as err:
+        maya_keys.show_error(str(err))
+
+
+def on_set_map_row(*_):
+    row = cmds.textFieldButtonGrp(C["map_row"], query=True, text=True).strip()
+    joint, _, bone = row.partition("=")
+    try:
+        _show_map(workflow.set_map_entry(read_settings(), joint.strip(), bone.strip()))
+    except UserError as err:
+        maya_keys.show_error(str(err))
+
+
 def on_generate(*_):
     try:
         outcome = workflow.generate(read_settings())
@@ -90,7 +116,7 @@ def on_generate(*_):
         maya_keys.show_error(str(err))
         return
     text = (f"keyed {outcome.frames} frames ({outcome.first_frame:g}-{outcome.last_frame:g}) at "
-            f"{outcome.fps} fps, {outcome.keys} keys; Ctrl+Z undoes it")
+            f"{outcome.fps} fps, {outcome.keys} keys ({outcome.preset} joint map); Ctrl+Z undoes it")
     if outcome.warnings:
         text += "; server: " + "; ".join(outcome.warnings)
     _status(text)
@@ -116,6 +142,18 @@ def show(settings: Settings | None = None) -> str:
                                 ("terrain", "Terrain mesh (optional)", s.terrain_mesh)):
         cmds.textFieldButtonGrp(C[field], label=label, text=value, buttonLabel="<", buttonCommand=_pick(field))
     cmds.button(label="Create PFNN skeleton", command=on_create_skeleton)
+    cmds.setParent("..")
+    cmds.setParent("..")
+    cmds.frameLayout(label="Joint map: network joint (* required) -> rig joint", marginWidth=6)
+    cmds.columnLayout(adjustableColumn=True)
+    cmds.optionMenuGrp(C["preset"], label="Rig preset")
+    for preset in ("auto",) + RIG_PRESETS:
+        cmds.menuItem(label=preset)
+    cmds.optionMenuGrp(C["preset"], edit=True, value=s.rig_preset)
+    cmds.button(label="Detect joint map", command=on_detect_map)
+    cmds.textScrollList(C["map"], numberOfRows=6, append=[])
+    cmds.textFieldButtonGrp(C["map_row"], label="Set joint", text="LeftToeBase=", buttonLabel="Set",
+                            buttonCommand=on_set_map_row)
     cmds.setParent("..")
     cmds.setParent("..")
     cmds.frameLayout(label="Gaits along the path: <gait> <start>[%] [speed] [stand seconds]", marginWidth=6)

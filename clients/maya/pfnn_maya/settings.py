@@ -9,8 +9,11 @@ from __future__ import annotations
 import dataclasses
 
 from pfnn_locomotion.client.dcc_core import GAIT_NAMES, MODE_NAMES, SUPPORTED_OUTPUT_FPS, GaitMark
+from pfnn_locomotion.client.rig_presets import PRESETS
 
 from .errors import UserError
+
+RIG_PRESETS = tuple(PRESETS)
 
 DEFAULT_SERVER = "127.0.0.1:50051"
 
@@ -27,6 +30,7 @@ class Settings:
     foot_ik: bool = True
     start_frame: float | None = None        # None: the playback range's start
     fps: int = 0                            # output frame rate; 0: the scene's
+    rig_preset: str = "auto"                # joint map preset when the root stores none (auto: detect)
 
 
 def parse_gait_row(row: str, index: int = 0) -> GaitMark:
@@ -77,6 +81,8 @@ def validate(settings: Settings) -> None:
     if settings.fps and settings.fps not in SUPPORTED_OUTPUT_FPS:
         raise UserError(f"Fps {settings.fps} is not supported: use 0 (the scene's) or one of "
                         f"{', '.join(map(str, SUPPORTED_OUTPUT_FPS))}")
+    if settings.rig_preset != "auto" and settings.rig_preset not in RIG_PRESETS:
+        raise UserError(f"Rig preset '{settings.rig_preset}' is not one of auto, {', '.join(RIG_PRESETS)}")
     if not settings.character_root:
         raise UserError("Character root is empty: select the skeleton's root joint and press '<', or "
                         "press 'Create PFNN skeleton'")

@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 
 from pfnn_locomotion.client import LocomotionClient, RemoteError
-from pfnn_locomotion.client import dcc_core
+from pfnn_locomotion.client import dcc_core, retarget
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 
 from . import keying, maya_keys, maya_scene
@@ -33,6 +33,8 @@ class Outcome:
     path_length_cm: float
     warnings: list
     result: object           # the CharacterResult
+    preset: str = ""         # the joint map's preset
+    solved: object = None    # retarget.RetargetFrames: the rig's solved joint heads per frame
 
 
 def explain(err: RemoteError, target: str) -> str:
@@ -91,12 +93,81 @@ def _terrain(settings, units, limits):
     return dcc_core.mesh_terrain(pb, flat, indices)
 
 
-def build_request(settings: Settings, sk, weak_joints, info, units):
-    """Read the scene into an AnimateRequest (`sk`: SkeletonDef, `weak_joints`: the joints a rig may
-    omit, `info`: ServerInfo). Returns (request, rig, path_length_cm)."""
-    weak = set(weak_joints)
-    nodes = keying.match_joints(sk.names, weak, maya_scene.joint_candidates(settings.character_root))
-    rig = maya_scene.read_rig(nodes, units)
+@dataclasses.dataclass
+class Character:
+    """The rig to animate with its joint map, rest pose and retargeting constants."""
+    rig: keying.Rig
+    joint_map: dict
+    preset: str
+    rest: dict                   # {joint name: [tx, ty, tz, rx, ry, rz]} rest values of the keyed joints
+    solver: retarget.Retarget
+
+    def map_json(self) -> str:
+        return retarget.map_to_json(self.joint_map, self.preset, rest=self.rest)
+
+
+def read_character(settings: Settings, sk, units, use_stored: bool = True) -> Character:
+    """The rig under the character root with the joint map stored on the root (else, or without
+    `use_stored`, the preset's; 'auto': detected from the joint names). The rest pose is the one stored
+    with the map, else the current one."""
+    rig = maya_scene.read_rig(settings.character_root, units)
+    root = settings.character_root.split("|")[-1]
+    text = maya_scene.read_map_attribute(settings.character_root) if use_stored else None
+    try:
+        stored = retarget.map_from_json(text, f"the joint map on '{root}'") if text else None
+        joint_map, preset = retarget.choose_map(sk.names, rig.names, settings.rig_preset, stored,
+                                                f"the skeleton under '{root}'")
+        rest = dict(stored.get("rest") or {}) if stored else {}
+        solver = retarget.Retarget(sk, keying.rig_rest(rig, rest), joint_map, f"the skeleton under '{root}'")
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    missing = [b for b in solver.keyed if rig.joints[b].name not in rest]
+    rest.update(keying.rest_values(rig, missing))
+    return Character(rig, joint_map, preset, rest, solver)
+
+
+def detect_map(settings: Settings) -> list:
+    """Resolve the joint map for the character root (the stored one is replaced by the preset's) and store
+    it on the root in one undo step. Returns the window's rows, `joint [*] -> bone`."""
+    sk = dcc_core.SkeletonDef.bundled()
+    units = maya_scene.read_units()
+    character = read_character(settings, sk, units, use_stored=False)
+    with maya_keys.undo_chunk("PFNN joint map"):
+        maya_keys.write_map_attribute(settings.character_root, character.map_json())
+    return map_rows(character.joint_map, sk.names)
+
+
+def set_map_entry(settings: Settings, joint: str, bone: str) -> list:
+    """Map network `joint` onto rig joint `bone` (empty: unmap it) in the stored map; one undo step."""
+    sk = dcc_core.SkeletonDef.bundled()
+    character = read_character(settings, sk, maya_scene.read_units())
+    joint_map = dict(character.joint_map)
+    if joint not in sk.names:
+        raise UserError(f"'{joint}' is not a network joint: use one of {', '.join(sk.names)}")
+    if bone:
+        joint_map[joint] = bone
+    else:
+        joint_map.pop(joint, None)
+    try:
+        retarget.check_map(joint_map, sk.names, character.rig.names,
+                           f"the skeleton under '{settings.character_root.split('|')[-1]}'")
+    except ValueError as err:
+        raise UserError(str(err)) from None
+    with maya_keys.undo_chunk("PFNN joint map"):
+        maya_keys.write_map_attribute(settings.character_root,
+                                      retarget.map_to_json(joint_map, "custom", rest=character.rest))
+    return map_rows(joint_map, sk.names)
+
+
+def map_rows(joint_map: dict, joint_names) -> list:
+    return [f"{j}{' *' if req else ''} -> {b or '(unmapped)'}"
+            for j, b, req in retarget.mapping_rows(joint_map, joint_names)]
+
+
+def build_request(settings: Settings, sk, info, units):
+    """Read the scene into an AnimateRequest (`sk`: SkeletonDef, `info`: ServerInfo).
+    Returns (request, character, path_length_cm)."""
+    character = read_character(settings, sk, units)
     max_points = info.limits.max_path_points or 4096
     points, _ = maya_scene.sample_curve(settings.path_curve, PATH_SPACING_CM, max_points)
     path_xz = []
@@ -120,11 +191,12 @@ def build_request(settings: Settings, sk, weak_joints, info, units):
     try:
         request = dcc_core.build_animate_request(
             pb, path_xz, marks, character_id=settings.character_root.split("|")[-1], output_fps=fps,
-            mode=settings.mode, foot_ik=settings.foot_ik, joint_positions_cm=keying.pose_service_cm(rig),
-            scale=keying.character_scale(sk, rig), terrain=_terrain(settings, units, info.limits))
+            mode=settings.mode, foot_ik=settings.foot_ik,
+            joint_positions_cm=keying.pose_service_cm(sk, character.rig, character.joint_map),
+            scale=character.solver.scale, terrain=_terrain(settings, units, info.limits))
     except ValueError as err:
         raise UserError(str(err)) from None
-    return request, rig, length
+    return request, character, length
 
 
 def generate(settings: Settings) -> Outcome:
@@ -140,7 +212,7 @@ def generate(settings: Settings) -> Outcome:
                 skeleton = client.skeleton(timeout=CALL_TIMEOUT_S)
                 sk = dcc_core.SkeletonDef.from_message(skeleton)
                 info = client.server_info(timeout=CALL_TIMEOUT_S)
-                request, rig, length = build_request(settings, sk, skeleton.weak_joints, info, units)
+                request, character, length = build_request(settings, sk, info, units)
                 if request.terrain.WhichOneof("kind") == "mesh":
                     request.terrain.CopyFrom(client.terrain_reference(request.terrain))
                 progress.step(0.0, "generating motion (Esc cancels)")
@@ -155,9 +227,15 @@ def generate(settings: Settings) -> Outcome:
             except RemoteError as err:
                 raise UserError(explain(err, settings.server)) from None
         result = response.characters[0]
-        plan = keying.key_plan(sk, rig, result, start, units.fps)
+        try:
+            frames = character.solver.solve(result)
+        except ValueError as err:
+            raise UserError(f"the server sent an incomplete result ({err}): run again, and report it if it "
+                            "repeats") from None
+        plan = keying.key_plan(character.solver, frames, character.rig, result, start, units.fps, character.rest)
         try:
             with maya_keys.undo_chunk():
+                maya_keys.write_map_attribute(settings.character_root, character.map_json())
                 keys = maya_keys.apply_plan(plan, units, progress)
         except RuntimeError as err:  # Maya refused a change (a locked or referenced attribute)
             raise UserError(f"Maya refused to key the character ({err}); the scene was restored: unlock or "
@@ -166,4 +244,4 @@ def generate(settings: Settings) -> Outcome:
         progress.close()
     maya_keys.set_playback_to_cover(plan.frames[0], plan.frames[-1])
     return Outcome(int(result.frame_count), plan.frames[0], plan.frames[-1], keys, len(plan.channels),
-                   int(result.fps), length, list(result.warnings), result)
+                   int(result.fps), length, list(result.warnings), result, character.preset, frames)

@@ -179,6 +179,19 @@ def setAttr(plug, *values, type=None):
         node.attrs[attr] = int(internal) if attr == "rotateOrder" else internal
 
 
+@_recorded(undoable=True)
+def addAttr(node, longName=None, dataType=None):
+    target = SCENE.resolve(node)
+    if longName in target.attrs:
+        raise RuntimeError(f"addAttr: {node} already has an attribute '{longName}'")
+    target.attrs[longName] = "" if dataType == "string" else 0.0
+
+
+@_recorded()
+def attributeQuery(name, node=None, exists=False):
+    return name in SCENE.resolve(node).attrs
+
+
 @_recorded()
 def select(*names, clear=False):
     SCENE.selection = [] if clear else [SCENE.resolve(n).name for n in names]
