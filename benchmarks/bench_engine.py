@@ -3,9 +3,11 @@
     python benchmarks/bench_engine.py [--json FILE] [--modes constant,cubic]
 
 Rows: 1 character x 1000 frames per mode (frames per second), and 16/64/256 characters on different paths
-(character-frames per second). `network_only_char_frames_per_s` is `Network.evaluate` alone on the same
-batch size and mode with phases advancing as in the run, timed in the same process. JSON:
+(character-frames per second). JSON:
 `{"rows": [{"mode", "characters", "frames", "char_frames_per_s", "network_only_char_frames_per_s"}]}`.
+`network_only` is the time spent inside `Network.evaluate` during the same run (same batch, same phases);
+`loop` adds the rest of the frame loop; the remainder of `char_frames_per_s` is validation, planning and
+post-processing (rotation fitting, foot IK, FK, message building).
 """
 
 from __future__ import annotations
@@ -31,19 +33,6 @@ def request(n_chars: int, frames: int, mode: str) -> pb.AnimateRequest:
     return pb.AnimateRequest(characters=chars)
 
 
-def network_only(engine, batch, frames, mode):
-    rng = np.random.default_rng(0)
-    w = engine.network.weights
-    x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((batch, 342))).astype(np.float32)
-    p = rng.uniform(0, 2 * np.pi, batch)
-    engine.network.evaluate(x, p, mode)
-    t0 = time.perf_counter()
-    for _ in range(frames):
-        engine.network.evaluate(x, p, mode)
-        p = np.mod(p + 2 * np.pi * 0.0146, 2 * np.pi)
-    return batch * frames / (time.perf_counter() - t0)
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json")
@@ -64,8 +53,8 @@ def main():
         cf = resp.stats.character_frames
         steps = max(c.frame_count for c in resp.characters)
         rows.append({"mode": mode, "characters": n, "frames": steps, "char_frames_per_s": round(cf / el, 1),
-                     "loop_char_frames_per_s": round(cf / resp.stats.network_seconds, 1),
-                     "network_only_char_frames_per_s": round(network_only(engine, n, min(steps, 300), mode), 1)})
+                     "loop_char_frames_per_s": round(cf / engine.last_timing["loop_seconds"], 1),
+                     "network_only_char_frames_per_s": round(cf / engine.last_timing["network_seconds"], 1)})
     print(f"{'mode':9} {'chars':>5} {'frames':>6} {'char-frames/s':>14} {'loop only':>10} {'network only':>13} {'share':>6}")
     for r in rows:
         print(f"{r['mode']:9} {r['characters']:5d} {r['frames']:6d} {r['char_frames_per_s']:14.0f} "

@@ -181,7 +181,8 @@ class Engine:
 
     def run(self, prepared: list[Prepared], loop_terrain, progress=None, cancel=None):
         """Step every mode group together until each character has finished. Returns per-character raw
-        records (dict of [T,...] arrays, network scale), which characters timed out, and the step time."""
+        records (dict of [T,...] arrays, network scale), which characters timed out, and the time spent in
+        the network (`self.last_timing` also has the whole loop's)."""
         groups: dict[str, np.ndarray] = {}
         for i, p in enumerate(prepared):
             groups.setdefault(p.spec.mode, []).append(i)
@@ -229,7 +230,8 @@ class Engine:
             for k, i in enumerate(r["idx"]):
                 raws[i] = {key: val[:r["done_at"][k], k] for key, val in stacked.items()}
                 timed_out[i] = not r["finished"][k]
-        return raws, timed_out, step_t
+        self.last_timing = {"loop_seconds": step_t, "network_seconds": sum(r["ctrl"].network_seconds for r in runs)}
+        return raws, timed_out, self.last_timing["network_seconds"]
 
     # ---- post-processing
     def finish_all(self, prepared: list[Prepared], raws: list[dict], terrain, timed_out) -> list:
@@ -301,10 +303,10 @@ class Engine:
                 terrain_resolver: Callable | None = None) -> pb.AnimateResponse:
         t0 = time.perf_counter()
         prepared, terrain, loop_terrain = self.prepare(request, terrain_resolver)
-        raws, timed_out, step_t = self.run(prepared, loop_terrain, progress, cancel)
+        raws, timed_out, net_t = self.run(prepared, loop_terrain, progress, cancel)
         results = self.finish_all(prepared, raws, terrain, timed_out)
         stats = pb.AnimateStats(character_frames=int(sum(len(r["yaw"]) for r in raws)),
-                                seconds=time.perf_counter() - t0, network_seconds=step_t,
+                                seconds=time.perf_counter() - t0, network_seconds=net_t,
                                 weights_sha256=self.weights_sha256)
         return pb.AnimateResponse(characters=results, stats=stats)
 

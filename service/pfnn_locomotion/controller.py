@@ -14,6 +14,7 @@ Layouts follow `pfnn-runtime.md`: 12 trajectory samples at frame offsets -60..+5
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 
@@ -96,6 +97,7 @@ class Controller:
         self.progress = np.zeros(B)  # distance along the eased path
         self.path_idx = np.zeros(B, np.int64)
         self.lag_sum = np.zeros(B)
+        self.network_seconds = 0.0  # time inside Network.evaluate
         self.cross = np.zeros(B, complex)  # root minus its nearest path point
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
@@ -189,7 +191,9 @@ class Controller:
         x[:, 215:306:3] = vl.imag
         x[:, 306:342] = hs - root_h[:, None]
         # --- network
+        t0 = time.perf_counter()
         y = self.net.evaluate(x, self.phase, self.mode)
+        self.network_seconds += time.perf_counter() - t0
         # --- pose in the current root frame, blended with the previous pose moved by the velocities
         inv = 1.0 / ec
         w_xz = (y[:, 32:125:3] + 1j * y[:, 34:125:3]) * inv + self.root[:, None]

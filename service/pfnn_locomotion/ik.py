@@ -160,8 +160,10 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
         v = t - h
         L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
         horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
-        new_y = np.clip(want - h[:, 1], -0.6 * L, 0.6 * L)  # at most about 37 degrees of pitch
-        angle = np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9))) - np.arctan2(v[:, 1], horiz)
+        need = want > t[:, 1] + 1e-6
+        new_y = np.minimum(want - h[:, 1], 0.95 * L)
+        angle = np.where(need, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9)))
+                         - np.arctan2(v[:, 1], horiz), 0.0)
         axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
         # A positive rotation about (v x up) lifts v.
         new_foot = quat.mul(quat.from_axis_angle(axis, angle), g_rot[:, heel_j])
