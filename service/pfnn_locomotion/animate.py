@@ -288,14 +288,16 @@ class Engine:
             warnings.append("did not reach the end of the path in time; check the path for spots the character "
                             "cannot pass (very sharp turns, steep terrain)")
         res = pb.CharacterResult(id=p.spec.id, fps=p.spec.output_fps, frame_count=len(joints), warnings=warnings)
-        res.root_position_cm[:] = _floats(series["root"])
-        res.root_yaw_rad[:] = _floats(np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi)
-        res.joint_positions_cm[:] = _floats(joints)
-        res.joint_rotations[:] = _floats(series["local"])
-        res.contacts[:] = _floats(np.clip(series["contacts"], 0, 1))
-        res.phase_rad[:] = _floats(np.mod(series["phase"], 2 * np.pi))
-        res.path_distance_cm[:] = _floats(progress)
-        res.bone_offsets_cm[:] = _floats(sk.rest_translation_cm * p.spec.scale)
+        res.MergeFromString(b"".join(_packed_floats(pb.CharacterResult.DESCRIPTOR.fields_by_name[name].number, arr)
+                                     for name, arr in (
+            ("root_position_cm", series["root"]),
+            ("root_yaw_rad", np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi),
+            ("joint_positions_cm", joints),
+            ("joint_rotations", series["local"]),
+            ("contacts", np.clip(series["contacts"], 0, 1)),
+            ("phase_rad", np.mod(series["phase"], 2 * np.pi)),
+            ("path_distance_cm", progress),
+            ("bone_offsets_cm", sk.rest_translation_cm * p.spec.scale))))
         return res
 
     # ---- entry points
@@ -348,9 +350,22 @@ class Engine:
         yield pb.AnimateEvent(done=resp.stats)
 
 
-def _floats(arr) -> list:
-    """float32-rounded values as a Python list (the fast path into a repeated float field)."""
-    return np.asarray(arr, np.float32).reshape(-1).tolist()
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        b = n & 0x7F
+        n >>= 7
+        out.append(b | (0x80 if n else 0))
+        if not n:
+            return bytes(out)
+
+
+def _packed_floats(field_number: int, arr) -> bytes:
+    """Wire bytes of a packed `repeated float` field: far faster than filling it from a Python list."""
+    data = np.ascontiguousarray(arr, "<f4").tobytes()
+    if not data:
+        return b""
+    return _varint(field_number << 3 | 2) + _varint(len(data)) + data
 
 
 def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:

@@ -22,6 +22,38 @@ def mul(a, b):
     return out
 
 
+def mul_cm(a, b):
+    """`mul` for component-major arrays `[4, ...]` (contiguous per component: about twice as fast)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+
+
+def rotate_cm(q, v):
+    """`rotate` for component-major `q [4, ...]` and `v [3, ...]` (or `v [3]`)."""
+    w, x, y, z = q
+    vx, vy, vz = v[0], v[1], v[2]
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return np.stack([vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
+                     vz + w * tz + (x * ty - y * tx)])
+
+
+def between_cm(u, v):
+    """`between` for component-major `u`, `v` `[3, ...]` -> `[4, ...]` (no exactly opposite vectors)."""
+    un = u / np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+    vn = v / np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    w = 1.0 + un[0] * vn[0] + un[1] * vn[1] + un[2] * vn[2]
+    q = np.stack([w, un[1] * vn[2] - un[2] * vn[1], un[2] * vn[0] - un[0] * vn[2], un[0] * vn[1] - un[1] * vn[0]])
+    return normalize_cm(q)
+
+
+def normalize_cm(q):
+    return q / np.sqrt(np.sum(q * q, axis=0))
+
+
 def conj(q):
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 

@@ -64,26 +64,28 @@ def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=N
     offsets = sk.rest_translation_cm if offsets_cm is None else np.asarray(offsets_cm, np.float64)
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
-    # Joint-major, contiguous per joint: the loop below touches one joint's frames at a time.
-    loc = np.ascontiguousarray(np.moveaxis(local_rotation, -2, 0))
-    offs = np.moveaxis(offsets, -2, 0) if offsets.ndim > 2 else offsets
+    # Joint- and component-major ([31, 4, ...], contiguous): the quaternion maths runs on whole rows.
+    loc = np.ascontiguousarray(np.moveaxis(local_rotation, (-2, -1), (0, 1)))
+    offs = np.moveaxis(offsets, (-2, -1), (0, 1)) if offsets.ndim > 2 else offsets.reshape(N_JOINTS, 3, *([1] * len(lead)))
     g_rot = np.empty_like(loc)
-    g_pos = np.empty(loc.shape[:-1] + (3,))
+    g_pos = np.empty((N_JOINTS, 3) + lead)
     g_rot[0] = loc[0]
-    g_pos[0] = np.broadcast_to(root_position, lead + (3,))
+    g_pos[0] = np.moveaxis(np.broadcast_to(root_position, lead + (3,)), -1, 0)
     for j in range(1, upto):
         p = sk.parents[j]
-        g_rot[j] = quat.mul(g_rot[p], loc[j])
-        g_pos[j] = g_pos[p] + quat.rotate(g_rot[p], offs[j])
-    return np.moveaxis(g_rot, 0, -2), np.moveaxis(g_pos, 0, -2)
+        g_rot[j] = quat.mul_cm(g_rot[p], loc[j])
+        g_pos[j] = g_pos[p] + quat.rotate_cm(g_rot[p], offs[j])
+    return np.moveaxis(g_rot, (0, 1), (-2, -1)), np.moveaxis(g_pos, (0, 1), (-2, -1))
 
 
 def global_to_local(sk: Skeleton, global_rotation):
     """Local rotations `[...,31,4]` = inverse(parent global) * global; the root keeps its global rotation."""
-    parent_rot = global_rotation[..., np.maximum(sk.parents, 0), :]
-    local = quat.mul(quat.conj(parent_rot), global_rotation)
-    local[..., 0, :] = global_rotation[..., 0, :]
-    return quat.normalize(local)
+    g = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-2, -1), (0, 1)))
+    parent = g[np.maximum(sk.parents, 0)] * np.array([1.0, -1.0, -1.0, -1.0]).reshape((1, 4) + (1,) * (g.ndim - 2))
+    local = quat.normalize_cm(quat.mul_cm(np.moveaxis(parent, 1, 0), np.moveaxis(g, 1, 0)))
+    local = np.moveaxis(local, 0, 1)
+    local[0] = g[0]
+    return np.moveaxis(local, (0, 1), (-2, -1))
 
 
 def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
@@ -94,8 +96,12 @@ def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
     The network predicts positions and rotations separately; they disagree by a few cm. Positions are the
     better signal (they drive contacts), rotations are what a rig needs, so rotations are bent to fit.
     """
-    g_rot = np.array(global_rotation, np.float64)
-    fitted_pos = np.array(positions, np.float64)
+    # Joint- and component-major ([31, 4|3, ...]) for the quaternion maths.
+    g_rot = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-2, -1), (0, 1)))
+    target = np.ascontiguousarray(np.moveaxis(np.asarray(positions, np.float64), (-2, -1), (0, 1)))
+    fitted = target.copy()
+    extra = (1,) * (g_rot.ndim - 2)
+    offsets = sk.rest_translation_cm.reshape((N_JOINTS, 3) + extra)
     for j in range(N_JOINTS):
         kids = [c for c in sk.children(j) if sk.bone_lengths_cm[c] > 1e-3]
         if not kids:
@@ -103,18 +109,13 @@ def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
         parent = sk.parents[j]
         if parent >= 0:
             # Propagate the already-corrected parent so the joint's actual FK position is used.
-            fitted_pos[..., j, :] = fitted_pos[..., parent, :] + quat.rotate(g_rot[..., parent, :],
-                                                                               sk.rest_translation_cm[j])
-        swings = []
-        for c in kids:
-            cur = quat.rotate(g_rot[..., j, :], sk.rest_translation_cm[c])
-            want = positions[..., c, :] - fitted_pos[..., j, :]
-            swings.append(quat.between(cur, want))
+            fitted[j] = fitted[parent] + quat.rotate_cm(g_rot[parent], offsets[j])
+        swings = [quat.between_cm(quat.rotate_cm(g_rot[j], offsets[c]), target[c] - fitted[j]) for c in kids]
         if len(swings) == 1:
             swing = swings[0]
         else:
             s = np.stack(swings, 0)
-            s = s * np.where(np.sum(s * s[:1], -1, keepdims=True) < 0, -1.0, 1.0)
-            swing = quat.normalize(s.mean(0))
-        g_rot[..., j, :] = quat.normalize(quat.mul(swing, g_rot[..., j, :]))
-    return g_rot
+            s = s * np.where(np.sum(s * s[:1], 1, keepdims=True) < 0, -1.0, 1.0)
+            swing = quat.normalize_cm(s.mean(0))
+        g_rot[j] = quat.normalize_cm(quat.mul_cm(swing, g_rot[j]))
+    return np.moveaxis(g_rot, (0, 1), (-2, -1))
