@@ -411,6 +411,29 @@ def _failure_detail(r, key) -> str:
     return detail[key]()
 
 
+def rig_rows(engine) -> list[dict]:
+    """One row per artist rig and scene (Mixamo, Rigify, Unreal, and the network's own skeleton), animated
+    through the shared client core's retargeting: skate and penetration on the rig's own foot bones."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    import bench_retarget
+    from pfnn_locomotion.client import dcc_core as core
+    sk = core.SkeletonDef.bundled()
+    out = []
+    print(f"\n{'rig':8} {'scene':14} {'scale':>6} {'skate heel/toe':>15} {'penetration':>11} {'ankle err':>9}")
+    for preset, rest in bench_retarget.rigs():
+        for scene, (path, marks) in bench_retarget.SCENES.items():
+            r = bench_retarget.row(engine, sk, preset, rest, scene, path, marks)
+            print(f"{preset:8} {scene:14} {r['scale']:6.3f} {r['foot_skate_cm']:7.3f}/{r['foot_skate_toe_cm']:<7.3f} "
+                  f"{r['penetration_max_cm']:11.2f} {r['ankle_error_cm']:9.2f}")
+            out.append({"name": scene, "source": "engine", "ik": True, "rig": preset,
+                        "foot_skate_cm": r["foot_skate_cm"], "foot_skate_toe_cm": r["foot_skate_toe_cm"],
+                        "penetration_cm": r["penetration_max_cm"], "float_cm": None, "path_dev_mean_cm": None,
+                        "path_dev_max_cm": None, "max_yaw_step_deg": None, "transition_ratio": None,
+                        "speed_mps": {}, "arrival_error_frames": None, "bone_length_change": None,
+                        "start_offset_cm": None, "ankle_error_cm": r["ankle_error_cm"], "scale": r["scale"]})
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", help="write the rows here")
@@ -418,6 +441,7 @@ def main(argv=None):
     ap.add_argument("--scenes", help="comma-separated scene names (default: all)")
     ap.add_argument("--quick", action="store_true", help=f"a short CI-sized subset: {', '.join(QUICK)}")
     ap.add_argument("--no-mocap", action="store_true", help="leave out the mocap reference rows")
+    ap.add_argument("--no-rigs", action="store_true", help="leave out the retargeted-rig rows (bench_retarget.py)")
     ap.add_argument("--weights")
     args = ap.parse_args(argv)
     engine = Engine(args.weights)
@@ -435,6 +459,8 @@ def main(argv=None):
         for clip, cut in MOCAP_CLIPS.items():
             rows.append(mocap_row(data_root, clip, cut, out_dir))
     print_table(rows)
+    if not args.no_rigs:
+        rows += rig_rows(engine)
     if args.json:
         keep = [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
         Path(args.json).write_text(json.dumps({"scenes": keep}, indent=1) + "\n")
