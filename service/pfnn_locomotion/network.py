@@ -85,9 +85,10 @@ def _set_global_pool(threads: int) -> None:
 
 
 def default_threads() -> int:
-    """Intra-op threads of the shared pool. One by default: measured faster at every batch size on 2 cores
-    (an idle spinning worker competes with the Python side and with concurrent requests)."""
-    return int(os.environ.get("PFNN_THREADS") or 1)
+    """Intra-op threads of the shared pool: `PFNN_THREADS`, else up to 2. On a quiet 2-core machine two
+    threads halve batch-1 latency (constant mode 93 vs 163 us, phase advancing); on a machine shared with
+    other busy processes one thread is faster (a spinning worker competes with them): set PFNN_THREADS=1."""
+    return int(os.environ.get("PFNN_THREADS") or min(2, os.cpu_count() or 1))
 
 
 class Network:
