@@ -276,6 +276,7 @@ class Engine:
         offsets = np.repeat(np.stack([sk.rest_translation_cm * p.spec.scale for p in prepared]), out_len, 0)
         _, joints = sk_mod.forward_kinematics(sk, np.concatenate([s["hips"] for s in series]),
                                               np.concatenate([s["local"] for s in series]), offsets)
+        joints = np.ascontiguousarray(joints, np.float32)  # one transposing copy, then cheap slices
         out_end = np.cumsum(out_len)
         return [self._result(p, s, joints[e - n:e], bool(t))
                 for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)]

@@ -65,9 +65,9 @@ def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=N
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
     # Joint- and component-major ([31, 4, ...], contiguous): the quaternion maths runs on whole rows.
-    loc = np.ascontiguousarray(np.moveaxis(local_rotation, (-2, -1), (0, 1)))
+    loc = np.ascontiguousarray(np.moveaxis(local_rotation[..., :upto, :], (-2, -1), (0, 1)))
     offs = np.moveaxis(offsets, (-2, -1), (0, 1)) if offsets.ndim > 2 else offsets.reshape(N_JOINTS, 3, *([1] * len(lead)))
-    g_rot = np.empty_like(loc)
+    g_rot = np.empty((N_JOINTS, 4) + lead)
     g_pos = np.empty((N_JOINTS, 3) + lead)
     g_rot[0] = loc[0]
     g_pos[0] = np.moveaxis(np.broadcast_to(root_position, lead + (3,)), -1, 0)
