@@ -7,7 +7,8 @@ Rows: 1 character x 1000 frames per mode (frames per second), and 16/64/256 char
 `{"rows": [{"mode", "characters", "frames", "char_frames_per_s", "network_only_char_frames_per_s"}]}`.
 `network_only` is the time spent inside `Network.evaluate` during the same run (same batch, same phases);
 `loop` adds the rest of the frame loop; the remainder of `char_frames_per_s` is validation, planning and
-post-processing (rotation fitting, foot IK, FK, message building).
+post-processing (rotation fitting, foot IK, FK, message building). Each configuration runs once to warm
+up (onnxruntime plans every new batch shape on its first call), then is timed.
 """
 
 from __future__ import annotations
@@ -47,6 +48,7 @@ def main():
     engine.animate(request(2, 200, modes[0]))  # warm up
     for mode, n, frames in plans:
         req = request(n, frames, mode)
+        engine.animate(req)  # warm: onnxruntime plans each new batch shape on its first call
         t0 = time.perf_counter()
         resp = engine.animate(req)
         el = time.perf_counter() - t0
