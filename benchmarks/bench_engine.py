@@ -27,10 +27,17 @@ WALK_SPEED = 1.76
 
 
 def request(n_chars: int, frames: int, mode: str) -> pb.AnimateRequest:
-    """n characters walking straight, side by side, each long enough for about `frames` frames."""
-    length = WALK_SPEED * (frames - 150)  # start and stop take about 150 frames of the total
-    chars = [character([[150.0 * i, 0.0], [150.0 * i + 40.0 * np.sin(i), length]], [("walk", 0, length)],
-                       id=f"c{i}", mode=mode) for i in range(n_chars)]
+    """A crowd: n characters side by side on gently curving paths, each long enough for about `frames`
+    frames, at speeds spread over 0.85-1.15 x walk so their phases drift apart as a real crowd's do
+    (identical characters would step in lockstep and share every network call)."""
+    chars = []
+    for i in range(n_chars):
+        scale = 0.85 + 0.3 * ((i * 0.618) % 1.0)
+        length = WALK_SPEED * scale * (frames - 150)  # start and stop take about 150 frames
+        z = np.linspace(0.0, length, 40)
+        x = 150.0 * i + 60.0 * np.sin(z / 300.0 + i)
+        chars.append(character(np.stack([x, z], -1), [("walk", 0, float(np.sum(np.hypot(np.diff(x), np.diff(z)))),
+                                                      scale)], id=f"c{i}", mode=mode))
     return pb.AnimateRequest(characters=chars)
 
 

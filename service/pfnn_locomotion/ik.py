@@ -144,20 +144,21 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
+    # Both legs at once: they are separate chains below the hips.
+    feet_global = [g_rot[:, heel_j].copy() for _, _, heel_j, *_ in LEGS]
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
-        foot_global = g_rot[:, heel_j].copy()
-        a_lr, b_lr = two_joint(g_pos[:, hip], g_pos[:, knee], g_pos[:, heel_j], target_heel[:, leg],
-                               g_rot[:, hip], g_rot[:, knee], local[:, hip], local[:, knee])
-        local[:, hip], local[:, knee] = a_lr, b_lr
-        g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
-        # The foot keeps its animated world orientation.
-        local[:, heel_j] = quat.mul(quat.conj(g_rot[:, knee]), foot_global)
+        local[:, hip], local[:, knee] = two_joint(g_pos[:, hip], g_pos[:, knee], g_pos[:, heel_j],
+                                                  target_heel[:, leg], g_rot[:, hip], g_rot[:, knee],
+                                                  local[:, hip], local[:, knee])
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
-        # Pitch the foot about the heel where the toe would go through the ground (a foot on an upslope).
-        h, t = g_pos[:, heel_j], g_pos[:, toe_j]
+        # The foot keeps its animated world orientation, pitched about the heel where the toe would go
+        # through the ground (a foot on an upslope).
+        foot = feet_global[leg]
+        h = g_pos[:, heel_j]
+        v = quat.rotate(foot, sk.rest_translation_cm[toe_j])
+        t = h + v
         want = np.maximum(t[:, 1], heights_fn(t[:, [0, 2]]) + TOE_CLEARANCE_CM)
-        v = t - h
         L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
         horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
         need = want > t[:, 1] + 1e-6
@@ -166,7 +167,7 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
                          - np.arctan2(v[:, 1], horiz), 0.0)
         axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
         # A positive rotation about (v x up) lifts v.
-        new_foot = quat.mul(quat.from_axis_angle(axis, angle), g_rot[:, heel_j])
+        new_foot = quat.mul(quat.from_axis_angle(axis, angle), foot)
         local[:, heel_j] = quat.normalize(quat.mul(quat.conj(g_rot[:, knee]), new_foot))
     return local, hips
 
