@@ -39,6 +39,7 @@ class Prepared:
     local_pos: np.ndarray  # [31,3] root-local
     local_vel: np.ndarray
     lead_in_cm: float
+    segments: list = dataclasses.field(default_factory=list)  # plan.Segment list (eased distances)
 
 
 def auto_corner_radius(spec: CharacterSpec) -> float:
@@ -139,7 +140,7 @@ class Engine:
             raise RequestError(f"characters[{spec.index}].path_xz_cm",
                                f"needs about {plan.frames} frames at 60 fps, the limit is {self.limits.max_frames}; "
                                "shorten the path or split it")
-        return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * sc)
+        return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * sc, plan_segments)
 
     def prepare(self, request, terrain_resolver=None):
         specs = validate_request(request, self.limits)
@@ -233,6 +234,35 @@ class Engine:
         self.last_timing = {"loop_seconds": step_t, "network_seconds": sum(r["ctrl"].network_seconds for r in runs)}
         return raws, timed_out, self.last_timing["network_seconds"]
 
+    def _refine_arrivals(self, prepared, raws, timed_out, loop_terrain, progress, cancel):
+        """Characters with arrival frames: measure when the root really crossed each constrained segment
+        end, move the plan's targets by the miss (the network answers a plan a frame or two early or late
+        around gait changes), and run those characters once more. Deterministic, one pass."""
+        redo = []
+        for i, p in enumerate(prepared):
+            constrained = [sg for sg in p.segments if sg.arrival_frame_60 is not None]
+            if not constrained or timed_out[i]:
+                continue
+            root = np.stack([raws[i]["root"].real, raws[i]["root"].imag], -1)
+            along = _along(root, p.path)
+            misses = {sg.index: _crossing(along, sg.end_cm) - sg.arrival_frame_60 for sg in constrained}
+            if max(abs(m) for m in misses.values()) <= 0.5:
+                continue
+            shifted = [dataclasses.replace(sg, arrival_frame_60=sg.arrival_frame_60 - misses[sg.index])
+                       if sg.index in misses else sg for sg in p.segments]
+            try:
+                plan = build_plan(p.path, shifted, int(round(p.spec.settle_seconds * 60)), "")
+            except RequestError:
+                continue  # the corrected target is outside the gaits' range: keep the first result
+            redo.append((i, dataclasses.replace(p, plan=plan, segments=shifted)))
+        if not redo:
+            return raws, timed_out
+        again, again_timed_out, _ = self.run([p for _, p in redo], loop_terrain, progress, cancel)
+        raws, timed_out = list(raws), np.array(timed_out)
+        for (i, _), raw, t in zip(redo, again, again_timed_out):
+            raws[i], timed_out[i] = raw, t
+        return raws, timed_out
+
     # ---- post-processing
     def finish_all(self, prepared: list[Prepared], raws: list[dict], terrain, timed_out) -> list:
         """Rotations fitted to the pose, foot IK and FK for all characters at once (their frames side by
@@ -307,6 +337,7 @@ class Engine:
         t0 = time.perf_counter()
         prepared, terrain, loop_terrain = self.prepare(request, terrain_resolver)
         raws, timed_out, net_t = self.run(prepared, loop_terrain, progress, cancel)
+        raws, timed_out = self._refine_arrivals(prepared, raws, timed_out, loop_terrain, progress, cancel)
         results = self.finish_all(prepared, raws, terrain, timed_out)
         stats = pb.AnimateStats(character_frames=int(sum(len(r["yaw"]) for r in raws)),
                                 seconds=time.perf_counter() - t0, network_seconds=net_t,
@@ -349,6 +380,35 @@ class Engine:
                 yield pb.AnimateEvent(chunk=pb.FrameChunk(character_index=ci, first_frame=first,
                                                           frames=slice_result(res, first, first + chunk_frames)))
         yield pb.AnimateEvent(done=resp.stats)
+
+
+def _along(root_xz: np.ndarray, path: path_mod.EasedPath) -> np.ndarray:
+    """Distance along the eased path of each root position `[F,2]` (projection on the polyline, searched
+    near the previous frame's answer)."""
+    a, b = path.xz[:-1], path.xz[1:]
+    ab = b - a
+    L2 = np.maximum(np.sum(ab * ab, -1), 1e-12)
+    out = np.empty(len(root_xz))
+    k = 0
+    for f, q in enumerate(root_xz):
+        lo, hi = max(k - 20, 0), min(k + 60, len(a))
+        t = np.clip(np.sum((q - a[lo:hi]) * ab[lo:hi], -1) / L2[lo:hi], 0.0, 1.0)
+        d = np.sum((a[lo:hi] + t[:, None] * ab[lo:hi] - q) ** 2, -1)
+        j = int(np.argmin(d))
+        k = lo + j
+        out[f] = path.s[k] + t[j] * (path.s[k + 1] - path.s[k])
+    return out
+
+
+def _crossing(along: np.ndarray, distance: float) -> float:
+    """Fractional frame at which `along` first reaches `distance` (the last frame when it never does)."""
+    hit = np.flatnonzero(along >= distance)
+    if not hit.size:
+        return float(len(along))
+    i = int(hit[0])
+    if i == 0:
+        return 0.0
+    return i - 1 + (distance - along[i - 1]) / max(along[i] - along[i - 1], 1e-9)
 
 
 def _varint(n: int) -> bytes:
