@@ -13,7 +13,7 @@ from typing import Callable, Iterator
 
 import numpy as np
 
-from . import gaits, ik, quat
+from . import gaits, ik, metrics, quat
 from . import skeleton as sk_mod
 from .controller import Batch, Controller
 from .errors import Cancelled, RequestError
@@ -244,8 +244,11 @@ class Engine:
             if not constrained or timed_out[i]:
                 continue
             root = np.stack([raws[i]["root"].real, raws[i]["root"].imag], -1)
-            along = _along(root, p.path)
-            misses = {sg.index: _crossing(along, sg.end_cm) - sg.arrival_frame_60 for sg in constrained}
+            along = metrics.distance_along_path(root, p.path.xz)
+            misses = {}
+            for sg in constrained:
+                crossed = metrics.crossing_frame(along, sg.end_cm)
+                misses[sg.index] = (len(along) if crossed is None else crossed) - sg.arrival_frame_60
             if max(abs(m) for m in misses.values()) <= 0.5:
                 continue
             shifted = [dataclasses.replace(sg, arrival_frame_60=sg.arrival_frame_60 - misses[sg.index])
@@ -380,35 +383,6 @@ class Engine:
                 yield pb.AnimateEvent(chunk=pb.FrameChunk(character_index=ci, first_frame=first,
                                                           frames=slice_result(res, first, first + chunk_frames)))
         yield pb.AnimateEvent(done=resp.stats)
-
-
-def _along(root_xz: np.ndarray, path: path_mod.EasedPath) -> np.ndarray:
-    """Distance along the eased path of each root position `[F,2]` (projection on the polyline, searched
-    near the previous frame's answer)."""
-    a, b = path.xz[:-1], path.xz[1:]
-    ab = b - a
-    L2 = np.maximum(np.sum(ab * ab, -1), 1e-12)
-    out = np.empty(len(root_xz))
-    k = 0
-    for f, q in enumerate(root_xz):
-        lo, hi = max(k - 20, 0), min(k + 60, len(a))
-        t = np.clip(np.sum((q - a[lo:hi]) * ab[lo:hi], -1) / L2[lo:hi], 0.0, 1.0)
-        d = np.sum((a[lo:hi] + t[:, None] * ab[lo:hi] - q) ** 2, -1)
-        j = int(np.argmin(d))
-        k = lo + j
-        out[f] = path.s[k] + t[j] * (path.s[k + 1] - path.s[k])
-    return out
-
-
-def _crossing(along: np.ndarray, distance: float) -> float:
-    """Fractional frame at which `along` first reaches `distance` (the last frame when it never does)."""
-    hit = np.flatnonzero(along >= distance)
-    if not hit.size:
-        return float(len(along))
-    i = int(hit[0])
-    if i == 0:
-        return 0.0
-    return i - 1 + (distance - along[i - 1]) / max(along[i] - along[i - 1], 1e-9)
 
 
 def _varint(n: int) -> bytes:
