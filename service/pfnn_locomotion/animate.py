@@ -276,7 +276,9 @@ class Engine:
         bounds = list(zip(ends - lengths, ends))
         cat = {k: np.concatenate([r[k] for r in raws]) for k in raws[0]}
         scale = np.repeat([p.spec.scale for p in prepared], lengths)
-        g_rot = quat.mul(quat.from_yaw(cat["yaw"])[:, None], quat.from_network_expmap(cat["rot"].reshape(-1, 31, 3)))
+        # Global rotations root_yaw * quat(v), computed component-major ([4, 31, N]).
+        v_cm = np.ascontiguousarray(cat["rot"].reshape(-1, 31, 3).transpose(2, 1, 0), np.float64)
+        g_rot = np.moveaxis(quat.yaw_mul_cm(cat["yaw"], quat.from_network_expmap_cm(v_cm)), (0, 1), (-1, -2))
         positions = np.stack([cat["j_xz"].real, cat["j_y"], cat["j_xz"].imag], -1)  # [N,31,3] network scale
         g_rot = sk_mod.fit_rotations_to_positions(sk, g_rot, positions)
         local = sk_mod.global_to_local(sk, g_rot)

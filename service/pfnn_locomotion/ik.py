@@ -126,21 +126,21 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     if ground_ref is not None:
         # A planted foot stands on the terrain under it, not on the network's averaged ground: move it by
         # the difference while in contact (fading in and out with the contact).
-        planted = _per_animation(_contact_weight, (contacts[:, [0, 2]] > CONTACT_THRESHOLD)
-                                 | (contacts[:, [1, 3]] > CONTACT_THRESHOLD), bounds)
+        on = (contacts[:, [0, 2]] > CONTACT_THRESHOLD) | (contacts[:, [1, 3]] > CONTACT_THRESHOLD)
+        planted = _per_animation(lambda v: _spread(v, FADE_FRAMES // 2), on, bounds)
         delta = planted * (np.minimum(ground_heel, ground_toe) - ground_ref[:, None])
         target_heel[..., 1] += delta
         target_toe[..., 1] += delta
     # Keep heel and toe above the ground.
     lift = np.maximum(np.maximum(ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
                                  ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]), 0.0)
-    lift = _per_animation(_smooth_lift, lift, bounds)
+    lift = _per_animation(lambda v: _spread(v, 3), lift, bounds)
     target_heel[..., 1] += lift
     # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).
     reach = np.stack([sk.bone_lengths_cm[knee] + sk.bone_lengths_cm[heel_j] for _, knee, heel_j, *_ in LEGS])
     hip_pos = g_pos[:, [S.HIP_L, S.HIP_R]]
     excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - 0.995 * reach[None]
-    drop = _per_animation(_smooth_lift, np.maximum(excess.max(1, keepdims=True), 0.0), bounds)[:, 0]
+    drop = _per_animation(lambda v: _spread(v, 3), np.maximum(excess.max(1, keepdims=True), 0.0), bounds)[:, 0]
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
@@ -177,23 +177,12 @@ def _per_animation(fn, values, bounds):
     return np.concatenate([fn(values[a:b]) for a, b in bounds])
 
 
-def _contact_weight(on, fade=FADE_FRAMES // 2):
-    """0..1 per frame and foot: 1 in contact, ramping linearly over `fade` frames on either side."""
-    w = on.astype(np.float64)
-    if len(w) < 3:
-        return w
-    pad = np.pad(w, ((fade, fade), (0, 0)), mode="edge")
-    runmax = np.max(np.stack([pad[i:i + len(w)] for i in range(2 * fade + 1)]), 0)
-    pad2 = np.pad(runmax, ((fade, fade), (0, 0)), mode="edge")
-    return np.mean(np.stack([pad2[i:i + len(w)] for i in range(2 * fade + 1)]), 0)
-
-
-def _smooth_lift(lift, half=3):
-    """Spread a lift over neighbouring frames (a running max, then a box filter) so clamping never pops."""
-    T = len(lift)
-    if T < 3:
-        return lift
-    pad = np.pad(lift, ((half, half), (0, 0)), mode="edge")
-    runmax = np.max(np.stack([pad[i:i + T] for i in range(2 * half + 1)]), 0)
-    pad2 = np.pad(runmax, ((half, half), (0, 0)), mode="edge")
-    return np.mean(np.stack([pad2[i:i + T] for i in range(2 * half + 1)]), 0)
+def _spread(values, half: int):
+    """A running max then a box filter, both `2*half+1` frames wide along time: a lift or a contact spreads
+    smoothly over its neighbouring frames, so clamping never pops and contacts fade in and out."""
+    from scipy.ndimage import maximum_filter1d, uniform_filter1d
+    values = np.asarray(values, np.float64)
+    if len(values) < 3:
+        return values
+    size = 2 * half + 1
+    return uniform_filter1d(maximum_filter1d(values, size, axis=0, mode="nearest"), size, axis=0, mode="nearest")

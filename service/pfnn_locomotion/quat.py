@@ -22,23 +22,48 @@ def mul(a, b):
     return out
 
 
-def mul_cm(a, b):
+def mul_cm(a, b, out=None):
     """`mul` for component-major arrays `[4, ...]` (contiguous per component: about twice as fast)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return np.stack([aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
-                     aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw])
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[0] = aw * bw - ax * bx - ay * by - az * bz
+    out[1] = aw * bx + ax * bw + ay * bz - az * by
+    out[2] = aw * by - ax * bz + ay * bw + az * bx
+    out[3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
-def rotate_cm(q, v):
+def rotate_cm(q, v, out=None):
     """`rotate` for component-major `q [4, ...]` and `v [3, ...]` (or `v [3]`)."""
     w, x, y, z = q
     vx, vy, vz = v[0], v[1], v[2]
     tx = 2.0 * (y * vz - z * vy)
     ty = 2.0 * (z * vx - x * vz)
     tz = 2.0 * (x * vy - y * vx)
-    return np.stack([vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz),
-                     vz + w * tz + (x * ty - y * tx)])
+    if out is None:
+        out = np.empty((3,) + np.broadcast_shapes(w.shape, np.shape(vx)))
+    out[0] = vx + w * tx + (y * tz - z * ty)
+    out[1] = vy + w * ty + (z * tx - x * tz)
+    out[2] = vz + w * tz + (x * ty - y * tx)
+    return out
+
+
+def yaw_mul_cm(yaw_rad, q):
+    """`from_yaw(yaw) * q` for component-major `q [4, ...]` (a yaw has only w and y parts)."""
+    c, s = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
+    w, x, y, z = q
+    return np.stack([c * w - s * y, c * x + s * z, c * y + s * w, c * z - s * x])
+
+
+def from_network_expmap_cm(v):
+    """`from_network_expmap` for component-major `v [3, ...]` -> `[4, ...]`."""
+    n = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    small = n < 0.01
+    k = np.where(small, 0.0, np.sin(n) / np.where(small, 1.0, n))
+    q = np.stack([np.where(small, 1.0, np.cos(n)), v[0] * k, v[1] * k, v[2] * k])
+    return normalize_cm(q)
 
 
 def between_cm(u, v):

@@ -73,8 +73,9 @@ def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=N
     g_pos[0] = np.moveaxis(np.broadcast_to(root_position, lead + (3,)), -1, 0)
     for j in range(1, upto):
         p = sk.parents[j]
-        g_rot[j] = quat.mul_cm(g_rot[p], loc[j])
-        g_pos[j] = g_pos[p] + quat.rotate_cm(g_rot[p], offs[j])
+        quat.mul_cm(g_rot[p], loc[j], out=g_rot[j])
+        quat.rotate_cm(g_rot[p], offs[j], out=g_pos[j])
+        g_pos[j] += g_pos[p]
     return np.moveaxis(g_rot, (0, 1), (-2, -1)), np.moveaxis(g_pos, (0, 1), (-2, -1))
 
 
