@@ -1,5 +1,6 @@
 """The motion-quality targets of docs/quality.md (shared/docs) on small scenes, IK on, measured by the same
-code as the quality table (`benchmarks/quality.py`): no penetration on a slope and over a bump, a smooth
+code as the quality table (`benchmarks/quality.py`): no penetration on a slope and over a bump, planted feet
+on rough ground neither floating nor going through, a smooth
 90-degree corner, no teleport from a pose away from the path, bone lengths kept, a smooth stand-walk-stand,
 an arrival frame met."""
 
@@ -38,6 +39,14 @@ def bump(height_cm: float = 15.0, radius_cm: float = 50.0) -> HeightfieldTerrain
     return HeightfieldTerrain(-150.0, -100.0, 5.0, height_cm * np.exp(-(x ** 2 + (z - 250.0) ** 2) / radius_cm ** 2))
 
 
+def rough(amplitude_cm: float = 24.0) -> HeightfieldTerrain:
+    """Uneven ground like the release's rough heightmap: hills about 2.5 m across, +-`amplitude_cm` with
+    ripples on them, slopes up to about 45 degrees: the ground under a foot is far from the root height."""
+    x, z = np.meshgrid(np.arange(-150.0, 151.0, 5.0), np.arange(-100.0, 601.0, 5.0))
+    h = amplitude_cm * (0.6 * np.sin(z / 40.0) * np.cos(x / 45.0) + 0.4 * np.sin((x + z) / 19.0 + 1.0))
+    return HeightfieldTerrain(-150.0, -100.0, 5.0, h)
+
+
 @pytest.fixture(scope="module")
 def on_slope(engine):
     return measure(engine, character([[0, 0], [0, 600]], [("walk", 0, 600)]), terrain=slope(15.0))
@@ -50,6 +59,16 @@ def test_no_penetration_on_a_slope_with_ik(on_slope):
 def test_no_penetration_over_a_bump_with_ik(engine):
     row = measure(engine, character([[0, 0], [0, 500]], [("walk", 0, 500)]), terrain=bump())
     assert row["penetration_cm"] <= 0.05, row["penetration_share"]
+
+
+def test_planted_feet_stand_on_rough_ground_without_floating(engine):
+    # Heel and toe each stand on their own ground: floats within 1 cm of the mocap's, nothing through the
+    # ground, toe holds kept (moving the whole foot by one ground delta floated the toe 5.8 cm here).
+    row = measure(engine, character([[0, 0], [0, 500]], [("walk", 0, 500)]), terrain=rough())
+    assert row["penetration_cm"] <= 0.05, row["penetration_share"]
+    assert quality.MOCAP_FLOAT["toe"][0] - 1 <= row["float_toe_cm"] <= quality.MOCAP_FLOAT["toe"][1] + 1
+    assert quality.MOCAP_FLOAT["heel"][0] - 1 <= row["float_cm"] <= quality.MOCAP_FLOAT["heel"][1] + 1
+    assert row["foot_skate_toe_cm"] <= 0.15
 
 
 def test_bone_lengths_kept_and_rotations_give_the_positions(on_slope):

@@ -2,11 +2,16 @@
 
 Runs on a whole animation at once (frames are the batch axis), after the rotations have been fitted to the
 network's pose. For each foot: while its heel (or, at push-off, its toe) is in contact, the foot is held
-where it touched down; on release the hold fades out over `FADE_FRAMES`. The heel target is also kept
-`HEEL_CLEARANCE_CM` above the terrain and the toe `TOE_CLEARANCE_CM`; hip and knee are solved analytically
-in the leg's own plane (Holden's two-joint IK), the foot keeps its animated world orientation, then is
-pitched about the heel if the toe would go through the ground. Output rotations and positions stay
-consistent: positions are always rebuilt by FK from the rotations.
+where it touched down; on release the hold fades out over `FADE_FRAMES`. While planted, heel and toe each
+keep their animated height above the ground the network assumed under them (its root height moved by
+`NETWORK_TERRAIN_GAIN` of the terrain's offset), but over the terrain under each: the foot is pitched about
+the heel by the ground line's rise from heel to toe (at most `MAX_PITCH_RAD`; the toe lock then holds the
+pitched toe) and moved vertically by the lower of the two joints' moves. The heel target is also kept
+`HEEL_CLEARANCE_CM` above the terrain and the toe `TOE_CLEARANCE_CM` (a lift spread over frames, hips
+lowered where a leg cannot reach); hip and knee are solved analytically in the leg's own plane (Holden's
+two-joint IK), the foot takes its animated world orientation with that pitch, then is pitched up about the
+heel if the toe would still go through the ground. Output rotations and positions stay consistent:
+positions are always rebuilt by FK from the rotations.
 """
 
 from __future__ import annotations
@@ -20,6 +25,8 @@ CONTACT_THRESHOLD = 0.5
 FADE_FRAMES = 10
 HEEL_CLEARANCE_CM = 6.0
 TOE_CLEARANCE_CM = 3.0
+NETWORK_TERRAIN_GAIN = 0.5  # share of the terrain's offset from the root height the network's feet already follow
+MAX_PITCH_RAD = np.radians(30.0)  # most a planted foot is pitched to follow the ground line
 # (hip, knee, heel, toe, heel contact index, toe contact index) per leg; contacts are [lh, lt, rh, rt].
 LEGS = ((S.HIP_L, S.KNEE_L, S.HEEL_L, S.TOE_L, 0, 1), (S.HIP_R, S.KNEE_R, S.HEEL_R, S.TOE_R, 2, 3))
 
@@ -107,6 +114,30 @@ def foot_anchor_offsets(heel, toe, contacts, bounds=None):
     return off
 
 
+def _planted_heights(heel_y, toe_y, ground_heel, ground_toe, ground_ref):
+    """Heights `[...]` a planted heel and toe keep above the terrain under them: their animated heights
+    above the ground the network assumed there. That ground is not its root height (`ground_ref`) but that
+    height moved by NETWORK_TERRAIN_GAIN of the terrain's offset from it: the network sees the terrain and
+    already raises a foot over higher ground by about half the difference (measured on the rough scene:
+    regression slopes 0.40-0.53 of animated foot height on terrain offset, per joint and leg)."""
+    heel_net = ground_ref + NETWORK_TERRAIN_GAIN * (ground_heel - ground_ref)
+    toe_net = ground_ref + NETWORK_TERRAIN_GAIN * (ground_toe - ground_ref)
+    return heel_y - heel_net, toe_y - toe_net
+
+
+def pitch_to_ground(v, rise, weight):
+    """Rotations `[...,4]` pitching foot vectors `v [...,3]` (heel to toe) about the heel, in the foot's
+    vertical plane, so the toe rises `rise [...]` cm more relative to the heel than in `v` (the terrain
+    under the toe minus the terrain under the heel): the animated pitch is kept relative to the ground line.
+    The change is limited to `MAX_PITCH_RAD` and scaled by `weight [...]` (1 while planted)."""
+    L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
+    old = np.arcsin(np.clip(v[..., 1] / L, -1.0, 1.0))
+    new = np.arcsin(np.clip((v[..., 1] + rise) / L, -0.95, 0.95))
+    angle = weight * np.clip(new - old, -MAX_PITCH_RAD, MAX_PITCH_RAD)
+    # A positive rotation about (v x up) lifts v.
+    return quat.from_axis_angle(_unit(np.cross(v, [0.0, 1.0, 0.0])), angle)
+
+
 def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     """Foot IK over whole animations. `hips [N,3]`, `local [N,31,4]`, `contacts [N,4]`,
     `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`,
@@ -117,43 +148,64 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     bounds = bounds or [(0, len(hips))]
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     heel = g_pos[:, [S.HEEL_L, S.HEEL_R]]
-    toe = g_pos[:, [S.TOE_L, S.TOE_R]]
-    off = foot_anchor_offsets(heel, toe, contacts, bounds)
+    v = g_pos[:, [S.TOE_L, S.TOE_R]] - heel  # heel -> toe, [N,2,3]
+    pitch = np.zeros(v.shape[:-1] + (4,))
+    pitch[..., 0] = 1.0
+    v_p = v
+    off = foot_anchor_offsets(heel, heel + v_p, contacts, bounds)
+    if ground_ref is not None:
+        # A planted foot stands on the terrain under it, not on the ground the network assumed: heel and toe
+        # each keep their animated height above that ground, over their own ground, the foot pitched about
+        # the heel (within MAX_PITCH_RAD) to follow the ground line between them. Twice: the pitch moves the
+        # toe, and the locks are re-taken on the pitched toe (so the toe hold holds the real toe). Fades in
+        # and out with the contact; nothing moves on flat ground.
+        on = (contacts[:, [0, 2]] > CONTACT_THRESHOLD) | (contacts[:, [1, 3]] > CONTACT_THRESHOLD)
+        planted = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), on, bounds)
+        for _ in range(2):
+            ground_heel = heights_fn((heel + off)[..., [0, 2]])
+            ground_toe = heights_fn((heel + v_p + off)[..., [0, 2]])
+            heel_up, toe_up = _planted_heights(heel[..., 1], heel[..., 1] + v[..., 1], ground_heel,
+                                                     ground_toe, ground_ref[:, None])
+            pitch = pitch_to_ground(v, ground_toe + toe_up - ground_heel - heel_up - v[..., 1], planted)
+            v_p = quat.rotate(pitch, v)
+            off = foot_anchor_offsets(heel, heel + v_p, contacts, bounds)
     target_heel = heel + off
-    target_toe = toe + off
+    target_toe = heel + v_p + off
     ground_heel = heights_fn(target_heel[..., [0, 2]])
     ground_toe = heights_fn(target_toe[..., [0, 2]])
     if ground_ref is not None:
-        # A planted foot stands on the terrain under it, not on the network's averaged ground: move it by
-        # the difference while in contact (fading in and out with the contact).
-        on = (contacts[:, [0, 2]] > CONTACT_THRESHOLD) | (contacts[:, [1, 3]] > CONTACT_THRESHOLD)
-        planted = _per_animation(lambda v: _spread(v, FADE_FRAMES // 2), on, bounds)
-        delta = planted * (np.minimum(ground_heel, ground_toe) - ground_ref[:, None])
+        # Heel and toe each ask for a vertical move (equal unless the pitch was limited): the foot takes the
+        # lower, so neither floats because of the other; the clearance lift below raises it where needed.
+        heel_up, toe_up = _planted_heights(heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe,
+                                                 ground_ref[:, None])
+        delta = planted * np.minimum(ground_heel + heel_up - target_heel[..., 1],
+                                     ground_toe + toe_up - target_toe[..., 1])
         target_heel[..., 1] += delta
         target_toe[..., 1] += delta
     # Keep heel and toe above the ground.
     lift = np.maximum(np.maximum(ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
                                  ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]), 0.0)
-    lift = _per_animation(lambda v: _spread(v, 3), lift, bounds)
+    lift = _per_animation(lambda x: _spread(x, 3), lift, bounds)
     target_heel[..., 1] += lift
     # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).
     reach = np.stack([sk.bone_lengths_cm[knee] + sk.bone_lengths_cm[heel_j] for _, knee, heel_j, *_ in LEGS])
     hip_pos = g_pos[:, [S.HIP_L, S.HIP_R]]
     excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - 0.995 * reach[None]
-    drop = _per_animation(lambda v: _spread(v, 3), np.maximum(excess.max(1, keepdims=True), 0.0), bounds)[:, 0]
+    drop = _per_animation(lambda x: _spread(x, 3), np.maximum(excess.max(1, keepdims=True), 0.0), bounds)[:, 0]
+    # The feet's world orientations: animated, pitched to the ground while planted.
+    feet_global = [quat.mul(pitch[:, leg], g_rot[:, heel_j]) for leg, (_, _, heel_j, *_) in enumerate(LEGS)]
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     # Both legs at once: they are separate chains below the hips.
-    feet_global = [g_rot[:, heel_j].copy() for _, _, heel_j, *_ in LEGS]
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         local[:, hip], local[:, knee] = two_joint(g_pos[:, hip], g_pos[:, knee], g_pos[:, heel_j],
                                                   target_heel[:, leg], g_rot[:, hip], g_rot[:, knee],
                                                   local[:, hip], local[:, knee])
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
-        # The foot keeps its animated world orientation, pitched about the heel where the toe would go
-        # through the ground (a foot on an upslope).
+        # The foot keeps that orientation, pitched up about the heel where the toe would still go through
+        # the ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD).
         foot = feet_global[leg]
         h = g_pos[:, heel_j]
         v = quat.rotate(foot, sk.rest_translation_cm[toe_j])
