@@ -269,54 +269,84 @@ class Engine:
     # ---- post-processing
     def finish_all(self, prepared: list[Prepared], raws: list[dict], terrain, timed_out) -> list:
         """Rotations fitted to the pose, foot IK and FK for all characters at once (their frames side by
-        side), then per character: output frame rate, continuous quaternions, the result message."""
+        side), then per character: output frame rate, continuous quaternions, the result message.
+
+        Rotations and positions stay component-major (`[4|3, 31, N]`, frames last and contiguous) from the
+        network outputs to the final FK; only the foot IK and the messages see `[N, 31, 4]`."""
         sk = self.skeleton
         lengths = np.array([len(r["yaw"]) for r in raws])
         ends = np.cumsum(lengths)
         bounds = list(zip(ends - lengths, ends))
-        cat = {k: np.concatenate([r[k] for r in raws]) for k in raws[0]}
+        cat = {k: np.concatenate([r[k] for r in raws]) for k in
+               ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress")}
+        N = len(cat["yaw"])
         scale = np.repeat([p.spec.scale for p in prepared], lengths)
-        # Global rotations root_yaw * quat(v), computed component-major ([4, 31, N]).
-        v_cm = np.ascontiguousarray(cat["rot"].reshape(-1, 31, 3).transpose(2, 1, 0), np.float64)
-        g_rot = np.moveaxis(quat.yaw_mul_cm(cat["yaw"], quat.from_network_expmap_cm(v_cm)), (0, 1), (-1, -2))
-        positions = np.stack([cat["j_xz"].real, cat["j_y"], cat["j_xz"].imag], -1)  # [N,31,3] network scale
-        g_rot = sk_mod.fit_rotations_to_positions(sk, g_rot, positions)
-        local = sk_mod.global_to_local(sk, g_rot)
-        hips = positions[:, 0].copy()
+        hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
+        local = np.empty((4, 31, N))
+        for f in _frame_blocks(N):
+            # The network's rotations are relative to the root's facing (global = from_yaw(yaw) * quat(v)).
+            # Fitting commutes with turning everything about +Y, so it runs in that facing frame, on the
+            # joint positions turned by -yaw; only the root's local rotation then needs the yaw back (every
+            # other local rotation is relative to a parent that carries the same yaw). [4|3, 31, n]
+            v = np.empty((3, 31, f.stop - f.start))
+            v[...] = cat["rot"][f].reshape(-1, 31, 3).T
+            g_rot = quat.from_network_expmap_cm(v)
+            xz = cat["j_xz"][f] * np.exp(1j * cat["yaw"][f])[:, None]  # x + iz turned by -yaw about +Y
+            target = v  # reuse the buffer: network scale positions
+            target[0], target[1], target[2] = xz.real.T, cat["j_y"][f].T, xz.imag.T
+            lf = local[..., f]
+            lf[...] = sk_mod.global_to_local_cm(sk, sk_mod.fit_rotations_cm(sk, g_rot, target))
+            quat.yaw_mul_cm(cat["yaw"][f], lf[:, 0], out=lf[:, 0])
         use_ik = [i for i, p in enumerate(prepared) if p.spec.foot_ik]
         if use_ik:
-            rows = np.concatenate([np.arange(*bounds[i]) for i in use_ik])
+            every = len(use_ik) == len(prepared)
+            rows = slice(None) if every else np.concatenate([np.arange(*bounds[i]) for i in use_ik])
             sub_ends = np.cumsum(lengths[use_ik])
             sub_scale = scale[rows]
 
             def heights_net(xz):
                 sc = sub_scale.reshape((-1,) + (1,) * (xz.ndim - 1))
                 return terrain.heights(xz * sc) / sc[..., 0]
-            local[rows], hips[rows] = ik.solve(sk, hips[rows], local[rows], cat["contacts"][rows], heights_net,
-                                               list(zip(sub_ends - lengths[use_ik], sub_ends)),
-                                               ground_ref=cat["root_h"][rows])
-        # Per character: output frame rate and continuous quaternions; then one FK for everyone.
+            # ik takes [N,31,4]: the transposed view is one, and ik's own copy of it keeps this memory
+            # order, so its result transposes back to component-major without a copy.
+            ik_local, hips[rows] = ik.solve(sk, hips[rows], local[:, :, rows].T, cat["contacts"][rows],
+                                            heights_net, list(zip(sub_ends - lengths[use_ik], sub_ends)),
+                                            ground_ref=cat["root_h"][rows])
+            if every:
+                local = np.asarray(ik_local).T
+            else:
+                local[:, :, rows] = np.asarray(ik_local).T
+        # Per character: output frame rate (linear / slerp resampling of the few not at 60 fps).
         series = []
         for i, p in enumerate(prepared):
             a, b = bounds[i]
-            raw = {k: v[a:b] for k, v in cat.items()}
-            root = np.stack([raw["root"].real, raw["root_h"], raw["root"].imag], -1)
             sc = p.spec.scale
-            s = resample({"root": root * sc, "hips": hips[a:b] * sc, "yaw": np.unwrap(raw["yaw"]),
-                          "contacts": raw["contacts"], "phase": np.unwrap(raw["phase"]),
-                          "progress": raw["progress"] * sc, "local": local[a:b]}, p.spec.output_fps)
-            s["local"] = quat.make_continuous(s["local"], axis=0)
-            series.append(s)
-        out_len = np.array([len(s["local"]) for s in series])
-        offsets = np.repeat(np.stack([sk.rest_translation_cm * p.spec.scale for p in prepared]), out_len, 0)
-        _, joints = sk_mod.forward_kinematics(sk, np.concatenate([s["hips"] for s in series]),
-                                              np.concatenate([s["local"] for s in series]), offsets)
-        joints = np.ascontiguousarray(joints, np.float32)  # one transposing copy, then cheap slices
+            root = np.stack([cat["root"][a:b].real, cat["root_h"][a:b], cat["root"][a:b].imag], -1)
+            series.append(resample({"root": root * sc, "hips": hips[a:b] * sc, "yaw": np.unwrap(cat["yaw"][a:b]),
+                                    "contacts": cat["contacts"][a:b], "phase": np.unwrap(cat["phase"][a:b]),
+                                    "progress": cat["progress"][a:b] * sc, "local": local[:, :, a:b]},
+                                   p.spec.output_fps))
+        out_len = np.array([len(s["yaw"]) for s in series])
         out_end = np.cumsum(out_len)
-        return [self._result(p, s, joints[e - n:e], bool(t))
+        if all(p.spec.output_fps == 60 for p in prepared):
+            out_local = local
+        else:
+            out_local = np.concatenate([s["local"] for s in series], -1)
+        del local
+        # Continuous quaternions per character, then one FK for everyone (unit scale, scaled after).
+        quat.make_continuous_cm(out_local, out_end - out_len)
+        out_scale = np.repeat([p.spec.scale for p in prepared], out_len)
+        rel = np.empty((3, 31, out_local.shape[-1]))  # joints relative to the hips, unit scale
+        for f in _frame_blocks(out_local.shape[-1]):
+            rel[..., f] = sk_mod.forward_kinematics_cm(sk, np.zeros((3, 1)), out_local[..., f], rotations=False)[1]
+        rel *= out_scale
+        rel += np.concatenate([s["hips"] for s in series]).T[:, None]
+        # One transposing copy each to the messages' float32 [N, 31, 3|4], then cheap slices.
+        joints, rotations = _frames_major(rel), _frames_major(out_local)
+        return [self._result(p, s, joints[e - n:e], rotations[e - n:e], bool(t))
                 for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)]
 
-    def _result(self, p: Prepared, series: dict, joints, timed_out: bool) -> pb.CharacterResult:
+    def _result(self, p: Prepared, series: dict, joints, rotations, timed_out: bool) -> pb.CharacterResult:
         sk = self.skeleton
         progress = np.maximum(series["progress"] - p.lead_in_cm, 0.0)
         warnings = []
@@ -329,7 +359,7 @@ class Engine:
             ("root_position_cm", series["root"]),
             ("root_yaw_rad", np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi),
             ("joint_positions_cm", joints),
-            ("joint_rotations", series["local"]),
+            ("joint_rotations", rotations),
             ("contacts", np.clip(series["contacts"], 0, 1)),
             ("phase_rad", np.mod(series["phase"], 2 * np.pi)),
             ("path_distance_cm", progress),
@@ -387,6 +417,26 @@ class Engine:
         yield pb.AnimateEvent(done=resp.stats)
 
 
+FRAME_BLOCK = 8192
+
+
+def _frame_blocks(n: int, size: int | None = None) -> list[slice]:
+    """Slices of `n` frames in blocks of `size` (default `FRAME_BLOCK`): the per-joint quaternion maths runs
+    on each block in turn so that its temporaries stay in the CPU cache (about twice as fast as whole
+    arrays of tens of thousands of frames)."""
+    size = size or FRAME_BLOCK
+    return [slice(a, min(a + size, n)) for a in range(0, n, size)]
+
+
+def _frames_major(a) -> np.ndarray:
+    """Component-major `[C, 31, N]` to contiguous float32 `[N, 31, C]` (one 2-D transpose per component:
+    about twice as fast as numpy's 3-D one)."""
+    out = np.empty(a.shape[::-1], np.float32)
+    for c in range(a.shape[0]):
+        out[..., c] = a[c].T
+    return out
+
+
 def _varint(n: int) -> bytes:
     out = bytearray()
     while True:
@@ -418,7 +468,8 @@ def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:
 
 
 def resample(series: dict, fps: int) -> dict:
-    """60 fps series to `fps`: linear for vectors, slerp for `local` quaternions `[T,31,4]`."""
+    """60 fps series to `fps`: linear for vectors `[T, ...]`, slerp for `local` quaternions, component-major
+    `[4, 31, T]` (time last)."""
     T = len(series["yaw"])
     if fps == 60 or T < 2:
         return series
@@ -429,8 +480,7 @@ def resample(series: dict, fps: int) -> dict:
     out = {}
     for key, val in series.items():
         if key == "local":
-            a, b = val[i0], val[i0 + 1]
-            out[key] = quat.slerp(a, b, np.broadcast_to(f[:, None], a.shape[:-1]))
+            out[key] = quat.slerp_cm(val[..., i0], val[..., i0 + 1], f)
         else:
             ff = f.reshape((-1,) + (1,) * (val.ndim - 1))
             out[key] = val[i0] * (1 - ff) + val[i0 + 1] * ff

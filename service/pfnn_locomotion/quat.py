@@ -50,33 +50,109 @@ def rotate_cm(q, v, out=None):
     return out
 
 
-def yaw_mul_cm(yaw_rad, q):
-    """`from_yaw(yaw) * q` for component-major `q [4, ...]` (a yaw has only w and y parts)."""
+def mul_conj_cm(a, b, out=None):
+    """`conj(a) * b` for component-major arrays `[4, ...]`: the rotation b relative to a (a's inverse folded
+    into the signs, no conjugate copy)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    if out is None:
+        out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[0] = aw * bw + ax * bx + ay * by + az * bz
+    out[1] = aw * bx - ax * bw - ay * bz + az * by
+    out[2] = aw * by + ax * bz - ay * bw - az * bx
+    out[3] = aw * bz - ax * by + ay * bx - az * bw
+    return out
+
+
+def yaw_mul_cm(yaw_rad, q, out=None):
+    """`from_yaw(yaw) * q` for component-major `q [4, ...]` (a yaw has only w and y parts); `out` may be `q`."""
     c, s = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
     w, x, y, z = q
-    return np.stack([c * w - s * y, c * x + s * z, c * y + s * w, c * z - s * x])
+    if out is None:
+        out = np.empty(np.broadcast_shapes(q.shape, (4,) + np.shape(c)))
+    w2, x2 = c * w - s * y, c * x + s * z
+    out[2] = c * y + s * w  # y and z first: they read the w and x that `out` may be about to overwrite
+    out[3] = c * z - s * x
+    out[0], out[1] = w2, x2
+    return out
 
 
-def from_network_expmap_cm(v):
-    """`from_network_expmap` for component-major `v [3, ...]` -> `[4, ...]`."""
+def from_network_expmap_cm(v, out=None):
+    """`from_network_expmap` for component-major `v [3, ...]` -> `[4, ...]`.
+
+    `(cos|v|, v sin|v|/|v|)` is a unit quaternion up to rounding already, so it is not normalised again."""
     n = np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     small = n < 0.01
-    k = np.where(small, 0.0, np.sin(n) / np.where(small, 1.0, n))
-    q = np.stack([np.where(small, 1.0, np.cos(n)), v[0] * k, v[1] * k, v[2] * k])
-    return normalize_cm(q)
+    if out is None:
+        out = np.empty((4,) + n.shape)
+    k = np.sin(n)
+    k /= np.where(small, 1.0, n)
+    k[small] = 0.0
+    np.cos(n, out=out[0])
+    out[0][small] = 1.0
+    np.multiply(v[0], k, out=out[1])
+    np.multiply(v[1], k, out=out[2])
+    np.multiply(v[2], k, out=out[3])
+    return out
 
 
 def between_cm(u, v):
-    """`between` for component-major `u`, `v` `[3, ...]` -> `[4, ...]` (no exactly opposite vectors)."""
-    un = u / np.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-    vn = v / np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    w = 1.0 + un[0] * vn[0] + un[1] * vn[1] + un[2] * vn[2]
-    q = np.stack([w, un[1] * vn[2] - un[2] * vn[1], un[2] * vn[0] - un[0] * vn[2], un[0] * vn[1] - un[1] * vn[0]])
-    return normalize_cm(q)
+    """`between` for component-major `u`, `v` `[3, ...]` -> `[4, ...]` (no exactly opposite vectors).
+
+    `(|u||v| + u.v, u x v)` is the half-way rotation scaled by `|u||v|`; one normalisation at the end
+    replaces normalising u and v first."""
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    vv = v[0] * v[0] + v[1] * v[1] + v[2] * v[2]
+    q = np.empty((4,) + np.broadcast_shapes(uu.shape, vv.shape))
+    np.sqrt(uu * vv, out=q[0])
+    q[0] += u[0] * v[0] + u[1] * v[1] + u[2] * v[2]
+    q[1] = u[1] * v[2] - u[2] * v[1]
+    q[2] = u[2] * v[0] - u[0] * v[2]
+    q[3] = u[0] * v[1] - u[1] * v[0]
+    return normalize_cm(q, out=q)
 
 
-def normalize_cm(q):
-    return q / np.sqrt(np.sum(q * q, axis=0))
+def normalize_cm(q, out=None):
+    """Unit quaternions from component-major `q [4, ...]` (`out` may be `q`)."""
+    inv = 1.0 / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return np.multiply(q, inv, out=out)
+
+
+def slerp_cm(a, b, t):
+    """`slerp` for component-major `a`, `b` `[4, ...]` and `t` broadcasting against `[...]`."""
+    d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
+    b = np.where(d < 0, -b, b)
+    d = np.abs(d)
+    theta = np.arccos(np.clip(d, -1.0, 1.0))
+    s = np.sin(theta)
+    near = s < 1e-6
+    safe = np.where(near, 1.0, s)
+    wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
+    wb = np.where(near, t, np.sin(t * theta) / safe)
+    return normalize_cm(wa * a + wb * b)
+
+
+def make_continuous_cm(q, starts=(0,)):
+    """`make_continuous` in place for component-major `q [4, ..., T]` (time last) holding several
+    animations back to back, each beginning at a frame in `starts`: signs flip along time so consecutive
+    quaternions lie in one hemisphere, and each animation's first frame keeps its sign."""
+    T = q.shape[-1]
+    if T < 2:
+        return q
+    flip = np.zeros(q.shape[1:], bool)
+    d = q[0, ..., 1:] * q[0, ..., :-1]
+    for c in range(1, 4):
+        d += q[c, ..., 1:] * q[c, ..., :-1]
+    np.less(d, 0.0, out=flip[..., 1:])
+    starts = np.asarray(starts, np.int64)
+    flip[..., starts[starts < T]] = False
+    # Odd number of flips since the animation's start: negate. XOR-accumulate counts them over everything
+    # before too, which the parity at each start cancels.
+    odd = np.logical_xor.accumulate(flip, axis=-1)
+    counts = np.diff(np.append(starts, T))  # frames per animation (empty ones repeat nothing)
+    odd ^= np.repeat(odd[..., np.minimum(starts, T - 1)], counts, axis=-1)
+    np.negative(q, out=q, where=odd)
+    return q
 
 
 def conj(q):

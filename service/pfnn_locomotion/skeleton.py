@@ -61,32 +61,61 @@ def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=N
 
     `offsets_cm` is `[31,3]` or per frame `[...,31,3]`; with `upto=k` only joints 0..k-1 are computed
     (the legs are joints 0-10), the rest of the output is left undefined."""
-    offsets = sk.rest_translation_cm if offsets_cm is None else np.asarray(offsets_cm, np.float64)
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
-    # Joint- and component-major ([31, 4, ...], contiguous): the quaternion maths runs on whole rows.
-    loc = np.ascontiguousarray(np.moveaxis(local_rotation[..., :upto, :], (-2, -1), (0, 1)))
-    offs = np.moveaxis(offsets, (-2, -1), (0, 1)) if offsets.ndim > 2 else offsets.reshape(N_JOINTS, 3, *([1] * len(lead)))
-    g_rot = np.empty((N_JOINTS, 4) + lead)
-    g_pos = np.empty((N_JOINTS, 3) + lead)
-    g_rot[0] = loc[0]
-    g_pos[0] = np.moveaxis(np.broadcast_to(root_position, lead + (3,)), -1, 0)
+    # Component- and joint-major ([4, 31, ...], contiguous): the quaternion maths runs on whole rows.
+    loc = np.ascontiguousarray(np.moveaxis(local_rotation[..., :upto, :], (-1, -2), (0, 1)))
+    offsets = None if offsets_cm is None else np.asarray(offsets_cm, np.float64)
+    if offsets is not None and offsets.ndim > 2:
+        offsets = np.moveaxis(offsets, (-1, -2), (0, 1))
+    root = np.moveaxis(np.broadcast_to(root_position, lead + (3,)), -1, 0)
+    g_rot, g_pos = forward_kinematics_cm(sk, root, loc, offsets, upto)
+    return np.moveaxis(g_rot, (0, 1), (-1, -2)), np.moveaxis(g_pos, (0, 1), (-1, -2))
+
+
+def forward_kinematics_cm(sk: Skeleton, root_position, local_rotation, offsets_cm=None, upto: int = N_JOINTS,
+                          rotations: bool = True):
+    """`forward_kinematics` on component-major arrays: root `[3, ...]`, local rotations `[4, 31|upto, ...]`,
+    offsets `[31,3]` or per frame `[3, 31, ...]` -> global rotations `[4, 31, ...]` and positions `[3, 31, ...]`.
+
+    With `rotations=False` only positions are wanted: joints without children get no global rotation
+    (their rows are left undefined) and `None` is returned in its place."""
+    offsets = sk.rest_translation_cm if offsets_cm is None else np.asarray(offsets_cm, np.float64)
+    per_frame = offsets.ndim > 2
+    lead = local_rotation.shape[2:]
+    g_rot = np.empty((4, N_JOINTS) + lead)
+    g_pos = np.empty((3, N_JOINTS) + lead)
+    g_rot[:, 0] = local_rotation[:, 0]
+    g_pos[:, 0] = root_position
+    has_children = np.zeros(N_JOINTS, bool)
+    has_children[sk.parents[1:upto]] = True
     for j in range(1, upto):
         p = sk.parents[j]
-        quat.mul_cm(g_rot[p], loc[j], out=g_rot[j])
-        quat.rotate_cm(g_rot[p], offs[j], out=g_pos[j])
-        g_pos[j] += g_pos[p]
-    return np.moveaxis(g_rot, (0, 1), (-2, -1)), np.moveaxis(g_pos, (0, 1), (-2, -1))
+        if rotations or has_children[j]:
+            quat.mul_cm(g_rot[:, p], local_rotation[:, j], out=g_rot[:, j])
+        off = offsets[:, j] if per_frame else offsets[j]
+        if not per_frame and not off.any():
+            g_pos[:, j] = g_pos[:, p]  # a joint sitting on its parent
+            continue
+        quat.rotate_cm(g_rot[:, p], off, out=g_pos[:, j])
+        g_pos[:, j] += g_pos[:, p]
+    return (g_rot if rotations else None), g_pos
 
 
 def global_to_local(sk: Skeleton, global_rotation):
     """Local rotations `[...,31,4]` = inverse(parent global) * global; the root keeps its global rotation."""
-    g = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-2, -1), (0, 1)))
-    parent = g[np.maximum(sk.parents, 0)] * np.array([1.0, -1.0, -1.0, -1.0]).reshape((1, 4) + (1,) * (g.ndim - 2))
-    local = quat.normalize_cm(quat.mul_cm(np.moveaxis(parent, 1, 0), np.moveaxis(g, 1, 0)))
-    local = np.moveaxis(local, 0, 1)
-    local[0] = g[0]
-    return np.moveaxis(local, (0, 1), (-2, -1))
+    g = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-1, -2), (0, 1)))
+    return np.moveaxis(global_to_local_cm(sk, g), (0, 1), (-1, -2))
+
+
+def global_to_local_cm(sk: Skeleton, g_rot):
+    """`global_to_local` on component-major rotations `[4, 31, ...]` -> new `[4, 31, ...]`."""
+    local = np.empty(g_rot.shape)
+    local[:, 0] = g_rot[:, 0]
+    for j in range(1, N_JOINTS):
+        out = local[:, j]
+        quat.normalize_cm(quat.mul_conj_cm(g_rot[:, sk.parents[j]], g_rot[:, j], out=out), out=out)
+    return local
 
 
 def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
@@ -97,26 +126,38 @@ def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
     The network predicts positions and rotations separately; they disagree by a few cm. Positions are the
     better signal (they drive contacts), rotations are what a rig needs, so rotations are bent to fit.
     """
-    # Joint- and component-major ([31, 4|3, ...]) for the quaternion maths.
-    g_rot = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-2, -1), (0, 1)))
-    target = np.ascontiguousarray(np.moveaxis(np.asarray(positions, np.float64), (-2, -1), (0, 1)))
-    fitted = target.copy()
-    extra = (1,) * (g_rot.ndim - 2)
-    offsets = sk.rest_translation_cm.reshape((N_JOINTS, 3) + extra)
+    g_rot = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-1, -2), (0, 1)))
+    target = np.moveaxis(np.asarray(positions, np.float64), (-1, -2), (0, 1))
+    return np.moveaxis(fit_rotations_cm(sk, g_rot, target), (0, 1), (-1, -2))
+
+
+def fit_rotations_cm(sk: Skeleton, g_rot, target):
+    """`fit_rotations_to_positions` on component-major arrays, in place: rotations `[4, 31, ...]` (float64,
+    overwritten and returned), positions `[3, 31, ...]`."""
+    fitted = {}  # FK positions of the joints fitted so far (the root is where the network put it)
+
+    def position(j):
+        return fitted[j] if j in fitted else target[:, j]
+
+    parents, long_bone = sk.parents.tolist(), (sk.bone_lengths_cm > 1e-3).tolist()
     for j in range(N_JOINTS):
-        kids = [c for c in sk.children(j) if sk.bone_lengths_cm[c] > 1e-3]
+        kids = [c for c in range(N_JOINTS) if parents[c] == j and long_bone[c]]
         if not kids:
             continue
         parent = sk.parents[j]
         if parent >= 0:
             # Propagate the already-corrected parent so the joint's actual FK position is used.
-            fitted[j] = fitted[parent] + quat.rotate_cm(g_rot[parent], offsets[j])
-        swings = [quat.between_cm(quat.rotate_cm(g_rot[j], offsets[c]), target[c] - fitted[j]) for c in kids]
+            off = sk.rest_translation_cm[j]
+            fitted[j] = position(parent) + quat.rotate_cm(g_rot[:, parent], off) if off.any() else position(parent)
+        here = position(j)
+        g_j = g_rot[:, j]
+        swings = [quat.between_cm(quat.rotate_cm(g_j, sk.rest_translation_cm[c]), target[:, c] - here)
+                  for c in kids]
         if len(swings) == 1:
             swing = swings[0]
         else:
             s = np.stack(swings, 0)
             s = s * np.where(np.sum(s * s[:1], 1, keepdims=True) < 0, -1.0, 1.0)
             swing = quat.normalize_cm(s.mean(0))
-        g_rot[j] = quat.normalize_cm(quat.mul_cm(swing, g_rot[j]))
-    return np.moveaxis(g_rot, (0, 1), (-2, -1))
+        quat.normalize_cm(quat.mul_cm(swing, g_j), out=g_j)
+    return g_rot
