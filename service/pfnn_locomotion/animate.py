@@ -283,7 +283,7 @@ class Engine:
         scale = np.repeat([p.spec.scale for p in prepared], lengths)
         hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
         local = np.empty((4, 31, N))
-        for f in _frame_blocks(N):
+        for f in sk_mod.frame_blocks(N):
             # The network's rotations are relative to the root's facing (global = from_yaw(yaw) * quat(v)).
             # Fitting commutes with turning everything about +Y, so it runs in that facing frame, on the
             # joint positions turned by -yaw; only the root's local rotation then needs the yaw back (every
@@ -294,8 +294,7 @@ class Engine:
             xz = cat["j_xz"][f] * np.exp(1j * cat["yaw"][f])[:, None]  # x + iz turned by -yaw about +Y
             target = v  # reuse the buffer: network scale positions
             target[0], target[1], target[2] = xz.real.T, cat["j_y"][f].T, xz.imag.T
-            lf = local[..., f]
-            lf[...] = sk_mod.global_to_local_cm(sk, sk_mod.fit_rotations_cm(sk, g_rot, target))
+            lf = sk_mod.global_to_local_cm(sk, sk_mod.fit_rotations_cm(sk, g_rot, target), out=local[..., f])
             quat.yaw_mul_cm(cat["yaw"][f], lf[:, 0], out=lf[:, 0])
         use_ik = [i for i, p in enumerate(prepared) if p.spec.foot_ik]
         if use_ik:
@@ -336,9 +335,7 @@ class Engine:
         # Continuous quaternions per character, then one FK for everyone (unit scale, scaled after).
         quat.make_continuous_cm(out_local, out_end - out_len)
         out_scale = np.repeat([p.spec.scale for p in prepared], out_len)
-        rel = np.empty((3, 31, out_local.shape[-1]))  # joints relative to the hips, unit scale
-        for f in _frame_blocks(out_local.shape[-1]):
-            rel[..., f] = sk_mod.forward_kinematics_cm(sk, np.zeros((3, 1)), out_local[..., f], rotations=False)[1]
+        _, rel = sk_mod.forward_kinematics_cm(sk, np.zeros((3, 1)), out_local, rotations=False)  # unit scale
         rel *= out_scale
         rel += np.concatenate([s["hips"] for s in series]).T[:, None]
         # One transposing copy each to the messages' float32 [N, 31, 3|4], then cheap slices.
@@ -415,17 +412,6 @@ class Engine:
                 yield pb.AnimateEvent(chunk=pb.FrameChunk(character_index=ci, first_frame=first,
                                                           frames=slice_result(res, first, first + chunk_frames)))
         yield pb.AnimateEvent(done=resp.stats)
-
-
-FRAME_BLOCK = 8192
-
-
-def _frame_blocks(n: int, size: int | None = None) -> list[slice]:
-    """Slices of `n` frames in blocks of `size` (default `FRAME_BLOCK`): the per-joint quaternion maths runs
-    on each block in turn so that its temporaries stay in the CPU cache (about twice as fast as whole
-    arrays of tens of thousands of frames)."""
-    size = size or FRAME_BLOCK
-    return [slice(a, min(a + size, n)) for a in range(0, n, size)]
 
 
 def _frames_major(a) -> np.ndarray:

@@ -55,6 +55,17 @@ def default_skeleton() -> Skeleton:
     )
 
 
+FRAME_BLOCK = 16384
+
+
+def frame_blocks(n: int, size: int | None = None) -> list[slice]:
+    """Slices of `n` frames in blocks of `size` (default `FRAME_BLOCK`): steps over all joints at once
+    run block by block so their temporaries stay a few MB however many frames a request has (as fast
+    as whole arrays)."""
+    size = size or FRAME_BLOCK
+    return [slice(a, min(a + size, n)) for a in range(0, n, size)]
+
+
 def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=None, upto: int = N_JOINTS):
     """Global rotations `[...,31,4]` and positions `[...,31,3]` from the root (joint 0) world position
     `[...,3]` and local rotations `[...,31,4]`; joint 0's local rotation is its global one.
@@ -63,8 +74,11 @@ def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=N
     (the legs are joints 0-10), the rest of the output is left undefined."""
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
-    # Component- and joint-major ([4, 31, ...], contiguous): the quaternion maths runs on whole rows.
-    loc = np.ascontiguousarray(np.moveaxis(local_rotation[..., :upto, :], (-1, -2), (0, 1)))
+    # Component- and joint-major ([4, 31, ...], frames contiguous): the quaternion maths runs on whole rows.
+    # (An array that is a transposed view of component-major memory already is one: no copy.)
+    loc = np.moveaxis(local_rotation[..., :upto, :], (-1, -2), (0, 1))
+    if loc.ndim < 3 or loc.strides[-1] != loc.itemsize:
+        loc = np.ascontiguousarray(loc)
     offsets = None if offsets_cm is None else np.asarray(offsets_cm, np.float64)
     if offsets is not None and offsets.ndim > 2:
         offsets = np.moveaxis(offsets, (-1, -2), (0, 1))
@@ -108,9 +122,9 @@ def global_to_local(sk: Skeleton, global_rotation):
     return np.moveaxis(global_to_local_cm(sk, g), (0, 1), (-1, -2))
 
 
-def global_to_local_cm(sk: Skeleton, g_rot):
-    """`global_to_local` on component-major rotations `[4, 31, ...]` -> new `[4, 31, ...]`."""
-    local = np.empty(g_rot.shape)
+def global_to_local_cm(sk: Skeleton, g_rot, out=None):
+    """`global_to_local` on component-major rotations `[4, 31, ...]` -> `[4, 31, ...]` (new, or `out`)."""
+    local = np.empty(g_rot.shape) if out is None else out
     local[:, 0] = g_rot[:, 0]
     for j in range(1, N_JOINTS):
         out = local[:, j]
