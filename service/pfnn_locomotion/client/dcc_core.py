@@ -8,10 +8,10 @@ Conventions: quaternions are tuples `(w, x, y, z)` acting on column vectors; fla
 as in the contract (`[F,31,3]` flattened). "Service space" is the contract's: centimetres, Y up.
 "Blender space" is Z up, metres: `(x, y, z)_blender -> 100 * (x, z, -y)_service`.
 
-Retargeting hook (issue 9): keys are computed as *world-space offsets from the rest pose*
-(`delta_j = G_j * G_rest_j^-1`) applied to the rig's own rest orientations, so a rig whose bones point
-elsewhere (Blender's Y-along-the-bone, an artist's rig) is keyed correctly as long as its rest pose
-matches the network's; a joint map only has to choose which rig bone receives which joint.
+Keys are world-space offsets from the rest pose (`delta_j = G_j * G_rest_j^-1`) applied to the rig's own
+rest orientations, so a rig whose bones point elsewhere (Blender's Y-along-the-bone) is keyed correctly.
+Artists' rigs with other names, rest poses and proportions go through `client.retarget` (joint maps,
+presets, rest-pose alignment, foot IK), which builds on the functions here.
 """
 
 from __future__ import annotations
