@@ -60,37 +60,49 @@ def two_joint(a, b, c, t, a_gr, b_gr, a_lr, b_lr, eps=0.01):
     return quat.normalize(quat.mul(quat.mul(a_lr, r0), r2)), quat.normalize(quat.mul(b_lr, r1))
 
 
-def _leg_offsets(heel, toe, hc, tc):
-    """One leg of one animation: `heel`, `toe` `[T,3]`, contacts `hc`, `tc` `[T]` bool -> offsets `[T,3]`.
-
-    Loops over contact intervals (a few per second), not frames."""
-    T = len(heel)
-    off = np.zeros((T, 3))
+def _leg_offsets(heel, toe, hc, tc, first):
+    """One leg over all animations at once: `heel`, `toe` `[N,3]`, contacts `hc`, `tc` `[N]` bool, `first`
+    `[N]` bool (True on each animation's first frame) -> offsets `[N,3]`. Vectorised over contact intervals;
+    only the carry of a fading hold into the next touchdown is a (short) recurrence."""
+    N = len(heel)
+    off = np.zeros((N, 3))
     inc = hc | tc
-    edges = np.flatnonzero(np.diff(np.r_[0, inc.astype(np.int8), 0]))
-    starts, ends = edges[::2], edges[1::2]
-    carry_from, carry_end = None, -1
-    for k, (a, b) in enumerate(zip(starts, ends)):
-        carry = np.zeros(3)
-        if carry_from is not None and a < carry_end + FADE_FRAMES:
-            carry = carry_from * max(0.0, 1.0 - (a - carry_end + 1) / FADE_FRAMES)
-        if hc[a]:
-            lift = np.flatnonzero(~hc[a:b])
-            h_end = a + (lift[0] if len(lift) else b - a)
-            off[a:h_end] = heel[a] + carry - heel[a:h_end]
-            toe_lock = toe[h_end] + off[h_end - 1] if h_end < b else None
-        else:
-            h_end = a
-            toe_lock = toe[a] + carry
-        if h_end < b:
-            off[h_end:b] = toe_lock - toe[h_end:b]
-        # Release: fade the last offset out, up to the next touchdown.
-        nxt = starts[k + 1] if k + 1 < len(starts) else T
-        n = min(FADE_FRAMES, nxt - b)
-        if n > 0:
-            w = 1.0 - np.arange(1, n + 1) / FADE_FRAMES
-            off[b:b + n] = off[b - 1] * w[:, None]
-        carry_from, carry_end = off[b - 1].copy(), b
+    starts = np.flatnonzero(inc & ~(np.r_[False, inc[:-1]] & ~first))
+    if not len(starts):
+        return off
+    ends = np.flatnonzero(inc & ~(np.r_[inc[1:], False] & ~np.r_[first[1:], True])) + 1  # exclusive
+    anim = np.cumsum(first) - 1
+    # Heel phase: from the touchdown while the heel stays down (only if the heel touched down first).
+    nonheel = np.flatnonzero(~hc)
+    pos = np.searchsorted(nonheel, starts)
+    next_lift = np.where(pos < len(nonheel), nonheel[np.minimum(pos, max(len(nonheel) - 1, 0))], N)
+    H = np.where(hc[starts], np.minimum(next_lift, ends), starts)
+    has_heel, has_toe = H > starts, H < ends
+    Hm1, Hc = np.maximum(H - 1, 0), np.minimum(H, N - 1)
+    S, E1 = starts, ends - 1
+    # Offset at an interval's last frame, without the carry (it adds linearly).
+    base = np.where(~has_heel[:, None], toe[S] - toe[E1],
+                    np.where(has_toe[:, None], toe[Hc] + heel[S] - heel[Hm1] - toe[E1], heel[S] - heel[E1]))
+    # A hold still fading out when the next touchdown comes is carried into the new lock.
+    gap = np.r_[FADE_FRAMES, starts[1:] - ends[:-1]]
+    same = np.r_[False, anim[starts[1:]] == anim[starts[:-1]]]
+    w = np.where(same & (gap < FADE_FRAMES), np.maximum(0.0, 1.0 - (gap + 1) / FADE_FRAMES), 0.0)
+    carry = np.zeros((len(starts), 3))
+    for k in np.flatnonzero(w > 0):  # ascending, so carry[k - 1] is final
+        carry[k] = w[k] * (base[k - 1] + carry[k - 1])
+    toe_lock = np.where(has_heel[:, None], toe[Hc] + heel[S] - heel[Hm1], toe[S]) + carry
+    # Frames: the interval each belongs to (or last ended, for the fade after a release).
+    k = np.cumsum(np.isin(np.arange(N), starts)) - 1
+    valid = (k >= 0) & (anim == anim[S[np.maximum(k, 0)]])
+    kk = np.maximum(k, 0)
+    f = np.arange(N)
+    in_heel = valid & inc & (f < H[kk])
+    in_toe = valid & inc & ~in_heel
+    off[in_heel] = heel[S[kk[in_heel]]] + carry[kk[in_heel]] - heel[in_heel]
+    off[in_toe] = toe_lock[kk[in_toe]] - toe[in_toe]
+    d = f - ends[kk]
+    fading = valid & ~inc & (d >= 0) & (d < FADE_FRAMES)
+    off[fading] = (base[kk[fading]] + carry[kk[fading]]) * (1.0 - (d[fading] + 1) / FADE_FRAMES)[:, None]
     return off
 
 
@@ -103,13 +115,13 @@ def foot_anchor_offsets(heel, toe, contacts, bounds=None):
     While the heel is down the heel is held; when the heel lifts with the toe still down, the toe is held
     from there on (the foot rolls over it); on release the hold fades out over `FADE_FRAMES`."""
     N = len(heel)
-    bounds = bounds or [(0, N)]
+    first = np.zeros(N, bool)
+    first[[a for a, b in (bounds or [(0, N)]) if b > a]] = True
     off = np.zeros((N, 2, 3))
     hc = contacts[:, [0, 2]] > CONTACT_THRESHOLD
     tc = contacts[:, [1, 3]] > CONTACT_THRESHOLD
-    for a, b in bounds:
-        for leg in range(2):
-            off[a:b, leg] = _leg_offsets(heel[a:b, leg], toe[a:b, leg], hc[a:b, leg], tc[a:b, leg])
+    for leg in range(2):
+        off[:, leg] = _leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first)
     off[..., 1] = 0.0
     return off
 
