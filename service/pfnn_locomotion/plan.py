@@ -56,20 +56,17 @@ def _speed_profile(path: EasedPath, segments: list[Segment], scale_per_segment: 
 
 
 def _limit_acceleration(speed: np.ndarray, ds: np.ndarray, stop_idx: list[int], accel: float) -> np.ndarray:
-    v = speed.copy()
-    v[0] = 0.0
-    v[-1] = 0.0
-    for i in stop_idx:
-        v[min(i, len(v) - 1)] = 0.0
-    stop_set = set(stop_idx) | {0, len(v) - 1}
-    two_a = 2.0 * accel
-    for i in range(1, len(v)):
-        if i not in stop_set:
-            v[i] = min(v[i], np.sqrt(v[i - 1] ** 2 + two_a * ds[i - 1]))
-    for i in range(len(v) - 2, -1, -1):
-        if i not in stop_set:
-            v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + two_a * ds[i]))
-    return v
+    """Speeds `[M]` along the distance grid that start and end at 0 (and at each stop) and change by at
+    most `accel` cm/frame^2. In squared speed the limit is additive, `u_i <= u_{i-1} + 2 a ds`, so each pass
+    is a running minimum: `u_i = C_i + min_{j<=i} (T_j - C_j)` with `C` the cumulative `2 a ds`."""
+    target = speed.astype(np.float64) ** 2
+    target[0] = target[-1] = 0.0
+    target[np.minimum(np.asarray(stop_idx, np.int64), len(target) - 1)] = 0.0
+    c = np.concatenate([[0.0], np.cumsum(2.0 * accel * ds)])
+    u = np.minimum.accumulate(target - c) + c  # forward: accelerate from each stop
+    rc = c[-1] - c  # distance-cost to the end, for the backward pass
+    u = np.minimum(u, (np.minimum.accumulate((u - rc)[::-1]) + rc[::-1])[::-1])  # backward: brake
+    return np.sqrt(np.maximum(u, 0.0))
 
 
 def _timeline(path, segments, scales, settle_frames):
