@@ -251,3 +251,10 @@ def test_empty_request_and_duplicate_ids(engine):
 
 def test_flat_terrain_default(engine):
     assert isinstance(engine.prepare(pb.AnimateRequest(characters=[good()]))[1], FlatTerrain)
+
+
+def test_a_tiny_path_stands_and_finishes(engine):
+    """20 cm with a short settle: the feet never leave the ground (a contact that never ends)."""
+    r = result_arrays(run(engine, character([[0, 0], [0, 20]], [], settle_seconds=0.1)).characters[0])
+    assert len(r["joints"]) > 10
+    assert np.linalg.norm(r["root"][-1, [0, 2]] - [0, 20]) < 10.0

@@ -73,9 +73,8 @@ def _leg_offsets(heel, toe, hc, tc, first):
     ends = np.flatnonzero(inc & ~(np.r_[inc[1:], False] & ~np.r_[first[1:], True])) + 1  # exclusive
     anim = np.cumsum(first) - 1
     # Heel phase: from the touchdown while the heel stays down (only if the heel touched down first).
-    nonheel = np.flatnonzero(~hc)
-    pos = np.searchsorted(nonheel, starts)
-    next_lift = np.where(pos < len(nonheel), nonheel[np.minimum(pos, max(len(nonheel) - 1, 0))], N)
+    nonheel = np.r_[np.flatnonzero(~hc), N]  # N: the heel never lifts again
+    next_lift = nonheel[np.searchsorted(nonheel, starts)]
     H = np.where(hc[starts], np.minimum(next_lift, ends), starts)
     has_heel, has_toe = H > starts, H < ends
     Hm1, Hc = np.maximum(H - 1, 0), np.minimum(H, N - 1)
