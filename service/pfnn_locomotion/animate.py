@@ -135,7 +135,8 @@ class Engine:
                                  speed_scale=s.speed_scale, stand_frames=int(round(s.stand_seconds * 60)),
                                  arrival_frame_60=(s.arrival_frame * 60.0 / spec.output_fps) if s.arrival_frame else None,
                                  index=s.index) for s in segments]
-        plan = build_plan(eased, plan_segments, int(round(spec.settle_seconds * 60)), f"characters[{spec.index}]")
+        plan = build_plan(eased, plan_segments, int(round(spec.settle_seconds * 60)), f"characters[{spec.index}]",
+                          spec.output_fps)
         if plan.frames > self.limits.max_frames:
             raise RequestError(f"characters[{spec.index}].path_xz_cm",
                                f"needs about {plan.frames} frames at 60 fps, the limit is {self.limits.max_frames}; "

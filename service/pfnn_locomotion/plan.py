@@ -96,8 +96,10 @@ def _timeline(path, segments, scales, settle_frames):
     return np.array(times), np.array(dists), np.array(names), stops
 
 
-def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, field: str) -> Plan:
-    """The per-frame plan of one character; raises RequestError when an arrival frame cannot be met."""
+def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, field: str,
+               output_fps: int = 60) -> Plan:
+    """The per-frame plan of one character; raises RequestError when an arrival frame cannot be met
+    (the message counts in output frames at `output_fps`, as the request does)."""
     scales = np.ones(len(segments))
     lo, hi = gaits.SPEED_SCALE_RANGE
     prev_end_idx = -1
@@ -120,9 +122,9 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
         if not (t_lo - 0.5 <= target <= t_hi + 0.5):
             raise RequestError(
                 f"{field}.segments[{seg.index}].arrival_frame",
-                f"cannot be met within the gaits' natural speed range: at 60 fps the end of this segment can be "
-                f"reached between frames {t_lo:.0f} and {t_hi:.0f}, asked {target:.0f}; move the frame or "
-                f"change the gait")
+                f"cannot be met within the gaits' natural speed range: the end of this segment can be reached "
+                f"between frames {t_lo * output_fps / 60:.0f} and {t_hi * output_fps / 60:.0f} (at {output_fps} fps), "
+                f"asked {target * output_fps / 60:.0f}; move the frame or change the gait")
         a, b = lo, hi
         for _ in range(30):  # bisection: arrival time decreases with speed
             c = 0.5 * (a + b)
