@@ -258,3 +258,11 @@ def test_a_tiny_path_stands_and_finishes(engine):
     r = result_arrays(run(engine, character([[0, 0], [0, 20]], [], settle_seconds=0.1)).characters[0])
     assert len(r["joints"]) > 10
     assert np.linalg.norm(r["root"][-1, [0, 2]] - [0, 20]) < 10.0
+
+
+def test_impossible_arrival_frame_says_what_is_possible_in_the_requests_frames(engine):
+    ch = character([[0, 0], [0, 500]], [{"gait": "walk", "start_cm": 0, "end_cm": 500, "arrival_frame": 50}], fps=24)
+    with pytest.raises(RequestError) as err:
+        engine.animate(pb.AnimateRequest(characters=[ch]))
+    assert err.value.field == "characters[0].segments[0].arrival_frame"
+    assert "(at 24 fps)" in str(err.value) and "asked 50" in str(err.value)
