@@ -285,7 +285,7 @@ class Engine:
         hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
         local = np.empty((4, 31, N))
         for f in sk_mod.frame_blocks(N):
-            # The network's rotations are relative to the root's facing (global = from_yaw(yaw) * quat(v)).
+            # The network's rotations are relative to the root's facing (global = yaw rotation * quat(v)).
             # Fitting commutes with turning everything about +Y, so it runs in that facing frame, on the
             # joint positions turned by -yaw; only the root's local rotation then needs the yaw back (every
             # other local rotation is relative to a parent that carries the same yaw). [4|3, 31, n]

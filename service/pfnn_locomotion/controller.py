@@ -19,7 +19,6 @@ import time
 import numpy as np
 
 from . import gaits
-from .skeleton import N_JOINTS
 
 HISTORY = 64  # ring buffer of past frames (needs 61)
 SAMPLE_OFFSETS = np.arange(-60, 60, 10)  # 12 samples

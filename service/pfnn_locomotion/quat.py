@@ -10,20 +10,14 @@ def normalize(q):
 
 
 def mul(a, b):
-    """Hamilton product `a * b` (apply b, then a)."""
+    """Hamilton product `a * b` (apply b, then a) of quaternions `[..., 4]` (broadcasting)."""
     a, b = np.broadcast_arrays(np.asarray(a, np.float64), np.asarray(b, np.float64))
-    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
-    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
-    out = np.empty(a.shape)
-    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
-    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
-    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
-    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
-    return out
+    return np.moveaxis(mul_cm(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)), 0, -1)
 
 
 def mul_cm(a, b, out=None):
-    """`mul` for component-major arrays `[4, ...]` (contiguous per component: about twice as fast)."""
+    """Hamilton product `a * b` of component-major arrays `[4, ...]` (each component contiguous: about
+    twice as fast as `[..., 4]`, which `mul` wraps)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     if out is None:
@@ -36,7 +30,8 @@ def mul_cm(a, b, out=None):
 
 
 def rotate_cm(q, v, out=None):
-    """`rotate` for component-major `q [4, ...]` and `v [3, ...]` (or `v [3]`)."""
+    """Rotate component-major vectors `v [3, ...]` (or `v [3]`) by `q [4, ...]`: `v + w t + u x t` with
+    `t = 2 u x v`."""
     w, x, y, z = q
     vx, vy, vz = v[0], v[1], v[2]
     tx = 2.0 * (y * vz - z * vy)
@@ -65,7 +60,7 @@ def mul_conj_cm(a, b, out=None):
 
 
 def yaw_mul_cm(yaw_rad, q, out=None):
-    """`from_yaw(yaw) * q` for component-major `q [4, ...]` (a yaw has only w and y parts); `out` may be `q`."""
+    """`yaw * q` (a rotation by `yaw_rad` about +Y, then `q`) for component-major `q [4, ...]` (a yaw has only w and y parts); `out` may be `q`."""
     c, s = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
     w, x, y, z = q
     if out is None:
@@ -97,7 +92,8 @@ def from_network_expmap_cm(v, out=None):
 
 
 def between_cm(u, v):
-    """`between` for component-major `u`, `v` `[3, ...]` -> `[4, ...]` (no exactly opposite vectors).
+    """The shortest rotation taking direction `u` to direction `v`, component-major `[3, ...]` -> `[4, ...]`
+    (no exactly opposite vectors).
 
     `(|u||v| + u.v, u x v)` is the half-way rotation scaled by `|u||v|`; one normalisation at the end
     replaces normalising u and v first."""
@@ -119,7 +115,8 @@ def normalize_cm(q, out=None):
 
 
 def slerp_cm(a, b, t):
-    """`slerp` for component-major `a`, `b` `[4, ...]` and `t` broadcasting against `[...]`."""
+    """Spherical interpolation (shortest arc) from `a` to `b` by `t`, component-major `[4, ...]`, `t`
+    broadcasting against `[...]`."""
     d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
     b = np.where(d < 0, -b, b)
     d = np.abs(d)
@@ -133,9 +130,9 @@ def slerp_cm(a, b, t):
 
 
 def make_continuous_cm(q, starts=(0,)):
-    """`make_continuous` in place for component-major `q [4, ..., T]` (time last) holding several
-    animations back to back, each beginning at a frame in `starts`: signs flip along time so consecutive
-    quaternions lie in one hemisphere, and each animation's first frame keeps its sign."""
+    """Flip signs along time, in place, so consecutive quaternions lie in one hemisphere (no DCC flips).
+    `q [4, ..., T]` is component-major with time last and holds several animations back to back, each
+    beginning at a frame in `starts`; each animation's first frame keeps its sign."""
     T = q.shape[-1]
     if T < 2:
         return q
@@ -162,25 +159,7 @@ def conj(q):
 def rotate(q, v):
     """Rotate vectors `v[...,3]` by `q[...,4]` (broadcasting)."""
     q, v = np.asarray(q, np.float64), np.asarray(v, np.float64)
-    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    vx, vy, vz = v[..., 0], v[..., 1], v[..., 2]
-    # t = 2 * cross(u, v); v' = v + w t + cross(u, t)
-    tx = 2.0 * (y * vz - z * vy)
-    ty = 2.0 * (z * vx - x * vz)
-    tz = 2.0 * (x * vy - y * vx)
-    shape = np.broadcast_shapes(q.shape[:-1], v.shape[:-1]) + (3,)
-    out = np.empty(shape)
-    out[..., 0] = vx + w * tx + (y * tz - z * ty)
-    out[..., 1] = vy + w * ty + (z * tx - x * tz)
-    out[..., 2] = vz + w * tz + (x * ty - y * tx)
-    return out
-
-
-def from_yaw(yaw_rad):
-    """Rotation by `yaw_rad` about +Y."""
-    h = 0.5 * np.asarray(yaw_rad, np.float64)
-    z = np.zeros_like(h)
-    return np.stack([np.cos(h), z, np.sin(h), z], axis=-1)
+    return np.moveaxis(rotate_cm(np.moveaxis(q, -1, 0), np.moveaxis(v, -1, 0)), 0, -1)
 
 
 def from_axis_angle(axis, angle):
@@ -190,12 +169,7 @@ def from_axis_angle(axis, angle):
 
 def from_network_expmap(v):
     """The PFNN's rotation output `v[...,3]`: `w = cos|v|, xyz = v sin|v|/|v|`, identity below |v| = 0.01."""
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    small = n < 0.01
-    safe = np.where(small, 1.0, n)
-    q = np.concatenate([np.cos(n), v * (np.sin(n) / safe)], axis=-1)
-    q = np.where(small, np.array([1.0, 0.0, 0.0, 0.0]), q)
-    return normalize(q)
+    return np.moveaxis(from_network_expmap_cm(np.moveaxis(np.asarray(v, np.float64), -1, 0)), 0, -1)
 
 
 def to_matrix(q):
@@ -225,50 +199,3 @@ def from_matrix(m):
     q = np.take_along_axis(cands, best[..., None, None], -2)[..., 0, :]
     q = normalize(q)
     return q * np.where(q[..., :1] < 0, -1.0, 1.0)
-
-
-def between(u, v):
-    """The shortest rotation taking direction `u` to direction `v` (both `[...,3]`, any length)."""
-    u = u / np.linalg.norm(u, axis=-1, keepdims=True)
-    v = v / np.linalg.norm(v, axis=-1, keepdims=True)
-    c = np.cross(u, v)
-    d = np.sum(u * v, axis=-1, keepdims=True)
-    q = np.concatenate([1.0 + d, c], axis=-1)
-    # Opposite vectors: rotate by pi about any axis perpendicular to u.
-    opposite = (1.0 + d)[..., 0] < 1e-9
-    if np.any(opposite):
-        perp = np.cross(u, np.array([1.0, 0.0, 0.0]))
-        perp = np.where(np.linalg.norm(perp, axis=-1, keepdims=True) < 1e-6, np.cross(u, [0.0, 1.0, 0.0]), perp)
-        q = np.where(opposite[..., None], np.concatenate([np.zeros_like(d), perp], -1), q)
-    return normalize(q)
-
-
-def slerp(a, b, t):
-    """Spherical interpolation from `a` to `b` by `t` (shortest arc)."""
-    t = np.asarray(t, np.float64)[..., None]
-    d = np.sum(a * b, axis=-1, keepdims=True)
-    b = np.where(d < 0, -b, b)
-    d = np.abs(d)
-    theta = np.arccos(np.clip(d, -1.0, 1.0))
-    s = np.sin(theta)
-    near = s < 1e-6
-    safe = np.where(near, 1.0, s)
-    wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
-    wb = np.where(near, t, np.sin(t * theta) / safe)
-    return normalize(wa * a + wb * b)
-
-
-def make_continuous(q, axis=0):
-    """Flip signs along `axis` (time) so consecutive quaternions lie in one hemisphere (no DCC flips)."""
-    q = np.moveaxis(np.array(q, np.float64), axis, 0)
-    if len(q) > 1:
-        step = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0)
-        sign = np.concatenate([np.ones((1,) + step.shape[1:]), np.cumprod(step, axis=0)])
-        q = q * sign[..., None]
-    return np.moveaxis(q, 0, axis)
-
-
-def yaw_of(q):
-    """Heading about +Y of the rotated +Z axis, `atan2(d.x, d.z)`."""
-    d = rotate(q, np.array([0.0, 0.0, 1.0]))
-    return np.arctan2(d[..., 0], d[..., 2])

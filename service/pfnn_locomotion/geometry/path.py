@@ -50,8 +50,6 @@ def _box_filter(pts: np.ndarray, half: int) -> np.ndarray:
 class EasedPath:
     """A path resampled at `SPACING_CM` and eased, then resampled again at even eased arc length."""
 
-    original_xz: np.ndarray  # [K,2] resampled user path
-    original_s: np.ndarray  # [K] distance along the user path
     xz: np.ndarray  # [M,2] eased positions at even spacing
     s: np.ndarray  # [M] distance along the eased path
     tangent: np.ndarray  # [M,2] unit tangents of the eased path
@@ -63,28 +61,12 @@ class EasedPath:
         return float(self.s[-1])
 
     @property
-    def original_length(self) -> float:
-        return float(self.original_s[-1])
-
-    @property
     def spacing(self) -> float:
         return float(self.s[1] - self.s[0]) if len(self.s) > 1 else SPACING_CM
 
     def to_eased(self, original_distance):
         """Map distances along the user's path to distances along the eased path."""
         return np.interp(original_distance, self.original_at, self.s)
-
-    def to_original(self, eased_distance):
-        return np.interp(eased_distance, self.s, self.original_at)
-
-    def position(self, s):
-        s = np.clip(s, 0.0, self.length)
-        return np.stack([np.interp(s, self.s, self.xz[:, 0]), np.interp(s, self.s, self.xz[:, 1])], -1)
-
-    def direction(self, s):
-        s = np.clip(s, 0.0, self.length)
-        d = np.stack([np.interp(s, self.s, self.tangent[:, 0]), np.interp(s, self.s, self.tangent[:, 1])], -1)
-        return d / np.maximum(np.linalg.norm(d, axis=-1, keepdims=True), 1e-9)
 
 
 def ease(points_xz: np.ndarray, radius_cm: float) -> EasedPath:
@@ -100,5 +82,5 @@ def ease(points_xz: np.ndarray, radius_cm: float) -> EasedPath:
     tan = np.gradient(pts, axis=0)
     norm = np.linalg.norm(tan, axis=-1, keepdims=True)
     tan = tan / np.maximum(norm, 1e-12)
-    return EasedPath(original_xz=orig, original_s=s0, xz=pts, s=s, tangent=tan, radius_cm=float(radius_cm),
+    return EasedPath(xz=pts, s=s, tangent=tan, radius_cm=float(radius_cm),
                      original_at=orig_at_eased)
