@@ -1,0 +1,92 @@
+"""The behaviour-freeze scenes of the one-boundary redesign (issue 12): the demo and five benchmark-like
+scenes covering all three phase modes, a mesh terrain, several characters and scale != 1.
+
+`python tests/golden/make_golden.py` rewrites `hashes.json`: only after a change that is meant to alter
+results, with the reason in its commit. `tests/test_golden.py` checks the hashes."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+from pfnn_locomotion.scenes import character, demo_request
+
+HERE = Path(__file__).resolve().parent
+SCENES = HERE.parent.parent / "benchmarks" / "scenes"
+
+
+def _scene(name: str) -> pb.AnimateRequest:
+    from google.protobuf import json_format
+
+    return json_format.Parse((SCENES / f"{name}.json").read_text(), pb.AnimateRequest())
+
+
+def _mesh_terrain() -> pb.Terrain:
+    """A 6 m x 6 m bumpy mesh (a sine surface) as a triangle list."""
+    n = 25
+    xs = np.linspace(-300, 300, n)
+    gx, gz = np.meshgrid(xs, xs + 200, indexing="ij")
+    gy = 8.0 * np.sin(gx / 60.0) * np.cos(gz / 80.0)
+    verts = np.stack([gx, gy, gz], -1).reshape(-1, 3)
+    idx = []
+    for i in range(n - 1):
+        for j in range(n - 1):
+            a, b, c, d = i * n + j, (i + 1) * n + j, (i + 1) * n + j + 1, i * n + j + 1
+            idx += [a, b, c, a, c, d]
+    t = pb.Terrain()
+    t.mesh.vertices_cm.extend(verts.reshape(-1).tolist())
+    t.mesh.indices.extend(idx)
+    return t
+
+
+def requests() -> dict[str, pb.AnimateRequest]:
+    """Name -> request; each small enough for the fast test suite."""
+    demo, _ = demo_request()
+    out = {"demo": demo, "arrival": _scene("arrival"), "zigzag": _scene("zigzag")}
+    three = pb.AnimateRequest(characters=[
+        character([[0, 0], [0, 300], [200, 500]], [("walk", 0, 200), ("jog", 200, 480)], id="const", mode="constant"),
+        character([[100, 0], [100, 400]], [("crouch", 0, 400)], id="lin", mode="linear", fps=24),
+        character([[-100, 0], [-100, 350]], [("walk", 0, 150), ("stand", 150, 150), ("walk", 150, 350)],
+                  id="cub", mode="cubic", fps=30)])
+    three.characters[2].segments[1].stand_seconds = 0.5
+    out["three_modes"] = three
+    mesh = pb.AnimateRequest(characters=[
+        character([[-150, 0], [-50, 300], [100, 400]], [("walk", 0, 380)], id="m0", mode="cubic"),
+        character([[150, 0], [150, 350]], [("jog", 0, 350)], id="m1", mode="linear")])
+    mesh.terrain.CopyFrom(_mesh_terrain())
+    out["mesh_two"] = mesh
+    scaled = pb.AnimateRequest(characters=[
+        character([[0, 0], [0, 400], [300, 600]], [("walk", 0, 300), ("jog", 300, 760)], id="big", fps=25),
+        character([[200, 0], [200, 300]], [("walk", 0, 300)], id="small", mode="cubic")])
+    scaled.characters[0].scale = 1.4
+    scaled.characters[1].scale = 0.7
+    scaled.terrain.flat.height_cm = 12.0
+    out["scaled"] = scaled
+    return out
+
+
+def digest(response: pb.AnimateResponse) -> str:
+    """sha256 of the serialized character results (the stats carry timings, so they are left out)."""
+    h = hashlib.sha256()
+    for res in response.characters:
+        h.update(res.SerializeToString(deterministic=True))
+    return h.hexdigest()
+
+
+def main() -> int:
+    from pfnn_locomotion.animate import Engine
+
+    engine = Engine()
+    hashes = {name: digest(engine.animate(req)) for name, req in requests().items()}
+    (HERE / "hashes.json").write_text(json.dumps(hashes, indent=1) + "\n")
+    print(json.dumps(hashes, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
