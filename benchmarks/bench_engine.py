@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion.animate import Engine
+from pfnn_locomotion.engine.engine import Engine
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import character
 

@@ -18,8 +18,8 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion import network
-from pfnn_locomotion import weights as W
+from pfnn_locomotion.engine import network
+from pfnn_locomotion.engine import weights as W
 
 WALK_PHASE_STEP = 2 * np.pi * 0.0146  # rad per frame at 1.75 steps/s (two steps per cycle)
 WIDTH = {"constant": 1, "linear": 2, "cubic": 4}

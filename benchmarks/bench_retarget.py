@@ -5,7 +5,7 @@ shared client core (`pfnn_locomotion.client.retarget`), next to the network's ow
 
 Rigs (tests/rig_layouts.py, built as plain rest poses, no DCC): Mixamo-named T-pose at 0.9x, Rigify-named
 A-pose with twist segments at 1.05x, Unreal-named A-pose at 0.95x. Each scene runs through `Engine.animate`
-with the rig's leg-length `scale`, then `Retarget.solve`; the metrics are `pfnn_locomotion.metrics`'
+with the rig's leg-length `scale`, then `Retarget.solve`; the metrics are `pfnn_locomotion.engine.metrics`'
 (`foot_skate`, `penetration`) on the rig's ankle and toe heads at 60 fps, with the network's contacts.
 `ankle_error_cm` is the largest distance of the rig's ankles from the network's (what the client IK
 closes). Rows carry `"rig": "<preset>"` (`pfnn` for the network's own skeleton).
@@ -26,13 +26,13 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "service"))
 sys.path.insert(0, str(HERE.parent / "tests"))
 
-from pfnn_locomotion import metrics  # noqa: E402
-from pfnn_locomotion.animate import Engine  # noqa: E402
+from pfnn_locomotion.engine import metrics  # noqa: E402
+from pfnn_locomotion.engine.engine import Engine  # noqa: E402
 from pfnn_locomotion.client import dcc_core as core  # noqa: E402
 from pfnn_locomotion.client import retarget  # noqa: E402
-from pfnn_locomotion.geometry.terrain import FlatTerrain  # noqa: E402
+from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
-from pfnn_locomotion.skeleton import FOOT_JOINTS  # noqa: E402
+from pfnn_locomotion.engine.skeleton import FOOT_JOINTS  # noqa: E402
 from rig_layouts import MIXAMO, RIGIFY, UNREAL, humanoid  # noqa: E402
 
 SCENES = {  # name: (path x,z cm, gait marks)

@@ -102,7 +102,7 @@ def main(argv=None) -> int:
 
     if server_env().get("PFNN_WEIGHTS"):  # the in-process engine uses the same weights as the server
         os.environ.setdefault("PFNN_WEIGHTS", server_env()["PFNN_WEIGHTS"])
-    from pfnn_locomotion.animate import Engine
+    from pfnn_locomotion.engine.engine import Engine
 
     request = walk_request(THOUSAND_FRAMES_CM)
     engine = Engine()

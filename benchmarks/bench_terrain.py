@@ -12,7 +12,7 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion.geometry.terrain import MeshTerrain, nearest_vertex_heights, to_heightfield
+from pfnn_locomotion.engine.geometry.terrain import MeshTerrain, nearest_vertex_heights, to_heightfield
 
 
 def sine_mesh(triangles: int, size: float = 20000.0):

@@ -15,11 +15,11 @@ import json
 
 import numpy as np
 
-from pfnn_locomotion import controller as C
-from pfnn_locomotion import gaits
-from pfnn_locomotion.animate import Engine
-from pfnn_locomotion.geometry import path as path_mod
-from pfnn_locomotion.geometry.terrain import FlatTerrain
+from pfnn_locomotion.engine import controller as C
+from pfnn_locomotion.engine import gaits
+from pfnn_locomotion.engine.engine import Engine
+from pfnn_locomotion.engine.geometry import path as path_mod
+from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
 
 
 def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="constant"):

@@ -6,7 +6,7 @@
 Scenes: the `*.json` requests of `benchmarks/scenes/` (written by `make_scenes.py`), plus two built at run
 time: `rough` (a region of the release's `hmap_001_smooth.txt`, derived data that is never committed) and
 `start_away` (the network's neutral pose 1 m from the path start, turned away from it). Metrics come from
-`pfnn_locomotion.metrics`, per character, then the worst character of a scene (mean for float, cadence and
+`pfnn_locomotion.engine.metrics`, per character, then the worst character of a scene (mean for float, cadence and
 speed). `foot_skate_cm` and `float_cm` are the heels' (joints 4, 9); the toes' are in `*_toe_cm`.
 
 Mocap rows (`LocomotionFlat04/09`, `NewCaptures10`, 120 fps): every second frame (60 fps), LocomotionFlat04 cut
@@ -39,16 +39,16 @@ sys.path.insert(0, str(HERE.parent / "service"))
 sys.path.insert(0, str(HERE / "scenes"))
 
 from make_scenes import ROUGH, rough_request  # noqa: E402
-from pfnn_locomotion import metrics, weights as weights_mod  # noqa: E402
-from pfnn_locomotion import skeleton as sk_mod  # noqa: E402
-from pfnn_locomotion.animate import LEAD_IN_MIN_CM, Engine, auto_corner_radius, facing_from_pose  # noqa: E402
-from pfnn_locomotion.geometry.path import polyline_length  # noqa: E402
-from pfnn_locomotion.geometry.terrain import FlatTerrain, terrain_from_proto  # noqa: E402
+from pfnn_locomotion.engine import metrics, weights as weights_mod  # noqa: E402
+from pfnn_locomotion.engine import skeleton as sk_mod  # noqa: E402
+from pfnn_locomotion.engine.engine import LEAD_IN_MIN_CM, Engine, auto_corner_radius, facing_from_pose  # noqa: E402
+from pfnn_locomotion.engine.geometry.path import polyline_length  # noqa: E402
+from pfnn_locomotion.engine.geometry.terrain import FlatTerrain, terrain_from_proto  # noqa: E402
 from pfnn_locomotion.io.bvh import read_bvh  # noqa: E402
 from pfnn_locomotion.io.preview import render_preview  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.scenes import character, result_arrays  # noqa: E402
-from pfnn_locomotion.validate import validate_request  # noqa: E402
+from pfnn_locomotion.codec.request import validate_request  # noqa: E402
 
 SCENES_DIR = HERE / "scenes"
 QUICK = ("straight_walk", "square", "gait_sequence", "slope_10", "arrival", "start_away")

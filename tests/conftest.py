@@ -25,7 +25,7 @@ sys.modules.setdefault("server_fixtures", _server_fixtures)
 
 @pytest.fixture(scope="session")
 def weights_dir():
-    from pfnn_locomotion import weights
+    from pfnn_locomotion.engine import weights
     try:
         return weights.resolve_weights_dir()
     except weights.WeightsError as exc:
@@ -36,7 +36,7 @@ def weights_dir():
 
 @pytest.fixture(scope="session")
 def data_root(weights_dir):
-    from pfnn_locomotion.weights import data_root_of
+    from pfnn_locomotion.engine.weights import data_root_of
     root = data_root_of(weights_dir)
     if root is None:
         pytest.fail(f"no data root (heightmaps, animations) next to {weights_dir}")
@@ -45,11 +45,11 @@ def data_root(weights_dir):
 
 @pytest.fixture(scope="session")
 def pfnn_weights(weights_dir):
-    from pfnn_locomotion import weights
+    from pfnn_locomotion.engine import weights
     return weights.load(weights_dir)
 
 
 @pytest.fixture(scope="session")
 def engine(weights_dir):
-    from pfnn_locomotion.animate import Engine
+    from pfnn_locomotion.engine.engine import Engine
     return Engine(weights_dir)

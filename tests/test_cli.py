@@ -50,7 +50,7 @@ def test_animate_a_json_request_and_round_trip_bvh(tmp_path, weights_dir):
     (tmp_path / "req.json").write_text(json.dumps(req))
     r = cli("animate", str(tmp_path / "req.json"), "--out", str(tmp_path / "a.bvh"), "--json", str(tmp_path / "a.json"))
     assert r.returncode == 0, r.stderr
-    from pfnn_locomotion import skeleton as S
+    from pfnn_locomotion.engine import skeleton as S
     from pfnn_locomotion.io.bvh import read_bvh
     names, parents, offsets, fps, root, rot = read_bvh(tmp_path / "a.bvh")
     assert fps == 30

@@ -6,10 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pfnn_locomotion import metrics, quat
-from pfnn_locomotion import skeleton as S
-from pfnn_locomotion.errors import RequestError
-from pfnn_locomotion.geometry.terrain import FlatTerrain
+from pfnn_locomotion.engine import metrics, quat
+from pfnn_locomotion.engine import skeleton as S
+from pfnn_locomotion.engine.errors import RequestError
+from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
 from pfnn_locomotion.io.bvh import read_bvh
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import character, result_arrays
@@ -61,7 +61,7 @@ def test_gait_default_speed_is_where_the_network_settles(engine):
     from pathlib import Path
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
     from calibrate_speeds import fixed_points, measure
-    from pfnn_locomotion import gaits
+    from pfnn_locomotion.engine import gaits
     rows = measure(engine, ["walk", "jog"], np.array([1.4, 1.6, 1.8, 2.0, 2.6, 2.8, 3.0]), frames=420, steady_from=240)
     fp = fixed_points(rows)
     for g in ("walk", "jog"):
@@ -154,7 +154,7 @@ def test_progress_events_and_cancel(engine):
     req = pb.AnimateRequest(characters=[character(STRAIGHT, [("walk", 0, 1200)])])
     engine.animate(req, progress=events.append)
     assert events and events[-1].characters_done == 1 and events[-1].frames_done == events[-1].frames_total
-    from pfnn_locomotion.errors import Cancelled
+    from pfnn_locomotion.engine.errors import Cancelled
     calls = []
     with pytest.raises(Cancelled):
         engine.animate(req, cancel=lambda: calls.append(1) or len(calls) > 20)
@@ -180,7 +180,7 @@ def test_stream_events_reassemble_to_the_unary_result(engine):
 
 def test_walks_over_a_slope_without_penetration(engine):
     from pfnn_locomotion.scenes import heightfield_proto
-    from pfnn_locomotion.geometry.terrain import HeightfieldTerrain
+    from pfnn_locomotion.engine.geometry.terrain import HeightfieldTerrain
     z = np.arange(0, 1400, 10.0)
     h = np.tile((np.tan(np.radians(10)) * np.maximum(z - 300, 0))[:, None], (1, 40))
     terrain = HeightfieldTerrain(-200, 0, 10.0, h)

@@ -8,9 +8,9 @@ import re
 import numpy as np
 import pytest
 
-from pfnn_locomotion import network, onnx_export, quat
-from pfnn_locomotion import skeleton as S
-from pfnn_locomotion import weights as W
+from pfnn_locomotion.engine import network, onnx_export, quat
+from pfnn_locomotion.engine import skeleton as S
+from pfnn_locomotion.engine import weights as W
 
 
 @pytest.fixture(scope="module")

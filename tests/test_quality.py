@@ -15,7 +15,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
 import quality  # noqa: E402
-from pfnn_locomotion.geometry.terrain import HeightfieldTerrain  # noqa: E402
+from pfnn_locomotion.engine.geometry.terrain import HeightfieldTerrain  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.scenes import character, heightfield_proto  # noqa: E402
 

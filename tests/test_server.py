@@ -35,7 +35,7 @@ def client(running_server):
 
 @pytest.fixture(scope="module")
 def engine():
-    from pfnn_locomotion.animate import Engine
+    from pfnn_locomotion.engine.engine import Engine
 
     return Engine()
 
@@ -65,7 +65,7 @@ def test_reflection_lists_the_locomotion_and_health_services(running_server):
 
 
 def test_get_skeleton_is_the_networks_31_joint_skeleton(client):
-    from pfnn_locomotion.skeleton import default_skeleton
+    from pfnn_locomotion.engine.skeleton import default_skeleton
 
     sk = default_skeleton()
     reply = client.skeleton(timeout=10)

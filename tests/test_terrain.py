@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfnn_locomotion.geometry.terrain import (HeightfieldTerrain, MeshTerrain, load_reference_heightmap,
+from pfnn_locomotion.engine.geometry.terrain import (HeightfieldTerrain, MeshTerrain, load_reference_heightmap,
                                               nearest_vertex_heights, to_heightfield)
 
 

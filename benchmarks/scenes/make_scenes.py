@@ -20,8 +20,8 @@ from google.protobuf import json_format
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent.parent / "service"))
 
-from pfnn_locomotion.geometry.path import polyline_length  # noqa: E402
-from pfnn_locomotion.geometry.terrain import HeightfieldTerrain, load_reference_heightmap  # noqa: E402
+from pfnn_locomotion.engine.geometry.path import polyline_length  # noqa: E402
+from pfnn_locomotion.engine.geometry.terrain import HeightfieldTerrain, load_reference_heightmap  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.scenes import character, heightfield_proto  # noqa: E402
 

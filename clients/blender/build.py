@@ -20,7 +20,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 PACKAGE = ROOT / "service" / "pfnn_locomotion"
 ADDON_FILES = ("__init__.py", "_deps.py", "character.py", "keying.py", "scene_read.py", "session.py", "ui.py")
-VENDORED = ("__init__.py", "frames.py", "proto/*.py", "client/*.py", "data/skeleton.json")
+VENDORED = ("__init__.py", "proto/*.py", "client/*.py", "data/skeleton.json")
 WHEEL_REQUIREMENTS = ("grpcio>=1.66", "protobuf>=7.35")
 # pip platform tags -> Blender manifest platforms
 PLATFORMS = {"manylinux2014_x86_64": "linux-x64", "manylinux2014_aarch64": "linux-arm64",

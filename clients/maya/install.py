@@ -25,7 +25,7 @@ REPO = HERE.parent.parent
 PACKAGE = REPO / "service" / "pfnn_locomotion"
 REQUIREMENTS = ["grpcio>=1.86", "grpcio-health-checking>=1.66", "protobuf>=7.35"]
 # What of pfnn_locomotion the client needs (import-light by design): relative paths.
-VENDORED = ["__init__.py", "errors.py", "frames.py", "proto", "client", "data/skeleton.json"]
+VENDORED = ["__init__.py", "proto", "client", "data/skeleton.json"]
 USER_SETUP_MARK = "# pfnn-locomotion menu"
 USER_SETUP_LINES = (f"{USER_SETUP_MARK}\n"
                     "import maya.utils\n"

@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from . import __version__
-from .errors import Cancelled, RequestError
+from .engine.errors import Cancelled, RequestError
 
 
 def _progress_bar(label: str):
@@ -62,7 +62,7 @@ def _animate(request, args):
         tls = args.tls_ca or None
         client = LocomotionClient(args.server, token=token, tls=tls, server_name=args.server_name)
         return client.animate(request, progress=_progress_bar("animating (remote)"))
-    from .animate import Engine
+    from .engine.engine import Engine
     engine = Engine(args.weights)
     return engine.animate(request, progress=_progress_bar("animating"))
 
@@ -71,9 +71,9 @@ def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=No
     import numpy as np
     from google.protobuf import json_format
 
-    from .geometry.terrain import terrain_from_proto
+    from .engine.geometry.terrain import terrain_from_proto
     from .io.bvh import write_bvh
-    from .skeleton import default_skeleton
+    from .engine.skeleton import default_skeleton
     written = []
     sk = default_skeleton()
     for i, res in enumerate(response.characters):
@@ -133,7 +133,7 @@ def cmd_demo(args) -> int:
 
 
 def cmd_weights(args) -> int:
-    from . import weights as w
+    from .engine import weights as w
     if args.action == "verify":
         target = args.dir or str(w.resolve_weights_dir(args.weights))
         rep = w.verify(target, progress=lambda d, t: w.print_progress(d, t, "sha256"))
@@ -157,8 +157,8 @@ def cmd_weights(args) -> int:
 
 
 def cmd_export(args) -> int:
-    from . import onnx_export
-    from . import weights as w
+    from .engine import onnx_export
+    from .engine import weights as w
     weights = w.load(args.weights)
     paths = onnx_export.export_all(weights, Path(args.out), progress=lambda d, t, n: w.print_progress(d, t, n))
     print(f"wrote {sum(len(v) for v in paths.values())} models to {args.out} (opset {onnx_export.OPSET}, "
@@ -201,20 +201,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_export)
 
-    try:
-        from . import server
-    except ImportError:
-        server = None
-    if server is not None and hasattr(server, "add_arguments"):
-        p = sub.add_parser("serve", help="run the gRPC service")
-        server.add_arguments(p)
-        p.set_defaults(func=server.run)
+    from .server import service
+
+    p = sub.add_parser("serve", help="run the gRPC service")
+    service.add_arguments(p)
+    p.set_defaults(func=service.run)
     return ap
 
 
 def main(argv=None) -> int:
     from .client import RemoteError
-    from .weights import WeightsError
+    from .engine.weights import WeightsError
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import weights as weights_mod
-from .geometry.terrain import load_reference_heightmap
+from .engine import weights as weights_mod
+from .engine.geometry.terrain import load_reference_heightmap
 from .proto import locomotion_pb2 as pb
 
 DEMO_HEIGHTMAP = "heightmaps/hmap_001_smooth.txt"

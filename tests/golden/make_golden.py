@@ -79,7 +79,7 @@ def digest(response: pb.AnimateResponse) -> str:
 
 
 def main() -> int:
-    from pfnn_locomotion.animate import Engine
+    from pfnn_locomotion.engine.engine import Engine
 
     engine = Engine()
     hashes = {name: digest(engine.animate(req)) for name, req in requests().items()}

@@ -17,7 +17,7 @@ from typing import Callable, Iterator
 
 import grpc
 
-from ..frames import FRAME_FIELDS
+from .contract import FRAME_FIELDS
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
 

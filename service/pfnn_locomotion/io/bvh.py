@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .. import quat
+from ..engine import quat
 
 
 def euler_zyx_deg(q: np.ndarray) -> np.ndarray:

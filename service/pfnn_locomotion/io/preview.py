@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from PIL import Image, ImageDraw
 
-from ..skeleton import HEEL_L, HEEL_R, TOE_L, TOE_R
+from ..engine.skeleton import HEEL_L, HEEL_R, TOE_L, TOE_R
 
 W, TOP_H, SIDE_H, M = 1000, 620, 300, 40
 LEFT, RIGHT = (40, 110, 230), (220, 60, 50)

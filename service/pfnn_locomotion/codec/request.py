@@ -10,10 +10,10 @@ import dataclasses
 
 import numpy as np
 
-from . import gaits
-from .errors import RequestError
-from .geometry.path import polyline_length
-from .skeleton import N_JOINTS
+from ..engine import gaits
+from ..engine.errors import RequestError
+from ..engine.geometry.path import polyline_length
+from ..engine.skeleton import N_JOINTS
 
 MODE_NAMES = {0: "constant", 1: "constant", 2: "linear", 3: "cubic"}
 OUTPUT_FPS = (24, 25, 30, 50, 60)

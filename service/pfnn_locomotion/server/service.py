@@ -24,16 +24,16 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
-from . import __version__
-from .errors import Cancelled, RequestError
-from .proto import locomotion_pb2 as pb
-from .proto import locomotion_pb2_grpc as pb_grpc
-from .server_auth import TokenInterceptor, load_token
-from .server_limits import RETRY_AFTER_KEY, JobSlots, ServiceError, check_request_size, check_terrain_size, \
+from .. import __version__
+from ..engine.errors import Cancelled, RequestError
+from ..proto import locomotion_pb2 as pb
+from ..proto import locomotion_pb2_grpc as pb_grpc
+from .auth import TokenInterceptor, load_token
+from .limits import RETRY_AFTER_KEY, JobSlots, ServiceError, check_request_size, check_terrain_size, \
     limits_proto
-from .server_metrics import Metrics, log_event
-from .server_terrain import TerrainCache
-from .validate import Limits
+from .metrics import Metrics, log_event
+from .terrain_cache import TerrainCache
+from ..codec.request import Limits
 
 SERVICE_NAME = pb.DESCRIPTOR.services_by_name["Locomotion"].full_name
 OUTPUT_FPS = (24, 25, 30, 50, 60)
@@ -114,7 +114,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     # --- engine lifecycle -------------------------------------------------------------------------------
     def load_engine(self, weights=None) -> None:
-        from .animate import Engine
+        from ..engine.engine import Engine
 
         started = time.monotonic()
         engine = Engine(weights=weights, limits=self.limits)
@@ -134,7 +134,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     def _admit(self, request: pb.AnimateRequest, call: _Call):
         """Checks every animate call passes before it may queue for a job slot."""
-        from .validate import validate_request
+        from ..codec.request import validate_request
 
         engine = self._ready_engine()
         call.fields["characters"] = len(request.characters)
@@ -173,7 +173,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
     def _put_terrain(self, chunks, call: _Call) -> pb.TerrainRef:
         from google.protobuf.message import DecodeError
 
-        from .geometry.terrain import terrain_from_proto
+        from ..engine.geometry.terrain import terrain_from_proto
 
         data = bytearray()
         for chunk in chunks:

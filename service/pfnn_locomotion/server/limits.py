@@ -13,8 +13,8 @@ import contextlib
 import threading
 import time
 
-from .proto import locomotion_pb2 as pb
-from .validate import Limits
+from ..proto import locomotion_pb2 as pb
+from ..codec.request import Limits
 
 RETRY_AFTER_KEY = "retry-after-ms"
 

@@ -10,8 +10,8 @@ import collections
 import hashlib
 import threading
 
-from .errors import RequestError
-from .proto import locomotion_pb2 as pb
+from ..engine.errors import RequestError
+from ..proto import locomotion_pb2 as pb
 
 
 def terrain_id_of(terrain: pb.Terrain) -> str:

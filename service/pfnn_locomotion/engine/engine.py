@@ -21,9 +21,9 @@ from .geometry import path as path_mod
 from .geometry import terrain as terrain_mod
 from .network import MODES, shared_network
 from .plan import Segment, build_plan
-from .frames import FRAME_FIELDS
-from .proto import locomotion_pb2 as pb
-from .validate import CharacterSpec, Limits, validate_request
+from ..client.contract import FRAME_FIELDS
+from ..proto import locomotion_pb2 as pb
+from ..codec.request import CharacterSpec, Limits, validate_request
 
 LEAD_IN_MIN_CM = 5.0
 TIMEOUT_SLACK = 1.5
