@@ -1,4 +1,4 @@
-"""End-to-end engine throughput: whole requests through `Engine.animate`, next to the network alone.
+"""End-to-end engine throughput: whole requests through `Locomotion.animate` (codec + engine), next to the network alone.
 
     python benchmarks/bench_engine.py [--json FILE] [--modes constant,cubic]
 
@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion.engine.engine import Engine
+from pfnn_locomotion.codec import Locomotion
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import character
 
@@ -48,7 +48,7 @@ def main():
     ap.add_argument("--modes", default="constant,linear,cubic")
     ap.add_argument("--batches", default="16,64,256")
     args = ap.parse_args()
-    engine = Engine(args.weights)
+    engine = Locomotion(weights=args.weights)
     modes = args.modes.split(",")
     plans = [(m, 1, 1000) for m in modes] + [(m, int(b), 400) for m in modes for b in args.batches.split(",")]
     rows = []
@@ -62,8 +62,8 @@ def main():
         cf = resp.stats.character_frames
         steps = max(c.frame_count for c in resp.characters)
         rows.append({"mode": mode, "characters": n, "frames": steps, "char_frames_per_s": round(cf / el, 1),
-                     "loop_char_frames_per_s": round(cf / engine.last_timing["loop_seconds"], 1),
-                     "network_only_char_frames_per_s": round(cf / engine.last_timing["network_seconds"], 1)})
+                     "loop_char_frames_per_s": round(cf / engine.engine.last_timing["loop_seconds"], 1),
+                     "network_only_char_frames_per_s": round(cf / engine.engine.last_timing["network_seconds"], 1)})
     print(f"{'mode':9} {'chars':>5} {'frames':>6} {'char-frames/s':>14} {'loop only':>10} {'network only':>13} {'share':>6}")
     for r in rows:
         print(f"{r['mode']:9} {r['characters']:5d} {r['frames']:6d} {r['char_frames_per_s']:14.0f} "

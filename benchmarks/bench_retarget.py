@@ -4,7 +4,7 @@ shared client core (`pfnn_locomotion.client.retarget`), next to the network's ow
     python benchmarks/bench_retarget.py [--json FILE] [--weights DIR]
 
 Rigs (tests/rig_layouts.py, built as plain rest poses, no DCC): Mixamo-named T-pose at 0.9x, Rigify-named
-A-pose with twist segments at 1.05x, Unreal-named A-pose at 0.95x. Each scene runs through `Engine.animate`
+A-pose with twist segments at 1.05x, Unreal-named A-pose at 0.95x. Each scene runs through `Locomotion.animate` (codec + engine)
 with the rig's leg-length `scale`, then `Retarget.solve`; the metrics are `pfnn_locomotion.engine.metrics`'
 (`foot_skate`, `penetration`) on the rig's ankle and toe heads at 60 fps, with the network's contacts.
 `ankle_error_cm` is the largest distance of the rig's ankles from the network's (what the client IK
@@ -27,7 +27,7 @@ sys.path.insert(0, str(HERE.parent / "service"))
 sys.path.insert(0, str(HERE.parent / "tests"))
 
 from pfnn_locomotion.engine import metrics  # noqa: E402
-from pfnn_locomotion.engine.engine import Engine  # noqa: E402
+from pfnn_locomotion.codec import Locomotion  # noqa: E402
 from pfnn_locomotion.client import dcc_core as core  # noqa: E402
 from pfnn_locomotion.client import retarget  # noqa: E402
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
@@ -94,7 +94,7 @@ def main(argv=None):
     ap.add_argument("--json", help="write the rows here")
     ap.add_argument("--weights", help="weights directory (default: PFNN_WEIGHTS / the cache)")
     args = ap.parse_args(argv)
-    engine = Engine(weights=args.weights)
+    engine = Locomotion(weights=args.weights)
     sk = core.SkeletonDef.bundled()
     rows = [row(engine, sk, preset, rest, scene, path, marks)
             for preset, rest in rigs() for scene, (path, marks) in SCENES.items()]

@@ -102,10 +102,10 @@ def main(argv=None) -> int:
 
     if server_env().get("PFNN_WEIGHTS"):  # the in-process engine uses the same weights as the server
         os.environ.setdefault("PFNN_WEIGHTS", server_env()["PFNN_WEIGHTS"])
-    from pfnn_locomotion.engine.engine import Engine
+    from pfnn_locomotion.codec import Locomotion
 
     request = walk_request(THOUSAND_FRAMES_CM)
-    engine = Engine()
+    engine = Locomotion()
     frames = engine.animate(request).characters[0].frame_count
     in_process_s = time_calls(lambda: engine.animate(request), args.repeats)
     del engine

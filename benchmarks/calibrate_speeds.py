@@ -20,6 +20,7 @@ from pfnn_locomotion.engine import gaits
 from pfnn_locomotion.engine.engine import Engine
 from pfnn_locomotion.engine.geometry import path as path_mod
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
+from pfnn_locomotion.engine.units import ScaledTerrain
 
 
 def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="constant"):
@@ -35,7 +36,8 @@ def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="const
         path_spacing=np.full(B, eased.spacing), path_n=np.full(B, M),
         plan_dist=np.stack([v * t for _, v in combos]),
         plan_gait=np.stack([np.repeat(gaits.WEIGHTS[g][None], len(t), 0) for g, _ in combos]),
-        plan_gain=np.ones((B, len(t))), plan_len=np.full(B, len(t)), scale=np.ones(B), heights_world=FlatTerrain(0).heights_xz)
+        plan_gain=np.ones((B, len(t))), plan_len=np.full(B, len(t)),
+        terrain=ScaledTerrain(FlatTerrain(0), np.ones(B)))
     saved = C.LAG_HOLD_CM, C.CATCH_UP_FRAMES
     C.LAG_HOLD_CM, C.CATCH_UP_FRAMES = 1e9, 1e9
     try:

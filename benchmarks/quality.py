@@ -1,5 +1,5 @@
 """The motion-quality table of `docs/quality.md` (shared/docs): every scene of `benchmarks/scenes/` through
-`Engine.animate` with foot IK off and on, and the release's mocap clips as the human reference.
+`Locomotion.animate` (codec + engine) with foot IK off and on, and the release's mocap clips as the human reference.
 
     python benchmarks/quality.py [--json FILE] [--out DIR] [--scenes a,b] [--quick] [--no-mocap] [--weights DIR]
 
@@ -41,14 +41,15 @@ sys.path.insert(0, str(HERE / "scenes"))
 from make_scenes import ROUGH, rough_request  # noqa: E402
 from pfnn_locomotion.engine import metrics, weights as weights_mod  # noqa: E402
 from pfnn_locomotion.engine import skeleton as sk_mod  # noqa: E402
-from pfnn_locomotion.engine.engine import LEAD_IN_MIN_CM, Engine, auto_corner_radius, facing_from_pose  # noqa: E402
+from pfnn_locomotion.codec import Locomotion  # noqa: E402
+from pfnn_locomotion.engine.prepare import LEAD_IN_MIN_CM, auto_corner_radius, facing_from_pose  # noqa: E402
 from pfnn_locomotion.engine.geometry.path import polyline_length  # noqa: E402
-from pfnn_locomotion.engine.geometry.terrain import FlatTerrain, terrain_from_proto  # noqa: E402
+from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
 from pfnn_locomotion.io.bvh import read_bvh  # noqa: E402
 from pfnn_locomotion.io.preview import render_preview  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.scenes import character, result_arrays  # noqa: E402
-from pfnn_locomotion.codec.request import validate_request  # noqa: E402
+from pfnn_locomotion.codec.request import decode_terrain, validate_request  # noqa: E402
 
 SCENES_DIR = HERE / "scenes"
 QUICK = ("straight_walk", "square", "gait_sequence", "slope_10", "arrival", "start_away")
@@ -109,7 +110,7 @@ def place_pose(local_pose, x_cm: float, z_cm: float, yaw_rad: float, ground_cm: 
 def start_away_request(engine) -> pb.AnimateRequest:
     """The neutral pose 1 m from the start of a straight walk, facing 60 degrees off the path."""
     ch = character([[0, 0], [0, 1000]], [("walk", 0, 1000)])
-    ch.joint_positions_cm.extend(place_pose(engine.neutral_pos, 60.0, -80.0, np.radians(60)).reshape(-1).tolist())
+    ch.joint_positions_cm.extend(place_pose(engine.engine.neutral_pos, 60.0, -80.0, np.radians(60)).reshape(-1).tolist())
     return pb.AnimateRequest(characters=[ch])
 
 
@@ -181,11 +182,11 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     flt = metrics.float_height(joints, contacts, terrain.heights)
     # A character posed away from the path walks to its start first (the engine's lead-in): that walk is
     # part of the path it is asked to follow.
-    followed = spec.path_xz
-    if spec.pose is not None and np.linalg.norm(spec.pose[0, [0, 2]] - spec.path_xz[0]) > LEAD_IN_MIN_CM:
-        followed = np.vstack([spec.pose[0, [0, 2]], spec.path_xz])
+    followed = spec.path_xz_cm
+    if spec.pose_cm is not None and np.linalg.norm(spec.pose_cm[0, [0, 2]] - spec.path_xz_cm[0]) > LEAD_IN_MIN_CM:
+        followed = np.vstack([spec.pose_cm[0, [0, 2]], spec.path_xz_cm])
     dev = metrics.path_deviation(a["root"][:, [0, 2]], followed)
-    length = float(polyline_length(spec.path_xz)[-1])
+    length = float(polyline_length(spec.path_xz_cm)[-1])
     segs = [(s.gait, s.start_cm, s.end_cm) for s in spec.segments] or [("walk", 0.0, length)]
     changes = metrics.gait_change_frames(progress, segs, length)
     moving = np.flatnonzero(progress > metrics.STAND_TOL_CM)
@@ -193,11 +194,11 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     events = changes + ([int(moving[0])] if moving.size else []) + ([int(ends[0])] if ends.size else [])
     cadence, speed = _gait_stats(a["root"][:, [0, 2]], contacts,
                                  _steady_masks(progress, metrics.gait_pieces(segs, length), events, F), fps)
-    if spec.pose is not None:
-        start = float(np.linalg.norm(joints[0, 0, [0, 2]] - spec.pose[0, [0, 2]]))
+    if spec.pose_cm is not None:
+        start = float(np.linalg.norm(joints[0, 0, [0, 2]] - spec.pose_cm[0, [0, 2]]))
     else:
-        start = float(np.linalg.norm(a["root"][0, [0, 2]] - spec.path_xz[0]))
-    along = metrics.distance_along_path(a["root"][:, [0, 2]], spec.path_xz) if any(
+        start = float(np.linalg.norm(a["root"][0, [0, 2]] - spec.path_xz_cm[0]))
+    along = metrics.distance_along_path(a["root"][:, [0, 2]], spec.path_xz_cm) if any(
         s.arrival_frame for s in spec.segments) else None
     crossings = [(metrics.crossing_frame(along, s.end_cm), s.arrival_frame) for s in spec.segments if s.arrival_frame]
     errors = [float(F) if got is None else abs(got - want) for got, want in crossings]
@@ -246,7 +247,7 @@ def aggregate(rows: list[dict]) -> dict:
 def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse, ik) -> dict:
     """The table row of one engine run: metrics per character, aggregated, and the target checks."""
     specs = validate_request(request)
-    terrain = terrain_from_proto(request.terrain if request.HasField("terrain") else None)
+    terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
     parents = sk_mod.default_skeleton().parents
     per = [character_metrics(s, r, terrain, parents) for s, r in zip(specs, response.characters)]
     row = {"name": name, "source": "engine", "ik": ik, "characters": len(per), **aggregate(per)}
@@ -261,7 +262,7 @@ def run_scene(engine, name, request, out_dir, ik):
     row = evaluate(name, req, resp, ik)
     row["seconds"] = time.perf_counter() - t0
     if out_dir is not None:
-        terrain = terrain_from_proto(req.terrain if req.HasField("terrain") else None)
+        terrain = decode_terrain(req.terrain if req.HasField("terrain") else None)
         paths = [np.asarray(ch.path_xz_cm, np.float64).reshape(-1, 2) for ch in req.characters]
         tag = f"ik_{'on' if ik else 'off'}"
         render_preview(list(resp.characters), paths, terrain.heights, out_dir / f"{name}_{tag}.png",
@@ -444,7 +445,7 @@ def main(argv=None):
     ap.add_argument("--no-rigs", action="store_true", help="leave out the retargeted-rig rows (bench_retarget.py)")
     ap.add_argument("--weights")
     args = ap.parse_args(argv)
-    engine = Engine(args.weights)
+    engine = Locomotion(weights=args.weights)
     names = args.scenes.split(",") if args.scenes else (QUICK if args.quick else None)
     scenes = load_scenes(engine, names, args.weights)
     out_dir = Path(args.out)

@@ -51,5 +51,6 @@ def pfnn_weights(weights_dir):
 
 @pytest.fixture(scope="session")
 def engine(weights_dir):
-    from pfnn_locomotion.engine.engine import Engine
-    return Engine(weights_dir)
+    from pfnn_locomotion.codec import Locomotion
+
+    return Locomotion(weights=weights_dir)

@@ -8,6 +8,7 @@ import pytest
 
 from pfnn_locomotion.engine import metrics, quat
 from pfnn_locomotion.engine import skeleton as S
+from pfnn_locomotion.codec.request import decode_request
 from pfnn_locomotion.engine.errors import RequestError
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
 from pfnn_locomotion.io.bvh import read_bvh
@@ -62,7 +63,7 @@ def test_gait_default_speed_is_where_the_network_settles(engine):
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
     from calibrate_speeds import fixed_points, measure
     from pfnn_locomotion.engine import gaits
-    rows = measure(engine, ["walk", "jog"], np.array([1.4, 1.6, 1.8, 2.0, 2.6, 2.8, 3.0]), frames=420, steady_from=240)
+    rows = measure(engine.engine, ["walk", "jog"], np.array([1.4, 1.6, 1.8, 2.0, 2.6, 2.8, 3.0]), frames=420, steady_from=240)
     fp = fixed_points(rows)
     for g in ("walk", "jog"):
         pts = fp[g]["natural_cm_per_frame"]
@@ -250,7 +251,7 @@ def test_empty_request_and_duplicate_ids(engine):
 
 
 def test_flat_terrain_default(engine):
-    assert isinstance(engine.prepare(pb.AnimateRequest(characters=[good()]))[1], FlatTerrain)
+    assert isinstance(decode_request(pb.AnimateRequest(characters=[good()]), engine.limits).terrain, FlatTerrain)
 
 
 def test_a_tiny_path_stands_and_finishes(engine):

@@ -43,7 +43,7 @@ def test_spline_coefficients_sum_to_one_and_hit_control_points():
 @pytest.mark.parametrize("mode", network.MODES)
 def test_onnx_matches_float64_reference(engine, pfnn_weights, control_points, inputs, mode):
     x, phase = inputs
-    y = engine.network.evaluate(x, phase, mode)
+    y = engine.engine.network.evaluate(x, phase, mode)
     ref = network.evaluate_reference(pfnn_weights, x, phase, mode, control_points)
     assert np.abs(y - ref).max() < 1e-4
 
@@ -51,7 +51,7 @@ def test_onnx_matches_float64_reference(engine, pfnn_weights, control_points, in
 def test_constant_mode_at_bin_phase_equals_that_bin(engine, pfnn_weights, inputs):
     x = np.repeat(inputs[0][:1], 50, 0)
     phase = 2 * np.pi * np.arange(50) / 50
-    y = engine.network.evaluate(x, phase, "constant")
+    y = engine.engine.network.evaluate(x, phase, "constant")
     for i in (0, 7, 25, 49):
         xn = (x[i].astype(np.float64) - pfnn_weights.Xmean) / pfnn_weights.Xstd
         h = xn
@@ -68,14 +68,14 @@ def test_cubic_is_the_exact_spline_not_the_reference_runtime_bins(engine, pfnn_w
     at bins 0, 12, 25, 37) would not."""
     x = inputs[0][:4]
     phase = np.full(4, 2 * np.pi * 12 / 50)
-    yc = engine.network.evaluate(x, phase, "cubic")
-    yb = engine.network.evaluate(x, phase, "constant")
+    yc = engine.engine.network.evaluate(x, phase, "cubic")
+    yb = engine.engine.network.evaluate(x, phase, "constant")
     assert np.abs(yc - yb).max() < 2e-3
 
 
 def test_models_are_cached_by_weights_hash(engine, pfnn_weights):
     d = onnx_export.onnx_cache_dir(pfnn_weights)
-    assert d == engine.network.model_dir
+    assert d == engine.engine.network.model_dir
     assert pfnn_weights.sha256[:16] in d.name
     paths = onnx_export.model_paths(d)
     assert len(paths["constant"]) == 50 and len(paths["linear"]) == 10 and len(paths["cubic"]) == 1
@@ -84,7 +84,7 @@ def test_models_are_cached_by_weights_hash(engine, pfnn_weights):
 
 def test_network_rejects_bad_shapes(engine):
     with pytest.raises(ValueError, match="342"):
-        engine.network.evaluate(np.zeros((2, 100), np.float32), np.zeros(2), "constant")
+        engine.engine.network.evaluate(np.zeros((2, 100), np.float32), np.zeros(2), "constant")
 
 
 def test_missing_weights_error_lists_every_place_and_the_fix(monkeypatch, tmp_path):

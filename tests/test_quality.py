@@ -85,7 +85,7 @@ def test_ninety_degree_corner_turns_over_several_frames(engine, gait):
 
 def test_starts_from_a_pose_away_from_the_path_without_teleport(engine):
     ch = character([[0, 0], [0, 400]], [("walk", 0, 400)])
-    pose = quality.place_pose(engine.neutral_pos, 60.0, -80.0, np.radians(60))
+    pose = quality.place_pose(engine.engine.neutral_pos, 60.0, -80.0, np.radians(60))
     ch.joint_positions_cm.extend(pose.reshape(-1).tolist())
     row = measure(engine, ch)
     assert row["start_offset_cm"] < 5.0

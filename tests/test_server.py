@@ -35,9 +35,9 @@ def client(running_server):
 
 @pytest.fixture(scope="module")
 def engine():
-    from pfnn_locomotion.engine.engine import Engine
+    from pfnn_locomotion.codec import Locomotion
 
-    return Engine()
+    return Locomotion()
 
 
 def wait_for(predicate, timeout: float, what: str):

@@ -62,16 +62,16 @@ def _animate(request, args):
         tls = args.tls_ca or None
         client = LocomotionClient(args.server, token=token, tls=tls, server_name=args.server_name)
         return client.animate(request, progress=_progress_bar("animating (remote)"))
-    from .engine.engine import Engine
-    engine = Engine(args.weights)
-    return engine.animate(request, progress=_progress_bar("animating"))
+    from .codec import Locomotion
+
+    return Locomotion(weights=args.weights).animate(request, progress=_progress_bar("animating"))
 
 
 def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=None, note=""):
     import numpy as np
     from google.protobuf import json_format
 
-    from .engine.geometry.terrain import terrain_from_proto
+    from .codec.request import decode_terrain
     from .io.bvh import write_bvh
     from .engine.skeleton import default_skeleton
     written = []
@@ -91,7 +91,7 @@ def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=No
         written.append(out_json)
     if out_preview:
         from .io.preview import render_preview
-        terrain = terrain_from_proto(request.terrain if request.HasField("terrain") else None)
+        terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
         paths = [np.asarray(c.path_xz_cm).reshape(-1, 2) for c in request.characters]
         render_preview(list(response.characters), paths, terrain.heights, out_preview, title=note)
         written.append(out_preview)

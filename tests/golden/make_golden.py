@@ -79,9 +79,9 @@ def digest(response: pb.AnimateResponse) -> str:
 
 
 def main() -> int:
-    from pfnn_locomotion.engine.engine import Engine
+    from pfnn_locomotion.codec import Locomotion
 
-    engine = Engine()
+    engine = Locomotion()
     hashes = {name: digest(engine.animate(req)) for name, req in requests().items()}
     (HERE / "hashes.json").write_text(json.dumps(hashes, indent=1) + "\n")
     print(json.dumps(hashes, indent=1))

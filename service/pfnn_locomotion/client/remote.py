@@ -17,11 +17,11 @@ from typing import Callable, Iterator
 
 import grpc
 
-from .contract import FRAME_FIELDS
+from .contract import FRAME_FIELDS, RETRY_AFTER_KEY
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
 
-RETRY_AFTER_KEY = "retry-after-ms"
+
 CHUNK_BYTES = 1 << 20
 MAX_MESSAGE_BYTES = 256 * 1024 * 1024
 

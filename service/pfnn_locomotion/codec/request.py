@@ -1,61 +1,22 @@
-"""Request validation: every bad input is rejected before any work, with the field named and the fix said.
+"""Request -> specs: every field checked once, before any work, with the field named and the fix said.
 
-Turns a `pb.AnimateRequest` into plain per-character specs (numpy arrays, world space, the character's
-own scale). Nothing here knows about gRPC.
+Turns a `pb.AnimateRequest` into the engine's `AnimateSpec` (numpy arrays, world units, the character's
+own scale) and a `pb.Terrain` into a height sampler. Nothing here knows about gRPC.
 """
 
 from __future__ import annotations
 
-import dataclasses
+from typing import Callable
 
 import numpy as np
 
+from ..client.contract import GAIT_BY_VALUE, GAITS, INTERNAL_FPS, MODE_BY_VALUE, MODES, OUTPUT_FPS
 from ..engine import gaits
 from ..engine.errors import RequestError
 from ..engine.geometry.path import polyline_length
+from ..engine.geometry.terrain import FlatTerrain, HeightfieldTerrain, MeshTerrain
 from ..engine.skeleton import N_JOINTS
-
-MODE_NAMES = {0: "constant", 1: "constant", 2: "linear", 3: "cubic"}
-OUTPUT_FPS = (24, 25, 30, 50, 60)
-
-
-@dataclasses.dataclass(frozen=True)
-class Limits:
-    max_characters: int = 256
-    max_frames: int = 36_000  # per character at 60 fps (10 minutes)
-    max_path_points: int = 200_000
-    max_mesh_triangles: int = 2_000_000
-    max_message_bytes: int = 256 * 1024 * 1024
-    max_concurrent_jobs: int = 4
-    max_cached_terrains: int = 16
-    max_character_frames: int = 2_000_000  # per request, bounds memory
-
-
-@dataclasses.dataclass
-class SegmentSpec:
-    gait: str
-    start_cm: float
-    end_cm: float
-    speed_scale: float
-    stand_seconds: float
-    arrival_frame: int  # output frames, 0 = none
-    index: int
-
-
-@dataclasses.dataclass
-class CharacterSpec:
-    index: int
-    id: str
-    path_xz: np.ndarray  # [N,2] world cm, consecutive duplicates removed
-    segments: list
-    mode: str
-    output_fps: int
-    foot_ik: bool
-    corner_radius_cm: float  # 0 = automatic
-    settle_seconds: float
-    scale: float
-    pose: np.ndarray | None  # [31,3] world cm
-    previous_pose: np.ndarray | None
+from ..engine.specs import AnimateSpec, CharacterSpec, Limits, SegmentSpec, Terrain
 
 
 MAX_COORD_CM = 1e7  # 100 km: anything farther out is a unit mistake, not a scene
@@ -102,13 +63,13 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
     fastest = max(gaits.NATURAL_SPEED.values()) * gaits.USER_SPEED_SCALE_RANGE[1] * (float(ch.scale) or 1.0)
     if length / fastest > limits.max_frames:
         raise RequestError(f"{f}.path_xz_cm", f"is {length:.0f} cm long: at least {length / fastest:.0f} frames at "
-                                              f"60 fps, the limit is {limits.max_frames}; shorten or split the path")
-    if opts.mode not in MODE_NAMES:
+                                              f"{INTERNAL_FPS} fps, the limit is {limits.max_frames}; shorten or split the path")
+    if opts.mode not in MODE_BY_VALUE:
         raise RequestError(f"{f}.options.mode", f"unknown value {opts.mode}; use PHASE_MODE_CONSTANT, "
                                                 "PHASE_MODE_LINEAR or PHASE_MODE_CUBIC")
-    fps = opts.output_fps or 60
+    fps = opts.output_fps or INTERNAL_FPS
     if fps not in OUTPUT_FPS:
-        raise RequestError(f"{f}.options.output_fps", f"must be one of {OUTPUT_FPS} (or 0 for 60), got {fps}")
+        raise RequestError(f"{f}.options.output_fps", f"must be one of {OUTPUT_FPS} (or 0 for {INTERNAL_FPS}), got {fps}")
     radius = float(opts.corner_radius_cm)
     if not np.isfinite(radius) or not 0 <= radius <= 500:
         raise RequestError(f"{f}.options.corner_radius_cm", f"must be between 0 (automatic) and 500, got {radius}")
@@ -124,7 +85,7 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
     lo, hi = gaits.USER_SPEED_SCALE_RANGE
     for j, sg in enumerate(ch.segments):
         sf = f"{f}.segments[{j}]"
-        name = gaits.proto_to_name(sg.gait)
+        name = GAIT_BY_VALUE.get(int(sg.gait))
         if name is None:
             raise RequestError(f"{sf}.gait", f"unknown or unspecified gait {sg.gait}; use GAIT_STAND, GAIT_WALK, "
                                              "GAIT_JOG, GAIT_CROUCH or GAIT_JUMP")
@@ -160,10 +121,10 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
     if prev is not None and pose is None:
         raise RequestError(f"{f}.previous_joint_positions_cm", "needs joint_positions_cm as well")
     return CharacterSpec(
-        index=index, id=ch.id or f"character-{index}", path_xz=pts, segments=segs,
-        mode=MODE_NAMES[opts.mode], output_fps=fps,
+        index=index, id=ch.id or f"character-{index}", path_xz_cm=pts, segments=tuple(segs),
+        mode=MODE_BY_VALUE[opts.mode], output_fps=fps,
         foot_ik=opts.foot_ik if opts.HasField("foot_ik") else True,
-        corner_radius_cm=radius, settle_seconds=settle or 1.0, scale=scale, pose=pose, previous_pose=prev)
+        corner_radius_cm=radius, settle_seconds=settle or 1.0, scale=scale, pose_cm=pose, previous_pose_cm=prev)
 
 
 def validate_request(request, limits: Limits | None = None) -> list[CharacterSpec]:
@@ -183,3 +144,72 @@ def validate_request(request, limits: Limits | None = None) -> list[CharacterSpe
                                                              "ids must be unique")
         seen[sp.id] = sp.index
     return specs
+
+
+def decode_terrain(msg, max_triangles: int | None = None, field: str = "terrain") -> Terrain:
+    """A height sampler (world cm) from a `pb.Terrain`, every field checked (the error names it). A
+    `terrain_id` must have been resolved by the caller before (else NOT_FOUND)."""
+    kind = msg.WhichOneof("kind") if msg is not None else None
+    if kind is None:
+        return FlatTerrain(0.0)
+    if kind == "flat":
+        h = msg.flat.height_cm
+        if not np.isfinite(h):
+            raise RequestError(f"{field}.flat.height_cm", f"must be a finite number, got {h}")
+        return FlatTerrain(h)
+    if kind == "heightfield":
+        hf = msg.heightfield
+        f = f"{field}.heightfield"
+        if hf.rows < 2 or hf.cols < 2:
+            raise RequestError(f, f"needs rows >= 2 and cols >= 2, got rows={hf.rows} cols={hf.cols}")
+        if not (np.isfinite(hf.cell_size_cm) and hf.cell_size_cm > 0):
+            raise RequestError(f"{f}.cell_size_cm", f"must be > 0, got {hf.cell_size_cm}")
+        if not (np.isfinite(hf.origin_x_cm) and np.isfinite(hf.origin_z_cm)):
+            raise RequestError(f"{f}.origin_x_cm", "origin must be finite")
+        n = hf.rows * hf.cols
+        if max_triangles is not None and 2 * (hf.rows - 1) * (hf.cols - 1) > max_triangles:
+            raise RequestError(f, f"has {2 * (hf.rows - 1) * (hf.cols - 1)} triangles, the limit is {max_triangles}")
+        if len(hf.heights_cm) != n:
+            raise RequestError(f"{f}.heights_cm", f"needs rows*cols = {n} values, got {len(hf.heights_cm)}")
+        heights = np.asarray(hf.heights_cm, np.float64)
+        if not np.all(np.isfinite(heights)):
+            raise RequestError(f"{f}.heights_cm", f"value {int(np.argmin(np.isfinite(heights)))} is not finite")
+        return HeightfieldTerrain(hf.origin_x_cm, hf.origin_z_cm, hf.cell_size_cm, heights.reshape(hf.rows, hf.cols))
+    if kind == "mesh":
+        m = msg.mesh
+        f = f"{field}.mesh"
+        if len(m.vertices_cm) == 0 or len(m.indices) == 0:
+            raise RequestError(f, "is empty: needs vertices_cm [V,3] and indices [T,3]; send no terrain for flat ground")
+        if len(m.vertices_cm) % 3:
+            raise RequestError(f"{f}.vertices_cm", f"length must be a multiple of 3 (x,y,z), got {len(m.vertices_cm)}")
+        if len(m.indices) % 3:
+            raise RequestError(f"{f}.indices", f"length must be a multiple of 3 (one triangle each), got {len(m.indices)}")
+        if max_triangles is not None and len(m.indices) // 3 > max_triangles:
+            raise RequestError(f, f"has {len(m.indices) // 3} triangles, the limit is {max_triangles}")
+        v = np.asarray(m.vertices_cm, np.float64)
+        if not np.all(np.isfinite(v)):
+            raise RequestError(f"{f}.vertices_cm", f"value {int(np.argmin(np.isfinite(v)))} is not finite")
+        idx = np.asarray(m.indices, np.int64)
+        nv = len(v) // 3
+        if idx.max() >= nv:
+            raise RequestError(f"{f}.indices", f"index {int(idx.max())} is out of range: there are {nv} vertices")
+        off = m.off_mesh_height_cm if m.HasField("off_mesh_height_cm") else None
+        if off is not None and not np.isfinite(off):
+            raise RequestError(f"{f}.off_mesh_height_cm", "must be finite")
+        return MeshTerrain(v, idx, off)
+    raise RequestError(f"{field}.terrain_id", "was not resolved; upload the terrain with PutTerrain first",
+                       code="NOT_FOUND")
+
+
+def decode_request(request, limits: Limits, terrain_resolver: Callable[[str], object] | None = None,
+                   characters: list[CharacterSpec] | None = None) -> AnimateSpec:
+    """The engine's job for `request`: validated characters (pass `characters` when already validated)
+    and the terrain sampler; a `terrain_id` is looked up with `terrain_resolver(id) -> pb.Terrain`."""
+    specs = characters if characters is not None else validate_request(request, limits)
+    msg = request.terrain if request.HasField("terrain") else None
+    if msg is not None and msg.WhichOneof("kind") == "terrain_id":
+        if terrain_resolver is None:
+            raise RequestError("terrain.terrain_id", f"{msg.terrain_id!r} is not known here; send the terrain "
+                                                     "itself in-process", code="NOT_FOUND")
+        msg = terrain_resolver(msg.terrain_id)
+    return AnimateSpec(characters=tuple(specs), terrain=decode_terrain(msg, limits.max_mesh_triangles))

@@ -19,6 +19,7 @@ import time
 import numpy as np
 
 from . import gaits
+from .units import ScaledTerrain
 
 HISTORY = 64  # ring buffer of past frames (needs 61)
 SAMPLE_OFFSETS = np.arange(-60, 60, 10)  # 12 samples
@@ -67,8 +68,7 @@ class Batch:
     plan_gait: np.ndarray  # [B,P,6]
     plan_gain: np.ndarray  # [B,P] future trajectory speed-up (plan.Plan.show_gain)
     plan_len: np.ndarray  # [B]
-    scale: np.ndarray  # [B] character size / network size
-    heights_world: object  # callable (x, z) world arrays -> heights
+    terrain: ScaledTerrain  # heights under network-size points, per character's scale
 
 
 class Controller:
@@ -120,14 +120,11 @@ class Controller:
         self.plan_dist_flat = batch.plan_dist.reshape(-1)
         self.plan_gait_flat = batch.plan_gait.reshape(-1, 6)
         self.plan_gain_flat = batch.plan_gain.reshape(-1)
-        self.scale_col = batch.scale[:, None]
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
 
     def heights(self, xz):
         """Terrain heights under network-scale points `xz` (complex, `[B, ...]`), in network scale."""
-        sc = self.b.scale.reshape((-1,) + (1,) * (xz.ndim - 1))
-        w = xz * sc
-        return self.b.heights_world(w.real, w.imag) / sc
+        return self.b.terrain.heights_complex(xz)
 
     def _plan_lookup(self):
         """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_INT (tau is a whole

@@ -13,10 +13,11 @@ import contextlib
 import threading
 import time
 
+from ..client.contract import RETRY_AFTER_KEY
 from ..proto import locomotion_pb2 as pb
-from ..codec.request import Limits
+from ..engine.specs import Limits
 
-RETRY_AFTER_KEY = "retry-after-ms"
+
 
 
 class ServiceError(Exception):

@@ -25,20 +25,21 @@ from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
 from .. import __version__
+from ..client.contract import INTERNAL_FPS, MODES, OUTPUT_FPS, RETRY_AFTER_KEY
+from ..codec import Locomotion
+from ..codec.request import decode_terrain
+from ..codec.response import STREAM_CHUNK_FRAMES
 from ..engine.errors import Cancelled, RequestError
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
 from .auth import TokenInterceptor, load_token
-from .limits import RETRY_AFTER_KEY, JobSlots, ServiceError, check_request_size, check_terrain_size, \
+from .limits import JobSlots, ServiceError, check_request_size, check_terrain_size, \
     limits_proto
 from .metrics import Metrics, log_event
 from .terrain_cache import TerrainCache
-from ..codec.request import Limits
+from ..engine.specs import Limits
 
 SERVICE_NAME = pb.DESCRIPTOR.services_by_name["Locomotion"].full_name
-OUTPUT_FPS = (24, 25, 30, 50, 60)
-MODES = (pb.PHASE_MODE_CONSTANT, pb.PHASE_MODE_LINEAR, pb.PHASE_MODE_CUBIC)
-STREAM_CHUNK_FRAMES = 240
 DEFAULT_MAX_QUEUE = 16
 
 
@@ -114,10 +115,8 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     # --- engine lifecycle -------------------------------------------------------------------------------
     def load_engine(self, weights=None) -> None:
-        from ..engine.engine import Engine
-
         started = time.monotonic()
-        engine = Engine(weights=weights, limits=self.limits)
+        engine = Locomotion(weights=weights, limits=self.limits)
         engine.animate(warmup_request())
         self.engine = engine
         log_event("engine_ready", seconds=round(time.monotonic() - started, 2),
@@ -134,13 +133,10 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     def _admit(self, request: pb.AnimateRequest, call: _Call):
         """Checks every animate call passes before it may queue for a job slot."""
-        from ..codec.request import validate_request
-
         engine = self._ready_engine()
         call.fields["characters"] = len(request.characters)
         check_request_size(request, self.limits)
-        validate_request(request, self.limits)
-        return engine
+        return engine, engine.validate(request)
 
     # --- RPCs -------------------------------------------------------------------------------------------
     def _answer(self, method: str, context, work, empty):
@@ -155,15 +151,15 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         return reply
 
     def GetSkeleton(self, request, context):
-        return self._answer("GetSkeleton", context, lambda call: self._ready_engine().skeleton_proto(),
+        return self._answer("GetSkeleton", context, lambda call: self._ready_engine().skeleton(),
                             pb.Skeleton())
 
     def GetServerInfo(self, request, context):
         def work(call):
             engine = self._ready_engine()
-            return pb.ServerInfo(version=__version__, weights_sha256=engine.weights_sha256, modes=MODES,
-                                 gaits=engine.server_info_gaits(), limits=limits_proto(self.limits),
-                                 internal_fps=60, output_fps=OUTPUT_FPS)
+            return pb.ServerInfo(version=__version__, weights_sha256=engine.weights_sha256,
+                                 modes=list(MODES.values()), gaits=engine.gaits(), limits=limits_proto(self.limits),
+                                 internal_fps=INTERNAL_FPS, output_fps=OUTPUT_FPS)
         return self._answer("GetServerInfo", context, work, pb.ServerInfo())
 
     def PutTerrain(self, request_iterator, context):
@@ -172,8 +168,6 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     def _put_terrain(self, chunks, call: _Call) -> pb.TerrainRef:
         from google.protobuf.message import DecodeError
-
-        from ..engine.geometry.terrain import terrain_from_proto
 
         data = bytearray()
         for chunk in chunks:
@@ -194,7 +188,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             raise RequestError("data", f"the terrain must be a flat, heightfield or mesh, got "
                                f"{kind or 'nothing'}")
         check_terrain_size(terrain, self.limits)
-        triangles = int(terrain_from_proto(terrain).triangle_count)
+        triangles = int(decode_terrain(terrain).triangle_count)
         terrain_id, already = self.terrains.put(terrain, triangles)
         if not already:
             self.metrics.terrain_uploads.inc()
@@ -206,10 +200,10 @@ class LocomotionService(pb_grpc.LocomotionServicer):
                             pb.AnimateResponse())
 
     def _animate(self, request, context, call: _Call) -> pb.AnimateResponse:
-        engine = self._admit(request, call)
+        engine, characters = self._admit(request, call)
         with self.jobs.slot(context.is_active, _deadline_seconds(context)):
             reply = engine.animate(request, cancel=lambda: not context.is_active(),
-                                   terrain_resolver=self._resolve_terrain)
+                                   terrain_resolver=self._resolve_terrain, characters=characters)
         call.fields["character_frames"] = reply.stats.character_frames
         size = reply.ByteSize()
         if size > self.limits.max_message_bytes:
@@ -222,11 +216,11 @@ class LocomotionService(pb_grpc.LocomotionServicer):
     def AnimateStream(self, request, context):
         call = _Call(self, "AnimateStream", context)
         try:
-            engine = self._admit(request, call)
+            engine, characters = self._admit(request, call)
             with self.jobs.slot(context.is_active, _deadline_seconds(context)):
                 events = engine.animate_events(request, cancel=lambda: not context.is_active(),
                                                terrain_resolver=self._resolve_terrain,
-                                               chunk_frames=STREAM_CHUNK_FRAMES)
+                                               chunk_frames=STREAM_CHUNK_FRAMES, characters=characters)
                 for event in events:
                     if event.HasField("done"):
                         call.fields["character_frames"] = event.done.character_frames

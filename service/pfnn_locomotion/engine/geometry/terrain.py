@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import RequestError
 
 # The reference runtime's heightmap convention (demo/pfnn.cpp, Heightmap).
 HMAP_CELL_CM = 3.937007874
@@ -182,58 +181,3 @@ def to_heightfield(terrain, x_range, z_range, cell_cm: float = 4.0, max_cells: i
     zs = z_range[0] + np.arange(rows) * cell
     grid = np.stack(np.meshgrid(xs, zs), -1)
     return HeightfieldTerrain(x_range[0], z_range[0], cell, terrain.heights(grid))
-
-
-def terrain_from_proto(msg, max_triangles: int | None = None, field: str = "terrain"):
-    """Build a sampler from a `pb.Terrain` (validated: the error names the field). A `terrain_id` must
-    have been resolved by the caller before."""
-    kind = msg.WhichOneof("kind") if msg is not None else None
-    if kind is None:
-        return FlatTerrain(0.0)
-    if kind == "flat":
-        h = msg.flat.height_cm
-        if not np.isfinite(h):
-            raise RequestError(f"{field}.flat.height_cm", f"must be a finite number, got {h}")
-        return FlatTerrain(h)
-    if kind == "heightfield":
-        hf = msg.heightfield
-        f = f"{field}.heightfield"
-        if hf.rows < 2 or hf.cols < 2:
-            raise RequestError(f, f"needs rows >= 2 and cols >= 2, got rows={hf.rows} cols={hf.cols}")
-        if not (np.isfinite(hf.cell_size_cm) and hf.cell_size_cm > 0):
-            raise RequestError(f"{f}.cell_size_cm", f"must be > 0, got {hf.cell_size_cm}")
-        if not (np.isfinite(hf.origin_x_cm) and np.isfinite(hf.origin_z_cm)):
-            raise RequestError(f"{f}.origin_x_cm", "origin must be finite")
-        n = hf.rows * hf.cols
-        if max_triangles is not None and 2 * (hf.rows - 1) * (hf.cols - 1) > max_triangles:
-            raise RequestError(f, f"has {2 * (hf.rows - 1) * (hf.cols - 1)} triangles, the limit is {max_triangles}")
-        if len(hf.heights_cm) != n:
-            raise RequestError(f"{f}.heights_cm", f"needs rows*cols = {n} values, got {len(hf.heights_cm)}")
-        heights = np.asarray(hf.heights_cm, np.float64)
-        if not np.all(np.isfinite(heights)):
-            raise RequestError(f"{f}.heights_cm", f"value {int(np.argmin(np.isfinite(heights)))} is not finite")
-        return HeightfieldTerrain(hf.origin_x_cm, hf.origin_z_cm, hf.cell_size_cm, heights.reshape(hf.rows, hf.cols))
-    if kind == "mesh":
-        m = msg.mesh
-        f = f"{field}.mesh"
-        if len(m.vertices_cm) == 0 or len(m.indices) == 0:
-            raise RequestError(f, "is empty: needs vertices_cm [V,3] and indices [T,3]; send no terrain for flat ground")
-        if len(m.vertices_cm) % 3:
-            raise RequestError(f"{f}.vertices_cm", f"length must be a multiple of 3 (x,y,z), got {len(m.vertices_cm)}")
-        if len(m.indices) % 3:
-            raise RequestError(f"{f}.indices", f"length must be a multiple of 3 (one triangle each), got {len(m.indices)}")
-        if max_triangles is not None and len(m.indices) // 3 > max_triangles:
-            raise RequestError(f, f"has {len(m.indices) // 3} triangles, the limit is {max_triangles}")
-        v = np.asarray(m.vertices_cm, np.float64)
-        if not np.all(np.isfinite(v)):
-            raise RequestError(f"{f}.vertices_cm", f"value {int(np.argmin(np.isfinite(v)))} is not finite")
-        idx = np.asarray(m.indices, np.int64)
-        nv = len(v) // 3
-        if idx.max() >= nv:
-            raise RequestError(f"{f}.indices", f"index {int(idx.max())} is out of range: there are {nv} vertices")
-        off = m.off_mesh_height_cm if m.HasField("off_mesh_height_cm") else None
-        if off is not None and not np.isfinite(off):
-            raise RequestError(f"{f}.off_mesh_height_cm", "must be finite")
-        return MeshTerrain(v, idx, off)
-    raise RequestError(f"{field}.terrain_id", "was not resolved; upload the terrain with PutTerrain first",
-                       code="NOT_FOUND")

@@ -1,0 +1,131 @@
+"""After the frame loop: rotations fitted to the predicted pose, foot IK, output frame rate, continuous
+quaternions and FK, for all characters at once (their frames side by side), then back to world size.
+
+Rotations and positions stay component-major (`[4|3, 31, N]`, frames last and contiguous) from the
+network outputs to the final FK; only the foot IK and the results see `[N, 31, 4]`.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..client.contract import INTERNAL_FPS
+from . import ik, quat
+from . import skeleton as sk_mod
+from .loop import Raw
+from .prepare import Prepared
+from .specs import CharacterMotion, Terrain
+from .units import ScaledTerrain, to_world
+
+TIMED_OUT_WARNING = ("did not reach the end of the path in time; check the path for spots the character "
+                     "cannot pass (very sharp turns, steep terrain)")
+
+
+def finish_all(sk: sk_mod.Skeleton, prepared: list[Prepared], raws: list[Raw], terrain: Terrain,
+               timed_out: np.ndarray) -> list[CharacterMotion]:
+    """Every character's motion at its output frame rate, world size, in `prepared` order."""
+    lengths = np.array([len(r["yaw"]) for r in raws])
+    ends = np.cumsum(lengths)
+    bounds = list(zip(ends - lengths, ends))
+    cat = {k: np.concatenate([r[k] for r in raws]) for k in
+           ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress")}
+    N = len(cat["yaw"])
+    scale = np.repeat([p.spec.scale for p in prepared], lengths)
+    hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
+    local = np.empty((4, 31, N))
+    for f in sk_mod.frame_blocks(N):
+        # The network's rotations are relative to the root's facing (global = yaw rotation * quat(v)).
+        # Fitting commutes with turning everything about +Y, so it runs in that facing frame, on the
+        # joint positions turned by -yaw; only the root's local rotation then needs the yaw back (every
+        # other local rotation is relative to a parent that carries the same yaw). [4|3, 31, n]
+        v = np.empty((3, 31, f.stop - f.start))
+        v[...] = cat["rot"][f].reshape(-1, 31, 3).T
+        g_rot = quat.from_network_expmap_cm(v)
+        xz = cat["j_xz"][f] * np.exp(1j * cat["yaw"][f])[:, None]  # x + iz turned by -yaw about +Y
+        target = v  # reuse the buffer: network size positions
+        target[0], target[1], target[2] = xz.real.T, cat["j_y"][f].T, xz.imag.T
+        lf = sk_mod.global_to_local_cm(sk, sk_mod.fit_rotations_cm(sk, g_rot, target), out=local[..., f])
+        quat.yaw_mul_cm(cat["yaw"][f], lf[:, 0], out=lf[:, 0])
+    use_ik = [i for i, p in enumerate(prepared) if p.spec.foot_ik]
+    if use_ik:
+        every = len(use_ik) == len(prepared)
+        rows = slice(None) if every else np.concatenate([np.arange(*bounds[i]) for i in use_ik])
+        sub_ends = np.cumsum(lengths[use_ik])
+        # ik takes [N,31,4]: the transposed view is one, and ik's own copy of it keeps this memory
+        # order, so its result transposes back to component-major without a copy.
+        ik_local, hips[rows] = ik.solve(sk, hips[rows], local[:, :, rows].T, cat["contacts"][rows],
+                                        ScaledTerrain(terrain, scale[rows]).heights,
+                                        list(zip(sub_ends - lengths[use_ik], sub_ends)),
+                                        ground_ref=cat["root_h"][rows])
+        if every:
+            local = np.asarray(ik_local).T
+        else:
+            local[:, :, rows] = np.asarray(ik_local).T
+    # Per character: output frame rate (linear / slerp resampling of the few not at 60 fps).
+    series = []
+    for i, p in enumerate(prepared):
+        a, b = bounds[i]
+        sc = p.spec.scale
+        root = np.stack([cat["root"][a:b].real, cat["root_h"][a:b], cat["root"][a:b].imag], -1)
+        series.append(resample({"root": to_world(root, sc), "hips": to_world(hips[a:b], sc),
+                                "yaw": np.unwrap(cat["yaw"][a:b]), "contacts": cat["contacts"][a:b],
+                                "phase": np.unwrap(cat["phase"][a:b]), "progress": to_world(cat["progress"][a:b], sc),
+                                "local": local[:, :, a:b]}, p.spec.output_fps))
+    out_len = np.array([len(s["yaw"]) for s in series])
+    out_end = np.cumsum(out_len)
+    if all(p.spec.output_fps == INTERNAL_FPS for p in prepared):
+        out_local = local
+    else:
+        out_local = np.concatenate([s["local"] for s in series], -1)
+    del local
+    # Continuous quaternions per character, then one FK for everyone (network size, scaled after).
+    quat.make_continuous_cm(out_local, out_end - out_len)
+    out_scale = np.repeat([p.spec.scale for p in prepared], out_len)
+    _, rel = sk_mod.forward_kinematics_cm(sk, np.zeros((3, 1)), out_local, rotations=False)
+    rel *= out_scale  # to world size, in place (to_world would copy [3, 31, N])
+    rel += np.concatenate([s["hips"] for s in series]).T[:, None]
+    # One transposing copy each to float32 [N, 31, 3|4], then cheap slices.
+    joints, rotations = _frames_major(rel), _frames_major(out_local)
+    return [_motion(sk, p, s, joints[e - n:e], rotations[e - n:e], bool(t))
+            for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)]
+
+
+def _motion(sk: sk_mod.Skeleton, p: Prepared, series: dict, joints: np.ndarray, rotations: np.ndarray,
+            timed_out: bool) -> CharacterMotion:
+    return CharacterMotion(
+        id=p.spec.id, fps=p.spec.output_fps, root_position_cm=series["root"],
+        root_yaw_rad=np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi, joint_positions_cm=joints,
+        joint_rotations=rotations, contacts=np.clip(series["contacts"], 0, 1),
+        phase_rad=np.mod(series["phase"], 2 * np.pi),
+        path_distance_cm=np.maximum(series["progress"] - p.lead_in_cm, 0.0),
+        bone_offsets_cm=to_world(sk.rest_translation_cm, p.spec.scale),
+        warnings=[TIMED_OUT_WARNING] if timed_out else [])
+
+
+def _frames_major(a: np.ndarray) -> np.ndarray:
+    """Component-major `[C, 31, N]` to contiguous float32 `[N, 31, C]` (one 2-D transpose per component:
+    about twice as fast as numpy's 3-D one)."""
+    out = np.empty(a.shape[::-1], np.float32)
+    for c in range(a.shape[0]):
+        out[..., c] = a[c].T
+    return out
+
+
+def resample(series: dict, fps: int) -> dict:
+    """60 fps series to `fps`: linear for vectors `[T, ...]`, slerp for `local` quaternions, component-major
+    `[4, 31, T]` (time last)."""
+    T = len(series["yaw"])
+    if fps == INTERNAL_FPS or T < 2:
+        return series
+    n = int(np.floor((T - 1) * fps / float(INTERNAL_FPS))) + 1
+    t = np.arange(n) * float(INTERNAL_FPS) / fps
+    i0 = np.minimum(t.astype(np.int64), T - 2)
+    f = t - i0
+    out = {}
+    for key, val in series.items():
+        if key == "local":
+            out[key] = quat.slerp_cm(val[..., i0], val[..., i0 + 1], f)
+        else:
+            ff = f.reshape((-1,) + (1,) * (val.ndim - 1))
+            out[key] = val[i0] * (1 - ff) + val[i0 + 1] * ff
+    return out

@@ -1,0 +1,111 @@
+"""Before the frame loop: each character's eased path, start state and plan, at network size.
+
+Works on validated specs; lengths cross into network units once, through `units.to_network`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ..client.contract import INTERNAL_FPS
+from . import gaits
+from .errors import RequestError
+from .geometry import path as path_mod
+from .geometry import terrain as terrain_mod
+from .plan import Plan, Segment, build_plan
+from .specs import CharacterSpec, Limits, Terrain
+from .units import to_network
+
+# A start pose farther than this from the path's first point walks there first (a lead-in), instead of
+# starting on the path (the network cannot teleport).
+LEAD_IN_MIN_CM = 5.0
+# The frame loop's heightfield covers every path and start pose plus this margin (the trajectory looks
+# 50 frames ahead and 25 cm to the sides; 3 m is well past both at any gait).
+LOOP_TERRAIN_MARGIN_CM = 300.0
+
+
+@dataclasses.dataclass
+class Prepared:
+    """One character ready for the frame loop; lengths at network size."""
+
+    spec: CharacterSpec
+    path: path_mod.EasedPath
+    plan: Plan
+    root_xz: np.ndarray  # [2]
+    yaw: float
+    local_pos: np.ndarray  # [31,3] root-local joint positions
+    local_vel: np.ndarray  # [31,3] root-local joint velocities per frame
+    lead_in_cm: float  # world cm walked before the drawn path starts
+    segments: list[Segment] = dataclasses.field(default_factory=list)  # eased distances
+
+
+def auto_corner_radius(spec: CharacterSpec) -> float:
+    """Easing radius (world cm) from the fastest gait asked for: turning at most ~5 degrees per frame
+    needs a radius of about speed / 0.09 rad; walking gives 40 cm, jogging 60 cm."""
+    fastest = max([gaits.NATURAL_SPEED[s.gait] * s.speed_scale for s in spec.segments] + [gaits.NATURAL_SPEED["walk"]])
+    return max(40.0, 21.0 * fastest)
+
+
+def facing_from_pose(pose: np.ndarray) -> float:
+    """Yaw (rad) of a pose `[31,3]` from its hips and shoulders (left minus right is the character's +X)."""
+    across = (pose[17] - pose[24]) + (pose[2] - pose[7])
+    fwd = np.cross(across, [0.0, 1.0, 0.0])
+    return float(np.arctan2(fwd[0], fwd[2]))
+
+
+def _turn_into_root_frame(v: np.ndarray, yaw: float) -> np.ndarray:
+    """World vectors `[31,3]` in the frame of a root facing `yaw`."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.stack([v[:, 0] * c - v[:, 2] * s, v[:, 1], v[:, 0] * s + v[:, 2] * c], -1)
+
+
+def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neutral_pos: np.ndarray) -> Prepared:
+    """Ease the path, place the start state and solve the plan of one character (network size)."""
+    net = to_network(spec, terrain, spec.corner_radius_cm or auto_corner_radius(spec))
+    path_xz = net.path_xz
+    lead = 0.0
+    if net.pose is not None:
+        root_xz = net.pose[0, [0, 2]].copy()
+        lead = float(np.linalg.norm(root_xz - path_xz[0]))
+        if lead > LEAD_IN_MIN_CM:
+            path_xz = np.vstack([root_xz, path_xz])
+        else:
+            lead = 0.0
+        yaw = facing_from_pose(net.pose)
+        local = _turn_into_root_frame(net.pose - np.array([root_xz[0], net.ground_under_pose, root_xz[1]]), yaw)
+        local_vel = np.zeros((31, 3)) if net.pose_velocity is None else _turn_into_root_frame(net.pose_velocity, yaw)
+    else:
+        root_xz = path_xz[0].copy()
+        d = path_xz[1] - path_xz[0]
+        yaw = float(np.arctan2(d[0], d[1]))
+        local, local_vel = neutral_pos, np.zeros((31, 3))
+    eased = path_mod.ease(path_xz, net.corner_radius)
+
+    # Segment distances are along the drawn path: shift by the lead-in and map onto the eased path.
+    def along_eased(d: float) -> float:
+        return float(eased.to_eased(d + lead))
+
+    plan_segments = [Segment(gait=s.gait, start_cm=along_eased(a), end_cm=along_eased(b), speed_scale=s.speed_scale,
+                             stand_frames=int(round(s.stand_seconds * INTERNAL_FPS)),
+                             arrival_frame_60=(s.arrival_frame * INTERNAL_FPS / spec.output_fps)
+                             if s.arrival_frame else None, index=s.index)
+                     for s, (a, b) in zip(spec.segments, net.segment_bounds)]
+    plan = build_plan(eased, plan_segments, int(round(spec.settle_seconds * INTERNAL_FPS)), spec.field,
+                      spec.output_fps)
+    if plan.frames > limits.max_frames:
+        raise RequestError(f"{spec.field}.path_xz_cm",
+                           f"needs about {plan.frames} frames at {INTERNAL_FPS} fps, the limit is {limits.max_frames}; "
+                           "shorten the path or split it")
+    return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * spec.scale, plan_segments)
+
+
+def loop_terrain_for(terrain: Terrain, specs: tuple[CharacterSpec, ...]) -> Terrain:
+    """The sampler the frame loop reads every frame: a mesh is rasterised to a heightfield over the region
+    the characters can reach (the exact mesh still serves foot IK)."""
+    if not isinstance(terrain, terrain_mod.MeshTerrain):
+        return terrain
+    allp = np.vstack([s.path_xz_cm for s in specs] + [s.pose_cm[:, [0, 2]] for s in specs if s.pose_cm is not None])
+    lo, hi = allp.min(0) - LOOP_TERRAIN_MARGIN_CM, allp.max(0) + LOOP_TERRAIN_MARGIN_CM
+    return terrain_mod.to_heightfield(terrain, (lo[0], hi[0]), (lo[1], hi[1]))
