@@ -10,6 +10,8 @@ import threading
 import time
 
 import grpc
+from google.rpc import error_details_pb2
+from grpc_status import rpc_status
 import pytest
 
 from pfnn_locomotion.client import LocomotionClient, RemoteError
@@ -249,6 +251,13 @@ def test_invalid_input_is_invalid_argument_naming_the_field(running_server, rpc,
     assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT, err.value.details()
     assert err.value.details().startswith(field), err.value.details()
     assert "Traceback" not in err.value.details()
+    # Errors as data: the rich status names the same field in a google.rpc.BadRequest detail.
+    status = rpc_status.from_call(err.value)
+    bad = error_details_pb2.BadRequest()
+    assert status is not None and status.details[0].Unpack(bad), err.value.details()
+    violation = bad.field_violations[0]
+    assert violation.field.startswith(field) and err.value.details() == f"{violation.field}: {violation.description}"
+    assert RemoteError.of(err.value).field == violation.field
 
 
 def test_no_characters_is_invalid_argument(client):

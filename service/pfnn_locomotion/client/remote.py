@@ -28,17 +28,41 @@ MAX_MESSAGE_BYTES = 256 * 1024 * 1024
 
 class RemoteError(RuntimeError):
     """A call the service answered with a non-OK status. `code` is the status name ("INVALID_ARGUMENT"),
-    `details` the server's message (it names the request field at fault)."""
+    `details` the server's message, `field` the request field at fault when the server said (errors as
+    data: the `google.rpc.BadRequest` field violation of the rich status), else ""."""
 
-    def __init__(self, code: str, details: str, retry_after_ms: int | None = None):
+    def __init__(self, code: str, details: str, retry_after_ms: int | None = None, field: str = ""):
         super().__init__(f"{code}: {details}")
         self.code = code
         self.details = details
         self.retry_after_ms = retry_after_ms
+        self.field = field
 
     @classmethod
     def of(cls, err: grpc.RpcError) -> "RemoteError":
-        return cls(err.code().name, err.details() or "", _retry_after_ms(err))
+        return cls(err.code().name, err.details() or "", _retry_after_ms(err), _bad_request_field(err))
+
+
+STATUS_DETAILS_KEY = "grpc-status-details-bin"
+
+
+def _bad_request_field(err: grpc.RpcError) -> str:
+    """The first field violation of a rich status (`google.rpc.Status` with a `BadRequest` detail)."""
+    try:
+        trailing = err.trailing_metadata() or ()
+    except Exception:  # an error raised before any call
+        return ""
+    raw = next((v for k, v in trailing if k == STATUS_DETAILS_KEY), None)
+    if raw is None:
+        return ""
+    from google.rpc import error_details_pb2, status_pb2
+
+    status = status_pb2.Status.FromString(raw)
+    for detail in status.details:
+        bad = error_details_pb2.BadRequest()
+        if detail.Unpack(bad) and bad.field_violations:
+            return bad.field_violations[0].field
+    return ""
 
 
 def _retry_after_ms(err: grpc.RpcError) -> int | None:

@@ -67,6 +67,20 @@ def _status(exc: BaseException, context) -> tuple[str, str, tuple]:
     return "INTERNAL", f"internal error {error_id}; the server log has the details", ()
 
 
+def rich_status(code: str, message: str, field: str, reason: str) -> grpc.Status:
+    """A status whose details carry the field at fault as data (`google.rpc.BadRequest`), beside the
+    readable message: clients show the field without parsing the message."""
+    from google.protobuf import any_pb2
+    from google.rpc import error_details_pb2, status_pb2
+    from grpc_status import rpc_status
+
+    detail = any_pb2.Any()
+    detail.Pack(error_details_pb2.BadRequest(field_violations=[
+        error_details_pb2.BadRequest.FieldViolation(field=field, description=reason)]))
+    return rpc_status.to_status(status_pb2.Status(code=grpc.StatusCode[code].value[0], message=message,
+                                                  details=[detail]))
+
+
 def _deadline_seconds(context) -> float | None:
     remaining = context.time_remaining()
     return None if remaining is None or remaining > 1e7 else max(remaining, 0.0)
@@ -79,10 +93,13 @@ class _Call:
         self.service, self.method, self.context = service, method, context
         self.started = time.monotonic()
         self.code, self.details, self.trailing = "OK", "", ()
+        self.field, self.reason = "", ""  # the request field at fault, for the rich status
         self.fields: dict = {}
 
     def fail(self, exc: BaseException) -> None:
         self.code, self.details, self.trailing = _status(exc, self.context)
+        if isinstance(exc, RequestError) and exc.field:
+            self.field, self.reason = exc.field, exc.detail
         if self.code in ("CANCELLED", "DEADLINE_EXCEEDED"):
             self.service.metrics.cancelled.inc()
         if self.trailing and any(k == RETRY_AFTER_KEY for k, _ in self.trailing) and \
@@ -99,10 +116,13 @@ class _Call:
     def finish(self) -> None:
         """Record the call, then end it with its status when it failed (context.abort raises)."""
         self.record()
-        if self.code != "OK":
-            if self.trailing:
-                self.context.set_trailing_metadata(self.trailing)
-            self.context.abort(grpc.StatusCode[self.code], self.details)
+        if self.code == "OK":
+            return
+        if self.trailing:
+            self.context.set_trailing_metadata(self.trailing)
+        if self.field:
+            self.context.abort_with_status(rich_status(self.code, self.details, self.field, self.reason))
+        self.context.abort(grpc.StatusCode[self.code], self.details)
 
 
 class LocomotionService(pb_grpc.LocomotionServicer):
