@@ -19,29 +19,29 @@ import time
 import numpy as np
 
 from . import gaits
+from . import layout
 
-HISTORY = 64  # ring buffer of past frames (needs 61)
-SAMPLE_OFFSETS = np.arange(-60, 60, 10)  # 12 samples
-FUTURE_OFFSETS = SAMPLE_OFFSETS[7:]  # +10..+50
-PAST_RING = SAMPLE_OFFSETS[:6]  # -60..-10
-SIDE_CM = 25.0
+HISTORY = 64  # ring buffer of past frames (needs 61: the oldest sample is 60 frames back)
+FUTURE_OFFSETS = layout.SAMPLE_OFFSETS[layout.FUTURE]  # +10..+50 frames
+PAST_RING = layout.SAMPLE_OFFSETS[layout.PAST]  # -60..-10 frames
+# The root is kept this close to the path. Measured with the numpy prototype (pfnn-runtime.md): the root
+# carries the hips' natural sway of about +-2 cm; pinning it on the path adds skate, clamping at about
+# 10 cm gave 1.4-2.1 cm mean deviation walking (max 4.5) and the lowest skate.
 MAX_LATERAL_CM = 10.0
 LAG_HOLD_CM = 25.0  # the plan waits for a character that lags this far behind it
 CATCH_UP_FRAMES = 30.0  # a lag is made up over this many frames of the future trajectory
 LAG_INTEGRAL_GAIN = 0.03  # a lag that persists (the network slower than shown) is remembered and added
 CROSS_TRACK = 0.5  # the future trajectory aims this share of the root's sideways offset past the path
-PROJECT_BACK, PROJECT_AHEAD = 10, 40  # path samples searched around the last projection
-JOINT_BLEND = 0.5
+# Path samples (2 cm apart) searched around the last projection: 20 cm back, 80 cm ahead, more than a
+# frame's motion (at most about 3.6 cm) by far; chosen, not measured. Small enough that a path crossing
+# itself is followed rather than short-cut.
+PROJECT_BACK, PROJECT_AHEAD = 10, 40
+JOINT_BLEND = 0.5  # the reference runtime's lerp(previous + velocity, predicted, 0.5) for joint positions
 TWO_PI = 2.0 * np.pi
 
-# Output vector slices.
-Y_VEL, Y_TURN, Y_DPHASE = slice(0, 2), 2, 3
-Y_CONTACT = slice(4, 8)
-Y_POS = slice(32, 125)
-Y_JVEL = slice(125, 218)
-Y_ROT = slice(218, 311)
 # Plan look-up columns: now, the 5 future samples, and next frame.
 LOOKUP_INT = np.r_[0, FUTURE_OFFSETS, 1].astype(np.int64)
+LOOKUP_NOW, LOOKUP_FUTURE, LOOKUP_NEXT = 0, slice(1, 6), 6
 
 
 def heading(yaw):
@@ -105,7 +105,7 @@ class Controller:
         self.hist_h = np.repeat(h0[:, None], HISTORY, 1)
         self.hist_gait = np.repeat(self.gait_now[:, None], HISTORY, 1)
         self.head = 0  # ring index of the current frame
-        self.x = np.zeros((B, 342), np.float32)
+        self.x = np.zeros((B, layout.X_DIM), np.float32)
         self.end_cm = (batch.path_n - 1) * batch.path_spacing
         self.last_idx = (batch.path_n - 1)[:, None]
         # Flat views for 1-D `take` (much cheaper than 2-D fancy indexing on small arrays).
@@ -118,7 +118,7 @@ class Controller:
         self.plan_base = self.rows[:, None] * P
         self.plan_last = (batch.plan_len - 1)[:, None]
         self.plan_dist_flat = batch.plan_dist.reshape(-1)
-        self.plan_gait_flat = batch.plan_gait.reshape(-1, 6)
+        self.plan_gait_flat = batch.plan_gait.reshape(-1, layout.N_GAITS)
         self.plan_gain_flat = batch.plan_gain.reshape(-1)
         self.scale_col = batch.scale[:, None]
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
@@ -153,62 +153,62 @@ class Controller:
         # --- trajectory: past from history, now = root, future from the path at the planned distances
         past = (self.head + PAST_RING) % HISTORY
         plan_d, plan_g, gain = self._plan_lookup()
-        lag = np.minimum(np.maximum(plan_d[:, 0] - self.progress, -LAG_HOLD_CM), LAG_HOLD_CM)
+        lag = np.minimum(np.maximum(plan_d[:, LOOKUP_NOW] - self.progress, -LAG_HOLD_CM), LAG_HOLD_CM)
         self.lag_sum = np.minimum(np.maximum(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM), LAG_HOLD_CM)
-        fut_d = (self.progress[:, None] + (plan_d[:, 1:6] - plan_d[:, :1]) * gain[:, None]
+        fut_d = (self.progress[:, None] + (plan_d[:, LOOKUP_FUTURE] - plan_d[:, :1]) * gain[:, None]
                  + (lag + self.lag_sum)[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0))
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
         traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
-        side = -1j * SIDE_CM * traj_dir
-        hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36]
-        root_h = hs[:, 12:24].sum(1) * (1.0 / 12.0)
+        side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
+        hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
+        root_h = hs[:, layout.N_SAMPLES:2 * layout.N_SAMPLES].sum(1) * (1.0 / layout.N_SAMPLES)  # mean of the centre block
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec
         ld = traj_dir * ec
-        x[:, 0:12] = lp.real
-        x[:, 12:24] = lp.imag
-        x[:, 24:36] = ld.real
-        x[:, 36:48] = ld.imag
-        gait = x[:, 48:120].reshape(B, 6, 12)
-        gait[:, :, :6] = self.hist_gait[:, past].transpose(0, 2, 1)
-        gait[:, :, 6] = self.gait_now
-        gait[:, :, 7:] = plan_g[:, 1:6].transpose(0, 2, 1)
+        x[:, layout.X_TRAJ_X] = lp.real
+        x[:, layout.X_TRAJ_Z] = lp.imag
+        x[:, layout.X_TRAJ_DIR_X] = ld.real
+        x[:, layout.X_TRAJ_DIR_Z] = ld.imag
+        gait = x[:, layout.X_GAITS].reshape(B, layout.N_GAITS, layout.N_SAMPLES)
+        gait[:, :, layout.PAST] = self.hist_gait[:, past].transpose(0, 2, 1)
+        gait[:, :, layout.NOW] = self.gait_now
+        gait[:, :, layout.FUTURE] = plan_g[:, LOOKUP_FUTURE].transpose(0, 2, 1)
         # --- joints relative to the previous frame's root
         prev = (self.head - 1) % HISTORY
         pe = 1j / self.hist_dir[:, prev:prev + 1]  # exp(i*yaw_prev) = 1j / facing
         jl = (self.j_xz - self.hist_xz[:, prev:prev + 1]) * pe
         vl = self.v_xz * pe
-        x[:, 120:213:3] = jl.real
-        x[:, 121:213:3] = self.j_y - self.hist_h[:, prev:prev + 1]
-        x[:, 122:213:3] = jl.imag
-        x[:, 213:306:3] = vl.real
-        x[:, 214:306:3] = self.v_y
-        x[:, 215:306:3] = vl.imag
-        x[:, 306:342] = hs - root_h[:, None]
+        x[:, layout.X_JOINT_POS_X] = jl.real
+        x[:, layout.X_JOINT_POS_Y] = self.j_y - self.hist_h[:, prev:prev + 1]
+        x[:, layout.X_JOINT_POS_Z] = jl.imag
+        x[:, layout.X_JOINT_VEL_X] = vl.real
+        x[:, layout.X_JOINT_VEL_Y] = self.v_y
+        x[:, layout.X_JOINT_VEL_Z] = vl.imag
+        x[:, layout.X_HEIGHTS] = hs - root_h[:, None]
         # --- network
         t0 = time.perf_counter()
         y = self.net.evaluate(x, self.phase, self.mode)
         self.network_seconds += time.perf_counter() - t0
         # --- pose in the current root frame, blended with the previous pose moved by the velocities
         inv = 1.0 / ec
-        w_xz = (y[:, 32:125:3] + 1j * y[:, 34:125:3]) * inv + self.root[:, None]
-        w_y = y[:, 33:125:3] + root_h[:, None]
-        v_xz = (y[:, 125:218:3] + 1j * y[:, 127:218:3]) * inv
-        v_y = y[:, 126:218:3]
+        w_xz = (y[:, layout.Y_JOINT_POS_X] + 1j * y[:, layout.Y_JOINT_POS_Z]) * inv + self.root[:, None]
+        w_y = y[:, layout.Y_JOINT_POS_Y] + root_h[:, None]
+        v_xz = (y[:, layout.Y_JOINT_VEL_X] + 1j * y[:, layout.Y_JOINT_VEL_Z]) * inv
+        v_y = y[:, layout.Y_JOINT_VEL_Y]
         self.j_xz = (1 - JOINT_BLEND) * (self.j_xz + v_xz) + JOINT_BLEND * w_xz
         self.j_y = (1 - JOINT_BLEND) * (self.j_y + v_y) + JOINT_BLEND * w_y
         self.v_xz, self.v_y = v_xz, v_y
         record = {"root": self.root, "root_h": root_h, "yaw": self.yaw, "j_xz": self.j_xz, "j_y": self.j_y,
-                  "rot": y[:, Y_ROT], "contacts": y[:, Y_CONTACT], "phase": self.phase, "progress": self.progress,
+                  "rot": y[:, layout.Y_JOINT_ROT], "contacts": y[:, layout.Y_CONTACTS], "phase": self.phase, "progress": self.progress,
                   "gait": self.gait_now}
         # --- root: moved by the network's own velocity (reference post_render), kept near the path
         stand_amount = np.sqrt(np.sqrt(np.maximum(1.0 - self.gait_now[:, gaits.STAND], 0.0)))
-        new_root = self.root + (y[:, 0] + 1j * y[:, 1]) * inv[:, 0] * stand_amount
-        self.yaw = self.yaw - stand_amount * y[:, Y_TURN]
+        new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount
+        self.yaw = self.yaw - stand_amount * y[:, layout.Y_TURN]
         idx = np.minimum(np.maximum(self.path_idx[:, None] + self.project_window, 0), self.last_idx)
         cand = self.path_xz_flat.take(idx + self.path_base)
         diff = new_root[:, None] - cand
@@ -220,11 +220,11 @@ class Controller:
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
         self.progress = self.path_idx * self.b.path_spacing
-        self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, Y_DPHASE], TWO_PI)
+        self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan
-        hold = (plan_d[:, 6] - self.progress) > LAG_HOLD_CM
+        hold = (plan_d[:, LOOKUP_NEXT] - self.progress) > LAG_HOLD_CM
         self.tau = np.where(hold, self.tau, self.tau + 1)
-        self.gait_now = np.where(hold[:, None], plan_g[:, 0], plan_g[:, 6])
+        self.gait_now = np.where(hold[:, None], plan_g[:, LOOKUP_NOW], plan_g[:, LOOKUP_NEXT])
         # --- history
         self.head = (self.head + 1) % HISTORY
         self.hist_xz[:, self.head] = self.root
