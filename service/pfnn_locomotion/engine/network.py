@@ -12,7 +12,7 @@ import threading
 
 import numpy as np
 
-from . import onnx_export
+from . import layout, onnx_export
 from . import weights as weights_mod
 
 MODES = ("constant", "linear", "cubic")
@@ -62,7 +62,7 @@ def evaluate_reference(w: weights_mod.PFNNWeights, x: np.ndarray, phase_rad: np.
         per_row = [[(np.tensordot(coef[r], W, 1), coef[r] @ b) for W, b in cp.layers] for r in range(len(x))]
     else:
         raise ValueError(f"mode: unknown {mode!r}; use one of {MODES}")
-    out = np.empty((len(x), weights_mod.Y_DIM))
+    out = np.empty((len(x), layout.Y_DIM))
     xn = (x - w.Xmean) / w.Xstd
     for r, layers in enumerate(per_row):
         h = xn[r]
@@ -79,8 +79,8 @@ def _set_global_pool(threads: int) -> None:
     global _POOL_SET
     with _POOL_LOCK:
         if not _POOL_SET:
-            import onnxruntime.capi._pybind_state as C
-            C.set_global_thread_pool_sizes(threads, 1)
+            import onnxruntime as ort
+            ort.set_global_thread_pool_sizes(threads, 1)
             _POOL_SET = True
 
 
@@ -119,9 +119,15 @@ class Network:
     def weights_sha256(self) -> str:
         return self.weights.sha256
 
-    def _run(self, sess, feeds: dict) -> np.ndarray:
-        """One session call through I/O binding (half the cost of `run`). Bindings with their input and
-        output buffers are kept per thread, session and batch size, so a call only copies the inputs in."""
+    def _run(self, sess, feeds: dict[str, np.ndarray]) -> np.ndarray:
+        """One session call through I/O binding (half the cost of `run`): `feeds` maps input names to
+        float32 `[rows, ...]` arrays; returns `y[rows, 311]` float32 (a copy). Bindings with their input and
+        output buffers are kept per thread, session and batch size, so a call only copies the inputs in.
+
+        Only the public API (`io_binding`, `bind_cpu_input`, `bind_output`, `run_with_iobinding`): calling
+        the private `sess._sess.run_with_iobinding(binding._iobinding)` directly skips a few Python checks
+        but measured no faster (onnxruntime 1.32, batch 1, constant mode, phase advancing, 12 interleaved
+        runs of 2000 frames: public/private median 0.95-1.04 with 2 threads, 0.98-1.04 with 1, noise)."""
         rows = len(next(iter(feeds.values())))
         cache = getattr(self._local, "bindings", None)
         if cache is None:
@@ -132,7 +138,7 @@ class Network:
             if len(cache) > 256:
                 cache.clear()
             buffers = {name: np.empty(arr.shape, np.float32) for name, arr in feeds.items()}
-            out = np.empty((rows, weights_mod.Y_DIM), np.float32)
+            out = np.empty((rows, layout.Y_DIM), np.float32)
             binding = sess.io_binding()
             for name, buf in buffers.items():
                 binding.bind_cpu_input(name, buf)
@@ -141,7 +147,7 @@ class Network:
         binding, buffers, out = bound
         for name, arr in feeds.items():
             np.copyto(buffers[name], arr)
-        sess._sess.run_with_iobinding(binding._iobinding, None)
+        sess.run_with_iobinding(binding)
         return out.copy()
 
     def evaluate(self, x: np.ndarray, phase_rad: np.ndarray, mode: str = "constant") -> np.ndarray:
@@ -150,8 +156,8 @@ class Network:
             raise ValueError(f"mode: {mode!r} not loaded; loaded modes are {sorted(self.sessions)}")
         x = np.ascontiguousarray(x, np.float32)
         phase_rad = np.asarray(phase_rad, np.float64).reshape(-1)
-        if x.ndim != 2 or x.shape[1] != weights_mod.X_DIM or len(phase_rad) != len(x):
-            raise ValueError(f"x must be [B,{weights_mod.X_DIM}] with one phase per row; got {x.shape}, "
+        if x.ndim != 2 or x.shape[1] != layout.X_DIM or len(phase_rad) != len(x):
+            raise ValueError(f"x must be [B,{layout.X_DIM}] with one phase per row; got {x.shape}, "
                              f"{phase_rad.shape}")
         sessions = self.sessions[mode]
         if mode == "cubic":
@@ -166,7 +172,7 @@ class Network:
         if len(x) == 1:
             feeds = {"x": x} if mix is None else {"x": x, "mix2": mix}
             return self._run(sessions[int(groups[0])], feeds)
-        y = np.empty((len(x), weights_mod.Y_DIM), np.float32)
+        y = np.empty((len(x), layout.Y_DIM), np.float32)
         order = np.argsort(groups, kind="stable")
         sorted_groups = groups[order]
         starts = np.flatnonzero(np.r_[True, sorted_groups[1:] != sorted_groups[:-1]])

@@ -21,6 +21,7 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
+from . import layout
 from . import weights as weights_mod
 
 OPSET = 17
@@ -47,7 +48,7 @@ def _init(name, arr):
 
 
 def _model(nodes, inputs, inits, name):
-    y = helper.make_tensor_value_info("y", TensorProto.FLOAT, ["B", weights_mod.Y_DIM])
+    y = helper.make_tensor_value_info("y", TensorProto.FLOAT, ["B", layout.Y_DIM])
     graph = helper.make_graph(nodes, name, inputs, [y], initializer=inits)
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", OPSET)], producer_name="pfnn-locomotion")
     model.ir_version = 8
@@ -56,7 +57,7 @@ def _model(nodes, inputs, inits, name):
 
 
 def _x_input():
-    return helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", weights_mod.X_DIM])
+    return helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", layout.X_DIM])
 
 
 def constant_model(layers, name: str) -> onnx.ModelProto:

@@ -21,8 +21,9 @@ from typing import Callable
 
 import numpy as np
 
-N_BINS = 50
-X_DIM, Y_DIM, H_DIM = 342, 311, 512
+from .layout import H_DIM, X_DIM, Y_DIM
+
+N_BINS = 50  # phase bins in the release (bin i holds the weights at phase 2 pi i / 50)
 WEIGHT_FILES = [f"{name}_{i:03d}.bin" for i in range(N_BINS) for name in ("W0", "W1", "W2", "b0", "b1", "b2")]
 NORM_FILES = ["Xmean.bin", "Xstd.bin", "Ymean.bin", "Ystd.bin"]
 
