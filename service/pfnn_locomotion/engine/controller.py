@@ -8,7 +8,7 @@ Every array has a leading batch axis `B`; nothing loops over characters inside a
 Ground-plane points and directions are complex numbers `x + i*z`: with `e = exp(i*yaw)`, a world vector
 `v` is `v * e` in the root's frame and a local vector `l` is `l / e` in the world (yaw about +Y, the
 facing `(sin yaw, cos yaw)` is `1j / e`... see `facing()`). One complex multiply replaces a 2x2 rotation.
-Layouts follow `pfnn-runtime.md`: 12 trajectory samples at frame offsets -60..+50 (sample 6 is now).
+Vector layouts are `layout.py`'s: 12 trajectory samples at frame offsets -60..+50 (sample 6 is now).
 """
 
 from __future__ import annotations
@@ -164,7 +164,8 @@ class Controller:
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
         hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
-        root_h = hs[:, layout.N_SAMPLES:2 * layout.N_SAMPLES].sum(1) * (1.0 / layout.N_SAMPLES)  # mean of the centre block
+        n = layout.N_SAMPLES
+        root_h = hs[:, n:2 * n].sum(1) * (1.0 / n)  # the mean of the centre block
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec
@@ -203,8 +204,8 @@ class Controller:
         self.j_y = (1 - JOINT_BLEND) * (self.j_y + v_y) + JOINT_BLEND * w_y
         self.v_xz, self.v_y = v_xz, v_y
         record = {"root": self.root, "root_h": root_h, "yaw": self.yaw, "j_xz": self.j_xz, "j_y": self.j_y,
-                  "rot": y[:, layout.Y_JOINT_ROT], "contacts": y[:, layout.Y_CONTACTS], "phase": self.phase, "progress": self.progress,
-                  "gait": self.gait_now}
+                  "rot": y[:, layout.Y_JOINT_ROT], "contacts": y[:, layout.Y_CONTACTS], "phase": self.phase,
+                  "progress": self.progress, "gait": self.gait_now}
         # --- root: moved by the network's own velocity (reference post_render), kept near the path
         stand_amount = np.sqrt(np.sqrt(np.maximum(1.0 - self.gait_now[:, gaits.STAND], 0.0)))
         new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount

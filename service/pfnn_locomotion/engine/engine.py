@@ -291,12 +291,12 @@ class Engine:
             # other local rotation is relative to a parent that carries the same yaw). [4|3, 31, n]
             v = np.empty((3, 31, f.stop - f.start))
             v[...] = cat["rot"][f].reshape(-1, 31, 3).T
-            g_rot = quat.from_network_expmap_cm(v)
+            g_rot = quat.from_network_expmap_cmajor(v)
             xz = cat["j_xz"][f] * np.exp(1j * cat["yaw"][f])[:, None]  # x + iz turned by -yaw about +Y
             target = v  # reuse the buffer: network scale positions
             target[0], target[1], target[2] = xz.real.T, cat["j_y"][f].T, xz.imag.T
-            lf = sk_mod.global_to_local_cm(sk, sk_mod.fit_rotations_cm(sk, g_rot, target), out=local[..., f])
-            quat.yaw_mul_cm(cat["yaw"][f], lf[:, 0], out=lf[:, 0])
+            lf = sk_mod.global_to_local_cmajor(sk, sk_mod.fit_rotations_cmajor(sk, g_rot, target), out=local[..., f])
+            quat.yaw_mul_cmajor(cat["yaw"][f], lf[:, 0], out=lf[:, 0])
         use_ik = [i for i, p in enumerate(prepared) if p.spec.foot_ik]
         if use_ik:
             every = len(use_ik) == len(prepared)
@@ -334,9 +334,9 @@ class Engine:
             out_local = np.concatenate([s["local"] for s in series], -1)
         del local
         # Continuous quaternions per character, then one FK for everyone (unit scale, scaled after).
-        quat.make_continuous_cm(out_local, out_end - out_len)
+        quat.make_continuous_cmajor(out_local, out_end - out_len)
         out_scale = np.repeat([p.spec.scale for p in prepared], out_len)
-        _, rel = sk_mod.forward_kinematics_cm(sk, np.zeros((3, 1)), out_local, rotations=False)  # unit scale
+        _, rel = sk_mod.forward_kinematics_cmajor(sk, np.zeros((3, 1)), out_local, rotations=False)  # unit scale
         rel *= out_scale
         rel += np.concatenate([s["hips"] for s in series]).T[:, None]
         # One transposing copy each to the messages' float32 [N, 31, 3|4], then cheap slices.
@@ -467,7 +467,7 @@ def resample(series: dict, fps: int) -> dict:
     out = {}
     for key, val in series.items():
         if key == "local":
-            out[key] = quat.slerp_cm(val[..., i0], val[..., i0 + 1], f)
+            out[key] = quat.slerp_cmajor(val[..., i0], val[..., i0 + 1], f)
         else:
             ff = f.reshape((-1,) + (1,) * (val.ndim - 1))
             out[key] = val[i0] * (1 - ff) + val[i0 + 1] * ff

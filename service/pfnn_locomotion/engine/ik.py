@@ -18,17 +18,28 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import quat
+from . import layout, quat
 from . import skeleton as S
 
-CONTACT_THRESHOLD = 0.5
-FADE_FRAMES = 10
+CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
+FADE_FRAMES = 10  # a released hold fades out over a sixth of a second; chosen, not measured
+# Heel (ankle joint) and toe kept this far above the terrain. Chosen below the planted heights of mocap
+# (quality.md: heel 8-11 cm, toe 3-4.4) and above the penetration bounds quality.md counts (heel 5, toe 2),
+# so a planted foot is never lifted and a foot is never counted as through the ground.
 HEEL_CLEARANCE_CM = 6.0
 TOE_CLEARANCE_CM = 3.0
 NETWORK_TERRAIN_GAIN = 0.5  # share of the terrain's offset from the root height the network's feet already follow
 MAX_PITCH_RAD = np.radians(30.0)  # most a planted foot is pitched to follow the ground line
-# (hip, knee, heel, toe, heel contact index, toe contact index) per leg; contacts are [lh, lt, rh, rt].
-LEGS = ((S.HIP_L, S.KNEE_L, S.HEEL_L, S.TOE_L, 0, 1), (S.HIP_R, S.KNEE_R, S.HEEL_R, S.TOE_R, 2, 3))
+# Target pitches stay within arcsin(0.95) = 72 degrees of horizontal, where arcsin is still well conditioned
+# (a foot is never turned vertical); chosen, not measured.
+MAX_PITCH_SINE = 0.95
+# A leg is asked to reach at most this share of its full length (hip to knee to heel), so the two-joint
+# solve stays off the straight-leg singularity; the rest lowers the hips. Chosen, not measured.
+MAX_REACH = 0.995
+SPREAD_HALF_FRAMES = 3  # a terrain lift and a hip drop are spread over 2*3+1 frames (no pops); chosen
+# (hip, knee, heel, toe, heel contact column, toe contact column) per leg.
+LEGS = ((S.HIP_L, S.KNEE_L, S.HEEL_L, S.TOE_L, layout.CONTACT_HEEL_L, layout.CONTACT_TOE_L),
+        (S.HIP_R, S.KNEE_R, S.HEEL_R, S.TOE_R, layout.CONTACT_HEEL_R, layout.CONTACT_TOE_R))
 
 
 def _unit(v):
@@ -117,8 +128,8 @@ def foot_anchor_offsets(heel, toe, contacts, bounds=None):
     first = np.zeros(N, bool)
     first[[a for a, b in (bounds or [(0, N)]) if b > a]] = True
     off = np.zeros((N, 2, 3))
-    hc = contacts[:, [0, 2]] > CONTACT_THRESHOLD
-    tc = contacts[:, [1, 3]] > CONTACT_THRESHOLD
+    hc = contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD
+    tc = contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
     for leg in range(2):
         off[:, leg] = _leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first)
     off[..., 1] = 0.0
@@ -143,7 +154,7 @@ def pitch_to_ground(v, rise, weight):
     The change is limited to `MAX_PITCH_RAD` and scaled by `weight [...]` (1 while planted)."""
     L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
     old = np.arcsin(np.clip(v[..., 1] / L, -1.0, 1.0))
-    new = np.arcsin(np.clip((v[..., 1] + rise) / L, -0.95, 0.95))
+    new = np.arcsin(np.clip((v[..., 1] + rise) / L, -MAX_PITCH_SINE, MAX_PITCH_SINE))
     angle = weight * np.clip(new - old, -MAX_PITCH_RAD, MAX_PITCH_RAD)
     # A positive rotation about (v x up) lifts v.
     return quat.from_axis_angle(_unit(np.cross(v, [0.0, 1.0, 0.0])), angle)
@@ -170,7 +181,8 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
         # the heel (within MAX_PITCH_RAD) to follow the ground line between them. Twice: the pitch moves the
         # toe, and the locks are re-taken on the pitched toe (so the toe hold holds the real toe). Fades in
         # and out with the contact; nothing moves on flat ground.
-        on = (contacts[:, [0, 2]] > CONTACT_THRESHOLD) | (contacts[:, [1, 3]] > CONTACT_THRESHOLD)
+        on = ((contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD)
+              | (contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD))
         planted = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), on, bounds)
         for _ in range(2):
             ground_heel = heights_fn((heel + off)[..., [0, 2]])
@@ -196,13 +208,14 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
     # Keep heel and toe above the ground.
     lift = np.maximum(np.maximum(ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
                                  ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]), 0.0)
-    lift = _per_animation(lambda x: _spread(x, 3), lift, bounds)
+    lift = _per_animation(lambda x: _spread(x, SPREAD_HALF_FRAMES), lift, bounds)
     target_heel[..., 1] += lift
     # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).
     reach = np.stack([sk.bone_lengths_cm[knee] + sk.bone_lengths_cm[heel_j] for _, knee, heel_j, *_ in LEGS])
     hip_pos = g_pos[:, [S.HIP_L, S.HIP_R]]
-    excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - 0.995 * reach[None]
-    drop = _per_animation(lambda x: _spread(x, 3), np.maximum(excess.max(1, keepdims=True), 0.0), bounds)[:, 0]
+    excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - MAX_REACH * reach[None]
+    drop = _per_animation(lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0),
+                          bounds)[:, 0]
     # The feet's world orientations: animated, pitched to the ground while planted.
     feet_global = [quat.mul(pitch[:, leg], g_rot[:, heel_j]) for leg, (_, _, heel_j, *_) in enumerate(LEGS)]
     if np.any(drop > 0):
@@ -225,7 +238,7 @@ def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
         L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
         horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
         need = want > t[:, 1] + 1e-6
-        new_y = np.minimum(want - h[:, 1], 0.95 * L)
+        new_y = np.minimum(want - h[:, 1], MAX_PITCH_SINE * L)
         angle = np.where(need, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9)))
                          - np.arctan2(v[:, 1], horiz), 0.0)
         axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))

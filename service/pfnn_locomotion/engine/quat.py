@@ -12,10 +12,10 @@ def normalize(q):
 def mul(a, b):
     """Hamilton product `a * b` (apply b, then a) of quaternions `[..., 4]` (broadcasting)."""
     a, b = np.broadcast_arrays(np.asarray(a, np.float64), np.asarray(b, np.float64))
-    return np.moveaxis(mul_cm(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)), 0, -1)
+    return np.moveaxis(mul_cmajor(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)), 0, -1)
 
 
-def mul_cm(a, b, out=None):
+def mul_cmajor(a, b, out=None):
     """Hamilton product `a * b` of component-major arrays `[4, ...]` (each component contiguous: about
     twice as fast as `[..., 4]`, which `mul` wraps)."""
     aw, ax, ay, az = a
@@ -29,7 +29,7 @@ def mul_cm(a, b, out=None):
     return out
 
 
-def rotate_cm(q, v, out=None):
+def rotate_cmajor(q, v, out=None):
     """Rotate component-major vectors `v [3, ...]` (or `v [3]`) by `q [4, ...]`: `v + w t + u x t` with
     `t = 2 u x v`."""
     w, x, y, z = q
@@ -45,7 +45,7 @@ def rotate_cm(q, v, out=None):
     return out
 
 
-def mul_conj_cm(a, b, out=None):
+def mul_conj_cmajor(a, b, out=None):
     """`conj(a) * b` for component-major arrays `[4, ...]`: the rotation b relative to a (a's inverse folded
     into the signs, no conjugate copy)."""
     aw, ax, ay, az = a
@@ -59,7 +59,7 @@ def mul_conj_cm(a, b, out=None):
     return out
 
 
-def yaw_mul_cm(yaw_rad, q, out=None):
+def yaw_mul_cmajor(yaw_rad, q, out=None):
     """`yaw * q` (a rotation by `yaw_rad` about +Y, then `q`) for component-major `q [4, ...]` (a yaw has only w and y parts); `out` may be `q`."""
     c, s = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
     w, x, y, z = q
@@ -72,7 +72,7 @@ def yaw_mul_cm(yaw_rad, q, out=None):
     return out
 
 
-def from_network_expmap_cm(v, out=None):
+def from_network_expmap_cmajor(v, out=None):
     """`from_network_expmap` for component-major `v [3, ...]` -> `[4, ...]`.
 
     `(cos|v|, v sin|v|/|v|)` is a unit quaternion up to rounding already, so it is not normalised again."""
@@ -91,7 +91,7 @@ def from_network_expmap_cm(v, out=None):
     return out
 
 
-def between_cm(u, v):
+def between_cmajor(u, v):
     """The shortest rotation taking direction `u` to direction `v`, component-major `[3, ...]` -> `[4, ...]`
     (no exactly opposite vectors).
 
@@ -105,16 +105,16 @@ def between_cm(u, v):
     q[1] = u[1] * v[2] - u[2] * v[1]
     q[2] = u[2] * v[0] - u[0] * v[2]
     q[3] = u[0] * v[1] - u[1] * v[0]
-    return normalize_cm(q, out=q)
+    return normalize_cmajor(q, out=q)
 
 
-def normalize_cm(q, out=None):
+def normalize_cmajor(q, out=None):
     """Unit quaternions from component-major `q [4, ...]` (`out` may be `q`)."""
     inv = 1.0 / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return np.multiply(q, inv, out=out)
 
 
-def slerp_cm(a, b, t):
+def slerp_cmajor(a, b, t):
     """Spherical interpolation (shortest arc) from `a` to `b` by `t`, component-major `[4, ...]`, `t`
     broadcasting against `[...]`."""
     d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
@@ -126,10 +126,10 @@ def slerp_cm(a, b, t):
     safe = np.where(near, 1.0, s)
     wa = np.where(near, 1.0 - t, np.sin((1.0 - t) * theta) / safe)
     wb = np.where(near, t, np.sin(t * theta) / safe)
-    return normalize_cm(wa * a + wb * b)
+    return normalize_cmajor(wa * a + wb * b)
 
 
-def make_continuous_cm(q, starts=(0,)):
+def make_continuous_cmajor(q, starts=(0,)):
     """Flip signs along time, in place, so consecutive quaternions lie in one hemisphere (no DCC flips).
     `q [4, ..., T]` is component-major with time last and holds several animations back to back, each
     beginning at a frame in `starts`; each animation's first frame keeps its sign."""
@@ -159,7 +159,7 @@ def conj(q):
 def rotate(q, v):
     """Rotate vectors `v[...,3]` by `q[...,4]` (broadcasting)."""
     q, v = np.asarray(q, np.float64), np.asarray(v, np.float64)
-    return np.moveaxis(rotate_cm(np.moveaxis(q, -1, 0), np.moveaxis(v, -1, 0)), 0, -1)
+    return np.moveaxis(rotate_cmajor(np.moveaxis(q, -1, 0), np.moveaxis(v, -1, 0)), 0, -1)
 
 
 def from_axis_angle(axis, angle):
@@ -169,7 +169,7 @@ def from_axis_angle(axis, angle):
 
 def from_network_expmap(v):
     """The PFNN's rotation output `v[...,3]`: `w = cos|v|, xyz = v sin|v|/|v|`, identity below |v| = 0.01."""
-    return np.moveaxis(from_network_expmap_cm(np.moveaxis(np.asarray(v, np.float64), -1, 0)), 0, -1)
+    return np.moveaxis(from_network_expmap_cmajor(np.moveaxis(np.asarray(v, np.float64), -1, 0)), 0, -1)
 
 
 def to_matrix(q):

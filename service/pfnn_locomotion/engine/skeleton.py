@@ -15,14 +15,9 @@ from importlib import resources
 import numpy as np
 
 from . import quat
-
-N_JOINTS = 31
-LEG_JOINTS_END = 11  # joints 0..10: hips, both legs (all a foot IK needs)
-HEEL_L, TOE_L, HEEL_R, TOE_R = 4, 5, 9, 10
-HIP_L, KNEE_L, HIP_R, KNEE_R = 2, 3, 7, 8
-FOOT_JOINTS = (HEEL_L, TOE_L, HEEL_R, TOE_R)  # the order of the network's 4 contact outputs
-# Joints that sit on their parent or are finger stubs; they carry almost no weight in training.
-WEAK_JOINTS = (1, 6, 11, 14, 17, 21, 22, 23, 24, 28, 29, 30)
+# The joint indices are layout.py's; imported here too because callers know them as the skeleton's.
+from .layout import (FOOT_JOINTS, HEEL_L, HEEL_R, HIP_L, HIP_R, KNEE_L, KNEE_R, LEG_JOINTS_END,  # noqa: F401
+                     N_JOINTS, TOE_L, TOE_R, WEAK_JOINTS)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -83,11 +78,11 @@ def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=N
     if offsets is not None and offsets.ndim > 2:
         offsets = np.moveaxis(offsets, (-1, -2), (0, 1))
     root = np.moveaxis(np.broadcast_to(root_position, lead + (3,)), -1, 0)
-    g_rot, g_pos = forward_kinematics_cm(sk, root, loc, offsets, upto)
+    g_rot, g_pos = forward_kinematics_cmajor(sk, root, loc, offsets, upto)
     return np.moveaxis(g_rot, (0, 1), (-1, -2)), np.moveaxis(g_pos, (0, 1), (-1, -2))
 
 
-def forward_kinematics_cm(sk: Skeleton, root_position, local_rotation, offsets_cm=None, upto: int = N_JOINTS,
+def forward_kinematics_cmajor(sk: Skeleton, root_position, local_rotation, offsets_cm=None, upto: int = N_JOINTS,
                           rotations: bool = True):
     """`forward_kinematics` on component-major arrays: root `[3, ...]`, local rotations `[4, 31|upto, ...]`,
     offsets `[31,3]` or per frame `[3, 31, ...]` -> global rotations `[4, 31, ...]` and positions `[3, 31, ...]`.
@@ -106,12 +101,12 @@ def forward_kinematics_cm(sk: Skeleton, root_position, local_rotation, offsets_c
     for j in range(1, upto):
         p = sk.parents[j]
         if rotations or has_children[j]:
-            quat.mul_cm(g_rot[:, p], local_rotation[:, j], out=g_rot[:, j])
+            quat.mul_cmajor(g_rot[:, p], local_rotation[:, j], out=g_rot[:, j])
         off = offsets[:, j] if per_frame else offsets[j]
         if not per_frame and not off.any():
             g_pos[:, j] = g_pos[:, p]  # a joint sitting on its parent
             continue
-        quat.rotate_cm(g_rot[:, p], off, out=g_pos[:, j])
+        quat.rotate_cmajor(g_rot[:, p], off, out=g_pos[:, j])
         g_pos[:, j] += g_pos[:, p]
     return (g_rot if rotations else None), g_pos
 
@@ -119,16 +114,16 @@ def forward_kinematics_cm(sk: Skeleton, root_position, local_rotation, offsets_c
 def global_to_local(sk: Skeleton, global_rotation):
     """Local rotations `[...,31,4]` = inverse(parent global) * global; the root keeps its global rotation."""
     g = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-1, -2), (0, 1)))
-    return np.moveaxis(global_to_local_cm(sk, g), (0, 1), (-1, -2))
+    return np.moveaxis(global_to_local_cmajor(sk, g), (0, 1), (-1, -2))
 
 
-def global_to_local_cm(sk: Skeleton, g_rot, out=None):
+def global_to_local_cmajor(sk: Skeleton, g_rot, out=None):
     """`global_to_local` on component-major rotations `[4, 31, ...]` -> `[4, 31, ...]` (new, or `out`)."""
     local = np.empty(g_rot.shape) if out is None else out
     local[:, 0] = g_rot[:, 0]
     for j in range(1, N_JOINTS):
         out = local[:, j]
-        quat.normalize_cm(quat.mul_conj_cm(g_rot[:, sk.parents[j]], g_rot[:, j], out=out), out=out)
+        quat.normalize_cmajor(quat.mul_conj_cmajor(g_rot[:, sk.parents[j]], g_rot[:, j], out=out), out=out)
     return local
 
 
@@ -142,10 +137,10 @@ def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
     """
     g_rot = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-1, -2), (0, 1)))
     target = np.moveaxis(np.asarray(positions, np.float64), (-1, -2), (0, 1))
-    return np.moveaxis(fit_rotations_cm(sk, g_rot, target), (0, 1), (-1, -2))
+    return np.moveaxis(fit_rotations_cmajor(sk, g_rot, target), (0, 1), (-1, -2))
 
 
-def fit_rotations_cm(sk: Skeleton, g_rot, target):
+def fit_rotations_cmajor(sk: Skeleton, g_rot, target):
     """`fit_rotations_to_positions` on component-major arrays, in place: rotations `[4, 31, ...]` (float64,
     overwritten and returned), positions `[3, 31, ...]`."""
     fitted = {}  # FK positions of the joints fitted so far (the root is where the network put it)
@@ -162,16 +157,16 @@ def fit_rotations_cm(sk: Skeleton, g_rot, target):
         if parent >= 0:
             # Propagate the already-corrected parent so the joint's actual FK position is used.
             off = sk.rest_translation_cm[j]
-            fitted[j] = position(parent) + quat.rotate_cm(g_rot[:, parent], off) if off.any() else position(parent)
+            fitted[j] = position(parent) + quat.rotate_cmajor(g_rot[:, parent], off) if off.any() else position(parent)
         here = position(j)
         g_j = g_rot[:, j]
-        swings = [quat.between_cm(quat.rotate_cm(g_j, sk.rest_translation_cm[c]), target[:, c] - here)
+        swings = [quat.between_cmajor(quat.rotate_cmajor(g_j, sk.rest_translation_cm[c]), target[:, c] - here)
                   for c in kids]
         if len(swings) == 1:
             swing = swings[0]
         else:
             s = np.stack(swings, 0)
             s = s * np.where(np.sum(s * s[:1], 1, keepdims=True) < 0, -1.0, 1.0)
-            swing = quat.normalize_cm(s.mean(0))
-        quat.normalize_cm(quat.mul_cm(swing, g_j), out=g_j)
+            swing = quat.normalize_cmajor(s.mean(0))
+        quat.normalize_cmajor(quat.mul_cmajor(swing, g_j), out=g_j)
     return g_rot
