@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import numpy as np
 
-# Order of the network's 6 gait input blocks.
-STAND, WALK, JOG, CROUCH, JUMP, BUMP = range(6)
+from ..client import contract
+
+# Order of the network's gait input blocks (layout.X_GAITS; the sixth block is always 0).
+STAND, WALK, JOG, CROUCH, JUMP = range(5)
 NAMES = ("stand", "walk", "jog", "crouch", "jump")
 
 # Input weights per gait (6 blocks; the sixth is always 0, as in the reference runtime).
@@ -22,8 +24,8 @@ WEIGHTS = {
     "jump": np.array([0, 0, 1, 0, 1, 0], np.float64),  # a jump is taken from a jog
 }
 
-# cm per 60 fps frame at network scale (measured; see module docstring).
-NATURAL_SPEED = {"stand": 0.0, "walk": 1.76, "jog": 2.87, "crouch": 1.69, "jump": 2.81}
+# cm per 60 fps frame at network scale (measured; see module docstring). The contract's numbers.
+NATURAL_SPEED = contract.NATURAL_SPEED_CM_PER_FRAME
 # The network's own root speed (cm/frame) when shown a trajectory at ASKED_SPEEDS, per gait (the same run
 # of calibrate_speeds.py). Above its natural speed the network goes slower than it is asked; the engine
 # inverts this curve so a character asked for 1.1x jog really moves at 1.1x.
@@ -36,30 +38,47 @@ RESPONSE = {
 }
 
 
-def shown_speed(gait: str, wanted):
-    """The trajectory speed to show the network so that its root moves at `wanted` cm/frame (only near and
-    above the natural speed, where the curve is monotonic; slower speeds are shown as they are)."""
+# The inverse of RESPONSE is used only from this share of the natural speed up: below it the measured
+# curves are not monotonic (jog barely moves when shown 0.6-0.8 cm/frame; walk has a second, unstable
+# solution near 0.72, pfnn-runtime.md), so slower speeds are shown as they are. Chosen, not measured.
+INVERT_FROM = 0.8
+# The shown speed is never less than this share of the wanted one (where the inverted curve is flat, a
+# small dip in the measurements would otherwise show much less). Chosen, not measured.
+MIN_SHOWN_SHARE = 0.9
+
+
+def shown_speed(gait: str, wanted: np.ndarray | float) -> np.ndarray:
+    """The trajectory speed (cm/frame, same shape as `wanted`) to show the network so that its root moves
+    at `wanted` cm/frame (only from INVERT_FROM x the natural speed up, where the curve is monotonic;
+    slower speeds are shown as they are)."""
     got = np.maximum.accumulate(np.asarray(RESPONSE[gait]))
     wanted = np.asarray(wanted, np.float64)
     inv = np.interp(wanted, got, ASKED_SPEEDS)
-    return np.where(wanted >= 0.8 * NATURAL_SPEED[gait], np.maximum(inv, wanted * 0.9), wanted)
+    return np.where(wanted >= INVERT_FROM * NATURAL_SPEED[gait], np.maximum(inv, wanted * MIN_SHOWN_SHARE),
+                    wanted)
 
 
-# The range the engine may use to meet arrival frames, as a multiple of the natural speed.
+# The range the engine may use to meet arrival frames, as a multiple of the natural speed: within it the
+# measured response stays close to the asked speed (RESPONSE) and the feet do not slide badly (pfnn-runtime.md:
+# jog at 4-6 cm/frame skates 1.1-2.5 cm/frame). The bounds themselves were chosen, not measured.
 SPEED_SCALE_RANGE = (0.7, 1.3)
-# Range accepted for a segment's speed_scale.
-USER_SPEED_SCALE_RANGE = (0.5, 1.5)
+# Range accepted for a segment's speed_scale (the contract's).
+USER_SPEED_SCALE_RANGE = contract.USER_SPEED_SCALE_RANGE
 
-# How long a gait change takes (frames at 60 fps): about a third of a second.
+# How long a gait change takes (frames at 60 fps): about a third of a second. Measured with the numpy
+# prototype (pfnn-runtime.md): an instant switch raises the peak joint acceleration to 2.6-3.5x the steady
+# value, a linear ramp over 20 frames keeps it at 0.6-1.0x.
 TRANSITION_FRAMES = 20
-# Acceleration limit when starting and stopping, cm/frame^2.
+# Acceleration limit when starting and stopping, cm/frame^2 (walk speed is reached in about 35 frames,
+# 0.6 s); chosen, not measured.
 ACCELERATION = 0.05
 
 
 def proto_to_name(value: int) -> str | None:
     """`pb.Gait` enum value -> gait name, None for UNSPECIFIED/unknown."""
-    return {1: "stand", 2: "walk", 3: "jog", 4: "crouch", 5: "jump"}.get(int(value))
+    return contract.GAIT_BY_VALUE.get(int(value))
 
 
 def name_to_proto(name: str) -> int:
-    return {"stand": 1, "walk": 2, "jog": 3, "crouch": 4, "jump": 5}[name]
+    """Gait name -> `pb.Gait` enum value (KeyError for an unknown name)."""
+    return contract.GAITS[name]

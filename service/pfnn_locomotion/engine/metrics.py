@@ -8,33 +8,39 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import layout
 from .geometry.path import resample
 from .skeleton import FOOT_JOINTS, default_skeleton, forward_kinematics
 
-MOCAP_CONTACT_DISP2 = 0.15  # cm^2 per frame: a mocap foot joint slower than this is in contact
-HEEL_CLEAR, TOE_CLEAR = 5.0, 2.0  # penetration counts a heel below 5 cm, a toe below 2 cm
+MOCAP_CONTACT_DISP2 = 0.15  # cm^2 per frame: a mocap foot joint slower than this is in contact (quality.md)
+HEEL_CLEAR, TOE_CLEAR = 5.0, 2.0  # penetration counts a heel below 5 cm, a toe below 2 cm (quality.md)
+BVH_SCALE = 5.644  # the release's BVH offsets times this are the network's centimetres (pfnn-runtime.md)
 
 
 def mocap_contacts(joints: np.ndarray) -> np.ndarray:
-    """Contacts `[F,4]` of mocap from foot joint speeds (squared horizontal displacement below 0.15)."""
+    """Contacts `[F,4]` bool (FOOT_JOINTS order) of mocap joints `[F,31,3]` (cm) from foot joint speeds
+    (squared horizontal displacement below 0.15 cm^2 per frame)."""
     feet = joints[:, list(FOOT_JOINTS)][..., [0, 2]]
     d2 = np.sum(np.diff(feet, axis=0) ** 2, -1)
     return np.vstack([d2[:1], d2]) < MOCAP_CONTACT_DISP2
 
 
-def foot_skate(joints, contacts) -> dict:
-    """Mean horizontal displacement per frame of heels and toes while in contact, cm/frame."""
+def foot_skate(joints: np.ndarray, contacts: np.ndarray) -> dict:
+    """Mean horizontal displacement per frame of heels and toes while in contact: joints `[F,31,3]` (cm),
+    contacts `[F,4]` (> 0.5 is in contact) -> `{"heel", "toe"}` in cm/frame."""
     feet = joints[:, list(FOOT_JOINTS)][..., [0, 2]]
     disp = np.linalg.norm(np.diff(feet, axis=0), axis=-1)  # [F-1,4]
     c = np.asarray(contacts)[1:] > 0.5
     c = c & (np.asarray(contacts)[:-1] > 0.5)
-    heel = disp[:, [0, 2]][c[:, [0, 2]]]
-    toe = disp[:, [1, 3]][c[:, [1, 3]]]
+    heels, toes = layout.CONTACT_HEELS, layout.CONTACT_TOES
+    heel = disp[:, heels][c[:, heels]]
+    toe = disp[:, toes][c[:, toes]]
     return {"heel": float(heel.mean()) if heel.size else 0.0, "toe": float(toe.mean()) if toe.size else 0.0}
 
 
-def penetration(joints, heights_fn) -> dict:
-    """Largest depth of a heel/toe below terrain + clearance, and the share of frames with any."""
+def penetration(joints: np.ndarray, heights_fn) -> dict:
+    """Largest depth (cm) of a heel/toe below terrain + clearance, and the share of frames with any: joints
+    `[F,31,3]` (cm), `heights_fn(xz [F,2]) -> [F]` (cm) -> `{"max_cm", "frames_share"}`."""
     depth = []
     for j, clear in zip(FOOT_JOINTS, (HEEL_CLEAR, TOE_CLEAR, HEEL_CLEAR, TOE_CLEAR)):
         ground = heights_fn(joints[:, j, [0, 2]])
@@ -43,10 +49,11 @@ def penetration(joints, heights_fn) -> dict:
     return {"max_cm": float(max(depth.max(), 0.0)), "frames_share": float(np.mean((depth > 0).any(1)))}
 
 
-def float_height(joints, contacts, heights_fn) -> dict:
-    """Mean height above the terrain of contact-labelled heels and toes (mocap: heel 8-11, toe 3-4.4)."""
+def float_height(joints: np.ndarray, contacts: np.ndarray, heights_fn) -> dict:
+    """Mean height (cm) above the terrain of contact-labelled heels and toes (mocap: heel 8-11, toe 3-4.4):
+    joints `[F,31,3]`, contacts `[F,4]`, `heights_fn(xz [n,2]) -> [n]` -> `{"heel", "toe"}`."""
     out = {}
-    for name, idx in (("heel", (0, 2)), ("toe", (1, 3))):
+    for name, idx in (("heel", layout.CONTACT_HEELS), ("toe", layout.CONTACT_TOES)):
         vals = []
         for k in idx:
             j = FOOT_JOINTS[k]
@@ -57,8 +64,9 @@ def float_height(joints, contacts, heights_fn) -> dict:
     return out
 
 
-def path_deviation(root_xz, path_xz) -> dict:
-    """Horizontal distance from the root to the nearest point of the polyline: mean and max."""
+def path_deviation(root_xz: np.ndarray, path_xz: np.ndarray) -> dict:
+    """Horizontal distance from the root `[F,2]` to the nearest point of the polyline `[N,2]` (cm): mean and
+    max, `{"mean_cm", "max_cm"}`."""
     a, b = path_xz[:-1], path_xz[1:]
     ab = b - a
     L2 = np.maximum(np.sum(ab * ab, -1), 1e-12)
@@ -71,21 +79,22 @@ def path_deviation(root_xz, path_xz) -> dict:
     return {"mean_cm": float(best.mean()), "max_cm": float(best.max())}
 
 
-def max_yaw_step_deg(yaw_rad) -> float:
-    """Largest change of facing between consecutive frames, degrees."""
+def max_yaw_step_deg(yaw_rad: np.ndarray) -> float:
+    """Largest change of facing between consecutive frames of `yaw_rad [F]`, degrees."""
     d = np.diff(np.unwrap(yaw_rad))
     return float(np.degrees(np.abs(d)).max()) if len(d) else 0.0
 
 
-def joint_acceleration(joints) -> np.ndarray:
-    """Largest joint acceleration per frame `[F-2]`, cm/frame^2."""
+def joint_acceleration(joints: np.ndarray) -> np.ndarray:
+    """Largest joint acceleration per frame `[F-2]` of joints `[F,31,3]` (cm), cm/frame^2."""
     acc = joints[2:] - 2 * joints[1:-1] + joints[:-2]
     return np.linalg.norm(acc, axis=-1).max(-1)
 
 
-def transition_ratio(joints, gait_change_frames, window=30) -> float | None:
+def transition_ratio(joints: np.ndarray, gait_change_frames, window: int = 30) -> float | None:
     """Largest joint acceleration within `window` frames of a gait change over the largest in the steady
-    stretches around it (a robust max: the 99th percentile, so a single glitch does not decide)."""
+    stretches around it (a robust max: the 99th percentile, so a single glitch does not decide). Joints
+    `[F,31,3]` (cm), frame indices; None without a change or without steady frames."""
     if len(gait_change_frames) == 0:
         return None
     acc = joint_acceleration(joints)
@@ -97,18 +106,20 @@ def transition_ratio(joints, gait_change_frames, window=30) -> float | None:
     return float(np.percentile(acc[near], 99) / max(np.percentile(acc[~near], 99), 1e-9))
 
 
-def cadence_steps_per_s(contacts, fps=60) -> float:
-    """Steps per second from the touchdowns (heel or toe, whichever lands first) of both feet."""
+def cadence_steps_per_s(contacts: np.ndarray, fps: int = layout.INTERNAL_FPS) -> float:
+    """Steps per second from the touchdowns (heel or toe, whichever lands first) of both feet, contacts
+    `[F,4]` at `fps`."""
     c = np.asarray(contacts) > 0.5
     steps = 0
-    for k in (0, 2):
-        on = c[:, k] | c[:, k + 1]
+    for heel, toe in zip(layout.CONTACT_HEELS, layout.CONTACT_TOES):
+        on = c[:, heel] | c[:, toe]
         steps += int(np.sum(on[1:] & ~on[:-1]))
     return steps / (len(c) / fps)
 
 
-def bone_length_change(joints, parents) -> float:
-    """Largest relative change of any bone's length over the animation."""
+def bone_length_change(joints: np.ndarray, parents) -> float:
+    """Largest relative change of any bone's length (bones longer than 1 cm) over the animation, joints
+    `[F,31,3]` (cm), `parents [31]`; a ratio."""
     worst = 0.0
     for j in range(1, joints.shape[1]):
         L = np.linalg.norm(joints[:, j] - joints[:, parents[j]], axis=-1)
@@ -117,8 +128,9 @@ def bone_length_change(joints, parents) -> float:
     return worst
 
 
-def mocap_positions(names, parents, offsets_cm, root_cm, local_rot, scale=5.644):
-    """World joint positions of a release clip `[F,31,3]` in cm (offsets and root times 5.644)."""
+def mocap_positions(names, parents, offsets_cm, root_cm, local_rot, scale: float = BVH_SCALE) -> np.ndarray:
+    """World joint positions `[F,31,3]` in cm of a release clip: its joint `names`, `offsets_cm [J,3]`,
+    `root_cm [F,3]` (both BVH units, times `scale`), `local_rot [F,J,4]` in the clip's joint order."""
     sk = default_skeleton()
     order = [names.index(n) for n in sk.names]
     _, pos = forward_kinematics(sk, root_cm * scale, local_rot[:, order], np.asarray(offsets_cm)[order] * scale)
@@ -193,7 +205,7 @@ def crossing_frame(progress_cm, distance_cm: float) -> float | None:
     return float(i - 1 + (distance_cm - prog[i - 1]) / step) if step > 0 else float(i)
 
 
-def cadence_and_speed(root_xz, contacts, mask, fps: int = 60, min_frames: int = 30,
+def cadence_and_speed(root_xz, contacts, mask, fps: int = layout.INTERNAL_FPS, min_frames: int = 30,
                       debounce_frames: int = 3) -> dict | None:
     """Steps per second and mean horizontal root speed (m/s) over the frames in `mask [F]`, taken as
     contiguous stretches of at least `min_frames`; None when there are none. Contacts are debounced first
@@ -227,7 +239,7 @@ def distance_along_path(root_xz, path_xz, window_cm: float = 100.0) -> np.ndarra
     return out
 
 
-def fk_mismatch_cm(joints, local_rot, offsets_cm) -> float:
+def fk_mismatch_cm(joints: np.ndarray, local_rot: np.ndarray, offsets_cm: np.ndarray) -> float:
     """Largest distance between the returned joint positions `[F,31,3]` and FK of the returned local rotations
     `[F,31,4]` with the returned bone offsets `[31,3]` (rotations and positions must tell the same motion)."""
     _, pos = forward_kinematics(default_skeleton(), joints[:, 0], local_rot, offsets_cm)

@@ -12,15 +12,22 @@ import dataclasses
 
 import numpy as np
 
-from . import gaits
+from . import gaits, layout
 from .errors import RequestError
 from .geometry.path import EasedPath
 
+# Every plan begins standing this long (a fifth of a second) before it moves; chosen, not measured (the
+# history the network sees is standing already: the controller starts it standing for a full window).
 START_STAND_FRAMES = 12
+# Below this planned speed (cm/frame: starting and stopping) the future trajectory is shown as planned:
+# the measured response curves (gaits.RESPONSE) begin at 0.6. Chosen, not measured.
+MIN_COMPENSATED_SPEED = 0.3
 
 
 @dataclasses.dataclass
 class Segment:
+    """One gait segment along the eased path (distances in cm at network scale, frames at 60 fps)."""
+
     gait: str
     start_cm: float  # along the eased path
     end_cm: float
@@ -32,6 +39,8 @@ class Segment:
 
 @dataclasses.dataclass(frozen=True)
 class Plan:
+    """Per plan frame (60 fps): where along the eased path a character should be and its gait weights."""
+
     distance_cm: np.ndarray  # [T] target distance along the eased path per frame
     gait: np.ndarray  # [T,6] gait input weights per frame
     frames: int  # T
@@ -97,9 +106,11 @@ def _timeline(path, segments, scales, settle_frames):
 
 
 def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, field: str,
-               output_fps: int = 60) -> Plan:
-    """The per-frame plan of one character; raises RequestError when an arrival frame cannot be met
-    (the message counts in output frames at `output_fps`, as the request does)."""
+               output_fps: int = layout.INTERNAL_FPS) -> Plan:
+    """The per-frame plan of one character along `path` (its segments' distances on the eased path, cm),
+    ending with `settle_frames` of standing; raises RequestError, naming `field`, when an arrival frame
+    cannot be met (the message counts in output frames at `output_fps`, as the request does)."""
+    fps = layout.INTERNAL_FPS
     scales = np.ones(len(segments))
     lo, hi = gaits.SPEED_SCALE_RANGE
     prev_end_idx = -1
@@ -123,8 +134,8 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
             raise RequestError(
                 f"{field}.segments[{seg.index}].arrival_frame",
                 f"cannot be met within the gaits' natural speed range: the end of this segment can be reached "
-                f"between frames {t_lo * output_fps / 60:.0f} and {t_hi * output_fps / 60:.0f} (at {output_fps} fps), "
-                f"asked {target * output_fps / 60:.0f}; move the frame or change the gait")
+                f"between frames {t_lo * output_fps / fps:.0f} and {t_hi * output_fps / fps:.0f} (at {output_fps} fps), "
+                f"asked {target * output_fps / fps:.0f}; move the frame or change the gait")
         a, b = lo, hi
         for _ in range(30):  # bisection: arrival time decreases with speed
             c = 0.5 * (a + b)
@@ -146,7 +157,7 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
     onehot = np.stack([gaits.WEIGHTS[gaits.NAMES[n]] for n in names[which]])
     w = gaits.TRANSITION_FRAMES
     pad = np.concatenate([np.repeat(onehot[:1], w, 0), onehot, np.repeat(onehot[-1:], w, 0)])
-    c = np.cumsum(np.vstack([np.zeros((1, 6)), pad]), 0)
+    c = np.cumsum(np.vstack([np.zeros((1, layout.N_GAITS)), pad]), 0)
     smooth = (c[w:] - c[:-w]) / w  # box of w frames, centred (half before, half after)
     gait = smooth[w // 2: w // 2 + T]
     arrivals = {seg.index: float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
@@ -163,7 +174,7 @@ def _show_gain(distance: np.ndarray, gait: np.ndarray) -> np.ndarray:
     jog_like = np.where(gait[:, gaits.JUMP] > 0.5, gaits.shown_speed("jump", speed), gaits.shown_speed("jog", speed))
     shown = w[:, 0] * gaits.shown_speed("walk", speed) + w[:, 1] * jog_like + w[:, 2] * gaits.shown_speed("crouch", speed)
     total = w.sum(1)
-    gain = np.where((total > 1e-6) & (speed > 0.3), shown / np.maximum(total * speed, 1e-9), 1.0)
+    gain = np.where((total > 1e-6) & (speed > MIN_COMPENSATED_SPEED), shown / np.maximum(total * speed, 1e-9), 1.0)
     k = gaits.TRANSITION_FRAMES  # smoothed like the gaits, so the shown speed never jumps
     pad = np.pad(gain, (k // 2, k - k // 2 - 1), mode="edge")
     return np.convolve(pad, np.ones(k) / k, mode="valid")
