@@ -44,12 +44,12 @@ LOOKUP_INT = np.r_[0, FUTURE_OFFSETS, 1].astype(np.int64)
 LOOKUP_NOW, LOOKUP_FUTURE, LOOKUP_NEXT = 0, slice(1, 6), 6
 
 
-def heading(yaw):
+def heading(yaw: np.ndarray) -> np.ndarray:
     """`exp(i*yaw)`: multiply a world vector by it to get it in the frame of a root with that yaw."""
     return np.exp(1j * yaw)
 
 
-def facing(yaw):
+def facing(yaw: np.ndarray) -> np.ndarray:
     """The unit facing `(sin yaw, cos yaw)` as `x + i*z`."""
     return np.sin(yaw) + 1j * np.cos(yaw)
 
@@ -74,7 +74,11 @@ class Batch:
 class Controller:
     """State of B characters; `step()` advances all of them by one 60 fps frame and returns its record."""
 
-    def __init__(self, network, mode: str, batch: Batch, root_xz, root_yaw, joints_local_pos, joints_local_vel):
+    def __init__(self, network, mode: str, batch: Batch, root_xz: np.ndarray, root_yaw: np.ndarray,
+                 joints_local_pos: np.ndarray, joints_local_vel: np.ndarray):
+        """`network` a `network.Network`, `mode` one of its modes; per character the root `root_xz [B,2]`
+        (cm, network scale), `root_yaw [B]` (rad), and the pose local to that root: joint positions
+        `[B,31,3]` (cm, y above the ground) and velocities `[B,31,3]` (cm/frame)."""
         self.net = network
         self.mode = mode
         self.b = batch
@@ -123,7 +127,7 @@ class Controller:
         self.scale_col = batch.scale[:, None]
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
 
-    def heights(self, xz):
+    def heights(self, xz: np.ndarray) -> np.ndarray:
         """Terrain heights under network-scale points `xz` (complex, `[B, ...]`), in network scale."""
         sc = self.b.scale.reshape((-1,) + (1,) * (xz.ndim - 1))
         w = xz * sc
@@ -146,8 +150,11 @@ class Controller:
         dv = da + (db - da) * f
         return a + (b - a) * f, dv / np.abs(dv)
 
-    def step(self):
-        """Advance every character one frame. Returns the record of this frame (dict of [B,...] arrays)."""
+    def step(self) -> dict[str, np.ndarray]:
+        """Advance every character one frame. Returns the record of this frame, `[B,...]` arrays at network
+        scale: root (complex x+iz, cm), root_h (cm), yaw (rad), j_xz (complex [B,31]) and j_y ([B,31]) joint
+        world positions (cm), rot (the network's rotations [B,93]), contacts [B,4], phase (rad), progress
+        (cm along the eased path), gait [B,6]."""
         B, x = self.B, self.x
         e = heading(self.yaw)
         # --- trajectory: past from history, now = root, future from the path at the planned distances

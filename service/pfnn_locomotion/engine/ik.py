@@ -50,9 +50,12 @@ def _angle(u, v):
     return np.arccos(np.clip(np.sum(_unit(u) * _unit(v), -1), -1.0, 1.0))
 
 
-def two_joint(a, b, c, t, a_gr, b_gr, a_lr, b_lr, eps=0.01):
-    """Local rotations of joints a (hip) and b (knee) that bring c (heel) to t, keeping the leg's plane.
-    All arrays have a leading batch shape; positions `[...,3]`, rotations `[...,4]`."""
+def two_joint(a: np.ndarray, b: np.ndarray, c: np.ndarray, t: np.ndarray, a_gr: np.ndarray, b_gr: np.ndarray,
+              a_lr: np.ndarray, b_lr: np.ndarray, eps: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+    """Local rotations `[...,4]` of joints a (hip) and b (knee) that bring c (heel) to t, keeping the leg's
+    plane. Positions `[...,3]` (cm), `a_gr`, `b_gr` global and `a_lr`, `b_lr` local rotations `[...,4]`.
+    The hip-target distance is kept `eps` cm (chosen) inside the reachable range, so the triangle never
+    degenerates."""
     lab = np.linalg.norm(b - a, axis=-1)
     lcb = np.linalg.norm(b - c, axis=-1)
     lat = np.clip(np.linalg.norm(t - a, axis=-1), eps, lab + lcb - eps)
@@ -116,7 +119,8 @@ def _leg_offsets(heel, toe, hc, tc, first):
     return off
 
 
-def foot_anchor_offsets(heel, toe, contacts, bounds=None):
+def foot_anchor_offsets(heel: np.ndarray, toe: np.ndarray, contacts: np.ndarray,
+                        bounds: list[tuple[int, int]] | None = None) -> np.ndarray:
     """How far to move each foot, per frame, so its locked joint stays where it touched down.
 
     `heel`, `toe` `[N,2,3]` animated positions of both feet, `contacts [N,4]`; `bounds` splits the frames
@@ -147,7 +151,7 @@ def _planted_heights(heel_y, toe_y, ground_heel, ground_toe, ground_ref):
     return heel_y - heel_net, toe_y - toe_net
 
 
-def pitch_to_ground(v, rise, weight):
+def pitch_to_ground(v: np.ndarray, rise: np.ndarray, weight: np.ndarray) -> np.ndarray:
     """Rotations `[...,4]` pitching foot vectors `v [...,3]` (heel to toe) about the heel, in the foot's
     vertical plane, so the toe rises `rise [...]` cm more relative to the heel than in `v` (the terrain
     under the toe minus the terrain under the heel): the animated pitch is kept relative to the ground line.
@@ -160,8 +164,10 @@ def pitch_to_ground(v, rise, weight):
     return quat.from_axis_angle(_unit(np.cross(v, [0.0, 1.0, 0.0])), angle)
 
 
-def solve(sk, hips, local, contacts, heights_fn, bounds=None, ground_ref=None):
-    """Foot IK over whole animations. `hips [N,3]`, `local [N,31,4]`, `contacts [N,4]`,
+def solve(sk: S.Skeleton, hips: np.ndarray, local: np.ndarray, contacts: np.ndarray, heights_fn,
+          bounds: list[tuple[int, int]] | None = None,
+          ground_ref: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Foot IK over whole animations. `hips [N,3]` (cm), `local [N,31,4]`, `contacts [N,4]`,
     `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`,
     `ground_ref [N]` the ground height the network posed the feet against (its root height: the mean
     terrain height under the trajectory). Returns new (local rotations, hips)."""

@@ -41,7 +41,8 @@ def _elu(v):
 
 def evaluate_reference(w: weights_mod.PFNNWeights, x: np.ndarray, phase_rad: np.ndarray, mode: str,
                        control_points: weights_mod.ControlPoints | None = None) -> np.ndarray:
-    """float64 numpy forward pass of one mode (no folding, the formula of the paper), `[B,311]`."""
+    """float64 numpy forward pass of one mode (no folding, the formula of the paper): `x [B,342]`,
+    `phase_rad [B]` -> `y [B,311]`."""
     x = np.asarray(x, np.float64)
     phase_rad = np.asarray(phase_rad, np.float64)
     layers64 = [(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()]
@@ -96,6 +97,9 @@ class Network:
 
     def __init__(self, weights: str | os.PathLike | None = None, modes=MODES, threads: int | None = None,
                  progress=None):
+        """Load the weights (`weights_mod.resolve_weights_dir` order), export the ONNX models on first use
+        (`progress(done, total, name)` reports it) and open a session per model of each of `modes`;
+        `threads` sizes the shared pool (default `default_threads()`, only the first Network sets it)."""
         import onnxruntime as ort
 
         self.weights = weights_mod.load(weights)
@@ -117,6 +121,7 @@ class Network:
 
     @property
     def weights_sha256(self) -> str:
+        """sha256 of the loaded weights' values (`weights.PFNNWeights.sha256`)."""
         return self.weights.sha256
 
     def _run(self, sess, feeds: dict[str, np.ndarray]) -> np.ndarray:
@@ -190,7 +195,7 @@ _SHARED: dict[tuple, Network] = {}
 _SHARED_LOCK = threading.Lock()
 
 
-def shared_network(weights=None, modes=MODES) -> Network:
+def shared_network(weights: str | os.PathLike | None = None, modes=MODES) -> Network:
     """One Network per (weights directory, modes) per process."""
     key = (str(weights_mod.resolve_weights_dir(weights)), tuple(modes))
     with _SHARED_LOCK:

@@ -29,7 +29,8 @@ FORMAT_VERSION = 1
 LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
 
 
-def fold_normalisation(layers, Xmean, Xstd, Ymean, Ystd):
+def fold_normalisation(layers: list, Xmean: np.ndarray, Xstd: np.ndarray, Ymean: np.ndarray,
+                       Ystd: np.ndarray) -> list:
     """Fold `(x - Xmean)/Xstd` into layer 0 and `y*Ystd + Ymean` into layer 2 (float64 in, float64 out).
 
     `layers` is `[(W [..., out, in], b [..., out]) x 3]`; returns the same structure.
@@ -60,7 +61,7 @@ def _x_input():
     return helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", layout.X_DIM])
 
 
-def constant_model(layers, name: str) -> onnx.ModelProto:
+def constant_model(layers: list, name: str) -> onnx.ModelProto:
     """One bin: three Gemm layers with ELU between. `layers` = folded [(W [out,in], b [out]) x 3]."""
     nodes, inits, prev = [], [], "x"
     for k, (W, b) in enumerate(layers):
@@ -73,7 +74,7 @@ def constant_model(layers, name: str) -> onnx.ModelProto:
     return _model(nodes, [_x_input()], inits, name)
 
 
-def mixed_model(layers, n_points: int, coef_name: str, name: str) -> onnx.ModelProto:
+def mixed_model(layers: list, n_points: int, coef_name: str, name: str) -> onnx.ModelProto:
     """`n_points` weight sets side by side, mixed per row by `coef[B, n_points]`.
 
     `layers` = folded [(W [n, out, in], b [n, out]) x 3].
@@ -102,10 +103,12 @@ def mixed_model(layers, n_points: int, coef_name: str, name: str) -> onnx.ModelP
 
 
 def onnx_cache_dir(w: weights_mod.PFNNWeights) -> Path:
+    """The cache directory of these weights' models (keyed by format version and weights hash)."""
     return weights_mod.cache_dir() / "onnx" / f"v{FORMAT_VERSION}-{w.sha256[:16]}"
 
 
 def model_paths(out_dir: Path) -> dict[str, list[Path]]:
+    """Model files per mode in `out_dir`: 50 constant (by bin), 10 linear (by LINEAR_BINS pair), 1 cubic."""
     return {
         "constant": [out_dir / f"constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
         "linear": [out_dir / f"linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
@@ -117,6 +120,7 @@ def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict
     """Write every model into `out_dir` (atomically, file by file) plus an `export.json` description."""
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = model_paths(out_dir)
+    X = f"x[B,{layout.X_DIM}]"
     norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
     bins = fold_normalisation([(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()], *norm)
     jobs = []
@@ -139,7 +143,7 @@ def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict
         "format_version": FORMAT_VERSION, "opset": OPSET, "weights_sha256": w.sha256,
         "control_point_reconstruction_error": cp.max_abs_error,
         "linear_bins": LINEAR_BINS,
-        "inputs": {"constant": ["x[B,342]"], "linear": ["x[B,342]", "mix2[B,2]"], "cubic": ["x[B,342]", "coef[B,4]"]},
+        "inputs": {"constant": [X], "linear": [X, "mix2[B,2]"], "cubic": [X, "coef[B,4]"]},
     }, indent=1))
     return paths
 

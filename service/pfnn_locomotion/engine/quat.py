@@ -1,21 +1,26 @@
-"""Unit quaternions `(w, x, y, z)` over any leading shape, float64 numpy. Rotations act on column vectors."""
+"""Unit quaternions `(w, x, y, z)` over any leading shape, float64 numpy. Rotations act on column vectors.
+
+Two memory layouts: `[..., 4]` (the public shape) and component-major `[4, ...]` (functions named
+`*_cmajor`: each component a contiguous row, about twice as fast in the hot loops). `_cm` elsewhere in the
+engine means centimetres."""
 
 from __future__ import annotations
 
 import numpy as np
 
 
-def normalize(q):
+def normalize(q: np.ndarray) -> np.ndarray:
+    """Unit quaternions `[..., 4]` from `q [..., 4]`."""
     return q / np.linalg.norm(q, axis=-1, keepdims=True)
 
 
-def mul(a, b):
+def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product `a * b` (apply b, then a) of quaternions `[..., 4]` (broadcasting)."""
     a, b = np.broadcast_arrays(np.asarray(a, np.float64), np.asarray(b, np.float64))
     return np.moveaxis(mul_cmajor(np.moveaxis(a, -1, 0), np.moveaxis(b, -1, 0)), 0, -1)
 
 
-def mul_cmajor(a, b, out=None):
+def mul_cmajor(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Hamilton product `a * b` of component-major arrays `[4, ...]` (each component contiguous: about
     twice as fast as `[..., 4]`, which `mul` wraps)."""
     aw, ax, ay, az = a
@@ -29,7 +34,7 @@ def mul_cmajor(a, b, out=None):
     return out
 
 
-def rotate_cmajor(q, v, out=None):
+def rotate_cmajor(q: np.ndarray, v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Rotate component-major vectors `v [3, ...]` (or `v [3]`) by `q [4, ...]`: `v + w t + u x t` with
     `t = 2 u x v`."""
     w, x, y, z = q
@@ -45,7 +50,7 @@ def rotate_cmajor(q, v, out=None):
     return out
 
 
-def mul_conj_cmajor(a, b, out=None):
+def mul_conj_cmajor(a: np.ndarray, b: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """`conj(a) * b` for component-major arrays `[4, ...]`: the rotation b relative to a (a's inverse folded
     into the signs, no conjugate copy)."""
     aw, ax, ay, az = a
@@ -59,8 +64,9 @@ def mul_conj_cmajor(a, b, out=None):
     return out
 
 
-def yaw_mul_cmajor(yaw_rad, q, out=None):
-    """`yaw * q` (a rotation by `yaw_rad` about +Y, then `q`) for component-major `q [4, ...]` (a yaw has only w and y parts); `out` may be `q`."""
+def yaw_mul_cmajor(yaw_rad: np.ndarray, q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """`yaw * q` (`q`, then a rotation by `yaw_rad [...]` about +Y) for component-major `q [4, ...]` -> `[4, ...]`
+    (a yaw has only w and y parts); `out` may be `q`."""
     c, s = np.cos(0.5 * yaw_rad), np.sin(0.5 * yaw_rad)
     w, x, y, z = q
     if out is None:
@@ -72,7 +78,7 @@ def yaw_mul_cmajor(yaw_rad, q, out=None):
     return out
 
 
-def from_network_expmap_cmajor(v, out=None):
+def from_network_expmap_cmajor(v: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """`from_network_expmap` for component-major `v [3, ...]` -> `[4, ...]`.
 
     `(cos|v|, v sin|v|/|v|)` is a unit quaternion up to rounding already, so it is not normalised again."""
@@ -91,7 +97,7 @@ def from_network_expmap_cmajor(v, out=None):
     return out
 
 
-def between_cmajor(u, v):
+def between_cmajor(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """The shortest rotation taking direction `u` to direction `v`, component-major `[3, ...]` -> `[4, ...]`
     (no exactly opposite vectors).
 
@@ -108,13 +114,13 @@ def between_cmajor(u, v):
     return normalize_cmajor(q, out=q)
 
 
-def normalize_cmajor(q, out=None):
+def normalize_cmajor(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """Unit quaternions from component-major `q [4, ...]` (`out` may be `q`)."""
     inv = 1.0 / np.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
     return np.multiply(q, inv, out=out)
 
 
-def slerp_cmajor(a, b, t):
+def slerp_cmajor(a: np.ndarray, b: np.ndarray, t: np.ndarray | float) -> np.ndarray:
     """Spherical interpolation (shortest arc) from `a` to `b` by `t`, component-major `[4, ...]`, `t`
     broadcasting against `[...]`."""
     d = a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3]
@@ -129,7 +135,7 @@ def slerp_cmajor(a, b, t):
     return normalize_cmajor(wa * a + wb * b)
 
 
-def make_continuous_cmajor(q, starts=(0,)):
+def make_continuous_cmajor(q: np.ndarray, starts=(0,)) -> np.ndarray:
     """Flip signs along time, in place, so consecutive quaternions lie in one hemisphere (no DCC flips).
     `q [4, ..., T]` is component-major with time last and holds several animations back to back, each
     beginning at a frame in `starts`; each animation's first frame keeps its sign."""
@@ -152,27 +158,30 @@ def make_continuous_cmajor(q, starts=(0,)):
     return q
 
 
-def conj(q):
+def conj(q: np.ndarray) -> np.ndarray:
+    """The inverse of unit quaternions `[..., 4]` (the conjugate)."""
     return q * np.array([1.0, -1.0, -1.0, -1.0])
 
 
-def rotate(q, v):
+def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors `v[...,3]` by `q[...,4]` (broadcasting)."""
     q, v = np.asarray(q, np.float64), np.asarray(v, np.float64)
     return np.moveaxis(rotate_cmajor(np.moveaxis(q, -1, 0), np.moveaxis(v, -1, 0)), 0, -1)
 
 
-def from_axis_angle(axis, angle):
+def from_axis_angle(axis: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
+    """Quaternions `[..., 4]` rotating by `angle [...]` (radians) about unit `axis [..., 3]`."""
     h = 0.5 * np.asarray(angle, np.float64)[..., None]
     return np.concatenate([np.cos(h), axis * np.sin(h)], axis=-1)
 
 
-def from_network_expmap(v):
+def from_network_expmap(v: np.ndarray) -> np.ndarray:
     """The PFNN's rotation output `v[...,3]`: `w = cos|v|, xyz = v sin|v|/|v|`, identity below |v| = 0.01."""
     return np.moveaxis(from_network_expmap_cmajor(np.moveaxis(np.asarray(v, np.float64), -1, 0)), 0, -1)
 
 
-def to_matrix(q):
+def to_matrix(q: np.ndarray) -> np.ndarray:
+    """Rotation matrices `[..., 3, 3]` (acting on column vectors) of unit quaternions `[..., 4]`."""
     w, x, y, z = np.moveaxis(q, -1, 0)
     return np.stack([
         np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
@@ -181,7 +190,7 @@ def to_matrix(q):
     ], -2)
 
 
-def from_matrix(m):
+def from_matrix(m: np.ndarray) -> np.ndarray:
     """Rotation matrices `[...,3,3]` to quaternions (Shepperd's method, w >= 0)."""
     m = np.asarray(m, np.float64)
     tr = m[..., 0, 0] + m[..., 1, 1] + m[..., 2, 2]

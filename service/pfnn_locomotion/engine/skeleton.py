@@ -22,6 +22,8 @@ from .layout import (FOOT_JOINTS, HEEL_L, HEEL_R, HIP_L, HIP_R, KNEE_L, KNEE_R, 
 
 @dataclasses.dataclass(frozen=True)
 class Skeleton:
+    """The 31 joints: names, parents, rest local transforms (cm at network scale, quaternions w,x,y,z)."""
+
     names: tuple[str, ...]
     parents: np.ndarray  # [31] int, -1 for the root
     rest_translation_cm: np.ndarray  # [31,3] local offset from the parent
@@ -29,18 +31,21 @@ class Skeleton:
 
     @property
     def bone_lengths_cm(self) -> np.ndarray:
+        """`[31]` length of each joint's bone to its parent (0 for the root and joints on their parent)."""
         return np.linalg.norm(self.rest_translation_cm, axis=-1)
 
     def children(self, j: int) -> list[int]:
+        """Indices of the joints whose parent is `j`."""
         return [i for i in range(N_JOINTS) if self.parents[i] == j]
 
-    def rest_global(self):
+    def rest_global(self) -> tuple[np.ndarray, np.ndarray]:
         """Rest pose global rotations `[31,4]` and positions `[31,3]` (root at the origin of its rest offset)."""
         return forward_kinematics(self, self.rest_translation_cm[0], self.rest_rotation)
 
 
 @lru_cache(maxsize=1)
 def default_skeleton() -> Skeleton:
+    """The network's skeleton from the shipped `data/skeleton.json` (loaded once)."""
     data = json.loads(resources.files("pfnn_locomotion").joinpath("data/skeleton.json").read_text())
     return Skeleton(
         names=tuple(data["joint_names"]),
@@ -61,9 +66,10 @@ def frame_blocks(n: int, size: int | None = None) -> list[slice]:
     return [slice(a, min(a + size, n)) for a in range(0, n, size)]
 
 
-def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=None, upto: int = N_JOINTS):
-    """Global rotations `[...,31,4]` and positions `[...,31,3]` from the root (joint 0) world position
-    `[...,3]` and local rotations `[...,31,4]`; joint 0's local rotation is its global one.
+def forward_kinematics(sk: Skeleton, root_position: np.ndarray, local_rotation: np.ndarray,
+                       offsets_cm: np.ndarray | None = None, upto: int = N_JOINTS) -> tuple[np.ndarray, np.ndarray]:
+    """Global rotations `[...,31,4]` and positions `[...,31,3]` (cm) from the root (joint 0) world
+    position `[...,3]` (cm) and local rotations `[...,31,4]`; joint 0's local rotation is its global one.
 
     `offsets_cm` is `[31,3]` or per frame `[...,31,3]`; with `upto=k` only joints 0..k-1 are computed
     (the legs are joints 0-10), the rest of the output is left undefined."""
@@ -82,8 +88,9 @@ def forward_kinematics(sk: Skeleton, root_position, local_rotation, offsets_cm=N
     return np.moveaxis(g_rot, (0, 1), (-1, -2)), np.moveaxis(g_pos, (0, 1), (-1, -2))
 
 
-def forward_kinematics_cmajor(sk: Skeleton, root_position, local_rotation, offsets_cm=None, upto: int = N_JOINTS,
-                          rotations: bool = True):
+def forward_kinematics_cmajor(sk: Skeleton, root_position: np.ndarray, local_rotation: np.ndarray,
+                              offsets_cm: np.ndarray | None = None, upto: int = N_JOINTS,
+                              rotations: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
     """`forward_kinematics` on component-major arrays: root `[3, ...]`, local rotations `[4, 31|upto, ...]`,
     offsets `[31,3]` or per frame `[3, 31, ...]` -> global rotations `[4, 31, ...]` and positions `[3, 31, ...]`.
 
@@ -111,13 +118,13 @@ def forward_kinematics_cmajor(sk: Skeleton, root_position, local_rotation, offse
     return (g_rot if rotations else None), g_pos
 
 
-def global_to_local(sk: Skeleton, global_rotation):
+def global_to_local(sk: Skeleton, global_rotation: np.ndarray) -> np.ndarray:
     """Local rotations `[...,31,4]` = inverse(parent global) * global; the root keeps its global rotation."""
     g = np.ascontiguousarray(np.moveaxis(np.asarray(global_rotation, np.float64), (-1, -2), (0, 1)))
     return np.moveaxis(global_to_local_cmajor(sk, g), (0, 1), (-1, -2))
 
 
-def global_to_local_cmajor(sk: Skeleton, g_rot, out=None):
+def global_to_local_cmajor(sk: Skeleton, g_rot: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
     """`global_to_local` on component-major rotations `[4, 31, ...]` -> `[4, 31, ...]` (new, or `out`)."""
     local = np.empty(g_rot.shape) if out is None else out
     local[:, 0] = g_rot[:, 0]
@@ -127,7 +134,7 @@ def global_to_local_cmajor(sk: Skeleton, g_rot, out=None):
     return local
 
 
-def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
+def fit_rotations_to_positions(sk: Skeleton, global_rotation: np.ndarray, positions: np.ndarray) -> np.ndarray:
     """Adjust the network's global joint rotations so that FK with the skeleton's fixed bone offsets lands
     each single child exactly on its predicted position (bone lengths kept), and rotates multi-child joints
     by the average swing toward their children. Returns corrected global rotations `[...,31,4]`.
@@ -140,7 +147,7 @@ def fit_rotations_to_positions(sk: Skeleton, global_rotation, positions):
     return np.moveaxis(fit_rotations_cmajor(sk, g_rot, target), (0, 1), (-1, -2))
 
 
-def fit_rotations_cmajor(sk: Skeleton, g_rot, target):
+def fit_rotations_cmajor(sk: Skeleton, g_rot: np.ndarray, target: np.ndarray) -> np.ndarray:
     """`fit_rotations_to_positions` on component-major arrays, in place: rotations `[4, 31, ...]` (float64,
     overwritten and returned), positions `[3, 31, ...]`."""
     fitted = {}  # FK positions of the joints fitted so far (the root is where the network put it)

@@ -41,6 +41,7 @@ def cache_dir() -> Path:
 
 
 def cached_data_root() -> Path:
+    """Where `link` and `fetch` put the data root in the user cache."""
     return cache_dir() / "data"
 
 
@@ -108,6 +109,8 @@ def _sha256(path: Path) -> str:
 
 @dataclasses.dataclass
 class VerifyReport:
+    """Which manifest files under `root` matched their sha256, were missing or differed (relative paths)."""
+
     root: Path
     ok: list[str]
     missing: list[str]
@@ -115,6 +118,7 @@ class VerifyReport:
 
     @property
     def weights_ok(self) -> bool:
+        """True when every `network/pfnn/` file is present and matches."""
         bad = set(self.missing) | set(self.mismatched)
         return not any(p.startswith("network/pfnn/") for p in bad)
 
@@ -215,7 +219,8 @@ class PFNNWeights:
     Ystd: np.ndarray
     sha256: str
 
-    def layers(self):
+    def layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """`[(W [50,out,in], b [50,out]) x 3]`, the three layers' bins."""
         return [(self.W0, self.b0), (self.W1, self.b1), (self.W2, self.b2)]
 
 

@@ -58,19 +58,21 @@ class EasedPath:
 
     @property
     def length(self) -> float:
+        """Length of the eased path, cm."""
         return float(self.s[-1])
 
     @property
     def spacing(self) -> float:
+        """Distance between consecutive samples, cm (about SPACING_CM)."""
         return float(self.s[1] - self.s[0]) if len(self.s) > 1 else SPACING_CM
 
-    def to_eased(self, original_distance):
-        """Map distances along the user's path to distances along the eased path."""
+    def to_eased(self, original_distance: np.ndarray | float) -> np.ndarray:
+        """Map distances along the user's path (cm, any shape) to distances along the eased path (cm)."""
         return np.interp(original_distance, self.original_at, self.s)
 
 
 def ease(points_xz: np.ndarray, radius_cm: float) -> EasedPath:
-    """Resample and round the corners of a polyline within `radius_cm` of it."""
+    """Resample and round the corners of a polyline `[N,2]` (world x,z, cm) within `radius_cm` of it."""
     orig, s0 = resample(points_xz)
     half = int(round(radius_cm / SPACING_CM / 2))
     filtered = _box_filter(_box_filter(orig, half), half)
