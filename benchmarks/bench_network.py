@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion.engine import network
+from pfnn_locomotion.engine import layout, network
 from pfnn_locomotion.engine import weights as W
 
 WALK_PHASE_STEP = 2 * np.pi * 0.0146  # rad per frame at 1.75 steps/s (two steps per cycle)
@@ -41,7 +41,7 @@ def timeit(fn, seconds):
 def bound_fn(w, batch, width, rng):
     """numpy's float32 matmul chain with the shapes the model evaluates (weights pre-folded, one set)."""
     Ws = [np.ascontiguousarray(np.tile(Wk[0].T, (1, width))) for Wk, _ in w.layers()]
-    x = rng.standard_normal((batch, 342)).astype(np.float32)
+    x = rng.standard_normal((batch, layout.X_DIM)).astype(np.float32)
 
     def run():
         h = x @ Ws[0]
@@ -67,7 +67,7 @@ def main():
     rows = []
     for mode in network.MODES:
         for batch in [int(b) for b in args.batches.split(",")]:
-            x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((batch, 342))).astype(np.float32)
+            x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((batch, layout.X_DIM))).astype(np.float32)
             start = rng.uniform(0, 2 * np.pi, batch)
             bound = timeit(bound_fn(w, batch, WIDTH[mode], rng), args.seconds) / batch * 1e6
             for phase_kind in ("advancing", "held"):

@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from pfnn_locomotion.engine import network, onnx_export, quat
+from pfnn_locomotion.engine import layout, network, onnx_export, quat
 from pfnn_locomotion.engine import skeleton as S
 from pfnn_locomotion.engine import weights as W
 
@@ -23,7 +23,7 @@ def inputs(pfnn_weights):
     """A few hundred inputs: random around the training mean (0.5 std) and the neutral (Ymean) pose."""
     rng = np.random.default_rng(7)
     w = pfnn_weights
-    x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((300, 342))).astype(np.float32)
+    x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((300, layout.X_DIM))).astype(np.float32)
     x[:20] = w.Xmean  # the mean input: standing in the Ymean pose on flat ground
     phase = rng.uniform(0, 2 * np.pi, len(x))
     return x, phase
