@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import gaits, loop
+from . import gaits, layout, loop
 from . import skeleton as sk_mod
 from .errors import RequestError
 from .finish import finish_all
@@ -30,7 +30,7 @@ class Engine:
         self.limits = limits or Limits()
         self.skeleton = sk_mod.default_skeleton()
         y = self.network.weights.Ymean.astype(np.float64)
-        self.neutral_pos = y[32:125].reshape(31, 3)  # the mean pose, root-local, as the first frame's input
+        self.neutral_pos = y[layout.Y_JOINT_POS].reshape(layout.N_JOINTS, 3)  # the mean pose, root-local, as the first frame's input
         self.last_timing: dict[str, float] = {}
 
     @property

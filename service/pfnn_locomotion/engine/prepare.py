@@ -10,7 +10,7 @@ import dataclasses
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
-from . import gaits
+from . import gaits, layout
 from .errors import RequestError
 from .geometry import path as path_mod
 from .geometry import terrain as terrain_mod
@@ -50,7 +50,7 @@ def auto_corner_radius(spec: CharacterSpec) -> float:
 
 def facing_from_pose(pose: np.ndarray) -> float:
     """Yaw (rad) of a pose `[31,3]` from its hips and shoulders (left minus right is the character's +X)."""
-    across = (pose[17] - pose[24]) + (pose[2] - pose[7])
+    across = (pose[layout.LEFT_SHOULDER] - pose[layout.RIGHT_SHOULDER]) + (pose[layout.LEFT_UP_LEG] - pose[layout.RIGHT_UP_LEG])
     fwd = np.cross(across, [0.0, 1.0, 0.0])
     return float(np.arctan2(fwd[0], fwd[2]))
 

@@ -21,8 +21,9 @@ from typing import Callable
 
 import numpy as np
 
-N_BINS = 50
-X_DIM, Y_DIM, H_DIM = 342, 311, 512
+from .layout import H_DIM, X_DIM, Y_DIM
+
+N_BINS = 50  # phase bins in the release (bin i holds the weights at phase 2 pi i / 50)
 WEIGHT_FILES = [f"{name}_{i:03d}.bin" for i in range(N_BINS) for name in ("W0", "W1", "W2", "b0", "b1", "b2")]
 NORM_FILES = ["Xmean.bin", "Xstd.bin", "Ymean.bin", "Ystd.bin"]
 
@@ -40,6 +41,7 @@ def cache_dir() -> Path:
 
 
 def cached_data_root() -> Path:
+    """Where `link` and `fetch` put the data root in the user cache."""
     return cache_dir() / "data"
 
 
@@ -107,6 +109,8 @@ def _sha256(path: Path) -> str:
 
 @dataclasses.dataclass
 class VerifyReport:
+    """Which manifest files under `root` matched their sha256, were missing or differed (relative paths)."""
+
     root: Path
     ok: list[str]
     missing: list[str]
@@ -114,6 +118,7 @@ class VerifyReport:
 
     @property
     def weights_ok(self) -> bool:
+        """True when every `network/pfnn/` file is present and matches."""
         bad = set(self.missing) | set(self.mismatched)
         return not any(p.startswith("network/pfnn/") for p in bad)
 
@@ -214,7 +219,8 @@ class PFNNWeights:
     Ystd: np.ndarray
     sha256: str
 
-    def layers(self):
+    def layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """`[(W [50,out,in], b [50,out]) x 3]`, the three layers' bins."""
         return [(self.W0, self.b0), (self.W1, self.b1), (self.W2, self.b2)]
 
 
