@@ -12,6 +12,7 @@ Mesh preparation (`MeshTerrain(...)`, `to_heightfield`) takes an optional cooper
 
 from __future__ import annotations
 
+import threading
 from typing import Callable
 
 import numpy as np
@@ -104,6 +105,9 @@ DENSE_CELLS_PER_ENTRY = 4
 DENSE_MIN_CELLS = 1 << 12
 # cKDTree's node (ckdtreenode: 4 intp + 1 double + 4 pointers) in bytes, for the memory count.
 _KDTREE_NODE_BYTES = 72
+# A k-d tree not built yet, per vertex: points 16 B + indices 8 B + heights 8 B + nodes (measured 84,031
+# nodes for 501,264 points at leafsize 16, i.e. 0.17 per point, x 72 B = 12 B), rounded up.
+_KDTREE_BYTES_PER_POINT = 48
 
 
 def _never():
@@ -187,11 +191,12 @@ class MeshTerrain:
     answer and are not indexed.
 
     Off the mesh the answer is `off_mesh_height_cm`, or when None the height of the nearest vertex in (x, z)
-    (of vertices sharing an (x, z), the highest), from a k-d tree over the distinct (x, z) positions.
+    (of vertices sharing an (x, z), the highest), from a k-d tree over the distinct (x, z) positions, built
+    at the first off-mesh query.
 
-    `check` (optional, no arguments) is called between bounded steps of the preparation (every
-    `CHECK_TRIANGLES` triangles indexed, and between the sort and k-d tree steps) and may raise to abandon
-    it; the exception propagates unchanged.
+    `check` (optional, no arguments) is called between bounded steps of the indexing (every
+    `CHECK_TRIANGLES` triangles, and around each level's sort) and may raise to abandon it; the exception
+    propagates unchanged. `heights(..., check=)` and `to_heightfield(..., check=)` take the same hook.
     """
 
     kind = "mesh"
@@ -230,14 +235,17 @@ class MeshTerrain:
         for lv in np.unique(level):
             check()
             self.levels.append(_GridLevel(self.lo, span, self.cell * 2.0 ** lv, live[level == lv], lo, hi, check))
+        # The nearest-vertex k-d tree is built at the first off-mesh query (under a lock: a cached sampler is
+        # shared by threads); `nbytes` counts it from the start so a cache's memory budget holds.
         self._tree = None
-        if off_mesh_height_cm is None:
-            self._build_nearest(check)
+        self._tree_lock = threading.Lock()
 
     def _build_nearest(self, check):
         """The k-d tree over distinct vertex (x, z) positions (first-occurrence order, so a mesh without
-        duplicates gets the same tree as before), with the highest y at each position."""
+        duplicates gets the same tree as before), with the highest y at each position. Duplicates matter:
+        cKDTree cannot split equal points, so 1M copies of one vertex made every query scan all of them."""
         from scipy.spatial import cKDTree
+        check = check or _never
         xz = self.v[:, [0, 2]]
         order = np.lexsort((xz[:, 1], xz[:, 0]))
         s = xz[order]
@@ -248,13 +256,15 @@ class MeshTerrain:
         top = np.maximum.reduceat(self.v[order, 1], starts)
         keep = np.argsort(first)
         check()
-        self._tree_y = top[keep]
-        self._tree = cKDTree(xz[first[keep]])
+        tree_y = top[keep]
+        tree = cKDTree(xz[first[keep]])
         check()
+        return tree, tree_y
 
-    def _nearest_vertex_heights(self, xz):
-        if self._tree is None:  # only when off_mesh_height_cm was given and then changed to None
-            self._build_nearest(_never)
+    def _nearest_vertex_heights(self, xz, check=None):
+        with self._tree_lock:
+            if self._tree is None:
+                self._tree, self._tree_y = self._build_nearest(check)
         _, idx = self._tree.query(xz)
         return self._tree_y[idx]
 
@@ -266,6 +276,8 @@ class MeshTerrain:
         if self._tree is not None:
             n += int(self._tree.data.nbytes + self._tree.indices.nbytes + self._tree_y.nbytes
                      + self._tree.size * _KDTREE_NODE_BYTES)
+        elif self.off_mesh_height_cm is None:  # not built yet: what it will take at most
+            n += len(self.v) * _KDTREE_BYTES_PER_POINT
         return n
 
     def heights(self, xz, chunk: int = 1 << 18, check: Callable[[], None] | None = None):
@@ -296,7 +308,7 @@ class MeshTerrain:
             if self.off_mesh_height_cm is not None:
                 out[miss] = self.off_mesh_height_cm
             else:
-                out[miss] = self._nearest_vertex_heights(q[miss])
+                out[miss] = self._nearest_vertex_heights(q[miss], check)
         return out
 
     def _test(self, q, out, s, start, count, cell_tris):
