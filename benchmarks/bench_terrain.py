@@ -33,13 +33,13 @@ def sine_mesh(triangles: int, size: float = 20000.0):
 
 def attack_mesh(small: int = 1001, huge: int = 8, seed: int = 0):
     """Issue 13's 42 KB upload: `small` triangles with 1 cm legs scattered over +-500 cm (heights 0..0.5),
-    plus `huge` triangles with corners at +-1e6 cm (flat, at heights 5, 6, ...). Returns (vertices [V,3] cm,
-    indices [T,3])."""
+    plus `huge` triangles with corners at +-1e6 cm (flat, below them at heights -5, -6, ...). Returns
+    (vertices [V,3] cm, indices [T,3])."""
     rng = np.random.default_rng(seed)
     base = rng.uniform(-500, 500, (small, 1, 3)) * [1, 0, 1]
     tris = base + np.array([[0, 0, 0], [1, 0.5, 0], [0, 0.2, 1]])
     r = 1e6
-    big = [[[-r, 5 + k, -r * (1 if k % 2 else -1)], [r, 5 + k, -r], [k, 5 + k, r]] for k in range(huge)]
+    big = [[[-r, -5 - k, -r * (1 if k % 2 else -1)], [r, -5 - k, -r], [k, -5 - k, r]] for k in range(huge)]
     v = np.concatenate([tris.reshape(-1, 3), np.array(big, float).reshape(-1, 3)])
     return v, np.arange(len(v)).reshape(-1, 3)
 

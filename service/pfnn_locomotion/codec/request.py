@@ -25,6 +25,7 @@ class Limits:
     max_frames: int = 36_000  # per character at 60 fps (10 minutes)
     max_path_points: int = 200_000
     max_mesh_triangles: int = 2_000_000
+    max_mesh_vertices: int = 6_000_000  # 3 x max_mesh_triangles: an unshared triangle list
     max_message_bytes: int = 256 * 1024 * 1024
     max_concurrent_jobs: int = 4
     max_cached_terrains: int = 16

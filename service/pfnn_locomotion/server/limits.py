@@ -47,15 +47,34 @@ def terrain_triangles(terrain: pb.Terrain) -> int:
     return 0
 
 
+def terrain_vertices(terrain: pb.Terrain) -> int:
+    """Vertices a terrain message stands for, from its field sizes alone: a mesh's (x, y, z) triples (a
+    partial last one counts), a heightfield's rows x cols samples."""
+    kind = terrain.WhichOneof("kind")
+    if kind == "mesh":
+        return (len(terrain.mesh.vertices_cm) + 2) // 3
+    if kind == "heightfield":
+        return max(terrain.heightfield.rows, 0) * max(terrain.heightfield.cols, 0)
+    return 0
+
+
 def check_terrain_size(terrain: pb.Terrain, limits: Limits, field: str = "terrain") -> int:
-    """The terrain's triangle count; ServiceError RESOURCE_EXHAUSTED past `max_mesh_triangles`."""
+    """The terrain's triangle count; ServiceError RESOURCE_EXHAUSTED past `max_mesh_triangles` triangles or
+    `max_mesh_vertices` vertices (both bound the memory and time of building its sampler)."""
+    kind = terrain.WhichOneof("kind")
     triangles = terrain_triangles(terrain)
     if triangles > limits.max_mesh_triangles:
-        kind = terrain.WhichOneof("kind")
         raise ServiceError("RESOURCE_EXHAUSTED",
                            f"{field}.{kind}: {triangles} triangles is over this server's limit of "
                            f"{limits.max_mesh_triangles}; decimate the ground mesh or send a coarser "
                            f"heightfield")
+    vertices = terrain_vertices(terrain)
+    if vertices > limits.max_mesh_vertices:
+        what = "vertices_cm" if kind == "mesh" else "heights_cm"
+        raise ServiceError("RESOURCE_EXHAUSTED",
+                           f"{field}.{kind}.{what}: {vertices} vertices is over this server's limit of "
+                           f"{limits.max_mesh_vertices}; weld duplicate vertices, decimate the ground mesh "
+                           f"or send a coarser heightfield")
     return triangles
 
 

@@ -32,7 +32,7 @@ from .auth import TokenInterceptor, load_token
 from .limits import RETRY_AFTER_KEY, JobSlots, ServiceError, check_request_size, check_terrain_size, \
     limits_proto
 from .metrics import Metrics, log_event
-from .terrain_cache import TerrainCache
+from .terrain_cache import DEFAULT_TERRAIN_CACHE_BYTES, TerrainCache
 from ..codec.request import Limits
 
 SERVICE_NAME = pb.DESCRIPTOR.services_by_name["Locomotion"].full_name
@@ -261,10 +261,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-frames", type=int, default=d.max_frames, help="frames per character at 60 fps")
     p.add_argument("--max-path-points", type=int, default=d.max_path_points, help="path points per character")
     p.add_argument("--max-mesh-triangles", type=int, default=d.max_mesh_triangles, help="terrain triangles")
+    p.add_argument("--max-mesh-vertices", type=int, default=d.max_mesh_vertices, help="terrain vertices")
     p.add_argument("--max-message-mb", type=float, default=d.max_message_bytes / 2**20,
                    help="largest request or response message, MiB")
     p.add_argument("--cached-terrains", type=int, default=d.max_cached_terrains,
                    help="uploaded terrains kept (LRU)")
+    p.add_argument("--terrain-cache-mb", type=float, default=DEFAULT_TERRAIN_CACHE_BYTES / 2**20,
+                   help="memory for uploaded terrains, MiB: messages plus built samplers (LRU past it)")
     p.add_argument("--metrics-port", type=int, help="serve Prometheus /metrics on this port (0: a free one)")
     p.add_argument("--metrics-host", default="127.0.0.1", help="address of the metrics endpoint")
     p.add_argument("--health-port", type=int,
@@ -286,6 +289,7 @@ def is_loopback(host: str) -> bool:
 def limits_from_args(args) -> Limits:
     return Limits(max_characters=args.max_characters, max_frames=args.max_frames,
                   max_path_points=args.max_path_points, max_mesh_triangles=args.max_mesh_triangles,
+                  max_mesh_vertices=args.max_mesh_vertices,
                   max_message_bytes=int(args.max_message_mb * 2**20), max_concurrent_jobs=args.max_concurrent,
                   max_cached_terrains=args.cached_terrains)
 
