@@ -181,3 +181,21 @@ def test_the_cache_counts_bytes_evicts_the_least_recent_and_refuses_what_cannot_
     assert err.value.code == "RESOURCE_EXHAUSTED"
     assert "--terrain-cache-mb" in str(err.value) and "decimate" in str(err.value)
     assert len(cache) == 2  # a refusal evicts nothing
+
+
+def test_a_deep_stack_of_triangles_is_tested_in_bounded_batches_with_the_same_answer(monkeypatch):
+    rng = np.random.default_rng(10)
+    n = 300
+    centre = rng.uniform(-50, 50, (n, 1, 3))
+    v = (centre + rng.uniform(-1, 1, (n, 3, 3)) * [400, 30, 400]).reshape(-1, 3)  # all overlap the middle
+    tris = np.arange(len(v)).reshape(-1, 3)
+    mesh = MeshTerrain(v, tris)
+    assert mesh.max_candidates > 100
+    q = rng.uniform(-100, 100, (2000, 2))
+    whole = mesh.heights(q)
+    monkeypatch.setattr(terrain_mod, "MAX_PAIRS", 1000)  # many batches, some of a single query
+    check, calls = counting_check()
+    assert np.array_equal(mesh.heights(q, check=check), whole)
+    assert len(calls) >= 2000 * 100 // 1000
+    on = np.isfinite(brute_force(v, tris, q[:200]))
+    assert np.abs(whole[:200][on] - brute_force(v, tris, q[:200])[on]).max() < 1e-6

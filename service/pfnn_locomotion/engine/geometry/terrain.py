@@ -178,6 +178,11 @@ class _GridLevel:
     def nbytes(self) -> int:
         return int(self.tris.nbytes + self.cell_start.nbytes + (0 if self.dense else self.keys.nbytes))
 
+    @property
+    def max_cell_triangles(self) -> int:
+        """The longest triangle list of a cell on this level."""
+        return int(np.diff(self.cell_start).max(initial=0))
+
 
 class MeshTerrain:
     """A triangle mesh `vertices_cm [V,3]`, `indices [T,3]`; height = highest surface under the point.
@@ -267,6 +272,12 @@ class MeshTerrain:
                 self._tree, self._tree_y = self._build_nearest(check)
         _, idx = self._tree.query(xz)
         return self._tree_y[idx]
+
+    @property
+    def max_candidates(self) -> int:
+        """At most this many triangles are tested per query point (the longest cell lists, summed over the
+        levels): a stack of overlapping triangles makes each query cost this much, whatever the index."""
+        return sum(lv.max_cell_triangles for lv in self.levels)
 
     @property
     def nbytes(self) -> int:
