@@ -9,14 +9,14 @@ import tracemalloc
 
 import numpy as np
 import pytest
-
-from benchmarks.bench_terrain import attack_mesh, duplicate_vertex_mesh
 from pfnn_locomotion.codec.request import Limits
 from pfnn_locomotion.engine.geometry import terrain as terrain_mod
 from pfnn_locomotion.engine.geometry.terrain import MeshTerrain, to_heightfield
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.server.limits import ServiceError, check_terrain_size
 from pfnn_locomotion.server.terrain_cache import TerrainCache
+
+from benchmarks.bench_terrain import attack_mesh, duplicate_vertex_mesh
 from tests.test_terrain import brute_force, grid_mesh
 
 
@@ -160,8 +160,9 @@ def test_terrain_size_counts_vertices_too():
 
 
 def test_the_cache_counts_bytes_evicts_the_least_recent_and_refuses_what_cannot_fit():
-    msgs = [mesh_message(*grid_mesh(lambda x, z: k + 0 * x, n=20)) for k in range(4)]
-    samplers = [MeshTerrain(*grid_mesh(lambda x, z: k + 0 * x, n=20)) for k in range(4)]
+    meshes = [grid_mesh(lambda x, z, k=k: k + 0 * x, n=20) for k in range(4)]
+    msgs = [mesh_message(*m) for m in meshes]
+    samplers = [MeshTerrain(*m) for m in meshes]
     one = msgs[0].ByteSize() + samplers[0].nbytes
     assert samplers[0].nbytes > 10 * msgs[0].ByteSize() > 0  # the built arrays dominate
     cache = TerrainCache(capacity=100, max_bytes=int(2.5 * one))

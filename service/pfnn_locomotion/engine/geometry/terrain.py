@@ -13,7 +13,7 @@ Mesh preparation (`MeshTerrain(...)`, `to_heightfield`) takes an optional cooper
 from __future__ import annotations
 
 import threading
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -92,10 +92,15 @@ def load_reference_heightmap(path) -> HeightfieldTerrain:
 
 
 # Mesh indexing and sampling work in bounded steps; `check()` (when given) runs between them.
-CHECK_TRIANGLES = 1 << 16  # triangles indexed per step: ~9 cell entries each, ~10 ms of numpy per step
-CHECK_CELLS = 1 << 16  # heightfield samples rasterised per step (a band of rows): ~15 ms on a 1M-triangle mesh
-# Candidate (query, triangle) pairs evaluated at once: ~120 B of temporaries each, so ~130 MB at most; the
-# old per-query chunking (2^18 queries) produced ~1M pairs on the 1M-triangle benchmark mesh, the same size.
+# Triangles indexed per step: at most 9 cell entries each; measured ~12 ms a step on the 1M-triangle
+# benchmark mesh (16 steps of its ~0.2 s grid build).
+CHECK_TRIANGLES = 1 << 16
+# Heightfield samples rasterised per step (a band of rows): measured ~70 ms a step on the 1M-triangle
+# benchmark mesh (4M samples in 4.2 s).
+CHECK_CELLS = 1 << 16
+# Candidate (query, triangle) pairs evaluated at once: measured 109 MiB peak for 100k queries on 2,000
+# stacked triangles (130M pairs in batches); the old per-query chunking (2^18 queries) produced ~1M pairs
+# on the 1M-triangle benchmark mesh, the same batch size, so normal meshes keep their memory.
 MAX_PAIRS = 1 << 20
 # Grid coordinates stay below 2^30 cells per axis so a cell key (z * nx + x) fits int64 with room to spare.
 MAX_CELLS_PER_AXIS = 1 << 30
@@ -189,11 +194,11 @@ class MeshTerrain:
 
     Acceleration: a hierarchical uniform grid. Level 0's cell is 1.5x the median triangle's (x, z) extent;
     level L's is 2^L times that. Each triangle goes to the first level whose cell is at least as wide as its
-    bounding box, so it is listed in at most 9 cells whatever its size: memory and build time are O(T log T)
-    in the triangle count, independent of how large the triangles are. A level's cell table is dense when
-    that costs O(entries), else a sorted key list. A query looks up its cell on each non-empty level (normal
-    meshes: one or two levels) and tests the listed triangles. Degenerate triangles (zero area in x, z) never
-    answer and are not indexed.
+    bounding box, so it is listed in at most 9 cells whatever its size: memory is O(T) and build time
+    O(T log T) in the triangle count, independent of how large the triangles are. A level's cell table is
+    dense when that costs O(entries), else a sorted key list. A query looks up its cell on each non-empty
+    level (at most 31; normal meshes: one or two) and tests the listed triangles (`max_candidates` at most).
+    Degenerate triangles (zero area in x, z) never answer and are not indexed.
 
     Off the mesh the answer is `off_mesh_height_cm`, or when None the height of the nearest vertex in (x, z)
     (of vertices sharing an (x, z), the highest), from a k-d tree over the distinct (x, z) positions, built
