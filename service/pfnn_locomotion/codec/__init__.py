@@ -12,7 +12,8 @@ import threading
 from collections.abc import Callable, Iterator
 
 from ..engine.engine import Engine
-from ..engine.specs import CharacterSpec, Limits
+from ..engine.errors import check_cancel
+from ..engine.specs import CharacterSpec, Limits, Terrain
 from ..proto import locomotion_pb2 as pb
 from . import response
 from .request import decode_request, validate_request
@@ -41,16 +42,16 @@ class Locomotion:
         return validate_request(request, self.engine.limits)
 
     def animate(self, request: pb.AnimateRequest, progress: Callable[[pb.Progress], None] | None = None,
-                cancel: Callable[[], bool] | None = None, terrain_resolver: Callable[[str], pb.Terrain] | None = None,
+                cancel: Callable[[], bool] | None = None, terrain_resolver: Callable[[str], Terrain] | None = None,
                 characters: list[CharacterSpec] | None = None) -> pb.AnimateResponse:
         """The whole response; `progress` gets `pb.Progress` messages, `cancel()` True stops the work.
         `characters`: the request's specs when the caller validated it already."""
-        spec = decode_request(request, self.engine.limits, terrain_resolver, characters)
+        spec = decode_request(request, self.engine.limits, terrain_resolver, characters, check_cancel(cancel))
         on_progress = None if progress is None else (lambda p: progress(response.progress_message(p)))
         return response.animate_response(self.engine.animate(spec, on_progress, cancel))
 
     def animate_events(self, request: pb.AnimateRequest, cancel: Callable[[], bool] | None = None,
-                       terrain_resolver: Callable[[str], pb.Terrain] | None = None,
+                       terrain_resolver: Callable[[str], Terrain] | None = None,
                        chunk_frames: int = response.STREAM_CHUNK_FRAMES,
                        characters: list[CharacterSpec] | None = None) -> Iterator[pb.AnimateEvent]:
         """Progress events while stepping, then each character's frames in chunks, then the stats.

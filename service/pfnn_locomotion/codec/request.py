@@ -146,9 +146,11 @@ def validate_request(request, limits: Limits | None = None) -> list[CharacterSpe
     return specs
 
 
-def decode_terrain(msg, max_triangles: int | None = None, field: str = "terrain") -> Terrain:
+def decode_terrain(msg, max_triangles: int | None = None, field: str = "terrain",
+                   check: Callable[[], None] | None = None) -> Terrain:
     """A height sampler (world cm) from a `pb.Terrain`, every field checked (the error names it). A
-    `terrain_id` must have been resolved by the caller before (else NOT_FOUND)."""
+    `terrain_id` must have been resolved by the caller before (else NOT_FOUND). `check()` is called in
+    bounded steps while a mesh is indexed and may raise to stop."""
     kind = msg.WhichOneof("kind") if msg is not None else None
     if kind is None:
         return FlatTerrain(0.0)
@@ -196,20 +198,22 @@ def decode_terrain(msg, max_triangles: int | None = None, field: str = "terrain"
         off = m.off_mesh_height_cm if m.HasField("off_mesh_height_cm") else None
         if off is not None and not np.isfinite(off):
             raise RequestError(f"{f}.off_mesh_height_cm", "must be finite")
-        return MeshTerrain(v, idx, off)
+        return MeshTerrain(v, idx, off, check=check)
     raise RequestError(f"{field}.terrain_id", "was not resolved; upload the terrain with PutTerrain first",
                        code="NOT_FOUND")
 
 
-def decode_request(request, limits: Limits, terrain_resolver: Callable[[str], object] | None = None,
-                   characters: list[CharacterSpec] | None = None) -> AnimateSpec:
+def decode_request(request, limits: Limits, terrain_resolver: Callable[[str], Terrain] | None = None,
+                   characters: list[CharacterSpec] | None = None,
+                   check: Callable[[], None] | None = None) -> AnimateSpec:
     """The engine's job for `request`: validated characters (pass `characters` when already validated)
-    and the terrain sampler; a `terrain_id` is looked up with `terrain_resolver(id) -> pb.Terrain`."""
+    and the terrain sampler; a `terrain_id` is looked up with `terrain_resolver(id) -> sampler` (the
+    server's cache of uploaded terrains). `check()` may raise to stop a long mesh preparation."""
     specs = characters if characters is not None else validate_request(request, limits)
     msg = request.terrain if request.HasField("terrain") else None
     if msg is not None and msg.WhichOneof("kind") == "terrain_id":
         if terrain_resolver is None:
             raise RequestError("terrain.terrain_id", f"{msg.terrain_id!r} is not known here; send the terrain "
                                                      "itself in-process", code="NOT_FOUND")
-        msg = terrain_resolver(msg.terrain_id)
-    return AnimateSpec(characters=tuple(specs), terrain=decode_terrain(msg, limits.max_mesh_triangles))
+        return AnimateSpec(characters=tuple(specs), terrain=terrain_resolver(msg.terrain_id))
+    return AnimateSpec(characters=tuple(specs), terrain=decode_terrain(msg, limits.max_mesh_triangles, check=check))

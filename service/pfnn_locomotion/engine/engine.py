@@ -15,7 +15,7 @@ import numpy as np
 
 from . import gaits, layout, loop
 from . import skeleton as sk_mod
-from .errors import RequestError
+from .errors import RequestError, check_cancel
 from .finish import finish_all
 from .network import MODES, shared_network
 from .prepare import loop_terrain_for, prepare_character
@@ -48,9 +48,9 @@ class Engine:
         return {n: (gaits.NATURAL_SPEED[n], gaits.NATURAL_SPEED[n] * lo, gaits.NATURAL_SPEED[n] * hi)
                 for n in gaits.NAMES}
 
-    def prepare(self, spec: AnimateSpec):
+    def prepare(self, spec: AnimateSpec, cancel: Callable[[], bool] | None = None):
         """Every character's eased path, start state and plan, and the frame loop's terrain sampler."""
-        loop_terrain = loop_terrain_for(spec.terrain, spec.characters)
+        loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check_cancel(cancel))
         prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
@@ -63,7 +63,7 @@ class Engine:
         """Animate every character of `spec`; `progress` gets `Progress` every few frames, `cancel()`
         returning True stops the work (raises `Cancelled`)."""
         t0 = time.perf_counter()
-        prepared, loop_terrain = self.prepare(spec)
+        prepared, loop_terrain = self.prepare(spec, cancel)
         first = loop.run(self.network, prepared, loop_terrain, progress, cancel)
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel)
         motions = finish_all(self.skeleton, prepared, done.raws, spec.terrain, done.timed_out)

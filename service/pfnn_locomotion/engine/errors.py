@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 
 class RequestError(ValueError):
     """A bad request. `field` is a path like `characters[2].path_xz_cm`; `str()` reads
@@ -17,3 +19,15 @@ class RequestError(ValueError):
 
 class Cancelled(RuntimeError):
     """The caller cancelled the work (a cancelled stream, a DCC's Esc)."""
+
+
+def check_cancel(cancel: Callable[[], bool] | None) -> Callable[[], None] | None:
+    """A `check()` for long preparation steps (mesh indexing, rasterising) from a `cancel()` predicate:
+    it raises `Cancelled` once `cancel()` is true."""
+    if cancel is None:
+        return None
+
+    def check() -> None:
+        if cancel():
+            raise Cancelled("cancelled")
+    return check

@@ -6,6 +6,7 @@ Works on validated specs; lengths cross into network units once, through `units.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 
@@ -101,11 +102,12 @@ def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neu
     return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * spec.scale, plan_segments)
 
 
-def loop_terrain_for(terrain: Terrain, specs: tuple[CharacterSpec, ...]) -> Terrain:
+def loop_terrain_for(terrain: Terrain, specs: tuple[CharacterSpec, ...],
+                     check: Callable[[], None] | None = None) -> Terrain:
     """The sampler the frame loop reads every frame: a mesh is rasterised to a heightfield over the region
-    the characters can reach (the exact mesh still serves foot IK)."""
+    the characters can reach (the exact mesh still serves foot IK). `check()` may raise to stop."""
     if not isinstance(terrain, terrain_mod.MeshTerrain):
         return terrain
     allp = np.vstack([s.path_xz_cm for s in specs] + [s.pose_cm[:, [0, 2]] for s in specs if s.pose_cm is not None])
     lo, hi = allp.min(0) - LOOP_TERRAIN_MARGIN_CM, allp.max(0) + LOOP_TERRAIN_MARGIN_CM
-    return terrain_mod.to_heightfield(terrain, (lo[0], hi[0]), (lo[1], hi[1]))
+    return terrain_mod.to_heightfield(terrain, (lo[0], hi[0]), (lo[1], hi[1]), check=check)

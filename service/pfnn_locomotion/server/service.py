@@ -130,7 +130,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         self.limits = limits
         self.jobs = JobSlots(limits.max_concurrent_jobs, max_queue)
         self.metrics = Metrics(self.jobs)
-        self.terrains = TerrainCache(limits.max_cached_terrains)
+        self.terrains = TerrainCache(limits.max_cached_terrains, limits.max_terrain_cache_bytes)
         self.engine = None  # set by load_engine once warm
 
     # --- engine lifecycle -------------------------------------------------------------------------------
@@ -148,8 +148,9 @@ class LocomotionService(pb_grpc.LocomotionServicer):
                                ((RETRY_AFTER_KEY, "2000"),))
         return self.engine
 
-    def _resolve_terrain(self, terrain_id: str) -> pb.Terrain:
-        return self.terrains.get(terrain_id)
+    def _resolve_terrain(self, terrain_id: str):
+        """The sampler built when the terrain was uploaded (NOT_FOUND once evicted)."""
+        return self.terrains.get_sampler(terrain_id)
 
     def _admit(self, request: pb.AnimateRequest, call: _Call):
         """Checks every animate call passes before it may queue for a job slot."""
@@ -208,8 +209,9 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             raise RequestError("data", f"the terrain must be a flat, heightfield or mesh, got "
                                f"{kind or 'nothing'}")
         check_terrain_size(terrain, self.limits)
-        triangles = int(decode_terrain(terrain).triangle_count)
-        terrain_id, already = self.terrains.put(terrain, triangles)
+        sampler = decode_terrain(terrain, self.limits.max_mesh_triangles)
+        triangles = int(sampler.triangle_count)
+        terrain_id, already = self.terrains.put(terrain, triangles, sampler)
         if not already:
             self.metrics.terrain_uploads.inc()
         call.fields.update(terrain_id=terrain_id, triangles=triangles, already_cached=already)
@@ -275,10 +277,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-frames", type=int, default=d.max_frames, help="frames per character at 60 fps")
     p.add_argument("--max-path-points", type=int, default=d.max_path_points, help="path points per character")
     p.add_argument("--max-mesh-triangles", type=int, default=d.max_mesh_triangles, help="terrain triangles")
+    p.add_argument("--max-mesh-vertices", type=int, default=d.max_mesh_vertices, help="terrain vertices")
     p.add_argument("--max-message-mb", type=float, default=d.max_message_bytes / 2**20,
                    help="largest request or response message, MiB")
     p.add_argument("--cached-terrains", type=int, default=d.max_cached_terrains,
                    help="uploaded terrains kept (LRU)")
+    p.add_argument("--terrain-cache-mb", type=float, default=d.max_terrain_cache_bytes / 2**20,
+                   help="memory for uploaded terrains, MiB: messages plus built samplers (LRU past it)")
     p.add_argument("--metrics-port", type=int, help="serve Prometheus /metrics on this port (0: a free one)")
     p.add_argument("--metrics-host", default="127.0.0.1", help="address of the metrics endpoint")
     p.add_argument("--health-port", type=int,
@@ -300,6 +305,8 @@ def is_loopback(host: str) -> bool:
 def limits_from_args(args) -> Limits:
     return Limits(max_characters=args.max_characters, max_frames=args.max_frames,
                   max_path_points=args.max_path_points, max_mesh_triangles=args.max_mesh_triangles,
+                  max_mesh_vertices=args.max_mesh_vertices,
+                  max_terrain_cache_bytes=int(args.terrain_cache_mb * 2**20),
                   max_message_bytes=int(args.max_message_mb * 2**20), max_concurrent_jobs=args.max_concurrent,
                   max_cached_terrains=args.cached_terrains)
 
