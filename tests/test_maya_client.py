@@ -23,8 +23,9 @@ for p in (ROOT / "clients" / "maya", ROOT / "tests" / "maya_fake", ROOT / "tests
 
 from maya_fake.scene import LINEAR_CM, SCENE, TIME_FPS  # noqa: E402
 from maya import cmds  # noqa: E402  (the recorder)
-from pfnn_locomotion.client import dcc_core  # noqa: E402
-from pfnn_maya import maya_ui, rig_math, workflow  # noqa: E402
+from pfnn_locomotion.client import rotations  # noqa: E402
+from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
+from pfnn_maya import rig_math, ui, workflow  # noqa: E402
 from pfnn_maya.errors import UserError  # noqa: E402
 from pfnn_maya.settings import Settings, parse_gait_row  # noqa: E402
 
@@ -63,7 +64,7 @@ def _state():
 
 
 def _joint_name(j):
-    return dcc_core.SkeletonDef.bundled().names[j]
+    return SkeletonDef.bundled().names[j]
 
 
 # ----------------------------------------------------------------------------------------- FK, by hand
@@ -126,17 +127,17 @@ def test_euler_round_trip_in_every_rotate_order():
     rng = np.random.default_rng(3)
     for order in rig_math.ROTATE_ORDERS:
         for _ in range(200):
-            q = dcc_core.quat_normalize(tuple(rng.normal(size=4)))
+            q = rotations.quat_normalize(tuple(rng.normal(size=4)))
             e = rig_math.euler_from_quat(q, order)
             m = _euler([math.degrees(a) for a in e], order)
-            assert np.allclose(m, dcc_core.quat_to_matrix3(q), atol=1e-9)
+            assert np.allclose(m, rotations.quat_to_matrix3(q), atol=1e-9)
             near = rig_math.euler_near(e, (4.0, -4.0, 7.0), order)
             assert np.allclose(_euler([math.degrees(a) for a in near], order), m, atol=1e-9)
 
 
 def test_create_skeleton_puts_rest_pose_in_joint_orient(scene, running_server):
     scene.units["linear"] = "m"
-    sk = dcc_core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     root = workflow.create_skeleton(Settings(server=running_server.target))
     assert root == "|Hips"
     joints = [n for n in scene.nodes.values() if n.type == "joint"]
@@ -156,7 +157,7 @@ def test_keys_rebuild_the_service_motion_by_fk(scene, running_server, linear, ti
     orders = {"LeftUpLeg": 4, "RightLeg": 5, "Spine1": 2, "LeftArm": 1, "Hips": 3}
     settings, _ = _setup(running_server, linear, time_unit, up, orders, rows=("walk 0", "jog 40%"))
     outcome = workflow.generate(settings)
-    sk = dcc_core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     result = outcome.result
     fps_scene = TIME_FPS[time_unit]
     assert outcome.fps == int(fps_scene)
@@ -182,7 +183,7 @@ def test_generate_keys_right_attributes_on_right_frames_in_one_undo_chunk(scene,
     calls = scene.calls[before:]
     adds = [c for c in calls if c.name == "MFnAnimCurve.addKeys"]
     keyed = {dst for dst, src in scene.connections.items() if src.split(".")[0] in {c.args[0] for c in adds}}
-    sk = dcc_core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     want = {f"Hips.translate{a}" for a in "XYZ"} | {f"{n}.rotate{a}" for n in sk.names for a in "XYZ"}
     assert keyed == want
     assert outcome.keys == len(want) * outcome.frames
@@ -214,7 +215,7 @@ def test_rerun_replaces_the_previous_result_and_undo_steps_back(scene, running_s
     assert {k: list(v.keys) for k, v in scene.anim_curves().items()} == curves_first
     cmds.undo()
     assert scene.anim_curves() == {}
-    assert all(cmds.getAttr(f"{n}.rotate")[0] == (0.0, 0.0, 0.0) for n in dcc_core.SkeletonDef.bundled().names)
+    assert all(cmds.getAttr(f"{n}.rotate")[0] == (0.0, 0.0, 0.0) for n in SkeletonDef.bundled().names)
 
 
 def _free_port():
@@ -235,7 +236,7 @@ def test_server_down_changes_nothing_and_says_what_to_do(scene, running_server):
     settings, _ = _setup(running_server)
     settings.server = f"127.0.0.1:{_free_port()}"
     before, n = _state(), len(scene.calls)
-    with pytest.raises(UserError, match="cannot reach the PFNN server .* start it with 'pfnn-locomotion serve"):
+    with pytest.raises(UserError, match="No PFNN server answers at .* start one with 'pfnn-locomotion serve"):
         workflow.generate(settings)
     _assert_untouched(scene, before, n)
     assert not any(c.name == "createNode" for c in scene.calls[n:])
@@ -284,7 +285,9 @@ def test_server_rejection_is_explained_and_changes_nothing(scene, running_server
     with ServerProcess("--max-frames", "120") as small:
         settings.server = small.target
         before, n = _state(), len(scene.calls)
-        with pytest.raises(UserError, match="server rejected the request: path curve: needs about .* frames"):
+        # the field from the status details once the server sends it, else in the message
+        rejected = r"server rejected (path curve|the scene: characters\[0\]\.path_xz_cm): needs about .* frames"
+        with pytest.raises(UserError, match=rejected):
             workflow.generate(settings)
         _assert_untouched(scene, before, n)
 
@@ -303,7 +306,7 @@ def test_cancel_from_the_progress_window_changes_nothing(scene, running_server):
     settings, _ = _setup(running_server)
     before, n = _state(), len(scene.calls)
     scene.progress["cancel_after_edits"] = 3
-    with pytest.raises(UserError, match="cancelled"):
+    with pytest.raises(UserError, match="(?i)cancelled"):
         workflow.generate(settings)
     _assert_untouched(scene, before, n)
 
@@ -323,25 +326,25 @@ def test_terrain_mesh_is_sent_in_service_space(scene, running_server):
 
 def test_gait_rows_parse_like_the_window_shows_them():
     mark = parse_gait_row("jog 40% 1.2")
-    assert (mark.gait, mark.start, mark.percent, mark.speed_scale) == ("JOG", 40.0, True, 1.2)
+    assert (mark.gait, mark.start, mark.percent, mark.speed_scale) == ("jog", 40.0, True, 1.2)
     assert parse_gait_row("stand 300 1 2").stand_seconds == 2.0
 
 
 def test_window_drives_generate_and_shows_errors(scene, running_server):
     settings, root = _setup(running_server)
-    maya_ui.show(Settings(server=running_server.target))
-    cmds.textFieldButtonGrp(maya_ui.C["root"], edit=True, text=root)
+    ui.show(Settings(server=running_server.target))
+    cmds.textFieldButtonGrp(ui.C["root"], edit=True, text=root)
     cmds.select("path")
     scene.ui["pfnnCurve"]["buttonCommand"]()                       # the '<' button takes the selection
-    assert cmds.textFieldButtonGrp(maya_ui.C["curve"], query=True, text=True) == "|path"
-    cmds.textFieldButtonGrp(maya_ui.C["gait_row"], edit=True, text="jog 60%")
+    assert cmds.textFieldButtonGrp(ui.C["curve"], query=True, text=True) == "|path"
+    cmds.textFieldButtonGrp(ui.C["gait_row"], edit=True, text="jog 60%")
     scene.ui["pfnnGaitRow"]["buttonCommand"]()
-    assert cmds.textScrollList(maya_ui.C["gaits"], query=True, allItems=True) == ["walk 0", "jog 60%"]
+    assert cmds.textScrollList(ui.C["gaits"], query=True, allItems=True) == ["walk 0", "jog 60%"]
     generate = next(v["command"] for v in scene.ui.values() if v.get("label") == "Generate")
     generate()
-    assert "keyed" in cmds.text(maya_ui.C["status"], query=True, label=True)
+    assert "keyed" in cmds.text(ui.C["status"], query=True, label=True)
     assert len(scene.anim_curves()) == 96
-    cmds.textFieldGrp(maya_ui.C["server"], edit=True, text="127.0.0.1")
+    cmds.textFieldGrp(ui.C["server"], edit=True, text="127.0.0.1")
     generate()
     assert "needs a port" in scene.dialogs[-1]["message"]
     assert len(scene.anim_curves()) == 96                           # the earlier result stays
@@ -362,13 +365,13 @@ def test_install_places_a_self_contained_client(tmp_path):
     assert "-m pip install --upgrade grpcio>=1.86" in log.read_text()
     assert "install_menu()" in (scripts / "userSetup.py").read_text()
     probe = ("import sys; sys.path.insert(0, sys.argv[1])\n"
-             "import pfnn_maya.keying, pfnn_maya.settings, pfnn_locomotion.client.remote, pfnn_locomotion\n"
-             "from pfnn_locomotion.client import dcc_core\n"
+             "import pfnn_maya.key_plan, pfnn_maya.settings, pfnn_locomotion.client.remote, pfnn_locomotion\n"
+             "from pfnn_locomotion.client.skeleton import SkeletonDef\n"
              "assert pfnn_locomotion.__file__.startswith(sys.argv[1]), pfnn_locomotion.__file__\n"
-             "assert len(dcc_core.SkeletonDef.bundled().names) == 31\n"
+             "assert len(SkeletonDef.bundled().names) == 31\n"
              "assert 'numpy' not in sys.modules and 'onnxruntime' not in sys.modules\n"
              "sys.path[1:1] = [sys.argv[2], sys.argv[3]]  # now the Maya recorder\n"
-             "import pfnn_maya.workflow, pfnn_maya.maya_ui\n")
+             "import pfnn_maya.workflow, pfnn_maya.ui\n")
     env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
     subprocess.run([sys.executable, "-c", probe, str(scripts), str(ROOT / "tests" / "maya_fake"),
                     str(ROOT / "tests")], check=True, env=env, cwd=str(tmp_path))
@@ -376,11 +379,11 @@ def test_install_places_a_self_contained_client(tmp_path):
 
 def test_menu_entries_open_the_window_and_refuse_a_second_skeleton(scene, running_server):
     _setup(running_server)
-    maya_ui.install_menu()
+    ui.install_menu()
     items = {v["label"]: v["command"] for v in scene.ui.values()
-             if v["kind"] == "menuItem" and v["parent"] == maya_ui.MENU}
+             if v["kind"] == "menuItem" and v["parent"] == ui.MENU}
     items["Locomotion..."]()
-    assert maya_ui.WINDOW in scene.ui
+    assert ui.WINDOW in scene.ui
     n_joints = sum(n.type == "joint" for n in scene.nodes.values())
     items["Create PFNN skeleton"]()
     assert "'Hips' already exists" in scene.dialogs[-1]["message"]

@@ -22,8 +22,9 @@ for p in (ROOT / "clients" / "maya", ROOT / "tests" / "maya_fake", ROOT / "tests
 
 from maya_fake.scene import SCENE, euler_matrix  # noqa: E402
 from maya import cmds  # noqa: E402  (the recorder)
-from pfnn_locomotion.client import dcc_core, retarget  # noqa: E402
-from pfnn_maya import maya_ui, workflow  # noqa: E402
+from pfnn_locomotion.client import axes, retarget  # noqa: E402
+from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
+from pfnn_maya import ui, workflow  # noqa: E402
 from pfnn_maya.errors import UserError  # noqa: E402
 from pfnn_maya.rig_math import ROTATE_ORDERS  # noqa: E402
 from pfnn_maya.settings import Settings  # noqa: E402
@@ -46,7 +47,7 @@ def build_skeleton(bones, prefix="", up="y", group=None, group_at=(0.0, 0.0, 0.0
         g.attrs["translate"] = list(_to_scene(group_at, up))
     for name, parent, head, _ in bones:
         node = SCENE.add("joint", prefix + name, prefix + parent if parent else group)
-        world = np.array(_to_scene(dcc_core.service_cm_from_blender_m(head), up))
+        world = np.array(_to_scene(axes.service_from_z_up(head, axes.CM_PER_M), up))
         if parent:
             p_rot, p_pos = parent_world[parent]
         else:
@@ -84,7 +85,7 @@ def _setup(server, root):
 
 def ankle_error_cm(outcome, ankles, up):
     """Worst distance of the keyed ankles (the recorder's FK at each key time) to the network's ankles."""
-    sk = dcc_core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     pos = np.array(outcome.result.joint_positions_cm, float).reshape(-1, 31, 3)
     frames = outcome.frames
     worst = 0.0
@@ -143,17 +144,17 @@ def test_a_skeleton_missing_a_leg_joint_is_refused_by_name_and_nothing_changes(s
 
 def test_the_window_shows_detects_and_edits_the_joint_map(scene, running_server):
     root, _, _ = mixamo(scene)
-    maya_ui.show(_setup(running_server, root))
-    cmds.textFieldButtonGrp(maya_ui.C["root"], edit=True, text=root)
+    ui.show(_setup(running_server, root))
+    cmds.textFieldButtonGrp(ui.C["root"], edit=True, text=root)
     detect = next(v["command"] for v in scene.ui.values() if v.get("label") == "Detect joint map")
     detect()
-    rows = cmds.textScrollList(maya_ui.C["map"], query=True, allItems=True)
+    rows = cmds.textScrollList(ui.C["map"], query=True, allItems=True)
     assert "LeftLeg * -> mixamorig:LeftLeg" in rows and "LHipJoint -> (unmapped)" in rows
-    assert "22 of 31 joints mapped" in cmds.text(maya_ui.C["status"], query=True, label=True)
-    cmds.textFieldButtonGrp(maya_ui.C["map_row"], edit=True, text="LeftToeBase=")
+    assert "22 of 31 joints mapped" in cmds.text(ui.C["status"], query=True, label=True)
+    cmds.textFieldButtonGrp(ui.C["map_row"], edit=True, text="LeftToeBase=")
     scene.ui["pfnnMapRow"]["buttonCommand"]()
     stored = json.loads(cmds.getAttr(f"{root}.{retarget.MAYA_MAP_ATTRIBUTE}"))
     assert stored["preset"] == "custom" and "LeftToeBase" not in stored["joints"]
-    cmds.textFieldButtonGrp(maya_ui.C["map_row"], edit=True, text="LeftLeg=")
+    cmds.textFieldButtonGrp(ui.C["map_row"], edit=True, text="LeftLeg=")
     scene.ui["pfnnMapRow"]["buttonCommand"]()
     assert "required joint(s) LeftLeg" in scene.dialogs[-1]["message"]

@@ -5,11 +5,11 @@ import importlib.util
 
 if importlib.util.find_spec(__package__ + ".pfnn_locomotion") is not None:  # the extension zip
     from .pfnn_locomotion import client as remote
-    from .pfnn_locomotion.client import dcc_core, retarget
+    from .pfnn_locomotion.client import axes, contract, errors, request_build, retarget, rotations, skeleton
     from .pfnn_locomotion.proto import locomotion_pb2 as pb2
 else:  # the source tree
     from pfnn_locomotion import client as remote
-    from pfnn_locomotion.client import dcc_core, retarget
+    from pfnn_locomotion.client import axes, contract, errors, request_build, retarget, rotations, skeleton
     from pfnn_locomotion.proto import locomotion_pb2 as pb2
 
-__all__ = ["dcc_core", "pb2", "remote", "retarget"]
+__all__ = ["axes", "contract", "errors", "pb2", "remote", "request_build", "retarget", "rotations", "skeleton"]

@@ -19,7 +19,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 PACKAGE = ROOT / "service" / "pfnn_locomotion"
-ADDON_FILES = ("__init__.py", "_deps.py", "character.py", "keying.py", "scene_read.py", "session.py", "ui.py")
+ADDON_FILES = ("__init__.py", "_deps.py", "character.py", "demo_mesh.py", "key_plan.py", "keys.py",
+               "operators.py", "scene_read.py", "session.py", "settings.py", "ui.py", "workflow.py")
 VENDORED = ("__init__.py", "proto/*.py", "client/*.py", "data/skeleton.json")
 WHEEL_REQUIREMENTS = ("grpcio>=1.66", "protobuf>=7.35")
 # pip platform tags -> Blender manifest platforms

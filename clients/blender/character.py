@@ -1,20 +1,86 @@
 """Building the PFNN character in Blender: a 31-bone armature in the network's rest pose and, optionally,
-the demo mesh skinned to it. Thin: the bone layout and the mesh file format live in the shared core."""
+the demo mesh skinned to it (read by `demo_mesh`). The bone layout (`rest_bones`) is plain maths over the
+shared client core; the rest calls Blender."""
 
 from __future__ import annotations
+
+import dataclasses
+import math
 
 import bpy
 from mathutils import Matrix, Quaternion, Vector
 
-from ._deps import dcc_core as core
+from ._deps import axes
+from ._deps.rotations import quat_between, quat_conj, quat_mul, quat_rotate, vnorm
+from ._deps.skeleton import SkeletonDef
+from .demo_mesh import CharacterMesh, mesh_positions_blender, skin_groups
 
 ARMATURE_TAG = "pfnn_character"  # custom property on the armature object: marks a PFNN rig
 
 
-def create_armature(context, skeleton: core.SkeletonDef, location=(0.0, 0.0, 0.0), name="PFNN Character"):
+@dataclasses.dataclass(frozen=True)
+class RestBone:
+    """One bone of a rig built for the network skeleton, in Blender armature space (metres, Z up)."""
+    name: str
+    parent: int
+    head_m: tuple          # (x, y, z)
+    rotation: tuple        # (w, x, y, z): bone frame; its +Y axis runs from head to tail
+    length_m: float
+
+
+def _bone_direction_service(sk: SkeletonDef, g_pos, j: int) -> tuple:
+    """Service-space direction a bone should point: to the mean of its nearest descendants that do not
+    sit on it (zero-length joints are looked through), the spine for the root, else its parent's
+    direction (end joints)."""
+    if sk.parents[j] < 0:
+        return (0.0, 1.0, 0.0)
+    targets, frontier = [], list(sk.children(j))
+    while frontier:
+        c = frontier.pop()
+        d = [g_pos[c][k] - g_pos[j][k] for k in range(3)]
+        if vnorm(d) > 1e-3:
+            targets.append(d)
+        else:
+            frontier.extend(sk.children(c))
+    if targets:
+        mean = [sum(t[k] for t in targets) / len(targets) for k in range(3)]
+        if vnorm(mean) > 1e-3:
+            return tuple(mean)
+    p = sk.parents[j]
+    while p >= 0:
+        d = [g_pos[j][k] - g_pos[p][k] for k in range(3)]
+        if vnorm(d) > 1e-3:
+            return tuple(d)
+        p = sk.parents[p]
+    return (0.0, 1.0, 0.0)
+
+
+def rest_bones(sk: SkeletonDef, min_length_cm: float = 4.0) -> tuple:
+    """Bones `[31]` for a Blender armature in the network's rest pose: heads at the rest joint positions
+    relative to the ground point under the root (so the object origin is where the character stands),
+    each bone's Y axis pointing along the limb. Returns `(bones, origin_offset_cm)` where
+    `origin_offset_cm` is the service-space point the armature origin stands for (root x, 0, root z).
+    The demo mesh is placed with the same offset."""
+    g_rot, g_pos = sk.rest_global()
+    origin = (g_pos[0][0], 0.0, g_pos[0][2])
+    bones = []
+    for j, name in enumerate(sk.names):
+        d = _bone_direction_service(sk, g_pos, j)
+        # bone frame = joint frame, turned so that its Y axis (the bone's length) points along d; as a
+        # matrix it takes bone-local vectors to service space, and Q_Z_UP_FROM_SERVICE then to armature space
+        local_d = quat_rotate(quat_conj(g_rot[j]), d)
+        frame_service = quat_mul(g_rot[j], quat_between((0.0, 1.0, 0.0), local_d))
+        length_cm = max(min_length_cm, vnorm(d) if sk.parents[j] >= 0 else 10.0)
+        head = tuple(g_pos[j][k] - origin[k] for k in range(3))
+        bones.append(RestBone(name, sk.parents[j], axes.z_up_from_service(head, axes.CM_PER_M),
+                              quat_mul(axes.Q_Z_UP_FROM_SERVICE, frame_service), length_cm / axes.CM_PER_M))
+    return bones, origin
+
+
+def create_armature(context, skeleton: SkeletonDef, location=(0.0, 0.0, 0.0), name="PFNN Character"):
     """A new armature object at `location` (world metres; the character stands there, facing -Y) with one
     bone per network joint, named as the joints. Returns the object, linked to the active collection."""
-    bones, origin_cm = core.rest_bones_blender(skeleton)
+    bones, origin_cm = rest_bones(skeleton)
     arm = bpy.data.armatures.new(name)
     obj = bpy.data.objects.new(name, arm)
     context.collection.objects.link(obj)
@@ -53,7 +119,7 @@ def create_armature(context, skeleton: core.SkeletonDef, location=(0.0, 0.0, 0.0
     return obj
 
 
-def create_skinned_mesh(context, armature_obj, mesh: core.CharacterMesh, skeleton: core.SkeletonDef,
+def create_skinned_mesh(context, armature_obj, mesh: CharacterMesh, skeleton: SkeletonDef,
                         name="PFNN Character Mesh"):
     """The demo character mesh, parented to `armature_obj` with an Armature modifier and one vertex
     group per joint carrying the demo's skin weights."""
@@ -62,7 +128,7 @@ def create_skinned_mesh(context, armature_obj, mesh: core.CharacterMesh, skeleto
     n_v = mesh.vertex_count
     n_t = len(mesh.triangles) // 3
     me.vertices.add(n_v)
-    me.vertices.foreach_set("co", core.mesh_positions_blender(mesh, origin_cm))
+    me.vertices.foreach_set("co", mesh_positions_blender(mesh, origin_cm))
     me.loops.add(3 * n_t)
     me.loops.foreach_set("vertex_index", mesh.triangles)
     me.polygons.add(n_t)
@@ -75,7 +141,7 @@ def create_skinned_mesh(context, armature_obj, mesh: core.CharacterMesh, skeleto
     obj = bpy.data.objects.new(name, me)
     context.collection.objects.link(obj)
     obj.parent = armature_obj
-    for joint, pairs in sorted(core.skin_groups(mesh).items()):
+    for joint, pairs in sorted(skin_groups(mesh).items()):
         vg = obj.vertex_groups.new(name=skeleton.names[joint])
         by_weight = {}
         for v, w in pairs:

@@ -1,10 +1,10 @@
-"""Reading the Blender scene into plain lists in the service's space (cm, Y up). Thin: every conversion
-is the shared core's."""
+"""Reading the Blender scene into plain values in the service's space (cm, Y up): Blender calls, no
+changes to the scene. Thin: every conversion is the shared client core's (`axes`, `rotations`)."""
 
 from __future__ import annotations
 
-from ._deps import dcc_core as core
-from ._deps import retarget
+from ._deps import axes, request_build, retarget
+from ._deps.rotations import quat_mul
 
 
 class SceneError(ValueError):
@@ -31,11 +31,11 @@ def path_xz_cm(curve_obj, depsgraph):
         pts.append(pts[0])
     out = []
     for p in pts:
-        x, _, z = core.service_cm_from_blender_m(p)
+        x, _, z = axes.service_from_z_up(p, axes.CM_PER_M)
         if len(out) >= 2 and abs(out[-2] - x) < 1e-4 and abs(out[-1] - z) < 1e-4:
             continue
         out.extend((x, z))
-    if len(out) < 4 or core.polyline_length(out) <= 1.0:
+    if len(out) < 4 or request_build.polyline_length(out) <= 1.0:
         raise SceneError(f"the path curve '{curve_obj.name}' is shorter than 1 cm on the ground: "
                          "draw it across the floor (x/y), not straight up")
     return out
@@ -58,20 +58,7 @@ def terrain_triangles_cm(mesh_obj, depsgraph):
         evaluated.to_mesh_clear()
     if not tris:
         raise SceneError(f"the terrain mesh '{mesh_obj.name}' has no faces")
-    return core.service_cm_from_blender_m_flat(co), tris
-
-
-def rig_bones(armature_obj, names):
-    """The armature's rest data the keys depend on: per network joint, the bone's armature-space rest
-    rotation `(w,x,y,z)`, and the root bone's rest head in armature space (metres).
-    Raises SceneError naming the missing bones."""
-    bones = armature_obj.data.bones
-    missing = [n for n in names if n not in bones]
-    if missing:
-        raise SceneError(f"the armature '{armature_obj.name}' lacks the bones {', '.join(missing[:6])}"
-                         f"{' ...' if len(missing) > 6 else ''}: use 'Create PFNN character'")
-    rotations = [tuple(bones[n].matrix_local.to_quaternion()) for n in names]
-    return rotations, tuple(bones[names[0]].head_local)
+    return axes.service_from_z_up_flat(co, axes.CM_PER_M), tris
 
 
 def rig_rest(armature_obj):
@@ -81,12 +68,12 @@ def rig_rest(armature_obj):
     o_rot, _, _ = object_transform(armature_obj)
     bones = list(armature_obj.data.bones)
     index = {b.name: i for i, b in enumerate(bones)}
-    frames = tuple(core.quat_mul(core.Q_SERVICE_FROM_BLENDER, core.quat_mul(o_rot, tuple(b.matrix_local.to_quaternion())))
+    frames = tuple(quat_mul(axes.Q_SERVICE_FROM_Z_UP, quat_mul(o_rot, tuple(b.matrix_local.to_quaternion())))
                    for b in bones)
     return retarget.RigRest(tuple(b.name for b in bones),
                             tuple(index[b.parent.name] if b.parent else -1 for b in bones), frames,
-                            tuple(core.service_cm_from_blender_m(mw @ b.head_local) for b in bones),
-                            tuple(core.service_cm_from_blender_m(mw @ b.tail_local) for b in bones))
+                            tuple(axes.service_from_z_up(mw @ b.head_local, axes.CM_PER_M) for b in bones),
+                            tuple(axes.service_from_z_up(mw @ b.tail_local, axes.CM_PER_M) for b in bones))
 
 
 def stored_joint_map(armature_obj):
@@ -115,22 +102,17 @@ def pose_joint_positions_cm(armature_obj, names, depsgraph):
     mw = evaluated.matrix_world
     out = []
     for n in names:
-        out.extend(core.service_cm_from_blender_m(mw @ evaluated.pose.bones[n].head))
+        out.extend(axes.service_from_z_up(mw @ evaluated.pose.bones[n].head, axes.CM_PER_M))
     return out
 
 
-def pose_bone_world_heads_m(armature_obj, names, depsgraph):
-    """World head positions (metres) of the joints' bones in the evaluated pose: [31] of (x, y, z)."""
-    evaluated = armature_obj.evaluated_get(depsgraph)
-    mw = evaluated.matrix_world
-    return [tuple(mw @ evaluated.pose.bones[n].head) for n in names]
-
-
-def gait_marks(settings):
-    """The panel's gait segment list as core GaitMarks (start in cm or percent)."""
-    return [core.GaitMark(gait=s.gait, start=s.start_percent if s.start_unit == "PERCENT" else s.start_m * core.CM_PER_M,
-                          percent=s.start_unit == "PERCENT", speed_scale=s.speed_scale,
-                          stand_seconds=s.stand_seconds if s.gait == "STAND" else 0.0)
+def gait_marks(settings) -> list:
+    """The panel's gait segment list as `request_build.GaitMark`s (contract gait names; start in cm or
+    percent)."""
+    return [request_build.GaitMark(gait=s.gait.lower(),
+                                   start=s.start_percent if s.start_unit == "PERCENT" else s.start_m * axes.CM_PER_M,
+                                   percent=s.start_unit == "PERCENT", speed_scale=s.speed_scale,
+                                   stand_seconds=s.stand_seconds if s.gait == "STAND" else 0.0)
             for s in settings.segments]
 
 

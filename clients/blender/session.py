@@ -7,32 +7,17 @@ from __future__ import annotations
 
 import threading
 
-from ._deps import dcc_core as core
-from ._deps import pb2, remote
+from ._deps import contract, errors, pb2, remote, request_build
+from ._deps.skeleton import SkeletonDef
+
+
+SETTINGS_HINT = "Preferences > Add-ons > PFNN Locomotion"
 
 
 def explain(err: BaseException, target: str) -> str:
-    """A message for the artist: what went wrong and what to do."""
-    code = getattr(err, "code", None)
-    details = getattr(err, "details", str(err))
-    if code == "UNAVAILABLE":
-        port = target.rsplit(":", 1)[-1]
-        return (f"No PFNN server answers at {target}: start one with 'pfnn-locomotion serve --port {port}', "
-                "or set the address in Preferences > Add-ons > PFNN Locomotion. The scene is unchanged")
-    if code in ("UNAUTHENTICATED", "PERMISSION_DENIED"):
-        return (f"The server at {target} refused the token ({details}): set the token in Preferences > "
-                "Add-ons > PFNN Locomotion. The scene is unchanged")
-    if code in ("INVALID_ARGUMENT", "FAILED_PRECONDITION", "OUT_OF_RANGE"):
-        return f"The server rejected the scene: {details}. The scene is unchanged"
-    if code == "RESOURCE_EXHAUSTED":
-        return f"The server is busy or the scene is too large: {details}. Try again or shorten the path"
-    if code == "DEADLINE_EXCEEDED":
-        return f"The server at {target} took too long ({details}). The scene is unchanged"
-    if code == "CANCELLED":
-        return "Cancelled. The scene is unchanged"
-    if code is not None:
-        return f"The server at {target} failed: {code}: {details}. The scene is unchanged"
-    return f"{type(err).__name__}: {err}. The scene is unchanged"
+    """A message for the artist: what went wrong and what to do (the contract's wording, the field the
+    server named as data)."""
+    return errors.explain_error(err, target, SETTINGS_HINT)
 
 
 class Connection:
@@ -48,9 +33,9 @@ class Connection:
         self._terrain_ids: dict[str, str] = {}
         self.uploads = 0
 
-    def skeleton(self, timeout: float = 10.0) -> core.SkeletonDef:
+    def skeleton(self, timeout: float = 10.0) -> SkeletonDef:
         if self._skeleton is None:
-            self._skeleton = core.SkeletonDef.from_message(self.client.skeleton(timeout=timeout))
+            self._skeleton = SkeletonDef.from_message(self.client.skeleton(timeout=timeout))
         return self._skeleton
 
     def server_info(self, timeout: float = 10.0):
@@ -58,15 +43,14 @@ class Connection:
             self._info = self.client.server_info(timeout=timeout)
         return self._info
 
-    def cached_speeds(self) -> dict:
-        """Natural gait speeds (cm per 60 fps frame) by gait name, if the server was asked already."""
-        if self._info is None:
-            return {}
-        return {pb2.Gait.Name(g.gait).removeprefix("GAIT_"): g.natural_speed_cm_per_frame for g in self._info.gaits}
+    def cached_info(self):
+        """The server's `ServerInfo` if it was asked already (a run or 'Check Server'), else None: what
+        the panel and the request use before any call, falling back to the contract's values."""
+        return self._info
 
     def terrain_reference(self, terrain):
         """`terrain` uploaded once per content hash; returns a Terrain that references it."""
-        key = core.terrain_content_hash(terrain)
+        key = contract.terrain_id(terrain.SerializeToString(deterministic=True))
         if key not in self._terrain_ids:
             self._terrain_ids[key] = self.client.put_terrain(terrain).terrain_id
             self.uploads += 1

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import bpy
 
-from ._deps import dcc_core as core
+from . import scene_read
+from ._deps import request_build
+from .settings import current_connection
 
 RUNNING = {"job": None}  # the animate job in flight (at most one), for the panel's progress bar
 
@@ -19,9 +21,8 @@ def redraw(context):
 
 
 def expected_frames(context):
-    """(frame count, exact?) the service should return for the panel's settings, or None when the
-    path cannot be read. Uses the server's gait speeds once 'Check Server' or a run fetched them."""
-    from . import current_connection, scene_read
+    """(frame count, path length cm, exact?) the service should return for the panel's settings, or None
+    when the path cannot be read. Exact once 'Check Server' or a run fetched the server's gait speeds."""
     s = context.scene.pfnn
     if s.path is None:
         return None
@@ -29,11 +30,12 @@ def expected_frames(context):
         path = scene_read.path_xz_cm(s.path, context.evaluated_depsgraph_get())
     except ValueError:
         return None
-    length = core.polyline_length(path)
-    speeds = current_connection(context).cached_speeds()
+    length = request_build.polyline_length(path)
+    info = current_connection(context).cached_info()
     fps = scene_read.output_fps(context.scene)
-    frames = core.estimate_frame_count(length, core.gait_segments(scene_read.gait_marks(s), length), fps, speeds)
-    return frames, length, bool(speeds)
+    segments = request_build.gait_segments(scene_read.gait_marks(s), length)
+    frames = request_build.estimate_frame_count(length, segments, fps, request_build.natural_speeds(info))
+    return frames, length, info is not None
 
 
 class PFNN_UL_segments(bpy.types.UIList):
@@ -82,7 +84,6 @@ class PFNN_PT_locomotion(bpy.types.Panel):
     bl_category = "PFNN"
 
     def draw(self, context):
-        from . import current_connection
         layout = self.layout
         s = context.scene.pfnn
         row = layout.row(align=True)

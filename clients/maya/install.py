@@ -29,7 +29,7 @@ VENDORED = ["__init__.py", "proto", "client", "data/skeleton.json"]
 USER_SETUP_MARK = "# pfnn-locomotion menu"
 USER_SETUP_LINES = (f"{USER_SETUP_MARK}\n"
                     "import maya.utils\n"
-                    "maya.utils.executeDeferred('import pfnn_maya.maya_ui as _pfnn; _pfnn.install_menu()')\n")
+                    "maya.utils.executeDeferred('import pfnn_maya.ui as _pfnn; _pfnn.install_menu()')\n")
 
 
 def find_mayapy() -> str | None:
@@ -126,7 +126,7 @@ def onMayaDroppedPythonFile(*_):  # noqa: N802 (Maya's name)
         return
     if str(scripts_dir) not in sys.path:
         sys.path.insert(0, str(scripts_dir))
-    import pfnn_maya.maya_ui as ui
+    import pfnn_maya.ui as ui
 
     ui.install_menu()
     ui.show()

@@ -7,14 +7,14 @@ quaternions that is `q_local = q_jo * q_r * q_ra`, so the value to key on `rotat
 `M = Rz * Ry * Rx` in column form. `jointOrient` and `rotateAxis` are always in `xyz` order.
 
 Quaternions are `(w, x, y, z)` tuples, matrices are 3x3 lists of rows acting on column vectors, angles
-are radians. Quaternion primitives come from the shared DCC core.
+are radians. Quaternion primitives come from the shared client core (`pfnn_locomotion.client.rotations`).
 """
 
 from __future__ import annotations
 
 import math
 
-from pfnn_locomotion.client.dcc_core import IDENTITY, quat_conj, quat_mul, quat_to_matrix3
+from pfnn_locomotion.client.rotations import IDENTITY, quat_conj, quat_mul, quat_to_matrix3
 
 # Maya's `rotateOrder` enum: index -> the axes in the order they are applied.
 ROTATE_ORDERS = ("xyz", "yzx", "zxy", "xzy", "yxz", "zyx")

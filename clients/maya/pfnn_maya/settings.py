@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from pfnn_locomotion.client.dcc_core import GAIT_NAMES, MODE_NAMES, SUPPORTED_OUTPUT_FPS, GaitMark
+from pfnn_locomotion.client import contract
+from pfnn_locomotion.client.request_build import GaitMark
 from pfnn_locomotion.client.rig_presets import PRESETS
 
 from .errors import UserError
@@ -26,7 +27,7 @@ class Settings:
     path_curve: str = ""
     terrain_mesh: str = ""                  # empty: flat ground at height 0
     gait_rows: list = dataclasses.field(default_factory=lambda: ["walk 0"])
-    mode: str = "CONSTANT"                  # one of MODE_NAMES
+    mode: str = "constant"                  # a contract.MODES name
     foot_ik: bool = True
     start_frame: float | None = None        # None: the playback range's start
     fps: int = 0                            # output frame rate; 0: the scene's
@@ -39,9 +40,9 @@ def parse_gait_row(row: str, index: int = 0) -> GaitMark:
     parts = row.split()
     if not parts:
         raise UserError(f"{where} is empty: write e.g. 'walk 0' or 'jog 50%'")
-    gait = parts[0].upper()
-    if gait not in GAIT_NAMES:
-        raise UserError(f"{where}: unknown gait '{parts[0]}', use one of {', '.join(g.lower() for g in GAIT_NAMES)}")
+    gait = parts[0].lower()
+    if gait not in contract.GAITS:
+        raise UserError(f"{where}: unknown gait '{parts[0]}', use one of {', '.join(contract.GAITS)}")
     try:
         start_text = parts[1] if len(parts) > 1 else "0"
         percent = start_text.endswith("%")
@@ -55,9 +56,10 @@ def parse_gait_row(row: str, index: int = 0) -> GaitMark:
         raise UserError(f"{where}: too many values; the form is '<gait> <start>[%] [speed] [stand seconds]'")
     if start < 0 or (percent and start > 100):
         raise UserError(f"{where}: the start must be between 0 and {'100%' if percent else 'the path length'}")
-    if not 0.5 <= speed <= 1.5:
-        raise UserError(f"{where}: speed {speed:g} is outside 0.5..1.5 (1 is the gait's natural speed)")
-    if stand < 0 or (stand and gait != "STAND"):
+    low, high = contract.USER_SPEED_SCALE_RANGE
+    if not low <= speed <= high:
+        raise UserError(f"{where}: speed {speed:g} is outside {low:g}..{high:g} (1 is the gait's natural speed)")
+    if stand < 0 or (stand and gait != "stand"):
         raise UserError(f"{where}: stand seconds apply to 'stand' rows only and must be positive")
     return GaitMark(gait, start, percent, speed, stand)
 
@@ -76,11 +78,11 @@ def validate(settings: Settings) -> None:
     """Field checks that need no scene or server; UserError naming the field."""
     if ":" not in settings.server:
         raise UserError(f"Server '{settings.server}' needs a port: write host:port, e.g. {DEFAULT_SERVER}")
-    if settings.mode not in MODE_NAMES:
-        raise UserError(f"Mode '{settings.mode}' is not one of {', '.join(MODE_NAMES)}")
-    if settings.fps and settings.fps not in SUPPORTED_OUTPUT_FPS:
+    if settings.mode not in contract.MODES:
+        raise UserError(f"Mode '{settings.mode}' is not one of {', '.join(contract.MODES)}")
+    if settings.fps and settings.fps not in contract.OUTPUT_FPS:
         raise UserError(f"Fps {settings.fps} is not supported: use 0 (the scene's) or one of "
-                        f"{', '.join(map(str, SUPPORTED_OUTPUT_FPS))}")
+                        f"{', '.join(map(str, contract.OUTPUT_FPS))}")
     if settings.rig_preset != "auto" and settings.rig_preset not in RIG_PRESETS:
         raise UserError(f"Rig preset '{settings.rig_preset}' is not one of auto, {', '.join(RIG_PRESETS)}")
     if not settings.character_root:

@@ -10,6 +10,9 @@ from __future__ import annotations
 import math
 import re
 
+from pfnn_locomotion.client import axes
+from pfnn_locomotion.client.rotations import IDENTITY
+
 from .errors import UserError
 
 LINEAR_UNIT_CM = {"mm": 0.1, "cm": 1.0, "m": 100.0, "km": 100000.0, "in": 2.54, "ft": 30.48,
@@ -49,22 +52,21 @@ def angle_unit_rad(unit: str) -> float:
 class Space:
     """The change between Maya world space (API units: cm) and the service space.
 
-    Y-up scenes share the service's axes. Z-up scenes map `(x, y, z)_maya -> (x, z, -y)_service`, which
-    keeps the handedness: the rotation `B` of -90 degrees about X.
+    Y-up scenes share the service's axes. Z-up scenes are the shared client core's one Z-up swap
+    (`axes`: `(x, y, z)_maya -> (x, z, -y)_service`, the rotation `B` of -90 degrees about X).
     """
 
     def __init__(self, up_axis: str = "y"):
         if up_axis not in ("y", "z"):
             raise UserError(f"up axis '{up_axis}' is not supported: use Y or Z up")
         self.up_axis = up_axis
-        h = math.sqrt(0.5)
         # B: maya world -> service; identity for Y up.
-        self.basis_q = (1.0, 0.0, 0.0, 0.0) if up_axis == "y" else (h, -h, 0.0, 0.0)
+        self.basis_q = IDENTITY if up_axis == "y" else axes.Q_SERVICE_FROM_Z_UP
 
-    def point_to_service(self, p_cm):
-        x, y, z = p_cm
-        return (x, y, z) if self.up_axis == "y" else (x, z, -y)
+    def point_to_service(self, p_cm) -> tuple:
+        """A Maya world point (cm) in service axes."""
+        return tuple(p_cm) if self.up_axis == "y" else axes.service_from_z_up(p_cm)
 
-    def point_from_service(self, p_cm):
-        x, y, z = p_cm
-        return (x, y, z) if self.up_axis == "y" else (x, -z, y)
+    def point_from_service(self, p_cm) -> tuple:
+        """A service point (cm) in Maya world axes."""
+        return tuple(p_cm) if self.up_axis == "y" else axes.z_up_from_service(p_cm)

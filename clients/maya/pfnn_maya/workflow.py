@@ -1,6 +1,6 @@
 """The two actions of the PFNN window: "Create PFNN skeleton" and "Generate". They read the scene
-(`maya_scene`), talk to the service (`LocomotionClient`), plan the keys (`keying`) and key them
-(`maya_keys`) in one undo step. Anything an artist can fix comes back as a UserError whose text says what
+(`scene_read`), talk to the service (`LocomotionClient`), plan the keys (`key_plan`) and key them
+(`keys`) in one undo step, as the Blender add-on's `workflow` does. Anything an artist can fix comes back as a UserError whose text says what
 to do; the scene is changed only after the server's result is complete, and not at all on an error.
 """
 
@@ -9,10 +9,13 @@ from __future__ import annotations
 import dataclasses
 
 from pfnn_locomotion.client import LocomotionClient, RemoteError
-from pfnn_locomotion.client import dcc_core, retarget
+from pfnn_locomotion.client import request_build, retarget
+from pfnn_locomotion.client.errors import explain_error
+from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 
-from . import keying, maya_keys, maya_scene
+from . import character as character_build
+from . import key_plan, keys, scene_read
 from .errors import UserError
 from .settings import Settings, parse_gait_row, validate
 
@@ -37,26 +40,13 @@ class Outcome:
     solved: object = None    # retarget.RetargetFrames: the rig's solved joint heads per frame
 
 
+SETTINGS_HINT = "the Server and Token fields of the PFNN window"
+
+
 def explain(err: RemoteError, target: str) -> str:
-    """A service error as a sentence that says what to do."""
-    details = err.details.replace("characters[0].", "")
-    for i in range(64):
-        details = details.replace(f"segments[{i}]", f"gait segment {i + 1} (rows sorted by start)")
-    details = details.replace("path_xz_cm", "path curve")
-    if err.code == "UNAVAILABLE":
-        return (f"cannot reach the PFNN server at {target}: start it with 'pfnn-locomotion serve --port "
-                f"{target.rpartition(':')[2]}' or correct the Server field (host:port)")
-    if err.code in ("UNAUTHENTICATED", "PERMISSION_DENIED"):
-        return f"the server at {target} refused the token: paste the server's token into the Token field"
-    if err.code == "INVALID_ARGUMENT":
-        return f"the server rejected the request: {details}"
-    if err.code == "RESOURCE_EXHAUSTED":
-        return f"the server is busy or the request is too large ({details}): try again, or shorten the path"
-    if err.code == "DEADLINE_EXCEEDED":
-        return f"the server did not answer in time ({details}): try again, or shorten the path"
-    if err.code == "CANCELLED":
-        return "cancelled: the scene was left as it was"
-    return f"the server failed ({err.code}: {details}): the scene was left as it was; report it if it repeats"
+    """A service error as a sentence that says what to do (the contract's wording, with the request field
+    the server named as data)."""
+    return explain_error(err, target, SETTINGS_HINT)
 
 
 def _client(settings: Settings) -> LocomotionClient:
@@ -66,13 +56,13 @@ def _client(settings: Settings) -> LocomotionClient:
 def create_skeleton(settings: Settings, name_prefix: str = "") -> str:
     """Build the 31 network joints at the origin (rest pose from the server, or the bundled skeleton when
     the server cannot be reached). Returns the root joint, also stored in `settings.character_root`."""
-    units = maya_scene.read_units()
+    units = scene_read.read_units()
     try:
         with _client(settings) as client:
-            sk = dcc_core.SkeletonDef.from_message(client.skeleton(timeout=CALL_TIMEOUT_S))
+            sk = SkeletonDef.from_message(client.skeleton(timeout=CALL_TIMEOUT_S))
     except RemoteError:
-        sk = dcc_core.SkeletonDef.bundled()
-    root = maya_keys.create_skeleton(sk, units, name_prefix)
+        sk = SkeletonDef.bundled()
+    root = character_build.create_skeleton(sk, units, name_prefix)
     settings.character_root = root
     return root
 
@@ -80,7 +70,7 @@ def create_skeleton(settings: Settings, name_prefix: str = "") -> str:
 def _terrain(settings, units, limits):
     if not settings.terrain_mesh:
         return None
-    points, indices = maya_scene.mesh_triangles(settings.terrain_mesh)
+    points, indices = scene_read.mesh_triangles(settings.terrain_mesh)
     triangles = len(indices) // 3
     if limits.max_mesh_triangles and triangles > limits.max_mesh_triangles:
         raise UserError(f"terrain mesh '{settings.terrain_mesh}' has {triangles} triangles, the server takes at "
@@ -90,13 +80,13 @@ def _terrain(settings, units, limits):
     flat = []
     for p in points:
         flat.extend(units.space.point_to_service(p))
-    return dcc_core.mesh_terrain(pb, flat, indices)
+    return request_build.mesh_terrain(pb, flat, indices)
 
 
 @dataclasses.dataclass
 class Character:
     """The rig to animate with its joint map, rest pose and retargeting constants."""
-    rig: keying.Rig
+    rig: key_plan.Rig
     joint_map: dict
     preset: str
     rest: dict                   # {joint name: [tx, ty, tz, rx, ry, rz]} rest values of the keyed joints
@@ -110,37 +100,37 @@ def read_character(settings: Settings, sk, units, use_stored: bool = True) -> Ch
     """The rig under the character root with the joint map stored on the root (else, or without
     `use_stored`, the preset's; 'auto': detected from the joint names). The rest pose is the one stored
     with the map, else the current one."""
-    rig = maya_scene.read_rig(settings.character_root, units)
+    rig = scene_read.read_rig(settings.character_root, units)
     root = settings.character_root.split("|")[-1]
-    text = maya_scene.read_map_attribute(settings.character_root) if use_stored else None
+    text = scene_read.read_map_attribute(settings.character_root) if use_stored else None
     try:
         stored = retarget.map_from_json(text, f"the joint map on '{root}'") if text else None
         joint_map, preset = retarget.choose_map(sk.names, rig.names, settings.rig_preset, stored,
                                                 f"the skeleton under '{root}'")
         rest = dict(stored.get("rest") or {}) if stored else {}
-        solver = retarget.Retarget(sk, keying.rig_rest(rig, rest), joint_map, f"the skeleton under '{root}'")
+        solver = retarget.Retarget(sk, key_plan.rig_rest(rig, rest), joint_map, f"the skeleton under '{root}'")
     except ValueError as err:
         raise UserError(str(err)) from None
     missing = [b for b in solver.keyed if rig.joints[b].name not in rest]
-    rest.update(keying.rest_values(rig, missing))
+    rest.update(key_plan.rest_values(rig, missing))
     return Character(rig, joint_map, preset, rest, solver)
 
 
 def detect_map(settings: Settings) -> list:
     """Resolve the joint map for the character root (the stored one is replaced by the preset's) and store
     it on the root in one undo step. Returns the window's rows, `joint [*] -> bone`."""
-    sk = dcc_core.SkeletonDef.bundled()
-    units = maya_scene.read_units()
+    sk = SkeletonDef.bundled()
+    units = scene_read.read_units()
     character = read_character(settings, sk, units, use_stored=False)
-    with maya_keys.undo_chunk("PFNN joint map"):
-        maya_keys.write_map_attribute(settings.character_root, character.map_json())
+    with keys.undo_chunk("PFNN joint map"):
+        keys.write_map_attribute(settings.character_root, character.map_json())
     return map_rows(character.joint_map, sk.names)
 
 
 def set_map_entry(settings: Settings, joint: str, bone: str) -> list:
     """Map network `joint` onto rig joint `bone` (empty: unmap it) in the stored map; one undo step."""
-    sk = dcc_core.SkeletonDef.bundled()
-    character = read_character(settings, sk, maya_scene.read_units())
+    sk = SkeletonDef.bundled()
+    character = read_character(settings, sk, scene_read.read_units())
     joint_map = dict(character.joint_map)
     if joint not in sk.names:
         raise UserError(f"'{joint}' is not a network joint: use one of {', '.join(sk.names)}")
@@ -153,8 +143,8 @@ def set_map_entry(settings: Settings, joint: str, bone: str) -> list:
                            f"the skeleton under '{settings.character_root.split('|')[-1]}'")
     except ValueError as err:
         raise UserError(str(err)) from None
-    with maya_keys.undo_chunk("PFNN joint map"):
-        maya_keys.write_map_attribute(settings.character_root,
+    with keys.undo_chunk("PFNN joint map"):
+        keys.write_map_attribute(settings.character_root,
                                       retarget.map_to_json(joint_map, "custom", rest=character.rest))
     return map_rows(joint_map, sk.names)
 
@@ -169,12 +159,12 @@ def build_request(settings: Settings, sk, info, units):
     Returns (request, character, path_length_cm)."""
     character = read_character(settings, sk, units)
     max_points = info.limits.max_path_points or 4096
-    points, _ = maya_scene.sample_curve(settings.path_curve, PATH_SPACING_CM, max_points)
+    points, _ = scene_read.sample_curve(settings.path_curve, PATH_SPACING_CM, max_points)
     path_xz = []
     for p in points:
         x, _, z = units.space.point_to_service(p)
         path_xz.extend((x, z))
-    length = dcc_core.polyline_length(path_xz)
+    length = request_build.polyline_length(path_xz)
     marks = []
     for i, row in enumerate(settings.gait_rows):
         mark = parse_gait_row(row, i)
@@ -184,16 +174,18 @@ def build_request(settings: Settings, sk, info, units):
                 raise UserError(f"gait row {i + 1} ('{row}') starts at {mark.start / units.linear_cm:g}, past the "
                                 f"path's end at {length / units.linear_cm:.4g} (scene units): lower it or use %")
         marks.append(mark)
+    allowed_fps = request_build.output_fps(info)
     fps = settings.fps or int(round(units.fps))
-    if abs(fps - units.fps) > 1e-3 and not settings.fps:
+    if not settings.fps and (abs(fps - units.fps) > 1e-3 or fps not in allowed_fps):
         raise UserError(f"the scene runs at {units.fps:.4g} fps, which the service cannot produce: set Fps to one "
-                        f"of {', '.join(map(str, dcc_core.SUPPORTED_OUTPUT_FPS))} (keys are spread to fit)")
+                        f"of {', '.join(map(str, allowed_fps))} (keys are spread to fit)")
     try:
-        request = dcc_core.build_animate_request(
+        request = request_build.build_animate_request(
             pb, path_xz, marks, character_id=settings.character_root.split("|")[-1], output_fps=fps,
             mode=settings.mode, foot_ik=settings.foot_ik,
-            joint_positions_cm=keying.pose_service_cm(sk, character.rig, character.joint_map),
-            scale=character.solver.scale, terrain=_terrain(settings, units, info.limits))
+            joint_positions_cm=key_plan.pose_service_cm(sk, character.rig, character.joint_map),
+            scale=character.solver.scale, terrain=_terrain(settings, units, info.limits),
+            allowed_fps=allowed_fps)
     except ValueError as err:
         raise UserError(str(err)) from None
     return request, character, length
@@ -203,14 +195,14 @@ def generate(settings: Settings) -> Outcome:
     """Animate the character along the path and key the result (replacing an earlier one) in one undo
     step. UserError on anything that stops it; the scene is then unchanged."""
     validate(settings)
-    units = maya_scene.read_units()
+    units = scene_read.read_units()
     start = units.playback_start if settings.start_frame is None else float(settings.start_frame)
-    progress = maya_keys.Progress("PFNN locomotion", f"asking {settings.server} ...")
+    progress = keys.Progress("PFNN locomotion", f"asking {settings.server} ...")
     try:
         with _client(settings) as client:
             try:
                 skeleton = client.skeleton(timeout=CALL_TIMEOUT_S)
-                sk = dcc_core.SkeletonDef.from_message(skeleton)
+                sk = SkeletonDef.from_message(skeleton)
                 info = client.server_info(timeout=CALL_TIMEOUT_S)
                 request, character, length = build_request(settings, sk, info, units)
                 if request.terrain.WhichOneof("kind") == "mesh":
@@ -232,16 +224,16 @@ def generate(settings: Settings) -> Outcome:
         except ValueError as err:
             raise UserError(f"the server sent an incomplete result ({err}): run again, and report it if it "
                             "repeats") from None
-        plan = keying.key_plan(character.solver, frames, character.rig, result, start, units.fps, character.rest)
+        plan = key_plan.key_plan(character.solver, frames, character.rig, result, start, units.fps, character.rest)
         try:
-            with maya_keys.undo_chunk():
-                maya_keys.write_map_attribute(settings.character_root, character.map_json())
-                keys = maya_keys.apply_plan(plan, units, progress)
+            with keys.undo_chunk():
+                keys.write_map_attribute(settings.character_root, character.map_json())
+                n_keys = keys.apply_plan(plan, units, progress)
         except RuntimeError as err:  # Maya refused a change (a locked or referenced attribute)
             raise UserError(f"Maya refused to key the character ({err}); the scene was restored: unlock or "
                             f"disconnect the character's translate/rotate attributes and run again") from None
     finally:
         progress.close()
-    maya_keys.set_playback_to_cover(plan.frames[0], plan.frames[-1])
-    return Outcome(int(result.frame_count), plan.frames[0], plan.frames[-1], keys, len(plan.channels),
+    keys.set_playback_to_cover(plan.frames[0], plan.frames[-1])
+    return Outcome(int(result.frame_count), plan.frames[0], plan.frames[-1], n_keys, len(plan.channels),
                    int(result.fps), length, list(result.warnings), result, character.preset, frames)

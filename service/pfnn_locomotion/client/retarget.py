@@ -27,7 +27,8 @@ import json
 import math
 
 from . import rig_presets
-from .dcc_core import IDENTITY, quat_between, quat_conj, quat_from_yaw, quat_mul, quat_rotate
+from .rotations import (IDENTITY, make_continuous, quat_between, quat_conj, quat_from_yaw, quat_mul, quat_rotate,
+                        two_joint_ik, vadd, vmean, vnorm, vsub)
 
 MAP_PROPERTY = "pfnn_joint_map"     # Blender: custom property of the armature object (JSON text)
 MAYA_MAP_ATTRIBUTE = "pfnnJointMap"  # Maya: string attribute of the rig's root joint (JSON text)
@@ -162,77 +163,13 @@ class RigRest:
         return self.names.index(name)
 
 
-def _sub(a, b):
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _add(a, b):
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _norm(v):
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-
-
-def _mean(points):
-    n = float(len(points))
-    return (sum(p[0] for p in points) / n, sum(p[1] for p in points) / n, sum(p[2] for p in points) / n)
-
-
-def _cross(a, b):
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
-def _axis_angle(axis, angle):
-    n = _norm(axis)
-    s = math.sin(0.5 * angle) / n
-    return (math.cos(0.5 * angle), axis[0] * s, axis[1] * s, axis[2] * s)
-
-
-def _angle(u, v):
-    c = (u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / (_norm(u) * _norm(v))
-    return math.acos(max(-1.0, min(1.0, c)))
-
-
 def _yaw(v):
     return math.atan2(v[0], v[2])
 
 
-def _continuous(qs):
-    for i in range(1, len(qs)):
-        a, b = qs[i - 1], qs[i]
-        if a[0] * b[0] + a[1] * b[1] + a[2] * b[2] + a[3] * b[3] < 0.0:
-            qs[i] = (-b[0], -b[1], -b[2], -b[3])
-
-
 def leg_length(heads, chains) -> float:
     """Summed thigh + shin lengths (cm) of `chains` [(hip, knee, ankle) indices] over `heads`."""
-    return sum(_norm(_sub(heads[k], heads[h])) + _norm(_sub(heads[a], heads[k])) for h, k, a in chains)
-
-
-def two_joint_ik(G, P, a, b, c, target, bend_forward):
-    """Turn the world rotations `G[a]` (upper bone, head `P[a]`) and `G[b]` (lower, head `P[b]`) so that
-    the end `P[c]` reaches `target` (as close as the bone lengths allow), keeping the bend plane; a
-    straight limb bends towards `bend_forward`. Changes G in place; positions are left to the caller's FK."""
-    pa, pb, pc = P[a], P[b], P[c]
-    u, v = _sub(pa, pb), _sub(pc, pb)
-    lab, lbc = _norm(u), _norm(v)
-    to_target = _sub(target, pa)
-    dist = _norm(to_target)
-    if lab < _EPS_CM or lbc < _EPS_CM or dist < _EPS_CM:
-        return
-    lat = min(max(dist, abs(lab - lbc) + 1e-4), lab + lbc - 1e-4)
-    want = math.acos(max(-1.0, min(1.0, (lab * lab + lbc * lbc - lat * lat) / (2.0 * lab * lbc))))
-    n = _cross(u, v)
-    if _norm(n) < 1e-6 * lab * lbc:
-        n = _cross(v, bend_forward)
-        if _norm(n) < 1e-9:
-            return
-    w1 = _axis_angle(n, want - _angle(u, v))
-    pc1 = _add(pb, quat_rotate(w1, v))
-    w2 = quat_between(_sub(pc1, pa), to_target)
-    G[a] = quat_mul(w2, G[a])
-    G[b] = quat_mul(w2, quat_mul(w1, G[b]))
+    return sum(vnorm(vsub(heads[k], heads[h])) + vnorm(vsub(heads[a], heads[k])) for h, k, a in chains)
 
 
 # ---------------------------------------------------------------------------------------- retargeting
@@ -303,8 +240,8 @@ class Retarget:
         ratio = rig_len / net_len
         self.scale = 1.0 if abs(ratio - 1.0) < 1e-4 else ratio
         # the rig turned about +Y to face the network's +Z (left side on +X), from the hip joints
-        lat_rig = _sub(rig.heads_cm[self.legs[0][0]], rig.heads_cm[self.legs[1][0]])
-        lat_net = _sub(p0[net_legs[0][0]], p0[net_legs[1][0]])
+        lat_rig = vsub(rig.heads_cm[self.legs[0][0]], rig.heads_cm[self.legs[1][0]])
+        lat_net = vsub(p0[net_legs[0][0]], p0[net_legs[1][0]])
         self.turn = quat_from_yaw(_yaw((-lat_net[2], 0.0, lat_net[0])) - _yaw((-lat_rig[2], 0.0, lat_rig[0])))
         swing = {}
         for j in range(len(sk.names)):  # parents first: an end joint inherits its parent's swing
@@ -321,7 +258,7 @@ class Retarget:
             parent_frame = rig.frames[p] if p >= 0 else IDENTITY
             self.rest_local[b] = quat_mul(quat_conj(parent_frame), rig.frames[b])
             if p >= 0:
-                self.offset[b] = quat_rotate(quat_conj(parent_frame), _sub(rig.heads_cm[b], rig.heads_cm[p]))
+                self.offset[b] = quat_rotate(quat_conj(parent_frame), vsub(rig.heads_cm[b], rig.heads_cm[p]))
         keyed = set(self.bone_joint)
         for b in list(self.bone_joint):
             p = rig.parents[b]
@@ -339,26 +276,26 @@ class Retarget:
         while todo:
             c = todo.pop()
             cb = self.joint_bone.get(c)
-            if cb is not None and _norm(_sub(p0[c], p0[j])) > _EPS_CM and \
-                    _norm(_sub(rig.heads_cm[cb], head)) > _EPS_CM:
+            if cb is not None and vnorm(vsub(p0[c], p0[j])) > _EPS_CM and \
+                    vnorm(vsub(rig.heads_cm[cb], head)) > _EPS_CM:
                 targets.append(c)
             else:
                 todo.extend(sk.children(c))
         d_net = d_rig = None
         if targets:
-            d_net = _sub(_mean([p0[c] for c in targets]), p0[j])
-            d_rig = _sub(_mean([rig.heads_cm[self.joint_bone[c]] for c in targets]), head)
-        elif rig.tails_cm[b] is not None and _norm(_sub(rig.tails_cm[b], head)) > _EPS_CM:
+            d_net = vsub(vmean([p0[c] for c in targets]), p0[j])
+            d_rig = vsub(vmean([rig.heads_cm[self.joint_bone[c]] for c in targets]), head)
+        elif rig.tails_cm[b] is not None and vnorm(vsub(rig.tails_cm[b], head)) > _EPS_CM:
             ends, todo = [], list(sk.children(j))
             while todo:
                 c = todo.pop()
-                if _norm(_sub(p0[c], p0[j])) > _EPS_CM:
+                if vnorm(vsub(p0[c], p0[j])) > _EPS_CM:
                     ends.append(p0[c])
                 else:
                     todo.extend(sk.children(c))
             if ends:
-                d_net, d_rig = _sub(_mean(ends), p0[j]), _sub(rig.tails_cm[b], head)
-        if d_net is None or _norm(d_net) < _EPS_CM or _norm(d_rig) < _EPS_CM:
+                d_net, d_rig = vsub(vmean(ends), p0[j]), vsub(rig.tails_cm[b], head)
+        if d_net is None or vnorm(d_net) < _EPS_CM or vnorm(d_rig) < _EPS_CM:
             p = sk.parents[j]
             while p >= 0 and p not in swing:
                 p = sk.parents[p]
@@ -375,7 +312,7 @@ class Retarget:
             if b == self.hips:
                 P[b] = hips_head
             elif b in self.under:
-                P[b] = _add(P[p], quat_rotate(G[p], self.offset[b]))
+                P[b] = vadd(P[p], quat_rotate(G[p], self.offset[b]))
             else:
                 P[b] = rig.heads_cm[b]
 
@@ -406,10 +343,10 @@ class Retarget:
             for b, j in self.bone_joint.items():
                 G[b] = quat_mul(gn[j], self.m_const[b])
             self._fk(G, P, (0.0, 0.0, 0.0))
-            shift = _sub(_mean([net_pos(j) for j in ups]), _mean([P[leg[0]] for leg in self.legs]))
+            shift = vsub(vmean([net_pos(j) for j in ups]), vmean([P[leg[0]] for leg in self.legs]))
             if foot_ik:
                 for b in self.under:
-                    P[b] = _add(P[b], shift)
+                    P[b] = vadd(P[b], shift)
                 forward = quat_rotate(quat_mul(gn[0], g0_root_inv), (0.0, 0.0, 1.0))
                 for (a, k, c), ankle in zip(self.legs, ankles):
                     two_joint_ik(G, P, a, k, c, net_pos(ankle), forward)
@@ -421,29 +358,8 @@ class Retarget:
             hips_heads[f] = P[self.hips]
             heads[f] = P
         for series in locals_:
-            _continuous(series)
+            make_continuous(series)
         return RetargetFrames(self.keyed, tuple(rig.names[b] for b in self.keyed), locals_, hips_heads, heads)
-
-    def blender_keys(self, frames: RetargetFrames, object_scale: float = 1.0, first_frame: int = 1):
-        """`dcc_core.PoseKeys` for Blender pose bones `frames.names` (hips first): quaternions relative to
-        each bone's rest (`rest_local^-1 local`) and the hips' pose location (bone rest axes, armature
-        units) for an armature object of uniform `object_scale`."""
-        from .dcc_core import PoseKeys
-
-        F = frames.frame_count
-        rotations = []
-        for i, b in enumerate(frames.bones):
-            inv = quat_conj(self.rest_local[b])
-            qs = [quat_mul(inv, q) for q in frames.local_rotations[i]]
-            rotations.append([[q[c] for q in qs] for c in range(4)])
-        to_bone = quat_conj(self.rig.frames[self.hips])
-        rest = self.rig.heads_cm[self.hips]
-        k = 1.0 / (100.0 * object_scale)
-        loc = [[0.0] * F for _ in range(3)]
-        for f, head in enumerate(frames.hips_head_cm):
-            d = quat_rotate(to_bone, _sub(head, rest))
-            loc[0][f], loc[1][f], loc[2][f] = d[0] * k, d[1] * k, d[2] * k
-        return PoseKeys(list(range(first_frame, first_frame + F)), loc, rotations)
 
 
 def choose_map(joint_names, bone_names, preset: str = "auto", stored: dict | None = None,

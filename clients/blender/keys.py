@@ -1,4 +1,4 @@
-"""Putting a result's keys on the armature: one layered action (Blender 4.4+/5.0: slots, layers, strips,
+"""Writing keys on the armature (Blender calls): one layered action (Blender 4.4+/5.0: slots, layers, strips,
 channelbags) holding root location and every pose-bone quaternion, filled with
 `keyframe_points.foreach_set`. A second run refills the same action, so results never stack."""
 
@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import bpy
 
-from ._deps import dcc_core as core
+from .key_plan import PoseKeys
 
 ACTION_TAG = "pfnn_locomotion"  # custom property marking actions this add-on owns (and may overwrite)
 _LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
@@ -45,18 +45,26 @@ def _prepare_action(armature_obj):
     return action, channelbag
 
 
+def interleave_keys(frames, values) -> list:
+    """`[f0, v0, f1, v1, ...]` of frames `[F]` and values `[F]`, for `keyframe_points.foreach_set("co", ...)`."""
+    out = [0.0] * (2 * len(frames))
+    out[0::2] = frames
+    out[1::2] = values
+    return out
+
+
 def _add_curve(channelbag, group, data_path, index, frames, values):
     fc = channelbag.fcurves.new(data_path, index=index)
     fc.group = group
     points = fc.keyframe_points
     points.add(len(frames))
-    points.foreach_set("co", core.interleave_keys(frames, values))
+    points.foreach_set("co", interleave_keys(frames, values))
     points.foreach_set("interpolation", [_LINEAR] * len(frames))
     fc.update()
     return fc
 
 
-def apply_keys(armature_obj, names, keys: core.PoseKeys):
+def apply_keys(armature_obj, names, keys: PoseKeys):
     """Key `keys` on `armature_obj`: root bone location (3 curves) and the quaternion of every bone in
     `names` (4 curves each), one key per frame. Returns the action."""
     action, channelbag = _prepare_action(armature_obj)

@@ -1,5 +1,6 @@
-"""Changes the Maya scene: builds the PFNN skeleton and keys a `KeyPlan`. Maya-facing: `maya.cmds`,
-OpenMaya 2.0 and OpenMayaAnim 2.0 only.
+"""Writes keys into the Maya scene: a `KeyPlan`'s anim curves, the joint map attribute, the playback range,
+in one undo chunk with a cancellable progress window. Maya-facing: `maya.cmds`, OpenMaya 2.0 and
+OpenMayaAnim 2.0 only.
 
 Undo: every change goes through an undoable `cmds` command inside one chunk (`undo_chunk`), except the
 key values themselves, which `MFnAnimCurve.addKeys` writes fast into anim curves that the chunk created,
@@ -16,10 +17,8 @@ from maya import cmds
 from maya.api import OpenMaya as om
 from maya.api import OpenMayaAnim as oma
 
-from pfnn_locomotion.client.dcc_core import quat_conj, quat_mul
 from pfnn_locomotion.client.retarget import MAYA_MAP_ATTRIBUTE
 
-from . import rig_math
 from .errors import UserError
 
 CHUNK_NAME = "PFNN locomotion"
@@ -57,37 +56,6 @@ class Progress:
 
     def close(self) -> None:
         cmds.progressWindow(endProgress=True)
-
-
-def create_skeleton(sk, units, name_prefix: str = "", parent: str | None = None) -> str:
-    """Build the network's joints with their rest pose in `jointOrient` and `rotate` = 0, so keyed rotate
-    values are `inverse(jointOrient) * local`. `sk`: a dcc_core SkeletonDef; `units`: SceneUnits (the
-    root's rest rotation is turned from service into Maya world axes). Returns the root joint's name."""
-    if not parent and cmds.objExists(name_prefix + sk.names[0]):
-        raise UserError(f"a joint named '{name_prefix + sk.names[0]}' already exists: delete it, or enter a "
-                        f"name prefix for the new skeleton")
-    nodes = []
-    with undo_chunk("Create PFNN skeleton"):
-        for j, name in enumerate(sk.names):
-            p = sk.parents[j]
-            kwargs = {"name": name_prefix + name}
-            if p >= 0:
-                kwargs["parent"] = nodes[p]
-            elif parent:
-                kwargs["parent"] = parent
-            node = cmds.ls(cmds.createNode("joint", **kwargs), long=True)[0]
-            nodes.append(node)
-            rest = sk.rest_rotation[j]
-            t_cm = sk.rest_translation_cm[j]
-            if p < 0:
-                rest = quat_mul(quat_conj(units.space.basis_q), rest)
-                t_cm = units.space.point_from_service(t_cm)
-            jo = rig_math.euler_from_quat(rest, "xyz")
-            cmds.setAttr(node + ".translate", *[c / units.linear_cm for c in t_cm])
-            cmds.setAttr(node + ".jointOrient", *[a / units.angle_rad for a in jo])
-            cmds.setAttr(node + ".rotate", 0.0, 0.0, 0.0)
-            cmds.setAttr(node + ".rotateOrder", 0)
-    return nodes[0]
 
 
 def _anim_curve_object(name: str):
@@ -135,11 +103,3 @@ def set_playback_to_cover(first: float, last: float) -> None:
     hi = cmds.playbackOptions(query=True, maxTime=True)
     if first < lo or last > hi:
         cmds.playbackOptions(minTime=min(lo, math.floor(first)), maxTime=max(hi, math.ceil(last)))
-
-
-def show_error(message: str) -> None:
-    cmds.confirmDialog(title="PFNN locomotion", message=message, button=["OK"], icon="warning")
-
-
-def show_info(message: str) -> None:
-    cmds.inViewMessage(assistMessage=message, position="topCenter", fade=True)

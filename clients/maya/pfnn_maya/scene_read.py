@@ -12,12 +12,12 @@ import math
 from maya import cmds
 from maya.api import OpenMaya as om
 
-from pfnn_locomotion.client.dcc_core import quat_from_matrix3
+from pfnn_locomotion.client.rotations import quat_from_matrix3
 from pfnn_locomotion.client.retarget import MAYA_MAP_ATTRIBUTE
 
 from . import rig_math
 from .errors import UserError
-from .keying import Rig, RigJoint, Transform
+from .key_plan import Rig, RigJoint, Transform
 from .units import Space, angle_unit_rad, linear_unit_cm, time_unit_fps
 
 

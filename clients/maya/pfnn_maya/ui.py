@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from maya import cmds
 
-from pfnn_locomotion.client.dcc_core import GAIT_NAMES, MODE_NAMES, SUPPORTED_OUTPUT_FPS
+from pfnn_locomotion.client import contract
 
-from . import maya_keys, workflow
+from . import workflow
 from .errors import UserError
 from .settings import RIG_PRESETS, Settings, parse_gait_row
 
@@ -35,7 +35,7 @@ def _add_gait_row(*_):
     try:
         parse_gait_row(row)
     except UserError as err:
-        maya_keys.show_error(str(err))
+        show_error(str(err))
         return
     cmds.textScrollList(C["gaits"], edit=True, append=row)
 
@@ -72,9 +72,9 @@ def _create_skeleton(settings: Settings) -> str | None:
     try:
         root = workflow.create_skeleton(settings)
     except UserError as err:
-        maya_keys.show_error(str(err))
+        show_error(str(err))
         return None
-    maya_keys.show_info(f"created the PFNN skeleton: {root.split('|')[-1]}")
+    show_info(f"created the PFNN skeleton: {root.split('|')[-1]}")
     return root
 
 
@@ -96,7 +96,7 @@ def on_detect_map(*_):
     try:
         _show_map(workflow.detect_map(read_settings()))
     except UserError as err:
-        maya_keys.show_error(str(err))
+        show_error(str(err))
 
 
 def on_set_map_row(*_):
@@ -105,7 +105,7 @@ def on_set_map_row(*_):
     try:
         _show_map(workflow.set_map_entry(read_settings(), joint.strip(), bone.strip()))
     except UserError as err:
-        maya_keys.show_error(str(err))
+        show_error(str(err))
 
 
 def on_generate(*_):
@@ -113,14 +113,14 @@ def on_generate(*_):
         outcome = workflow.generate(read_settings())
     except UserError as err:
         _status("nothing changed: " + str(err).split(":")[0])
-        maya_keys.show_error(str(err))
+        show_error(str(err))
         return
     text = (f"keyed {outcome.frames} frames ({outcome.first_frame:g}-{outcome.last_frame:g}) at "
             f"{outcome.fps} fps, {outcome.keys} keys ({outcome.preset} joint map); Ctrl+Z undoes it")
     if outcome.warnings:
         text += "; server: " + "; ".join(outcome.warnings)
     _status(text)
-    maya_keys.show_info(text)
+    show_info(text)
 
 
 def show(settings: Settings | None = None) -> str:
@@ -162,20 +162,20 @@ def show(settings: Settings | None = None) -> str:
     cmds.textFieldButtonGrp(C["gait_row"], label="Add row", text="jog 50%", buttonLabel="Add",
                             buttonCommand=_add_gait_row)
     cmds.button(label="Remove selected rows", command=_remove_gait_row)
-    cmds.text(label="gaits: " + ", ".join(g.lower() for g in GAIT_NAMES), align="left")
+    cmds.text(label="gaits: " + ", ".join(contract.GAITS), align="left")
     cmds.setParent("..")
     cmds.setParent("..")
     cmds.frameLayout(label="Motion", marginWidth=6)
     cmds.columnLayout(adjustableColumn=True)
     cmds.optionMenuGrp(C["mode"], label="Mode")
-    for mode in MODE_NAMES:
+    for mode in contract.MODES:
         cmds.menuItem(label=mode)
     cmds.optionMenuGrp(C["mode"], edit=True, value=s.mode)
     cmds.checkBoxGrp(C["foot_ik"], label="Foot IK", value1=s.foot_ik)
     start = s.start_frame if s.start_frame is not None else cmds.playbackOptions(query=True, minTime=True)
     cmds.intFieldGrp(C["start"], label="Start frame", value1=int(start))
     cmds.optionMenuGrp(C["fps"], label="Fps")
-    for fps in (SCENE_FPS,) + tuple(map(str, SUPPORTED_OUTPUT_FPS)):
+    for fps in (SCENE_FPS,) + tuple(map(str, contract.OUTPUT_FPS)):
         cmds.menuItem(label=fps)
     cmds.optionMenuGrp(C["fps"], edit=True, value=str(s.fps) if s.fps else SCENE_FPS)
     cmds.setParent("..")
@@ -194,3 +194,13 @@ def install_menu() -> str:
     cmds.menuItem(label="Locomotion...", command=lambda *_: show(), parent=MENU)
     cmds.menuItem(label="Create PFNN skeleton", command=lambda *_: _create_skeleton(Settings()), parent=MENU)
     return MENU
+
+
+def show_error(message: str) -> None:
+    """A modal dialog with `message` (what went wrong and what to do)."""
+    cmds.confirmDialog(title="PFNN locomotion", message=message, button=["OK"], icon="warning")
+
+
+def show_info(message: str) -> None:
+    """A fading message over the viewport."""
+    cmds.inViewMessage(assistMessage=message, position="topCenter", fade=True)

@@ -1,8 +1,8 @@
 """From a Maya rig to the retargeting's rest pose, and from solved frames to Maya key channels: pure Python.
 
 The rig (the PFNN skeleton or an artist's: Mixamo, HumanIK, ...) is read into a `Rig` (plain values, API
-units: cm, radians) by `maya_scene`; the shared `retarget` core solves the motion for it; this module
-decides what to key. Per frame: the hips joint's `translate` (parent space) and every keyed joint's
+units: cm, radians) by `scene_read`; the shared `retarget` core solves the motion for it; this module
+decides what to key (`keys` writes it). Per frame: the hips joint's `translate` (parent space) and every keyed joint's
 `rotate`, as `inverse(jointOrient) * local * inverse(rotateAxis)` in the joint's own rotate order.
 """
 
@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 
 from pfnn_locomotion.client import retarget
-from pfnn_locomotion.client.dcc_core import IDENTITY, quat_conj, quat_mul, quat_rotate
+from pfnn_locomotion.client.rotations import IDENTITY, quat_conj, quat_mul, quat_rotate
 
 from . import rig_math
 from .errors import UserError
