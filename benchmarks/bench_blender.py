@@ -3,8 +3,8 @@ clients/blender/setup_test_env.sh):
 
     .venv-blender/bin/python benchmarks/bench_blender.py --json bench_blender.json [--server HOST:PORT]
 
-1. keying: 1000 frames x 31 bones of a synthetic result onto the PFNN armature (pose maths of the shared
-   core + layered-action fcurves filled with foreach_set), target under 2 s;
+1. keying: 1000 frames x 31 bones of a synthetic result onto the PFNN armature (pose maths of
+   tests/blender/direct_keys + the add-on's layered-action fcurves filled with foreach_set), target under 2 s;
 2. the whole "Animate Along Path" operator (read scene, stream from the server, key) on a path long enough
    for about 1000 frames at 60 fps, against a local server: `--server`, or one started here from the main
    environment's Python (PFNN_SERVER_PYTHON, default `.venv/bin/python`).
@@ -30,7 +30,9 @@ sys.path[:0] = [str(ROOT), str(ROOT / "service"), str(ROOT / "clients" / "blende
 import bpy  # noqa: E402
 
 import build as extension_build  # noqa: E402  (clients/blender/build.py)
-from pfnn_locomotion.client import dcc_core as core  # noqa: E402
+from pfnn_locomotion.client import request_build  # noqa: E402
+from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
+from tests.blender.direct_keys import pose_keys_from_result, rig_bones  # noqa: E402
 from tests.blender.synthetic import character_result  # noqa: E402
 
 ADDON = "bl_ext.user_default.pfnn_locomotion"
@@ -53,18 +55,18 @@ def fresh_scene(target):
 def time_keying(repeats):
     """Seconds to key FRAMES frames (median of `repeats`), with the pose maths and the fcurve writes."""
     scene_read = sys.modules[ADDON + ".scene_read"]
-    keying = sys.modules[ADDON + ".keying"]
-    sk = core.SkeletonDef.bundled()
+    keys = sys.modules[ADDON + ".keys"]
+    sk = SkeletonDef.bundled()
     result = character_result(FRAMES, seed=11, max_angle_rad=0.4)
     arm = bpy.context.scene.pfnn.armature
     math_s, key_s = [], []
     for _ in range(repeats):
         start = time.perf_counter()
-        rest_rot, root_head = scene_read.rig_bones(arm, sk.names)
+        rest_rot, root_head = rig_bones(arm, sk.names)
         o_rot, o_loc, o_scale = scene_read.object_transform(arm)
-        keys = core.pose_keys_from_result(sk, result, rest_rot, root_head, o_rot, o_loc, o_scale, 1)
+        plan = pose_keys_from_result(sk, result, rest_rot, root_head, o_rot, o_loc, o_scale, 1)
         mid = time.perf_counter()
-        keying.apply_keys(arm, sk.names, keys)
+        keys.apply_keys(arm, sk.names, plan)
         end = time.perf_counter()
         math_s.append(mid - start)
         key_s.append(end - start)
@@ -88,12 +90,11 @@ def long_path(length_m):
 
 def time_operator(target, repeats):
     """Seconds for the whole operator (median), the frames it keyed, and the server's part of it."""
-    addon = sys.modules[ADDON]
     fresh_scene(target)
     bpy.context.scene.render.fps, bpy.context.scene.render.fps_base = 60, 1.0
     settings = bpy.context.scene.pfnn
-    conn = addon.current_connection(bpy.context)
-    speed = {g.gait: g.natural_speed_cm_per_frame for g in conn.server_info().gaits}.get(2, 2.3)  # GAIT_WALK
+    conn = sys.modules[ADDON + ".settings"].current_connection(bpy.context)
+    speed = request_build.natural_speeds(conn.server_info())["walk"]
     settings.path = long_path(FRAMES * speed / 100.0 * 0.93)  # minus the settle second
     totals, frames = [], 0
     for _ in range(repeats):
@@ -138,7 +139,7 @@ def main(argv=None) -> int:
     print(f"{'measure':<{width}}  {'time':>10}  note")
     for name, value, note in rows:
         print(f"{name:<{width}}  {value:>10}  {note}")
-    out = {"frames": FRAMES, "bones": core.N_JOINTS, "key_seconds": round(key_seconds, 4),
+    out = {"frames": FRAMES, "bones": len(SkeletonDef.bundled().names), "key_seconds": round(key_seconds, 4),
            "total_seconds": round(total_seconds, 4), "key_math_seconds": round(math_seconds, 4),
            "operator_frames": op_frames, "blender": bpy.app.version_string}
     if args.json:

@@ -28,7 +28,10 @@ sys.path.insert(0, str(HERE.parent / "tests"))
 
 from pfnn_locomotion.engine import metrics  # noqa: E402
 from pfnn_locomotion.engine.engine import Engine  # noqa: E402
-from pfnn_locomotion.client import dcc_core as core  # noqa: E402
+from pfnn_locomotion.client import axes  # noqa: E402
+from pfnn_locomotion.client.request_build import GaitMark, build_animate_request  # noqa: E402
+from pfnn_locomotion.client.rotations import quat_between  # noqa: E402
+from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
 from pfnn_locomotion.client import retarget  # noqa: E402
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
@@ -38,7 +41,7 @@ from rig_layouts import MIXAMO, RIGIFY, UNREAL, humanoid  # noqa: E402
 SCENES = {  # name: (path x,z cm, gait marks)
     "straight_walk": ([0, 0, 0, 400], ()),
     "turn_walk": ([0, 0, 0, 200, 150, 350, 300, 350], ()),
-    "jog": ([0, 0, 0, 600], (core.GaitMark("JOG"),)),
+    "jog": ([0, 0, 0, 600], (GaitMark("jog"),)),
 }
 
 
@@ -46,16 +49,16 @@ def rig_rest(bones) -> retarget.RigRest:
     """A rig layout (Z-up metre heads and tails) as a RigRest in service space; bone frames point their
     Y axis down the bone, as Blender's do."""
     index = {b[0]: i for i, b in enumerate(bones)}
-    heads = tuple(core.service_cm_from_blender_m(b[2]) for b in bones)
-    tails = tuple(core.service_cm_from_blender_m(b[3]) for b in bones)
-    frames = tuple(core.quat_between((0.0, 1.0, 0.0), tuple(t[k] - h[k] for k in range(3)))
+    heads = tuple(axes.service_from_z_up(b[2], axes.CM_PER_M) for b in bones)
+    tails = tuple(axes.service_from_z_up(b[3], axes.CM_PER_M) for b in bones)
+    frames = tuple(quat_between((0.0, 1.0, 0.0), tuple(t[k] - h[k] for k in range(3)))
                    for h, t in zip(heads, tails))
     return retarget.RigRest(tuple(b[0] for b in bones), tuple(index[b[1]] if b[1] else -1 for b in bones),
                             frames, heads, tails)
 
 
 def rigs():
-    sk = core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     g0, p0 = sk.rest_global()
     yield "pfnn", retarget.RigRest(sk.names, sk.parents, tuple(g0), tuple(p0), (None,) * len(sk.names))
     yield "mixamo", rig_rest(humanoid(MIXAMO, 0.9, 0.0, thigh=0.36, shin=0.40))
@@ -67,7 +70,7 @@ def rigs():
 def row(engine, sk, preset, rest, scene, path, marks):
     detection = retarget.detect_preset(sk.names, rest.names)
     solver = retarget.Retarget(sk, rest, detection.joint_map)
-    request = core.build_animate_request(pb, path, marks, output_fps=60, scale=solver.scale)
+    request = build_animate_request(pb, path, marks, output_fps=60, scale=solver.scale)
     t0 = time.perf_counter()
     result = engine.animate(request).characters[0]
     t1 = time.perf_counter()
@@ -95,7 +98,7 @@ def main(argv=None):
     ap.add_argument("--weights", help="weights directory (default: PFNN_WEIGHTS / the cache)")
     args = ap.parse_args(argv)
     engine = Engine(weights=args.weights)
-    sk = core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     rows = [row(engine, sk, preset, rest, scene, path, marks)
             for preset, rest in rigs() for scene, (path, marks) in SCENES.items()]
     cols = ("rig", "detected", "scene", "scale", "frames", "foot_skate_cm", "foot_skate_toe_cm",

@@ -5,14 +5,11 @@ shared client core; the rest calls Blender."""
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import bpy
 from mathutils import Matrix, Quaternion, Vector
 
-from ._deps import axes
-from ._deps.rotations import quat_between, quat_conj, quat_mul, quat_rotate, vnorm
-from ._deps.skeleton import SkeletonDef
+from ._deps import SkeletonDef, axes, rotations
 from .demo_mesh import CharacterMesh, mesh_positions_blender, skin_groups
 
 ARMATURE_TAG = "pfnn_character"  # custom property on the armature object: marks a PFNN rig
@@ -38,18 +35,18 @@ def _bone_direction_service(sk: SkeletonDef, g_pos, j: int) -> tuple:
     while frontier:
         c = frontier.pop()
         d = [g_pos[c][k] - g_pos[j][k] for k in range(3)]
-        if vnorm(d) > 1e-3:
+        if rotations.vnorm(d) > 1e-3:
             targets.append(d)
         else:
             frontier.extend(sk.children(c))
     if targets:
         mean = [sum(t[k] for t in targets) / len(targets) for k in range(3)]
-        if vnorm(mean) > 1e-3:
+        if rotations.vnorm(mean) > 1e-3:
             return tuple(mean)
     p = sk.parents[j]
     while p >= 0:
         d = [g_pos[j][k] - g_pos[p][k] for k in range(3)]
-        if vnorm(d) > 1e-3:
+        if rotations.vnorm(d) > 1e-3:
             return tuple(d)
         p = sk.parents[p]
     return (0.0, 1.0, 0.0)
@@ -68,12 +65,12 @@ def rest_bones(sk: SkeletonDef, min_length_cm: float = 4.0) -> tuple:
         d = _bone_direction_service(sk, g_pos, j)
         # bone frame = joint frame, turned so that its Y axis (the bone's length) points along d; as a
         # matrix it takes bone-local vectors to service space, and Q_Z_UP_FROM_SERVICE then to armature space
-        local_d = quat_rotate(quat_conj(g_rot[j]), d)
-        frame_service = quat_mul(g_rot[j], quat_between((0.0, 1.0, 0.0), local_d))
-        length_cm = max(min_length_cm, vnorm(d) if sk.parents[j] >= 0 else 10.0)
+        local_d = rotations.quat_rotate(rotations.quat_conj(g_rot[j]), d)
+        frame_service = rotations.quat_mul(g_rot[j], rotations.quat_between((0.0, 1.0, 0.0), local_d))
+        length_cm = max(min_length_cm, rotations.vnorm(d) if sk.parents[j] >= 0 else 10.0)
         head = tuple(g_pos[j][k] - origin[k] for k in range(3))
         bones.append(RestBone(name, sk.parents[j], axes.z_up_from_service(head, axes.CM_PER_M),
-                              quat_mul(axes.Q_Z_UP_FROM_SERVICE, frame_service), length_cm / axes.CM_PER_M))
+                              rotations.quat_mul(axes.Q_Z_UP_FROM_SERVICE, frame_service), length_cm / axes.CM_PER_M))
     return bones, origin
 
 

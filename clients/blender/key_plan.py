@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from ._deps import axes, retarget
-from ._deps.rotations import quat_conj, quat_mul, quat_rotate, vsub
+from ._deps import axes, retarget, rotations
 
 
 @dataclasses.dataclass
@@ -32,16 +31,16 @@ def pose_keys(solver: retarget.Retarget, frames: retarget.RetargetFrames, object
     """`PoseKeys` for the pose bones `frames.names` (hips first), solved by `solver`, on an armature object
     of uniform `object_scale`, keyed from scene frame `first_frame` on."""
     F = frames.frame_count
-    rotations = []
+    quats = []
     for i, b in enumerate(frames.bones):
-        inv = quat_conj(solver.rest_local[b])
-        qs = [quat_mul(inv, q) for q in frames.local_rotations[i]]
-        rotations.append([[q[c] for q in qs] for c in range(4)])
-    to_bone = quat_conj(solver.rig.frames[solver.hips])
+        inv = rotations.quat_conj(solver.rest_local[b])
+        qs = [rotations.quat_mul(inv, q) for q in frames.local_rotations[i]]
+        quats.append([[q[c] for q in qs] for c in range(4)])
+    to_bone = rotations.quat_conj(solver.rig.frames[solver.hips])
     rest = solver.rig.heads_cm[solver.hips]
     k = 1.0 / (axes.CM_PER_M * object_scale)
     loc = [[0.0] * F for _ in range(3)]
     for f, head in enumerate(frames.hips_head_cm):
-        d = quat_rotate(to_bone, vsub(head, rest))
+        d = rotations.quat_rotate(to_bone, rotations.vsub(head, rest))
         loc[0][f], loc[1][f], loc[2][f] = d[0] * k, d[1] * k, d[2] * k
-    return PoseKeys(list(range(first_frame, first_frame + F)), loc, rotations)
+    return PoseKeys(list(range(first_frame, first_frame + F)), loc, quats)

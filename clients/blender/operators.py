@@ -8,7 +8,7 @@ import bpy
 from bpy.props import BoolProperty
 
 from . import character, demo_mesh, session, ui, workflow
-from ._deps.skeleton import SkeletonDef
+from ._deps import SkeletonDef
 from .settings import current_connection, load_map_rows, mesh_dir
 
 

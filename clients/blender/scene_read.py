@@ -3,8 +3,7 @@ changes to the scene. Thin: every conversion is the shared client core's (`axes`
 
 from __future__ import annotations
 
-from ._deps import axes, request_build, retarget
-from ._deps.rotations import quat_mul
+from ._deps import axes, request_build, retarget, rotations
 
 
 class SceneError(ValueError):
@@ -68,7 +67,8 @@ def rig_rest(armature_obj):
     o_rot, _, _ = object_transform(armature_obj)
     bones = list(armature_obj.data.bones)
     index = {b.name: i for i, b in enumerate(bones)}
-    frames = tuple(quat_mul(axes.Q_SERVICE_FROM_Z_UP, quat_mul(o_rot, tuple(b.matrix_local.to_quaternion())))
+    frames = tuple(rotations.quat_mul(axes.Q_SERVICE_FROM_Z_UP,
+                                      rotations.quat_mul(o_rot, tuple(b.matrix_local.to_quaternion())))
                    for b in bones)
     return retarget.RigRest(tuple(b.name for b in bones),
                             tuple(index[b.parent.name] if b.parent else -1 for b in bones), frames,

@@ -7,8 +7,7 @@ from __future__ import annotations
 
 import threading
 
-from ._deps import contract, errors, pb2, remote, request_build
-from ._deps.skeleton import SkeletonDef
+from ._deps import SkeletonDef, contract, errors, pb2, remote
 
 
 SETTINGS_HINT = "Preferences > Add-ons > PFNN Locomotion"

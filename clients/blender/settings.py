@@ -11,8 +11,7 @@ from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProp
                        PointerProperty, StringProperty)
 
 from . import scene_read, session, workflow
-from ._deps import contract, retarget
-from ._deps.skeleton import SkeletonDef
+from ._deps import SkeletonDef, contract, retarget
 from .demo_mesh import find_character_mesh_dir
 
 DEFAULT_SERVER = "127.0.0.1:50051"

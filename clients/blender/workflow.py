@@ -12,8 +12,7 @@ import dataclasses
 import bpy
 
 from . import key_plan, keys, scene_read
-from ._deps import pb2, request_build, retarget
-from ._deps.skeleton import SkeletonDef
+from ._deps import SkeletonDef, pb2, request_build, retarget
 
 
 def store_joint_map(armature_obj, preset: str) -> str:

@@ -52,7 +52,7 @@ _serve_with_main_python()
 
 
 def installed_module(name: str = ""):
-    """A module of the installed extension (`installed_module("keying")`)."""
+    """A module of the installed extension (`installed_module("keys")`)."""
     return importlib.import_module(ADDON + ("." + name if name else ""))
 
 

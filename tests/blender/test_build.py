@@ -17,9 +17,10 @@ def test_zip_holds_the_addon_and_the_light_package_and_no_pfnn_data(extension_zi
     names = set(zipfile.ZipFile(extension_zip).namelist())
     manifest = tomllib.loads(zipfile.ZipFile(extension_zip).read("blender_manifest.toml").decode())
     assert manifest["id"] == "pfnn_locomotion" and manifest["type"] == "add-on"
-    assert {"__init__.py", "keying.py", "scene_read.py", "ui.py", "session.py", "character.py"} <= names
-    assert {"pfnn_locomotion/client/dcc_core.py", "pfnn_locomotion/client/remote.py",
-            "pfnn_locomotion/proto/locomotion_pb2.py", "pfnn_locomotion/data/skeleton.json"} <= names
+    assert {"__init__.py", "settings.py", "operators.py", "workflow.py", "scene_read.py", "key_plan.py", "keys.py",
+            "ui.py", "session.py", "character.py", "demo_mesh.py"} <= names
+    assert {"pfnn_locomotion/client/contract.py", "pfnn_locomotion/client/request_build.py",
+            "pfnn_locomotion/client/remote.py", "pfnn_locomotion/proto/locomotion_pb2.py", "pfnn_locomotion/data/skeleton.json"} <= names
     assert not [n for n in names if n.endswith((".bin", ".onnx")) or "animate.py" in n or "network.py" in n]
 
 

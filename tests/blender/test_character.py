@@ -9,7 +9,8 @@ import bpy
 import pytest
 from mathutils import Quaternion
 
-from pfnn_locomotion.client import dcc_core as core
+from pfnn_locomotion.client import axes
+from pfnn_locomotion.client.skeleton import SkeletonDef
 
 from .conftest import WEIGHTS
 
@@ -38,14 +39,14 @@ def test_character_stands_in_the_rest_pose_at_the_3d_cursor(offline):
     offline.cursor.location = (1.5, -2.0, 0.25)
     assert bpy.ops.pfnn.create_character(with_mesh=False) == {"FINISHED"}
     arm = offline.pfnn.armature
-    sk = core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     assert arm.type == "ARMATURE" and [b.name for b in arm.data.bones] == list(sk.names)
     assert all(pb.rotation_mode == "QUATERNION" for pb in arm.pose.bones)
     heads = world_heads(arm)
     _, g_pos = sk.rest_global()
     origin = (g_pos[0][0], 0.0, g_pos[0][2])
     for j, name in enumerate(sk.names):
-        rel = core.blender_m_from_service_cm(tuple(g_pos[j][k] - origin[k] for k in range(3)))
+        rel = axes.z_up_from_service(tuple(g_pos[j][k] - origin[k] for k in range(3)), axes.CM_PER_M)
         want = [c + o for c, o in zip(rel, (1.5, -2.0, 0.25))]
         assert math.dist(heads[name], want) < 1e-5, name
         p = sk.parents[j]

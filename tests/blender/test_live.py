@@ -11,11 +11,13 @@ import bpy
 import pytest
 from google.protobuf import json_format
 
-from pfnn_locomotion.client import dcc_core as core
+from pfnn_locomotion.client.request_build import polyline_length
+from pfnn_locomotion.client.skeleton import N_JOINTS, SkeletonDef
 
 from .conftest import ROOT, installed_module, server_fixtures
+from .direct_keys import pose_bone_world_heads_m
 from .test_character import HAS_MESH, dead_target
-from .test_keying import TOLERANCE_M, channelbag, max_head_error_m
+from .test_keys import TOLERANCE_M, channelbag, max_head_error_m
 from .test_scene_read import curve_object
 
 
@@ -33,7 +35,7 @@ def pfnn_actions():
 def test_animated_bones_sit_on_the_services_joints_at_every_checked_frame(live, server):
     arm = set_up(live, with_mesh=HAS_MESH)
     live.frame_set(11)
-    request = installed_module().prepare_request(bpy.context).request  # what the operator sends
+    request = installed_module("workflow").prepare_request(bpy.context).request  # what the operator sends
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
     with server.client() as client:
         result = client.animate(request).characters[0]
@@ -41,12 +43,11 @@ def test_animated_bones_sit_on_the_services_joints_at_every_checked_frame(live, 
     assert F > 60 and live.pfnn.result_frames == F and live.pfnn.result_start == 11
     action = arm.animation_data.action
     assert {len(fc.keyframe_points) for fc in channelbag(action).fcurves} == {F}
-    assert len(channelbag(action).fcurves) == 3 + 4 * core.N_JOINTS
+    assert len(channelbag(action).fcurves) == 3 + 4 * N_JOINTS
     assert max_head_error_m(arm, result, [0, F // 4, F // 2, 3 * F // 4, F - 1], first_frame=11) < TOLERANCE_M
     # and it walked the path: from the curve's start to near its end
-    sk = core.SkeletonDef.bundled()
-    heads = installed_module("scene_read").pose_bone_world_heads_m(arm, sk.names,
-                                                                    bpy.context.evaluated_depsgraph_get())
+    sk = SkeletonDef.bundled()
+    heads = pose_bone_world_heads_m(arm, sk.names, bpy.context.evaluated_depsgraph_get())
     assert math.dist(heads[0][:2], (3.0, -1.0)) < 0.5
 
 
@@ -122,15 +123,14 @@ def test_terrain_is_uploaded_once_and_walked_on(live):
     arm = set_up(live)
     bpy.ops.mesh.primitive_plane_add(size=12.0, location=(1.5, -1.0, 0.4))
     live.pfnn.terrain = bpy.context.object
-    conn = installed_module().current_connection(bpy.context)
+    conn = installed_module("settings").current_connection(bpy.context)
     uploads = conn.uploads
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
     assert conn.uploads == uploads + 1
     live.frame_set(live.pfnn.result_frames // 2)
-    sk = core.SkeletonDef.bundled()
-    heads = installed_module("scene_read").pose_bone_world_heads_m(arm, sk.names,
-                                                                    bpy.context.evaluated_depsgraph_get())
+    sk = SkeletonDef.bundled()
+    heads = pose_bone_world_heads_m(arm, sk.names, bpy.context.evaluated_depsgraph_get())
     feet = min(heads[j][2] for j in (4, 5, 9, 10))
     assert 0.3 < feet < 0.55 and 1.1 < heads[0][2] < 1.6  # on the 0.4 m ground, hips about 0.9 m above it
 
@@ -138,8 +138,8 @@ def test_terrain_is_uploaded_once_and_walked_on(live):
 def test_the_background_job_reports_progress_and_cancels_mid_stream(live):
     set_up(live, points=((0, 0, 0), (4.0, -4.0, 0), (8.0, 0, 0), (12.0, -4.0, 0)))
     session = installed_module("session")
-    prepared = installed_module().prepare_request(bpy.context)
-    conn = installed_module().current_connection(bpy.context)
+    prepared = installed_module("workflow").prepare_request(bpy.context)
+    conn = installed_module("settings").current_connection(bpy.context)
 
     job = session.AnimateJob(conn, prepared.request).start()
     assert job.wait(120) and job.error is None, job.message()
@@ -161,7 +161,7 @@ def test_the_background_job_reports_progress_and_cancels_mid_stream(live):
 def test_the_engines_bvh_imports_with_blenders_importer_and_matches_the_keyed_character(live, tmp_path):
     arm = set_up(live)
     live.render.fps = 30
-    request = installed_module().prepare_request(bpy.context).request
+    request = installed_module("workflow").prepare_request(bpy.context).request
     request_json, bvh = tmp_path / "request.json", tmp_path / "anim.bvh"
     request_json.write_text(json_format.MessageToJson(request))
     subprocess.run([os.environ["PFNN_SERVER_PYTHON"], "-m", "pfnn_locomotion", "animate", str(request_json),
@@ -179,14 +179,13 @@ def test_the_engines_bvh_imports_with_blenders_importer_and_matches_the_keyed_ch
     assert imported.type == "ARMATURE"
     action = imported.animation_data.action
     assert int(action.frame_range[1]) == frames  # the same number of frames, starting at 1
-    names = core.SkeletonDef.bundled().names
-    scene_read = installed_module("scene_read")
+    names = SkeletonDef.bundled().names
     worst, hips = 0.0, []
     for f in (1, frames // 3, 2 * frames // 3, frames):
         live.frame_set(f)
         depsgraph = bpy.context.evaluated_depsgraph_get()
-        ours = scene_read.pose_bone_world_heads_m(arm, names, depsgraph)
-        theirs = scene_read.pose_bone_world_heads_m(imported, names, depsgraph)
+        ours = pose_bone_world_heads_m(arm, names, depsgraph)
+        theirs = pose_bone_world_heads_m(imported, names, depsgraph)
         worst = max(worst, max(math.dist(a, b) for a, b in zip(ours, theirs)))
         hips.append(theirs[0])
     assert worst < TOLERANCE_M
@@ -201,9 +200,9 @@ def test_gait_segments_from_the_panel_reach_the_server_and_the_estimate_is_close
     bpy.ops.pfnn.segment_add()
     jog = live.pfnn.segments[1]
     jog.gait, jog.start_unit, jog.start_percent, jog.speed_scale = "JOG", "PERCENT", 50.0, 1.2
-    request = installed_module().prepare_request(bpy.context).request
+    request = installed_module("workflow").prepare_request(bpy.context).request
     segs = request.characters[0].segments
-    length = core.polyline_length(list(request.characters[0].path_xz_cm))
+    length = polyline_length(list(request.characters[0].path_xz_cm))
     assert [(s.gait, round(s.start_cm, 3), round(s.end_cm, 3)) for s in segs] == \
         [(2, 0.0, round(length / 2, 3)), (3, round(length / 2, 3), round(length, 3))]
     assert segs[1].speed_scale == pytest.approx(1.2)
@@ -220,9 +219,9 @@ def test_gait_segments_from_the_panel_reach_the_server_and_the_estimate_is_close
 def test_starting_from_the_current_pose_sends_it(live):
     arm = set_up(live)
     live.pfnn.use_current_pose = True
-    request = installed_module().prepare_request(bpy.context).request
+    request = installed_module("workflow").prepare_request(bpy.context).request
     pose = list(request.characters[0].joint_positions_cm)
-    assert len(pose) == 3 * core.N_JOINTS
+    assert len(pose) == 3 * N_JOINTS
     assert pose[1] == pytest.approx(100 * arm.pose.bones["Hips"].head.z + 100 * arm.location.z, abs=1e-3)
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
 
@@ -245,8 +244,8 @@ def test_the_modal_loop_waits_on_timers_passes_other_events_and_esc_cancels(live
     """The event logic of the modal operator (which runs only with a UI event loop) on a real stream."""
     set_up(live, points=((0, 0, 0), (4.0, -4.0, 0), (8.0, 0, 0), (12.0, -4.0, 0)))
     session = installed_module("session")
-    prepared = installed_module().prepare_request(bpy.context)
-    job = session.AnimateJob(installed_module().current_connection(bpy.context), prepared.request).start()
+    prepared = installed_module("workflow").prepare_request(bpy.context)
+    job = session.AnimateJob(installed_module("settings").current_connection(bpy.context), prepared.request).start()
     assert session.modal_step(job, "MOUSEMOVE", "NOTHING") == "pass"
     give_up = time.monotonic() + 60
     while job.frames_done == 0 and not job.done and time.monotonic() < give_up:

@@ -13,13 +13,14 @@ import bpy
 import pytest
 from mathutils import Matrix, Quaternion, Vector
 
-from pfnn_locomotion.client import dcc_core as core
+from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.client import retarget
 
 from tests.rig_layouts import MIXAMO, RIGIFY, humanoid
 
 from .conftest import installed_module
-from .test_keying import channelbag
+from .direct_keys import joint_world_positions_blender
+from .test_keys import channelbag
 from .test_live import scene_state
 from .test_scene_read import curve_object
 
@@ -71,8 +72,8 @@ def rest_lengths(obj):
 
 
 def expected_ankles_m(result, frame):
-    sk = core.SkeletonDef.bundled()
-    heads = core.joint_world_positions_blender(result, frame)
+    sk = SkeletonDef.bundled()
+    heads = joint_world_positions_blender(result, frame)
     return [heads[sk.names.index(n)] for n in ("LeftFoot", "RightFoot")]
 
 
@@ -80,7 +81,7 @@ def animate_rig(live, server, obj, points=((0, 0, 0), (1.2, -1.0, 0), (2.2, -1.0
     live.pfnn.armature = obj
     live.pfnn.path = curve_object("BEZIER", list(points))
     live.frame_set(1)
-    request = installed_module().prepare_request(bpy.context).request
+    request = installed_module("workflow").prepare_request(bpy.context).request
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
     with server.client() as client:
         return request, client.animate(request).characters[0]
@@ -88,8 +89,8 @@ def animate_rig(live, server, obj, points=((0, 0, 0), (1.2, -1.0, 0), (2.2, -1.0
 
 def worst_limb_angle_deg(obj, result, frame, joint_map):
     """Largest angle between a rig limb (upper arm, forearm, thigh) and the network's, at one frame."""
-    sk = core.SkeletonDef.bundled()
-    net = core.joint_world_positions_blender(result, frame)
+    sk = SkeletonDef.bundled()
+    net = joint_world_positions_blender(result, frame)
     mw = obj.matrix_world
     worst = 0.0
     for a, b in (("LeftArm", "LeftForeArm"), ("LeftForeArm", "LeftHand"), ("RightArm", "RightForeArm"),
@@ -132,7 +133,7 @@ def check_rig(live, obj, result, ankle_bones):
 
 
 def test_auto_detection_picks_the_rigs_preset(scene):
-    names = core.SkeletonDef.bundled().names
+    names = SkeletonDef.bundled().names
     mix, rig = mixamo_rig(), rigify_rig()
     assert retarget.detect_preset(names, [b.name for b in mix.data.bones]).preset == "mixamo"
     assert retarget.detect_preset(names, [b.name for b in rig.data.bones]).preset == "rigify"

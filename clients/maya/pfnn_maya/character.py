@@ -13,8 +13,9 @@ from .errors import UserError
 
 def create_skeleton(sk, units, name_prefix: str = "", parent: str | None = None) -> str:
     """Build the network's joints with their rest pose in `jointOrient` and `rotate` = 0, so keyed rotate
-    values are `inverse(jointOrient) * local`. `sk`: a `pfnn_locomotion.client.skeleton.SkeletonDef`; `units`: SceneUnits (the
-    root's rest rotation is turned from service into Maya world axes). Returns the root joint's name."""
+    values are `inverse(jointOrient) * local`. `sk`: a `pfnn_locomotion.client.skeleton.SkeletonDef`;
+    `units`: SceneUnits (the root's rest rotation is turned from service into Maya world axes). Returns the
+    root joint's name."""
     if not parent and cmds.objExists(name_prefix + sk.names[0]):
         raise UserError(f"a joint named '{name_prefix + sk.names[0]}' already exists: delete it, or enter a "
                         f"name prefix for the new skeleton")

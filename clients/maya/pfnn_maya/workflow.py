@@ -1,7 +1,8 @@
 """The two actions of the PFNN window: "Create PFNN skeleton" and "Generate". They read the scene
 (`scene_read`), talk to the service (`LocomotionClient`), plan the keys (`key_plan`) and key them
-(`keys`) in one undo step, as the Blender add-on's `workflow` does. Anything an artist can fix comes back as a UserError whose text says what
-to do; the scene is changed only after the server's result is complete, and not at all on an error.
+(`keys`) in one undo step, as the Blender add-on's `workflow` does. Anything an artist can fix comes back as
+a UserError whose text says what to do; the scene is changed only after the server's result is complete,
+and not at all on an error.
 """
 
 from __future__ import annotations

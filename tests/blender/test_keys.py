@@ -8,9 +8,10 @@ import time
 import bpy
 import pytest
 
-from pfnn_locomotion.client import dcc_core as core
+from pfnn_locomotion.client.skeleton import N_JOINTS, SkeletonDef
 
 from .conftest import installed_module
+from .direct_keys import joint_world_positions_blender, pose_bone_world_heads_m, pose_keys_from_result, rig_bones
 from .synthetic import character_result
 from .test_character import dead_target
 
@@ -25,12 +26,12 @@ def rig(scene, prefs):
 
 
 def key(arm, result, first_frame=1):
-    scene_read, keying = installed_module("scene_read"), installed_module("keying")
-    sk = core.SkeletonDef.bundled()
-    rest_rot, root_head = scene_read.rig_bones(arm, sk.names)
+    scene_read, keys = installed_module("scene_read"), installed_module("keys")
+    sk = SkeletonDef.bundled()
+    rest_rot, root_head = rig_bones(arm, sk.names)
     o_rot, o_loc, o_scale = scene_read.object_transform(arm)
-    keys = core.pose_keys_from_result(sk, result, rest_rot, root_head, o_rot, o_loc, o_scale, first_frame)
-    return keying.apply_keys(arm, sk.names, keys), keys
+    plan = pose_keys_from_result(sk, result, rest_rot, root_head, o_rot, o_loc, o_scale, first_frame)
+    return keys.apply_keys(arm, sk.names, plan), plan
 
 
 def channelbag(action):
@@ -38,13 +39,12 @@ def channelbag(action):
 
 
 def max_head_error_m(arm, result, frames, first_frame=1):
-    sk = core.SkeletonDef.bundled()
+    sk = SkeletonDef.bundled()
     worst = 0.0
     for f in frames:
         bpy.context.scene.frame_set(first_frame + f)
-        heads = installed_module("scene_read").pose_bone_world_heads_m(
-            arm, sk.names, bpy.context.evaluated_depsgraph_get())
-        want = core.joint_world_positions_blender(result, f)
+        heads = pose_bone_world_heads_m(arm, sk.names, bpy.context.evaluated_depsgraph_get())
+        want = joint_world_positions_blender(result, f)
         worst = max(worst, max(math.dist(a, b) for a, b in zip(heads, want)))
     return worst
 
@@ -65,11 +65,11 @@ def test_one_key_per_frame_on_every_channel_and_quaternions_stay_on_one_hemisphe
     result = character_result(60, seed=2, max_angle_rad=1.4)
     action, keys = key(rig, result, first_frame=10)
     curves = channelbag(action).fcurves
-    assert len(curves) == 3 + 4 * core.N_JOINTS
+    assert len(curves) == 3 + 4 * N_JOINTS
     assert {len(fc.keyframe_points) for fc in curves} == {60}
     assert {(fc.keyframe_points[0].co.x, fc.keyframe_points[-1].co.x) for fc in curves} == {(10.0, 69.0)}
     assert {kp.interpolation for fc in curves for kp in fc.keyframe_points} == {"LINEAR"}
-    for name in core.SkeletonDef.bundled().names:
+    for name in SkeletonDef.bundled().names:
         quats = list(zip(*[channelbag(action).fcurves.find(
             f'pose.bones["{name}"].rotation_quaternion', index=c).keyframe_points for c in range(4)]))
         for a, b in zip(quats, quats[1:]):
