@@ -324,6 +324,19 @@ def test_terrain_mesh_is_sent_in_service_space(scene, running_server):
     assert root[-1, 1] > root[0, 1] + 10
 
 
+def test_a_rejected_field_is_named_from_the_status_details_not_from_the_message():
+    from pfnn_locomotion.client.remote import RemoteError
+
+    err = RemoteError("INVALID_ARGUMENT", "characters[0].segments[1].end_cm: must not be below start_cm (120)")
+    err.field = "characters[0].segments[1].end_cm"          # google.rpc.BadRequest field violation
+    assert workflow.explain(err, "host:1") == ("The server rejected gait segment 2: end_cm: must not be below "
+                                               "start_cm (120). The scene is unchanged")
+    err.field = ""                                           # a server that sends no details
+    assert "rejected the scene: characters[0].segments[1].end_cm: must not" in workflow.explain(err, "host:1")
+    down = workflow.explain(RemoteError("UNAVAILABLE", "connect failed"), "host:7")
+    assert "'pfnn-locomotion serve --port 7'" in down and workflow.SETTINGS_HINT in down
+
+
 def test_gait_rows_parse_like_the_window_shows_them():
     mark = parse_gait_row("jog 40% 1.2")
     assert (mark.gait, mark.start, mark.percent, mark.speed_scale) == ("jog", 40.0, True, 1.2)

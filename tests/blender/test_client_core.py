@@ -119,3 +119,15 @@ def test_demo_mesh_reads_with_normalised_skin_weights_on_valid_joints(addon):
     sums = [sum(mesh.weights[4 * i:4 * i + 4]) for i in range(mesh.vertex_count)]
     assert min(sums) > 0.999 and max(sums) < 1.001
     assert 0 <= min(mesh.joints) and max(mesh.joints) < N_JOINTS
+
+
+def test_errors_name_the_field_the_server_sent_and_where_the_settings_are(addon):
+    from pfnn_locomotion.client.remote import RemoteError
+
+    session = installed_module("session")
+    err = RemoteError("INVALID_ARGUMENT", "characters[0].path_xz_cm: needs about 900 frames, the limit is 120")
+    err.field = "characters[0].path_xz_cm"
+    assert session.explain(err, "h:1") == ("The server rejected path curve: needs about 900 frames, the limit is "
+                                           "120. The scene is unchanged")
+    assert "Preferences > Add-ons > PFNN Locomotion" in session.explain(RemoteError("UNAUTHENTICATED", "no"), "h:1")
+    assert session.explain(ValueError("pick a path curve"), "h:1") == "pick a path curve. The scene is unchanged"

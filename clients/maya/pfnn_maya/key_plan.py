@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from pfnn_locomotion.client import retarget
+from pfnn_locomotion.client import contract, retarget
 from pfnn_locomotion.client.rotations import IDENTITY, quat_conj, quat_mul, quat_rotate
 
 from . import rig_math
@@ -151,7 +151,7 @@ def key_plan(solver: retarget.Retarget, frames: retarget.RetargetFrames, rig: Ri
     F = frames.frame_count
     if F < 1:
         raise UserError("the server sent an empty result: run again, and report it if it repeats")
-    fps = result.fps or 60
+    fps = result.fps or contract.INTERNAL_FPS
     times = [start_frame + f * scene_fps / fps for f in range(F)]
     hips = solver.hips
     rot, pos = world_transforms(rig, rest)
