@@ -132,7 +132,7 @@ def main(argv=None) -> int:
             started.stop()
 
     rows = [("keying 1000 frames x 31 bones", f"{key_seconds:.3f} s", "target < 2 s"),
-            ("  of which pose maths (dcc_core)", f"{math_seconds:.3f} s", ""),
+            ("  of which pose maths (direct_keys)", f"{math_seconds:.3f} s", ""),
             (f"whole operator ({op_frames} frames, local server)", f"{total_seconds:.3f} s", ""),
             ("  per frame", f"{1000 * total_seconds / max(op_frames, 1):.2f} ms", "")]
     width = max(len(r[0]) for r in rows)
