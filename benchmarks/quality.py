@@ -417,8 +417,8 @@ def rig_rows(engine) -> list[dict]:
     through the shared client core's retargeting: skate and penetration on the rig's own foot bones."""
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import bench_retarget
-    from pfnn_locomotion.client import dcc_core as core
-    sk = core.SkeletonDef.bundled()
+    from pfnn_locomotion.client.skeleton import SkeletonDef
+    sk = SkeletonDef.bundled()
     out = []
     print(f"\n{'rig':8} {'scene':14} {'scale':>6} {'skate heel/toe':>15} {'penetration':>11} {'ankle err':>9}")
     for preset, rest in bench_retarget.rigs():

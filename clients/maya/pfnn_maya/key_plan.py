@@ -1,8 +1,8 @@
 """From a Maya rig to the retargeting's rest pose, and from solved frames to Maya key channels: pure Python.
 
 The rig (the PFNN skeleton or an artist's: Mixamo, HumanIK, ...) is read into a `Rig` (plain values, API
-units: cm, radians) by `maya_scene`; the shared `retarget` core solves the motion for it; this module
-decides what to key. Per frame: the hips joint's `translate` (parent space) and every keyed joint's
+units: cm, radians) by `scene_read`; the shared `retarget` core solves the motion for it; this module
+decides what to key (`keys` writes it). Per frame: the hips joint's `translate` (parent space) and every keyed joint's
 `rotate`, as `inverse(jointOrient) * local * inverse(rotateAxis)` in the joint's own rotate order.
 """
 
@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import dataclasses
 
-from pfnn_locomotion.client import retarget
-from pfnn_locomotion.client.dcc_core import IDENTITY, quat_conj, quat_mul, quat_rotate
+from pfnn_locomotion.client import contract, retarget
+from pfnn_locomotion.client.rotations import IDENTITY, quat_conj, quat_mul, quat_rotate
 
 from . import rig_math
 from .errors import UserError
@@ -151,7 +151,7 @@ def key_plan(solver: retarget.Retarget, frames: retarget.RetargetFrames, rig: Ri
     F = frames.frame_count
     if F < 1:
         raise UserError("the server sent an empty result: run again, and report it if it repeats")
-    fps = result.fps or 60
+    fps = result.fps or contract.INTERNAL_FPS
     times = [start_frame + f * scene_fps / fps for f in range(F)]
     hips = solver.hips
     rot, pos = world_transforms(rig, rest)
