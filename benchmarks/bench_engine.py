@@ -1,4 +1,5 @@
-"""End-to-end engine throughput: whole requests through `Locomotion.animate` (codec + engine), next to the network alone.
+"""End-to-end engine throughput: whole requests through `Locomotion.animate` (codec + engine), next to the network
+alone.
 
     python benchmarks/bench_engine.py [--json FILE] [--modes constant,cubic]
 
@@ -36,8 +37,14 @@ def request(n_chars: int, frames: int, mode: str) -> pb.AnimateRequest:
         length = WALK_SPEED * scale * (frames - 150)  # start and stop take about 150 frames
         z = np.linspace(0.0, length, 40)
         x = 150.0 * i + 60.0 * np.sin(z / 300.0 + i)
-        chars.append(character(np.stack([x, z], -1), [("walk", 0, float(np.sum(np.hypot(np.diff(x), np.diff(z)))),
-                                                      scale)], id=f"c{i}", mode=mode))
+        chars.append(
+            character(
+                np.stack([x, z], -1),
+                [("walk", 0, float(np.sum(np.hypot(np.diff(x), np.diff(z)))), scale)],
+                id=f"c{i}",
+                mode=mode,
+            )
+        )
     return pb.AnimateRequest(characters=chars)
 
 
@@ -61,14 +68,26 @@ def main():
         el = time.perf_counter() - t0
         cf = resp.stats.character_frames
         steps = max(c.frame_count for c in resp.characters)
-        rows.append({"mode": mode, "characters": n, "frames": steps, "char_frames_per_s": round(cf / el, 1),
-                     "loop_char_frames_per_s": round(cf / engine.engine.last_timing["loop_seconds"], 1),
-                     "network_only_char_frames_per_s": round(cf / engine.engine.last_timing["network_seconds"], 1)})
-    print(f"{'mode':9} {'chars':>5} {'frames':>6} {'char-frames/s':>14} {'loop only':>10} {'network only':>13} {'share':>6}")
+        rows.append(
+            {
+                "mode": mode,
+                "characters": n,
+                "frames": steps,
+                "char_frames_per_s": round(cf / el, 1),
+                "loop_char_frames_per_s": round(cf / engine.engine.last_timing["loop_seconds"], 1),
+                "network_only_char_frames_per_s": round(cf / engine.engine.last_timing["network_seconds"], 1),
+            }
+        )
+    print(
+        f"{'mode':9} {'chars':>5} {'frames':>6} {'char-frames/s':>14} {'loop only':>10} "
+        f"{'network only':>13} {'share':>6}"
+    )
     for r in rows:
-        print(f"{r['mode']:9} {r['characters']:5d} {r['frames']:6d} {r['char_frames_per_s']:14.0f} "
-              f"{r['loop_char_frames_per_s']:10.0f} {r['network_only_char_frames_per_s']:13.0f} "
-              f"{r['char_frames_per_s'] / r['network_only_char_frames_per_s']:6.2f}")
+        print(
+            f"{r['mode']:9} {r['characters']:5d} {r['frames']:6d} {r['char_frames_per_s']:14.0f} "
+            f"{r['loop_char_frames_per_s']:10.0f} {r['network_only_char_frames_per_s']:13.0f} "
+            f"{r['char_frames_per_s'] / r['network_only_char_frames_per_s']:6.2f}"
+        )
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"rows": rows}, f, indent=1)

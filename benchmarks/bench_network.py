@@ -51,6 +51,7 @@ def bound_fn(w, batch, width, rng):
         h = h[:, :512] if width == 1 else h.reshape(batch, width, 512).sum(1)
         h = np.where(h > 0, h, np.expm1(np.minimum(h, 0)))
         return h @ Ws[2]
+
     return run
 
 
@@ -73,21 +74,32 @@ def main():
             for phase_kind in ("advancing", "held"):
                 state = {"p": start.copy()}
 
-                def call():
+                def call(x=x, state=state, mode=mode, phase_kind=phase_kind):
                     net.evaluate(x, state["p"], mode)
                     if phase_kind == "advancing":
                         state["p"] = np.mod(state["p"] + WALK_PHASE_STEP, 2 * np.pi)
+
                 t = timeit(call, args.seconds)
-                rows.append({"mode": mode, "batch": batch, "phase": phase_kind,
-                             "us_per_char_frame": round(t / batch * 1e6, 2),
-                             "bound_us_per_char_frame": round(bound, 2)})
+                rows.append(
+                    {
+                        "mode": mode,
+                        "batch": batch,
+                        "phase": phase_kind,
+                        "us_per_char_frame": round(t / batch * 1e6, 2),
+                        "bound_us_per_char_frame": round(bound, 2),
+                    }
+                )
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"{'mode':9} {'batch':>5} {'phase':10} {'us/char-frame':>14} {'numpy bound':>12} {'ratio':>6}")
     for r in rows:
-        print(f"{r['mode']:9} {r['batch']:5d} {r['phase']:10} {r['us_per_char_frame']:14.2f} "
-              f"{r['bound_us_per_char_frame']:12.2f} {r['us_per_char_frame'] / r['bound_us_per_char_frame']:6.2f}")
-    print(f"peak RSS {peak:.0f} MB; reference C++ predict() (quoted, batch 1): "
-          + ", ".join(f"{m} {v * 1000:.0f} us" for m, v in REFERENCE_CPP_MS.items()))
+        print(
+            f"{r['mode']:9} {r['batch']:5d} {r['phase']:10} {r['us_per_char_frame']:14.2f} "
+            f"{r['bound_us_per_char_frame']:12.2f} {r['us_per_char_frame'] / r['bound_us_per_char_frame']:6.2f}"
+        )
+    print(
+        f"peak RSS {peak:.0f} MB; reference C++ predict() (quoted, batch 1): "
+        + ", ".join(f"{m} {v * 1000:.0f} us" for m, v in REFERENCE_CPP_MS.items())
+    )
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"rows": rows, "peak_rss_mb": round(peak, 1)}, f, indent=1)

@@ -28,7 +28,7 @@ from pfnn_locomotion.client import RemoteError  # noqa: E402
 from tests.server_fixtures import ServerProcess, server_env, walk_request  # noqa: E402
 
 THOUSAND_FRAMES_CM = 1660.0  # a walk of about 1000 frames at 60 fps
-LOAD_WALK_CM = 300.0         # the load rounds' request: one character, about 200 frames
+LOAD_WALK_CM = 300.0  # the load rounds' request: one character, about 200 frames
 
 
 def percentile(values, q):
@@ -46,6 +46,16 @@ def time_calls(fn, repeats: int) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
+
+
+def time_in_process(request, repeats: int) -> tuple[int, float]:
+    """Frames and median seconds of `request` through an in-process Locomotion, released on return (before the
+    server starts)."""
+    from pfnn_locomotion.codec import Locomotion
+
+    engine = Locomotion()
+    frames = engine.animate(request).characters[0].frame_count
+    return frames, time_calls(lambda: engine.animate(request), repeats)
 
 
 def load_round(server: ServerProcess, clients: int, seconds: float) -> dict:
@@ -84,10 +94,15 @@ def load_round(server: ServerProcess, clients: int, seconds: float) -> dict:
         t.start()
     for t in threads:
         t.join()
-    return {"clients": clients, **counts, "p50_ms": round(percentile(latencies, 50), 1),
-            "p99_ms": round(percentile(latencies, 99), 1), "health_p99_ms": round(percentile(health_latencies, 99), 1),
-            "throughput_per_s": round((counts["requests"] - counts["errors"] - counts["rejected"]) / seconds, 1),
-            "rss_mb": round(server.rss_mb(), 1)}
+    return {
+        "clients": clients,
+        **counts,
+        "p50_ms": round(percentile(latencies, 50), 1),
+        "p99_ms": round(percentile(latencies, 99), 1),
+        "health_p99_ms": round(percentile(health_latencies, 99), 1),
+        "throughput_per_s": round((counts["requests"] - counts["errors"] - counts["rejected"]) / seconds, 1),
+        "rss_mb": round(server.rss_mb(), 1),
+    }
 
 
 def main(argv=None) -> int:
@@ -102,13 +117,8 @@ def main(argv=None) -> int:
 
     if server_env().get("PFNN_WEIGHTS"):  # the in-process engine uses the same weights as the server
         os.environ.setdefault("PFNN_WEIGHTS", server_env()["PFNN_WEIGHTS"])
-    from pfnn_locomotion.codec import Locomotion
-
     request = walk_request(THOUSAND_FRAMES_CM)
-    engine = Locomotion()
-    frames = engine.animate(request).characters[0].frame_count
-    in_process_s = time_calls(lambda: engine.animate(request), args.repeats)
-    del engine
+    frames, in_process_s = time_in_process(request, args.repeats)
 
     with ServerProcess("--max-concurrent", str(args.max_concurrent), "--max-queue", str(args.max_queue)) as server:
         with server.client(timeout=120) as client:
@@ -118,20 +128,34 @@ def main(argv=None) -> int:
         rss_end = server.rss_mb()
         cancelled = server.metric("pfnn_cancelled_total")
 
-    result = {"overhead_ratio": round(remote_s / in_process_s, 3), "frames": frames,
-              "in_process_ms": round(1000 * in_process_s, 1), "remote_ms": round(1000 * remote_s, 1),
-              "concurrency": rounds, "rss_start_mb": round(rss_start, 1),
-              "rss_growth_mb": round(rounds[-1]["rss_mb"] - rounds[1]["rss_mb"], 1) if len(rounds) > 2 else 0.0,
-              "rss_end_mb": round(rss_end, 1), "cancelled": cancelled,
-              "max_concurrent": args.max_concurrent, "max_queue": args.max_queue, "seconds_per_round": args.seconds}
+    result = {
+        "overhead_ratio": round(remote_s / in_process_s, 3),
+        "frames": frames,
+        "in_process_ms": round(1000 * in_process_s, 1),
+        "remote_ms": round(1000 * remote_s, 1),
+        "concurrency": rounds,
+        "rss_start_mb": round(rss_start, 1),
+        "rss_growth_mb": round(rounds[-1]["rss_mb"] - rounds[1]["rss_mb"], 1) if len(rounds) > 2 else 0.0,
+        "rss_end_mb": round(rss_end, 1),
+        "cancelled": cancelled,
+        "max_concurrent": args.max_concurrent,
+        "max_queue": args.max_queue,
+        "seconds_per_round": args.seconds,
+    }
 
-    print(f"1 character x {frames} frames: in-process {result['in_process_ms']} ms, over loopback "
-          f"{result['remote_ms']} ms, overhead x{result['overhead_ratio']} (target <= 1.15)")
-    print(f"{'clients':>7} {'requests':>8} {'errors':>6} {'rejected':>8} {'req/s':>7} {'p50 ms':>8} {'p99 ms':>8} "
-          f"{'health p99':>10} {'RSS MB':>7}")
+    print(
+        f"1 character x {frames} frames: in-process {result['in_process_ms']} ms, over loopback "
+        f"{result['remote_ms']} ms, overhead x{result['overhead_ratio']} (target <= 1.15)"
+    )
+    print(
+        f"{'clients':>7} {'requests':>8} {'errors':>6} {'rejected':>8} {'req/s':>7} {'p50 ms':>8} {'p99 ms':>8} "
+        f"{'health p99':>10} {'RSS MB':>7}"
+    )
     for r in rounds:
-        print(f"{r['clients']:>7} {r['requests']:>8} {r['errors']:>6} {r['rejected']:>8} {r['throughput_per_s']:>7} "
-              f"{r['p50_ms']:>8} {r['p99_ms']:>8} {r['health_p99_ms']:>10} {r['rss_mb']:>7}")
+        print(
+            f"{r['clients']:>7} {r['requests']:>8} {r['errors']:>6} {r['rejected']:>8} {r['throughput_per_s']:>7} "
+            f"{r['p50_ms']:>8} {r['p99_ms']:>8} {r['health_p99_ms']:>10} {r['rss_mb']:>7}"
+        )
     print(f"RSS: {result['rss_start_mb']} MB after warm-up, growth between equal rounds {result['rss_growth_mb']} MB")
     if args.json:
         Path(args.json).write_text(json.dumps(result, indent=2) + "\n")

@@ -33,16 +33,26 @@ def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="const
     batch = C.Batch(
         path_xz=np.repeat((eased.xz @ np.array([1.0, 1j]))[None], B, 0),
         path_dir=np.repeat((eased.tangent @ np.array([1.0, 1j]))[None], B, 0),
-        path_spacing=np.full(B, eased.spacing), path_n=np.full(B, M),
+        path_spacing=np.full(B, eased.spacing),
+        path_n=np.full(B, M),
         plan_dist=np.stack([v * t for _, v in combos]),
         plan_gait=np.stack([np.repeat(gaits.WEIGHTS[g][None], len(t), 0) for g, _ in combos]),
-        plan_gain=np.ones((B, len(t))), plan_len=np.full(B, len(t)),
-        terrain=ScaledTerrain(FlatTerrain(0), np.ones(B)))
+        plan_gain=np.ones((B, len(t))),
+        plan_len=np.full(B, len(t)),
+        terrain=ScaledTerrain(FlatTerrain(0), np.ones(B)),
+    )
     saved = C.LAG_HOLD_CM, C.CATCH_UP_FRAMES
     C.LAG_HOLD_CM, C.CATCH_UP_FRAMES = 1e9, 1e9
     try:
-        ctrl = C.Controller(engine.network, mode, batch, np.zeros((B, 2)), np.zeros(B),
-                            np.repeat(engine.neutral_pos[None], B, 0), np.zeros((B, 31, 3)))
+        ctrl = C.Controller(
+            engine.network,
+            mode,
+            batch,
+            np.zeros((B, 2)),
+            np.zeros(B),
+            np.repeat(engine.neutral_pos[None], B, 0),
+            np.zeros((B, 31, 3)),
+        )
         recs = [ctrl.step() for _ in range(frames)]
     finally:
         C.LAG_HOLD_CM, C.CATCH_UP_FRAMES = saved
@@ -53,8 +63,14 @@ def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="const
     cadence = (phase[-1] - phase[0]) / (2 * np.pi) * 2 / ((len(phase) - 1) / 60.0)
     rows = []
     for k, (g, v) in enumerate(combos):
-        rows.append({"gait": g, "asked_cm_per_frame": float(v), "network_cm_per_frame": float(speed[k]),
-                     "steps_per_s": float(cadence[k])})
+        rows.append(
+            {
+                "gait": g,
+                "asked_cm_per_frame": float(v),
+                "network_cm_per_frame": float(speed[k]),
+                "steps_per_s": float(cadence[k]),
+            }
+        )
     return rows
 
 
@@ -87,7 +103,8 @@ def main():
     fp = fixed_points(rows)
     print("\nnatural speeds (stable fixed points, cm/frame at 60 fps):")
     for g, v in fp.items():
-        print(f"  {g:8} {', '.join(f'{p:.2f} ({c:.2f} steps/s)' for p, c in zip(v['natural_cm_per_frame'], v['steps_per_s']))}")
+        points = zip(v["natural_cm_per_frame"], v["steps_per_s"])
+        print(f"  {g:8} {', '.join(f'{p:.2f} ({c:.2f} steps/s)' for p, c in points)}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"rows": rows, "natural": fp}, f, indent=1)

@@ -39,17 +39,18 @@ sys.path.insert(0, str(HERE.parent / "service"))
 sys.path.insert(0, str(HERE / "scenes"))
 
 from make_scenes import ROUGH, rough_request  # noqa: E402
-from pfnn_locomotion.engine import metrics, weights as weights_mod  # noqa: E402
-from pfnn_locomotion.engine import skeleton as sk_mod  # noqa: E402
 from pfnn_locomotion.codec import Locomotion  # noqa: E402
-from pfnn_locomotion.engine.prepare import LEAD_IN_MIN_CM, auto_corner_radius, facing_from_pose  # noqa: E402
+from pfnn_locomotion.codec.request import decode_terrain, validate_request  # noqa: E402
+from pfnn_locomotion.engine import metrics  # noqa: E402
+from pfnn_locomotion.engine import skeleton as sk_mod  # noqa: E402
+from pfnn_locomotion.engine import weights as weights_mod  # noqa: E402
 from pfnn_locomotion.engine.geometry.path import polyline_length  # noqa: E402
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
+from pfnn_locomotion.engine.prepare import LEAD_IN_MIN_CM, auto_corner_radius, facing_from_pose  # noqa: E402
 from pfnn_locomotion.io.bvh import read_bvh  # noqa: E402
 from pfnn_locomotion.io.preview import render_preview  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.scenes import character, result_arrays  # noqa: E402
-from pfnn_locomotion.codec.request import decode_terrain, validate_request  # noqa: E402
 
 SCENES_DIR = HERE / "scenes"
 QUICK = ("straight_walk", "square", "gait_sequence", "slope_10", "arrival", "start_away")
@@ -69,8 +70,11 @@ def _within(v, lo, hi):
 
 
 def _cadence_ok(row):
-    judged = [_within(row["cadence_steps_per_s"].get(g), 0.8 * lo, 1.2 * hi)
-              for g, (lo, hi) in MOCAP_CADENCE.items() if g in row["cadence_steps_per_s"]]
+    judged = [
+        _within(row["cadence_steps_per_s"].get(g), 0.8 * lo, 1.2 * hi)
+        for g, (lo, hi) in MOCAP_CADENCE.items()
+        if g in row["cadence_steps_per_s"]
+    ]
     return all(judged) if judged else None
 
 
@@ -79,20 +83,35 @@ TARGETS = [
     ("skate_heel", "heel skate <= 0.25 cm/frame", lambda r: r["foot_skate_cm"] <= 0.25),
     ("skate_toe", "toe skate <= 0.15 cm/frame", lambda r: r["foot_skate_toe_cm"] <= 0.15),
     ("penetr", "no penetration with IK on (<= 0.05 cm)", lambda r: r["penetration_cm"] <= 0.05 if r["ik"] else None),
-    ("float", "float within 1 cm of mocap (heel 7-12, toe 2-5.4 cm)",
-     lambda r: _within(r["float_cm"], MOCAP_FLOAT["heel"][0] - 1, MOCAP_FLOAT["heel"][1] + 1)
-     and _within(r["float_toe_cm"], MOCAP_FLOAT["toe"][0] - 1, MOCAP_FLOAT["toe"][1] + 1)),
-    ("path_dev", "path deviation: smooth paths mean < 3 cm and max < 10 cm; paths with corners max < easing radius",
-     lambda r: r["path_dev_max_cm"] < r["path_dev_max_target_cm"]
-     and (r["path_corners"] or r["path_dev_mean_cm"] < 3.0)),
+    (
+        "float",
+        "float within 1 cm of mocap (heel 7-12, toe 2-5.4 cm)",
+        lambda r: (
+            _within(r["float_cm"], MOCAP_FLOAT["heel"][0] - 1, MOCAP_FLOAT["heel"][1] + 1)
+            and _within(r["float_toe_cm"], MOCAP_FLOAT["toe"][0] - 1, MOCAP_FLOAT["toe"][1] + 1)
+        ),
+    ),
+    (
+        "path_dev",
+        "path deviation: smooth paths mean < 3 cm and max < 10 cm; paths with corners max < easing radius",
+        lambda r: (
+            r["path_dev_max_cm"] < r["path_dev_max_target_cm"] and (r["path_corners"] or r["path_dev_mean_cm"] < 3.0)
+        ),
+    ),
     ("yaw", "facing change <= 6 deg/frame", lambda r: r["max_yaw_step_deg"] <= 6.0),
-    ("trans", "transition ratio < 1.5",
-     lambda r: None if r["transition_ratio"] is None else r["transition_ratio"] < 1.5),
+    (
+        "trans",
+        "transition ratio < 1.5",
+        lambda r: None if r["transition_ratio"] is None else r["transition_ratio"] < 1.5,
+    ),
     ("cadence", "walk/jog cadence within 20% of mocap", _cadence_ok),
     ("bones", "bone length change < 0.1%", lambda r: r["bone_length_change"] < 1e-3),
     ("start", "start offset < 5 cm", lambda r: r["start_offset_cm"] < 5.0),
-    ("arrival", "arrival frames met within 1 frame",
-     lambda r: None if r["arrival_error_frames"] is None else r["arrival_error_frames"] <= 1.0),
+    (
+        "arrival",
+        "arrival frames met within 1 frame",
+        lambda r: None if r["arrival_error_frames"] is None else r["arrival_error_frames"] <= 1.0,
+    ),
 ]
 
 
@@ -110,7 +129,9 @@ def place_pose(local_pose, x_cm: float, z_cm: float, yaw_rad: float, ground_cm: 
 def start_away_request(engine) -> pb.AnimateRequest:
     """The neutral pose 1 m from the start of a straight walk, facing 60 degrees off the path."""
     ch = character([[0, 0], [0, 1000]], [("walk", 0, 1000)])
-    ch.joint_positions_cm.extend(place_pose(engine.engine.neutral_pos, 60.0, -80.0, np.radians(60)).reshape(-1).tolist())
+    ch.joint_positions_cm.extend(
+        place_pose(engine.engine.neutral_pos, 60.0, -80.0, np.radians(60)).reshape(-1).tolist()
+    )
     return pb.AnimateRequest(characters=[ch])
 
 
@@ -153,7 +174,7 @@ def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN) -> dict:
     """Gait name -> frames `[F]` inside a moving piece of that gait and `margin` frames away from every event."""
     away = np.ones(F, bool)
     for f in events:
-        away[max(f - margin, 0):f + margin] = False
+        away[max(f - margin, 0) : f + margin] = False
     masks: dict = {}
     for gait, a, b in pieces:
         if gait == "stand":
@@ -192,32 +213,43 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     moving = np.flatnonzero(progress > metrics.STAND_TOL_CM)
     ends = np.flatnonzero(progress >= length - metrics.STAND_TOL_CM)
     events = changes + ([int(moving[0])] if moving.size else []) + ([int(ends[0])] if ends.size else [])
-    cadence, speed = _gait_stats(a["root"][:, [0, 2]], contacts,
-                                 _steady_masks(progress, metrics.gait_pieces(segs, length), events, F), fps)
+    cadence, speed = _gait_stats(
+        a["root"][:, [0, 2]], contacts, _steady_masks(progress, metrics.gait_pieces(segs, length), events, F), fps
+    )
     if spec.pose_cm is not None:
         start = float(np.linalg.norm(joints[0, 0, [0, 2]] - spec.pose_cm[0, [0, 2]]))
     else:
         start = float(np.linalg.norm(a["root"][0, [0, 2]] - spec.path_xz_cm[0]))
-    along = metrics.distance_along_path(a["root"][:, [0, 2]], spec.path_xz_cm) if any(
-        s.arrival_frame for s in spec.segments) else None
+    along = (
+        metrics.distance_along_path(a["root"][:, [0, 2]], spec.path_xz_cm)
+        if any(s.arrival_frame for s in spec.segments)
+        else None
+    )
     crossings = [(metrics.crossing_frame(along, s.end_cm), s.arrival_frame) for s in spec.segments if s.arrival_frame]
     errors = [float(F) if got is None else abs(got - want) for got, want in crossings]
     radius = spec.corner_radius_cm or auto_corner_radius(spec)
     corners = _sharp_corners(followed)
     return {
-        "foot_skate_cm": skate["heel"], "foot_skate_toe_cm": skate["toe"],
-        "penetration_cm": pen["max_cm"], "penetration_share": pen["frames_share"],
-        "float_cm": flt["heel"], "float_toe_cm": flt["toe"],
-        "path_dev_mean_cm": dev["mean_cm"], "path_dev_max_cm": dev["max_cm"],
-        "path_corners": corners, "path_dev_max_target_cm": radius if corners else SMOOTH_DEV_MAX_CM,
+        "foot_skate_cm": skate["heel"],
+        "foot_skate_toe_cm": skate["toe"],
+        "penetration_cm": pen["max_cm"],
+        "penetration_share": pen["frames_share"],
+        "float_cm": flt["heel"],
+        "float_toe_cm": flt["toe"],
+        "path_dev_mean_cm": dev["mean_cm"],
+        "path_dev_max_cm": dev["max_cm"],
+        "path_corners": corners,
+        "path_dev_max_target_cm": radius if corners else SMOOTH_DEV_MAX_CM,
         "max_yaw_step_deg": metrics.max_yaw_step_deg(a["yaw"]),
         "transition_ratio": metrics.transition_ratio(joints, changes) if changes else None,
         "gait_change_frames": changes,
-        "speed_mps": speed, "cadence_steps_per_s": cadence,
+        "speed_mps": speed,
+        "cadence_steps_per_s": cadence,
         "arrival_error_frames": max(errors) if errors else None,
         "bone_length_change": metrics.bone_length_change(joints, parents),
         "fk_mismatch_cm": metrics.fk_mismatch_cm(joints, a["rot"], a["offsets"]),
-        "start_offset_cm": start, "frames": F,
+        "start_offset_cm": start,
+        "frames": F,
     }
 
 
@@ -236,7 +268,7 @@ def aggregate(rows: list[dict]) -> dict:
             out[key] = {g: float(np.mean([v[g] for v in vals if g in v])) for g in gaits_seen}
         elif any(v is None for v in vals):
             kept = [v for v in vals if v is not None]
-            out[key] = (max(kept) if kept else None)
+            out[key] = max(kept) if kept else None
         elif key in MEAN_KEYS:
             out[key] = float(np.mean(vals))
         else:
@@ -265,8 +297,9 @@ def run_scene(engine, name, request, out_dir, ik):
         terrain = decode_terrain(req.terrain if req.HasField("terrain") else None)
         paths = [np.asarray(ch.path_xz_cm, np.float64).reshape(-1, 2) for ch in req.characters]
         tag = f"ik_{'on' if ik else 'off'}"
-        render_preview(list(resp.characters), paths, terrain.heights, out_dir / f"{name}_{tag}.png",
-                       title=f"{name} {tag}")
+        render_preview(
+            list(resp.characters), paths, terrain.heights, out_dir / f"{name}_{tag}.png", title=f"{name} {tag}"
+        )
     return row
 
 
@@ -303,9 +336,14 @@ def mocap_result(joints, contacts) -> pb.CharacterResult:
     """Mocap arrays as a result message, for `render_preview`."""
     F = len(joints)
     root = joints[:, 0] * np.array([1.0, 0.0, 1.0])
-    return pb.CharacterResult(id="mocap", fps=60, frame_count=F, root_position_cm=root.reshape(-1).tolist(),
-                              joint_positions_cm=joints.reshape(-1).tolist(),
-                              contacts=contacts.astype(np.float32).reshape(-1).tolist())
+    return pb.CharacterResult(
+        id="mocap",
+        fps=60,
+        frame_count=F,
+        root_position_cm=root.reshape(-1).tolist(),
+        joint_positions_cm=joints.reshape(-1).tolist(),
+        contacts=contacts.astype(np.float32).reshape(-1).tolist(),
+    )
 
 
 def mocap_row(data_root: Path, clip: str, cut, out_dir) -> dict:
@@ -331,24 +369,48 @@ def mocap_row(data_root: Path, clip: str, cut, out_dir) -> dict:
     annotated = np.arange(F) <= (touchdowns.max() - 1) // step
     on_step = np.zeros(F, bool)
     on_step[np.minimum((touchdowns - 1) // step, F - 1)] = True
-    footsteps = {g: float(on_step[m & ground & annotated].sum() / (m & ground & annotated).sum() * 60)
-                 for g, m in masks.items() if (m & ground & annotated).sum() >= 60}
-    row = {"name": clip, "source": "mocap", "ik": None, "characters": 1,
-           "foot_skate_cm": skate["heel"], "foot_skate_toe_cm": skate["toe"],
-           "penetration_cm": pen["max_cm"], "penetration_share": pen["frames_share"],
-           "float_cm": flt["heel"], "float_toe_cm": flt["toe"],
-           "path_dev_mean_cm": None, "path_dev_max_cm": None, "path_corners": None, "path_dev_max_target_cm": None,
-           "max_yaw_step_deg": metrics.max_yaw_step_deg(yaw),
-           "transition_ratio": metrics.transition_ratio(joints, changes) if changes else None,
-           "gait_change_frames": changes, "speed_mps": speed, "cadence_steps_per_s": cadence,
-           "arrival_error_frames": None,
-           "bone_length_change": metrics.bone_length_change(fk_joints, sk_mod.default_skeleton().parents),
-           "fk_mismatch_cm": None, "start_offset_cm": None, "frames": F,
-           "raised_foot_frames": int(raised.sum()),
-           "cadence_footsteps_steps_per_s": footsteps, "checks": {key: None for key, _, _ in TARGETS}}
+    footsteps = {
+        g: float(on_step[m & ground & annotated].sum() / (m & ground & annotated).sum() * 60)
+        for g, m in masks.items()
+        if (m & ground & annotated).sum() >= 60
+    }
+    row = {
+        "name": clip,
+        "source": "mocap",
+        "ik": None,
+        "characters": 1,
+        "foot_skate_cm": skate["heel"],
+        "foot_skate_toe_cm": skate["toe"],
+        "penetration_cm": pen["max_cm"],
+        "penetration_share": pen["frames_share"],
+        "float_cm": flt["heel"],
+        "float_toe_cm": flt["toe"],
+        "path_dev_mean_cm": None,
+        "path_dev_max_cm": None,
+        "path_corners": None,
+        "path_dev_max_target_cm": None,
+        "max_yaw_step_deg": metrics.max_yaw_step_deg(yaw),
+        "transition_ratio": metrics.transition_ratio(joints, changes) if changes else None,
+        "gait_change_frames": changes,
+        "speed_mps": speed,
+        "cadence_steps_per_s": cadence,
+        "arrival_error_frames": None,
+        "bone_length_change": metrics.bone_length_change(fk_joints, sk_mod.default_skeleton().parents),
+        "fk_mismatch_cm": None,
+        "start_offset_cm": None,
+        "frames": F,
+        "raised_foot_frames": int(raised.sum()),
+        "cadence_footsteps_steps_per_s": footsteps,
+        "checks": {key: None for key, _, _ in TARGETS},
+    }
     if out_dir is not None:
-        render_preview([mocap_result(joints, contacts)], [], floor.heights, out_dir / f"mocap_{clip}.png",
-                       title=f"mocap {clip} (60 fps)")
+        render_preview(
+            [mocap_result(joints, contacts)],
+            [],
+            floor.heights,
+            out_dir / f"mocap_{clip}.png",
+            title=f"mocap {clip} (60 fps)",
+        )
     return row
 
 
@@ -365,21 +427,28 @@ def _pair(a, b, digits=2):
 
 def print_table(rows: list[dict]) -> None:
     gait_cols = [g for g in ("walk", "jog", "run", "crouch", "jump") if any(g in r["speed_mps"] for r in rows)]
-    cols = [("scene", lambda r: r["name"]), ("src", lambda r: r["source"]),
-            ("ik", lambda r: {True: "on", False: "off", None: "-"}[r["ik"]]),
-            ("skate h/t", lambda r: _pair(r["foot_skate_cm"], r["foot_skate_toe_cm"])),
-            ("pen cm/%", lambda r: f"{_f(r['penetration_cm'])}/{_f(100 * r['penetration_share'], 0)}"),
-            ("float h/t", lambda r: _pair(r["float_cm"], r["float_toe_cm"], 1)),
-            ("dev mean/max", lambda r: _pair(r["path_dev_mean_cm"], r["path_dev_max_cm"], 1)),
-            ("yaw°", lambda r: _f(r["max_yaw_step_deg"], 1)), ("trans", lambda r: _f(r["transition_ratio"])),
-            *[(f"{g} st/s|m/s", lambda r, g=g: _pair(r["cadence_steps_per_s"].get(g), r["speed_mps"].get(g)))
-              for g in gait_cols],
-            ("arr", lambda r: _f(r["arrival_error_frames"], 1)),
-            ("bone%", lambda r: _f(None if r["bone_length_change"] is None else 100 * r["bone_length_change"], 3)),
-            ("start", lambda r: _f(r["start_offset_cm"], 1))]
+    cols = [
+        ("scene", lambda r: r["name"]),
+        ("src", lambda r: r["source"]),
+        ("ik", lambda r: {True: "on", False: "off", None: "-"}[r["ik"]]),
+        ("skate h/t", lambda r: _pair(r["foot_skate_cm"], r["foot_skate_toe_cm"])),
+        ("pen cm/%", lambda r: f"{_f(r['penetration_cm'])}/{_f(100 * r['penetration_share'], 0)}"),
+        ("float h/t", lambda r: _pair(r["float_cm"], r["float_toe_cm"], 1)),
+        ("dev mean/max", lambda r: _pair(r["path_dev_mean_cm"], r["path_dev_max_cm"], 1)),
+        ("yaw°", lambda r: _f(r["max_yaw_step_deg"], 1)),
+        ("trans", lambda r: _f(r["transition_ratio"])),
+        *[
+            (f"{g} st/s|m/s", lambda r, g=g: _pair(r["cadence_steps_per_s"].get(g), r["speed_mps"].get(g)))
+            for g in gait_cols
+        ],
+        ("arr", lambda r: _f(r["arrival_error_frames"], 1)),
+        ("bone%", lambda r: _f(None if r["bone_length_change"] is None else 100 * r["bone_length_change"], 3)),
+        ("start", lambda r: _f(r["start_offset_cm"], 1)),
+    ]
     mark = {True: "PASS", False: "FAIL", None: "-"}
-    cols += [(key, lambda r, key=key: "ref" if r["source"] == "mocap" else mark[r["checks"][key]])
-             for key, _, _ in TARGETS]
+    cols += [
+        (key, lambda r, key=key: "ref" if r["source"] == "mocap" else mark[r["checks"][key]]) for key, _, _ in TARGETS
+    ]
     cells = [[fn(r) for _, fn in cols] for r in rows]
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, (h, _) in enumerate(cols)]
     print("  ".join(h.ljust(w) for (h, _), w in zip(cols, widths)))
@@ -399,9 +468,11 @@ def _failure_detail(r, key) -> str:
         "skate_toe": lambda: f"toe {r['foot_skate_toe_cm']:.3f} cm/frame (goal 0.15)",
         "penetr": lambda: f"{r['penetration_cm']:.2f} cm deep, {100 * r['penetration_share']:.1f}% of frames",
         "float": lambda: f"heel {r['float_cm']:.1f}, toe {r['float_toe_cm']:.1f} cm",
-        "path_dev": lambda: f"mean {r['path_dev_mean_cm']:.1f} ({'-' if r['path_corners'] else 3}), "
-                            f"max {r['path_dev_max_cm']:.1f} "
-                    f"({r['path_dev_max_target_cm']:.0f}) cm",
+        "path_dev": lambda: (
+            f"mean {r['path_dev_mean_cm']:.1f} ({'-' if r['path_corners'] else 3}), "
+            f"max {r['path_dev_max_cm']:.1f} "
+            f"({r['path_dev_max_target_cm']:.0f}) cm"
+        ),
         "yaw": lambda: f"{r['max_yaw_step_deg']:.1f} deg/frame (6)",
         "trans": lambda: f"{_f(r['transition_ratio'])} (1.5) at frames {r['gait_change_frames']}",
         "cadence": lambda: ", ".join(f"{g} {v:.2f}" for g, v in r["cadence_steps_per_s"].items()) + " steps/s",
@@ -418,20 +489,39 @@ def rig_rows(engine) -> list[dict]:
     sys.path.insert(0, str(Path(__file__).resolve().parent))
     import bench_retarget
     from pfnn_locomotion.client import dcc_core as core
+
     sk = core.SkeletonDef.bundled()
     out = []
     print(f"\n{'rig':8} {'scene':14} {'scale':>6} {'skate heel/toe':>15} {'penetration':>11} {'ankle err':>9}")
     for preset, rest in bench_retarget.rigs():
         for scene, (path, marks) in bench_retarget.SCENES.items():
             r = bench_retarget.row(engine, sk, preset, rest, scene, path, marks)
-            print(f"{preset:8} {scene:14} {r['scale']:6.3f} {r['foot_skate_cm']:7.3f}/{r['foot_skate_toe_cm']:<7.3f} "
-                  f"{r['penetration_max_cm']:11.2f} {r['ankle_error_cm']:9.2f}")
-            out.append({"name": scene, "source": "engine", "ik": True, "rig": preset,
-                        "foot_skate_cm": r["foot_skate_cm"], "foot_skate_toe_cm": r["foot_skate_toe_cm"],
-                        "penetration_cm": r["penetration_max_cm"], "float_cm": None, "path_dev_mean_cm": None,
-                        "path_dev_max_cm": None, "max_yaw_step_deg": None, "transition_ratio": None,
-                        "speed_mps": {}, "arrival_error_frames": None, "bone_length_change": None,
-                        "start_offset_cm": None, "ankle_error_cm": r["ankle_error_cm"], "scale": r["scale"]})
+            print(
+                f"{preset:8} {scene:14} {r['scale']:6.3f} {r['foot_skate_cm']:7.3f}/{r['foot_skate_toe_cm']:<7.3f} "
+                f"{r['penetration_max_cm']:11.2f} {r['ankle_error_cm']:9.2f}"
+            )
+            out.append(
+                {
+                    "name": scene,
+                    "source": "engine",
+                    "ik": True,
+                    "rig": preset,
+                    "foot_skate_cm": r["foot_skate_cm"],
+                    "foot_skate_toe_cm": r["foot_skate_toe_cm"],
+                    "penetration_cm": r["penetration_max_cm"],
+                    "float_cm": None,
+                    "path_dev_mean_cm": None,
+                    "path_dev_max_cm": None,
+                    "max_yaw_step_deg": None,
+                    "transition_ratio": None,
+                    "speed_mps": {},
+                    "arrival_error_frames": None,
+                    "bone_length_change": None,
+                    "start_offset_cm": None,
+                    "ankle_error_cm": r["ankle_error_cm"],
+                    "scale": r["scale"],
+                }
+            )
     return out
 
 

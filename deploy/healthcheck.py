@@ -20,6 +20,7 @@ serving port (TLS when the server serves TLS). Flags or environment variables ov
   --service NAME            health of one service instead of the whole server ("")
   --timeout SECONDS         default 4
 """
+
 from __future__ import annotations
 
 import argparse
@@ -41,7 +42,7 @@ def server_args() -> list[str]:
             continue
         argv = [a.decode(errors="replace") for a in argv if a]
         if "serve" in argv and any("pfnn" in a for a in argv[: argv.index("serve")]):
-            candidates.append(argv[argv.index("serve") + 1:])
+            candidates.append(argv[argv.index("serve") + 1 :])
     return candidates[-1] if candidates else []
 
 
@@ -61,7 +62,7 @@ def parse_serve(argv: list[str]) -> dict:
 def decode_cert(cert_path: str) -> dict:
     try:  # CPython's own certificate decoder (no third-party package needed in the image)
         return ssl._ssl._test_decode_cert(cert_path)  # type: ignore[attr-defined]
-    except Exception:
+    except Exception:  # noqa: BLE001  (a private decoder: any failure means "no certificate details")
         return {}
 
 
@@ -126,13 +127,17 @@ def main(argv: list[str] | None = None) -> int:
     try:
         with channel:
             reply = health_pb2_grpc.HealthStub(channel).Check(
-                health_pb2.HealthCheckRequest(service=args.service), timeout=args.timeout, metadata=metadata)
+                health_pb2.HealthCheckRequest(service=args.service), timeout=args.timeout, metadata=metadata
+            )
     except grpc.RpcError as exc:
         print(f"pfnn-healthcheck: {target}: {exc.code().name}: {exc.details()}", file=sys.stderr)
         return 1
     status = health_pb2.HealthCheckResponse.ServingStatus.Name(reply.status)
     if args.verbose or reply.status != health_pb2.HealthCheckResponse.SERVING:
-        print(f"pfnn-healthcheck: {target}: {status}", file=sys.stdout if reply.status == health_pb2.HealthCheckResponse.SERVING else sys.stderr)
+        print(
+            f"pfnn-healthcheck: {target}: {status}",
+            file=sys.stdout if reply.status == health_pb2.HealthCheckResponse.SERVING else sys.stderr,
+        )
     return 0 if reply.status == health_pb2.HealthCheckResponse.SERVING else 1
 
 

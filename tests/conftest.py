@@ -26,6 +26,7 @@ sys.modules.setdefault("server_fixtures", _server_fixtures)
 @pytest.fixture(scope="session")
 def weights_dir():
     from pfnn_locomotion.engine import weights
+
     try:
         return weights.resolve_weights_dir()
     except weights.WeightsError as exc:
@@ -37,6 +38,7 @@ def weights_dir():
 @pytest.fixture(scope="session")
 def data_root(weights_dir):
     from pfnn_locomotion.engine.weights import data_root_of
+
     root = data_root_of(weights_dir)
     if root is None:
         pytest.fail(f"no data root (heightmaps, animations) next to {weights_dir}")
@@ -46,6 +48,7 @@ def data_root(weights_dir):
 @pytest.fixture(scope="session")
 def pfnn_weights(weights_dir):
     from pfnn_locomotion.engine import weights
+
     return weights.load(weights_dir)
 
 

@@ -14,6 +14,7 @@ them and `metrics()` scrapes its Prometheus endpoint.
 from __future__ import annotations
 
 import atexit
+import contextlib
 import json
 import os
 import signal
@@ -53,16 +54,28 @@ class ServerProcess:
 
     token / tls_ca: what `client()` passes (the server gets them through serve_args or env)."""
 
-    def __init__(self, *serve_args: str, token: str | None = None, tls_ca: str | None = None,
-                 env: dict | None = None, wait: bool = True):
+    def __init__(
+        self,
+        *serve_args: str,
+        token: str | None = None,
+        tls_ca: str | None = None,
+        env: dict | None = None,
+        wait: bool = True,
+    ):
         self.serve_args = list(serve_args)
         self.token, self.tls_ca = token, tls_ca
-        self._log = tempfile.NamedTemporaryFile("w+", prefix="pfnn-serve-", suffix=".log", delete=False)
+        # kept open for the server's life, closed (and deleted) in stop()
+        self._log = tempfile.NamedTemporaryFile("w+", prefix="pfnn-serve-", suffix=".log", delete=False)  # noqa: SIM115
         self.log_path = Path(self._log.name)
-        cmd = [*serve_command(), "--host", "127.0.0.1", "--port", "0",
-               "--metrics-port", "0", *self.serve_args]
-        self.proc = subprocess.Popen(cmd, stdout=self._log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     env=server_env(env), cwd=str(ROOT))
+        cmd = [*serve_command(), "--host", "127.0.0.1", "--port", "0", "--metrics-port", "0", *self.serve_args]
+        self.proc = subprocess.Popen(
+            cmd,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            env=server_env(env),
+            cwd=str(ROOT),
+        )
         self.port = self.metrics_port = self.health_port = None
         if wait:
             self.wait_until_serving()
@@ -113,10 +126,8 @@ class ServerProcess:
 
     def stop(self) -> None:
         if self.proc.poll() is None:
-            try:
+            with contextlib.suppress(subprocess.TimeoutExpired):
                 self.terminate(30)
-            except subprocess.TimeoutExpired:
-                pass
         self._log.close()
         self.log_path.unlink(missing_ok=True)
 
@@ -196,15 +207,22 @@ def running_server() -> ServerProcess:
     return shared_server()
 
 
-def walk_request(length_cm: float = 150.0, characters: int = 1, mode: int = 1, settle_seconds: float = 0.2,
-                 terrain=None):
+def walk_request(
+    length_cm: float = 150.0, characters: int = 1, mode: int = 1, settle_seconds: float = 0.2, terrain=None
+):
     """A valid AnimateRequest: `characters` side by side walking `length_cm` along +Z (mode: a PhaseMode)."""
     from pfnn_locomotion.proto import locomotion_pb2 as pb
 
-    request = pb.AnimateRequest(characters=[
-        pb.CharacterRequest(id=f"c{i}", path_xz_cm=[100.0 * i, 0.0, 100.0 * i, length_cm],
-                            options=pb.CharacterOptions(mode=mode, settle_seconds=settle_seconds))
-        for i in range(characters)])
+    request = pb.AnimateRequest(
+        characters=[
+            pb.CharacterRequest(
+                id=f"c{i}",
+                path_xz_cm=[100.0 * i, 0.0, 100.0 * i, length_cm],
+                options=pb.CharacterOptions(mode=mode, settle_seconds=settle_seconds),
+            )
+            for i in range(characters)
+        ]
+    )
     if terrain is not None:
         request.terrain.CopyFrom(terrain)
     return request

@@ -11,10 +11,10 @@ import sys
 import threading
 from pathlib import Path
 
-from server_fixtures import running_server  # noqa: F401  (the session's real server)
-
 import numpy as np
 import pytest
+
+from server_fixtures import running_server  # noqa: F401  (the session's real server)
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -23,8 +23,9 @@ def cli(*args, env=None, cwd=None):
     e = dict(os.environ)
     e["PYTHONPATH"] = os.pathsep.join([str(ROOT / "service"), e.get("PYTHONPATH", "")])
     e.update(env or {})
-    return subprocess.run([sys.executable, "-m", "pfnn_locomotion", *args], capture_output=True, text=True,
-                          env=e, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "pfnn_locomotion", *args], capture_output=True, text=True, env=e, cwd=cwd, timeout=600
+    )
 
 
 def test_demo_writes_files_a_person_can_open(tmp_path, weights_dir):
@@ -35,8 +36,10 @@ def test_demo_writes_files_a_person_can_open(tmp_path, weights_dir):
     for name in ("demo.bvh", "demo.json", "demo.png", "demo_request.json"):
         assert (out / name).stat().st_size > 1000
     from PIL import Image
+
     assert Image.open(out / "demo.png").size == (1000, 920)
     from pfnn_locomotion.io.bvh import read_bvh
+
     names, parents, offsets, fps, root, rot = read_bvh(out / "demo.bvh")
     assert len(names) == 31 and fps == 60 and len(root) > 600
     resp = json.loads((out / "demo.json").read_text())
@@ -44,14 +47,22 @@ def test_demo_writes_files_a_person_can_open(tmp_path, weights_dir):
 
 
 def test_animate_a_json_request_and_round_trip_bvh(tmp_path, weights_dir):
-    req = {"characters": [{"id": "hero", "path_xz_cm": [0, 0, 0, 300, 200, 300],
-                           "segments": [{"gait": "GAIT_WALK", "start_cm": 0, "end_cm": 500}],
-                           "options": {"output_fps": 30}}]}
+    req = {
+        "characters": [
+            {
+                "id": "hero",
+                "path_xz_cm": [0, 0, 0, 300, 200, 300],
+                "segments": [{"gait": "GAIT_WALK", "start_cm": 0, "end_cm": 500}],
+                "options": {"output_fps": 30},
+            }
+        ]
+    }
     (tmp_path / "req.json").write_text(json.dumps(req))
     r = cli("animate", str(tmp_path / "req.json"), "--out", str(tmp_path / "a.bvh"), "--json", str(tmp_path / "a.json"))
     assert r.returncode == 0, r.stderr
     from pfnn_locomotion.engine import skeleton as S
     from pfnn_locomotion.io.bvh import read_bvh
+
     names, parents, offsets, fps, root, rot = read_bvh(tmp_path / "a.bvh")
     assert fps == 30
     resp = json.loads((tmp_path / "a.json").read_text())["characters"][0]
@@ -73,8 +84,12 @@ def test_bad_request_is_one_clear_line_not_a_traceback(tmp_path, weights_dir):
 
 def test_missing_weights_say_where_and_how(tmp_path):
     (tmp_path / "x.json").write_text(json.dumps({"characters": [{"path_xz_cm": [0, 0, 0, 100]}]}))
-    r = cli("animate", "x.json", env={"PFNN_WEIGHTS": str(tmp_path / "none"), "PFNN_CACHE": str(tmp_path / "c")},
-            cwd=tmp_path)
+    r = cli(
+        "animate",
+        "x.json",
+        env={"PFNN_WEIGHTS": str(tmp_path / "none"), "PFNN_CACHE": str(tmp_path / "c")},
+        cwd=tmp_path,
+    )
     assert r.returncode == 2 and "Traceback" not in r.stderr
     assert "weights link" in r.stderr and "PFNN_WEIGHTS" in r.stderr
 
@@ -90,8 +105,11 @@ def test_export_onnx_writes_every_model(tmp_path, weights_dir):
 def test_weights_fetch_from_a_mirror_and_link(tmp_path, data_root):
     """`fetch` against a loopback HTTP mirror laid out like the upstream repository, then verify."""
     mirror = tmp_path / "mirror"
-    for sub, src in (("demo/network", data_root / "network"), ("data/heightmaps", data_root / "heightmaps"),
-                     ("data/animations", data_root / "animations")):
+    for sub, src in (
+        ("demo/network", data_root / "network"),
+        ("data/heightmaps", data_root / "heightmaps"),
+        ("data/animations", data_root / "animations"),
+    ):
         (mirror / sub).parent.mkdir(parents=True, exist_ok=True)
         (mirror / sub).symlink_to(src)
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(mirror))
@@ -100,8 +118,13 @@ def test_weights_fetch_from_a_mirror_and_link(tmp_path, data_root):
     threading.Thread(target=httpd.serve_forever, daemon=True).start()
     try:
         cache = tmp_path / "cache"
-        r = cli("weights", "fetch", "--base-url", f"http://127.0.0.1:{httpd.server_port}",
-                env={"PFNN_CACHE": str(cache), "PFNN_WEIGHTS": ""})
+        r = cli(
+            "weights",
+            "fetch",
+            "--base-url",
+            f"http://127.0.0.1:{httpd.server_port}",
+            env={"PFNN_CACHE": str(cache), "PFNN_WEIGHTS": ""},
+        )
         assert r.returncode == 0, r.stderr
         assert (cache / "data" / "network" / "pfnn" / "W2_049.bin").is_file()
         r = cli("weights", "verify", env={"PFNN_CACHE": str(cache), "PFNN_WEIGHTS": ""})
@@ -114,16 +137,31 @@ def test_weights_fetch_from_a_mirror_and_link(tmp_path, data_root):
 
 def test_generated_stubs_are_fresh():
     pytest.importorskip("grpc_tools")
-    r = subprocess.run([sys.executable, str(ROOT / "tools" / "gen_proto.py"), "--check"], capture_output=True, text=True)
+    r = subprocess.run(
+        [sys.executable, str(ROOT / "tools" / "gen_proto.py"), "--check"], capture_output=True, text=True
+    )
     assert r.returncode == 0, r.stdout + r.stderr
 
 
 def test_animate_through_a_running_server_matches_in_process(tmp_path, running_server):
-    req = {"characters": [{"id": "remote", "path_xz_cm": [0, 0, 0, 250],
-                           "segments": [{"gait": "GAIT_WALK", "start_cm": 0, "end_cm": 250}]}]}
+    req = {
+        "characters": [
+            {
+                "id": "remote",
+                "path_xz_cm": [0, 0, 0, 250],
+                "segments": [{"gait": "GAIT_WALK", "start_cm": 0, "end_cm": 250}],
+            }
+        ]
+    }
     (tmp_path / "req.json").write_text(json.dumps(req))
-    r = cli("animate", str(tmp_path / "req.json"), "--json", str(tmp_path / "remote.json"),
-            "--server", running_server.target)
+    r = cli(
+        "animate",
+        str(tmp_path / "req.json"),
+        "--json",
+        str(tmp_path / "remote.json"),
+        "--server",
+        running_server.target,
+    )
     assert r.returncode == 0, r.stderr
     r = cli("animate", str(tmp_path / "req.json"), "--json", str(tmp_path / "local.json"))
     assert r.returncode == 0, r.stderr

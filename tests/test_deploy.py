@@ -10,11 +10,9 @@ import importlib.util
 import os
 import re
 import shlex
-import shutil
 import socket
 import stat
 import subprocess
-import sys
 from concurrent import futures
 from pathlib import Path
 
@@ -83,6 +81,7 @@ def flag_values(args: list[str]) -> dict[str, str | bool]:
 
 
 # --- Kubernetes --------------------------------------------------------------------------------------------
+
 
 def test_kustomization_lists_every_manifest():
     kust = yaml.safe_load((K8S / "kustomization.yaml").read_text())
@@ -183,8 +182,7 @@ def test_services_hpa_pdb_select_the_deployment(objs, deployment, server):
         for p in s["spec"]["ports"]:
             assert p["targetPort"] in port_names and p["appProtocol"] == "grpc"
     hpa = objs[("HorizontalPodAutoscaler", "pfnn-locomotion")]
-    assert hpa["spec"]["scaleTargetRef"] == {"apiVersion": "apps/v1", "kind": "Deployment",
-                                             "name": "pfnn-locomotion"}
+    assert hpa["spec"]["scaleTargetRef"] == {"apiVersion": "apps/v1", "kind": "Deployment", "name": "pfnn-locomotion"}
     assert 2 <= hpa["spec"]["minReplicas"] < hpa["spec"]["maxReplicas"]
     pdb = objs[("PodDisruptionBudget", "pfnn-locomotion")]
     assert pdb["spec"]["selector"]["matchLabels"].items() <= labels.items()
@@ -203,8 +201,10 @@ def test_deployment_args_are_accepted_by_the_real_serve_command(server):
     try:
         args = parser.parse_args(server["args"][1:])
     except (argparse.ArgumentError, SystemExit) as exc:
-        pytest.fail(f"deploy/k8s/deployment.yaml passes serve options it does not accept: {exc}. Fix the "
-                    "manifest, or (for --health-port) add the plaintext health-only listener to serve")
+        pytest.fail(
+            f"deploy/k8s/deployment.yaml passes serve options it does not accept: {exc}. Fix the "
+            "manifest, or (for --health-port) add the plaintext health-only listener to serve"
+        )
     assert args.host == "0.0.0.0" and not args.insecure
 
 
@@ -222,6 +222,7 @@ def test_manifests_validate_against_the_kubernetes_schemas():
 
 
 # --- compose -----------------------------------------------------------------------------------------------
+
 
 def expand_defaults(text: str) -> str:
     """Compose's ${VAR:-default} with every variable unset."""
@@ -253,6 +254,7 @@ def test_compose_tls_override_needs_no_insecure():
 
 
 # --- Dockerfile and its helpers ----------------------------------------------------------------------------
+
 
 def dockerfile_stages() -> list[list[str]]:
     text = (DEPLOY / "Dockerfile").read_text().replace("\\\n", " ")
@@ -288,8 +290,11 @@ def test_dockerfile_runtime_stage():
 
 
 def test_dockerignore_keeps_weights_and_git_out():
-    lines = {l.strip() for l in (DEPLOY / "Dockerfile.dockerignore").read_text().splitlines()
-             if l.strip() and not l.startswith("#")}
+    lines = {
+        line.strip()
+        for line in (DEPLOY / "Dockerfile.dockerignore").read_text().splitlines()
+        if line.strip() and not line.startswith("#")
+    }
     assert {".git", "**/*.bin", "**/*.onnx", "deploy/secrets"} <= lines
 
 
@@ -308,26 +313,38 @@ def test_entrypoint_refuses_an_unwritable_cache_and_execs_the_cli(tmp_path):
     fake = bindir / "pfnn-locomotion"
     fake.write_text('#!/bin/sh\necho "cli:$*"\n')
     fake.chmod(0o755)
-    env = {"PATH": f"{bindir}:/usr/bin:/bin", "PFNN_WEIGHTS": str(tmp_path / "none"),
-           "PFNN_CACHE": str(tmp_path / "cache")}
-    ok = subprocess.run(["sh", str(DEPLOY / "entrypoint.sh"), "serve", "--port", "1"], env=env,
-                        capture_output=True, text=True)
+    env = {
+        "PATH": f"{bindir}:/usr/bin:/bin",
+        "PFNN_WEIGHTS": str(tmp_path / "none"),
+        "PFNN_CACHE": str(tmp_path / "cache"),
+    }
+    ok = subprocess.run(
+        ["sh", str(DEPLOY / "entrypoint.sh"), "serve", "--port", "1"], env=env, capture_output=True, text=True
+    )
     assert ok.returncode == 0 and ok.stdout.strip() == "cli:serve --port 1"
     assert "no weights" in ok.stderr
-    fetch = subprocess.run(["sh", str(DEPLOY / "entrypoint.sh"), "serve"],
-                           env={**env, "PFNN_FETCH_WEIGHTS": "1", "PFNN_WEIGHTS_BASE_URL": "http://mirror/x"},
-                           capture_output=True, text=True)
+    fetch = subprocess.run(
+        ["sh", str(DEPLOY / "entrypoint.sh"), "serve"],
+        env={**env, "PFNN_FETCH_WEIGHTS": "1", "PFNN_WEIGHTS_BASE_URL": "http://mirror/x"},
+        capture_output=True,
+        text=True,
+    )
     assert fetch.returncode == 0
     assert fetch.stdout.split("\n")[:2] == ["cli:weights fetch --base-url http://mirror/x", "cli:serve"]
     if os.geteuid() != 0:  # root writes anywhere
         ro = tmp_path / "ro"
         ro.mkdir(mode=0o555)
-        bad = subprocess.run(["sh", str(DEPLOY / "entrypoint.sh"), "serve"],
-                             env={**env, "PFNN_CACHE": str(ro / "cache")}, capture_output=True, text=True)
+        bad = subprocess.run(
+            ["sh", str(DEPLOY / "entrypoint.sh"), "serve"],
+            env={**env, "PFNN_CACHE": str(ro / "cache")},
+            capture_output=True,
+            text=True,
+        )
         assert bad.returncode == 78 and "not writable" in bad.stderr
 
 
 # --- the health probe --------------------------------------------------------------------------------------
+
 
 def load_healthcheck():
     spec = importlib.util.spec_from_file_location("pfnn_healthcheck", DEPLOY / "healthcheck.py")
@@ -338,10 +355,19 @@ def load_healthcheck():
 
 def test_healthcheck_reads_the_serve_command_line():
     hc = load_healthcheck()
-    s = hc.parse_serve(shlex.split("--host 0.0.0.0 --port=6000 --tls-cert /s/tls.crt --tls-key /s/tls.key "
-                                   "--token-file /s/token --max-concurrent 4"))
-    assert (s["port"], s["tls_cert"], s["token_file"], s["insecure"], s["health_port"]) == \
-        (6000, "/s/tls.crt", "/s/token", False, None)
+    s = hc.parse_serve(
+        shlex.split(
+            "--host 0.0.0.0 --port=6000 --tls-cert /s/tls.crt --tls-key /s/tls.key "
+            "--token-file /s/token --max-concurrent 4"
+        )
+    )
+    assert (s["port"], s["tls_cert"], s["token_file"], s["insecure"], s["health_port"]) == (
+        6000,
+        "/s/tls.crt",
+        "/s/token",
+        False,
+        None,
+    )
     assert hc.parse_serve(["--health-port", "6001"])["health_port"] == 6001
     assert hc.parse_serve([])["port"] == 50051
 
@@ -378,8 +404,11 @@ def test_healthcheck_exit_code_follows_the_serving_status(health_server, capsys)
 
 # --- the end-to-end container test -------------------------------------------------------------------------
 
+
 @pytest.mark.slow
-@pytest.mark.skipif(os.environ.get("PFNN_SMOKE") != "1", reason="set PFNN_SMOKE=1 (root, podman); "
-                    ".ci/run runs deploy/smoke-test.sh directly")
+@pytest.mark.skipif(
+    os.environ.get("PFNN_SMOKE") != "1",
+    reason="set PFNN_SMOKE=1 (root, podman); .ci/run runs deploy/smoke-test.sh directly",
+)
 def test_container_smoke():
     subprocess.run(["bash", str(DEPLOY / "smoke-test.sh")], check=True, timeout=1800)

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from pfnn_locomotion.codec.request import decode_request
 from pfnn_locomotion.engine import metrics, quat
 from pfnn_locomotion.engine import skeleton as S
-from pfnn_locomotion.codec.request import decode_request
 from pfnn_locomotion.engine.errors import RequestError
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
 from pfnn_locomotion.io.bvh import read_bvh
@@ -60,10 +60,14 @@ def test_gait_default_speed_is_where_the_network_settles(engine):
     """The network's own root speed equals the trajectory speed at the table's natural speed (+-5%)."""
     import sys
     from pathlib import Path
+
     sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
     from calibrate_speeds import fixed_points, measure
     from pfnn_locomotion.engine import gaits
-    rows = measure(engine.engine, ["walk", "jog"], np.array([1.4, 1.6, 1.8, 2.0, 2.6, 2.8, 3.0]), frames=420, steady_from=240)
+
+    rows = measure(
+        engine.engine, ["walk", "jog"], np.array([1.4, 1.6, 1.8, 2.0, 2.6, 2.8, 3.0]), frames=420, steady_from=240
+    )
     fp = fixed_points(rows)
     for g in ("walk", "jog"):
         pts = fp[g]["natural_cm_per_frame"]
@@ -156,6 +160,7 @@ def test_progress_events_and_cancel(engine):
     engine.animate(req, progress=events.append)
     assert events and events[-1].characters_done == 1 and events[-1].frames_done == events[-1].frames_total
     from pfnn_locomotion.engine.errors import Cancelled
+
     calls = []
     with pytest.raises(Cancelled):
         engine.animate(req, cancel=lambda: calls.append(1) or len(calls) > 20)
@@ -163,6 +168,7 @@ def test_progress_events_and_cancel(engine):
 
 def test_stream_events_reassemble_to_the_unary_result(engine):
     from pfnn_locomotion.client.remote import StreamAssembler
+
     req = pb.AnimateRequest(characters=[character([[0, 0], [0, 400]], [("walk", 0, 400)])])
     unary = engine.animate(req).characters[0]
     events = list(engine.animate_events(req, chunk_frames=100))
@@ -180,13 +186,17 @@ def test_stream_events_reassemble_to_the_unary_result(engine):
 
 
 def test_walks_over_a_slope_without_penetration(engine):
-    from pfnn_locomotion.scenes import heightfield_proto
     from pfnn_locomotion.engine.geometry.terrain import HeightfieldTerrain
+    from pfnn_locomotion.scenes import heightfield_proto
+
     z = np.arange(0, 1400, 10.0)
     h = np.tile((np.tan(np.radians(10)) * np.maximum(z - 300, 0))[:, None], (1, 40))
     terrain = HeightfieldTerrain(-200, 0, 10.0, h)
-    r = result_arrays(run(engine, character([[0, 50], [0, 1100]], [("walk", 0, 1050)]),
-                          terrain=heightfield_proto(terrain)).characters[0])
+    r = result_arrays(
+        run(
+            engine, character([[0, 50], [0, 1100]], [("walk", 0, 1050)]), terrain=heightfield_proto(terrain)
+        ).characters[0]
+    )
     pen = metrics.penetration(r["joints"], terrain.heights)
     assert pen["max_cm"] < 0.5
     assert r["root"][-1, 1] > 100  # climbed
@@ -226,11 +236,21 @@ def bad_cases():
     case("characters[0].options.mode", lambda c: setattr(c.options, "mode", 9))
     case("characters[0].scale", lambda c: setattr(c, "scale", -1.0))
     case("terrain.mesh", lambda c: None, terrain=lambda t: t.mesh.SetInParent())
-    case("terrain.mesh.indices", lambda c: None,
-         terrain=lambda t: (t.mesh.vertices_cm.extend([0, 0, 0, 1, 0, 0, 0, 0, 1]), t.mesh.indices.extend([0, 1, 3])))
-    case("terrain.heightfield.heights_cm", lambda c: None,
-         terrain=lambda t: (setattr(t.heightfield, "rows", 2), setattr(t.heightfield, "cols", 2),
-                            setattr(t.heightfield, "cell_size_cm", 1.0), t.heightfield.heights_cm.extend([0, 0, 0])))
+    case(
+        "terrain.mesh.indices",
+        lambda c: None,
+        terrain=lambda t: (t.mesh.vertices_cm.extend([0, 0, 0, 1, 0, 0, 0, 0, 1]), t.mesh.indices.extend([0, 1, 3])),
+    )
+    case(
+        "terrain.heightfield.heights_cm",
+        lambda c: None,
+        terrain=lambda t: (
+            setattr(t.heightfield, "rows", 2),
+            setattr(t.heightfield, "cols", 2),
+            setattr(t.heightfield, "cell_size_cm", 1.0),
+            t.heightfield.heights_cm.extend([0, 0, 0]),
+        ),
+    )
     return cases
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "golden"))
-import make_golden  # noqa: E402
+import make_golden
 
 HASHES = json.loads((Path(__file__).resolve().parent / "golden" / "hashes.json").read_text())
 

@@ -119,6 +119,7 @@ def test_verify_detects_a_modified_file(weights_dir, tmp_path):
 
 # ---- skeleton and rotations
 
+
 def test_rest_transforms_reproduce_bvh_offsets(data_root):
     text = (data_root / "animations" / "rest.bvh").read_text()
     names = re.findall(r"(?:ROOT|JOINT)\s+(\S+)", text)

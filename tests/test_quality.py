@@ -14,10 +14,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 
-import quality  # noqa: E402
-from pfnn_locomotion.engine.geometry.terrain import HeightfieldTerrain  # noqa: E402
-from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
-from pfnn_locomotion.scenes import character, heightfield_proto  # noqa: E402
+import quality
+from pfnn_locomotion.engine.geometry.terrain import HeightfieldTerrain
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+from pfnn_locomotion.scenes import character, heightfield_proto
 
 
 def measure(engine, *chars, terrain=None) -> dict:
@@ -36,7 +36,7 @@ def slope(degrees: float) -> HeightfieldTerrain:
 
 def bump(height_cm: float = 15.0, radius_cm: float = 50.0) -> HeightfieldTerrain:
     x, z = np.meshgrid(np.arange(-150.0, 151.0, 5.0), np.arange(-100.0, 601.0, 5.0))
-    return HeightfieldTerrain(-150.0, -100.0, 5.0, height_cm * np.exp(-(x ** 2 + (z - 250.0) ** 2) / radius_cm ** 2))
+    return HeightfieldTerrain(-150.0, -100.0, 5.0, height_cm * np.exp(-(x**2 + (z - 250.0) ** 2) / radius_cm**2))
 
 
 def rough(amplitude_cm: float = 24.0) -> HeightfieldTerrain:
@@ -92,8 +92,11 @@ def test_starts_from_a_pose_away_from_the_path_without_teleport(engine):
 
 
 def test_stand_walk_stand_is_smooth(engine):
-    segs = [dict(gait="stand", start_cm=0, end_cm=0, stand_seconds=1.0), ("walk", 0, 400),
-            dict(gait="stand", start_cm=400, end_cm=400, stand_seconds=1.0)]
+    segs = [
+        dict(gait="stand", start_cm=0, end_cm=0, stand_seconds=1.0),
+        ("walk", 0, 400),
+        dict(gait="stand", start_cm=400, end_cm=400, stand_seconds=1.0),
+    ]
     row = measure(engine, character([[0, 0], [0, 400]], segs))
     assert len(row["gait_change_frames"]) == 2  # leaving the first pause, reaching the second
     assert row["transition_ratio"] < 1.5

@@ -10,20 +10,18 @@ import threading
 import time
 
 import grpc
+import pytest
 from google.rpc import error_details_pb2
 from grpc_status import rpc_status
-import pytest
 
 from pfnn_locomotion.client import LocomotionClient, RemoteError
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.proto import locomotion_pb2_grpc as pb_grpc
 
 try:
-    from tests.server_fixtures import ROOT, ServerProcess, running_server, serve_command, server_env, \
-        walk_request  # noqa: F401
+    from tests.server_fixtures import ROOT, running_server, serve_command, server_env, walk_request
 except ImportError:  # tests/ itself is on sys.path
-    from server_fixtures import ROOT, ServerProcess, running_server, serve_command, server_env, \
-        walk_request  # noqa: F401
+    from server_fixtures import ROOT, running_server, serve_command, server_env, walk_request  # noqa: F401
 
 # A walk long enough to take seconds on the server (thousands of frames), for cancel and deadline tests.
 LONG_WALK_CM = 12_000.0
@@ -60,8 +58,9 @@ def test_reflection_lists_the_locomotion_and_health_services(running_server):
 
     with grpc.insecure_channel(running_server.target) as channel:
         stub = reflection_pb2_grpc.ServerReflectionStub(channel)
-        replies = list(stub.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")]),
-                                                 timeout=10))
+        replies = list(
+            stub.ServerReflectionInfo(iter([reflection_pb2.ServerReflectionRequest(list_services="")]), timeout=10)
+        )
     names = {s.name for s in replies[0].list_services_response.service}
     assert {"pfnn.locomotion.v1.Locomotion", "grpc.health.v1.Health"} <= names
 
@@ -97,8 +96,8 @@ def test_animate_over_the_wire_equals_the_in_process_engine_byte_for_byte(client
     local = engine.animate(request)
     assert [c.id for c in remote.characters] == ["c0", "c1"]
     assert remote.characters[0].frame_count > 60
-    for r, l in zip(remote.characters, local.characters):
-        assert r.SerializeToString(deterministic=True) == l.SerializeToString(deterministic=True)
+    for r, loc in zip(remote.characters, local.characters):
+        assert r.SerializeToString(deterministic=True) == loc.SerializeToString(deterministic=True)
     assert remote.stats.character_frames == local.stats.character_frames > 0
     assert remote.stats.weights_sha256 == engine.weights_sha256
 
@@ -126,9 +125,16 @@ def test_stream_sends_frames_in_bounded_chunks_per_character(client):
 
 
 def heightfield(rows=8, cols=8, slope=0.05):
-    return pb.Terrain(heightfield=pb.Heightfield(
-        origin_x_cm=-400.0, origin_z_cm=-400.0, cell_size_cm=120.0, rows=rows, cols=cols,
-        heights_cm=[slope * (-400.0 + 120.0 * r) for r in range(rows) for _ in range(cols)]))
+    return pb.Terrain(
+        heightfield=pb.Heightfield(
+            origin_x_cm=-400.0,
+            origin_z_cm=-400.0,
+            cell_size_cm=120.0,
+            rows=rows,
+            cols=cols,
+            heights_cm=[slope * (-400.0 + 120.0 * r) for r in range(rows) for _ in range(cols)],
+        )
+    )
 
 
 def test_put_terrain_is_content_addressed_and_used_by_reference(client):
@@ -140,8 +146,9 @@ def test_put_terrain_is_content_addressed_and_used_by_reference(client):
     assert again.terrain_id == ref.terrain_id and again.already_cached
     by_ref = client.animate(walk_request(200.0, terrain=pb.Terrain(terrain_id=ref.terrain_id)), timeout=120)
     inline = client.animate(walk_request(200.0, terrain=terrain), timeout=120)
-    assert by_ref.characters[0].SerializeToString(deterministic=True) == \
-        inline.characters[0].SerializeToString(deterministic=True)
+    assert by_ref.characters[0].SerializeToString(deterministic=True) == inline.characters[0].SerializeToString(
+        deterministic=True
+    )
     # the slope lifts the character: the root's height follows the ground
     assert by_ref.characters[0].root_position_cm[-2] > 5.0
 
@@ -178,18 +185,21 @@ def _set(path, value):
             field.extend(value)
         else:
             setattr(msg, last, value)
+
     return mutate
 
 
 def _add_segment(**kw):
     def mutate(request):
         request.characters[0].segments.add(**kw)
+
     return mutate
 
 
 def _terrain(terrain):
     def mutate(request):
         request.terrain.CopyFrom(terrain)
+
     return mutate
 
 
@@ -199,25 +209,45 @@ INVALID = [
     ("odd path length", _set(("characters", 0, "path_xz_cm"), [0.0, 0.0, 100.0]), "characters[0].path_xz_cm"),
     ("one point", _set(("characters", 0, "path_xz_cm"), [0.0, 0.0]), "characters[0].path_xz_cm"),
     ("zero length", _set(("characters", 0, "path_xz_cm"), [5.0, 5.0, 5.0, 5.0]), "characters[0].path_xz_cm"),
-    ("pose of wrong length", _set(("characters", 0, "joint_positions_cm"), [0.0] * 92),
-     "characters[0].joint_positions_cm"),
-    ("inf in the pose", _set(("characters", 0, "joint_positions_cm"), [0.0] * 92 + [math.inf]),
-     "characters[0].joint_positions_cm"),
-    ("segment past the path end", _add_segment(gait=pb.GAIT_WALK, start_cm=0.0, end_cm=5000.0),
-     "characters[0].segments[0]"),
-    ("unspecified gait", _add_segment(gait=pb.GAIT_UNSPECIFIED, start_cm=0.0, end_cm=50.0),
-     "characters[0].segments[0]"),
+    (
+        "pose of wrong length",
+        _set(("characters", 0, "joint_positions_cm"), [0.0] * 92),
+        "characters[0].joint_positions_cm",
+    ),
+    (
+        "inf in the pose",
+        _set(("characters", 0, "joint_positions_cm"), [0.0] * 92 + [math.inf]),
+        "characters[0].joint_positions_cm",
+    ),
+    (
+        "segment past the path end",
+        _add_segment(gait=pb.GAIT_WALK, start_cm=0.0, end_cm=5000.0),
+        "characters[0].segments[0]",
+    ),
+    (
+        "unspecified gait",
+        _add_segment(gait=pb.GAIT_UNSPECIFIED, start_cm=0.0, end_cm=50.0),
+        "characters[0].segments[0]",
+    ),
     ("unknown gait value", _add_segment(gait=99, start_cm=0.0, end_cm=50.0), "characters[0].segments[0]"),
-    ("speed scale out of range", _add_segment(gait=pb.GAIT_WALK, start_cm=0.0, end_cm=50.0, speed_scale=7.0),
-     "characters[0].segments[0]"),
+    (
+        "speed scale out of range",
+        _add_segment(gait=pb.GAIT_WALK, start_cm=0.0, end_cm=50.0, speed_scale=7.0),
+        "characters[0].segments[0]",
+    ),
     ("unknown mode", _set(("characters", 0, "options", "mode"), 42), "characters[0].options.mode"),
     ("bad output fps", _set(("characters", 0, "options", "output_fps"), 23), "characters[0].options.output_fps"),
     ("empty mesh", _terrain(pb.Terrain(mesh=pb.TriangleMesh())), "terrain.mesh"),
-    ("mesh index out of range", _terrain(pb.Terrain(mesh=pb.TriangleMesh(vertices_cm=[0, 0, 0, 1, 0, 0, 0, 0, 1],
-                                                                          indices=[0, 1, 3]))),
-     "terrain.mesh.indices"),
-    ("heightfield of wrong size", _terrain(pb.Terrain(heightfield=pb.Heightfield(
-        cell_size_cm=10.0, rows=3, cols=3, heights_cm=[0.0] * 8))), "terrain.heightfield.heights_cm"),
+    (
+        "mesh index out of range",
+        _terrain(pb.Terrain(mesh=pb.TriangleMesh(vertices_cm=[0, 0, 0, 1, 0, 0, 0, 0, 1], indices=[0, 1, 3]))),
+        "terrain.mesh.indices",
+    ),
+    (
+        "heightfield of wrong size",
+        _terrain(pb.Terrain(heightfield=pb.Heightfield(cell_size_cm=10.0, rows=3, cols=3, heights_cm=[0.0] * 8))),
+        "terrain.heightfield.heights_cm",
+    ),
 ]
 
 
@@ -273,8 +303,11 @@ def test_cancelling_a_stream_stops_its_generation(running_server, client):
     assert first.HasField("progress") and first.progress.frames_total > 3000
     cancelled_at = time.monotonic()
     call.cancel()
-    wait_for(lambda: running_server.metric("pfnn_cancelled_total") == cancelled_before + 1, 5,
-             "pfnn_cancelled_total counts the cancelled stream")
+    wait_for(
+        lambda: running_server.metric("pfnn_cancelled_total") == cancelled_before + 1,
+        5,
+        "pfnn_cancelled_total counts the cancelled stream",
+    )
     wait_for(lambda: running_server.metric("pfnn_jobs_running") == 0, 5, "the job slot is free again")
     assert time.monotonic() - cancelled_at < 3.0
     lines = [e for e in running_server.log_events("call") if e["method"] == "AnimateStream"]
@@ -342,18 +375,29 @@ def test_client_retries_while_the_server_is_unavailable():
 
 
 def test_client_package_does_not_import_numpy():
-    code = ("import sys, pfnn_locomotion.client as c; c.LocomotionClient; c.RemoteError;"
-            "sys.exit('numpy' in sys.modules or 'onnxruntime' in sys.modules)")
+    code = (
+        "import sys, pfnn_locomotion.client as c; c.LocomotionClient; c.RemoteError;"
+        "sys.exit('numpy' in sys.modules or 'onnxruntime' in sys.modules)"
+    )
     assert subprocess.run([sys.executable, "-c", code], env=server_env(), timeout=60).returncode == 0
 
 
-@pytest.mark.parametrize("args,needs", [
-    (["--host", "0.0.0.0"], "TLS"),
-    (["--tls-cert", "cert.pem"], "--tls-key"),
-    (["--max-concurrent", "0"], "--max-concurrent"),
-])
+@pytest.mark.parametrize(
+    "args,needs",
+    [
+        (["--host", "0.0.0.0"], "TLS"),
+        (["--tls-cert", "cert.pem"], "--tls-key"),
+        (["--max-concurrent", "0"], "--max-concurrent"),
+    ],
+)
 def test_serve_refuses_unsafe_or_broken_options_before_listening(args, needs):
-    proc = subprocess.run([*serve_command(), "--port", "0", *args],
-                          env=server_env(), cwd=str(ROOT), capture_output=True, text=True, timeout=60)
+    proc = subprocess.run(
+        [*serve_command(), "--port", "0", *args],
+        env=server_env(),
+        cwd=str(ROOT),
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert proc.returncode == 2
     assert needs in proc.stderr and "listening" not in proc.stderr

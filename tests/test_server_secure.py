@@ -27,22 +27,63 @@ SLOW_WALK_CM = 4000.0  # ~2000+ frames per character: a job that lasts long enou
 @pytest.fixture(scope="module")
 def certs(tmp_path_factory):
     d = tmp_path_factory.mktemp("tls")
-    subprocess.run(["openssl", "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-days", "1",
-                    "-keyout", str(d / "server.key"), "-out", str(d / "server.crt"), "-subj", "/CN=localhost",
-                    "-addext", "subjectAltName=DNS:localhost,IP:127.0.0.1"],
-                   check=True, capture_output=True, timeout=60)
+    subprocess.run(
+        [
+            "openssl",
+            "req",
+            "-x509",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-days",
+            "1",
+            "-keyout",
+            str(d / "server.key"),
+            "-out",
+            str(d / "server.crt"),
+            "-subj",
+            "/CN=localhost",
+            "-addext",
+            "subjectAltName=DNS:localhost,IP:127.0.0.1",
+        ],
+        check=True,
+        capture_output=True,
+        timeout=60,
+    )
     (d / "token").write_text(TOKEN + "\n")
     return d
 
 
 @pytest.fixture(scope="module")
 def server(certs):
-    with ServerProcess("--tls-cert", str(certs / "server.crt"), "--tls-key", str(certs / "server.key"),
-                       "--token-file", str(certs / "token"), "--max-concurrent", "1", "--max-queue", "1",
-                       "--max-characters", "2", "--max-frames", str(MAX_FRAMES), "--max-mesh-triangles", "100",
-                       "--max-message-mb", "1", "--cached-terrains", "2", "--drain-seconds", "60",
-                       "--health-port", "0",
-                       token=TOKEN, tls_ca=str(certs / "server.crt")) as proc:
+    with ServerProcess(
+        "--tls-cert",
+        str(certs / "server.crt"),
+        "--tls-key",
+        str(certs / "server.key"),
+        "--token-file",
+        str(certs / "token"),
+        "--max-concurrent",
+        "1",
+        "--max-queue",
+        "1",
+        "--max-characters",
+        "2",
+        "--max-frames",
+        str(MAX_FRAMES),
+        "--max-mesh-triangles",
+        "100",
+        "--max-message-mb",
+        "1",
+        "--cached-terrains",
+        "2",
+        "--drain-seconds",
+        "60",
+        "--health-port",
+        "0",
+        token=TOKEN,
+        tls_ca=str(certs / "server.crt"),
+    ) as proc:
         yield proc
 
 
@@ -73,8 +114,11 @@ CALLS = {
 }
 
 
-@pytest.mark.parametrize("metadata", [(), (("authorization", "Bearer wrong"),), (("authorization", TOKEN),)],
-                         ids=["missing", "wrong", "not-bearer"])
+@pytest.mark.parametrize(
+    "metadata",
+    [(), (("authorization", "Bearer wrong"),), (("authorization", TOKEN),)],
+    ids=["missing", "wrong", "not-bearer"],
+)
 @pytest.mark.parametrize("rpc", sorted(CALLS))
 def test_missing_or_wrong_token_is_unauthenticated(server, certs, rpc, metadata):
     channel, stub = secure_stub(server, certs)
@@ -181,8 +225,10 @@ def test_the_client_waits_out_a_busy_server_using_the_retry_hint(server):
     """Both the slot and the queue are taken; the client's call is refused, waits the hinted time, retries."""
     rejected_before = server.metric("pfnn_rejected_total")
     with server.client() as busy, server.client() as patient:
-        blockers = [threading.Thread(target=lambda: busy.animate(walk_request(1500.0), progress=lambda p: None,
-                                                                 timeout=120)) for _ in range(2)]
+        blockers = [
+            threading.Thread(target=lambda: busy.animate(walk_request(1500.0), progress=lambda p: None, timeout=120))
+            for _ in range(2)
+        ]
         for b in blockers:
             b.start()
         deadline = time.monotonic() + 10
@@ -202,8 +248,9 @@ def test_sigterm_drains_the_call_in_flight_then_exits_0(server):
     def in_flight():
         with server.client(retries=0) as client:
             try:
-                outcome["reply"] = client.animate(walk_request(SLOW_WALK_CM, characters=2), progress=lambda p: None,
-                                                  timeout=120)  # streamed: the reply is over --max-message-mb
+                outcome["reply"] = client.animate(
+                    walk_request(SLOW_WALK_CM, characters=2), progress=lambda p: None, timeout=120
+                )  # streamed: the reply is over --max-message-mb
             except RemoteError as exc:
                 outcome["error"] = exc
 

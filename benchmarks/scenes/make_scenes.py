@@ -66,9 +66,14 @@ def zigzag():
 
 def gait_sequence():
     """Stand, walk, jog, crouch, walk, stand on one straight path."""
-    segs = [dict(gait="stand", start_cm=0, end_cm=0, stand_seconds=1.5), ("walk", 0, 500), ("jog", 500, 1100),
-            ("crouch", 1100, 1600), ("walk", 1600, 2200),
-            dict(gait="stand", start_cm=2200, end_cm=2200, stand_seconds=1.5)]
+    segs = [
+        dict(gait="stand", start_cm=0, end_cm=0, stand_seconds=1.5),
+        ("walk", 0, 500),
+        ("jog", 500, 1100),
+        ("crouch", 1100, 1600),
+        ("walk", 1600, 2200),
+        dict(gait="stand", start_cm=2200, end_cm=2200, stand_seconds=1.5),
+    ]
     return _request([character([[0, 0], [0, 2200]], segs)])
 
 
@@ -110,8 +115,11 @@ def crowd_64():
 def arrival():
     """Walk, jog, walk; the ends of the first two segments have arrival frames the plan can meet (the walk a
     little slower than natural, the jog a little faster)."""
-    segs = [dict(gait="walk", start_cm=0, end_cm=600, arrival_frame=390),
-            dict(gait="jog", start_cm=600, end_cm=1300, arrival_frame=620), ("walk", 1300, 1600)]
+    segs = [
+        dict(gait="walk", start_cm=0, end_cm=600, arrival_frame=390),
+        dict(gait="jog", start_cm=600, end_cm=1300, arrival_frame=620),
+        ("walk", 1300, 1600),
+    ]
     return _request([character([[0, 0], [0, 1600]], segs)])
 
 
@@ -119,13 +127,31 @@ def jump():
     return _request([character([[0, 0], [0, 1100]], [("jog", 0, 500), ("jump", 500, 650), ("jog", 650, 1100)])])
 
 
-SCENES = {f.__name__: f for f in (straight_walk, circle, s_curve, square, zigzag, gait_sequence, slope_10, slope_30,
-                                  crowd_64, arrival, jump)}
+SCENES = {
+    f.__name__: f
+    for f in (
+        straight_walk,
+        circle,
+        s_curve,
+        square,
+        zigzag,
+        gait_sequence,
+        slope_10,
+        slope_30,
+        crowd_64,
+        arrival,
+        jump,
+    )
+}
 
 # Rough terrain: a region of the release's heightmap (x, z ranges in its centred frame, cm), an S-curve across it.
-ROUGH = {"heightmap": "heightmaps/hmap_001_smooth.txt", "x_cm": (-700.0, 700.0), "z_cm": (-450.0, 450.0),
-         "path": lambda t: np.stack([-600.0 + 1200.0 * t, 250.0 * np.sin(2.0 * np.pi * t)], -1),
-         "segments": lambda d: [("walk", 0.0, 0.6 * d), ("jog", 0.6 * d, d)]}
+ROUGH = {
+    "heightmap": "heightmaps/hmap_001_smooth.txt",
+    "x_cm": (-700.0, 700.0),
+    "z_cm": (-450.0, 450.0),
+    "path": lambda t: np.stack([-600.0 + 1200.0 * t, 250.0 * np.sin(2.0 * np.pi * t)], -1),
+    "segments": lambda d: [("walk", 0.0, 0.6 * d), ("jog", 0.6 * d, d)],
+}
 
 
 def rough_request(heightmap_file) -> pb.AnimateRequest:
@@ -133,8 +159,9 @@ def rough_request(heightmap_file) -> pb.AnimateRequest:
     full = load_reference_heightmap(heightmap_file)
     c0, c1 = ((np.array(ROUGH["x_cm"]) - full.origin[0]) / full.cell).astype(int)
     r0, r1 = ((np.array(ROUGH["z_cm"]) - full.origin[1]) / full.cell).astype(int)
-    cut = HeightfieldTerrain(full.origin[0] + c0 * full.cell, full.origin[1] + r0 * full.cell, full.cell,
-                             full.h[r0:r1 + 1, c0:c1 + 1])
+    cut = HeightfieldTerrain(
+        full.origin[0] + c0 * full.cell, full.origin[1] + r0 * full.cell, full.cell, full.h[r0 : r1 + 1, c0 : c1 + 1]
+    )
     path = np.round(ROUGH["path"](np.linspace(0.0, 1.0, 121)), 1)
     return _request([character(path, ROUGH["segments"](_length(path)))], heightfield_proto(cut))
 

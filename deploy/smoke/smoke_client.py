@@ -1,11 +1,13 @@
 """Client half of deploy/smoke-test.sh: one Animate call through the published port, checked.
 
 The first call uses the generated stubs directly (and checks that a call without the token is refused),
-the batch goes through the package's LocomotionClient and the streaming RPC. Runs in a throw-away container of the image under test (so the host needs no Python packages) with the
-host network, i.e. it reaches the server only through the port published on 127.0.0.1.
+the batch goes through the package's LocomotionClient and the streaming RPC. Runs in a throw-away container of
+the image under test (so the host needs no Python packages) with the host network, i.e. it reaches the server only
+through the port published on 127.0.0.1.
 
   python smoke_client.py --target 127.0.0.1:PORT --ca tls.crt --token-file token --request request.json
 """
+
 from __future__ import annotations
 
 import argparse
@@ -35,14 +37,21 @@ def main() -> int:
     ap.add_argument("--token-file", required=True)
     ap.add_argument("--request", required=True)
     ap.add_argument("--timeout", type=float, default=120.0)
-    ap.add_argument("--batch", type=int, default=0,
-                    help="then animate N copies in one request and report character-frames per second")
+    ap.add_argument(
+        "--batch",
+        type=int,
+        default=0,
+        help="then animate N copies in one request and report character-frames per second",
+    )
     args = ap.parse_args()
 
     token = Path(args.token_file).read_text().strip()
     creds = grpc.ssl_channel_credentials(root_certificates=Path(args.ca).read_bytes())
-    channel = grpc.secure_channel(args.target, creds, [("grpc.ssl_target_name_override", args.server_name),
-                                                       ("grpc.max_receive_message_length", 256 << 20)])
+    channel = grpc.secure_channel(
+        args.target,
+        creds,
+        [("grpc.ssl_target_name_override", args.server_name), ("grpc.max_receive_message_length", 256 << 20)],
+    )
     stub = pb_grpc.LocomotionStub(channel)
     auth = [("authorization", f"Bearer {token}")]
 
@@ -52,8 +61,9 @@ def main() -> int:
         return fail("GetServerInfo without a token was accepted")
     except grpc.RpcError as exc:
         if exc.code() != grpc.StatusCode.UNAUTHENTICATED:
-            return fail(f"GetServerInfo without a token: expected UNAUTHENTICATED, got {exc.code().name}: "
-                        f"{exc.details()}")
+            return fail(
+                f"GetServerInfo without a token: expected UNAUTHENTICATED, got {exc.code().name}: {exc.details()}"
+            )
     print("smoke-client: no token -> UNAUTHENTICATED (ok)")
 
     info = stub.GetServerInfo(pb.GetServerInfoRequest(), timeout=10, metadata=auth)
@@ -78,8 +88,10 @@ def main() -> int:
     miss = math.hypot(end[0] - path[-2], end[2] - path[-1])
     if miss > 60.0:
         return fail(f"the character ended {miss:.0f} cm from the path end (root at {end[0]:.0f}, {end[2]:.0f})")
-    print(f"smoke-client: animated {ch.id}: {f} frames at {ch.fps} fps in {seconds:.2f} s, "
-          f"ended {miss:.1f} cm from the path end, {reply.stats.character_frames} character-frames")
+    print(
+        f"smoke-client: animated {ch.id}: {f} frames at {ch.fps} fps in {seconds:.2f} s, "
+        f"ended {miss:.1f} cm from the path end, {reply.stats.character_frames} character-frames"
+    )
     summary = {"frames": f, "fps": ch.fps, "seconds": round(seconds, 3), "end_miss_cm": round(miss, 1)}
     if args.batch > 0:
         batch = pb.AnimateRequest()
@@ -103,12 +115,18 @@ def main() -> int:
         if len(reply.characters) != args.batch:
             return fail(f"batch: expected {args.batch} characters, got {len(reply.characters)}")
         cf = reply.stats.character_frames
-        print(f"smoke-client: batch of {args.batch} via LocomotionClient + AnimateStream ({len(events)} progress "
-              f"events): {cf} character-frames (60 fps) in {wall:.2f} s wall "
-              f"= {cf / wall:.0f} character-frames/s (server: {reply.stats.seconds:.2f} s, network "
-              f"{reply.stats.network_seconds:.2f} s)")
-        summary.update(batch=args.batch, batch_character_frames=cf, batch_seconds=round(wall, 3),
-                       character_frames_per_second=round(cf / wall))
+        print(
+            f"smoke-client: batch of {args.batch} via LocomotionClient + AnimateStream ({len(events)} progress "
+            f"events): {cf} character-frames (60 fps) in {wall:.2f} s wall "
+            f"= {cf / wall:.0f} character-frames/s (server: {reply.stats.seconds:.2f} s, network "
+            f"{reply.stats.network_seconds:.2f} s)"
+        )
+        summary.update(
+            batch=args.batch,
+            batch_character_frames=cf,
+            batch_seconds=round(wall, 3),
+            character_frames_per_second=round(cf / wall),
+        )
     print(json.dumps(summary))
     return 0
 

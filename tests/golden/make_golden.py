@@ -48,21 +48,37 @@ def requests() -> dict[str, pb.AnimateRequest]:
     """Name -> request; each small enough for the fast test suite."""
     demo, _ = demo_request()
     out = {"demo": demo, "arrival": _scene("arrival"), "zigzag": _scene("zigzag")}
-    three = pb.AnimateRequest(characters=[
-        character([[0, 0], [0, 300], [200, 500]], [("walk", 0, 200), ("jog", 200, 480)], id="const", mode="constant"),
-        character([[100, 0], [100, 400]], [("crouch", 0, 400)], id="lin", mode="linear", fps=24),
-        character([[-100, 0], [-100, 350]], [("walk", 0, 150), ("stand", 150, 150), ("walk", 150, 350)],
-                  id="cub", mode="cubic", fps=30)])
+    three = pb.AnimateRequest(
+        characters=[
+            character(
+                [[0, 0], [0, 300], [200, 500]], [("walk", 0, 200), ("jog", 200, 480)], id="const", mode="constant"
+            ),
+            character([[100, 0], [100, 400]], [("crouch", 0, 400)], id="lin", mode="linear", fps=24),
+            character(
+                [[-100, 0], [-100, 350]],
+                [("walk", 0, 150), ("stand", 150, 150), ("walk", 150, 350)],
+                id="cub",
+                mode="cubic",
+                fps=30,
+            ),
+        ]
+    )
     three.characters[2].segments[1].stand_seconds = 0.5
     out["three_modes"] = three
-    mesh = pb.AnimateRequest(characters=[
-        character([[-150, 0], [-50, 300], [100, 400]], [("walk", 0, 380)], id="m0", mode="cubic"),
-        character([[150, 0], [150, 350]], [("jog", 0, 350)], id="m1", mode="linear")])
+    mesh = pb.AnimateRequest(
+        characters=[
+            character([[-150, 0], [-50, 300], [100, 400]], [("walk", 0, 380)], id="m0", mode="cubic"),
+            character([[150, 0], [150, 350]], [("jog", 0, 350)], id="m1", mode="linear"),
+        ]
+    )
     mesh.terrain.CopyFrom(_mesh_terrain())
     out["mesh_two"] = mesh
-    scaled = pb.AnimateRequest(characters=[
-        character([[0, 0], [0, 400], [300, 600]], [("walk", 0, 300), ("jog", 300, 760)], id="big", fps=25),
-        character([[200, 0], [200, 300]], [("walk", 0, 300)], id="small", mode="cubic")])
+    scaled = pb.AnimateRequest(
+        characters=[
+            character([[0, 0], [0, 400], [300, 600]], [("walk", 0, 300), ("jog", 300, 760)], id="big", fps=25),
+            character([[200, 0], [200, 300]], [("walk", 0, 300)], id="small", mode="cubic"),
+        ]
+    )
     scaled.characters[0].scale = 1.4
     scaled.characters[1].scale = 0.7
     scaled.terrain.flat.height_cm = 12.0
