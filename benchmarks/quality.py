@@ -1,7 +1,7 @@
 """The motion-quality table of `docs/quality.md` (shared/docs): every scene of `benchmarks/scenes/` through
 `Locomotion.animate` (codec + engine) with foot IK off and on, and the release's mocap clips as the human reference.
 
-    python benchmarks/quality.py [--json FILE] [--out DIR] [--scenes a,b] [--quick] [--no-mocap] [--weights DIR]
+    python benchmarks/quality.py [--json FILE] [--out-dir DIR] [--scenes a,b] [--quick] [--no-mocap] [--weights DIR]
 
 Scenes: the `*.json` requests of `benchmarks/scenes/` (written by `make_scenes.py`), plus two built at run
 time: `rough` (a region of the release's `hmap_001_smooth.txt`, derived data that is never committed) and
@@ -19,8 +19,9 @@ Mocap rows are the reference: the targets judge engine rows only.
 
 Output: one table (values, then one PASS/FAIL column per target), a list of what fails, `--json FILE`
 (`{"scenes": [{"name", "source", "ik", "foot_skate_cm", ..., "checks": {target: true/false/null}}]}`) and a PNG
-per scene and IK setting in `--out` (default bench_quality/): top view root track vs path, side view feet vs
-terrain.
+per scene and IK setting in `--out-dir` (default `bench_quality/` in the current directory, which git ignores; an
+empty value writes none): top view root track vs path, side view feet vs terrain. The metrics and targets themselves
+are in `quality_metrics.py`.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -37,82 +39,21 @@ from google.protobuf import json_format
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "service"))
 sys.path.insert(0, str(HERE / "scenes"))
+sys.path.insert(0, str(HERE))
 
 from make_scenes import ROUGH, rough_request  # noqa: E402
 from pfnn_locomotion.codec import Locomotion  # noqa: E402
-from pfnn_locomotion.codec.request import decode_terrain, validate_request  # noqa: E402
-from pfnn_locomotion.engine import metrics  # noqa: E402
-from pfnn_locomotion.engine import skeleton as sk_mod  # noqa: E402
+from pfnn_locomotion.codec.request import decode_terrain  # noqa: E402
 from pfnn_locomotion.engine import weights as weights_mod  # noqa: E402
-from pfnn_locomotion.engine.geometry.path import polyline_length  # noqa: E402
-from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
-from pfnn_locomotion.engine.prepare import LEAD_IN_MIN_CM, auto_corner_radius, facing_from_pose  # noqa: E402
-from pfnn_locomotion.io.bvh import read_bvh  # noqa: E402
 from pfnn_locomotion.io.preview import render_preview  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
-from pfnn_locomotion.scenes import character, result_arrays  # noqa: E402
+from pfnn_locomotion.scenes import character  # noqa: E402
+from quality_metrics import MOCAP_CLIPS, TARGETS, evaluate, mocap_row  # noqa: E402
+from quality_metrics import MOCAP_FLOAT as MOCAP_FLOAT  # noqa: E402  (re-exported for tests/test_quality.py)
 
 SCENES_DIR = HERE / "scenes"
 QUICK = ("straight_walk", "square", "gait_sequence", "slope_10", "arrival", "start_away")
-MOCAP_CLIPS = {"LocomotionFlat04_000": 2332, "LocomotionFlat09_000": None, "NewCaptures10_000": None}  # 120 fps cut
-STEADY_MARGIN = 45  # frames left out around gait changes, starts and stops when measuring cadence and speed
-RAISED_CM, RAISED_MARGIN = 20.0, 60
-SHARP_TURN_DEG = 20.0  # a path vertex turning more than this is a corner: deviation bounded by the easing radius
-SMOOTH_DEV_MAX_CM = 10.0
-
-# quality.md's reference and goals.
-MOCAP_CADENCE = {"walk": (1.8, 2.1), "jog": (2.6, 2.7), "run": (3.2, 3.2)}
-MOCAP_FLOAT = {"heel": (8.0, 11.0), "toe": (3.0, 4.4)}
-
-
-def _within(v, lo, hi):
-    return v is not None and lo <= v <= hi
-
-
-def _cadence_ok(row):
-    judged = [
-        _within(row["cadence_steps_per_s"].get(g), 0.8 * lo, 1.2 * hi)
-        for g, (lo, hi) in MOCAP_CADENCE.items()
-        if g in row["cadence_steps_per_s"]
-    ]
-    return all(judged) if judged else None
-
-
-# (column, what it asks, check of a row -> True / False / None when it does not apply)
-TARGETS = [
-    ("skate_heel", "heel skate <= 0.25 cm/frame", lambda r: r["foot_skate_cm"] <= 0.25),
-    ("skate_toe", "toe skate <= 0.15 cm/frame", lambda r: r["foot_skate_toe_cm"] <= 0.15),
-    ("penetr", "no penetration with IK on (<= 0.05 cm)", lambda r: r["penetration_cm"] <= 0.05 if r["ik"] else None),
-    (
-        "float",
-        "float within 1 cm of mocap (heel 7-12, toe 2-5.4 cm)",
-        lambda r: (
-            _within(r["float_cm"], MOCAP_FLOAT["heel"][0] - 1, MOCAP_FLOAT["heel"][1] + 1)
-            and _within(r["float_toe_cm"], MOCAP_FLOAT["toe"][0] - 1, MOCAP_FLOAT["toe"][1] + 1)
-        ),
-    ),
-    (
-        "path_dev",
-        "path deviation: smooth paths mean < 3 cm and max < 10 cm; paths with corners max < easing radius",
-        lambda r: (
-            r["path_dev_max_cm"] < r["path_dev_max_target_cm"] and (r["path_corners"] or r["path_dev_mean_cm"] < 3.0)
-        ),
-    ),
-    ("yaw", "facing change <= 6 deg/frame", lambda r: r["max_yaw_step_deg"] <= 6.0),
-    (
-        "trans",
-        "transition ratio < 1.5",
-        lambda r: None if r["transition_ratio"] is None else r["transition_ratio"] < 1.5,
-    ),
-    ("cadence", "walk/jog cadence within 20% of mocap", _cadence_ok),
-    ("bones", "bone length change < 0.1%", lambda r: r["bone_length_change"] < 1e-3),
-    ("start", "start offset < 5 cm", lambda r: r["start_offset_cm"] < 5.0),
-    (
-        "arrival",
-        "arrival frames met within 1 frame",
-        lambda r: None if r["arrival_error_frames"] is None else r["arrival_error_frames"] <= 1.0,
-    ),
-]
+DEFAULT_OUT_DIR = "bench_quality"  # in .gitignore
 
 
 # ---- scenes
@@ -160,133 +101,6 @@ def with_ik(request: pb.AnimateRequest, on: bool) -> pb.AnimateRequest:
     return req
 
 
-# ---- engine metrics
-
-
-def _sharp_corners(path_xz) -> bool:
-    d = np.diff(path_xz, axis=0)
-    ang = np.arctan2(d[:, 0], d[:, 1])
-    turn = np.degrees(np.abs(np.angle(np.exp(1j * np.diff(ang)))))
-    return bool((turn > SHARP_TURN_DEG).any())
-
-
-def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN) -> dict:
-    """Gait name -> frames `[F]` inside a moving piece of that gait and `margin` frames away from every event."""
-    away = np.ones(F, bool)
-    for f in events:
-        away[max(f - margin, 0) : f + margin] = False
-    masks: dict = {}
-    for gait, a, b in pieces:
-        if gait == "stand":
-            continue
-        m = (progress >= a) & (progress < b) & away
-        masks[gait] = masks.get(gait, np.zeros(F, bool)) | m
-    return masks
-
-
-def _gait_stats(root_xz, contacts, masks, fps) -> tuple[dict, dict]:
-    cadence, speed = {}, {}
-    for gait, m in masks.items():
-        st = metrics.cadence_and_speed(root_xz, contacts, m, fps)
-        if st is not None:
-            cadence[gait], speed[gait] = st["cadence_steps_per_s"], st["speed_mps"]
-    return cadence, speed
-
-
-def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
-    """Every metric of quality.md for one engine character (its validated spec and result)."""
-    a = result_arrays(res)
-    joints, contacts, progress, fps = a["joints"], a["contacts"], a["progress"], res.fps
-    F = res.frame_count
-    skate = metrics.foot_skate(joints, contacts)
-    pen = metrics.penetration(joints, terrain.heights)
-    flt = metrics.float_height(joints, contacts, terrain.heights)
-    # A character posed away from the path walks to its start first (the engine's lead-in): that walk is
-    # part of the path it is asked to follow.
-    followed = spec.path_xz_cm
-    if spec.pose_cm is not None and np.linalg.norm(spec.pose_cm[0, [0, 2]] - spec.path_xz_cm[0]) > LEAD_IN_MIN_CM:
-        followed = np.vstack([spec.pose_cm[0, [0, 2]], spec.path_xz_cm])
-    dev = metrics.path_deviation(a["root"][:, [0, 2]], followed)
-    length = float(polyline_length(spec.path_xz_cm)[-1])
-    segs = [(s.gait, s.start_cm, s.end_cm) for s in spec.segments] or [("walk", 0.0, length)]
-    changes = metrics.gait_change_frames(progress, segs, length)
-    moving = np.flatnonzero(progress > metrics.STAND_TOL_CM)
-    ends = np.flatnonzero(progress >= length - metrics.STAND_TOL_CM)
-    events = changes + ([int(moving[0])] if moving.size else []) + ([int(ends[0])] if ends.size else [])
-    cadence, speed = _gait_stats(
-        a["root"][:, [0, 2]], contacts, _steady_masks(progress, metrics.gait_pieces(segs, length), events, F), fps
-    )
-    if spec.pose_cm is not None:
-        start = float(np.linalg.norm(joints[0, 0, [0, 2]] - spec.pose_cm[0, [0, 2]]))
-    else:
-        start = float(np.linalg.norm(a["root"][0, [0, 2]] - spec.path_xz_cm[0]))
-    along = (
-        metrics.distance_along_path(a["root"][:, [0, 2]], spec.path_xz_cm)
-        if any(s.arrival_frame for s in spec.segments)
-        else None
-    )
-    crossings = [(metrics.crossing_frame(along, s.end_cm), s.arrival_frame) for s in spec.segments if s.arrival_frame]
-    errors = [float(F) if got is None else abs(got - want) for got, want in crossings]
-    radius = spec.corner_radius_cm or auto_corner_radius(spec)
-    corners = _sharp_corners(followed)
-    return {
-        "foot_skate_cm": skate["heel"],
-        "foot_skate_toe_cm": skate["toe"],
-        "penetration_cm": pen["max_cm"],
-        "penetration_share": pen["frames_share"],
-        "float_cm": flt["heel"],
-        "float_toe_cm": flt["toe"],
-        "path_dev_mean_cm": dev["mean_cm"],
-        "path_dev_max_cm": dev["max_cm"],
-        "path_corners": corners,
-        "path_dev_max_target_cm": radius if corners else SMOOTH_DEV_MAX_CM,
-        "max_yaw_step_deg": metrics.max_yaw_step_deg(a["yaw"]),
-        "transition_ratio": metrics.transition_ratio(joints, changes) if changes else None,
-        "gait_change_frames": changes,
-        "speed_mps": speed,
-        "cadence_steps_per_s": cadence,
-        "arrival_error_frames": max(errors) if errors else None,
-        "bone_length_change": metrics.bone_length_change(joints, parents),
-        "fk_mismatch_cm": metrics.fk_mismatch_cm(joints, a["rot"], a["offsets"]),
-        "start_offset_cm": start,
-        "frames": F,
-    }
-
-
-MEAN_KEYS = {"float_cm", "float_toe_cm", "speed_mps", "cadence_steps_per_s", "frames"}
-
-
-def aggregate(rows: list[dict]) -> dict:
-    """One scene row from its characters: the worst character, the mean for float, cadence, speed, frames."""
-    out = {}
-    for key in rows[0]:
-        vals = [r[key] for r in rows]
-        if key == "gait_change_frames":
-            out[key] = vals[0]
-        elif isinstance(vals[0], dict):
-            gaits_seen = sorted({g for v in vals for g in v})
-            out[key] = {g: float(np.mean([v[g] for v in vals if g in v])) for g in gaits_seen}
-        elif any(v is None for v in vals):
-            kept = [v for v in vals if v is not None]
-            out[key] = max(kept) if kept else None
-        elif key in MEAN_KEYS:
-            out[key] = float(np.mean(vals))
-        else:
-            out[key] = max(vals)
-    return out
-
-
-def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse, ik) -> dict:
-    """The table row of one engine run: metrics per character, aggregated, and the target checks."""
-    specs = validate_request(request)
-    terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
-    parents = sk_mod.default_skeleton().parents
-    per = [character_metrics(s, r, terrain, parents) for s, r in zip(specs, response.characters)]
-    row = {"name": name, "source": "engine", "ik": ik, "characters": len(per), **aggregate(per)}
-    row["checks"] = {key: check(row) for key, _, check in TARGETS}
-    return row
-
-
 def run_scene(engine, name, request, out_dir, ik):
     req = with_ik(request, ik)
     t0 = time.perf_counter()
@@ -299,117 +113,6 @@ def run_scene(engine, name, request, out_dir, ik):
         tag = f"ik_{'on' if ik else 'off'}"
         render_preview(
             list(resp.characters), paths, terrain.heights, out_dir / f"{name}_{tag}.png", title=f"{name} {tag}"
-        )
-    return row
-
-
-# ---- mocap
-
-
-def read_gait_keys(path) -> list[tuple[int, str]]:
-    """`*_gait.txt`: (1-based frame at 120 fps, gait name) keyframes; the gait blends linearly between them."""
-    keys = []
-    for line in Path(path).read_text().split("\n"):
-        if line.strip():
-            f, g = line.split()[:2]
-            keys.append((int(f), g))
-    return keys
-
-
-def mocap_gaits(keys, F: int, step: int = 2):
-    """Change frames (middle of each blend between different gaits) and steady masks per gait, at 120/step fps."""
-    to60 = lambda f: (f - 1) / step  # noqa: E731
-    changes, masks = [], {}
-    bounds = keys + [(F * step + 1, keys[-1][1])]
-    for (f0, g0), (f1, g1) in zip(bounds[:-1], bounds[1:]):
-        a, b = int(np.ceil(to60(f0))), int(min(np.floor(to60(f1)), F))
-        if g0 == g1:
-            if g0 != "stand":
-                m = masks.setdefault(g0, np.zeros(F, bool))
-                m[a:b] = True
-        else:
-            changes.append(int(round(to60(0.5 * (f0 + f1)))))
-    return [c for c in changes if c < F], masks
-
-
-def mocap_result(joints, contacts) -> pb.CharacterResult:
-    """Mocap arrays as a result message, for `render_preview`."""
-    F = len(joints)
-    root = joints[:, 0] * np.array([1.0, 0.0, 1.0])
-    return pb.CharacterResult(
-        id="mocap",
-        fps=60,
-        frame_count=F,
-        root_position_cm=root.reshape(-1).tolist(),
-        joint_positions_cm=joints.reshape(-1).tolist(),
-        contacts=contacts.astype(np.float32).reshape(-1).tolist(),
-    )
-
-
-def mocap_row(data_root: Path, clip: str, cut, out_dir) -> dict:
-    names, parents, offsets, fps, root, rot = read_bvh(data_root / "animations" / f"{clip}.bvh")
-    step = fps // 60
-    fk_joints = metrics.mocap_positions(names, parents, offsets, root[:cut:step], rot[:cut:step])
-    joints = metrics.despike(fk_joints)
-    F = len(joints)
-    contacts = metrics.mocap_contacts(joints)
-    floor = FlatTerrain(0.0)
-    feet_y = joints[:, list(sk_mod.FOOT_JOINTS), 1]
-    up = ((feet_y > RAISED_CM) & contacts).any(1).astype(float)
-    raised = np.convolve(up, np.ones(2 * RAISED_MARGIN + 1), "same") > 0
-    ground = ~raised
-    skate = metrics.foot_skate(joints, contacts)
-    pen = metrics.penetration(joints[ground], floor.heights)
-    flt = metrics.float_height(joints, contacts & ground[:, None], floor.heights)
-    changes, masks = mocap_gaits(read_gait_keys(data_root / "animations" / f"{clip}_gait.txt"), F, step)
-    cadence, speed = _gait_stats(joints[:, 0, [0, 2]], contacts, {g: m & ground for g, m in masks.items()}, 60)
-    yaw = np.array([facing_from_pose(p) for p in joints])
-    # The clip's own footstep annotation (touchdowns at 120 fps, up to its last one): a check on the contacts.
-    touchdowns = np.array([int(v) for v in (data_root / "animations" / f"{clip}_footsteps.txt").read_text().split()])
-    annotated = np.arange(F) <= (touchdowns.max() - 1) // step
-    on_step = np.zeros(F, bool)
-    on_step[np.minimum((touchdowns - 1) // step, F - 1)] = True
-    footsteps = {
-        g: float(on_step[m & ground & annotated].sum() / (m & ground & annotated).sum() * 60)
-        for g, m in masks.items()
-        if (m & ground & annotated).sum() >= 60
-    }
-    row = {
-        "name": clip,
-        "source": "mocap",
-        "ik": None,
-        "characters": 1,
-        "foot_skate_cm": skate["heel"],
-        "foot_skate_toe_cm": skate["toe"],
-        "penetration_cm": pen["max_cm"],
-        "penetration_share": pen["frames_share"],
-        "float_cm": flt["heel"],
-        "float_toe_cm": flt["toe"],
-        "path_dev_mean_cm": None,
-        "path_dev_max_cm": None,
-        "path_corners": None,
-        "path_dev_max_target_cm": None,
-        "max_yaw_step_deg": metrics.max_yaw_step_deg(yaw),
-        "transition_ratio": metrics.transition_ratio(joints, changes) if changes else None,
-        "gait_change_frames": changes,
-        "speed_mps": speed,
-        "cadence_steps_per_s": cadence,
-        "arrival_error_frames": None,
-        "bone_length_change": metrics.bone_length_change(fk_joints, sk_mod.default_skeleton().parents),
-        "fk_mismatch_cm": None,
-        "start_offset_cm": None,
-        "frames": F,
-        "raised_foot_frames": int(raised.sum()),
-        "cadence_footsteps_steps_per_s": footsteps,
-        "checks": {key: None for key, _, _ in TARGETS},
-    }
-    if out_dir is not None:
-        render_preview(
-            [mocap_result(joints, contacts)],
-            [],
-            floor.heights,
-            out_dir / f"mocap_{clip}.png",
-            title=f"mocap {clip} (60 fps)",
         )
     return row
 
@@ -427,7 +130,7 @@ def _pair(a, b, digits=2):
 
 def print_table(rows: list[dict]) -> None:
     gait_cols = [g for g in ("walk", "jog", "run", "crouch", "jump") if any(g in r["speed_mps"] for r in rows)]
-    cols = [
+    cols: list[tuple[str, Callable[[dict], str]]] = [
         ("scene", lambda r: r["name"]),
         ("src", lambda r: r["source"]),
         ("ik", lambda r: {True: "on", False: "off", None: "-"}[r["ik"]]),
@@ -445,10 +148,7 @@ def print_table(rows: list[dict]) -> None:
         ("bone%", lambda r: _f(None if r["bone_length_change"] is None else 100 * r["bone_length_change"], 3)),
         ("start", lambda r: _f(r["start_offset_cm"], 1)),
     ]
-    mark = {True: "PASS", False: "FAIL", None: "-"}
-    cols += [
-        (key, lambda r, key=key: "ref" if r["source"] == "mocap" else mark[r["checks"][key]]) for key, _, _ in TARGETS
-    ]
+    cols += [(key, _check_cell(key)) for key, _, _ in TARGETS]
     cells = [[fn(r) for _, fn in cols] for r in rows]
     widths = [max(len(h), *(len(c[i]) for c in cells)) for i, (h, _) in enumerate(cols)]
     print("  ".join(h.ljust(w) for (h, _), w in zip(cols, widths)))
@@ -462,8 +162,14 @@ def print_table(rows: list[dict]) -> None:
         print(f"  {r['name']} (ik {'on' if r['ik'] else 'off'}): {key}: {_failure_detail(r, key)}")
 
 
+def _check_cell(key: str) -> Callable[[dict], str]:
+    """The table cell of target `key`: PASS, FAIL, - (does not apply) or ref (a mocap row)."""
+    mark = {True: "PASS", False: "FAIL", None: "-"}
+    return lambda r: "ref" if r["source"] == "mocap" else mark[r["checks"][key]]
+
+
 def _failure_detail(r, key) -> str:
-    detail = {
+    detail: dict[str, Callable[[], str]] = {
         "skate_heel": lambda: f"heel {r['foot_skate_cm']:.3f} cm/frame (goal 0.25)",
         "skate_toe": lambda: f"toe {r['foot_skate_toe_cm']:.3f} cm/frame (goal 0.15)",
         "penetr": lambda: f"{r['penetration_cm']:.2f} cm deep, {100 * r['penetration_share']:.1f}% of frames",
@@ -486,7 +192,6 @@ def _failure_detail(r, key) -> str:
 def rig_rows(engine) -> list[dict]:
     """One row per artist rig and scene (Mixamo, Rigify, Unreal, and the network's own skeleton), animated
     through the shared client core's retargeting: skate and penetration on the rig's own foot bones."""
-    sys.path.insert(0, str(Path(__file__).resolve().parent))
     import bench_retarget
     from pfnn_locomotion.client import dcc_core as core
 
@@ -528,7 +233,12 @@ def rig_rows(engine) -> list[dict]:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", help="write the rows here")
-    ap.add_argument("--out", default="bench_quality", help="PNG directory (default bench_quality/)")
+    ap.add_argument(
+        "--out-dir",
+        "--out",
+        default=DEFAULT_OUT_DIR,
+        help=f"PNG directory (default {DEFAULT_OUT_DIR}/, ignored by git; empty: no PNGs)",
+    )
     ap.add_argument("--scenes", help="comma-separated scene names (default: all)")
     ap.add_argument("--quick", action="store_true", help=f"a short CI-sized subset: {', '.join(QUICK)}")
     ap.add_argument("--no-mocap", action="store_true", help="leave out the mocap reference rows")
@@ -538,8 +248,9 @@ def main(argv=None):
     engine = Locomotion(weights=args.weights)
     names = args.scenes.split(",") if args.scenes else (QUICK if args.quick else None)
     scenes = load_scenes(engine, names, args.weights)
-    out_dir = Path(args.out)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    out_dir = Path(args.out_dir) if args.out_dir else None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
     for name, req in scenes.items():
         for ik in (False, True):
@@ -547,8 +258,11 @@ def main(argv=None):
             print(f"{name} ik {'on' if ik else 'off'}: {rows[-1]['seconds']:.1f} s", file=sys.stderr)
     if not args.no_mocap:
         data_root = weights_mod.data_root_of(weights_mod.resolve_weights_dir(args.weights))
-        for clip, cut in MOCAP_CLIPS.items():
-            rows.append(mocap_row(data_root, clip, cut, out_dir))
+        if data_root is None:
+            print("mocap: skipped (the weights are not inside a release's data root)", file=sys.stderr)
+        else:
+            for clip, cut in MOCAP_CLIPS.items():
+                rows.append(mocap_row(data_root, clip, cut, out_dir))
     print_table(rows)
     if not args.no_rigs:
         rows += rig_rows(engine)
@@ -556,7 +270,8 @@ def main(argv=None):
         keep = [{k: v for k, v in r.items() if k != "seconds"} for r in rows]
         Path(args.json).write_text(json.dumps({"scenes": keep}, indent=1) + "\n")
         print(f"\nwrote {args.json}")
-    print(f"PNGs in {out_dir}/")
+    if out_dir is not None:
+        print(f"PNGs in {out_dir}/")
 
 
 if __name__ == "__main__":

@@ -34,13 +34,13 @@ SERVE_DEFAULT_PORT = 50051
 
 def server_args() -> list[str]:
     """The argv of the `pfnn-locomotion serve` process in this PID namespace, or [] if none is found."""
-    candidates = []
+    candidates: list[list[str]] = []
     for proc in sorted(Path("/proc").glob("[0-9]*"), key=lambda p: int(p.name)):
         try:
-            argv = proc.joinpath("cmdline").read_bytes().split(b"\0")
+            raw = proc.joinpath("cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        argv = [a.decode(errors="replace") for a in argv if a]
+        argv = [a.decode(errors="replace") for a in raw if a]
         if "serve" in argv and any("pfnn" in a for a in argv[: argv.index("serve")]):
             candidates.append(argv[argv.index("serve") + 1 :])
     return candidates[-1] if candidates else []

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from google.protobuf import json_format
@@ -145,7 +146,7 @@ SCENES = {
 }
 
 # Rough terrain: a region of the release's heightmap (x, z ranges in its centred frame, cm), an S-curve across it.
-ROUGH = {
+ROUGH: dict[str, Any] = {
     "heightmap": "heightmaps/hmap_001_smooth.txt",
     "x_cm": (-700.0, 700.0),
     "z_cm": (-450.0, 450.0),

@@ -106,7 +106,7 @@ def main() -> int:
         from pfnn_locomotion.client import LocomotionClient
 
         client = LocomotionClient(args.target, token=token, tls=args.ca, server_name=args.server_name)
-        events = []
+        events: list = []
         start = time.perf_counter()
         reply = client.animate(batch, progress=events.append, timeout=args.timeout)
         wall = time.perf_counter() - start
