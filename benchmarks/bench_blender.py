@@ -131,17 +131,25 @@ def main(argv=None) -> int:
         if started is not None:
             started.stop()
 
-    rows = [("keying 1000 frames x 31 bones", f"{key_seconds:.3f} s", "target < 2 s"),
-            ("  of which pose maths (direct_keys)", f"{math_seconds:.3f} s", ""),
-            (f"whole operator ({op_frames} frames, local server)", f"{total_seconds:.3f} s", ""),
-            ("  per frame", f"{1000 * total_seconds / max(op_frames, 1):.2f} ms", "")]
+    rows = [
+        ("keying 1000 frames x 31 bones", f"{key_seconds:.3f} s", "target < 2 s"),
+        ("  of which pose maths (direct_keys)", f"{math_seconds:.3f} s", ""),
+        (f"whole operator ({op_frames} frames, local server)", f"{total_seconds:.3f} s", ""),
+        ("  per frame", f"{1000 * total_seconds / max(op_frames, 1):.2f} ms", ""),
+    ]
     width = max(len(r[0]) for r in rows)
     print(f"{'measure':<{width}}  {'time':>10}  note")
     for name, value, note in rows:
         print(f"{name:<{width}}  {value:>10}  {note}")
-    out = {"frames": FRAMES, "bones": len(SkeletonDef.bundled().names), "key_seconds": round(key_seconds, 4),
-           "total_seconds": round(total_seconds, 4), "key_math_seconds": round(math_seconds, 4),
-           "operator_frames": op_frames, "blender": bpy.app.version_string}
+    out = {
+        "frames": FRAMES,
+        "bones": len(SkeletonDef.bundled().names),
+        "key_seconds": round(key_seconds, 4),
+        "total_seconds": round(total_seconds, 4),
+        "key_math_seconds": round(math_seconds, 4),
+        "operator_frames": op_frames,
+        "blender": bpy.app.version_string,
+    }
     if args.json:
         args.json.write_text(json.dumps(out, indent=2) + "\n")
     return 0 if key_seconds < 2.0 else 1

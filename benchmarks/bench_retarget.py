@@ -26,16 +26,18 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "service"))
 sys.path.insert(0, str(HERE.parent / "tests"))
 
-from pfnn_locomotion.engine import metrics  # noqa: E402
-from pfnn_locomotion.codec import Locomotion  # noqa: E402
-from pfnn_locomotion.client import axes  # noqa: E402
+from pfnn_locomotion.client import (
+    axes,
+    retarget,
+)
 from pfnn_locomotion.client.request_build import GaitMark, build_animate_request  # noqa: E402
 from pfnn_locomotion.client.rotations import quat_between  # noqa: E402
 from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
-from pfnn_locomotion.client import retarget  # noqa: E402
+from pfnn_locomotion.codec import Locomotion  # noqa: E402
+from pfnn_locomotion.engine import metrics  # noqa: E402
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
-from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.engine.skeleton import FOOT_JOINTS  # noqa: E402
+from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from rig_layouts import MIXAMO, RIGIFY, UNREAL, humanoid  # noqa: E402
 
 SCENES = {  # name: (path x,z cm, gait marks)
@@ -51,10 +53,10 @@ def rig_rest(bones) -> retarget.RigRest:
     index = {b[0]: i for i, b in enumerate(bones)}
     heads = tuple(axes.service_from_z_up(b[2], axes.CM_PER_M) for b in bones)
     tails = tuple(axes.service_from_z_up(b[3], axes.CM_PER_M) for b in bones)
-    frames = tuple(quat_between((0.0, 1.0, 0.0), tuple(t[k] - h[k] for k in range(3)))
-                   for h, t in zip(heads, tails))
-    return retarget.RigRest(tuple(b[0] for b in bones), tuple(index[b[1]] if b[1] else -1 for b in bones),
-                            frames, heads, tails)
+    frames = tuple(quat_between((0.0, 1.0, 0.0), tuple(t[k] - h[k] for k in range(3))) for h, t in zip(heads, tails))
+    return retarget.RigRest(
+        tuple(b[0] for b in bones), tuple(index[b[1]] if b[1] else -1 for b in bones), frames, heads, tails
+    )
 
 
 def rigs():
@@ -62,8 +64,7 @@ def rigs():
     g0, p0 = sk.rest_global()
     yield "pfnn", retarget.RigRest(sk.names, sk.parents, tuple(g0), tuple(p0), (None,) * len(sk.names))
     yield "mixamo", rig_rest(humanoid(MIXAMO, 0.9, 0.0, thigh=0.36, shin=0.40))
-    yield "rigify", rig_rest(humanoid(RIGIFY, 1.05, 45.0, thigh=0.45, shin=0.41, elbow_deg=12.0,
-                                      twist_segments=True))
+    yield "rigify", rig_rest(humanoid(RIGIFY, 1.05, 45.0, thigh=0.45, shin=0.41, elbow_deg=12.0, twist_segments=True))
     yield "unreal", rig_rest(humanoid(UNREAL, 0.95, 30.0, thigh=0.40, shin=0.42))
 
 
@@ -86,10 +87,20 @@ def row(engine, sk, preset, rest, scene, path, marks):
     skate = metrics.foot_skate(joints, contacts)
     pen = metrics.penetration(joints, FlatTerrain(0.0).heights)
     ankle_err = max(float(np.linalg.norm(joints[:, j] - net[:, j], axis=-1).max()) for j in FOOT_JOINTS[::2])
-    return {"rig": preset, "detected": detection.preset, "scene": scene, "scale": round(solver.scale, 4),
-            "frames": F, "foot_skate_cm": round(skate["heel"], 3), "foot_skate_toe_cm": round(skate["toe"], 3),
-            "penetration_max_cm": round(pen["max_cm"], 2), "penetration_frames_share": round(pen["frames_share"], 3),
-            "ankle_error_cm": round(ankle_err, 3), "engine_s": round(t1 - t0, 2), "retarget_s": round(t2 - t1, 2)}
+    return {
+        "rig": preset,
+        "detected": detection.preset,
+        "scene": scene,
+        "scale": round(solver.scale, 4),
+        "frames": F,
+        "foot_skate_cm": round(skate["heel"], 3),
+        "foot_skate_toe_cm": round(skate["toe"], 3),
+        "penetration_max_cm": round(pen["max_cm"], 2),
+        "penetration_frames_share": round(pen["frames_share"], 3),
+        "ankle_error_cm": round(ankle_err, 3),
+        "engine_s": round(t1 - t0, 2),
+        "retarget_s": round(t2 - t1, 2),
+    }
 
 
 def main(argv=None):
@@ -99,10 +110,24 @@ def main(argv=None):
     args = ap.parse_args(argv)
     engine = Locomotion(weights=args.weights)
     sk = SkeletonDef.bundled()
-    rows = [row(engine, sk, preset, rest, scene, path, marks)
-            for preset, rest in rigs() for scene, (path, marks) in SCENES.items()]
-    cols = ("rig", "detected", "scene", "scale", "frames", "foot_skate_cm", "foot_skate_toe_cm",
-            "penetration_max_cm", "penetration_frames_share", "ankle_error_cm", "retarget_s")
+    rows = [
+        row(engine, sk, preset, rest, scene, path, marks)
+        for preset, rest in rigs()
+        for scene, (path, marks) in SCENES.items()
+    ]
+    cols = (
+        "rig",
+        "detected",
+        "scene",
+        "scale",
+        "frames",
+        "foot_skate_cm",
+        "foot_skate_toe_cm",
+        "penetration_max_cm",
+        "penetration_frames_share",
+        "ankle_error_cm",
+        "retarget_s",
+    )
     widths = [max(len(c), *(len(str(r[c])) for r in rows)) for c in cols]
     print("  ".join(c.ljust(w) for c, w in zip(cols, widths)))
     for r in rows:

@@ -68,8 +68,12 @@ def peak_mib(fn) -> float:
 
 def build_row(name: str, v, tris) -> tuple[MeshTerrain, dict]:
     mesh, build_s = timed(lambda: MeshTerrain(v, tris))
-    return mesh, {"method": f"{name}: index build", "seconds": build_s,
-                  "peak_mib": peak_mib(lambda: MeshTerrain(v, tris)), "index_mib": mesh.nbytes / 2**20}
+    return mesh, {
+        "method": f"{name}: index build",
+        "seconds": build_s,
+        "peak_mib": peak_mib(lambda: MeshTerrain(v, tris)),
+        "index_mib": mesh.nbytes / 2**20,
+    }
 
 
 def main():
@@ -79,6 +83,7 @@ def main():
     ap.add_argument("--queries", type=int, default=100_000)
     args = ap.parse_args()
     import scipy.spatial  # noqa: F401  (imported once up front, not inside the first timed build)
+
     v, tris = sine_mesh(args.triangles)
     q = np.random.default_rng(0).uniform(-9000, 9000, (args.queries, 2))
     mesh, build = build_row(f"{len(tris)} triangles", v, tris)

@@ -7,8 +7,16 @@ from __future__ import annotations
 import math
 
 
-def humanoid(names: dict, k: float, arm_down_deg: float, thigh: float, shin: float, elbow_deg: float = 0.0,
-             twist_segments: bool = False, extras=()):
+def humanoid(
+    names: dict,
+    k: float,
+    arm_down_deg: float,
+    thigh: float,
+    shin: float,
+    elbow_deg: float = 0.0,
+    twist_segments: bool = False,
+    extras=(),
+):
     """Bones `(name, parent, head, tail)` in a Z-up, -Y-facing armature space (metres) for a humanoid of size
     `k` (1 ~ the network), thigh/shin lengths in metres, arms `arm_down_deg` below horizontal."""
     ankle_z = 0.08 * k
@@ -20,8 +28,16 @@ def humanoid(names: dict, k: float, arm_down_deg: float, thigh: float, shin: flo
     def bone(role, parent_role, head, tail):
         out.append((names[role], names[parent_role] if parent_role else None, head, tail))
 
-    spine = [pelvis_z, pelvis_z + 0.10 * k, pelvis_z + 0.22 * k, pelvis_z + 0.34 * k, pelvis_z + 0.47 * k,
-             pelvis_z + 0.53 * k, pelvis_z + 0.60 * k, pelvis_z + 0.80 * k]
+    spine = [
+        pelvis_z,
+        pelvis_z + 0.10 * k,
+        pelvis_z + 0.22 * k,
+        pelvis_z + 0.34 * k,
+        pelvis_z + 0.47 * k,
+        pelvis_z + 0.53 * k,
+        pelvis_z + 0.60 * k,
+        pelvis_z + 0.80 * k,
+    ]
     roles = ["hips", "spine0", "spine1", "spine2", "neck", "neck1", "head"]
     present = [i for i, role in enumerate(roles) if role in names]
     for n, i in enumerate(present):
@@ -73,30 +89,70 @@ def humanoid(names: dict, k: float, arm_down_deg: float, thigh: float, shin: flo
     return out
 
 
-MIXAMO = {"hips": "Hips", "spine0": "Spine", "spine1": "Spine1", "spine2": "Spine2", "neck": "Neck",
-          "head": "Head"}
+MIXAMO = {"hips": "Hips", "spine0": "Spine", "spine1": "Spine1", "spine2": "Spine2", "neck": "Neck", "head": "Head"}
 for _s, _side in (("L", "Left"), ("R", "Right")):
-    MIXAMO.update({"thigh" + _s: _side + "UpLeg", "shin" + _s: _side + "Leg", "foot" + _s: _side + "Foot",
-                   "toe" + _s: _side + "ToeBase", "shoulder" + _s: _side + "Shoulder", "arm" + _s: _side + "Arm",
-                   "fore" + _s: _side + "ForeArm", "hand" + _s: _side + "Hand"})
+    MIXAMO.update(
+        {
+            "thigh" + _s: _side + "UpLeg",
+            "shin" + _s: _side + "Leg",
+            "foot" + _s: _side + "Foot",
+            "toe" + _s: _side + "ToeBase",
+            "shoulder" + _s: _side + "Shoulder",
+            "arm" + _s: _side + "Arm",
+            "fore" + _s: _side + "ForeArm",
+            "hand" + _s: _side + "Hand",
+        }
+    )
 MIXAMO = {k: "mixamorig:" + v for k, v in MIXAMO.items()}
 
-RIGIFY = {"hips": "DEF-spine", "spine0": "DEF-spine.001", "spine1": "DEF-spine.002", "spine2": "DEF-spine.003",
-          "neck": "DEF-spine.004", "neck1": "DEF-spine.005", "head": "DEF-spine.006"}
+RIGIFY = {
+    "hips": "DEF-spine",
+    "spine0": "DEF-spine.001",
+    "spine1": "DEF-spine.002",
+    "spine2": "DEF-spine.003",
+    "neck": "DEF-spine.004",
+    "neck1": "DEF-spine.005",
+    "head": "DEF-spine.006",
+}
 for _s in ("L", "R"):
-    RIGIFY.update({"thigh" + _s: f"DEF-thigh.{_s}", "thigh_b" + _s: f"DEF-thigh.{_s}.001",
-                   "shin" + _s: f"DEF-shin.{_s}", "shin_b" + _s: f"DEF-shin.{_s}.001", "foot" + _s: f"DEF-foot.{_s}",
-                   "toe" + _s: f"DEF-toe.{_s}", "shoulder" + _s: f"DEF-shoulder.{_s}",
-                   "arm" + _s: f"DEF-upper_arm.{_s}", "arm_b" + _s: f"DEF-upper_arm.{_s}.001",
-                   "fore" + _s: f"DEF-forearm.{_s}", "fore_b" + _s: f"DEF-forearm.{_s}.001",
-                   "hand" + _s: f"DEF-hand.{_s}"})
+    RIGIFY.update(
+        {
+            "thigh" + _s: f"DEF-thigh.{_s}",
+            "thigh_b" + _s: f"DEF-thigh.{_s}.001",
+            "shin" + _s: f"DEF-shin.{_s}",
+            "shin_b" + _s: f"DEF-shin.{_s}.001",
+            "foot" + _s: f"DEF-foot.{_s}",
+            "toe" + _s: f"DEF-toe.{_s}",
+            "shoulder" + _s: f"DEF-shoulder.{_s}",
+            "arm" + _s: f"DEF-upper_arm.{_s}",
+            "arm_b" + _s: f"DEF-upper_arm.{_s}.001",
+            "fore" + _s: f"DEF-forearm.{_s}",
+            "fore_b" + _s: f"DEF-forearm.{_s}.001",
+            "hand" + _s: f"DEF-hand.{_s}",
+        }
+    )
 
 HUMANIK = {role: name.split(":", 1)[1] for role, name in MIXAMO.items()}
 
-UNREAL = {"hips": "pelvis", "spine0": "spine_01", "spine1": "spine_02", "spine2": "spine_03", "neck": "neck_01",
-          "head": "head"}
+UNREAL = {
+    "hips": "pelvis",
+    "spine0": "spine_01",
+    "spine1": "spine_02",
+    "spine2": "spine_03",
+    "neck": "neck_01",
+    "head": "head",
+}
 for _s in ("l", "r"):
     _S = _s.upper()
-    UNREAL.update({"thigh" + _S: f"thigh_{_s}", "shin" + _S: f"calf_{_s}", "foot" + _S: f"foot_{_s}",
-                   "toe" + _S: f"ball_{_s}", "shoulder" + _S: f"clavicle_{_s}", "arm" + _S: f"upperarm_{_s}",
-                   "fore" + _S: f"lowerarm_{_s}", "hand" + _S: f"hand_{_s}"})
+    UNREAL.update(
+        {
+            "thigh" + _S: f"thigh_{_s}",
+            "shin" + _S: f"calf_{_s}",
+            "foot" + _S: f"foot_{_s}",
+            "toe" + _S: f"ball_{_s}",
+            "shoulder" + _S: f"clavicle_{_s}",
+            "arm" + _S: f"upperarm_{_s}",
+            "fore" + _S: f"lowerarm_{_s}",
+            "hand" + _S: f"hand_{_s}",
+        }
+    )

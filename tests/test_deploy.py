@@ -194,7 +194,7 @@ def test_deployment_args_are_accepted_by_the_real_serve_command(server):
 
     if importlib.util.find_spec("pfnn_locomotion") is None:
         pytest.skip("the pfnn_locomotion package is not installed")
-    from pfnn_locomotion.server import service as server_mod
+    from pfnn_locomotion.server import main as server_mod
 
     parser = argparse.ArgumentParser(exit_on_error=False)
     server_mod.add_arguments(parser)

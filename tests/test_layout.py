@@ -16,16 +16,38 @@ def _covered(dim, names):
 
 
 def test_input_slices_tile_the_342_inputs_once():
-    parts = ["X_TRAJ_X", "X_TRAJ_Z", "X_TRAJ_DIR_X", "X_TRAJ_DIR_Z", "X_GAITS", "X_JOINT_POS", "X_JOINT_VEL",
-             "X_HEIGHTS_LEFT", "X_HEIGHTS_CENTRE", "X_HEIGHTS_RIGHT"]
+    parts = [
+        "X_TRAJ_X",
+        "X_TRAJ_Z",
+        "X_TRAJ_DIR_X",
+        "X_TRAJ_DIR_Z",
+        "X_GAITS",
+        "X_JOINT_POS",
+        "X_JOINT_VEL",
+        "X_HEIGHTS_LEFT",
+        "X_HEIGHTS_CENTRE",
+        "X_HEIGHTS_RIGHT",
+    ]
     assert (_covered(layout.X_DIM, parts) == 1).all()
     assert len(range(layout.X_DIM)[layout.X_GAITS]) == layout.N_GAITS * layout.N_SAMPLES
     assert len(range(layout.X_DIM)[layout.X_HEIGHTS]) == 3 * layout.N_SAMPLES
 
 
 def test_output_slices_tile_the_311_outputs_once():
-    parts = ["Y_ROOT_VEL_X", "Y_ROOT_VEL_Z", "Y_TURN", "Y_DPHASE", "Y_CONTACTS", "Y_FUTURE_X", "Y_FUTURE_Z",
-             "Y_FUTURE_DIR_X", "Y_FUTURE_DIR_Z", "Y_JOINT_POS", "Y_JOINT_VEL", "Y_JOINT_ROT"]
+    parts = [
+        "Y_ROOT_VEL_X",
+        "Y_ROOT_VEL_Z",
+        "Y_TURN",
+        "Y_DPHASE",
+        "Y_CONTACTS",
+        "Y_FUTURE_X",
+        "Y_FUTURE_Z",
+        "Y_FUTURE_DIR_X",
+        "Y_FUTURE_DIR_Z",
+        "Y_JOINT_POS",
+        "Y_JOINT_VEL",
+        "Y_JOINT_ROT",
+    ]
     assert (_covered(layout.Y_DIM, parts) == 1).all()
     assert range(layout.Y_DIM)[layout.Y_ROOT_VEL] == range(layout.Y_ROOT_VEL_X, layout.Y_ROOT_VEL_Z + 1)
 
@@ -49,10 +71,19 @@ def test_trajectory_samples_span_one_second_back_to_fifty_frames_ahead():
 
 def test_joint_indices_name_the_skeletons_joints():
     names = default_skeleton().names
-    expected = {"HIPS": "Hips", "LEFT_UP_LEG": "LeftUpLeg", "LEFT_LEG": "LeftLeg", "LEFT_FOOT": "LeftFoot",
-                "LEFT_TOE_BASE": "LeftToeBase", "RIGHT_UP_LEG": "RightUpLeg", "RIGHT_LEG": "RightLeg",
-                "RIGHT_FOOT": "RightFoot", "RIGHT_TOE_BASE": "RightToeBase", "LEFT_SHOULDER": "LeftShoulder",
-                "RIGHT_SHOULDER": "RightShoulder"}
+    expected = {
+        "HIPS": "Hips",
+        "LEFT_UP_LEG": "LeftUpLeg",
+        "LEFT_LEG": "LeftLeg",
+        "LEFT_FOOT": "LeftFoot",
+        "LEFT_TOE_BASE": "LeftToeBase",
+        "RIGHT_UP_LEG": "RightUpLeg",
+        "RIGHT_LEG": "RightLeg",
+        "RIGHT_FOOT": "RightFoot",
+        "RIGHT_TOE_BASE": "RightToeBase",
+        "LEFT_SHOULDER": "LeftShoulder",
+        "RIGHT_SHOULDER": "RightShoulder",
+    }
     assert {k: names[getattr(layout, k)] for k in expected} == expected
     assert len(names) == layout.N_JOINTS
     assert layout.FOOT_JOINTS == (layout.LEFT_FOOT, layout.LEFT_TOE_BASE, layout.RIGHT_FOOT, layout.RIGHT_TOE_BASE)

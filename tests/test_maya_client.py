@@ -21,14 +21,14 @@ for p in (ROOT / "clients" / "maya", ROOT / "tests" / "maya_fake", ROOT / "tests
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from maya_fake.scene import LINEAR_CM, SCENE, TIME_FPS  # noqa: E402
 from maya import cmds  # noqa: E402  (the recorder)
+
+from maya_fake.scene import LINEAR_CM, SCENE, TIME_FPS  # noqa: E402
 from pfnn_locomotion.client import rotations  # noqa: E402
 from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
 from pfnn_maya import rig_math, ui, workflow  # noqa: E402
 from pfnn_maya.errors import UserError  # noqa: E402
 from pfnn_maya.settings import Settings, parse_gait_row  # noqa: E402
-
 from server_fixtures import running_server  # noqa: E402,F401  (the session's real server)
 
 TOLERANCE_CM = 0.5
@@ -68,6 +68,7 @@ def _joint_name(j):
 
 
 # ----------------------------------------------------------------------------------------- FK, by hand
+
 
 def _axis(i, a):
     c, s = math.cos(a), math.sin(a)
@@ -111,7 +112,7 @@ def _fk_from_keys(sk, frame_index):
             if f"{name}.rotate{axis}" in keys:
                 r[k] = keys[f"{name}.rotate{axis}"][1][frame_index] * deg_per_rad  # addKeys: radians
             if j == 0:
-                t[k] = keys[f"{name}.translate{axis}"][1][frame_index] / lin     # addKeys: cm
+                t[k] = keys[f"{name}.translate{axis}"][1][frame_index] / lin  # addKeys: cm
         order = rig_math.ROTATE_ORDERS[cmds.getAttr(f"{name}.rotateOrder")]
         jo = _euler(cmds.getAttr(f"{name}.jointOrient")[0], "xyz")
         m = np.eye(4)
@@ -122,6 +123,7 @@ def _fk_from_keys(sk, frame_index):
 
 
 # ------------------------------------------------------------------------------------------------ tests
+
 
 def test_euler_round_trip_in_every_rotate_order():
     rng = np.random.default_rng(3)
@@ -192,8 +194,7 @@ def test_generate_keys_right_attributes_on_right_frames_in_one_undo_chunk(scene,
     assert frames == [10.0 + f for f in range(outcome.frames)]
     assert all([t.value for t in c.args[1]] == frames for c in adds)
     # every change ran inside the same single chunk
-    changes = [c for c in calls if c.name in ("createNode", "connectAttr", "setAttr", "delete",
-                                                "MFnAnimCurve.addKeys")]
+    changes = [c for c in calls if c.name in ("createNode", "connectAttr", "setAttr", "delete", "MFnAnimCurve.addKeys")]
     chunks = {c.chunk for c in changes}
     assert len(chunks) == 1 and None not in chunks
     opens = [c for c in calls if c.name == "undoInfo" and c.kwargs.get("openChunk")]
@@ -208,8 +209,8 @@ def test_rerun_replaces_the_previous_result_and_undo_steps_back(scene, running_s
     settings.gait_rows = ["jog 0"]
     second = workflow.generate(settings)
     curves_second = scene.anim_curves()
-    assert len(curves_second) == len(curves_first) == 96        # replaced, not stacked
-    assert second.frames < first.frames                          # jogging is faster
+    assert len(curves_second) == len(curves_first) == 96  # replaced, not stacked
+    assert second.frames < first.frames  # jogging is faster
     assert len([n for n in scene.nodes.values() if n.type.startswith("animCurve")]) == 96
     cmds.undo()
     assert {k: list(v.keys) for k, v in scene.anim_curves().items()} == curves_first
@@ -242,10 +243,13 @@ def test_server_down_changes_nothing_and_says_what_to_do(scene, running_server):
     assert not any(c.name == "createNode" for c in scene.calls[n:])
 
 
-@pytest.mark.parametrize("cvs,message", [
-    ([(0, 0, 0), (0, 0, 0)], "has no length"),
-    ([(0, 0, 0), (0, 300, 0)], "shorter than 1 cm on the ground"),
-])
+@pytest.mark.parametrize(
+    "cvs,message",
+    [
+        ([(0, 0, 0), (0, 0, 0)], "has no length"),
+        ([(0, 0, 0), (0, 300, 0)], "shorter than 1 cm on the ground"),
+    ],
+)
 def test_bad_curve_changes_nothing(scene, running_server, cvs, message):
     settings, _ = _setup(running_server)
     settings.path_curve = scene.make_curve("bad", cvs)
@@ -265,11 +269,14 @@ def test_missing_curve_and_root_name_the_field(scene, running_server):
         workflow.generate(settings)
 
 
-@pytest.mark.parametrize("row,message", [
-    ("run 0", "unknown gait 'run'"),
-    ("jog 5000", "past the path's end"),
-    ("walk 0 3", "speed 3 is outside 0.5..1.5"),
-])
+@pytest.mark.parametrize(
+    "row,message",
+    [
+        ("run 0", "unknown gait 'run'"),
+        ("jog 5000", "past the path's end"),
+        ("walk 0 3", "speed 3 is outside 0.5..1.5"),
+    ],
+)
 def test_invalid_segment_changes_nothing(scene, running_server, row, message):
     settings, _ = _setup(running_server, rows=("walk 0", row))
     before, n = _state(), len(scene.calls)
@@ -295,11 +302,11 @@ def test_server_rejection_is_explained_and_changes_nothing(scene, running_server
 def test_maya_failure_mid_keying_rolls_back(scene, running_server):
     settings, _ = _setup(running_server)
     before, n = _state(), len(scene.calls)
-    scene.fail_on["connectAttr"] = 50                  # Maya refuses the 50th connection
+    scene.fail_on["connectAttr"] = 50  # Maya refuses the 50th connection
     with pytest.raises(UserError, match="Maya refused to key the character .* the scene was restored"):
         workflow.generate(settings)
     _assert_untouched(scene, before, n, keying_started=True)
-    assert len(scene.calls_named("MFnAnimCurve.addKeys")) >= 40               # it had started keying
+    assert len(scene.calls_named("MFnAnimCurve.addKeys")) >= 40  # it had started keying
 
 
 def test_cancel_from_the_progress_window_changes_nothing(scene, running_server):
@@ -328,10 +335,11 @@ def test_a_rejected_field_is_named_from_the_status_details_not_from_the_message(
     from pfnn_locomotion.client.remote import RemoteError
 
     err = RemoteError("INVALID_ARGUMENT", "characters[0].segments[1].end_cm: must not be below start_cm (120)")
-    err.field = "characters[0].segments[1].end_cm"          # google.rpc.BadRequest field violation
-    assert workflow.explain(err, "host:1") == ("The server rejected gait segment 2: end_cm: must not be below "
-                                               "start_cm (120). The scene is unchanged")
-    err.field = ""                                           # a server that sends no details
+    err.field = "characters[0].segments[1].end_cm"  # google.rpc.BadRequest field violation
+    assert workflow.explain(err, "host:1") == (
+        "The server rejected gait segment 2: end_cm: must not be below start_cm (120). The scene is unchanged"
+    )
+    err.field = ""  # a server that sends no details
     assert "rejected the scene: characters[0].segments[1].end_cm: must not" in workflow.explain(err, "host:1")
     down = workflow.explain(RemoteError("UNAVAILABLE", "connect failed"), "host:7")
     assert "'pfnn-locomotion serve --port 7'" in down and workflow.SETTINGS_HINT in down
@@ -348,7 +356,7 @@ def test_window_drives_generate_and_shows_errors(scene, running_server):
     ui.show(Settings(server=running_server.target))
     cmds.textFieldButtonGrp(ui.C["root"], edit=True, text=root)
     cmds.select("path")
-    scene.ui["pfnnCurve"]["buttonCommand"]()                       # the '<' button takes the selection
+    scene.ui["pfnnCurve"]["buttonCommand"]()  # the '<' button takes the selection
     assert cmds.textFieldButtonGrp(ui.C["curve"], query=True, text=True) == "|path"
     cmds.textFieldButtonGrp(ui.C["gait_row"], edit=True, text="jog 60%")
     scene.ui["pfnnGaitRow"]["buttonCommand"]()
@@ -360,7 +368,7 @@ def test_window_drives_generate_and_shows_errors(scene, running_server):
     cmds.textFieldGrp(ui.C["server"], edit=True, text="127.0.0.1")
     generate()
     assert "needs a port" in scene.dialogs[-1]["message"]
-    assert len(scene.anim_curves()) == 96                           # the earlier result stays
+    assert len(scene.anim_curves()) == 96  # the earlier result stays
 
 
 def test_install_places_a_self_contained_client(tmp_path):
@@ -370,31 +378,46 @@ def test_install_places_a_self_contained_client(tmp_path):
 
     log = tmp_path / "pip.log"
     mayapy = tmp_path / "mayapy"
-    mayapy.write_text(f"#!/bin/sh\necho \"$@\" >> {log}\n")
+    mayapy.write_text(f'#!/bin/sh\necho "$@" >> {log}\n')
     mayapy.chmod(0o755)
     scripts = tmp_path / "scripts"
-    subprocess.run([sys.executable, str(ROOT / "clients" / "maya" / "install.py"), "--mayapy", str(mayapy),
-                    "--scripts-dir", str(scripts)], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "clients" / "maya" / "install.py"),
+            "--mayapy",
+            str(mayapy),
+            "--scripts-dir",
+            str(scripts),
+        ],
+        check=True,
+        capture_output=True,
+    )
     assert "-m pip install --upgrade grpcio>=1.86" in log.read_text()
     assert "install_menu()" in (scripts / "userSetup.py").read_text()
-    probe = ("import sys; sys.path.insert(0, sys.argv[1])\n"
-             "import pfnn_maya.key_plan, pfnn_maya.settings, pfnn_locomotion.client.remote, pfnn_locomotion\n"
-             "from pfnn_locomotion.client.skeleton import SkeletonDef\n"
-             "assert pfnn_locomotion.__file__.startswith(sys.argv[1]), pfnn_locomotion.__file__\n"
-             "assert len(SkeletonDef.bundled().names) == 31\n"
-             "assert 'numpy' not in sys.modules and 'onnxruntime' not in sys.modules\n"
-             "sys.path[1:1] = [sys.argv[2], sys.argv[3]]  # now the Maya recorder\n"
-             "import pfnn_maya.workflow, pfnn_maya.ui\n")
+    probe = (
+        "import sys; sys.path.insert(0, sys.argv[1])\n"
+        "import pfnn_maya.key_plan, pfnn_maya.settings, pfnn_locomotion.client.remote, pfnn_locomotion\n"
+        "from pfnn_locomotion.client.skeleton import SkeletonDef\n"
+        "assert pfnn_locomotion.__file__.startswith(sys.argv[1]), pfnn_locomotion.__file__\n"
+        "assert len(SkeletonDef.bundled().names) == 31\n"
+        "assert 'numpy' not in sys.modules and 'onnxruntime' not in sys.modules\n"
+        "sys.path[1:1] = [sys.argv[2], sys.argv[3]]  # now the Maya recorder\n"
+        "import pfnn_maya.workflow, pfnn_maya.ui\n"
+    )
     env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
-    subprocess.run([sys.executable, "-c", probe, str(scripts), str(ROOT / "tests" / "maya_fake"),
-                    str(ROOT / "tests")], check=True, env=env, cwd=str(tmp_path))
+    subprocess.run(
+        [sys.executable, "-c", probe, str(scripts), str(ROOT / "tests" / "maya_fake"), str(ROOT / "tests")],
+        check=True,
+        env=env,
+        cwd=str(tmp_path),
+    )
 
 
 def test_menu_entries_open_the_window_and_refuse_a_second_skeleton(scene, running_server):
     _setup(running_server)
     ui.install_menu()
-    items = {v["label"]: v["command"] for v in scene.ui.values()
-             if v["kind"] == "menuItem" and v["parent"] == ui.MENU}
+    items = {v["label"]: v["command"] for v in scene.ui.values() if v["kind"] == "menuItem" and v["parent"] == ui.MENU}
     items["Locomotion..."]()
     assert ui.WINDOW in scene.ui
     n_joints = sum(n.type == "joint" for n in scene.nodes.values())

@@ -20,8 +20,9 @@ for p in (ROOT / "clients" / "maya", ROOT / "tests" / "maya_fake", ROOT / "tests
     if str(p) not in sys.path:
         sys.path.insert(0, str(p))
 
-from maya_fake.scene import SCENE, euler_matrix  # noqa: E402
 from maya import cmds  # noqa: E402  (the recorder)
+
+from maya_fake.scene import SCENE, euler_matrix  # noqa: E402
 from pfnn_locomotion.client import axes, retarget  # noqa: E402
 from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
 from pfnn_maya import ui, workflow  # noqa: E402
@@ -29,9 +30,9 @@ from pfnn_maya.errors import UserError  # noqa: E402
 from pfnn_maya.rig_math import ROTATE_ORDERS  # noqa: E402
 from pfnn_maya.settings import Settings  # noqa: E402
 from rig_layouts import HUMANIK, MIXAMO, humanoid  # noqa: E402
-
 from server_fixtures import running_server  # noqa: E402,F401
-from test_maya_client import _maya_axes as _to_scene, scene  # noqa: E402,F401  (the recorder, reset per test)
+from test_maya_client import _maya_axes as _to_scene  # noqa: E402
+from test_maya_client import scene  # noqa: E402, F401  (a fixture: the recorder, reset per test)
 
 FOOT_TOLERANCE_CM = 2.0
 PATH_CM = [(0.0, 0.0, 0.0), (0.0, 0.0, 120.0), (100.0, 0.0, 220.0)]  # service axes (Y up), cm
@@ -55,8 +56,7 @@ def build_skeleton(bones, prefix="", up="y", group=None, group_at=(0.0, 0.0, 0.0
         jo = [rng.uniform(-1.0, 1.0) for _ in range(3)]
         r = [rng.uniform(-0.6, 0.6) for _ in range(3)]
         order = rng.randrange(6)
-        node.attrs.update(jointOrient=jo, rotate=r, rotateOrder=order,
-                          translate=list(p_rot.T @ (world - p_pos)))
+        node.attrs.update(jointOrient=jo, rotate=r, rotateOrder=order, translate=list(p_rot.T @ (world - p_pos)))
         parent_world[name] = (p_rot @ euler_matrix(jo) @ euler_matrix(r, ROTATE_ORDERS[order]), world)
     return group or prefix + bones[0][0]
 
@@ -109,9 +109,11 @@ def euler_jumps(scene):
 @pytest.mark.parametrize("make,preset", [(mixamo, "mixamo"), (humanik_z_up, "humanik")])
 def test_an_artists_skeleton_walks_with_its_ankles_on_the_networks(scene, running_server, make, preset):
     root, ankles, bones = make(scene)
-    rest_lengths = {n: np.linalg.norm(world_cm(scene.resolve(n).name) - world_cm(scene.resolve(n).parent))
-                    for n in [c.name for c in scene.nodes.values() if c.type == "joint"] if scene.resolve(n).parent
-                    and scene.resolve(scene.resolve(n).parent).type == "joint"}
+    rest_lengths = {
+        n: np.linalg.norm(world_cm(scene.resolve(n).name) - world_cm(scene.resolve(n).parent))
+        for n in [c.name for c in scene.nodes.values() if c.type == "joint"]
+        if scene.resolve(n).parent and scene.resolve(scene.resolve(n).parent).type == "joint"
+    }
     settings = _setup(running_server, root)
     outcome = workflow.generate(settings)
     assert outcome.preset == preset
@@ -136,8 +138,11 @@ def test_a_skeleton_missing_a_leg_joint_is_refused_by_name_and_nothing_changes(s
     cmds.delete("mixamorig:LeftLeg")
     settings = _setup(running_server, root)
     before = copy.deepcopy((scene.nodes, scene.connections))
-    with pytest.raises(UserError, match=r"no bone 'mixamorig:LeftLeg' \(LeftLeg\), 'mixamorig:LeftFoot' "
-                                        r"\(LeftFoot\) for the 'mixamo' preset"):
+    with pytest.raises(
+        UserError,
+        match=r"no bone 'mixamorig:LeftLeg' \(LeftLeg\), 'mixamorig:LeftFoot' "
+        r"\(LeftFoot\) for the 'mixamo' preset",
+    ):
         workflow.generate(settings)
     assert (scene.nodes, scene.connections) == before and scene.anim_curves() == {}
 

@@ -5,8 +5,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from pfnn_locomotion.engine.geometry.terrain import (HeightfieldTerrain, MeshTerrain, load_reference_heightmap,
-                                              nearest_vertex_heights, to_heightfield)
+from pfnn_locomotion.engine.geometry.terrain import (
+    HeightfieldTerrain,
+    MeshTerrain,
+    load_reference_heightmap,
+    nearest_vertex_heights,
+    to_heightfield,
+)
 
 
 def grid_mesh(fn, n=40, size=400.0, jitter=0.0, seed=0):
@@ -73,7 +78,9 @@ def test_seed_nearest_vertex_method_is_coarser_than_barycentric():
     v, tris = grid_mesh(sine, n=24)
     q = np.random.default_rng(3).uniform(-150, 150, (2000, 2))
     exact = sine(q[:, 0], q[:, 1])
-    assert np.abs(nearest_vertex_heights(v, q) - exact).mean() > 3 * np.abs(MeshTerrain(v, tris).heights(q) - exact).mean()
+    assert (
+        np.abs(nearest_vertex_heights(v, q) - exact).mean() > 3 * np.abs(MeshTerrain(v, tris).heights(q) - exact).mean()
+    )
 
 
 def test_heightfield_is_bilinear_and_clamps_outside():

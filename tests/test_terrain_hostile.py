@@ -9,14 +9,14 @@ import tracemalloc
 
 import numpy as np
 import pytest
+from benchmarks.bench_terrain import attack_mesh, duplicate_vertex_mesh
+
 from pfnn_locomotion.codec.request import Limits
 from pfnn_locomotion.engine.geometry import terrain as terrain_mod
 from pfnn_locomotion.engine.geometry.terrain import MeshTerrain, to_heightfield
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.server.limits import ServiceError, check_terrain_size
 from pfnn_locomotion.server.terrain_cache import TerrainCache
-
-from benchmarks.bench_terrain import attack_mesh, duplicate_vertex_mesh
 from tests.test_terrain import brute_force, grid_mesh
 
 
@@ -37,6 +37,7 @@ def counting_check(stop_after=None):
 
 def test_the_42kb_attack_mesh_indexes_in_bounded_memory_and_time_and_stays_exact():
     import scipy.spatial  # noqa: F401  (its first import is not the index's cost)
+
     v, tris = attack_mesh()
     assert len(tris) == 1009 and np.abs(v).max() == 1e6
     tracemalloc.start()
@@ -50,9 +51,13 @@ def test_the_42kb_attack_mesh_indexes_in_bounded_memory_and_time_and_stays_exact
     assert mesh.nbytes < 5 * 2**20
     rng = np.random.default_rng(5)
     small_corners = v[:3003:3, [0, 2]]
-    q = np.concatenate([small_corners[:200] + rng.uniform(0, 0.5, (200, 2)) * [1, 0.4],  # on small triangles
-                        rng.uniform(-600, 600, (300, 2)),  # mostly on the huge ones
-                        rng.uniform(-9e5, 9e5, (100, 2))])
+    q = np.concatenate(
+        [
+            small_corners[:200] + rng.uniform(0, 0.5, (200, 2)) * [1, 0.4],  # on small triangles
+            rng.uniform(-600, 600, (300, 2)),  # mostly on the huge ones
+            rng.uniform(-9e5, 9e5, (100, 2)),
+        ]
+    )
     expected = brute_force(v, tris, q)
     assert (expected[:200] >= 0).all() and np.isfinite(expected[200:500]).all()  # small ones above huge ones
     got = mesh.heights(q)

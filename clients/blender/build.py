@@ -19,13 +19,30 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent.parent
 PACKAGE = ROOT / "service" / "pfnn_locomotion"
-ADDON_FILES = ("__init__.py", "_deps.py", "character.py", "demo_mesh.py", "key_plan.py", "keys.py",
-               "operators.py", "scene_read.py", "session.py", "settings.py", "ui.py", "workflow.py")
+ADDON_FILES = (
+    "__init__.py",
+    "_deps.py",
+    "character.py",
+    "demo_mesh.py",
+    "key_plan.py",
+    "keys.py",
+    "operators.py",
+    "scene_read.py",
+    "session.py",
+    "settings.py",
+    "ui.py",
+    "workflow.py",
+)
 VENDORED = ("__init__.py", "proto/*.py", "client/*.py", "data/skeleton.json")
 WHEEL_REQUIREMENTS = ("grpcio>=1.66", "protobuf>=7.35")
 # pip platform tags -> Blender manifest platforms
-PLATFORMS = {"manylinux2014_x86_64": "linux-x64", "manylinux2014_aarch64": "linux-arm64",
-             "win_amd64": "windows-x64", "macosx_11_0_arm64": "macos-arm64", "macosx_10_15_x86_64": "macos-x64"}
+PLATFORMS = {
+    "manylinux2014_x86_64": "linux-x64",
+    "manylinux2014_aarch64": "linux-arm64",
+    "win_amd64": "windows-x64",
+    "macosx_11_0_arm64": "macos-arm64",
+    "macosx_10_15_x86_64": "macos-x64",
+}
 
 
 def manifest_version() -> str:
@@ -48,9 +65,27 @@ def host_platform() -> str:
 
 def download_wheels(platform_tag: str, dest: Path) -> list[Path]:
     """grpcio and protobuf wheels for Blender's Python (3.11) on `platform_tag`."""
-    subprocess.run([sys.executable, "-m", "pip", "download", "--quiet", "--no-deps", "--only-binary=:all:",
-                    "--python-version", "3.11", "--implementation", "cp", "--platform", platform_tag,
-                    "-d", str(dest), *WHEEL_REQUIREMENTS], check=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "download",
+            "--quiet",
+            "--no-deps",
+            "--only-binary=:all:",
+            "--python-version",
+            "3.11",
+            "--implementation",
+            "cp",
+            "--platform",
+            platform_tag,
+            "-d",
+            str(dest),
+            *WHEEL_REQUIREMENTS,
+        ],
+        check=True,
+    )
     return sorted(dest.glob("*.whl"))
 
 

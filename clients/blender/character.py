@@ -18,10 +18,11 @@ ARMATURE_TAG = "pfnn_character"  # custom property on the armature object: marks
 @dataclasses.dataclass(frozen=True)
 class RestBone:
     """One bone of a rig built for the network skeleton, in Blender armature space (metres, Z up)."""
+
     name: str
     parent: int
-    head_m: tuple          # (x, y, z)
-    rotation: tuple        # (w, x, y, z): bone frame; its +Y axis runs from head to tail
+    head_m: tuple  # (x, y, z)
+    rotation: tuple  # (w, x, y, z): bone frame; its +Y axis runs from head to tail
     length_m: float
 
 
@@ -69,8 +70,15 @@ def rest_bones(sk: SkeletonDef, min_length_cm: float = 4.0) -> tuple:
         frame_service = rotations.quat_mul(g_rot[j], rotations.quat_between((0.0, 1.0, 0.0), local_d))
         length_cm = max(min_length_cm, rotations.vnorm(d) if sk.parents[j] >= 0 else 10.0)
         head = tuple(g_pos[j][k] - origin[k] for k in range(3))
-        bones.append(RestBone(name, sk.parents[j], axes.z_up_from_service(head, axes.CM_PER_M),
-                              rotations.quat_mul(axes.Q_Z_UP_FROM_SERVICE, frame_service), length_cm / axes.CM_PER_M))
+        bones.append(
+            RestBone(
+                name,
+                sk.parents[j],
+                axes.z_up_from_service(head, axes.CM_PER_M),
+                rotations.quat_mul(axes.Q_Z_UP_FROM_SERVICE, frame_service),
+                length_cm / axes.CM_PER_M,
+            )
+        )
     return bones, origin
 
 
@@ -116,8 +124,7 @@ def create_armature(context, skeleton: SkeletonDef, location=(0.0, 0.0, 0.0), na
     return obj
 
 
-def create_skinned_mesh(context, armature_obj, mesh: CharacterMesh, skeleton: SkeletonDef,
-                        name="PFNN Character Mesh"):
+def create_skinned_mesh(context, armature_obj, mesh: CharacterMesh, skeleton: SkeletonDef, name="PFNN Character Mesh"):
     """The demo character mesh, parented to `armature_obj` with an Armature modifier and one vertex
     group per joint carrying the demo's skin weights."""
     origin_cm = tuple(armature_obj.get("pfnn_origin_cm", (0.0, 0.0, 0.0)))

@@ -16,11 +16,12 @@ VERTEX_FLOATS = 15  # position 3, normal 3, ambient occlusion 1, bone weights 4,
 @dataclasses.dataclass
 class CharacterMesh:
     """The demo character mesh in the rest pose, service space (cm): flat lists."""
-    positions_cm: array            # [V*3]
-    normals: array                 # [V*3]
-    triangles: array               # [T*3] uint32
-    weights: array                 # [V*4]
-    joints: list                   # [V*4] int joint indices
+
+    positions_cm: array  # [V*3]
+    normals: array  # [V*3]
+    triangles: array  # [T*3] uint32
+    weights: array  # [V*4]
+    joints: list  # [V*4] int joint indices
 
     @property
     def vertex_count(self) -> int:
@@ -52,17 +53,19 @@ def load_character_mesh(directory) -> CharacterMesh:
         raw.byteswap()
         tris.byteswap()
     if len(raw) % VERTEX_FLOATS or len(tris) % 3:
-        raise ValueError(f"{d}: character files are not {VERTEX_FLOATS} floats per vertex / 3 indices per "
-                         "triangle; point the add-on at the PFNN release's network folder")
+        raise ValueError(
+            f"{d}: character files are not {VERTEX_FLOATS} floats per vertex / 3 indices per "
+            "triangle; point the add-on at the PFNN release's network folder"
+        )
     v = len(raw) // VERTEX_FLOATS
     pos, nrm = array("f", bytes(12 * v)), array("f", bytes(12 * v))
     wts, jnt = array("f", bytes(16 * v)), [0] * (4 * v)
     for k in range(3):
         pos[k::3] = raw[k::VERTEX_FLOATS]
-        nrm[k::3] = raw[3 + k::VERTEX_FLOATS]
+        nrm[k::3] = raw[3 + k :: VERTEX_FLOATS]
     for k in range(4):
-        wts[k::4] = raw[7 + k::VERTEX_FLOATS]
-        jnt[k::4] = [int(x) for x in raw[11 + k::VERTEX_FLOATS]]
+        wts[k::4] = raw[7 + k :: VERTEX_FLOATS]
+        jnt[k::4] = [int(x) for x in raw[11 + k :: VERTEX_FLOATS]]
     if max(tris) >= v:
         raise ValueError(f"{d}: triangle index {max(tris)} is past the {v} vertices")
     return CharacterMesh(pos, nrm, tris, wts, jnt)

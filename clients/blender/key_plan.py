@@ -17,17 +17,19 @@ class PoseKeys:
     """Keys for a rig, ready for `keyframe_points.foreach_set("co", ...)`: frame numbers `[F]` and
     per-channel values. `root_location[c]` is channel c (x, y, z) of the first bone's pose location for
     every frame (armature units); `rotations[k][c]` is channel c (w, x, y, z) of bone k's pose quaternion."""
+
     frames: list
-    root_location: list        # [3][F]
-    rotations: list            # [bones][4][F]
+    root_location: list  # [3][F]
+    rotations: list  # [bones][4][F]
 
     @property
     def frame_count(self) -> int:
         return len(self.frames)
 
 
-def pose_keys(solver: retarget.Retarget, frames: retarget.RetargetFrames, object_scale: float = 1.0,
-              first_frame: int = 1) -> PoseKeys:
+def pose_keys(
+    solver: retarget.Retarget, frames: retarget.RetargetFrames, object_scale: float = 1.0, first_frame: int = 1
+) -> PoseKeys:
     """`PoseKeys` for the pose bones `frames.names` (hips first), solved by `solver`, on an armature object
     of uniform `object_scale`, keyed from scene frame `first_frame` on."""
     F = frames.frame_count

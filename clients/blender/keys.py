@@ -31,8 +31,9 @@ def _prepare_action(armature_obj):
         action[ACTION_TAG] = 1
     slot = ad.action_slot if ad.action is action and ad.action_slot is not None else None
     if slot is None:
-        slot = next((s for s in action.slots if s.target_id_type == "OBJECT"), None) \
-            or action.slots.new(id_type="OBJECT", name=armature_obj.name)
+        slot = next((s for s in action.slots if s.target_id_type == "OBJECT"), None) or action.slots.new(
+            id_type="OBJECT", name=armature_obj.name
+        )
     layer = action.layers[0] if action.layers else action.layers.new("PFNN")
     strip = layer.strips[0] if layer.strips else layer.strips.new(type="KEYFRAME")
     channelbag = strip.channelbag(slot, ensure=True)
@@ -78,6 +79,5 @@ def apply_keys(armature_obj, names, keys: PoseKeys):
             for c in range(3):
                 _add_curve(channelbag, group, bone_path + ".location", c, keys.frames, keys.root_location[c])
         for c in range(4):
-            _add_curve(channelbag, group, bone_path + ".rotation_quaternion", c, keys.frames,
-                       keys.rotations[j][c])
+            _add_curve(channelbag, group, bone_path + ".rotation_quaternion", c, keys.frames, keys.rotations[j][c])
     return action

@@ -14,12 +14,14 @@ from .settings import current_connection, load_map_rows, mesh_dir
 
 class PFNN_OT_create_character(bpy.types.Operator):
     """Add the 31-joint PFNN character in its rest pose at the 3D cursor"""
+
     bl_idname = "pfnn.create_character"
     bl_label = "Create PFNN Character"
     bl_options = {"REGISTER", "UNDO"}
 
-    with_mesh: BoolProperty(name="With demo mesh", default=True,
-                            description="Bind the PFNN demo character mesh (skinned) to the armature")
+    with_mesh: BoolProperty(
+        name="With demo mesh", default=True, description="Bind the PFNN demo character mesh (skinned) to the armature"
+    )
 
     def execute(self, context):
         if context.object is not None and context.object.mode != "OBJECT":
@@ -34,8 +36,11 @@ class PFNN_OT_create_character(bpy.types.Operator):
         if self.with_mesh:
             directory = mesh_dir(context)
             if directory is None:
-                self.report({"WARNING"}, message + "; demo mesh not found: set its folder in Preferences > "
-                            "Add-ons > PFNN Locomotion (or PFNN_WEIGHTS)")
+                self.report(
+                    {"WARNING"},
+                    message + "; demo mesh not found: set its folder in Preferences > "
+                    "Add-ons > PFNN Locomotion (or PFNN_WEIGHTS)",
+                )
                 message = ""
             else:
                 try:
@@ -54,6 +59,7 @@ class PFNN_OT_create_character(bpy.types.Operator):
 
 class PFNN_OT_segment_add(bpy.types.Operator):
     """Add a gait segment starting where the last one starts"""
+
     bl_idname = "pfnn.segment_add"
     bl_label = "Add Gait Segment"
     bl_options = {"REGISTER", "UNDO"}
@@ -70,6 +76,7 @@ class PFNN_OT_segment_add(bpy.types.Operator):
 
 class PFNN_OT_segment_remove(bpy.types.Operator):
     """Remove the selected gait segment"""
+
     bl_idname = "pfnn.segment_remove"
     bl_label = "Remove Gait Segment"
     bl_options = {"REGISTER", "UNDO"}
@@ -87,6 +94,7 @@ class PFNN_OT_segment_remove(bpy.types.Operator):
 
 class PFNN_OT_check_server(bpy.types.Operator):
     """Ask the server for its version, gaits and limits"""
+
     bl_idname = "pfnn.check_server"
     bl_label = "Check Server"
 
@@ -97,14 +105,18 @@ class PFNN_OT_check_server(bpy.types.Operator):
         except Exception as err:  # noqa: BLE001
             self.report({"ERROR"}, session.explain(err, conn.target))
             return {"CANCELLED"}
-        self.report({"INFO"}, f"{conn.target}: pfnn-locomotion {info.version}, gaits "
-                    f"{', '.join(g.name for g in info.gaits)}, up to {info.limits.max_frames} frames")
+        self.report(
+            {"INFO"},
+            f"{conn.target}: pfnn-locomotion {info.version}, gaits "
+            f"{', '.join(g.name for g in info.gaits)}, up to {info.limits.max_frames} frames",
+        )
         return {"FINISHED"}
 
 
 class PFNN_OT_detect_rig_map(bpy.types.Operator):
     """Match the network's joints to the armature's bones by the chosen preset (or auto-detect) and save
     the joint map on the armature"""
+
     bl_idname = "pfnn.detect_rig_map"
     bl_label = "Detect Joint Map"
     bl_options = {"REGISTER", "UNDO"}
@@ -129,6 +141,7 @@ class PFNN_OT_detect_rig_map(bpy.types.Operator):
 class PFNN_OT_animate_along_path(bpy.types.Operator):
     """Send the path, terrain and character to the PFNN server and key the locomotion it returns
     (Esc cancels)"""
+
     bl_idname = "pfnn.animate_along_path"
     bl_label = "Animate Along Path"
     bl_options = {"REGISTER", "UNDO"}
@@ -154,8 +167,7 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
     def _finish(self, context):
         job = self._job
         if job.error is not None:
-            self.report({"ERROR"} if getattr(job.error, "code", "") != "CANCELLED" else {"WARNING"},
-                        job.message())
+            self.report({"ERROR"} if getattr(job.error, "code", "") != "CANCELLED" else {"WARNING"}, job.message())
             return {"CANCELLED"}
         try:
             self.report({"INFO"}, workflow.apply_result(context, self._prepared, job.response))
@@ -199,7 +211,8 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         context.window_manager.progress_update(self._job.fraction)
         if context.workspace is not None:
             context.workspace.status_text_set(
-                f"PFNN: {self._job.frames_done}/{self._job.frames_total or '?'} frames (Esc to cancel)")
+                f"PFNN: {self._job.frames_done}/{self._job.frames_total or '?'} frames (Esc to cancel)"
+            )
         ui.redraw(context)
         if step == "wait":
             return {"RUNNING_MODAL"}
@@ -211,5 +224,11 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         self._cleanup(context)
 
 
-classes = (PFNN_OT_create_character, PFNN_OT_segment_add, PFNN_OT_segment_remove, PFNN_OT_check_server,
-           PFNN_OT_detect_rig_map, PFNN_OT_animate_along_path)
+classes = (
+    PFNN_OT_create_character,
+    PFNN_OT_segment_add,
+    PFNN_OT_segment_remove,
+    PFNN_OT_check_server,
+    PFNN_OT_detect_rig_map,
+    PFNN_OT_animate_along_path,
+)

@@ -17,8 +17,10 @@ def path_xz_cm(curve_obj, depsgraph):
         raise SceneError("pick a path curve (a Bezier, NURBS or poly curve object) in the PFNN panel")
     splines = curve_obj.data.splines
     if len(splines) != 1:
-        raise SceneError(f"the path curve '{curve_obj.name}' has {len(splines)} splines: it needs exactly one "
-                         "(join or separate them in Edit Mode)")
+        raise SceneError(
+            f"the path curve '{curve_obj.name}' has {len(splines)} splines: it needs exactly one "
+            "(join or separate them in Edit Mode)"
+        )
     evaluated = curve_obj.evaluated_get(depsgraph)
     mesh = evaluated.to_mesh()
     try:
@@ -35,8 +37,10 @@ def path_xz_cm(curve_obj, depsgraph):
             continue
         out.extend((x, z))
     if len(out) < 4 or request_build.polyline_length(out) <= 1.0:
-        raise SceneError(f"the path curve '{curve_obj.name}' is shorter than 1 cm on the ground: "
-                         "draw it across the floor (x/y), not straight up")
+        raise SceneError(
+            f"the path curve '{curve_obj.name}' is shorter than 1 cm on the ground: "
+            "draw it across the floor (x/y), not straight up"
+        )
     return out
 
 
@@ -67,13 +71,17 @@ def rig_rest(armature_obj):
     o_rot, _, _ = object_transform(armature_obj)
     bones = list(armature_obj.data.bones)
     index = {b.name: i for i, b in enumerate(bones)}
-    frames = tuple(rotations.quat_mul(axes.Q_SERVICE_FROM_Z_UP,
-                                      rotations.quat_mul(o_rot, tuple(b.matrix_local.to_quaternion())))
-                   for b in bones)
-    return retarget.RigRest(tuple(b.name for b in bones),
-                            tuple(index[b.parent.name] if b.parent else -1 for b in bones), frames,
-                            tuple(axes.service_from_z_up(mw @ b.head_local, axes.CM_PER_M) for b in bones),
-                            tuple(axes.service_from_z_up(mw @ b.tail_local, axes.CM_PER_M) for b in bones))
+    frames = tuple(
+        rotations.quat_mul(axes.Q_SERVICE_FROM_Z_UP, rotations.quat_mul(o_rot, tuple(b.matrix_local.to_quaternion())))
+        for b in bones
+    )
+    return retarget.RigRest(
+        tuple(b.name for b in bones),
+        tuple(index[b.parent.name] if b.parent else -1 for b in bones),
+        frames,
+        tuple(axes.service_from_z_up(mw @ b.head_local, axes.CM_PER_M) for b in bones),
+        tuple(axes.service_from_z_up(mw @ b.tail_local, axes.CM_PER_M) for b in bones),
+    )
 
 
 def stored_joint_map(armature_obj):
@@ -90,8 +98,9 @@ def object_transform(obj):
     loc, rot, scale = obj.matrix_world.decompose()
     s = sum(scale) / 3.0
     if max(abs(c - s) for c in scale) > 1e-4 * max(1.0, abs(s)):
-        raise SceneError(f"'{obj.name}' has a non-uniform scale {tuple(round(c, 3) for c in scale)}: "
-                         "apply it or make it uniform")
+        raise SceneError(
+            f"'{obj.name}' has a non-uniform scale {tuple(round(c, 3) for c in scale)}: apply it or make it uniform"
+        )
     return tuple(rot), tuple(loc), s
 
 
@@ -109,11 +118,16 @@ def pose_joint_positions_cm(armature_obj, names, depsgraph):
 def gait_marks(settings) -> list:
     """The panel's gait segment list as `request_build.GaitMark`s (contract gait names; start in cm or
     percent)."""
-    return [request_build.GaitMark(gait=s.gait.lower(),
-                                   start=s.start_percent if s.start_unit == "PERCENT" else s.start_m * axes.CM_PER_M,
-                                   percent=s.start_unit == "PERCENT", speed_scale=s.speed_scale,
-                                   stand_seconds=s.stand_seconds if s.gait == "STAND" else 0.0)
-            for s in settings.segments]
+    return [
+        request_build.GaitMark(
+            gait=s.gait.lower(),
+            start=s.start_percent if s.start_unit == "PERCENT" else s.start_m * axes.CM_PER_M,
+            percent=s.start_unit == "PERCENT",
+            speed_scale=s.speed_scale,
+            stand_seconds=s.stand_seconds if s.gait == "STAND" else 0.0,
+        )
+        for s in settings.segments
+    ]
 
 
 def output_fps(scene):

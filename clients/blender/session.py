@@ -9,7 +9,6 @@ import threading
 
 from ._deps import SkeletonDef, contract, errors, pb2, remote
 
-
 SETTINGS_HINT = "Preferences > Add-ons > PFNN Locomotion"
 
 
@@ -25,8 +24,9 @@ class Connection:
 
     def __init__(self, target: str, token: str | None = None, tls=None, retries: int = 2):
         self.target = target
-        self.client = remote.LocomotionClient(target, token=token or None, tls=tls or None, retries=retries,
-                                              backoff_s=0.2)
+        self.client = remote.LocomotionClient(
+            target, token=token or None, tls=tls or None, retries=retries, backoff_s=0.2
+        )
         self._skeleton = None
         self._info = None
         self._terrain_ids: dict[str, str] = {}
@@ -116,8 +116,7 @@ class AnimateJob:
                 self.request.terrain.CopyFrom(self.conn.terrain_reference(self.terrain))
             if self._cancel.is_set():
                 raise remote.RemoteError("CANCELLED", "cancelled by the artist")
-            self.response = self.conn.client.animate(self.request, progress=self._progress,
-                                                     cancel=self._cancel.is_set)
+            self.response = self.conn.client.animate(self.request, progress=self._progress, cancel=self._cancel.is_set)
         except Exception as err:  # noqa: BLE001 -- every failure becomes a report, never a traceback
             self.error = err
         finally:
@@ -147,4 +146,3 @@ def modal_step(job: AnimateJob, event_type: str, event_value: str) -> str:
     if event_type != "TIMER":
         return "pass"
     return "finish" if job.done else "wait"
-

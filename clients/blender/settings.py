@@ -7,8 +7,15 @@ from __future__ import annotations
 import os
 
 import bpy
-from bpy.props import (BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty,
-                       PointerProperty, StringProperty)
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
 
 from . import scene_read, session, workflow
 from ._deps import SkeletonDef, contract, retarget
@@ -17,27 +24,41 @@ from .demo_mesh import find_character_mesh_dir
 DEFAULT_SERVER = "127.0.0.1:50051"
 # Enum identifiers are the contract's names in upper case (as saved in .blend files); `.lower()` gives the name.
 GAIT_ITEMS = [(g.upper(), g.title(), "") for g in contract.GAITS]
-_MODE_HELP = {"constant": "Nearest of 50 precomputed phase bins (fastest)",
-              "linear": "Linear interpolation between 10 phase bins",
-              "cubic": "The exact cubic phase function (slowest, smoothest)"}
+_MODE_HELP = {
+    "constant": "Nearest of 50 precomputed phase bins (fastest)",
+    "linear": "Linear interpolation between 10 phase bins",
+    "cubic": "The exact cubic phase function (slowest, smoothest)",
+}
 MODE_ITEMS = [(m.upper(), m.title(), _MODE_HELP.get(m, "")) for m in contract.MODES]
-PRESET_ITEMS = [("AUTO", "Auto-detect", "Pick the preset that matches the most bone names")] + \
-    [(name.upper(), label, f"The {label} bone names") for name, label in retarget.rig_presets.PRESET_LABELS.items()]
+PRESET_ITEMS = [("AUTO", "Auto-detect", "Pick the preset that matches the most bone names")] + [
+    (name.upper(), label, f"The {label} bone names") for name, label in retarget.rig_presets.PRESET_LABELS.items()
+]
 
 
 class PFNN_Preferences(bpy.types.AddonPreferences):
     bl_idname = __package__
 
-    server: StringProperty(name="Server", default=DEFAULT_SERVER,
-                           description="host:port of the pfnn-locomotion server")
-    token: StringProperty(name="Token", subtype="PASSWORD", default="",
-                          description="Bearer token of the server (empty: the PFNN_TOKEN environment variable)")
+    server: StringProperty(name="Server", default=DEFAULT_SERVER, description="host:port of the pfnn-locomotion server")
+    token: StringProperty(
+        name="Token",
+        subtype="PASSWORD",
+        default="",
+        description="Bearer token of the server (empty: the PFNN_TOKEN environment variable)",
+    )
     use_tls: BoolProperty(name="TLS", default=False, description="Connect with TLS")
-    tls_ca: StringProperty(name="CA certificate", subtype="FILE_PATH", default="",
-                           description="PEM certificate to trust (empty: the system's roots)")
-    mesh_dir: StringProperty(name="Demo character folder", subtype="DIR_PATH", default="",
-                             description="Folder with character_vertices.bin and character_triangles.bin "
-                                         "from the PFNN release (empty: $PFNN_WEIGHTS)")
+    tls_ca: StringProperty(
+        name="CA certificate",
+        subtype="FILE_PATH",
+        default="",
+        description="PEM certificate to trust (empty: the system's roots)",
+    )
+    mesh_dir: StringProperty(
+        name="Demo character folder",
+        subtype="DIR_PATH",
+        default="",
+        description="Folder with character_vertices.bin and character_triangles.bin "
+        "from the PFNN release (empty: $PFNN_WEIGHTS)",
+    )
 
     def draw(self, context):
         col = self.layout.column()
@@ -69,26 +90,38 @@ def current_connection(context) -> session.Connection:
 def mesh_dir(context):
     """The folder holding the demo character mesh (preferences, then $PFNN_WEIGHTS), or None."""
     prefs = preferences(context)
-    return find_character_mesh_dir(bpy.path.abspath(prefs.mesh_dir) if prefs and prefs.mesh_dir else None,
-                                   os.environ.get("PFNN_WEIGHTS"))
+    return find_character_mesh_dir(
+        bpy.path.abspath(prefs.mesh_dir) if prefs and prefs.mesh_dir else None, os.environ.get("PFNN_WEIGHTS")
+    )
 
 
 class PFNN_GaitSegment(bpy.types.PropertyGroup):
     gait: EnumProperty(name="Gait", items=GAIT_ITEMS, default="WALK")
-    start_unit: EnumProperty(name="Start unit", items=[("DISTANCE", "m", "Distance along the path in metres"),
-                                                       ("PERCENT", "%", "Percentage of the path length")],
-                             default="DISTANCE")
-    start_m: FloatProperty(name="Start", min=0.0, default=0.0, unit="LENGTH",
-                           description="Where along the path this gait starts")
+    start_unit: EnumProperty(
+        name="Start unit",
+        items=[
+            ("DISTANCE", "m", "Distance along the path in metres"),
+            ("PERCENT", "%", "Percentage of the path length"),
+        ],
+        default="DISTANCE",
+    )
+    start_m: FloatProperty(
+        name="Start", min=0.0, default=0.0, unit="LENGTH", description="Where along the path this gait starts"
+    )
     start_percent: FloatProperty(name="Start", min=0.0, max=100.0, default=0.0, subtype="PERCENTAGE")
-    speed_scale: FloatProperty(name="Speed", min=contract.USER_SPEED_SCALE_RANGE[0],
-                               max=contract.USER_SPEED_SCALE_RANGE[1], default=1.0,
-                               description="x the gait's natural speed")
+    speed_scale: FloatProperty(
+        name="Speed",
+        min=contract.USER_SPEED_SCALE_RANGE[0],
+        max=contract.USER_SPEED_SCALE_RANGE[1],
+        default=1.0,
+        description="x the gait's natural speed",
+    )
     stand_seconds: FloatProperty(name="Seconds", min=0.0, default=2.0, description="How long to stand")
 
 
 class PFNN_MapRow(bpy.types.PropertyGroup):
     """One network joint of the armature's joint map, as the panel lists it."""
+
     joint: StringProperty(name="Joint")
     required: BoolProperty(name="Required")
 
@@ -150,25 +183,43 @@ def _is_mesh(_self, obj):
 
 
 class PFNN_Settings(bpy.types.PropertyGroup):
-    armature: PointerProperty(name="Character", type=bpy.types.Object, poll=_is_armature, update=_armature_changed,
-                              description="The armature to animate: the PFNN character or your own rig "
-                                          "(Mixamo, HumanIK, Rigify, Unreal names, or any with a joint map)")
-    rig_preset: EnumProperty(name="Rig", items=PRESET_ITEMS, default="AUTO", update=_preset_changed,
-                             description="Bone names of the rig: choosing one saves its joint map on the armature")
+    armature: PointerProperty(
+        name="Character",
+        type=bpy.types.Object,
+        poll=_is_armature,
+        update=_armature_changed,
+        description="The armature to animate: the PFNN character or your own rig "
+        "(Mixamo, HumanIK, Rigify, Unreal names, or any with a joint map)",
+    )
+    rig_preset: EnumProperty(
+        name="Rig",
+        items=PRESET_ITEMS,
+        default="AUTO",
+        update=_preset_changed,
+        description="Bone names of the rig: choosing one saves its joint map on the armature",
+    )
     map_rows: CollectionProperty(type=PFNN_MapRow)
     map_index: IntProperty(default=0)
     map_loading: BoolProperty(default=False, options={"SKIP_SAVE"})
-    path: PointerProperty(name="Path", type=bpy.types.Object, poll=_is_curve,
-                          description="The curve the character follows (Bezier, NURBS or poly)")
-    terrain: PointerProperty(name="Terrain", type=bpy.types.Object, poll=_is_mesh,
-                             description="Ground mesh (empty: flat ground at height 0)")
+    path: PointerProperty(
+        name="Path",
+        type=bpy.types.Object,
+        poll=_is_curve,
+        description="The curve the character follows (Bezier, NURBS or poly)",
+    )
+    terrain: PointerProperty(
+        name="Terrain", type=bpy.types.Object, poll=_is_mesh, description="Ground mesh (empty: flat ground at height 0)"
+    )
     segments: CollectionProperty(type=PFNN_GaitSegment)
     segment_index: IntProperty(default=0)
     mode: EnumProperty(name="Mode", items=MODE_ITEMS, default="CONSTANT")
     foot_ik: BoolProperty(name="Foot IK", default=True, description="Plant the feet on the terrain")
-    use_current_pose: BoolProperty(name="Start from current pose", default=False,
-                                   description="Send the character's current pose as the first frame "
-                                               "(else it starts in the rest pose at the path start)")
+    use_current_pose: BoolProperty(
+        name="Start from current pose",
+        default=False,
+        description="Send the character's current pose as the first frame "
+        "(else it starts in the rest pose at the path start)",
+    )
     result_frames: IntProperty(name="Result frames", default=0)
     result_start: IntProperty(name="Result start", default=0)
 

@@ -54,6 +54,7 @@ class PFNN_UL_segments(bpy.types.UIList):
 
 class PFNN_UL_joint_map(bpy.types.UIList):
     """The armature's joint map: network joint (* required) -> rig bone, picked from the armature's bones."""
+
     bl_idname = "PFNN_UL_joint_map"
 
     def draw_item(self, context, layout, data, item, icon, active_data, active_propname, index):
@@ -124,8 +125,11 @@ class PFNN_PT_locomotion(bpy.types.Panel):
 
         job = RUNNING["job"]
         if job is not None:
-            layout.progress(factor=job.fraction, type="BAR",
-                            text=f"{job.frames_done}/{job.frames_total or '?'} frames (Esc to cancel)")
+            layout.progress(
+                factor=job.fraction,
+                type="BAR",
+                text=f"{job.frames_done}/{job.frames_total or '?'} frames (Esc to cancel)",
+            )
         else:
             layout.operator("pfnn.animate_along_path", icon="PLAY")
         if s.result_frames:

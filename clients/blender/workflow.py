@@ -19,8 +19,9 @@ def store_joint_map(armature_obj, preset: str) -> str:
     """Resolve `preset` ("AUTO" or a preset name) on the armature's bones and save the map on it.
     Returns the preset used; MapError naming the missing bones."""
     rig = scene_read.rig_rest(armature_obj)
-    joint_map, used = retarget.choose_map(SkeletonDef.bundled().names, rig.names, preset.lower(),
-                                          rig_name=f"the armature '{armature_obj.name}'")
+    joint_map, used = retarget.choose_map(
+        SkeletonDef.bundled().names, rig.names, preset.lower(), rig_name=f"the armature '{armature_obj.name}'"
+    )
     armature_obj[retarget.MAP_PROPERTY] = retarget.map_to_json(joint_map, used)
     return used
 
@@ -28,11 +29,12 @@ def store_joint_map(armature_obj, preset: str) -> str:
 @dataclasses.dataclass
 class Prepared:
     """What was read from the scene before the call."""
+
     armature_name: str
     first_frame: int
-    request: object            # pb2.AnimateRequest
-    terrain: object            # pb2.Terrain to upload (once per content) or None
-    rig: retarget.Retarget     # the armature's rest pose and joint map
+    request: object  # pb2.AnimateRequest
+    terrain: object  # pb2.Terrain to upload (once per content) or None
+    rig: retarget.Retarget  # the armature's rest pose and joint map
     preset: str
 
 
@@ -47,12 +49,15 @@ def prepare_request(context, info=None) -> Prepared:
     names = sk.names
     rig_name = f"the armature '{arm.name}'"
     rest = scene_read.rig_rest(arm)
-    joint_map, preset = retarget.choose_map(names, rest.names, s.rig_preset.lower(),
-                                            scene_read.stored_joint_map(arm), rig_name)
+    joint_map, preset = retarget.choose_map(
+        names, rest.names, s.rig_preset.lower(), scene_read.stored_joint_map(arm), rig_name
+    )
     rig = retarget.Retarget(sk, rest, joint_map, rig_name)
     if s.use_current_pose and any(joint_map.get(n) != n for n in names):
-        raise scene_read.SceneError(f"'Start from current pose' needs the 31 PFNN joints; '{arm.name}' uses the "
-                                    f"{preset} joint map: untick it (the character starts at the path start)")
+        raise scene_read.SceneError(
+            f"'Start from current pose' needs the 31 PFNN joints; '{arm.name}' uses the "
+            f"{preset} joint map: untick it (the character starts at the path start)"
+        )
     depsgraph = context.evaluated_depsgraph_get()
     path = scene_read.path_xz_cm(s.path, depsgraph)
     terrain = None
@@ -61,9 +66,17 @@ def prepare_request(context, info=None) -> Prepared:
     pose = scene_read.pose_joint_positions_cm(arm, names, depsgraph) if s.use_current_pose else None
     fps = scene_read.output_fps(context.scene)
     request = request_build.build_animate_request(
-        pb2, path, scene_read.gait_marks(s), character_id=arm.name,
-        output_fps=int(fps) if fps == int(fps) else fps, mode=s.mode.lower(), foot_ik=s.foot_ik,
-        joint_positions_cm=pose, scale=rig.scale, allowed_fps=request_build.output_fps(info))
+        pb2,
+        path,
+        scene_read.gait_marks(s),
+        character_id=arm.name,
+        output_fps=int(fps) if fps == int(fps) else fps,
+        mode=s.mode.lower(),
+        foot_ik=s.foot_ik,
+        joint_positions_cm=pose,
+        scale=rig.scale,
+        allowed_fps=request_build.output_fps(info),
+    )
     return Prepared(arm.name, context.scene.frame_current, request, terrain, rig, preset)
 
 
@@ -79,11 +92,14 @@ def apply_result(context, prepared: Prepared, response) -> str:
     if retarget.MAP_PROPERTY not in arm:
         rig = prepared.rig
         arm[retarget.MAP_PROPERTY] = retarget.map_to_json(
-            {rig.sk.names[j]: rig.rig.names[b] for j, b in rig.joint_bone.items()}, prepared.preset)
+            {rig.sk.names[j]: rig.rig.names[b] for j, b in rig.joint_bone.items()}, prepared.preset
+        )
     s = context.scene.pfnn
     s.result_frames, s.result_start = plan.frame_count, prepared.first_frame
-    text = (f"Keyed {plan.frame_count} frames ({prepared.first_frame}-{prepared.first_frame + plan.frame_count - 1}) "
-            f"on '{arm.name}' ({prepared.preset} joint map, {len(frames.names)} bones)")
+    text = (
+        f"Keyed {plan.frame_count} frames ({prepared.first_frame}-{prepared.first_frame + plan.frame_count - 1}) "
+        f"on '{arm.name}' ({prepared.preset} joint map, {len(frames.names)} bones)"
+    )
     if result.warnings:
         text += "; server warnings: " + "; ".join(result.warnings)
     return text

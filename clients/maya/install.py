@@ -27,9 +27,11 @@ REQUIREMENTS = ["grpcio>=1.86", "grpcio-health-checking>=1.66", "protobuf>=7.35"
 # What of pfnn_locomotion the client needs (import-light by design): relative paths.
 VENDORED = ["__init__.py", "proto", "client", "data/skeleton.json"]
 USER_SETUP_MARK = "# pfnn-locomotion menu"
-USER_SETUP_LINES = (f"{USER_SETUP_MARK}\n"
-                    "import maya.utils\n"
-                    "maya.utils.executeDeferred('import pfnn_maya.ui as _pfnn; _pfnn.install_menu()')\n")
+USER_SETUP_LINES = (
+    f"{USER_SETUP_MARK}\n"
+    "import maya.utils\n"
+    "maya.utils.executeDeferred('import pfnn_maya.ui as _pfnn; _pfnn.install_menu()')\n"
+)
 
 
 def find_mayapy() -> str | None:
@@ -58,8 +60,9 @@ def default_scripts_dir() -> Path:
 def pip_install(mayapy: str) -> None:
     cmd = [mayapy, "-m", "pip", "install", "--upgrade", *REQUIREMENTS]
     print("running:", " ".join(cmd))
-    subprocess.run([mayapy, "-m", "ensurepip", "--default-pip"], check=False,
-                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    subprocess.run(
+        [mayapy, "-m", "ensurepip", "--default-pip"], check=False, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
     subprocess.run(cmd, check=True)
 
 
@@ -100,8 +103,9 @@ def add_user_setup(scripts_dir: Path) -> Path:
     return path
 
 
-def install(scripts_dir: Path | None = None, mayapy: str | None = None, link: bool = False,
-            skip_pip: bool = False) -> Path:
+def install(
+    scripts_dir: Path | None = None, mayapy: str | None = None, link: bool = False, skip_pip: bool = False
+) -> Path:
     scripts_dir = Path(scripts_dir or default_scripts_dir()).expanduser()
     if not skip_pip:
         mayapy = mayapy or find_mayapy()
@@ -121,8 +125,11 @@ def onMayaDroppedPythonFile(*_):  # noqa: N802 (Maya's name)
     try:
         scripts_dir = install()
     except (subprocess.CalledProcessError, SystemExit, OSError) as err:
-        cmds.confirmDialog(title="PFNN locomotion", message=f"install failed: {err}\nSee the Script Editor; "
-                           f"the README explains the manual steps.", button=["OK"])
+        cmds.confirmDialog(
+            title="PFNN locomotion",
+            message=f"install failed: {err}\nSee the Script Editor; the README explains the manual steps.",
+            button=["OK"],
+        )
         return
     if str(scripts_dir) not in sys.path:
         sys.path.insert(0, str(scripts_dir))

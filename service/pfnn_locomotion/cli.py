@@ -33,11 +33,14 @@ def _progress_bar(label: str):
         filled = int(width * min(p.frames_done / total, 1.0))
         rate = p.frames_done / max(time.perf_counter() - start, 1e-9)
         cr = "\r" if tty else ""
-        sys.stderr.write(f"{cr}{label} [{'#' * filled}{'.' * (width - filled)}] {p.frames_done}/{total} "
-                         f"frames ({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)")
+        sys.stderr.write(
+            f"{cr}{label} [{'#' * filled}{'.' * (width - filled)}] {p.frames_done}/{total} "
+            f"frames ({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)"
+        )
         if final or not tty:
             sys.stderr.write("\n")
         sys.stderr.flush()
+
     return show
 
 
@@ -45,6 +48,7 @@ def load_request(path: str):
     from google.protobuf import json_format
 
     from .proto import locomotion_pb2 as pb
+
     try:
         text = Path(path).read_text()
     except OSError as exc:
@@ -58,6 +62,7 @@ def load_request(path: str):
 def _animate(request, args):
     if getattr(args, "server", None):
         from .client import LocomotionClient
+
         token = Path(args.token_file).read_text().strip() if args.token_file else None
         tls = args.tls_ca or None
         client = LocomotionClient(args.server, token=token, tls=tls, server_name=args.server_name)
@@ -72,8 +77,9 @@ def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=No
     from google.protobuf import json_format
 
     from .codec.request import decode_terrain
-    from .io.bvh import write_bvh
     from .engine.skeleton import default_skeleton
+    from .io.bvh import write_bvh
+
     written = []
     sk = default_skeleton()
     for i, res in enumerate(response.characters):
@@ -84,13 +90,16 @@ def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=No
             F = res.frame_count
             joints = np.asarray(res.joint_positions_cm).reshape(F, 31, 3)
             rot = np.asarray(res.joint_rotations).reshape(F, 31, 4)
-            write_bvh(p, sk.names, sk.parents, np.asarray(res.bone_offsets_cm).reshape(31, 3), joints[:, 0], rot, res.fps)
+            write_bvh(
+                p, sk.names, sk.parents, np.asarray(res.bone_offsets_cm).reshape(31, 3), joints[:, 0], rot, res.fps
+            )
             written.append(str(p))
     if out_json:
         Path(out_json).write_text(json.dumps(json_format.MessageToDict(response, preserving_proto_field_name=True)))
         written.append(out_json)
     if out_preview:
         from .io.preview import render_preview
+
         terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
         paths = [np.asarray(c.path_xz_cm).reshape(-1, 2) for c in request.characters]
         render_preview(list(response.characters), paths, terrain.heights, out_preview, title=note)
@@ -112,18 +121,22 @@ def _summary(response, written):
         print(f"{res.id}: {res.frame_count} frames at {res.fps} fps{warn}")
     st = response.stats
     if st.seconds:
-        print(f"{st.character_frames} character-frames in {st.seconds:.2f} s "
-              f"({st.character_frames / max(st.seconds, 1e-9):.0f} per second)")
+        print(
+            f"{st.character_frames} character-frames in {st.seconds:.2f} s "
+            f"({st.character_frames / max(st.seconds, 1e-9):.0f} per second)"
+        )
     for w in written:
         print(f"wrote {w}")
 
 
 def cmd_demo(args) -> int:
     from .scenes import demo_request
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     request, note = demo_request(args.weights)
     from google.protobuf import json_format
+
     (out / "demo_request.json").write_text(json_format.MessageToJson(request, preserving_proto_field_name=True))
     print(f"demo scene: walk, jog, stand, crouch, walk along an S-curve over {note}")
     response = _animate(request, args)
@@ -134,11 +147,14 @@ def cmd_demo(args) -> int:
 
 def cmd_weights(args) -> int:
     from .engine import weights as w
+
     if args.action == "verify":
         target = args.dir or str(w.resolve_weights_dir(args.weights))
         rep = w.verify(target, progress=lambda d, t: w.print_progress(d, t, "sha256"))
-        print(f"{rep.root}: {len(rep.ok)} files match the manifest, {len(rep.missing)} missing, "
-              f"{len(rep.mismatched)} mismatched")
+        print(
+            f"{rep.root}: {len(rep.ok)} files match the manifest, {len(rep.missing)} missing, "
+            f"{len(rep.mismatched)} mismatched"
+        )
         for m in rep.mismatched:
             print(f"  MISMATCH {m}")
         if not rep.weights_ok:
@@ -159,10 +175,13 @@ def cmd_weights(args) -> int:
 def cmd_export(args) -> int:
     from .engine import onnx_export
     from .engine import weights as w
+
     weights = w.load(args.weights)
     paths = onnx_export.export_all(weights, Path(args.out), progress=lambda d, t, n: w.print_progress(d, t, n))
-    print(f"wrote {sum(len(v) for v in paths.values())} models to {args.out} (opset {onnx_export.OPSET}, "
-          f"weights {weights.sha256[:12]})")
+    print(
+        f"wrote {sum(len(v) for v in paths.values())} models to {args.out} (opset {onnx_export.OPSET}, "
+        f"weights {weights.sha256[:12]})"
+    )
     return 0
 
 
@@ -201,17 +220,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_export)
 
-    from .server import service
+    from .server import main as server_main
 
     p = sub.add_parser("serve", help="run the gRPC service")
-    service.add_arguments(p)
-    p.set_defaults(func=service.run)
+    server_main.add_arguments(p)
+    p.set_defaults(func=server_main.run)
     return ap
 
 
 def main(argv=None) -> int:
     from .client import RemoteError
     from .engine.weights import WeightsError
+
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)

@@ -12,9 +12,14 @@ DEMO_HEIGHTMAP = "heightmaps/hmap_001_smooth.txt"
 
 
 def heightfield_proto(terrain) -> pb.Terrain:
-    hf = pb.Heightfield(origin_x_cm=float(terrain.origin[0]), origin_z_cm=float(terrain.origin[1]),
-                        cell_size_cm=terrain.cell, rows=terrain.rows, cols=terrain.cols,
-                        heights_cm=terrain.h.reshape(-1).astype(np.float32).tolist())
+    hf = pb.Heightfield(
+        origin_x_cm=float(terrain.origin[0]),
+        origin_z_cm=float(terrain.origin[1]),
+        cell_size_cm=terrain.cell,
+        rows=terrain.rows,
+        cols=terrain.cols,
+        heights_cm=terrain.h.reshape(-1).astype(np.float32).tolist(),
+    )
     return pb.Terrain(heightfield=hf)
 
 
@@ -49,13 +54,19 @@ def demo_request(weights=None, mode: int = pb.PHASE_MODE_CONSTANT) -> tuple[pb.A
     return req, f"heightfield {DEMO_HEIGHTMAP}"
 
 
-GAIT_ENUM = {"stand": pb.GAIT_STAND, "walk": pb.GAIT_WALK, "jog": pb.GAIT_JOG, "crouch": pb.GAIT_CROUCH,
-             "jump": pb.GAIT_JUMP}
+GAIT_ENUM = {
+    "stand": pb.GAIT_STAND,
+    "walk": pb.GAIT_WALK,
+    "jog": pb.GAIT_JOG,
+    "crouch": pb.GAIT_CROUCH,
+    "jump": pb.GAIT_JUMP,
+}
 MODE_ENUM = {"constant": pb.PHASE_MODE_CONSTANT, "linear": pb.PHASE_MODE_LINEAR, "cubic": pb.PHASE_MODE_CUBIC}
 
 
-def character(path_xz, segments=(), id: str = "c0", mode: str = "constant", foot_ik: bool = True,
-              fps: int = 60, **options) -> pb.CharacterRequest:
+def character(
+    path_xz, segments=(), id: str = "c0", mode: str = "constant", foot_ik: bool = True, fps: int = 60, **options
+) -> pb.CharacterRequest:
     """A character request from plain values. `segments`: (gait, start_cm, end_cm[, speed_scale]) tuples,
     or dicts of GaitSegment fields with `gait` as a name."""
     ch = pb.CharacterRequest(id=id, path_xz_cm=np.asarray(path_xz, np.float64).reshape(-1).tolist())
@@ -65,8 +76,9 @@ def character(path_xz, segments=(), id: str = "c0", mode: str = "constant", foot
             fields["gait"] = GAIT_ENUM[fields["gait"]]
             ch.segments.add(**fields)
         else:
-            ch.segments.add(gait=GAIT_ENUM[seg[0]], start_cm=seg[1], end_cm=seg[2],
-                            speed_scale=seg[3] if len(seg) > 3 else 0.0)
+            ch.segments.add(
+                gait=GAIT_ENUM[seg[0]], start_cm=seg[1], end_cm=seg[2], speed_scale=seg[3] if len(seg) > 3 else 0.0
+            )
     ch.options.mode = MODE_ENUM[mode]
     ch.options.foot_ik = foot_ik
     ch.options.output_fps = fps
@@ -78,8 +90,13 @@ def character(path_xz, segments=(), id: str = "c0", mode: str = "constant", foot
 def result_arrays(res: pb.CharacterResult) -> dict:
     """A CharacterResult as numpy arrays with their documented shapes."""
     F = res.frame_count
-    return {"root": np.asarray(res.root_position_cm).reshape(F, 3), "yaw": np.asarray(res.root_yaw_rad),
-            "joints": np.asarray(res.joint_positions_cm).reshape(F, 31, 3),
-            "rot": np.asarray(res.joint_rotations).reshape(F, 31, 4),
-            "contacts": np.asarray(res.contacts).reshape(F, 4), "phase": np.asarray(res.phase_rad),
-            "progress": np.asarray(res.path_distance_cm), "offsets": np.asarray(res.bone_offsets_cm).reshape(31, 3)}
+    return {
+        "root": np.asarray(res.root_position_cm).reshape(F, 3),
+        "yaw": np.asarray(res.root_yaw_rad),
+        "joints": np.asarray(res.joint_positions_cm).reshape(F, 31, 3),
+        "rot": np.asarray(res.joint_rotations).reshape(F, 31, 4),
+        "contacts": np.asarray(res.contacts).reshape(F, 4),
+        "phase": np.asarray(res.phase_rad),
+        "progress": np.asarray(res.path_distance_cm),
+        "offsets": np.asarray(res.bone_offsets_cm).reshape(31, 3),
+    }

@@ -69,8 +69,9 @@ def extension_zip(tmp_path_factory):
 @pytest.fixture(scope="session")
 def addon(extension_zip):
     """The extension, installed from its zip by Blender and enabled; the undo system initialised."""
-    result = bpy.ops.extensions.package_install_files(filepath=str(extension_zip), repo="user_default",
-                                                      enable_on_install=True)
+    result = bpy.ops.extensions.package_install_files(
+        filepath=str(extension_zip), repo="user_default", enable_on_install=True
+    )
     assert result == {"FINISHED"}
     assert ADDON in bpy.context.preferences.addons, "the extension did not enable"
     yield installed_module()

@@ -19,9 +19,16 @@ def rig_bones(armature_obj, names):
     return rotations, tuple(bones[names[0]].head_local)
 
 
-def pose_keys_from_result(sk: SkeletonDef, result, bone_rest_rotations, root_rest_head_m,
-                          object_rotation=IDENTITY, object_location_m=(0.0, 0.0, 0.0),
-                          object_scale=1.0, first_frame=1):
+def pose_keys_from_result(
+    sk: SkeletonDef,
+    result,
+    bone_rest_rotations,
+    root_rest_head_m,
+    object_rotation=IDENTITY,
+    object_location_m=(0.0, 0.0, 0.0),
+    object_scale=1.0,
+    first_frame=1,
+):
     """The add-on's `key_plan.PoseKeys` reproducing a `CharacterResult` on a rig in the network's rest pose.
 
     `bone_rest_rotations`: [31] (w,x,y,z) rest orientation of each rig bone in armature space;
@@ -61,8 +68,10 @@ def joint_world_positions_blender(result, frame: int):
     """The service's world joint positions of one result frame, in Blender metres: [31] of (x,y,z)."""
     o = 3 * frame * N_JOINTS
     p = result.joint_positions_cm
-    return [axes.z_up_from_service((p[o + 3 * j], p[o + 3 * j + 1], p[o + 3 * j + 2]), axes.CM_PER_M)
-            for j in range(N_JOINTS)]
+    return [
+        axes.z_up_from_service((p[o + 3 * j], p[o + 3 * j + 1], p[o + 3 * j + 2]), axes.CM_PER_M)
+        for j in range(N_JOINTS)
+    ]
 
 
 def pose_bone_world_heads_m(armature_obj, names, depsgraph):

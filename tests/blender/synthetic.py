@@ -11,8 +11,15 @@ from pfnn_locomotion.client.skeleton import N_JOINTS, SkeletonDef, forward_kinem
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 
 
-def character_result(frames: int, seed: int = 1, max_angle_rad: float = 0.6, start_cm=(100.0, 95.0, 200.0),
-                     step_cm=(10.0, 0.0, -5.0), fps: int = 60, scale: float = 1.0):
+def character_result(
+    frames: int,
+    seed: int = 1,
+    max_angle_rad: float = 0.6,
+    start_cm=(100.0, 95.0, 200.0),
+    step_cm=(10.0, 0.0, -5.0),
+    fps: int = 60,
+    scale: float = 1.0,
+):
     """`frames` frames of a character walking along `step_cm` per frame with every joint turned from its
     rest rotation by up to `max_angle_rad` about a random axis; positions are the FK of the rotations."""
     sk = SkeletonDef.bundled()

@@ -17,18 +17,38 @@ def test_zip_holds_the_addon_and_the_light_package_and_no_pfnn_data(extension_zi
     names = set(zipfile.ZipFile(extension_zip).namelist())
     manifest = tomllib.loads(zipfile.ZipFile(extension_zip).read("blender_manifest.toml").decode())
     assert manifest["id"] == "pfnn_locomotion" and manifest["type"] == "add-on"
-    assert {"__init__.py", "settings.py", "operators.py", "workflow.py", "scene_read.py", "key_plan.py", "keys.py",
-            "ui.py", "session.py", "character.py", "demo_mesh.py"} <= names
-    assert {"pfnn_locomotion/client/contract.py", "pfnn_locomotion/client/request_build.py",
-            "pfnn_locomotion/client/remote.py", "pfnn_locomotion/proto/locomotion_pb2.py", "pfnn_locomotion/data/skeleton.json"} <= names
+    assert {
+        "__init__.py",
+        "settings.py",
+        "operators.py",
+        "workflow.py",
+        "scene_read.py",
+        "key_plan.py",
+        "keys.py",
+        "ui.py",
+        "session.py",
+        "character.py",
+        "demo_mesh.py",
+    } <= names
+    assert {
+        "pfnn_locomotion/client/contract.py",
+        "pfnn_locomotion/client/request_build.py",
+        "pfnn_locomotion/client/remote.py",
+        "pfnn_locomotion/proto/locomotion_pb2.py",
+        "pfnn_locomotion/data/skeleton.json",
+    } <= names
     assert not [n for n in names if n.endswith((".bin", ".onnx")) or "animate.py" in n or "network.py" in n]
 
 
 @pytest.mark.slow
 def test_the_release_zip_installs_its_grpc_and_protobuf_wheels(tmp_path):
     dist = tmp_path / "dist"
-    subprocess.run([sys.executable, str(ROOT / "clients" / "blender" / "build.py"), "--out", str(dist)],
-                   check=True, capture_output=True, timeout=300)
+    subprocess.run(
+        [sys.executable, str(ROOT / "clients" / "blender" / "build.py"), "--out", str(dist)],
+        check=True,
+        capture_output=True,
+        timeout=300,
+    )
     (zip_path,) = dist.glob("pfnn_locomotion-*-*.zip")
     script = textwrap.dedent(f"""
         import os, sys

@@ -88,9 +88,9 @@ def test_demo_mesh_is_skinned_and_follows_the_bones(offline):
     assert (posed[head] - rest[head]).length < 1e-5  # the head is not skinned to the leg
 
 
-def test_without_the_mesh_files_the_armature_is_made_and_the_report_says_where_to_point(offline, prefs,
-                                                                                         monkeypatch, tmp_path,
-                                                                                         capfd):
+def test_without_the_mesh_files_the_armature_is_made_and_the_report_says_where_to_point(
+    offline, prefs, monkeypatch, tmp_path, capfd
+):
     prefs.mesh_dir = str(tmp_path)
     monkeypatch.setenv("PFNN_WEIGHTS", str(tmp_path))
     assert bpy.ops.pfnn.create_character(with_mesh=True) == {"FINISHED"}

@@ -53,8 +53,9 @@ def test_quaternion_matrix_round_trip_and_shortest_arc():
     for u, v in [((0, 1, 0), (1, 0, 0)), ((0, 1, 0), (0, -1, 0)), ((1, 2, 3), (-3, 0.5, 2))]:
         q = rotations.quat_between(u, v)
         n = math.sqrt(sum(c * c for c in v))
-        assert close(rotations.quat_rotate(q, [c / math.sqrt(sum(x * x for x in u)) for c in u]),
-                     [c / n for c in v], 1e-9)
+        assert close(
+            rotations.quat_rotate(q, [c / math.sqrt(sum(x * x for x in u)) for c in u]), [c / n for c in v], 1e-9
+        )
 
 
 def test_fk_of_the_rest_pose_reproduces_the_rest_offsets():
@@ -69,9 +70,12 @@ def test_fk_of_the_rest_pose_reproduces_the_rest_offsets():
 
 def test_skeleton_from_message_equals_the_bundled_json():
     sk = SkeletonDef.bundled()
-    msg = pb.Skeleton(joint_names=sk.names, parents=sk.parents,
-                      rest_translation_cm=[c for t in sk.rest_translation_cm for c in t],
-                      rest_rotation=[c for q in sk.rest_rotation for c in q])
+    msg = pb.Skeleton(
+        joint_names=sk.names,
+        parents=sk.parents,
+        rest_translation_cm=[c for t in sk.rest_translation_cm for c in t],
+        rest_rotation=[c for q in sk.rest_rotation for c in q],
+    )
     other = SkeletonDef.from_message(msg)
     assert other.names == sk.names and other.parents == sk.parents
     assert all(close(a, b, 1e-5) for a, b in zip(other.rest_rotation, sk.rest_rotation))
@@ -92,16 +96,19 @@ def test_rest_bones_stand_on_the_origin_and_point_along_the_limbs(addon):
 
 
 def test_gait_marks_become_sorted_segments_that_end_at_the_next_start():
-    marks = [GaitMark("jog", 50.0, percent=True, speed_scale=1.2), GaitMark("walk", 0.0),
-             GaitMark("stand", 300.0, stand_seconds=1.5)]
+    marks = [
+        GaitMark("jog", 50.0, percent=True, speed_scale=1.2),
+        GaitMark("walk", 0.0),
+        GaitMark("stand", 300.0, stand_seconds=1.5),
+    ]
     segs = request_build.gait_segments(marks, 400.0)
-    assert segs == [("walk", 0.0, 200.0, 1.0, 0.0), ("jog", 200.0, 300.0, 1.2, 0.0),
-                    ("stand", 300.0, 300.0, 1.0, 1.5)]
+    assert segs == [("walk", 0.0, 200.0, 1.0, 0.0), ("jog", 200.0, 300.0, 1.2, 0.0), ("stand", 300.0, 300.0, 1.0, 1.5)]
 
 
 def test_request_is_valid_protobuf_with_units_of_the_contract():
-    req = request_build.build_animate_request(pb, [0.0, 0.0, 0.0, 250.0], [GaitMark("jog", 100.0)],
-                                              output_fps=24, mode="cubic", foot_ik=False)
+    req = request_build.build_animate_request(
+        pb, [0.0, 0.0, 0.0, 250.0], [GaitMark("jog", 100.0)], output_fps=24, mode="cubic", foot_ik=False
+    )
     ch = req.characters[0]
     assert ch.options.output_fps == 24 and ch.options.mode == pb.PHASE_MODE_CUBIC and not ch.options.foot_ik
     assert [(s.gait, s.start_cm, s.end_cm) for s in ch.segments] == [(pb.GAIT_JOG, 100.0, 250.0)]
@@ -116,9 +123,9 @@ def test_demo_mesh_reads_with_normalised_skin_weights_on_valid_joints(addon):
     demo_mesh = installed_module("demo_mesh")
     mesh = demo_mesh.load_character_mesh(demo_mesh.find_character_mesh_dir(str(WEIGHTS)))
     assert mesh.vertex_count == 11200 and len(mesh.triangles) == 66918
-    sums = [sum(mesh.weights[4 * i:4 * i + 4]) for i in range(mesh.vertex_count)]
+    sums = [sum(mesh.weights[4 * i : 4 * i + 4]) for i in range(mesh.vertex_count)]
     assert min(sums) > 0.999 and max(sums) < 1.001
-    assert 0 <= min(mesh.joints) and max(mesh.joints) < N_JOINTS
+    assert min(mesh.joints) >= 0 and max(mesh.joints) < N_JOINTS
 
 
 def test_errors_name_the_field_the_server_sent_and_where_the_settings_are(addon):
@@ -127,7 +134,8 @@ def test_errors_name_the_field_the_server_sent_and_where_the_settings_are(addon)
     session = installed_module("session")
     err = RemoteError("INVALID_ARGUMENT", "characters[0].path_xz_cm: needs about 900 frames, the limit is 120")
     err.field = "characters[0].path_xz_cm"
-    assert session.explain(err, "h:1") == ("The server rejected path curve: needs about 900 frames, the limit is "
-                                           "120. The scene is unchanged")
+    assert session.explain(err, "h:1") == (
+        "The server rejected path curve: needs about 900 frames, the limit is 120. The scene is unchanged"
+    )
     assert "Preferences > Add-ons > PFNN Locomotion" in session.explain(RemoteError("UNAUTHENTICATED", "no"), "h:1")
     assert session.explain(ValueError("pick a path curve"), "h:1") == "pick a path curve. The scene is unchanged"

@@ -49,11 +49,11 @@ def max_head_error_m(arm, result, frames, first_frame=1):
     return worst
 
 
-@pytest.mark.parametrize("location, rotation_z, scale", [((0.0, 0.0, 0.0), 0.0, 1.0),
-                                                           ((1.0, 2.0, 0.3), 0.7, 1.0),
-                                                           ((-3.0, 0.5, 0.0), -2.5, 1.25)])
-def test_keyed_bone_heads_match_the_service_joints_wherever_the_armature_object_is(rig, location, rotation_z,
-                                                                                    scale):
+@pytest.mark.parametrize(
+    "location, rotation_z, scale",
+    [((0.0, 0.0, 0.0), 0.0, 1.0), ((1.0, 2.0, 0.3), 0.7, 1.0), ((-3.0, 0.5, 0.0), -2.5, 1.25)],
+)
+def test_keyed_bone_heads_match_the_service_joints_wherever_the_armature_object_is(rig, location, rotation_z, scale):
     rig.location, rig.rotation_euler, rig.scale = location, (0.0, 0.0, rotation_z), (scale,) * 3
     bpy.context.view_layer.update()
     result = character_result(40, seed=7, scale=scale)
@@ -70,8 +70,16 @@ def test_one_key_per_frame_on_every_channel_and_quaternions_stay_on_one_hemisphe
     assert {(fc.keyframe_points[0].co.x, fc.keyframe_points[-1].co.x) for fc in curves} == {(10.0, 69.0)}
     assert {kp.interpolation for fc in curves for kp in fc.keyframe_points} == {"LINEAR"}
     for name in SkeletonDef.bundled().names:
-        quats = list(zip(*[channelbag(action).fcurves.find(
-            f'pose.bones["{name}"].rotation_quaternion', index=c).keyframe_points for c in range(4)]))
+        quats = list(
+            zip(
+                *[
+                    channelbag(action)
+                    .fcurves.find(f'pose.bones["{name}"].rotation_quaternion', index=c)
+                    .keyframe_points
+                    for c in range(4)
+                ]
+            )
+        )
         for a, b in zip(quats, quats[1:]):
             assert sum(x.co.y * y.co.y for x, y in zip(a, b)) >= 0.0
     assert rig.animation_data.action_slot == action.slots[0]

@@ -80,18 +80,28 @@ def test_a_second_run_replaces_the_action(live):
 
 
 def scene_state():
-    return ({o.name for o in bpy.data.objects}, {a.name for a in bpy.data.actions},
-            [tuple(pb.rotation_quaternion) + tuple(pb.location)
-             for o in bpy.data.objects if o.type == "ARMATURE" for pb in o.pose.bones],
-            [(o.name, o.animation_data.action if o.animation_data else None) for o in bpy.data.objects])
+    return (
+        {o.name for o in bpy.data.objects},
+        {a.name for a in bpy.data.actions},
+        [
+            tuple(pb.rotation_quaternion) + tuple(pb.location)
+            for o in bpy.data.objects
+            if o.type == "ARMATURE"
+            for pb in o.pose.bones
+        ],
+        [(o.name, o.animation_data.action if o.animation_data else None) for o in bpy.data.objects],
+    )
 
 
 def test_a_dead_server_leaves_the_scene_unchanged_with_a_report_that_says_what_to_do(scene, prefs):
     prefs.server = target = dead_target()
     set_up(scene)
     before = scene_state()
-    with pytest.raises(RuntimeError, match=f"No PFNN server answers at {target}: start one with "
-                                           f"'pfnn-locomotion serve --port {target.split(':')[1]}'"):
+    with pytest.raises(
+        RuntimeError,
+        match=f"No PFNN server answers at {target}: start one with "
+        f"'pfnn-locomotion serve --port {target.split(':')[1]}'",
+    ):
         bpy.ops.pfnn.animate_along_path()
     assert scene_state() == before
 
@@ -164,17 +174,31 @@ def test_the_engines_bvh_imports_with_blenders_importer_and_matches_the_keyed_ch
     request = installed_module("workflow").prepare_request(bpy.context).request
     request_json, bvh = tmp_path / "request.json", tmp_path / "anim.bvh"
     request_json.write_text(json_format.MessageToJson(request))
-    subprocess.run([os.environ["PFNN_SERVER_PYTHON"], "-m", "pfnn_locomotion", "animate", str(request_json),
-                    "--out", str(bvh)], env=server_fixtures.server_env(), cwd=str(ROOT), check=True,
-                   timeout=300, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    subprocess.run(
+        [os.environ["PFNN_SERVER_PYTHON"], "-m", "pfnn_locomotion", "animate", str(request_json), "--out", str(bvh)],
+        env=server_fixtures.server_env(),
+        cwd=str(ROOT),
+        check=True,
+        timeout=300,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
     frames = live.pfnn.result_frames
 
     before = set(bpy.data.objects)
     # BVH is Y up in centimetres: the importer's default axes (-Z forward, Y up) and 1/100 give Blender's space
-    assert bpy.ops.import_anim.bvh(filepath=str(bvh), global_scale=0.01, frame_start=1, use_fps_scale=False,
-                                   update_scene_fps=False, update_scene_duration=False, rotate_mode="NATIVE",
-                                   axis_forward="-Z", axis_up="Y") == {"FINISHED"}
+    assert bpy.ops.import_anim.bvh(
+        filepath=str(bvh),
+        global_scale=0.01,
+        frame_start=1,
+        use_fps_scale=False,
+        update_scene_fps=False,
+        update_scene_duration=False,
+        rotate_mode="NATIVE",
+        axis_forward="-Z",
+        axis_up="Y",
+    ) == {"FINISHED"}
     (imported,) = set(bpy.data.objects) - before
     assert imported.type == "ARMATURE"
     action = imported.animation_data.action
@@ -203,8 +227,10 @@ def test_gait_segments_from_the_panel_reach_the_server_and_the_estimate_is_close
     request = installed_module("workflow").prepare_request(bpy.context).request
     segs = request.characters[0].segments
     length = polyline_length(list(request.characters[0].path_xz_cm))
-    assert [(s.gait, round(s.start_cm, 3), round(s.end_cm, 3)) for s in segs] == \
-        [(2, 0.0, round(length / 2, 3)), (3, round(length / 2, 3), round(length, 3))]
+    assert [(s.gait, round(s.start_cm, 3), round(s.end_cm, 3)) for s in segs] == [
+        (2, 0.0, round(length / 2, 3)),
+        (3, round(length / 2, 3), round(length, 3)),
+    ]
     assert segs[1].speed_scale == pytest.approx(1.2)
     estimate, _, exact = installed_module("ui").expected_frames(bpy.context)
     assert exact

@@ -13,9 +13,8 @@ import bpy
 import pytest
 from mathutils import Matrix, Quaternion, Vector
 
-from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.client import retarget
-
+from pfnn_locomotion.client.skeleton import SkeletonDef
 from tests.rig_layouts import MIXAMO, RIGIFY, humanoid
 
 from .conftest import installed_module
@@ -50,8 +49,10 @@ def build_armature(name, bones, matrix=Matrix.Identity(4), to_data=lambda p: p, 
 def mixamo_rig():
     """Mixamo names, T-pose, 0.9x the network; the FBX importer's layout: Y-up cm bones, object turned
     +90 degrees about X and scaled 0.01."""
-    extras = [("mixamorig:HeadTop_End", "head", lambda h: (0, 0, h["mixamorig:Head"][2] + 0.18)),
-              ("mixamorig:LeftHandIndex1", "handL", lambda h: (h["mixamorig:LeftHand"][0] + 0.09, 0, 1.3))]
+    extras = [
+        ("mixamorig:HeadTop_End", "head", lambda h: (0, 0, h["mixamorig:Head"][2] + 0.18)),
+        ("mixamorig:LeftHandIndex1", "handL", lambda h: (h["mixamorig:LeftHand"][0] + 0.09, 0, 1.3)),
+    ]
     bones = humanoid(MIXAMO, 0.9, 0.0, thigh=0.36, shin=0.40, extras=extras)
     matrix = Matrix.LocRotScale(Vector((0, 0, 0)), Quaternion((1, 0, 0), math.radians(90)), Vector((0.01,) * 3))
     return build_armature("Mixamo Rig", bones, matrix, lambda p: (100 * p[0], 100 * p[2], -100 * p[1]))
@@ -61,8 +62,7 @@ def rigify_rig(drop=()):
     """Rigify deform names, A-pose (arms 45 degrees down, elbows bent 12 degrees), twist segments, 1.05x,
     bone rolls, standing 1 m to the side of the origin."""
     extras = [("DEF-pelvis.L", "hips", lambda h: (0.05, 0.0, h["DEF-spine"][2]))]
-    bones = humanoid(RIGIFY, 1.05, 45.0, thigh=0.45, shin=0.41, elbow_deg=12.0, twist_segments=True,
-                     extras=extras)
+    bones = humanoid(RIGIFY, 1.05, 45.0, thigh=0.45, shin=0.41, elbow_deg=12.0, twist_segments=True, extras=extras)
     bones = [b for b in bones if b[0] not in drop]
     return build_armature("Rigify Rig", bones, Matrix.Translation((1.0, 0.5, 0.0)), roll=0.4)
 
@@ -93,8 +93,13 @@ def worst_limb_angle_deg(obj, result, frame, joint_map):
     net = joint_world_positions_blender(result, frame)
     mw = obj.matrix_world
     worst = 0.0
-    for a, b in (("LeftArm", "LeftForeArm"), ("LeftForeArm", "LeftHand"), ("RightArm", "RightForeArm"),
-                 ("RightForeArm", "RightHand"), ("Spine", "Spine1")):
+    for a, b in (
+        ("LeftArm", "LeftForeArm"),
+        ("LeftForeArm", "LeftHand"),
+        ("RightArm", "RightForeArm"),
+        ("RightForeArm", "RightHand"),
+        ("Spine", "Spine1"),
+    ):
         rig_d = mw @ obj.pose.bones[joint_map[b]].head - mw @ obj.pose.bones[joint_map[a]].head
         net_d = Vector(net[sk.names.index(b)]) - Vector(net[sk.names.index(a)])
         worst = max(worst, math.degrees(rig_d.angle(net_d)))
@@ -142,10 +147,13 @@ def test_auto_detection_picks_the_rigs_preset(scene):
     assert retarget.detect_preset(names, [b.name for b in pfnn.data.bones]).preset == "pfnn"
 
 
-@pytest.mark.parametrize("make,ankles,preset", [
-    (mixamo_rig, ("mixamorig:LeftFoot", "mixamorig:RightFoot"), "mixamo"),
-    (rigify_rig, ("DEF-foot.L", "DEF-foot.R"), "rigify"),
-])
+@pytest.mark.parametrize(
+    "make,ankles,preset",
+    [
+        (mixamo_rig, ("mixamorig:LeftFoot", "mixamorig:RightFoot"), "mixamo"),
+        (rigify_rig, ("DEF-foot.L", "DEF-foot.R"), "rigify"),
+    ],
+)
 def test_an_artists_rig_walks_with_its_feet_on_the_networks_scaled_ankles(live, server, make, ankles, preset):
     obj = make()
     request, result = animate_rig(live, server, obj)
@@ -182,10 +190,10 @@ def test_the_panel_preset_and_an_edited_map_are_saved_on_the_armature(live):
     assert rows["LeftLeg"].bone == "mixamorig:LeftLeg" and rows["LeftLeg"].required
     assert rows["LHipJoint"].bone == "" and not rows["LHipJoint"].required
     assert "0 of" not in installed_module("ui").map_summary(s)
-    rows["LeftToeBase"].bone = ""                      # the artist unmaps the toe
+    rows["LeftToeBase"].bone = ""  # the artist unmaps the toe
     stored = json.loads(obj[retarget.MAP_PROPERTY])
     assert stored["preset"] == "custom" and "LeftToeBase" not in stored["joints"]
-    s.rig_preset = "UNREAL"                            # a preset the rig does not fit: no map saved
+    s.rig_preset = "UNREAL"  # a preset the rig does not fit: no map saved
     assert retarget.MAP_PROPERTY not in obj and len(s.map_rows) == 0
     s.rig_preset = "MIXAMO"
     assert json.loads(obj[retarget.MAP_PROPERTY])["joints"]["LeftToeBase"] == "mixamorig:LeftToeBase"

@@ -76,7 +76,9 @@ def test_terrain_mesh_is_world_triangles_in_service_space(scene):
     plane = bpy.context.object
     plane.scale = (2.0, 1.0, 1.0)
     bpy.context.view_layer.update()
-    vertices, indices = installed_module("scene_read").terrain_triangles_cm(plane, bpy.context.evaluated_depsgraph_get())
+    vertices, indices = installed_module("scene_read").terrain_triangles_cm(
+        plane, bpy.context.evaluated_depsgraph_get()
+    )
     assert len(indices) == 6 and len(vertices) == 12
     xs, ys, zs = vertices[0::3], vertices[1::3], vertices[2::3]
     assert set(round(y, 4) for y in ys) == {50.0}  # Blender z 0.5 m -> service y 50 cm

@@ -25,7 +25,7 @@ ANGULAR_ATTRS = ("rotate", "jointOrient", "rotateAxis")
 
 @dataclasses.dataclass
 class Call:
-    api: str           # "cmds", "OpenMaya", "OpenMayaAnim"
+    api: str  # "cmds", "OpenMaya", "OpenMayaAnim"
     name: str
     args: tuple
     kwargs: dict
@@ -38,10 +38,10 @@ class Node:
     type: str
     parent: str | None = None
     attrs: dict = dataclasses.field(default_factory=dict)
-    cvs: list | None = None        # nurbsCurve: object-space control points (degree 1)
-    points: list | None = None     # mesh: object-space vertices
+    cvs: list | None = None  # nurbsCurve: object-space control points (degree 1)
+    points: list | None = None  # mesh: object-space vertices
     triangles: list | None = None  # mesh: [T,3] vertex indices
-    keys: list | None = None       # animCurve: [(frame_in_ui_time_unit, internal value)]
+    keys: list | None = None  # animCurve: [(frame_in_ui_time_unit, internal value)]
 
 
 def axis_matrix(axis: int, angle: float) -> np.ndarray:
@@ -145,8 +145,9 @@ class Scene:
     def add(self, type_: str, name: str, parent: str | None = None) -> Node:
         node = Node(self.unique_name(name), type_, self.resolve(parent).name if parent else None)
         if type_ in ("joint", "transform"):
-            node.attrs.update({"translate": [0.0, 0.0, 0.0], "rotate": [0.0, 0.0, 0.0], "rotateOrder": 0,
-                               "scale": [1.0, 1.0, 1.0]})
+            node.attrs.update(
+                {"translate": [0.0, 0.0, 0.0], "rotate": [0.0, 0.0, 0.0], "rotateOrder": 0, "scale": [1.0, 1.0, 1.0]}
+            )
         if type_ == "joint":
             node.attrs.update({"jointOrient": [0.0, 0.0, 0.0], "rotateAxis": [0.0, 0.0, 0.0]})
         if type_.startswith("animCurve"):
@@ -181,8 +182,8 @@ class Scene:
         node, attr = plug.split("|")[-1].split(".", 1)
         comp = None
         for base in ("translate", "rotate", "jointOrient", "rotateAxis", "scale"):
-            if attr.startswith(base) and attr[len(base):] in ("X", "Y", "Z"):
-                comp = "XYZ".index(attr[len(base):])
+            if attr.startswith(base) and attr[len(base) :] in ("X", "Y", "Z"):
+                comp = "XYZ".index(attr[len(base) :])
                 attr = base
         return node, attr, comp
 
@@ -272,8 +273,11 @@ class Scene:
 
     def anim_curves(self) -> dict[str, Node]:
         """Destination plug -> anim curve node, for every connected curve."""
-        return {dst: self.nodes[src.split(".")[0]] for dst, src in self.connections.items()
-                if self.nodes[src.split(".")[0]].type.startswith("animCurve")}
+        return {
+            dst: self.nodes[src.split(".")[0]]
+            for dst, src in self.connections.items()
+            if self.nodes[src.split(".")[0]].type.startswith("animCurve")
+        }
 
 
 SCENE = Scene()

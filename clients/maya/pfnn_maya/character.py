@@ -17,8 +17,10 @@ def create_skeleton(sk, units, name_prefix: str = "", parent: str | None = None)
     `units`: SceneUnits (the root's rest rotation is turned from service into Maya world axes). Returns the
     root joint's name."""
     if not parent and cmds.objExists(name_prefix + sk.names[0]):
-        raise UserError(f"a joint named '{name_prefix + sk.names[0]}' already exists: delete it, or enter a "
-                        f"name prefix for the new skeleton")
+        raise UserError(
+            f"a joint named '{name_prefix + sk.names[0]}' already exists: delete it, or enter a "
+            f"name prefix for the new skeleton"
+        )
     nodes = []
     with keys.undo_chunk("Create PFNN skeleton"):
         for j, name in enumerate(sk.names):

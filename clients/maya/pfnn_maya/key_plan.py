@@ -21,6 +21,7 @@ from .units import Space
 @dataclasses.dataclass(frozen=True)
 class Transform:
     """A rigid transform with uniform scale, world space, cm: `p_world = t + s * rotate(q, p_local)`."""
+
     rotation: tuple = IDENTITY
     translation_cm: tuple = (0.0, 0.0, 0.0)
     scale: float = 1.0
@@ -35,20 +36,22 @@ class Transform:
 class RigJoint:
     """One joint's attributes as read (API units: cm, radians); `parent` indexes `Rig.joints`, -1 for a
     joint whose parent is not a joint of the rig."""
-    node: str                   # the Maya node name (full path)
-    name: str                   # its short name, namespace included (`mixamorig:Hips`)
+
+    node: str  # the Maya node name (full path)
+    name: str  # its short name, namespace included (`mixamorig:Hips`)
     parent: int
     translate_cm: tuple
-    rotate: tuple               # Euler radians in `rotate_order`
-    rotate_order: int           # Maya's enum, 0 = xyz
-    joint_orient: tuple         # quaternion of `jointOrient`
-    rotate_axis: tuple          # quaternion of `rotateAxis`
+    rotate: tuple  # Euler radians in `rotate_order`
+    rotate_order: int  # Maya's enum, 0 = xyz
+    joint_orient: tuple  # quaternion of `jointOrient`
+    rotate_axis: tuple  # quaternion of `rotateAxis`
 
 
 @dataclasses.dataclass(frozen=True)
 class Rig:
     """The joints at and under the character root; `top_parents[i]` is the world transform of joint i's
     parent when that parent is not a joint of the rig (identity under the world)."""
+
     joints: tuple
     top_parents: dict
     space: Space
@@ -59,8 +62,7 @@ class Rig:
 
 
 def _local_rotation(joint: RigJoint, rotate=None):
-    r = rig_math.quat_from_euler(joint.rotate if rotate is None else rotate,
-                                 rig_math.ROTATE_ORDERS[joint.rotate_order])
+    r = rig_math.quat_from_euler(joint.rotate if rotate is None else rotate, rig_math.ROTATE_ORDERS[joint.rotate_order])
     return quat_mul(quat_mul(joint.joint_orient, r), joint.rotate_axis)
 
 
@@ -100,10 +102,13 @@ def rig_rest(rig: Rig, rest: dict | None = None) -> retarget.RigRest:
     for i, j in enumerate(rig.joints):
         if j.parent >= 0:
             kids.setdefault(j.parent, []).append(heads[i])
-    tails = tuple(tuple(sum(c[k] for c in kids[i]) / len(kids[i]) for k in range(3)) if i in kids else None
-                  for i in range(len(rig.joints)))
-    return retarget.RigRest(rig.names, tuple(j.parent for j in rig.joints),
-                            tuple(quat_mul(basis, q) for q in rot), heads, tails)
+    tails = tuple(
+        tuple(sum(c[k] for c in kids[i]) / len(kids[i]) for k in range(3)) if i in kids else None
+        for i in range(len(rig.joints))
+    )
+    return retarget.RigRest(
+        rig.names, tuple(j.parent for j in rig.joints), tuple(quat_mul(basis, q) for q in rot), heads, tails
+    )
 
 
 def rest_values(rig: Rig, indices) -> dict:
@@ -127,23 +132,30 @@ def pose_service_cm(sk, rig: Rig, joint_map: dict):
 @dataclasses.dataclass
 class Channel:
     node: str
-    attribute: str              # "translateX", "rotateY", ...
-    angular: bool               # radians (animCurveTA) or cm (animCurveTL)
-    values: list                # [F] internal units
+    attribute: str  # "translateX", "rotateY", ...
+    angular: bool  # radians (animCurveTA) or cm (animCurveTL)
+    values: list  # [F] internal units
 
 
 @dataclasses.dataclass
 class KeyPlan:
-    frames: list                # [F] scene frames (UI time unit)
-    channels: list              # [Channel]
+    frames: list  # [F] scene frames (UI time unit)
+    channels: list  # [Channel]
 
     @property
     def key_count(self) -> int:
         return len(self.frames) * len(self.channels)
 
 
-def key_plan(solver: retarget.Retarget, frames: retarget.RetargetFrames, rig: Rig, result, start_frame: float,
-             scene_fps: float, rest: dict | None = None) -> KeyPlan:
+def key_plan(
+    solver: retarget.Retarget,
+    frames: retarget.RetargetFrames,
+    rig: Rig,
+    result,
+    start_frame: float,
+    scene_fps: float,
+    rest: dict | None = None,
+) -> KeyPlan:
     """Key channels for `frames` (solved by `solver` from `result`) on `rig`: the hips joint's `translate`
     (parent space) and every keyed joint's `rotate`, as `inverse(jointOrient) * local * inverse(rotateAxis)`
     in its own rotate order, Euler-continuous. Result frames at `result.fps` land on scene frames

@@ -81,12 +81,12 @@ def apply_plan(plan, units, progress: Progress | None = None) -> int:
             cmds.delete(old)
         ui = units.angle_rad if ch.angular else units.linear_cm
         cmds.setAttr(plug, ch.values[0] / ui)
-        curve = cmds.createNode("animCurveTA" if ch.angular else "animCurveTL",
-                                name=f"{ch.node.split('|')[-1]}_{ch.attribute}")
+        curve = cmds.createNode(
+            "animCurveTA" if ch.angular else "animCurveTL", name=f"{ch.node.split('|')[-1]}_{ch.attribute}"
+        )
         cmds.connectAttr(curve + ".output", plug)
         fn = oma.MFnAnimCurve(_anim_curve_object(curve))
-        fn.addKeys(times, om.MDoubleArray(ch.values), oma.MFnAnimCurve.kTangentAuto,
-                   oma.MFnAnimCurve.kTangentAuto)
+        fn.addKeys(times, om.MDoubleArray(ch.values), oma.MFnAnimCurve.kTangentAuto, oma.MFnAnimCurve.kTangentAuto)
     return plan.key_count
 
 

@@ -12,8 +12,8 @@ import math
 from maya import cmds
 from maya.api import OpenMaya as om
 
-from pfnn_locomotion.client.rotations import quat_from_matrix3
 from pfnn_locomotion.client.retarget import MAYA_MAP_ATTRIBUTE
+from pfnn_locomotion.client.rotations import quat_from_matrix3
 
 from . import rig_math
 from .errors import UserError
@@ -23,19 +23,21 @@ from .units import Space, angle_unit_rad, linear_unit_cm, time_unit_fps
 
 @dataclasses.dataclass(frozen=True)
 class SceneUnits:
-    linear_cm: float     # cm per scene linear unit
-    angle_rad: float     # radians per scene angular unit
-    fps: float           # scene frames per second
+    linear_cm: float  # cm per scene linear unit
+    angle_rad: float  # radians per scene angular unit
+    fps: float  # scene frames per second
     space: Space
     playback_start: float
 
 
 def read_units() -> SceneUnits:
-    return SceneUnits(linear_unit_cm(cmds.currentUnit(query=True, linear=True)),
-                      angle_unit_rad(cmds.currentUnit(query=True, angle=True)),
-                      time_unit_fps(cmds.currentUnit(query=True, time=True)),
-                      Space(cmds.upAxis(query=True, axis=True)),
-                      float(cmds.playbackOptions(query=True, minTime=True)))
+    return SceneUnits(
+        linear_unit_cm(cmds.currentUnit(query=True, linear=True)),
+        angle_unit_rad(cmds.currentUnit(query=True, angle=True)),
+        time_unit_fps(cmds.currentUnit(query=True, time=True)),
+        Space(cmds.upAxis(query=True, axis=True)),
+        float(cmds.playbackOptions(query=True, minTime=True)),
+    )
 
 
 def _dag_path(name: str):
@@ -52,8 +54,10 @@ def _world_transform(matrix) -> Transform:
     rows = [[matrix[4 * r + c] for c in range(3)] for r in range(3)]
     scales = [math.sqrt(sum(v * v for v in row)) for row in rows]
     if min(scales) < 1e-9 or max(scales) - min(scales) > 1e-4 * max(scales):
-        raise UserError("the character root's parent has a non-uniform or zero scale: freeze its "
-                        "transformations (Modify > Freeze Transformations) or move the skeleton out of it")
+        raise UserError(
+            "the character root's parent has a non-uniform or zero scale: freeze its "
+            "transformations (Modify > Freeze Transformations) or move the skeleton out of it"
+        )
     s = scales[0]
     # Row-vector rows are the images of the axes: the column-vector matrix is their transpose.
     col = [[rows[c][r] / s for c in range(3)] for r in range(3)]
@@ -64,8 +68,10 @@ def read_rig(root: str, units: SceneUnits) -> Rig:
     """The joints at and under `root` (a joint or a group) with their attributes in API units, and the
     world transforms of the top joints' parents."""
     if not root or not cmds.objExists(root):
-        raise UserError(f"character root '{root}' does not exist: select the skeleton's root joint (or "
-                        f"its group) and press '<' next to Character root")
+        raise UserError(
+            f"character root '{root}' does not exist: select the skeleton's root joint (or "
+            f"its group) and press '<' next to Character root"
+        )
     nodes = [cmds.ls(root, long=True)[0]] if cmds.nodeType(root) == "joint" else []
     nodes += cmds.listRelatives(root, allDescendents=True, type="joint", fullPath=True) or []
     if not nodes:
@@ -80,10 +86,18 @@ def read_rig(root: str, units: SceneUnits) -> Rig:
         order = int(cmds.getAttr(node + ".rotateOrder"))
         jo = [a * units.angle_rad for a in cmds.getAttr(node + ".jointOrient")[0]]
         ra = [a * units.angle_rad for a in cmds.getAttr(node + ".rotateAxis")[0]]
-        joints.append(RigJoint(node, node.split("|")[-1], p,
-                               tuple(v * units.linear_cm for v in cmds.getAttr(node + ".translate")[0]),
-                               tuple(a * units.angle_rad for a in cmds.getAttr(node + ".rotate")[0]), order,
-                               rig_math.quat_from_euler(jo), rig_math.quat_from_euler(ra)))
+        joints.append(
+            RigJoint(
+                node,
+                node.split("|")[-1],
+                p,
+                tuple(v * units.linear_cm for v in cmds.getAttr(node + ".translate")[0]),
+                tuple(a * units.angle_rad for a in cmds.getAttr(node + ".rotate")[0]),
+                order,
+                rig_math.quat_from_euler(jo),
+                rig_math.quat_from_euler(ra),
+            )
+        )
     return Rig(tuple(joints), top_parents, units.space)
 
 
@@ -101,7 +115,9 @@ def _shape(name: str, kind: str, what: str) -> str:
         return name
     shapes = cmds.listRelatives(name, shapes=True, type=kind, fullPath=True) or []
     if not shapes:
-        raise UserError(f"{what} '{name}' is not a {kind}: pick a {'NURBS curve' if kind == 'nurbsCurve' else 'polygon mesh'}")
+        raise UserError(
+            f"{what} '{name}' is not a {kind}: pick a {'NURBS curve' if kind == 'nurbsCurve' else 'polygon mesh'}"
+        )
     return shapes[0]
 
 

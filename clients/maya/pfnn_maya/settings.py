@@ -25,13 +25,13 @@ class Settings:
     token: str = ""
     character_root: str = ""
     path_curve: str = ""
-    terrain_mesh: str = ""                  # empty: flat ground at height 0
+    terrain_mesh: str = ""  # empty: flat ground at height 0
     gait_rows: list = dataclasses.field(default_factory=lambda: ["walk 0"])
-    mode: str = "constant"                  # a contract.MODES name
+    mode: str = "constant"  # a contract.MODES name
     foot_ik: bool = True
-    start_frame: float | None = None        # None: the playback range's start
-    fps: int = 0                            # output frame rate; 0: the scene's
-    rig_preset: str = "auto"                # joint map preset when the root stores none (auto: detect)
+    start_frame: float | None = None  # None: the playback range's start
+    fps: int = 0  # output frame rate; 0: the scene's
+    rig_preset: str = "auto"  # joint map preset when the root stores none (auto: detect)
 
 
 def parse_gait_row(row: str, index: int = 0) -> GaitMark:
@@ -50,8 +50,9 @@ def parse_gait_row(row: str, index: int = 0) -> GaitMark:
         speed = float(parts[2]) if len(parts) > 2 else 1.0
         stand = float(parts[3]) if len(parts) > 3 else 0.0
     except ValueError:
-        raise UserError(f"{where}: write '<gait> <start>[%] [speed] [stand seconds]' with numbers, "
-                        f"e.g. 'jog 40% 1.2'") from None
+        raise UserError(
+            f"{where}: write '<gait> <start>[%] [speed] [stand seconds]' with numbers, e.g. 'jog 40% 1.2'"
+        ) from None
     if len(parts) > 4:
         raise UserError(f"{where}: too many values; the form is '<gait> <start>[%] [speed] [stand seconds]'")
     if start < 0 or (percent and start > 100):
@@ -64,8 +65,9 @@ def parse_gait_row(row: str, index: int = 0) -> GaitMark:
     return GaitMark(gait, start, percent, speed, stand)
 
 
-def format_gait_row(gait: str, start: float, percent: bool = False, speed: float = 1.0,
-                    stand_seconds: float = 0.0) -> str:
+def format_gait_row(
+    gait: str, start: float, percent: bool = False, speed: float = 1.0, stand_seconds: float = 0.0
+) -> str:
     row = f"{gait.lower()} {start:g}{'%' if percent else ''}"
     if speed != 1.0 or stand_seconds:
         row += f" {speed:g}"
@@ -81,13 +83,15 @@ def validate(settings: Settings) -> None:
     if settings.mode not in contract.MODES:
         raise UserError(f"Mode '{settings.mode}' is not one of {', '.join(contract.MODES)}")
     if settings.fps and settings.fps not in contract.OUTPUT_FPS:
-        raise UserError(f"Fps {settings.fps} is not supported: use 0 (the scene's) or one of "
-                        f"{', '.join(map(str, contract.OUTPUT_FPS))}")
+        raise UserError(
+            f"Fps {settings.fps} is not supported: use 0 (the scene's) or one of "
+            f"{', '.join(map(str, contract.OUTPUT_FPS))}"
+        )
     if settings.rig_preset != "auto" and settings.rig_preset not in RIG_PRESETS:
         raise UserError(f"Rig preset '{settings.rig_preset}' is not one of auto, {', '.join(RIG_PRESETS)}")
     if not settings.character_root:
-        raise UserError("Character root is empty: select the skeleton's root joint and press '<', or "
-                        "press 'Create PFNN skeleton'")
+        raise UserError(
+            "Character root is empty: select the skeleton's root joint and press '<', or press 'Create PFNN skeleton'"
+        )
     if not settings.path_curve:
-        raise UserError("Path curve is empty: draw a NURBS curve from the character's feet, select it and "
-                        "press '<'")
+        raise UserError("Path curve is empty: draw a NURBS curve from the character's feet, select it and press '<'")

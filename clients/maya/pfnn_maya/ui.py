@@ -15,10 +15,21 @@ from .settings import RIG_PRESETS, Settings, parse_gait_row
 WINDOW = "pfnnLocomotionWindow"
 MENU = "pfnnLocomotionMenu"
 C = {  # control names
-    "server": "pfnnServer", "token": "pfnnToken", "root": "pfnnRoot", "curve": "pfnnCurve",
-    "terrain": "pfnnTerrain", "gaits": "pfnnGaits", "gait_row": "pfnnGaitRow", "mode": "pfnnMode",
-    "foot_ik": "pfnnFootIk", "start": "pfnnStartFrame", "fps": "pfnnFps", "status": "pfnnStatus",
-    "preset": "pfnnRigPreset", "map": "pfnnJointMapList", "map_row": "pfnnMapRow",
+    "server": "pfnnServer",
+    "token": "pfnnToken",
+    "root": "pfnnRoot",
+    "curve": "pfnnCurve",
+    "terrain": "pfnnTerrain",
+    "gaits": "pfnnGaits",
+    "gait_row": "pfnnGaitRow",
+    "mode": "pfnnMode",
+    "foot_ik": "pfnnFootIk",
+    "start": "pfnnStartFrame",
+    "fps": "pfnnFps",
+    "status": "pfnnStatus",
+    "preset": "pfnnRigPreset",
+    "map": "pfnnJointMapList",
+    "map_row": "pfnnMapRow",
 }
 SCENE_FPS = "scene"
 
@@ -27,6 +38,7 @@ def _pick(field: str):
     def pick(*_):
         sel = cmds.ls(selection=True, long=True) or []
         cmds.textFieldButtonGrp(C[field], edit=True, text=sel[0] if sel else "")
+
     return pick
 
 
@@ -115,8 +127,10 @@ def on_generate(*_):
         _status("nothing changed: " + str(err).split(":")[0])
         show_error(str(err))
         return
-    text = (f"keyed {outcome.frames} frames ({outcome.first_frame:g}-{outcome.last_frame:g}) at "
-            f"{outcome.fps} fps, {outcome.keys} keys ({outcome.preset} joint map); Ctrl+Z undoes it")
+    text = (
+        f"keyed {outcome.frames} frames ({outcome.first_frame:g}-{outcome.last_frame:g}) at "
+        f"{outcome.fps} fps, {outcome.keys} keys ({outcome.preset} joint map); Ctrl+Z undoes it"
+    )
     if outcome.warnings:
         text += "; server: " + "; ".join(outcome.warnings)
     _status(text)
@@ -138,8 +152,11 @@ def show(settings: Settings | None = None) -> str:
     cmds.setParent("..")
     cmds.frameLayout(label="Scene", collapsable=False, marginWidth=6)
     cmds.columnLayout(adjustableColumn=True)
-    for field, label, value in (("root", "Character root", s.character_root), ("curve", "Path curve", s.path_curve),
-                                ("terrain", "Terrain mesh (optional)", s.terrain_mesh)):
+    for field, label, value in (
+        ("root", "Character root", s.character_root),
+        ("curve", "Path curve", s.path_curve),
+        ("terrain", "Terrain mesh (optional)", s.terrain_mesh),
+    ):
         cmds.textFieldButtonGrp(C[field], label=label, text=value, buttonLabel="<", buttonCommand=_pick(field))
     cmds.button(label="Create PFNN skeleton", command=on_create_skeleton)
     cmds.setParent("..")
@@ -152,15 +169,17 @@ def show(settings: Settings | None = None) -> str:
     cmds.optionMenuGrp(C["preset"], edit=True, value=s.rig_preset)
     cmds.button(label="Detect joint map", command=on_detect_map)
     cmds.textScrollList(C["map"], numberOfRows=6, append=[])
-    cmds.textFieldButtonGrp(C["map_row"], label="Set joint", text="LeftToeBase=", buttonLabel="Set",
-                            buttonCommand=on_set_map_row)
+    cmds.textFieldButtonGrp(
+        C["map_row"], label="Set joint", text="LeftToeBase=", buttonLabel="Set", buttonCommand=on_set_map_row
+    )
     cmds.setParent("..")
     cmds.setParent("..")
     cmds.frameLayout(label="Gaits along the path: <gait> <start>[%] [speed] [stand seconds]", marginWidth=6)
     cmds.columnLayout(adjustableColumn=True)
     cmds.textScrollList(C["gaits"], numberOfRows=5, allowMultiSelection=True, append=list(s.gait_rows))
-    cmds.textFieldButtonGrp(C["gait_row"], label="Add row", text="jog 50%", buttonLabel="Add",
-                            buttonCommand=_add_gait_row)
+    cmds.textFieldButtonGrp(
+        C["gait_row"], label="Add row", text="jog 50%", buttonLabel="Add", buttonCommand=_add_gait_row
+    )
     cmds.button(label="Remove selected rows", command=_remove_gait_row)
     cmds.text(label="gaits: " + ", ".join(contract.GAITS), align="left")
     cmds.setParent("..")

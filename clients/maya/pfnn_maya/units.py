@@ -15,13 +15,35 @@ from pfnn_locomotion.client.rotations import IDENTITY
 
 from .errors import UserError
 
-LINEAR_UNIT_CM = {"mm": 0.1, "cm": 1.0, "m": 100.0, "km": 100000.0, "in": 2.54, "ft": 30.48,
-                  "yd": 91.44, "mi": 160934.4}
+LINEAR_UNIT_CM = {
+    "mm": 0.1,
+    "cm": 1.0,
+    "m": 100.0,
+    "km": 100000.0,
+    "in": 2.54,
+    "ft": 30.48,
+    "yd": 91.44,
+    "mi": 160934.4,
+}
 
-TIME_UNIT_FPS = {"game": 15.0, "film": 24.0, "pal": 25.0, "ntsc": 30.0, "show": 48.0, "palf": 50.0,
-                 "ntscf": 60.0, "millisec": 1000.0, "sec": 1.0, "min": 1.0 / 60.0, "hour": 1.0 / 3600.0,
-                 "23.976fps": 24000 / 1001, "29.97fps": 30000 / 1001, "29.97df": 30000 / 1001,
-                 "47.952fps": 48000 / 1001, "59.94fps": 60000 / 1001}
+TIME_UNIT_FPS = {
+    "game": 15.0,
+    "film": 24.0,
+    "pal": 25.0,
+    "ntsc": 30.0,
+    "show": 48.0,
+    "palf": 50.0,
+    "ntscf": 60.0,
+    "millisec": 1000.0,
+    "sec": 1.0,
+    "min": 1.0 / 60.0,
+    "hour": 1.0 / 3600.0,
+    "23.976fps": 24000 / 1001,
+    "29.97fps": 30000 / 1001,
+    "29.97df": 30000 / 1001,
+    "47.952fps": 48000 / 1001,
+    "59.94fps": 60000 / 1001,
+}
 
 
 def linear_unit_cm(unit: str) -> float:
@@ -29,8 +51,10 @@ def linear_unit_cm(unit: str) -> float:
     try:
         return LINEAR_UNIT_CM[unit]
     except KeyError:
-        raise UserError(f"the scene's linear unit '{unit}' is not supported: set Preferences > Settings > "
-                        f"Working Units > Linear to one of {', '.join(LINEAR_UNIT_CM)}") from None
+        raise UserError(
+            f"the scene's linear unit '{unit}' is not supported: set Preferences > Settings > "
+            f"Working Units > Linear to one of {', '.join(LINEAR_UNIT_CM)}"
+        ) from None
 
 
 def time_unit_fps(unit: str) -> float:
@@ -40,8 +64,10 @@ def time_unit_fps(unit: str) -> float:
     m = re.fullmatch(r"(\d+(?:\.\d+)?)fps", unit)
     if m:
         return float(m.group(1))
-    raise UserError(f"the scene's time unit '{unit}' is not supported: set Working Units > Time to a "
-                    f"frame rate such as film (24 fps) or ntsc (30 fps)")
+    raise UserError(
+        f"the scene's time unit '{unit}' is not supported: set Working Units > Time to a "
+        f"frame rate such as film (24 fps) or ntsc (30 fps)"
+    )
 
 
 def angle_unit_rad(unit: str) -> float:

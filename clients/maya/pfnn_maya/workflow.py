@@ -9,8 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from pfnn_locomotion.client import LocomotionClient, RemoteError
-from pfnn_locomotion.client import request_build, retarget
+from pfnn_locomotion.client import LocomotionClient, RemoteError, request_build, retarget
 from pfnn_locomotion.client.errors import explain_error
 from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.proto import locomotion_pb2 as pb
@@ -20,14 +19,15 @@ from . import key_plan, keys, scene_read
 from .errors import UserError
 from .settings import Settings, parse_gait_row, validate
 
-PATH_SPACING_CM = 5.0        # curve sampling step; the service resamples anyway
-CALL_TIMEOUT_S = 15.0        # skeleton, server info, terrain upload
+PATH_SPACING_CM = 5.0  # curve sampling step; the service resamples anyway
+CALL_TIMEOUT_S = 15.0  # skeleton, server info, terrain upload
 ANIMATE_TIMEOUT_S = 900.0
 
 
 @dataclasses.dataclass
 class Outcome:
     """What a generate run did, for the status line and the tests."""
+
     frames: int
     first_frame: float
     last_frame: float
@@ -36,9 +36,9 @@ class Outcome:
     fps: int
     path_length_cm: float
     warnings: list
-    result: object           # the CharacterResult
-    preset: str = ""         # the joint map's preset
-    solved: object = None    # retarget.RetargetFrames: the rig's solved joint heads per frame
+    result: object  # the CharacterResult
+    preset: str = ""  # the joint map's preset
+    solved: object = None  # retarget.RetargetFrames: the rig's solved joint heads per frame
 
 
 SETTINGS_HINT = "the Server and Token fields of the PFNN window"
@@ -74,8 +74,10 @@ def _terrain(settings, units, limits):
     points, indices = scene_read.mesh_triangles(settings.terrain_mesh)
     triangles = len(indices) // 3
     if limits.max_mesh_triangles and triangles > limits.max_mesh_triangles:
-        raise UserError(f"terrain mesh '{settings.terrain_mesh}' has {triangles} triangles, the server takes at "
-                        f"most {limits.max_mesh_triangles}: reduce it (Mesh > Reduce) or use a proxy")
+        raise UserError(
+            f"terrain mesh '{settings.terrain_mesh}' has {triangles} triangles, the server takes at "
+            f"most {limits.max_mesh_triangles}: reduce it (Mesh > Reduce) or use a proxy"
+        )
     if not triangles:
         raise UserError(f"terrain mesh '{settings.terrain_mesh}' has no faces: pick a polygon mesh")
     flat = []
@@ -87,10 +89,11 @@ def _terrain(settings, units, limits):
 @dataclasses.dataclass
 class Character:
     """The rig to animate with its joint map, rest pose and retargeting constants."""
+
     rig: key_plan.Rig
     joint_map: dict
     preset: str
-    rest: dict                   # {joint name: [tx, ty, tz, rx, ry, rz]} rest values of the keyed joints
+    rest: dict  # {joint name: [tx, ty, tz, rx, ry, rz]} rest values of the keyed joints
     solver: retarget.Retarget
 
     def map_json(self) -> str:
@@ -106,8 +109,9 @@ def read_character(settings: Settings, sk, units, use_stored: bool = True) -> Ch
     text = scene_read.read_map_attribute(settings.character_root) if use_stored else None
     try:
         stored = retarget.map_from_json(text, f"the joint map on '{root}'") if text else None
-        joint_map, preset = retarget.choose_map(sk.names, rig.names, settings.rig_preset, stored,
-                                                f"the skeleton under '{root}'")
+        joint_map, preset = retarget.choose_map(
+            sk.names, rig.names, settings.rig_preset, stored, f"the skeleton under '{root}'"
+        )
         rest = dict(stored.get("rest") or {}) if stored else {}
         solver = retarget.Retarget(sk, key_plan.rig_rest(rig, rest), joint_map, f"the skeleton under '{root}'")
     except ValueError as err:
@@ -140,19 +144,23 @@ def set_map_entry(settings: Settings, joint: str, bone: str) -> list:
     else:
         joint_map.pop(joint, None)
     try:
-        retarget.check_map(joint_map, sk.names, character.rig.names,
-                           f"the skeleton under '{settings.character_root.split('|')[-1]}'")
+        retarget.check_map(
+            joint_map, sk.names, character.rig.names, f"the skeleton under '{settings.character_root.split('|')[-1]}'"
+        )
     except ValueError as err:
         raise UserError(str(err)) from None
     with keys.undo_chunk("PFNN joint map"):
-        keys.write_map_attribute(settings.character_root,
-                                      retarget.map_to_json(joint_map, "custom", rest=character.rest))
+        keys.write_map_attribute(
+            settings.character_root, retarget.map_to_json(joint_map, "custom", rest=character.rest)
+        )
     return map_rows(joint_map, sk.names)
 
 
 def map_rows(joint_map: dict, joint_names) -> list:
-    return [f"{j}{' *' if req else ''} -> {b or '(unmapped)'}"
-            for j, b, req in retarget.mapping_rows(joint_map, joint_names)]
+    return [
+        f"{j}{' *' if req else ''} -> {b or '(unmapped)'}"
+        for j, b, req in retarget.mapping_rows(joint_map, joint_names)
+    ]
 
 
 def build_request(settings: Settings, sk, info, units):
@@ -172,21 +180,32 @@ def build_request(settings: Settings, sk, info, units):
         if not mark.percent:
             mark.start *= units.linear_cm
             if mark.start > length + 1e-3:
-                raise UserError(f"gait row {i + 1} ('{row}') starts at {mark.start / units.linear_cm:g}, past the "
-                                f"path's end at {length / units.linear_cm:.4g} (scene units): lower it or use %")
+                raise UserError(
+                    f"gait row {i + 1} ('{row}') starts at {mark.start / units.linear_cm:g}, past the "
+                    f"path's end at {length / units.linear_cm:.4g} (scene units): lower it or use %"
+                )
         marks.append(mark)
     allowed_fps = request_build.output_fps(info)
     fps = settings.fps or int(round(units.fps))
     if not settings.fps and (abs(fps - units.fps) > 1e-3 or fps not in allowed_fps):
-        raise UserError(f"the scene runs at {units.fps:.4g} fps, which the service cannot produce: set Fps to one "
-                        f"of {', '.join(map(str, allowed_fps))} (keys are spread to fit)")
+        raise UserError(
+            f"the scene runs at {units.fps:.4g} fps, which the service cannot produce: set Fps to one "
+            f"of {', '.join(map(str, allowed_fps))} (keys are spread to fit)"
+        )
     try:
         request = request_build.build_animate_request(
-            pb, path_xz, marks, character_id=settings.character_root.split("|")[-1], output_fps=fps,
-            mode=settings.mode, foot_ik=settings.foot_ik,
+            pb,
+            path_xz,
+            marks,
+            character_id=settings.character_root.split("|")[-1],
+            output_fps=fps,
+            mode=settings.mode,
+            foot_ik=settings.foot_ik,
             joint_positions_cm=key_plan.pose_service_cm(sk, character.rig, character.joint_map),
-            scale=character.solver.scale, terrain=_terrain(settings, units, info.limits),
-            allowed_fps=allowed_fps)
+            scale=character.solver.scale,
+            terrain=_terrain(settings, units, info.limits),
+            allowed_fps=allowed_fps,
+        )
     except ValueError as err:
         raise UserError(str(err)) from None
     return request, character, length
@@ -212,29 +231,45 @@ def generate(settings: Settings) -> Outcome:
 
                 def on_progress(p):
                     total = max(p.frames_total, 1)
-                    progress.update(0.8 * p.frames_done / total, f"generating frame {p.frames_done}/{total} "
-                                                                 f"(Esc cancels)")
+                    progress.update(
+                        0.8 * p.frames_done / total, f"generating frame {p.frames_done}/{total} (Esc cancels)"
+                    )
 
-                response = client.animate(request, progress=on_progress, cancel=progress.cancelled,
-                                          timeout=ANIMATE_TIMEOUT_S)
+                response = client.animate(
+                    request, progress=on_progress, cancel=progress.cancelled, timeout=ANIMATE_TIMEOUT_S
+                )
             except RemoteError as err:
                 raise UserError(explain(err, settings.server)) from None
         result = response.characters[0]
         try:
             frames = character.solver.solve(result)
         except ValueError as err:
-            raise UserError(f"the server sent an incomplete result ({err}): run again, and report it if it "
-                            "repeats") from None
+            raise UserError(
+                f"the server sent an incomplete result ({err}): run again, and report it if it repeats"
+            ) from None
         plan = key_plan.key_plan(character.solver, frames, character.rig, result, start, units.fps, character.rest)
         try:
             with keys.undo_chunk():
                 keys.write_map_attribute(settings.character_root, character.map_json())
                 n_keys = keys.apply_plan(plan, units, progress)
         except RuntimeError as err:  # Maya refused a change (a locked or referenced attribute)
-            raise UserError(f"Maya refused to key the character ({err}); the scene was restored: unlock or "
-                            f"disconnect the character's translate/rotate attributes and run again") from None
+            raise UserError(
+                f"Maya refused to key the character ({err}); the scene was restored: unlock or "
+                f"disconnect the character's translate/rotate attributes and run again"
+            ) from None
     finally:
         progress.close()
     keys.set_playback_to_cover(plan.frames[0], plan.frames[-1])
-    return Outcome(int(result.frame_count), plan.frames[0], plan.frames[-1], n_keys, len(plan.channels),
-                   int(result.fps), length, list(result.warnings), result, character.preset, frames)
+    return Outcome(
+        int(result.frame_count),
+        plan.frames[0],
+        plan.frames[-1],
+        n_keys,
+        len(plan.channels),
+        int(result.fps),
+        length,
+        list(result.warnings),
+        result,
+        character.preset,
+        frames,
+    )

@@ -9,7 +9,7 @@ metres, 1 for Maya's API centimetres). Points are 3-tuples; flat lists are `[N*3
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from collections.abc import Sequence
 
 CM_PER_M = 100.0
 

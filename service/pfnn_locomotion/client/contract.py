@@ -30,8 +30,15 @@ USER_SPEED_SCALE_RANGE = (0.5, 1.5)
 
 # The per-frame array fields of a CharacterResult and their values per frame (stream chunks are
 # slices of these; the client joins them).
-FRAME_FIELDS = {"root_position_cm": 3, "root_yaw_rad": 1, "joint_positions_cm": 93, "joint_rotations": 124,
-                "contacts": 4, "phase_rad": 1, "path_distance_cm": 1}
+FRAME_FIELDS = {
+    "root_position_cm": 3,
+    "root_yaw_rad": 1,
+    "joint_positions_cm": 93,
+    "joint_rotations": 124,
+    "contacts": 4,
+    "phase_rad": 1,
+    "path_distance_cm": 1,
+}
 
 # Trailing metadata key of a refusal that waiting would cure (RESOURCE_EXHAUSTED, UNAVAILABLE while loading).
 RETRY_AFTER_KEY = "retry-after-ms"
@@ -58,22 +65,32 @@ def field_label(field: str, single_character: bool = True) -> str:
     return label.replace(".", ": ", 1) if "." in label else label or "request"
 
 
-def explain(code: str | None, details: str, target: str, field: str = "", settings_hint: str = "the settings",
-            single_character: bool = True) -> str:
+def explain(
+    code: str | None,
+    details: str,
+    target: str,
+    field: str = "",
+    settings_hint: str = "the settings",
+    single_character: bool = True,
+) -> str:
     """What went wrong and what to do, for the artist. `code` is the grpc status name (None for a local
     error), `field` the offending request field from the status details (errors as data: the server's
     `google.rpc.BadRequest`), `settings_hint` where this DCC keeps the server address and token."""
     if code == "UNAVAILABLE":
         port = target.rpartition(":")[2]
-        return (f"No PFNN server answers at {target}: start one with 'pfnn-locomotion serve --port {port}', "
-                f"or correct the server address in {settings_hint}. The scene is unchanged")
+        return (
+            f"No PFNN server answers at {target}: start one with 'pfnn-locomotion serve --port {port}', "
+            f"or correct the server address in {settings_hint}. The scene is unchanged"
+        )
     if code in ("UNAUTHENTICATED", "PERMISSION_DENIED"):
-        return (f"The server at {target} refused the token ({details}): set the server's token in "
-                f"{settings_hint}. The scene is unchanged")
+        return (
+            f"The server at {target} refused the token ({details}): set the server's token in "
+            f"{settings_hint}. The scene is unchanged"
+        )
     if code in ("INVALID_ARGUMENT", "FAILED_PRECONDITION", "OUT_OF_RANGE"):
         if field:
             prefix = field + ": "
-            reason = details[len(prefix):] if details.startswith(prefix) else details
+            reason = details[len(prefix) :] if details.startswith(prefix) else details
             return f"The server rejected {field_label(field, single_character)}: {reason}. The scene is unchanged"
         return f"The server rejected the scene: {details}. The scene is unchanged"
     if code == "RESOURCE_EXHAUSTED":

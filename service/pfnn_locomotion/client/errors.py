@@ -14,5 +14,10 @@ def explain_error(err: BaseException, target: str, settings_hint: str) -> str:
     code = getattr(err, "code", None)
     if code is None:
         return contract.explain(None, str(err) or type(err).__name__, target, settings_hint=settings_hint)
-    return contract.explain(code, getattr(err, "details", "") or str(err), target,
-                            field=getattr(err, "field", "") or "", settings_hint=settings_hint)
+    return contract.explain(
+        code,
+        getattr(err, "details", "") or str(err),
+        target,
+        field=getattr(err, "field", "") or "",
+        settings_hint=settings_hint,
+    )

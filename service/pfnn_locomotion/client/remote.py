@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Callable, Iterator
 
 import grpc
 
-from .contract import FRAME_FIELDS, RETRY_AFTER_KEY
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
-
+from .contract import FRAME_FIELDS, RETRY_AFTER_KEY
 
 CHUNK_BYTES = 1 << 20
 MAX_MESSAGE_BYTES = 256 * 1024 * 1024
@@ -39,7 +38,7 @@ class RemoteError(RuntimeError):
         self.field = field
 
     @classmethod
-    def of(cls, err: grpc.RpcError) -> "RemoteError":
+    def of(cls, err: grpc.RpcError) -> RemoteError:
         return cls(err.code().name, err.details() or "", _retry_after_ms(err), _bad_request_field(err))
 
 
@@ -123,17 +122,27 @@ class LocomotionClient:
     retries: attempts after the first on UNAVAILABLE / busy.
     """
 
-    def __init__(self, target: str, token: str | None = None, tls: bool | str | bytes | None = None, *,
-                 server_name: str | None = None, timeout: float | None = None, retries: int = 4,
-                 backoff_s: float = 0.25):
+    def __init__(
+        self,
+        target: str,
+        token: str | None = None,
+        tls: bool | str | bytes | None = None,
+        *,
+        server_name: str | None = None,
+        timeout: float | None = None,
+        retries: int = 4,
+        backoff_s: float = 0.25,
+    ):
         self.target = target
         self.timeout = timeout
         self.retries = retries
         self.backoff_s = backoff_s
         token = token if token is not None else os.environ.get("PFNN_TOKEN")
         self._metadata = (("authorization", f"Bearer {token}"),) if token else ()
-        options = [("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
-                   ("grpc.max_send_message_length", MAX_MESSAGE_BYTES)]
+        options = [
+            ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
+            ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
+        ]
         if server_name:
             options.append(("grpc.ssl_target_name_override", server_name))
         if tls:
@@ -142,8 +151,7 @@ class LocomotionClient:
                 roots = tls
             elif isinstance(tls, (str, os.PathLike)):
                 roots = Path(tls).read_bytes()
-            self._channel = grpc.secure_channel(target, grpc.ssl_channel_credentials(root_certificates=roots),
-                                                options)
+            self._channel = grpc.secure_channel(target, grpc.ssl_channel_credentials(root_certificates=roots), options)
         else:
             self._channel = grpc.insecure_channel(target, options)
         self._stub = pb_grpc.LocomotionStub(self._channel)
@@ -178,7 +186,7 @@ class LocomotionClient:
                 busy = code == grpc.StatusCode.RESOURCE_EXHAUSTED and hint is not None
                 if n == self.retries or not (code == grpc.StatusCode.UNAVAILABLE or busy):
                     raise RemoteError.of(err) from None
-                time.sleep(min(hint / 1000, 10.0) if busy else self.backoff_s * 2 ** n)
+                time.sleep(min(hint / 1000, 10.0) if busy else self.backoff_s * 2**n)
         raise AssertionError("unreachable")
 
     # --- RPCs ---------------------------------------------------------------------------------------------
@@ -188,7 +196,8 @@ class LocomotionClient:
 
         try:
             reply = health_pb2_grpc.HealthStub(self._channel).Check(
-                health_pb2.HealthCheckRequest(service=service), timeout=timeout, metadata=self._metadata)
+                health_pb2.HealthCheckRequest(service=service), timeout=timeout, metadata=self._metadata
+            )
         except grpc.RpcError as err:
             raise RemoteError.of(err) from None
         return health_pb2.HealthCheckResponse.ServingStatus.Name(reply.status)
@@ -208,13 +217,18 @@ class LocomotionClient:
         raise RemoteError("DEADLINE_EXCEEDED", f"{self.target} not SERVING after {timeout:.0f} s ({last})")
 
     def skeleton(self, timeout: float | None = None) -> pb.Skeleton:
-        return self._call(lambda: self._stub.GetSkeleton(pb.GetSkeletonRequest(), timeout=self._timeout(timeout),
-                                                         metadata=self._metadata))
+        return self._call(
+            lambda: self._stub.GetSkeleton(
+                pb.GetSkeletonRequest(), timeout=self._timeout(timeout), metadata=self._metadata
+            )
+        )
 
     def server_info(self, timeout: float | None = None) -> pb.ServerInfo:
-        return self._call(lambda: self._stub.GetServerInfo(pb.GetServerInfoRequest(),
-                                                           timeout=self._timeout(timeout),
-                                                           metadata=self._metadata))
+        return self._call(
+            lambda: self._stub.GetServerInfo(
+                pb.GetServerInfoRequest(), timeout=self._timeout(timeout), metadata=self._metadata
+            )
+        )
 
     def put_terrain(self, terrain: pb.Terrain, timeout: float | None = None) -> pb.TerrainRef:
         """Upload `terrain` (flat, heightfield or mesh) in chunks; returns its content-addressed reference.
@@ -223,10 +237,11 @@ class LocomotionClient:
 
         def chunks():
             for start in range(0, max(len(data), 1), CHUNK_BYTES):
-                yield pb.TerrainChunk(data=data[start:start + CHUNK_BYTES])
+                yield pb.TerrainChunk(data=data[start : start + CHUNK_BYTES])
 
-        ref = self._call(lambda: self._stub.PutTerrain(chunks(), timeout=self._timeout(timeout),
-                                                       metadata=self._metadata))
+        ref = self._call(
+            lambda: self._stub.PutTerrain(chunks(), timeout=self._timeout(timeout), metadata=self._metadata)
+        )
         self._uploaded[ref.terrain_id] = terrain
         return ref
 
@@ -234,15 +249,21 @@ class LocomotionClient:
         """Upload `terrain` once and return a Terrain that references it, for many requests over one ground."""
         return pb.Terrain(terrain_id=self.put_terrain(terrain).terrain_id)
 
-    def animate(self, request: pb.AnimateRequest, progress: Callable[[pb.Progress], None] | None = None,
-                timeout: float | None = None, cancel: Callable[[], bool] | None = None) -> pb.AnimateResponse:
+    def animate(
+        self,
+        request: pb.AnimateRequest,
+        progress: Callable[[pb.Progress], None] | None = None,
+        timeout: float | None = None,
+        cancel: Callable[[], bool] | None = None,
+    ) -> pb.AnimateResponse:
         """Animate every character of `request`. Without `progress`, one unary call; with it, the stream:
         `progress(pb.Progress)` is called as the server steps, and the chunks are reassembled into the same
         AnimateResponse. `cancel()` returning True (checked at each event) cancels the call: RemoteError
         CANCELLED."""
         if progress is None and cancel is None:
-            return self._call(lambda: self._stub.Animate(request, timeout=self._timeout(timeout),
-                                                         metadata=self._metadata), request)
+            return self._call(
+                lambda: self._stub.Animate(request, timeout=self._timeout(timeout), metadata=self._metadata), request
+            )
         return self._call(lambda: self._animate_stream(request, progress, cancel, timeout), request)
 
     def animate_events(self, request: pb.AnimateRequest, timeout: float | None = None):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 from . import contract
 
@@ -20,6 +20,7 @@ class GaitMark:
     """A gait from a point along the path on, as an artist enters it: `gait` a contract name ("jog"),
     `start` in cm, or in percent of the path length when `percent` is true; `speed_scale` 0 means 1.0;
     `stand_seconds` for "stand" only."""
+
     gait: str
     start: float = 0.0
     percent: bool = False
@@ -72,8 +73,13 @@ def gait_segments(marks: Iterable[GaitMark], path_length_cm: float) -> list:
     return out
 
 
-def estimate_frame_count(path_length_cm: float, segments: Sequence[tuple], fps: float,
-                         speeds_cm_per_frame: dict | None = None, settle_seconds: float = 1.0) -> int:
+def estimate_frame_count(
+    path_length_cm: float,
+    segments: Sequence[tuple],
+    fps: float,
+    speeds_cm_per_frame: dict | None = None,
+    settle_seconds: float = 1.0,
+) -> int:
     """Expected output frames at `fps` for a path: each stretch of `segments` (from `gait_segments`) at
     its gait's natural speed x speed scale (walking where no segment covers the path), standing time,
     and the settle time at the end. `speeds_cm_per_frame`: `natural_speeds(info)`, default the contract's."""
@@ -90,10 +96,20 @@ def estimate_frame_count(path_length_cm: float, segments: Sequence[tuple], fps: 
     return int(round(frames60 * fps / contract.INTERNAL_FPS))
 
 
-def build_animate_request(pb2, path_xz_cm: Sequence[float], marks: Iterable[GaitMark] = (), *,
-                          character_id: str = "character", output_fps: float = 60, mode: str = "constant",
-                          foot_ik: bool = True, joint_positions_cm: Sequence[float] | None = None,
-                          scale: float = 1.0, terrain=None, allowed_fps: Sequence[int] | None = None):
+def build_animate_request(
+    pb2,
+    path_xz_cm: Sequence[float],
+    marks: Iterable[GaitMark] = (),
+    *,
+    character_id: str = "character",
+    output_fps: float = 60,
+    mode: str = "constant",
+    foot_ik: bool = True,
+    joint_positions_cm: Sequence[float] | None = None,
+    scale: float = 1.0,
+    terrain=None,
+    allowed_fps: Sequence[int] | None = None,
+):
     """An `AnimateRequest` (of the `pb2` stubs module) for one character from plain lists.
 
     `path_xz_cm`: flat `[N*2]` world x,z in cm; `marks`: `GaitMark`s; `mode`: a `contract.MODES` name;
@@ -103,8 +119,10 @@ def build_animate_request(pb2, path_xz_cm: Sequence[float], marks: Iterable[Gait
     artist when the inputs cannot make a valid request."""
     allowed = tuple(allowed_fps or contract.OUTPUT_FPS)
     if output_fps not in allowed:
-        raise ValueError(f"scene frame rate {output_fps:g} fps is not supported: set the scene to one of "
-                         f"{', '.join(map(str, allowed))} fps")
+        raise ValueError(
+            f"scene frame rate {output_fps:g} fps is not supported: set the scene to one of "
+            f"{', '.join(map(str, allowed))} fps"
+        )
     if mode not in contract.MODES:
         raise ValueError(f"phase mode '{mode}' is not one of {', '.join(contract.MODES)}")
     length = polyline_length(path_xz_cm)

@@ -27,10 +27,22 @@ import json
 import math
 
 from . import rig_presets
-from .rotations import (IDENTITY, make_continuous, quat_between, quat_conj, quat_from_yaw, quat_mul, quat_rotate,
-                        two_joint_ik, vadd, vmean, vnorm, vsub)
+from .rotations import (
+    IDENTITY,
+    make_continuous,
+    quat_between,
+    quat_conj,
+    quat_from_yaw,
+    quat_mul,
+    quat_rotate,
+    two_joint_ik,
+    vadd,
+    vmean,
+    vnorm,
+    vsub,
+)
 
-MAP_PROPERTY = "pfnn_joint_map"     # Blender: custom property of the armature object (JSON text)
+MAP_PROPERTY = "pfnn_joint_map"  # Blender: custom property of the armature object (JSON text)
 MAYA_MAP_ATTRIBUTE = "pfnnJointMap"  # Maya: string attribute of the rig's root joint (JSON text)
 _EPS_CM = 0.01
 
@@ -41,13 +53,15 @@ class MapError(ValueError):
 
 # ------------------------------------------------------------------------------------------ joint maps
 
+
 @dataclasses.dataclass(frozen=True)
 class Detection:
     """A preset resolved on a rig's bone names."""
+
     preset: str
     prefix: str
-    joint_map: dict               # network joint -> rig bone, only bones the rig has
-    missing_required: dict        # required network joint -> the bone name the preset expected
+    joint_map: dict  # network joint -> rig bone, only bones the rig has
+    missing_required: dict  # required network joint -> the bone name the preset expected
     score: float
 
 
@@ -95,8 +109,10 @@ def check_map(joint_map: dict, joint_names, bone_names, rig_name: str = "the rig
     out = {j: b for j, b in joint_map.items() if b}
     unknown_joints = sorted(set(out) - known)
     if unknown_joints:
-        raise MapError(f"the joint map names {', '.join(unknown_joints)}, which the network does not have: "
-                       f"map the network joints {', '.join(joint_names[:5])}, ...")
+        raise MapError(
+            f"the joint map names {', '.join(unknown_joints)}, which the network does not have: "
+            f"map the network joints {', '.join(joint_names[:5])}, ..."
+        )
     missing = [j for j in rig_presets.REQUIRED_JOINTS if j not in out]
     absent = sorted(f"'{b}' ({j})" for j, b in out.items() if b not in bones)
     problems = []
@@ -118,8 +134,10 @@ def check_map(joint_map: dict, joint_names, bone_names, rig_name: str = "the rig
 def missing_bones_message(detection: Detection, rig_name: str) -> str:
     """What to tell the artist when a preset lacks required bones on this rig."""
     names = ", ".join(f"'{b}' ({j})" for j, b in detection.missing_required.items())
-    return (f"{rig_name} has no bone {names} for the '{detection.preset}' preset: add or rename the bones, "
-            "pick the bones in the joint map, or choose another preset")
+    return (
+        f"{rig_name} has no bone {names} for the '{detection.preset}' preset: add or rename the bones, "
+        "pick the bones in the joint map, or choose another preset"
+    )
 
 
 def map_to_json(joint_map: dict, preset: str = "custom", **extra) -> str:
@@ -133,9 +151,12 @@ def map_from_json(text: str, where: str = "the stored joint map") -> dict:
         data = json.loads(text)
     except ValueError as err:
         raise MapError(f"{where} is not valid JSON ({err}): re-detect the map or fix the text") from None
-    if not isinstance(data, dict) or not isinstance(data.get("joints"), dict) or \
-            not all(isinstance(k, str) and isinstance(v, str) for k, v in data["joints"].items()):
-        raise MapError(f"{where} must be {{\"joints\": {{network joint: bone name}}}}: re-detect the map")
+    if (
+        not isinstance(data, dict)
+        or not isinstance(data.get("joints"), dict)
+        or not all(isinstance(k, str) and isinstance(v, str) for k, v in data["joints"].items())
+    ):
+        raise MapError(f'{where} must be {{"joints": {{network joint: bone name}}}}: re-detect the map')
     return data
 
 
@@ -146,6 +167,7 @@ def mapping_rows(joint_map: dict, joint_names):
 
 # -------------------------------------------------------------------------------------- the rig's rest
 
+
 @dataclasses.dataclass(frozen=True)
 class RigRest:
     """A rig in its bind/rest pose, in service space (cm, Y up, world).
@@ -153,6 +175,7 @@ class RigRest:
     `frames[b]`: the bone's rest frame (w,x,y,z), taking bone-local vectors to world; `heads_cm[b]`: its
     head (the joint it turns about); `tails_cm[b]`: a point down the bone (Blender's tail, the mean of a
     Maya joint's children) or None; `parents[b]`: index or -1, in any order."""
+
     names: tuple
     parents: tuple
     frames: tuple
@@ -174,12 +197,14 @@ def leg_length(heads, chains) -> float:
 
 # ---------------------------------------------------------------------------------------- retargeting
 
+
 @dataclasses.dataclass
 class RetargetFrames:
     """A result solved for a rig. `bones`: the keyed bone indices (the hips bone first: mapped bones and
     the unmapped ones between them); `local_rotations[k][f]`: bone k's frame in its parent's frame
     (`G_parent^-1 G_bone`, the parent's rest frame for the hips' parent); `hips_head_cm[f]`: the hips
     bone's world head; `heads_cm[f][b]`: every bone's world head (for checks and benchmarks)."""
+
     bones: tuple
     names: tuple
     local_rotations: list
@@ -201,7 +226,7 @@ class Retarget:
         self.sk, self.rig = sk, rig
         joint_map = check_map(joint_map, sk.names, rig.names, rig_name)
         j_index = {n: i for i, n in enumerate(sk.names)}
-        self.bone_joint = {rig.index(b): j_index[j] for j, b in joint_map.items()}   # rig bone -> net joint
+        self.bone_joint = {rig.index(b): j_index[j] for j, b in joint_map.items()}  # rig bone -> net joint
         self.joint_bone = {j: b for b, j in self.bone_joint.items()}
         self.hips = self.joint_bone[0]
         n = len(rig.names)
@@ -223,8 +248,10 @@ class Retarget:
             todo.extend(children[b])
         outside = [rig.names[b] for b in self.bone_joint if b not in self.under]
         if outside:
-            raise MapError(f"the bones {', '.join(outside)} are not under the hips bone '{rig.names[self.hips]}' in "
-                           f"{rig_name}'s hierarchy: map bones of one skeleton, with the hips as their root")
+            raise MapError(
+                f"the bones {', '.join(outside)} are not under the hips bone '{rig.names[self.hips]}' in "
+                f"{rig_name}'s hierarchy: map bones of one skeleton, with the hips as their root"
+            )
         self._rest_constants(j_index, rig_name)
 
     def _rest_constants(self, j_index, rig_name):
@@ -235,8 +262,10 @@ class Retarget:
         net_len = leg_length(p0, net_legs)
         rig_len = leg_length(rig.heads_cm, self.legs)
         if rig_len < 1.0:
-            raise MapError(f"{rig_name}'s legs ({', '.join(rig.names[b] for b in self.legs[0])}) have no length: "
-                           "check the leg bones' heads")
+            raise MapError(
+                f"{rig_name}'s legs ({', '.join(rig.names[b] for b in self.legs[0])}) have no length: "
+                "check the leg bones' heads"
+            )
         ratio = rig_len / net_len
         self.scale = 1.0 if abs(ratio - 1.0) < 1e-4 else ratio
         # the rig turned about +Y to face the network's +Z (left side on +X), from the hip joints
@@ -276,8 +305,7 @@ class Retarget:
         while todo:
             c = todo.pop()
             cb = self.joint_bone.get(c)
-            if cb is not None and vnorm(vsub(p0[c], p0[j])) > _EPS_CM and \
-                    vnorm(vsub(rig.heads_cm[cb], head)) > _EPS_CM:
+            if cb is not None and vnorm(vsub(p0[c], p0[j])) > _EPS_CM and vnorm(vsub(rig.heads_cm[cb], head)) > _EPS_CM:
                 targets.append(c)
             else:
                 todo.extend(sk.children(c))
@@ -324,8 +352,10 @@ class Retarget:
         F = int(result.frame_count)
         rot, pos = result.joint_rotations, result.joint_positions_cm
         if len(rot) != F * nj * 4 or len(pos) != F * nj * 3:
-            raise ValueError(f"result '{result.id}': expected {F} frames of {nj} joints, got "
-                             f"{len(rot) // (4 * nj)} rotations and {len(pos) // (3 * nj)} positions")
+            raise ValueError(
+                f"result '{result.id}': expected {F} frames of {nj} joints, got "
+                f"{len(rot) // (4 * nj)} rotations and {len(pos) // (3 * nj)} positions"
+            )
         ups = [self.sk.names.index(c[0]) for c in rig_presets.LEG_CHAINS]
         ankles = [self.sk.names.index(c[2]) for c in rig_presets.LEG_CHAINS]
         g0_root_inv = quat_conj(sk.rest_global()[0][0])
@@ -362,8 +392,7 @@ class Retarget:
         return RetargetFrames(self.keyed, tuple(rig.names[b] for b in self.keyed), locals_, hips_heads, heads)
 
 
-def choose_map(joint_names, bone_names, preset: str = "auto", stored: dict | None = None,
-               rig_name: str = "the rig"):
+def choose_map(joint_names, bone_names, preset: str = "auto", stored: dict | None = None, rig_name: str = "the rig"):
     """The joint map to animate with: the one stored with the scene when there is one, else the preset's
     (`"auto"`: detected from the bone names). Returns `(joint_map, preset name)`; MapError naming the
     missing bones."""

@@ -15,9 +15,24 @@ bones in between follow their parents in their rest pose.
 from __future__ import annotations
 
 # Hips, both legs down to the ankle, the spine chain to the head, both arms to the hand.
-REQUIRED_JOINTS = ("Hips", "LeftUpLeg", "LeftLeg", "LeftFoot", "RightUpLeg", "RightLeg", "RightFoot",
-                   "Spine", "Spine1", "Head", "LeftArm", "LeftForeArm", "LeftHand",
-                   "RightArm", "RightForeArm", "RightHand")
+REQUIRED_JOINTS = (
+    "Hips",
+    "LeftUpLeg",
+    "LeftLeg",
+    "LeftFoot",
+    "RightUpLeg",
+    "RightLeg",
+    "RightFoot",
+    "Spine",
+    "Spine1",
+    "Head",
+    "LeftArm",
+    "LeftForeArm",
+    "LeftHand",
+    "RightArm",
+    "RightForeArm",
+    "RightHand",
+)
 
 # The legs and arms the client core works with: (upper, lower, end) per side.
 LEG_CHAINS = (("LeftUpLeg", "LeftLeg", "LeftFoot"), ("RightUpLeg", "RightLeg", "RightFoot"))
@@ -40,27 +55,64 @@ def _sides(left: dict) -> dict:
 
 
 # Maya HumanIK names; Mixamo uses the same under its `mixamorig:` namespace.
-HUMANIK = _sides({
-    "Hips": "Hips", "LowerBack": "Spine", "Spine": "Spine1", "Spine1": "Spine2", "Neck": "Neck", "Head": "Head",
-    "LeftUpLeg": "LeftUpLeg", "LeftLeg": "LeftLeg", "LeftFoot": "LeftFoot", "LeftToeBase": "LeftToeBase",
-    "LeftShoulder": "LeftShoulder", "LeftArm": "LeftArm", "LeftForeArm": "LeftForeArm", "LeftHand": "LeftHand",
-})
+HUMANIK = _sides(
+    {
+        "Hips": "Hips",
+        "LowerBack": "Spine",
+        "Spine": "Spine1",
+        "Spine1": "Spine2",
+        "Neck": "Neck",
+        "Head": "Head",
+        "LeftUpLeg": "LeftUpLeg",
+        "LeftLeg": "LeftLeg",
+        "LeftFoot": "LeftFoot",
+        "LeftToeBase": "LeftToeBase",
+        "LeftShoulder": "LeftShoulder",
+        "LeftArm": "LeftArm",
+        "LeftForeArm": "LeftForeArm",
+        "LeftHand": "LeftHand",
+    }
+)
 
 # Blender Rigify's human metarig; the generated rig's deform bones carry the same names after `DEF-`.
-RIGIFY = _sides({
-    "Hips": "spine", "Spine": "spine.001", "Spine1": "spine.003", "Neck": "spine.004", "Neck1": "spine.005",
-    "Head": "spine.006",
-    "LeftUpLeg": "thigh.L", "LeftLeg": "shin.L", "LeftFoot": "foot.L", "LeftToeBase": "toe.L",
-    "LeftShoulder": "shoulder.L", "LeftArm": "upper_arm.L", "LeftForeArm": "forearm.L", "LeftHand": "hand.L",
-})
+RIGIFY = _sides(
+    {
+        "Hips": "spine",
+        "Spine": "spine.001",
+        "Spine1": "spine.003",
+        "Neck": "spine.004",
+        "Neck1": "spine.005",
+        "Head": "spine.006",
+        "LeftUpLeg": "thigh.L",
+        "LeftLeg": "shin.L",
+        "LeftFoot": "foot.L",
+        "LeftToeBase": "toe.L",
+        "LeftShoulder": "shoulder.L",
+        "LeftArm": "upper_arm.L",
+        "LeftForeArm": "forearm.L",
+        "LeftHand": "hand.L",
+    }
+)
 
 # The Unreal Engine mannequin (UE4 names; UE5's spine_04/05 and neck_02 follow their parents).
-UNREAL = _sides({
-    "Hips": "pelvis", "LowerBack": "spine_01", "Spine": "spine_02", "Spine1": "spine_03", "Neck": "neck_01",
-    "Head": "head",
-    "LeftUpLeg": "thigh_l", "LeftLeg": "calf_l", "LeftFoot": "foot_l", "LeftToeBase": "ball_l",
-    "LeftShoulder": "clavicle_l", "LeftArm": "upperarm_l", "LeftForeArm": "lowerarm_l", "LeftHand": "hand_l",
-})
+UNREAL = _sides(
+    {
+        "Hips": "pelvis",
+        "LowerBack": "spine_01",
+        "Spine": "spine_02",
+        "Spine1": "spine_03",
+        "Neck": "neck_01",
+        "Head": "head",
+        "LeftUpLeg": "thigh_l",
+        "LeftLeg": "calf_l",
+        "LeftFoot": "foot_l",
+        "LeftToeBase": "ball_l",
+        "LeftShoulder": "clavicle_l",
+        "LeftArm": "upperarm_l",
+        "LeftForeArm": "lowerarm_l",
+        "LeftHand": "hand_l",
+    }
+)
 
 # name -> (table, usual prefix). "pfnn" is the network's own skeleton: every joint onto the bone of its name.
 PRESETS = {

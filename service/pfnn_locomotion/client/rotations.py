@@ -9,7 +9,7 @@ retargeting works in service cm). The engine has its own batched numpy versions 
 from __future__ import annotations
 
 import math
-from typing import MutableSequence, Sequence
+from collections.abc import MutableSequence, Sequence
 
 Quat = tuple
 Vec = Sequence[float]
@@ -19,6 +19,7 @@ _EPS = 0.01  # below this a bone or a reach has no length (cm)
 
 
 # --------------------------------------------------------------------------------------------- vectors
+
 
 def vsub(a: Vec, b: Vec) -> tuple:
     """`a - b` of two 3-vectors."""
@@ -54,14 +55,17 @@ def vangle(u: Vec, v: Vec) -> float:
 
 # ----------------------------------------------------------------------------------------- quaternions
 
+
 def quat_mul(a: Quat, b: Quat) -> Quat:
     """Hamilton product `a * b` (apply b, then a)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
-    return (aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw)
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
 
 
 def quat_conj(q: Quat) -> Quat:
@@ -84,9 +88,7 @@ def quat_rotate(q: Quat, v: Vec) -> tuple:
     tx = 2.0 * (y * vz - z * vy)
     ty = 2.0 * (z * vx - x * vz)
     tz = 2.0 * (x * vy - y * vx)
-    return (vx + w * tx + (y * tz - z * ty),
-            vy + w * ty + (z * tx - x * tz),
-            vz + w * tz + (x * ty - y * tx))
+    return (vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx))
 
 
 def quat_between(u: Vec, v: Vec) -> Quat:
@@ -116,9 +118,11 @@ def quat_from_yaw(yaw_rad: float) -> Quat:
 def quat_to_matrix3(q: Quat) -> tuple:
     """Row-major 3x3 rotation matrix (tuple of 3 rows) of a unit quaternion."""
     w, x, y, z = q
-    return ((1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
-            (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
-            (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+    return (
+        (1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        (2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        (2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
+    )
 
 
 def quat_from_matrix3(m: Sequence[Sequence[float]]) -> Quat:
@@ -152,8 +156,10 @@ def make_continuous(qs: MutableSequence[Quat]) -> None:
 
 # ------------------------------------------------------------------------------------------------- IK
 
-def two_joint_ik(G: MutableSequence[Quat], P: Sequence[Vec], a: int, b: int, c: int, target: Vec,
-                 bend_forward: Vec) -> None:
+
+def two_joint_ik(
+    G: MutableSequence[Quat], P: Sequence[Vec], a: int, b: int, c: int, target: Vec, bend_forward: Vec
+) -> None:
     """Turn the world rotations `G[a]` (upper bone, head `P[a]`) and `G[b]` (lower, head `P[b]`) so that
     the end `P[c]` reaches `target` (as close as the bone lengths allow), keeping the bend plane; a
     straight limb bends towards `bend_forward`. `G`: world rotations, `P`: world heads (cm), indexed by

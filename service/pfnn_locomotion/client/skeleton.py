@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from .rotations import IDENTITY, quat_mul, quat_normalize, quat_rotate
 
@@ -19,30 +19,37 @@ N_JOINTS = 31
 @dataclasses.dataclass(frozen=True)
 class SkeletonDef:
     """The network skeleton: from the `Skeleton` message or `data/skeleton.json`."""
-    names: tuple                   # [31] joint names
-    parents: tuple                 # [31], -1 for the root
-    rest_translation_cm: tuple     # [31] of (x, y, z): local offset from the parent
-    rest_rotation: tuple           # [31] of (w, x, y, z): local rest rotation; joint 0's is global
+
+    names: tuple  # [31] joint names
+    parents: tuple  # [31], -1 for the root
+    rest_translation_cm: tuple  # [31] of (x, y, z): local offset from the parent
+    rest_rotation: tuple  # [31] of (w, x, y, z): local rest rotation; joint 0's is global
 
     @classmethod
-    def from_message(cls, msg) -> "SkeletonDef":
+    def from_message(cls, msg) -> SkeletonDef:
         """From a `pfnn.locomotion.v1.Skeleton` message (the GetSkeleton answer)."""
         t = list(msg.rest_translation_cm)
         r = list(msg.rest_rotation)
         n = len(msg.joint_names)
-        return cls(tuple(msg.joint_names), tuple(msg.parents),
-                   tuple(tuple(t[3 * j:3 * j + 3]) for j in range(n)),
-                   tuple(quat_normalize(tuple(r[4 * j:4 * j + 4])) for j in range(n)))
+        return cls(
+            tuple(msg.joint_names),
+            tuple(msg.parents),
+            tuple(tuple(t[3 * j : 3 * j + 3]) for j in range(n)),
+            tuple(quat_normalize(tuple(r[4 * j : 4 * j + 4])) for j in range(n)),
+        )
 
     @classmethod
-    def from_json(cls, data: dict) -> "SkeletonDef":
+    def from_json(cls, data: dict) -> SkeletonDef:
         """From the dict of `pfnn_locomotion/data/skeleton.json`."""
-        return cls(tuple(data["joint_names"]), tuple(data["parents"]),
-                   tuple(tuple(p) for p in data["rest_translation_cm"]),
-                   tuple(quat_normalize(tuple(q)) for q in data["rest_rotation_wxyz"]))
+        return cls(
+            tuple(data["joint_names"]),
+            tuple(data["parents"]),
+            tuple(tuple(p) for p in data["rest_translation_cm"]),
+            tuple(quat_normalize(tuple(q)) for q in data["rest_rotation_wxyz"]),
+        )
 
     @classmethod
-    def bundled(cls) -> "SkeletonDef":
+    def bundled(cls) -> SkeletonDef:
         """The skeleton shipped with the package (`data/skeleton.json`), for use without a server."""
         path = Path(__file__).resolve().parent.parent / "data" / "skeleton.json"
         return cls.from_json(json.loads(path.read_text()))
@@ -54,12 +61,14 @@ class SkeletonDef:
     def rest_global(self) -> tuple:
         """Rest-pose global rotations `[31] (w,x,y,z)` and positions `[31] (x,y,z)` (service cm), the
         root at its rest offset."""
-        return forward_kinematics(self.parents, self.rest_translation_cm,
-                                  self.rest_translation_cm[0], self.rest_rotation)
+        return forward_kinematics(
+            self.parents, self.rest_translation_cm, self.rest_translation_cm[0], self.rest_rotation
+        )
 
 
-def forward_kinematics(parents: Sequence[int], offsets_cm: Sequence, root_position_cm: Sequence[float],
-                       local_rotations: Sequence) -> tuple:
+def forward_kinematics(
+    parents: Sequence[int], offsets_cm: Sequence, root_position_cm: Sequence[float], local_rotations: Sequence
+) -> tuple:
     """Global rotations `[J] (w,x,y,z)` and positions `[J] (x,y,z)` (cm) of one frame, from the root's
     world position, the local rotations `[J]` (joint 0's is global) and the bone offsets `[J] (x,y,z)`.
     Parents must precede their children (they do in the network skeleton)."""

@@ -41,19 +41,28 @@ class Locomotion:
         """The request's characters as specs; raises RequestError naming the first bad field."""
         return validate_request(request, self.engine.limits)
 
-    def animate(self, request: pb.AnimateRequest, progress: Callable[[pb.Progress], None] | None = None,
-                cancel: Callable[[], bool] | None = None, terrain_resolver: Callable[[str], Terrain] | None = None,
-                characters: list[CharacterSpec] | None = None) -> pb.AnimateResponse:
+    def animate(
+        self,
+        request: pb.AnimateRequest,
+        progress: Callable[[pb.Progress], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+        terrain_resolver: Callable[[str], Terrain] | None = None,
+        characters: list[CharacterSpec] | None = None,
+    ) -> pb.AnimateResponse:
         """The whole response; `progress` gets `pb.Progress` messages, `cancel()` True stops the work.
         `characters`: the request's specs when the caller validated it already."""
         spec = decode_request(request, self.engine.limits, terrain_resolver, characters, check_cancel(cancel))
         on_progress = None if progress is None else (lambda p: progress(response.progress_message(p)))
         return response.animate_response(self.engine.animate(spec, on_progress, cancel))
 
-    def animate_events(self, request: pb.AnimateRequest, cancel: Callable[[], bool] | None = None,
-                       terrain_resolver: Callable[[str], Terrain] | None = None,
-                       chunk_frames: int = response.STREAM_CHUNK_FRAMES,
-                       characters: list[CharacterSpec] | None = None) -> Iterator[pb.AnimateEvent]:
+    def animate_events(
+        self,
+        request: pb.AnimateRequest,
+        cancel: Callable[[], bool] | None = None,
+        terrain_resolver: Callable[[str], Terrain] | None = None,
+        chunk_frames: int = response.STREAM_CHUNK_FRAMES,
+        characters: list[CharacterSpec] | None = None,
+    ) -> Iterator[pb.AnimateEvent]:
         """Progress events while stepping, then each character's frames in chunks, then the stats.
 
         The loop runs in a worker thread so progress streams while it computes; `cancel()` stops it."""
@@ -62,8 +71,13 @@ class Locomotion:
 
         def work() -> None:
             try:
-                out["response"] = self.animate(request, progress=events.put, cancel=cancel,
-                                               terrain_resolver=terrain_resolver, characters=characters)
+                out["response"] = self.animate(
+                    request,
+                    progress=events.put,
+                    cancel=cancel,
+                    terrain_resolver=terrain_resolver,
+                    characters=characters,
+                )
             except BaseException as exc:  # handed to the consumer thread
                 out["error"] = exc
             finally:

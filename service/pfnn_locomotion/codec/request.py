@@ -6,18 +6,17 @@ own scale) and a `pb.Terrain` into a height sampler. Nothing here knows about gR
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
-from ..client.contract import GAIT_BY_VALUE, GAITS, INTERNAL_FPS, MODE_BY_VALUE, MODES, OUTPUT_FPS
+from ..client.contract import GAIT_BY_VALUE, INTERNAL_FPS, MODE_BY_VALUE, OUTPUT_FPS
 from ..engine import gaits
 from ..engine.errors import RequestError
 from ..engine.geometry.path import polyline_length
 from ..engine.geometry.terrain import FlatTerrain, HeightfieldTerrain, MeshTerrain
 from ..engine.skeleton import N_JOINTS
 from ..engine.specs import AnimateSpec, CharacterSpec, Limits, SegmentSpec, Terrain
-
 
 MAX_COORD_CM = 1e7  # 100 km: anything farther out is a unit mistake, not a scene
 
@@ -26,16 +25,20 @@ def _finite(values: np.ndarray, field: str):
     bad = ~np.isfinite(values) | (np.abs(values) > MAX_COORD_CM)
     if bad.any():
         i = int(np.argmax(bad))
-        raise RequestError(field, f"value {i} is {values[i]}: every number must be finite and within "
-                                  f"+-{MAX_COORD_CM:.0e} cm (check the scene's units)")
+        raise RequestError(
+            field,
+            f"value {i} is {values[i]}: every number must be finite and within "
+            f"+-{MAX_COORD_CM:.0e} cm (check the scene's units)",
+        )
 
 
 def _pose(values, field: str) -> np.ndarray | None:
     if len(values) == 0:
         return None
     if len(values) != N_JOINTS * 3:
-        raise RequestError(field, f"needs {N_JOINTS * 3} numbers ([31,3] joint world positions) or none, "
-                                  f"got {len(values)}")
+        raise RequestError(
+            field, f"needs {N_JOINTS * 3} numbers ([31,3] joint world positions) or none, got {len(values)}"
+        )
     arr = np.asarray(values, np.float64)
     _finite(arr, field)
     return arr.reshape(N_JOINTS, 3)
@@ -47,8 +50,10 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
     if len(pts) % 2:
         raise RequestError(f"{f}.path_xz_cm", f"needs pairs of numbers (x, z), got {len(pts)} values")
     if len(pts) // 2 > limits.max_path_points:
-        raise RequestError(f"{f}.path_xz_cm", f"has {len(pts) // 2} points, the limit is {limits.max_path_points}; "
-                                              "resample the curve more coarsely")
+        raise RequestError(
+            f"{f}.path_xz_cm",
+            f"has {len(pts) // 2} points, the limit is {limits.max_path_points}; resample the curve more coarsely",
+        )
     _finite(pts, f"{f}.path_xz_cm")
     pts = pts.reshape(-1, 2)
     if len(pts):
@@ -62,14 +67,21 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
     opts = ch.options
     fastest = max(gaits.NATURAL_SPEED.values()) * gaits.USER_SPEED_SCALE_RANGE[1] * (float(ch.scale) or 1.0)
     if length / fastest > limits.max_frames:
-        raise RequestError(f"{f}.path_xz_cm", f"is {length:.0f} cm long: at least {length / fastest:.0f} frames at "
-                                              f"{INTERNAL_FPS} fps, the limit is {limits.max_frames}; shorten or split the path")
+        raise RequestError(
+            f"{f}.path_xz_cm",
+            f"is {length:.0f} cm long: at least {length / fastest:.0f} frames at "
+            f"{INTERNAL_FPS} fps, the limit is {limits.max_frames}; shorten or split the path",
+        )
     if opts.mode not in MODE_BY_VALUE:
-        raise RequestError(f"{f}.options.mode", f"unknown value {opts.mode}; use PHASE_MODE_CONSTANT, "
-                                                "PHASE_MODE_LINEAR or PHASE_MODE_CUBIC")
+        raise RequestError(
+            f"{f}.options.mode",
+            f"unknown value {opts.mode}; use PHASE_MODE_CONSTANT, PHASE_MODE_LINEAR or PHASE_MODE_CUBIC",
+        )
     fps = opts.output_fps or INTERNAL_FPS
     if fps not in OUTPUT_FPS:
-        raise RequestError(f"{f}.options.output_fps", f"must be one of {OUTPUT_FPS} (or 0 for {INTERNAL_FPS}), got {fps}")
+        raise RequestError(
+            f"{f}.options.output_fps", f"must be one of {OUTPUT_FPS} (or 0 for {INTERNAL_FPS}), got {fps}"
+        )
     radius = float(opts.corner_radius_cm)
     if not np.isfinite(radius) or not 0 <= radius <= 500:
         raise RequestError(f"{f}.options.corner_radius_cm", f"must be between 0 (automatic) and 500, got {radius}")
@@ -87,21 +99,32 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
         sf = f"{f}.segments[{j}]"
         name = GAIT_BY_VALUE.get(int(sg.gait))
         if name is None:
-            raise RequestError(f"{sf}.gait", f"unknown or unspecified gait {sg.gait}; use GAIT_STAND, GAIT_WALK, "
-                                             "GAIT_JOG, GAIT_CROUCH or GAIT_JUMP")
+            raise RequestError(
+                f"{sf}.gait",
+                f"unknown or unspecified gait {sg.gait}; use GAIT_STAND, GAIT_WALK, GAIT_JOG, GAIT_CROUCH or GAIT_JUMP",
+            )
         start, end = float(sg.start_cm), float(sg.end_cm)
-        for k, v in (("start_cm", start), ("end_cm", end), ("speed_scale", sg.speed_scale),
-                     ("stand_seconds", sg.stand_seconds)):
+        for k, v in (
+            ("start_cm", start),
+            ("end_cm", end),
+            ("speed_scale", sg.speed_scale),
+            ("stand_seconds", sg.stand_seconds),
+        ):
             if not np.isfinite(v):
                 raise RequestError(f"{sf}.{k}", f"must be finite, got {v}")
         if start < -tol or end > length + tol:
             raise RequestError(sf, f"[{start:.1f}, {end:.1f}] cm is outside the path, which is {length:.1f} cm long")
         if end < start or (end == start and name != "stand"):
-            raise RequestError(f"{sf}.end_cm", f"must be greater than start_cm ({start:.1f}); only GAIT_STAND "
-                                               "segments may have zero length")
+            raise RequestError(
+                f"{sf}.end_cm",
+                f"must be greater than start_cm ({start:.1f}); only GAIT_STAND segments may have zero length",
+            )
         if start < prev_end - tol:
-            raise RequestError(f"{sf}.start_cm", f"{start:.1f} overlaps the previous segment, which ends at "
-                                                 f"{prev_end:.1f}; segments must be sorted and must not overlap")
+            raise RequestError(
+                f"{sf}.start_cm",
+                f"{start:.1f} overlaps the previous segment, which ends at "
+                f"{prev_end:.1f}; segments must be sorted and must not overlap",
+            )
         scale_k = float(sg.speed_scale) or 1.0
         if not lo <= scale_k <= hi:
             raise RequestError(f"{sf}.speed_scale", f"must be between {lo} and {hi} (or 0 for 1.0), got {scale_k}")
@@ -121,10 +144,19 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
     if prev is not None and pose is None:
         raise RequestError(f"{f}.previous_joint_positions_cm", "needs joint_positions_cm as well")
     return CharacterSpec(
-        index=index, id=ch.id or f"character-{index}", path_xz_cm=pts, segments=tuple(segs),
-        mode=MODE_BY_VALUE[opts.mode], output_fps=fps,
+        index=index,
+        id=ch.id or f"character-{index}",
+        path_xz_cm=pts,
+        segments=tuple(segs),
+        mode=MODE_BY_VALUE[opts.mode],
+        output_fps=fps,
         foot_ik=opts.foot_ik if opts.HasField("foot_ik") else True,
-        corner_radius_cm=radius, settle_seconds=settle or 1.0, scale=scale, pose_cm=pose, previous_pose_cm=prev)
+        corner_radius_cm=radius,
+        settle_seconds=settle or 1.0,
+        scale=scale,
+        pose_cm=pose,
+        previous_pose_cm=prev,
+    )
 
 
 def validate_request(request, limits: Limits | None = None) -> list[CharacterSpec]:
@@ -134,20 +166,24 @@ def validate_request(request, limits: Limits | None = None) -> list[CharacterSpe
     if n == 0:
         raise RequestError("characters", "is empty; send at least one character")
     if n > limits.max_characters:
-        raise RequestError("characters", f"has {n} characters, the limit is {limits.max_characters} per request; "
-                                         "split the request")
+        raise RequestError(
+            "characters", f"has {n} characters, the limit is {limits.max_characters} per request; split the request"
+        )
     specs = [validate_character(ch, i, limits) for i, ch in enumerate(request.characters)]
     seen = {}
     for sp in specs:
         if sp.id in seen:
-            raise RequestError(f"characters[{sp.index}].id", f"{sp.id!r} is already used by characters[{seen[sp.id]}]; "
-                                                             "ids must be unique")
+            raise RequestError(
+                f"characters[{sp.index}].id",
+                f"{sp.id!r} is already used by characters[{seen[sp.id]}]; ids must be unique",
+            )
         seen[sp.id] = sp.index
     return specs
 
 
-def decode_terrain(msg, max_triangles: int | None = None, field: str = "terrain",
-                   check: Callable[[], None] | None = None) -> Terrain:
+def decode_terrain(
+    msg, max_triangles: int | None = None, field: str = "terrain", check: Callable[[], None] | None = None
+) -> Terrain:
     """A height sampler (world cm) from a `pb.Terrain`, every field checked (the error names it). A
     `terrain_id` must have been resolved by the caller before (else NOT_FOUND). `check()` is called in
     bounded steps while a mesh is indexed and may raise to stop."""
@@ -181,11 +217,15 @@ def decode_terrain(msg, max_triangles: int | None = None, field: str = "terrain"
         m = msg.mesh
         f = f"{field}.mesh"
         if len(m.vertices_cm) == 0 or len(m.indices) == 0:
-            raise RequestError(f, "is empty: needs vertices_cm [V,3] and indices [T,3]; send no terrain for flat ground")
+            raise RequestError(
+                f, "is empty: needs vertices_cm [V,3] and indices [T,3]; send no terrain for flat ground"
+            )
         if len(m.vertices_cm) % 3:
             raise RequestError(f"{f}.vertices_cm", f"length must be a multiple of 3 (x,y,z), got {len(m.vertices_cm)}")
         if len(m.indices) % 3:
-            raise RequestError(f"{f}.indices", f"length must be a multiple of 3 (one triangle each), got {len(m.indices)}")
+            raise RequestError(
+                f"{f}.indices", f"length must be a multiple of 3 (one triangle each), got {len(m.indices)}"
+            )
         if max_triangles is not None and len(m.indices) // 3 > max_triangles:
             raise RequestError(f, f"has {len(m.indices) // 3} triangles, the limit is {max_triangles}")
         v = np.asarray(m.vertices_cm, np.float64)
@@ -199,13 +239,18 @@ def decode_terrain(msg, max_triangles: int | None = None, field: str = "terrain"
         if off is not None and not np.isfinite(off):
             raise RequestError(f"{f}.off_mesh_height_cm", "must be finite")
         return MeshTerrain(v, idx, off, check=check)
-    raise RequestError(f"{field}.terrain_id", "was not resolved; upload the terrain with PutTerrain first",
-                       code="NOT_FOUND")
+    raise RequestError(
+        f"{field}.terrain_id", "was not resolved; upload the terrain with PutTerrain first", code="NOT_FOUND"
+    )
 
 
-def decode_request(request, limits: Limits, terrain_resolver: Callable[[str], Terrain] | None = None,
-                   characters: list[CharacterSpec] | None = None,
-                   check: Callable[[], None] | None = None) -> AnimateSpec:
+def decode_request(
+    request,
+    limits: Limits,
+    terrain_resolver: Callable[[str], Terrain] | None = None,
+    characters: list[CharacterSpec] | None = None,
+    check: Callable[[], None] | None = None,
+) -> AnimateSpec:
     """The engine's job for `request`: validated characters (pass `characters` when already validated)
     and the terrain sampler; a `terrain_id` is looked up with `terrain_resolver(id) -> sampler` (the
     server's cache of uploaded terrains). `check()` may raise to stop a long mesh preparation."""
@@ -213,7 +258,10 @@ def decode_request(request, limits: Limits, terrain_resolver: Callable[[str], Te
     msg = request.terrain if request.HasField("terrain") else None
     if msg is not None and msg.WhichOneof("kind") == "terrain_id":
         if terrain_resolver is None:
-            raise RequestError("terrain.terrain_id", f"{msg.terrain_id!r} is not known here; send the terrain "
-                                                     "itself in-process", code="NOT_FOUND")
+            raise RequestError(
+                "terrain.terrain_id",
+                f"{msg.terrain_id!r} is not known here; send the terrain itself in-process",
+                code="NOT_FOUND",
+            )
         return AnimateSpec(characters=tuple(specs), terrain=terrain_resolver(msg.terrain_id))
     return AnimateSpec(characters=tuple(specs), terrain=decode_terrain(msg, limits.max_mesh_triangles, check=check))

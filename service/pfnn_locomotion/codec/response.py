@@ -34,8 +34,16 @@ def _packed_floats(field_number: int, arr: np.ndarray) -> bytes:
     return _varint(field_number << 3 | 2) + _varint(len(data)) + data
 
 
-_PACKED = ("root_position_cm", "root_yaw_rad", "joint_positions_cm", "joint_rotations", "contacts", "phase_rad",
-           "path_distance_cm", "bone_offsets_cm")
+_PACKED = (
+    "root_position_cm",
+    "root_yaw_rad",
+    "joint_positions_cm",
+    "joint_rotations",
+    "contacts",
+    "phase_rad",
+    "path_distance_cm",
+    "bone_offsets_cm",
+)
 
 
 def character_result(motion: CharacterMotion) -> pb.CharacterResult:
@@ -47,8 +55,12 @@ def character_result(motion: CharacterMotion) -> pb.CharacterResult:
 
 
 def stats(result: AnimateResult) -> pb.AnimateStats:
-    return pb.AnimateStats(character_frames=result.character_frames, seconds=result.seconds,
-                           network_seconds=result.network_seconds, weights_sha256=result.weights_sha256)
+    return pb.AnimateStats(
+        character_frames=result.character_frames,
+        seconds=result.seconds,
+        network_seconds=result.network_seconds,
+        weights_sha256=result.weights_sha256,
+    )
 
 
 def animate_response(result: AnimateResult) -> pb.AnimateResponse:
@@ -56,8 +68,12 @@ def animate_response(result: AnimateResult) -> pb.AnimateResponse:
 
 
 def progress_message(p: Progress) -> pb.Progress:
-    return pb.Progress(frames_done=p.frames_done, frames_total=p.frames_total, characters_done=p.characters_done,
-                       characters_total=p.characters_total)
+    return pb.Progress(
+        frames_done=p.frames_done,
+        frames_total=p.frames_total,
+        characters_done=p.characters_done,
+        characters_total=p.characters_total,
+    )
 
 
 def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:
@@ -65,32 +81,44 @@ def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:
     b = min(b, res.frame_count)
     part = pb.CharacterResult(id=res.id, fps=res.fps, frame_count=res.frame_count)
     for name, width in FRAME_FIELDS.items():
-        getattr(part, name).extend(getattr(res, name)[a * width:b * width])
+        getattr(part, name).extend(getattr(res, name)[a * width : b * width])
     if a == 0:
         part.warnings.extend(res.warnings)
         part.bone_offsets_cm.extend(res.bone_offsets_cm)
     return part
 
 
-def result_events(results: Iterable[pb.CharacterResult], done: pb.AnimateStats,
-                  chunk_frames: int = STREAM_CHUNK_FRAMES) -> Iterator[pb.AnimateEvent]:
+def result_events(
+    results: Iterable[pb.CharacterResult], done: pb.AnimateStats, chunk_frames: int = STREAM_CHUNK_FRAMES
+) -> Iterator[pb.AnimateEvent]:
     """Each character's frames in chunks of `chunk_frames`, then the stats: joined, they are the unary result."""
     for ci, res in enumerate(results):
         for first in range(0, max(res.frame_count, 1), chunk_frames):
-            yield pb.AnimateEvent(chunk=pb.FrameChunk(character_index=ci, first_frame=first,
-                                                      frames=slice_result(res, first, first + chunk_frames)))
+            yield pb.AnimateEvent(
+                chunk=pb.FrameChunk(
+                    character_index=ci, first_frame=first, frames=slice_result(res, first, first + chunk_frames)
+                )
+            )
     yield pb.AnimateEvent(done=done)
 
 
 def skeleton_message(sk: sk_mod.Skeleton, hip_height_cm: float) -> pb.Skeleton:
     return pb.Skeleton(
-        joint_names=list(sk.names), parents=[int(p) for p in sk.parents],
+        joint_names=list(sk.names),
+        parents=[int(p) for p in sk.parents],
         rest_translation_cm=sk.rest_translation_cm.reshape(-1).tolist(),
-        rest_rotation=sk.rest_rotation.reshape(-1).tolist(), weak_joints=list(sk_mod.WEAK_JOINTS),
-        hip_height_cm=hip_height_cm, foot_joints=list(sk_mod.FOOT_JOINTS))
+        rest_rotation=sk.rest_rotation.reshape(-1).tolist(),
+        weak_joints=list(sk_mod.WEAK_JOINTS),
+        hip_height_cm=hip_height_cm,
+        foot_joints=list(sk_mod.FOOT_JOINTS),
+    )
 
 
 def gait_infos(speeds: dict[str, tuple[float, float, float]]) -> list[pb.GaitInfo]:
     """`Engine.gait_speeds()` as GetServerInfo lists them."""
-    return [pb.GaitInfo(gait=GAITS[n], name=n, natural_speed_cm_per_frame=v, min_speed_cm_per_frame=lo,
-                        max_speed_cm_per_frame=hi) for n, (v, lo, hi) in speeds.items()]
+    return [
+        pb.GaitInfo(
+            gait=GAITS[n], name=n, natural_speed_cm_per_frame=v, min_speed_cm_per_frame=lo, max_speed_cm_per_frame=hi
+        )
+        for n, (v, lo, hi) in speeds.items()
+    ]

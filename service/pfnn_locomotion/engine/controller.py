@@ -18,8 +18,7 @@ import time
 
 import numpy as np
 
-from . import gaits
-from . import layout
+from . import gaits, layout
 from .units import ScaledTerrain
 
 HISTORY = 64  # ring buffer of past frames (needs 61: the oldest sample is 60 frames back)
@@ -74,8 +73,16 @@ class Batch:
 class Controller:
     """State of B characters; `step()` advances all of them by one 60 fps frame and returns its record."""
 
-    def __init__(self, network, mode: str, batch: Batch, root_xz: np.ndarray, root_yaw: np.ndarray,
-                 joints_local_pos: np.ndarray, joints_local_vel: np.ndarray):
+    def __init__(
+        self,
+        network,
+        mode: str,
+        batch: Batch,
+        root_xz: np.ndarray,
+        root_yaw: np.ndarray,
+        joints_local_pos: np.ndarray,
+        joints_local_vel: np.ndarray,
+    ):
         """`network` a `network.Network`, `mode` one of its modes; per character the root `root_xz [B,2]`
         (cm, network scale), `root_yaw [B]` (rad), and the pose local to that root: joint positions
         `[B,31,3]` (cm, y above the ground) and velocities `[B,31,3]` (cm/frame)."""
@@ -159,8 +166,11 @@ class Controller:
         plan_d, plan_g, gain = self._plan_lookup()
         lag = np.minimum(np.maximum(plan_d[:, LOOKUP_NOW] - self.progress, -LAG_HOLD_CM), LAG_HOLD_CM)
         self.lag_sum = np.minimum(np.maximum(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM), LAG_HOLD_CM)
-        fut_d = (self.progress[:, None] + (plan_d[:, LOOKUP_FUTURE] - plan_d[:, :1]) * gain[:, None]
-                 + (lag + self.lag_sum)[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0))
+        fut_d = (
+            self.progress[:, None]
+            + (plan_d[:, LOOKUP_FUTURE] - plan_d[:, :1]) * gain[:, None]
+            + (lag + self.lag_sum)[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
+        )
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
         traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
@@ -169,7 +179,7 @@ class Controller:
         side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
         hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
         n = layout.N_SAMPLES
-        root_h = hs[:, n:2 * n].sum(1) * (1.0 / n)  # the mean of the centre block
+        root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec
@@ -184,11 +194,11 @@ class Controller:
         gait[:, :, layout.FUTURE] = plan_g[:, LOOKUP_FUTURE].transpose(0, 2, 1)
         # --- joints relative to the previous frame's root
         prev = (self.head - 1) % HISTORY
-        pe = 1j / self.hist_dir[:, prev:prev + 1]  # exp(i*yaw_prev) = 1j / facing
-        jl = (self.j_xz - self.hist_xz[:, prev:prev + 1]) * pe
+        pe = 1j / self.hist_dir[:, prev : prev + 1]  # exp(i*yaw_prev) = 1j / facing
+        jl = (self.j_xz - self.hist_xz[:, prev : prev + 1]) * pe
         vl = self.v_xz * pe
         x[:, layout.X_JOINT_POS_X] = jl.real
-        x[:, layout.X_JOINT_POS_Y] = self.j_y - self.hist_h[:, prev:prev + 1]
+        x[:, layout.X_JOINT_POS_Y] = self.j_y - self.hist_h[:, prev : prev + 1]
         x[:, layout.X_JOINT_POS_Z] = jl.imag
         x[:, layout.X_JOINT_VEL_X] = vl.real
         x[:, layout.X_JOINT_VEL_Y] = self.v_y
@@ -207,9 +217,18 @@ class Controller:
         self.j_xz = (1 - JOINT_BLEND) * (self.j_xz + v_xz) + JOINT_BLEND * w_xz
         self.j_y = (1 - JOINT_BLEND) * (self.j_y + v_y) + JOINT_BLEND * w_y
         self.v_xz, self.v_y = v_xz, v_y
-        record = {"root": self.root, "root_h": root_h, "yaw": self.yaw, "j_xz": self.j_xz, "j_y": self.j_y,
-                  "rot": y[:, layout.Y_JOINT_ROT], "contacts": y[:, layout.Y_CONTACTS], "phase": self.phase,
-                  "progress": self.progress, "gait": self.gait_now}
+        record = {
+            "root": self.root,
+            "root_h": root_h,
+            "yaw": self.yaw,
+            "j_xz": self.j_xz,
+            "j_y": self.j_y,
+            "rot": y[:, layout.Y_JOINT_ROT],
+            "contacts": y[:, layout.Y_CONTACTS],
+            "phase": self.phase,
+            "progress": self.progress,
+            "gait": self.gait_now,
+        }
         # --- root: moved by the network's own velocity (reference post_render), kept near the path
         stand_amount = np.sqrt(np.sqrt(np.maximum(1.0 - self.gait_now[:, gaits.STAND], 0.0)))
         new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount
@@ -217,7 +236,7 @@ class Controller:
         idx = np.minimum(np.maximum(self.path_idx[:, None] + self.project_window, 0), self.last_idx)
         cand = self.path_xz_flat.take(idx + self.path_base)
         diff = new_root[:, None] - cand
-        best = np.argmin(diff.real ** 2 + diff.imag ** 2, axis=1)
+        best = np.argmin(diff.real**2 + diff.imag**2, axis=1)
         self.path_idx = idx[self.rows, best]
         off = diff[self.rows, best]
         dist = np.abs(off)

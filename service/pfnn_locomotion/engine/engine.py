@@ -9,7 +9,7 @@ the server, the CLI and the in-process API all go through it.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -30,7 +30,9 @@ class Engine:
         self.limits = limits or Limits()
         self.skeleton = sk_mod.default_skeleton()
         y = self.network.weights.Ymean.astype(np.float64)
-        self.neutral_pos = y[layout.Y_JOINT_POS].reshape(layout.N_JOINTS, 3)  # the mean pose, root-local, as the first frame's input
+        self.neutral_pos = y[layout.Y_JOINT_POS].reshape(
+            layout.N_JOINTS, 3
+        )  # the mean pose, root-local, as the first frame's input
         self.last_timing: dict[str, float] = {}
 
     @property
@@ -45,8 +47,9 @@ class Engine:
     def gait_speeds(self) -> dict[str, tuple[float, float, float]]:
         """Gait name -> (natural, slowest, fastest) speed the planner may use, cm per 60 fps frame."""
         lo, hi = gaits.SPEED_SCALE_RANGE
-        return {n: (gaits.NATURAL_SPEED[n], gaits.NATURAL_SPEED[n] * lo, gaits.NATURAL_SPEED[n] * hi)
-                for n in gaits.NAMES}
+        return {
+            n: (gaits.NATURAL_SPEED[n], gaits.NATURAL_SPEED[n] * lo, gaits.NATURAL_SPEED[n] * hi) for n in gaits.NAMES
+        }
 
     def prepare(self, spec: AnimateSpec, cancel: Callable[[], bool] | None = None):
         """Every character's eased path, start state and plan, and the frame loop's terrain sampler."""
@@ -54,12 +57,19 @@ class Engine:
         prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
-            raise RequestError("characters", f"needs about {total} character-frames, the limit is "
-                                             f"{self.limits.max_character_frames} per request; split the request")
+            raise RequestError(
+                "characters",
+                f"needs about {total} character-frames, the limit is "
+                f"{self.limits.max_character_frames} per request; split the request",
+            )
         return prepared, loop_terrain
 
-    def animate(self, spec: AnimateSpec, progress: Callable[[Progress], None] | None = None,
-                cancel: Callable[[], bool] | None = None) -> AnimateResult:
+    def animate(
+        self,
+        spec: AnimateSpec,
+        progress: Callable[[Progress], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+    ) -> AnimateResult:
         """Animate every character of `spec`; `progress` gets `Progress` every few frames, `cancel()`
         returning True stops the work (raises `Cancelled`)."""
         t0 = time.perf_counter()
@@ -68,6 +78,10 @@ class Engine:
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel)
         motions = finish_all(self.skeleton, prepared, done.raws, spec.terrain, done.timed_out)
         self.last_timing = {"loop_seconds": done.loop_seconds, "network_seconds": done.network_seconds}
-        return AnimateResult(characters=motions, character_frames=int(sum(len(r["yaw"]) for r in done.raws)),
-                             seconds=time.perf_counter() - t0, network_seconds=done.network_seconds,
-                             weights_sha256=self.weights_sha256)
+        return AnimateResult(
+            characters=motions,
+            character_frames=int(sum(len(r["yaw"]) for r in done.raws)),
+            seconds=time.perf_counter() - t0,
+            network_seconds=done.network_seconds,
+            weights_sha256=self.weights_sha256,
+        )

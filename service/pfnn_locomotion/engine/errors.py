@@ -30,4 +30,5 @@ def check_cancel(cancel: Callable[[], bool] | None) -> Callable[[], None] | None
     def check() -> None:
         if cancel():
             raise Cancelled("cancelled")
+
     return check

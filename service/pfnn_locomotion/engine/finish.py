@@ -17,18 +17,23 @@ from .prepare import Prepared
 from .specs import CharacterMotion, Terrain
 from .units import ScaledTerrain, to_world
 
-TIMED_OUT_WARNING = ("did not reach the end of the path in time; check the path for spots the character "
-                     "cannot pass (very sharp turns, steep terrain)")
+TIMED_OUT_WARNING = (
+    "did not reach the end of the path in time; check the path for spots the character "
+    "cannot pass (very sharp turns, steep terrain)"
+)
 
 
-def finish_all(sk: sk_mod.Skeleton, prepared: list[Prepared], raws: list[Raw], terrain: Terrain,
-               timed_out: np.ndarray) -> list[CharacterMotion]:
+def finish_all(
+    sk: sk_mod.Skeleton, prepared: list[Prepared], raws: list[Raw], terrain: Terrain, timed_out: np.ndarray
+) -> list[CharacterMotion]:
     """Every character's motion at its output frame rate, world size, in `prepared` order."""
     lengths = np.array([len(r["yaw"]) for r in raws])
     ends = np.cumsum(lengths)
     bounds = list(zip(ends - lengths, ends))
-    cat = {k: np.concatenate([r[k] for r in raws]) for k in
-           ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress")}
+    cat = {
+        k: np.concatenate([r[k] for r in raws])
+        for k in ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress")
+    }
     N = len(cat["yaw"])
     scale = np.repeat([p.spec.scale for p in prepared], lengths)
     hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
@@ -53,10 +58,15 @@ def finish_all(sk: sk_mod.Skeleton, prepared: list[Prepared], raws: list[Raw], t
         sub_ends = np.cumsum(lengths[use_ik])
         # ik takes [N,31,4]: the transposed view is one, and ik's own copy of it keeps this memory
         # order, so its result transposes back to component-major without a copy.
-        ik_local, hips[rows] = ik.solve(sk, hips[rows], local[:, :, rows].T, cat["contacts"][rows],
-                                        ScaledTerrain(terrain, scale[rows]).heights,
-                                        list(zip(sub_ends - lengths[use_ik], sub_ends)),
-                                        ground_ref=cat["root_h"][rows])
+        ik_local, hips[rows] = ik.solve(
+            sk,
+            hips[rows],
+            local[:, :, rows].T,
+            cat["contacts"][rows],
+            ScaledTerrain(terrain, scale[rows]).heights,
+            list(zip(sub_ends - lengths[use_ik], sub_ends)),
+            ground_ref=cat["root_h"][rows],
+        )
         if every:
             local = np.asarray(ik_local).T
         else:
@@ -67,10 +77,20 @@ def finish_all(sk: sk_mod.Skeleton, prepared: list[Prepared], raws: list[Raw], t
         a, b = bounds[i]
         sc = p.spec.scale
         root = np.stack([cat["root"][a:b].real, cat["root_h"][a:b], cat["root"][a:b].imag], -1)
-        series.append(resample({"root": to_world(root, sc), "hips": to_world(hips[a:b], sc),
-                                "yaw": np.unwrap(cat["yaw"][a:b]), "contacts": cat["contacts"][a:b],
-                                "phase": np.unwrap(cat["phase"][a:b]), "progress": to_world(cat["progress"][a:b], sc),
-                                "local": local[:, :, a:b]}, p.spec.output_fps))
+        series.append(
+            resample(
+                {
+                    "root": to_world(root, sc),
+                    "hips": to_world(hips[a:b], sc),
+                    "yaw": np.unwrap(cat["yaw"][a:b]),
+                    "contacts": cat["contacts"][a:b],
+                    "phase": np.unwrap(cat["phase"][a:b]),
+                    "progress": to_world(cat["progress"][a:b], sc),
+                    "local": local[:, :, a:b],
+                },
+                p.spec.output_fps,
+            )
+        )
     out_len = np.array([len(s["yaw"]) for s in series])
     out_end = np.cumsum(out_len)
     if all(p.spec.output_fps == INTERNAL_FPS for p in prepared):
@@ -86,20 +106,28 @@ def finish_all(sk: sk_mod.Skeleton, prepared: list[Prepared], raws: list[Raw], t
     rel += np.concatenate([s["hips"] for s in series]).T[:, None]
     # One transposing copy each to float32 [N, 31, 3|4], then cheap slices.
     joints, rotations = _frames_major(rel), _frames_major(out_local)
-    return [_motion(sk, p, s, joints[e - n:e], rotations[e - n:e], bool(t))
-            for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)]
+    return [
+        _motion(sk, p, s, joints[e - n : e], rotations[e - n : e], bool(t))
+        for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)
+    ]
 
 
-def _motion(sk: sk_mod.Skeleton, p: Prepared, series: dict, joints: np.ndarray, rotations: np.ndarray,
-            timed_out: bool) -> CharacterMotion:
+def _motion(
+    sk: sk_mod.Skeleton, p: Prepared, series: dict, joints: np.ndarray, rotations: np.ndarray, timed_out: bool
+) -> CharacterMotion:
     return CharacterMotion(
-        id=p.spec.id, fps=p.spec.output_fps, root_position_cm=series["root"],
-        root_yaw_rad=np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi, joint_positions_cm=joints,
-        joint_rotations=rotations, contacts=np.clip(series["contacts"], 0, 1),
+        id=p.spec.id,
+        fps=p.spec.output_fps,
+        root_position_cm=series["root"],
+        root_yaw_rad=np.mod(series["yaw"] + np.pi, 2 * np.pi) - np.pi,
+        joint_positions_cm=joints,
+        joint_rotations=rotations,
+        contacts=np.clip(series["contacts"], 0, 1),
         phase_rad=np.mod(series["phase"], 2 * np.pi),
         path_distance_cm=np.maximum(series["progress"] - p.lead_in_cm, 0.0),
         bone_offsets_cm=to_world(sk.rest_translation_cm, p.spec.scale),
-        warnings=[TIMED_OUT_WARNING] if timed_out else [])
+        warnings=[TIMED_OUT_WARNING] if timed_out else [],
+    )
 
 
 def _frames_major(a: np.ndarray) -> np.ndarray:

@@ -31,10 +31,67 @@ NATURAL_SPEED = contract.NATURAL_SPEED_CM_PER_FRAME
 # inverts this curve so a character asked for 1.1x jog really moves at 1.1x.
 ASKED_SPEEDS = np.round(np.arange(0.6, 4.01, 0.2), 2)
 RESPONSE = {
-    "walk": [0.59, 0.82, 1.05, 1.28, 1.49, 1.66, 1.79, 1.89, 2.00, 2.09, 2.19, 2.29, 2.52, 2.61, 2.69, 2.77, 2.84, 2.91],
+    "walk": [
+        0.59,
+        0.82,
+        1.05,
+        1.28,
+        1.49,
+        1.66,
+        1.79,
+        1.89,
+        2.00,
+        2.09,
+        2.19,
+        2.29,
+        2.52,
+        2.61,
+        2.69,
+        2.77,
+        2.84,
+        2.91,
+    ],
     "jog": [0.15, 0.23, 0.97, 1.37, 1.73, 2.06, 2.28, 2.45, 2.57, 2.68, 2.76, 2.84, 2.91, 2.99, 3.04, 3.09, 3.14, 3.18],
-    "crouch": [0.79, 0.98, 1.17, 1.35, 1.51, 1.64, 1.75, 1.83, 1.89, 1.95, 2.01, 2.06, 2.11, 2.16, 2.21, 2.26, 2.32, 2.37],
-    "jump": [0.34, 0.80, 1.30, 1.66, 1.93, 2.14, 2.31, 2.45, 2.57, 2.67, 2.74, 2.81, 2.87, 2.92, 2.96, 3.02, 3.06, 3.11],
+    "crouch": [
+        0.79,
+        0.98,
+        1.17,
+        1.35,
+        1.51,
+        1.64,
+        1.75,
+        1.83,
+        1.89,
+        1.95,
+        2.01,
+        2.06,
+        2.11,
+        2.16,
+        2.21,
+        2.26,
+        2.32,
+        2.37,
+    ],
+    "jump": [
+        0.34,
+        0.80,
+        1.30,
+        1.66,
+        1.93,
+        2.14,
+        2.31,
+        2.45,
+        2.57,
+        2.67,
+        2.74,
+        2.81,
+        2.87,
+        2.92,
+        2.96,
+        3.02,
+        3.06,
+        3.11,
+    ],
 }
 
 
@@ -54,8 +111,7 @@ def shown_speed(gait: str, wanted: np.ndarray | float) -> np.ndarray:
     got = np.maximum.accumulate(np.asarray(RESPONSE[gait]))
     wanted = np.asarray(wanted, np.float64)
     inv = np.interp(wanted, got, ASKED_SPEEDS)
-    return np.where(wanted >= INVERT_FROM * NATURAL_SPEED[gait], np.maximum(inv, wanted * MIN_SHOWN_SHARE),
-                    wanted)
+    return np.where(wanted >= INVERT_FROM * NATURAL_SPEED[gait], np.maximum(inv, wanted * MIN_SHOWN_SHARE), wanted)
 
 
 # The range the engine may use to meet arrival frames, as a multiple of the natural speed: within it the

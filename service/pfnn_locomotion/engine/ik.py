@@ -38,8 +38,10 @@ MAX_PITCH_SINE = 0.95
 MAX_REACH = 0.995
 SPREAD_HALF_FRAMES = 3  # a terrain lift and a hip drop are spread over 2*3+1 frames (no pops); chosen
 # (hip, knee, heel, toe, heel contact column, toe contact column) per leg.
-LEGS = ((S.HIP_L, S.KNEE_L, S.HEEL_L, S.TOE_L, layout.CONTACT_HEEL_L, layout.CONTACT_TOE_L),
-        (S.HIP_R, S.KNEE_R, S.HEEL_R, S.TOE_R, layout.CONTACT_HEEL_R, layout.CONTACT_TOE_R))
+LEGS = (
+    (S.HIP_L, S.KNEE_L, S.HEEL_L, S.TOE_L, layout.CONTACT_HEEL_L, layout.CONTACT_TOE_L),
+    (S.HIP_R, S.KNEE_R, S.HEEL_R, S.TOE_R, layout.CONTACT_HEEL_R, layout.CONTACT_TOE_R),
+)
 
 
 def _unit(v):
@@ -50,8 +52,17 @@ def _angle(u, v):
     return np.arccos(np.clip(np.sum(_unit(u) * _unit(v), -1), -1.0, 1.0))
 
 
-def two_joint(a: np.ndarray, b: np.ndarray, c: np.ndarray, t: np.ndarray, a_gr: np.ndarray, b_gr: np.ndarray,
-              a_lr: np.ndarray, b_lr: np.ndarray, eps: float = 0.01) -> tuple[np.ndarray, np.ndarray]:
+def two_joint(
+    a: np.ndarray,
+    b: np.ndarray,
+    c: np.ndarray,
+    t: np.ndarray,
+    a_gr: np.ndarray,
+    b_gr: np.ndarray,
+    a_lr: np.ndarray,
+    b_lr: np.ndarray,
+    eps: float = 0.01,
+) -> tuple[np.ndarray, np.ndarray]:
     """Local rotations `[...,4]` of joints a (hip) and b (knee) that bring c (heel) to t, keeping the leg's
     plane. Positions `[...,3]` (cm), `a_gr`, `b_gr` global and `a_lr`, `b_lr` local rotations `[...,4]`.
     The hip-target distance is kept `eps` cm (chosen) inside the reachable range, so the triangle never
@@ -90,12 +101,15 @@ def _leg_offsets(heel, toe, hc, tc, first):
     nonheel = np.r_[np.flatnonzero(~hc), N]  # N: the heel never lifts again
     next_lift = nonheel[np.searchsorted(nonheel, starts)]
     H = np.where(hc[starts], np.minimum(next_lift, ends), starts)
-    has_heel, has_toe = H > starts, H < ends
+    has_heel, has_toe = starts < H, ends > H
     Hm1, Hc = np.maximum(H - 1, 0), np.minimum(H, N - 1)
     S, E1 = starts, ends - 1
     # Offset at an interval's last frame, without the carry (it adds linearly).
-    base = np.where(~has_heel[:, None], toe[S] - toe[E1],
-                    np.where(has_toe[:, None], toe[Hc] + heel[S] - heel[Hm1] - toe[E1], heel[S] - heel[E1]))
+    base = np.where(
+        ~has_heel[:, None],
+        toe[S] - toe[E1],
+        np.where(has_toe[:, None], toe[Hc] + heel[S] - heel[Hm1] - toe[E1], heel[S] - heel[E1]),
+    )
     # A hold still fading out when the next touchdown comes is carried into the new lock.
     gap = np.r_[FADE_FRAMES, starts[1:] - ends[:-1]]
     same = np.r_[False, anim[starts[1:]] == anim[starts[:-1]]]
@@ -119,8 +133,9 @@ def _leg_offsets(heel, toe, hc, tc, first):
     return off
 
 
-def foot_anchor_offsets(heel: np.ndarray, toe: np.ndarray, contacts: np.ndarray,
-                        bounds: list[tuple[int, int]] | None = None) -> np.ndarray:
+def foot_anchor_offsets(
+    heel: np.ndarray, toe: np.ndarray, contacts: np.ndarray, bounds: list[tuple[int, int]] | None = None
+) -> np.ndarray:
     """How far to move each foot, per frame, so its locked joint stays where it touched down.
 
     `heel`, `toe` `[N,2,3]` animated positions of both feet, `contacts [N,4]`; `bounds` splits the frames
@@ -164,9 +179,15 @@ def pitch_to_ground(v: np.ndarray, rise: np.ndarray, weight: np.ndarray) -> np.n
     return quat.from_axis_angle(_unit(np.cross(v, [0.0, 1.0, 0.0])), angle)
 
 
-def solve(sk: S.Skeleton, hips: np.ndarray, local: np.ndarray, contacts: np.ndarray, heights_fn,
-          bounds: list[tuple[int, int]] | None = None,
-          ground_ref: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+def solve(
+    sk: S.Skeleton,
+    hips: np.ndarray,
+    local: np.ndarray,
+    contacts: np.ndarray,
+    heights_fn,
+    bounds: list[tuple[int, int]] | None = None,
+    ground_ref: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
     """Foot IK over whole animations. `hips [N,3]` (cm), `local [N,31,4]`, `contacts [N,4]`,
     `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`,
     `ground_ref [N]` the ground height the network posed the feet against (its root height: the mean
@@ -187,14 +208,16 @@ def solve(sk: S.Skeleton, hips: np.ndarray, local: np.ndarray, contacts: np.ndar
         # the heel (within MAX_PITCH_RAD) to follow the ground line between them. Twice: the pitch moves the
         # toe, and the locks are re-taken on the pitched toe (so the toe hold holds the real toe). Fades in
         # and out with the contact; nothing moves on flat ground.
-        on = ((contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD)
-              | (contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD))
+        on = (contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD) | (
+            contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
+        )
         planted = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), on, bounds)
         for _ in range(2):
             ground_heel = heights_fn((heel + off)[..., [0, 2]])
             ground_toe = heights_fn((heel + v_p + off)[..., [0, 2]])
-            heel_up, toe_up = _planted_heights(heel[..., 1], heel[..., 1] + v[..., 1], ground_heel,
-                                                     ground_toe, ground_ref[:, None])
+            heel_up, toe_up = _planted_heights(
+                heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe, ground_ref[:, None]
+            )
             pitch = pitch_to_ground(v, ground_toe + toe_up - ground_heel - heel_up - v[..., 1], planted)
             v_p = quat.rotate(pitch, v)
             off = foot_anchor_offsets(heel, heel + v_p, contacts, bounds)
@@ -205,23 +228,30 @@ def solve(sk: S.Skeleton, hips: np.ndarray, local: np.ndarray, contacts: np.ndar
     if ground_ref is not None:
         # Heel and toe each ask for a vertical move (equal unless the pitch was limited): the foot takes the
         # lower, so neither floats because of the other; the clearance lift below raises it where needed.
-        heel_up, toe_up = _planted_heights(heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe,
-                                                 ground_ref[:, None])
-        delta = planted * np.minimum(ground_heel + heel_up - target_heel[..., 1],
-                                     ground_toe + toe_up - target_toe[..., 1])
+        heel_up, toe_up = _planted_heights(
+            heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe, ground_ref[:, None]
+        )
+        delta = planted * np.minimum(
+            ground_heel + heel_up - target_heel[..., 1], ground_toe + toe_up - target_toe[..., 1]
+        )
         target_heel[..., 1] += delta
         target_toe[..., 1] += delta
     # Keep heel and toe above the ground.
-    lift = np.maximum(np.maximum(ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
-                                 ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]), 0.0)
+    lift = np.maximum(
+        np.maximum(
+            ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1], ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]
+        ),
+        0.0,
+    )
     lift = _per_animation(lambda x: _spread(x, SPREAD_HALF_FRAMES), lift, bounds)
     target_heel[..., 1] += lift
     # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).
     reach = np.stack([sk.bone_lengths_cm[knee] + sk.bone_lengths_cm[heel_j] for _, knee, heel_j, *_ in LEGS])
     hip_pos = g_pos[:, [S.HIP_L, S.HIP_R]]
     excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - MAX_REACH * reach[None]
-    drop = _per_animation(lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0),
-                          bounds)[:, 0]
+    drop = _per_animation(
+        lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0), bounds
+    )[:, 0]
     # The feet's world orientations: animated, pitched to the ground while planted.
     feet_global = [quat.mul(pitch[:, leg], g_rot[:, heel_j]) for leg, (_, _, heel_j, *_) in enumerate(LEGS)]
     if np.any(drop > 0):
@@ -229,9 +259,16 @@ def solve(sk: S.Skeleton, hips: np.ndarray, local: np.ndarray, contacts: np.ndar
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     # Both legs at once: they are separate chains below the hips.
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
-        local[:, hip], local[:, knee] = two_joint(g_pos[:, hip], g_pos[:, knee], g_pos[:, heel_j],
-                                                  target_heel[:, leg], g_rot[:, hip], g_rot[:, knee],
-                                                  local[:, hip], local[:, knee])
+        local[:, hip], local[:, knee] = two_joint(
+            g_pos[:, hip],
+            g_pos[:, knee],
+            g_pos[:, heel_j],
+            target_heel[:, leg],
+            g_rot[:, hip],
+            g_rot[:, knee],
+            local[:, hip],
+            local[:, knee],
+        )
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         # The foot keeps that orientation, pitched up about the heel where the toe would still go through
@@ -245,8 +282,9 @@ def solve(sk: S.Skeleton, hips: np.ndarray, local: np.ndarray, contacts: np.ndar
         horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
         need = want > t[:, 1] + 1e-6
         new_y = np.minimum(want - h[:, 1], MAX_PITCH_SINE * L)
-        angle = np.where(need, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9)))
-                         - np.arctan2(v[:, 1], horiz), 0.0)
+        angle = np.where(
+            need, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9))) - np.arctan2(v[:, 1], horiz), 0.0
+        )
         axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
         # A positive rotation about (v x up) lifts v.
         new_foot = quat.mul(quat.from_axis_angle(axis, angle), foot)
@@ -263,6 +301,7 @@ def _spread(values, half: int):
     """A running max then a box filter, both `2*half+1` frames wide along time: a lift or a contact spreads
     smoothly over its neighbouring frames, so clamping never pops and contacts fade in and out."""
     from scipy.ndimage import maximum_filter1d, uniform_filter1d
+
     values = np.asarray(values, np.float64)
     if len(values) < 3:
         return values

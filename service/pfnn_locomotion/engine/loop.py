@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -54,14 +54,26 @@ def _batch(group: list[Prepared], loop_terrain: Terrain) -> Batch:
         pd[i, :t], pd[i, t:] = p.plan.distance_cm, p.plan.distance_cm[-1]
         pg[i, :t], pg[i, t:] = p.plan.gait, p.plan.gait[-1]
         pgain[i, :t] = p.plan.show_gain
-    return Batch(path_xz=pxz, path_dir=pdir, path_spacing=np.array([p.path.spacing for p in group]),
-                 path_n=np.array([len(p.path.s) for p in group]),
-                 plan_dist=pd, plan_gait=pg, plan_gain=pgain, plan_len=np.array([p.plan.frames for p in group]),
-                 terrain=ScaledTerrain(loop_terrain, np.array([p.spec.scale for p in group])))
+    return Batch(
+        path_xz=pxz,
+        path_dir=pdir,
+        path_spacing=np.array([p.path.spacing for p in group]),
+        path_n=np.array([len(p.path.s) for p in group]),
+        plan_dist=pd,
+        plan_gait=pg,
+        plan_gain=pgain,
+        plan_len=np.array([p.plan.frames for p in group]),
+        terrain=ScaledTerrain(loop_terrain, np.array([p.spec.scale for p in group])),
+    )
 
 
-def run(network, prepared: list[Prepared], loop_terrain: Terrain, progress: Callable[[Progress], None] | None = None,
-        cancel: Callable[[], bool] | None = None) -> LoopResult:
+def run(
+    network,
+    prepared: list[Prepared],
+    loop_terrain: Terrain,
+    progress: Callable[[Progress], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> LoopResult:
     """Step every mode group together until each character has finished; per-character raw records."""
     groups: dict[str, list[int]] = {}
     for i, p in enumerate(prepared):
@@ -69,14 +81,29 @@ def run(network, prepared: list[Prepared], loop_terrain: Terrain, progress: Call
     runs = []
     for mode, idx in groups.items():
         grp = [prepared[i] for i in idx]
-        ctrl = Controller(network, mode, _batch(grp, loop_terrain),
-                          np.array([p.root_xz for p in grp]), np.array([p.yaw for p in grp]),
-                          np.array([p.local_pos for p in grp]), np.array([p.local_vel for p in grp]))
+        ctrl = Controller(
+            network,
+            mode,
+            _batch(grp, loop_terrain),
+            np.array([p.root_xz for p in grp]),
+            np.array([p.yaw for p in grp]),
+            np.array([p.local_pos for p in grp]),
+            np.array([p.local_vel for p in grp]),
+        )
         plan_len = np.array([p.plan.frames for p in grp])
         limit = (plan_len * TIMEOUT_SLACK).astype(int) + TIMEOUT_EXTRA_FRAMES
-        runs.append({"idx": idx, "ctrl": ctrl, "records": [], "plan_len": plan_len, "limit": limit,
-                     "end": np.array([p.path.length for p in grp]), "done_at": np.full(len(grp), -1),
-                     "finished": np.zeros(len(grp), bool)})
+        runs.append(
+            {
+                "idx": idx,
+                "ctrl": ctrl,
+                "records": [],
+                "plan_len": plan_len,
+                "limit": limit,
+                "end": np.array([p.path.length for p in grp]),
+                "done_at": np.full(len(grp), -1),
+                "finished": np.zeros(len(grp), bool),
+            }
+        )
     frame = 0
     estimate = max(p.plan.frames for p in prepared)
     step_t = 0.0
@@ -106,14 +133,19 @@ def run(network, prepared: list[Prepared], loop_terrain: Terrain, progress: Call
     for r in runs:
         stacked = {key: np.stack([rec[key] for rec in r["records"]]) for key in r["records"][0]}
         for k, i in enumerate(r["idx"]):
-            raws[i] = {key: val[:r["done_at"][k], k] for key, val in stacked.items()}
+            raws[i] = {key: val[: r["done_at"][k], k] for key, val in stacked.items()}
             timed_out[i] = not r["finished"][k]
     return LoopResult(raws, timed_out, sum(r["ctrl"].network_seconds for r in runs), step_t)
 
 
-def refine_arrivals(network, prepared: list[Prepared], first: LoopResult, loop_terrain: Terrain,
-                    progress: Callable[[Progress], None] | None = None,
-                    cancel: Callable[[], bool] | None = None) -> LoopResult:
+def refine_arrivals(
+    network,
+    prepared: list[Prepared],
+    first: LoopResult,
+    loop_terrain: Terrain,
+    progress: Callable[[Progress], None] | None = None,
+    cancel: Callable[[], bool] | None = None,
+) -> LoopResult:
     """Characters with arrival frames: measure when the root really crossed each constrained segment
     end, move the plan's targets by the miss (the network answers a plan a frame or two early or late
     around gait changes), and run those characters once more. Deterministic, one pass."""
@@ -130,8 +162,12 @@ def refine_arrivals(network, prepared: list[Prepared], first: LoopResult, loop_t
             misses[sg.index] = (len(along) if crossed is None else crossed) - sg.arrival_frame_60
         if max(abs(m) for m in misses.values()) <= 0.5:
             continue
-        shifted = [dataclasses.replace(sg, arrival_frame_60=sg.arrival_frame_60 - misses[sg.index])
-                   if sg.index in misses else sg for sg in p.segments]
+        shifted = [
+            dataclasses.replace(sg, arrival_frame_60=sg.arrival_frame_60 - misses[sg.index])
+            if sg.index in misses
+            else sg
+            for sg in p.segments
+        ]
         try:
             plan = build_plan(p.path, shifted, int(round(p.spec.settle_seconds * INTERNAL_FPS)), "")
         except RequestError:
@@ -143,5 +179,6 @@ def refine_arrivals(network, prepared: list[Prepared], first: LoopResult, loop_t
     raws, timed_out = list(first.raws), np.array(first.timed_out)
     for (i, _), raw, t in zip(redo, again.raws, again.timed_out):
         raws[i], timed_out[i] = raw, t
-    return LoopResult(raws, timed_out, first.network_seconds + again.network_seconds,
-                      first.loop_seconds + again.loop_seconds)
+    return LoopResult(
+        raws, timed_out, first.network_seconds + again.network_seconds, first.loop_seconds + again.loop_seconds
+    )

@@ -72,7 +72,7 @@ def path_deviation(root_xz: np.ndarray, path_xz: np.ndarray) -> dict:
     L2 = np.maximum(np.sum(ab * ab, -1), 1e-12)
     best = np.full(len(root_xz), np.inf)
     for start in range(0, len(a), 512):
-        sa, sab, sl = a[start:start + 512], ab[start:start + 512], L2[start:start + 512]
+        sa, sab, sl = a[start : start + 512], ab[start : start + 512], L2[start : start + 512]
         t = np.clip(np.einsum("fsk,sk->fs", root_xz[:, None] - sa[None], sab) / sl, 0, 1)
         p = sa[None] + t[..., None] * sab[None]
         best = np.minimum(best, np.linalg.norm(root_xz[:, None] - p, axis=-1).min(1))
@@ -100,7 +100,7 @@ def transition_ratio(joints: np.ndarray, gait_change_frames, window: int = 30) -
     acc = joint_acceleration(joints)
     near = np.zeros(len(acc), bool)
     for f in gait_change_frames:
-        near[max(f - window, 0):f + window] = True
+        near[max(f - window, 0) : f + window] = True
     if near.all() or not near.any():
         return None
     return float(np.percentile(acc[near], 99) / max(np.percentile(acc[~near], 99), 1e-9))
@@ -205,8 +205,9 @@ def crossing_frame(progress_cm, distance_cm: float) -> float | None:
     return float(i - 1 + (distance_cm - prog[i - 1]) / step) if step > 0 else float(i)
 
 
-def cadence_and_speed(root_xz, contacts, mask, fps: int = layout.INTERNAL_FPS, min_frames: int = 30,
-                      debounce_frames: int = 3) -> dict | None:
+def cadence_and_speed(
+    root_xz, contacts, mask, fps: int = layout.INTERNAL_FPS, min_frames: int = 30, debounce_frames: int = 3
+) -> dict | None:
     """Steps per second and mean horizontal root speed (m/s) over the frames in `mask [F]`, taken as
     contiguous stretches of at least `min_frames`; None when there are none. Contacts are debounced first
     (`debounce_contacts`), so a flickering contact does not count as extra steps."""
@@ -234,7 +235,7 @@ def distance_along_path(root_xz, path_xz, window_cm: float = 100.0) -> np.ndarra
     prev = 0.0
     for f, p in enumerate(np.asarray(root_xz, np.float64)):
         lo, hi = np.searchsorted(s, [prev - window_cm, prev + window_cm])
-        i = lo + int(np.argmin(np.sum((pts[lo:hi + 1] - p) ** 2, -1)))
+        i = lo + int(np.argmin(np.sum((pts[lo : hi + 1] - p) ** 2, -1)))
         prev = out[f] = s[i]
     return out
 

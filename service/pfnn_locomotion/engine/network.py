@@ -39,8 +39,13 @@ def _elu(v):
     return np.where(v > 0, v, np.expm1(np.minimum(v, 0)))
 
 
-def evaluate_reference(w: weights_mod.PFNNWeights, x: np.ndarray, phase_rad: np.ndarray, mode: str,
-                       control_points: weights_mod.ControlPoints | None = None) -> np.ndarray:
+def evaluate_reference(
+    w: weights_mod.PFNNWeights,
+    x: np.ndarray,
+    phase_rad: np.ndarray,
+    mode: str,
+    control_points: weights_mod.ControlPoints | None = None,
+) -> np.ndarray:
     """float64 numpy forward pass of one mode (no folding, the formula of the paper): `x [B,342]`,
     `phase_rad [B]` -> `y [B,311]`."""
     x = np.asarray(x, np.float64)
@@ -55,8 +60,9 @@ def evaluate_reference(w: weights_mod.PFNNWeights, x: np.ndarray, phase_rad: np.
         per_row = []
         for r in range(len(x)):
             a, c = bins[idx[r]], bins[(idx[r] + 1) % len(bins)]
-            per_row.append([(mix[r, 0] * W[a] + mix[r, 1] * W[c], mix[r, 0] * b[a] + mix[r, 1] * b[c])
-                            for W, b in layers64])
+            per_row.append(
+                [(mix[r, 0] * W[a] + mix[r, 1] * W[c], mix[r, 0] * b[a] + mix[r, 1] * b[c]) for W, b in layers64]
+            )
     elif mode == "cubic":
         cp = control_points or weights_mod.recover_control_points(w)
         coef = weights_mod.catmull_rom_coefficients(phase_rad)
@@ -81,6 +87,7 @@ def _set_global_pool(threads: int) -> None:
     with _POOL_LOCK:
         if not _POOL_SET:
             import onnxruntime as ort
+
             ort.set_global_thread_pool_sizes(threads, 1)
             _POOL_SET = True
 
@@ -95,8 +102,9 @@ def default_threads() -> int:
 class Network:
     """onnxruntime sessions for the requested modes, loaded once; thread-safe `evaluate`."""
 
-    def __init__(self, weights: str | os.PathLike | None = None, modes=MODES, threads: int | None = None,
-                 progress=None):
+    def __init__(
+        self, weights: str | os.PathLike | None = None, modes=MODES, threads: int | None = None, progress=None
+    ):
         """Load the weights (`weights_mod.resolve_weights_dir` order), export the ONNX models on first use
         (`progress(done, total, name)` reports it) and open a session per model of each of `modes`;
         `threads` sizes the shared pool (default `default_threads()`, only the first Network sets it)."""
@@ -115,8 +123,9 @@ class Network:
         for mode in modes:
             if mode not in MODES:
                 raise ValueError(f"mode: unknown {mode!r}; use one of {MODES}")
-            self.sessions[mode] = [ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"])
-                                   for p in paths[mode]]
+            self.sessions[mode] = [
+                ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"]) for p in paths[mode]
+            ]
         self._local = threading.local()
 
     @property
@@ -162,8 +171,7 @@ class Network:
         x = np.ascontiguousarray(x, np.float32)
         phase_rad = np.asarray(phase_rad, np.float64).reshape(-1)
         if x.ndim != 2 or x.shape[1] != layout.X_DIM or len(phase_rad) != len(x):
-            raise ValueError(f"x must be [B,{layout.X_DIM}] with one phase per row; got {x.shape}, "
-                             f"{phase_rad.shape}")
+            raise ValueError(f"x must be [B,{layout.X_DIM}] with one phase per row; got {x.shape}, {phase_rad.shape}")
         sessions = self.sessions[mode]
         if mode == "cubic":
             coef = weights_mod.catmull_rom_coefficients(phase_rad).astype(np.float32)

@@ -29,8 +29,7 @@ FORMAT_VERSION = 1
 LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
 
 
-def fold_normalisation(layers: list, Xmean: np.ndarray, Xstd: np.ndarray, Ymean: np.ndarray,
-                       Ystd: np.ndarray) -> list:
+def fold_normalisation(layers: list, Xmean: np.ndarray, Xstd: np.ndarray, Ymean: np.ndarray, Ystd: np.ndarray) -> list:
     """Fold `(x - Xmean)/Xstd` into layer 0 and `y*Ystd + Ymean` into layer 2 (float64 in, float64 out).
 
     `layers` is `[(W [..., out, in], b [..., out]) x 3]`; returns the same structure.
@@ -87,8 +86,11 @@ def mixed_model(layers: list, n_points: int, coef_name: str, name: str) -> onnx.
     for k, (W, b) in enumerate(layers):
         n, out_dim, in_dim = W.shape
         wide = np.transpose(W, (2, 0, 1)).reshape(in_dim, n * out_dim)  # [in, n*out], block-major columns
-        inits += [_init(f"W{k}", wide), _init(f"b{k}", b.reshape(n * out_dim)),
-                  numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}")]
+        inits += [
+            _init(f"W{k}", wide),
+            _init(f"b{k}", b.reshape(n * out_dim)),
+            numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}"),
+        ]
         nodes += [
             helper.make_node("Gemm", [prev, f"W{k}", f"b{k}"], [f"wide{k}"]),
             helper.make_node("Reshape", [f"wide{k}", f"shape{k}"], [f"blocks{k}"]),
@@ -128,8 +130,14 @@ def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict
         jobs.append((p, lambda i=i: constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")))
     for j, p in enumerate(paths["linear"]):
         a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
-        jobs.append((p, lambda a=a, c=c, j=j: mixed_model([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2",
-                                                          f"pfnn_linear_{j:02d}")))
+        jobs.append(
+            (
+                p,
+                lambda a=a, c=c, j=j: mixed_model(
+                    [(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_linear_{j:02d}"
+                ),
+            )
+        )
     cp = weights_mod.recover_control_points(w)
     cubic_layers = fold_normalisation(cp.layers, *norm)
     jobs.append((paths["cubic"][0], lambda: mixed_model(cubic_layers, 4, "coef", "pfnn_cubic")))
@@ -139,18 +147,27 @@ def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict
         os.replace(tmp, p)
         if progress:
             progress(n + 1, len(jobs), p.name)
-    (out_dir / "export.json").write_text(json.dumps({
-        "format_version": FORMAT_VERSION, "opset": OPSET, "weights_sha256": w.sha256,
-        "control_point_reconstruction_error": cp.max_abs_error,
-        "linear_bins": LINEAR_BINS,
-        "inputs": {"constant": [X], "linear": [X, "mix2[B,2]"], "cubic": [X, "coef[B,4]"]},
-    }, indent=1))
+    (out_dir / "export.json").write_text(
+        json.dumps(
+            {
+                "format_version": FORMAT_VERSION,
+                "opset": OPSET,
+                "weights_sha256": w.sha256,
+                "control_point_reconstruction_error": cp.max_abs_error,
+                "linear_bins": LINEAR_BINS,
+                "inputs": {"constant": [X], "linear": [X, "mix2[B,2]"], "cubic": [X, "coef[B,4]"]},
+            },
+            indent=1,
+        )
+    )
     return paths
 
 
 def ensure_exported(w: weights_mod.PFNNWeights, progress=None) -> Path:
     """Export into the cache keyed by the weights' hash on first use; return the directory."""
     out_dir = onnx_cache_dir(w)
-    if not (out_dir / "export.json").is_file() or not all(p.is_file() for ps in model_paths(out_dir).values() for p in ps):
+    if not (out_dir / "export.json").is_file() or not all(
+        p.is_file() for ps in model_paths(out_dir).values() for p in ps
+    ):
         export_all(w, out_dir, progress)
     return out_dir

@@ -86,7 +86,7 @@ def _timeline(path, segments, scales, settle_frames):
     t = START_STAND_FRAMES + np.concatenate([[0.0], np.cumsum(dt)])
     # Pauses: every grid time after a stop is pushed back by its stand time.
     for i, frames in stops:
-        t[i + 1:] += frames
+        t[i + 1 :] += frames
     times = [0.0]
     dists = [0.0]
     names = [0]  # stand before starting
@@ -105,8 +105,9 @@ def _timeline(path, segments, scales, settle_frames):
     return np.array(times), np.array(dists), np.array(names), stops
 
 
-def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, field: str,
-               output_fps: int = layout.INTERNAL_FPS) -> Plan:
+def build_plan(
+    path: EasedPath, segments: list[Segment], settle_frames: int, field: str, output_fps: int = layout.INTERNAL_FPS
+) -> Plan:
     """The per-frame plan of one character along `path` (its segments' distances on the eased path, cm),
     ending with `settle_frames` of standing; raises RequestError, naming `field`, when an arrival frame
     cannot be met (the message counts in output frames at `output_fps`, as the request does)."""
@@ -118,8 +119,10 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
         if seg.arrival_frame_60 is None:
             continue
         if seg.gait == "stand":
-            raise RequestError(f"{field}.segments[{seg.index}].arrival_frame",
-                               "applies to moving segments; put it on the segment before the stand")
+            raise RequestError(
+                f"{field}.segments[{seg.index}].arrival_frame",
+                "applies to moving segments; put it on the segment before the stand",
+            )
         span = slice(prev_end_idx + 1, k + 1)
         movers = [j for j in range(span.start, span.stop) if segments[j].gait != "stand"]
 
@@ -128,6 +131,7 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
             trial[movers] = c
             times, dists, _, _ = _timeline(path, segments, trial, settle_frames)
             return float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
+
         target = seg.arrival_frame_60
         t_lo, t_hi = arrival(hi), arrival(lo)  # faster arrives earlier
         if not (t_lo - 0.5 <= target <= t_hi + 0.5):
@@ -135,7 +139,8 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
                 f"{field}.segments[{seg.index}].arrival_frame",
                 f"cannot be met within the gaits' natural speed range: the end of this segment can be reached "
                 f"between frames {t_lo * output_fps / fps:.0f} and {t_hi * output_fps / fps:.0f} (at {output_fps} fps), "
-                f"asked {target * output_fps / fps:.0f}; move the frame or change the gait")
+                f"asked {target * output_fps / fps:.0f}; move the frame or change the gait",
+            )
         a, b = lo, hi
         for _ in range(30):  # bisection: arrival time decreases with speed
             c = 0.5 * (a + b)
@@ -159,11 +164,15 @@ def build_plan(path: EasedPath, segments: list[Segment], settle_frames: int, fie
     pad = np.concatenate([np.repeat(onehot[:1], w, 0), onehot, np.repeat(onehot[-1:], w, 0)])
     c = np.cumsum(np.vstack([np.zeros((1, layout.N_GAITS)), pad]), 0)
     smooth = (c[w:] - c[:-w]) / w  # box of w frames, centred (half before, half after)
-    gait = smooth[w // 2: w // 2 + T]
-    arrivals = {seg.index: float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
-                for seg in segments if seg.arrival_frame_60 is not None}
-    return Plan(distance_cm=distance, gait=gait, frames=T, arrival_frames=arrivals,
-                show_gain=_show_gain(distance, gait))
+    gait = smooth[w // 2 : w // 2 + T]
+    arrivals = {
+        seg.index: float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
+        for seg in segments
+        if seg.arrival_frame_60 is not None
+    }
+    return Plan(
+        distance_cm=distance, gait=gait, frames=T, arrival_frames=arrivals, show_gain=_show_gain(distance, gait)
+    )
 
 
 def _show_gain(distance: np.ndarray, gait: np.ndarray) -> np.ndarray:
@@ -172,7 +181,9 @@ def _show_gain(distance: np.ndarray, gait: np.ndarray) -> np.ndarray:
     speed = np.gradient(distance) if len(distance) > 1 else np.zeros(len(distance))
     w = gait[:, [gaits.WALK, gaits.JOG, gaits.CROUCH]]
     jog_like = np.where(gait[:, gaits.JUMP] > 0.5, gaits.shown_speed("jump", speed), gaits.shown_speed("jog", speed))
-    shown = w[:, 0] * gaits.shown_speed("walk", speed) + w[:, 1] * jog_like + w[:, 2] * gaits.shown_speed("crouch", speed)
+    shown = (
+        w[:, 0] * gaits.shown_speed("walk", speed) + w[:, 1] * jog_like + w[:, 2] * gaits.shown_speed("crouch", speed)
+    )
     total = w.sum(1)
     gain = np.where((total > 1e-6) & (speed > MIN_COMPENSATED_SPEED), shown / np.maximum(total * speed, 1e-9), 1.0)
     k = gaits.TRANSITION_FRAMES  # smoothed like the gaits, so the shown speed never jumps

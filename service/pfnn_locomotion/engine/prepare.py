@@ -51,7 +51,9 @@ def auto_corner_radius(spec: CharacterSpec) -> float:
 
 def facing_from_pose(pose: np.ndarray) -> float:
     """Yaw (rad) of a pose `[31,3]` from its hips and shoulders (left minus right is the character's +X)."""
-    across = (pose[layout.LEFT_SHOULDER] - pose[layout.RIGHT_SHOULDER]) + (pose[layout.LEFT_UP_LEG] - pose[layout.RIGHT_UP_LEG])
+    across = (pose[layout.LEFT_SHOULDER] - pose[layout.RIGHT_SHOULDER]) + (
+        pose[layout.LEFT_UP_LEG] - pose[layout.RIGHT_UP_LEG]
+    )
     fwd = np.cross(across, [0.0, 1.0, 0.0])
     return float(np.arctan2(fwd[0], fwd[2]))
 
@@ -88,22 +90,31 @@ def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neu
     def along_eased(d: float) -> float:
         return float(eased.to_eased(d + lead))
 
-    plan_segments = [Segment(gait=s.gait, start_cm=along_eased(a), end_cm=along_eased(b), speed_scale=s.speed_scale,
-                             stand_frames=int(round(s.stand_seconds * INTERNAL_FPS)),
-                             arrival_frame_60=(s.arrival_frame * INTERNAL_FPS / spec.output_fps)
-                             if s.arrival_frame else None, index=s.index)
-                     for s, (a, b) in zip(spec.segments, net.segment_bounds)]
-    plan = build_plan(eased, plan_segments, int(round(spec.settle_seconds * INTERNAL_FPS)), spec.field,
-                      spec.output_fps)
+    plan_segments = [
+        Segment(
+            gait=s.gait,
+            start_cm=along_eased(a),
+            end_cm=along_eased(b),
+            speed_scale=s.speed_scale,
+            stand_frames=int(round(s.stand_seconds * INTERNAL_FPS)),
+            arrival_frame_60=(s.arrival_frame * INTERNAL_FPS / spec.output_fps) if s.arrival_frame else None,
+            index=s.index,
+        )
+        for s, (a, b) in zip(spec.segments, net.segment_bounds)
+    ]
+    plan = build_plan(eased, plan_segments, int(round(spec.settle_seconds * INTERNAL_FPS)), spec.field, spec.output_fps)
     if plan.frames > limits.max_frames:
-        raise RequestError(f"{spec.field}.path_xz_cm",
-                           f"needs about {plan.frames} frames at {INTERNAL_FPS} fps, the limit is {limits.max_frames}; "
-                           "shorten the path or split it")
+        raise RequestError(
+            f"{spec.field}.path_xz_cm",
+            f"needs about {plan.frames} frames at {INTERNAL_FPS} fps, the limit is {limits.max_frames}; "
+            "shorten the path or split it",
+        )
     return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * spec.scale, plan_segments)
 
 
-def loop_terrain_for(terrain: Terrain, specs: tuple[CharacterSpec, ...],
-                     check: Callable[[], None] | None = None) -> Terrain:
+def loop_terrain_for(
+    terrain: Terrain, specs: tuple[CharacterSpec, ...], check: Callable[[], None] | None = None
+) -> Terrain:
     """The sampler the frame loop reads every frame: a mesh is rasterised to a heightfield over the region
     the characters can reach (the exact mesh still serves foot IK). `check()` may raise to stop."""
     if not isinstance(terrain, terrain_mod.MeshTerrain):

@@ -15,9 +15,22 @@ from importlib import resources
 import numpy as np
 
 from . import quat
+
 # The joint indices are layout.py's; imported here too because callers know them as the skeleton's.
-from .layout import (FOOT_JOINTS, HEEL_L, HEEL_R, HIP_L, HIP_R, KNEE_L, KNEE_R, LEG_JOINTS_END,  # noqa: F401
-                     N_JOINTS, TOE_L, TOE_R, WEAK_JOINTS)
+from .layout import (  # noqa: F401
+    FOOT_JOINTS,
+    HEEL_L,
+    HEEL_R,
+    HIP_L,
+    HIP_R,
+    KNEE_L,
+    KNEE_R,
+    LEG_JOINTS_END,
+    N_JOINTS,
+    TOE_L,
+    TOE_R,
+    WEAK_JOINTS,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,8 +79,13 @@ def frame_blocks(n: int, size: int | None = None) -> list[slice]:
     return [slice(a, min(a + size, n)) for a in range(0, n, size)]
 
 
-def forward_kinematics(sk: Skeleton, root_position: np.ndarray, local_rotation: np.ndarray,
-                       offsets_cm: np.ndarray | None = None, upto: int = N_JOINTS) -> tuple[np.ndarray, np.ndarray]:
+def forward_kinematics(
+    sk: Skeleton,
+    root_position: np.ndarray,
+    local_rotation: np.ndarray,
+    offsets_cm: np.ndarray | None = None,
+    upto: int = N_JOINTS,
+) -> tuple[np.ndarray, np.ndarray]:
     """Global rotations `[...,31,4]` and positions `[...,31,3]` (cm) from the root (joint 0) world
     position `[...,3]` (cm) and local rotations `[...,31,4]`; joint 0's local rotation is its global one.
 
@@ -88,9 +106,14 @@ def forward_kinematics(sk: Skeleton, root_position: np.ndarray, local_rotation: 
     return np.moveaxis(g_rot, (0, 1), (-1, -2)), np.moveaxis(g_pos, (0, 1), (-1, -2))
 
 
-def forward_kinematics_cmajor(sk: Skeleton, root_position: np.ndarray, local_rotation: np.ndarray,
-                              offsets_cm: np.ndarray | None = None, upto: int = N_JOINTS,
-                              rotations: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+def forward_kinematics_cmajor(
+    sk: Skeleton,
+    root_position: np.ndarray,
+    local_rotation: np.ndarray,
+    offsets_cm: np.ndarray | None = None,
+    upto: int = N_JOINTS,
+    rotations: bool = True,
+) -> tuple[np.ndarray | None, np.ndarray]:
     """`forward_kinematics` on component-major arrays: root `[3, ...]`, local rotations `[4, 31|upto, ...]`,
     offsets `[31,3]` or per frame `[3, 31, ...]` -> global rotations `[4, 31, ...]` and positions `[3, 31, ...]`.
 
@@ -167,8 +190,9 @@ def fit_rotations_cmajor(sk: Skeleton, g_rot: np.ndarray, target: np.ndarray) ->
             fitted[j] = position(parent) + quat.rotate_cmajor(g_rot[:, parent], off) if off.any() else position(parent)
         here = position(j)
         g_j = g_rot[:, j]
-        swings = [quat.between_cmajor(quat.rotate_cmajor(g_j, sk.rest_translation_cm[c]), target[:, c] - here)
-                  for c in kids]
+        swings = [
+            quat.between_cmajor(quat.rotate_cmajor(g_j, sk.rest_translation_cm[c]), target[:, c] - here) for c in kids
+        ]
         if len(swings) == 1:
             swing = swings[0]
         else:

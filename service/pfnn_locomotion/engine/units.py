@@ -37,9 +37,14 @@ def to_network(spec: CharacterSpec, terrain: Terrain, corner_radius_world_cm: fl
         ground = float(terrain.heights(spec.pose_cm[0, [0, 2]][None])[0]) / sc
         if spec.previous_pose_cm is not None:
             vel = (spec.pose_cm - spec.previous_pose_cm) / sc
-    return NetworkCharacter(path_xz=spec.path_xz_cm / sc, corner_radius=corner_radius_world_cm / sc,
-                            segment_bounds=tuple((s.start_cm / sc, s.end_cm / sc) for s in spec.segments),
-                            pose=pose, pose_velocity=vel, ground_under_pose=ground)
+    return NetworkCharacter(
+        path_xz=spec.path_xz_cm / sc,
+        corner_radius=corner_radius_world_cm / sc,
+        segment_bounds=tuple((s.start_cm / sc, s.end_cm / sc) for s in spec.segments),
+        pose=pose,
+        pose_velocity=vel,
+        ground_under_pose=ground,
+    )
 
 
 def to_world(lengths: np.ndarray, scale) -> np.ndarray:

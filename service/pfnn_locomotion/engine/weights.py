@@ -15,9 +15,9 @@ import shutil
 import sys
 import tempfile
 import urllib.request
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
-from typing import Callable
 
 import numpy as np
 
@@ -163,8 +163,9 @@ def link(path: str | os.PathLike) -> Path:
     return dest
 
 
-def fetch(base_url: str | None = None, dest: Path | None = None,
-          progress: Callable[[int, int, str], None] | None = None) -> Path:
+def fetch(
+    base_url: str | None = None, dest: Path | None = None, progress: Callable[[int, int, str], None] | None = None
+) -> Path:
     """Download the release files at the pinned upstream commit into the cache, checking each sha256.
 
     `base_url` replaces the upstream raw-file address (`{base}/{upstream_path}`), e.g. a mirror.
@@ -192,8 +193,10 @@ def fetch(base_url: str | None = None, dest: Path | None = None,
                     shutil.copyfileobj(resp, tmp)
             except OSError as exc:
                 os.unlink(tmp.name)
-                raise WeightsError(f"download of {url} failed: {exc}. Fix: check the network, or use "
-                                   "`pfnn-locomotion weights link DIR` with a local copy") from exc
+                raise WeightsError(
+                    f"download of {url} failed: {exc}. Fix: check the network, or use "
+                    "`pfnn-locomotion weights link DIR` with a local copy"
+                ) from exc
         if _sha256(Path(tmp.name)) != entry["sha256"]:
             os.unlink(tmp.name)
             raise WeightsError(f"{url}: sha256 does not match the manifest; refusing to install it")
@@ -242,8 +245,14 @@ def load(weights: str | os.PathLike | None = None) -> PFNNWeights:
     if wdir in _LOADED:
         return _LOADED[wdir]
     digest = hashlib.sha256()
-    shapes = {"W0": (H_DIM, X_DIM), "W1": (H_DIM, H_DIM), "W2": (Y_DIM, H_DIM),
-              "b0": (H_DIM,), "b1": (H_DIM,), "b2": (Y_DIM,)}
+    shapes = {
+        "W0": (H_DIM, X_DIM),
+        "W1": (H_DIM, H_DIM),
+        "W2": (Y_DIM, H_DIM),
+        "b0": (H_DIM,),
+        "b1": (H_DIM,),
+        "b2": (Y_DIM,),
+    }
     stacks: dict[str, np.ndarray] = {k: np.empty((N_BINS,) + s, np.float32) for k, s in shapes.items()}
     for i in range(N_BINS):
         for name, shape in shapes.items():
@@ -266,14 +275,17 @@ def catmull_rom_coefficients(phase_rad: np.ndarray) -> np.ndarray:
     k1 = np.floor(s).astype(np.int64) % 4
     mu = s - np.floor(s)
     mu2, mu3 = mu * mu, mu * mu * mu
-    basis = np.stack([
-        -0.5 * mu3 + mu2 - 0.5 * mu,
-        1.5 * mu3 - 2.5 * mu2 + 1.0,
-        -1.5 * mu3 + 2.0 * mu2 + 0.5 * mu,
-        0.5 * mu3 - 0.5 * mu2,
-    ], axis=-1)
+    basis = np.stack(
+        [
+            -0.5 * mu3 + mu2 - 0.5 * mu,
+            1.5 * mu3 - 2.5 * mu2 + 1.0,
+            -1.5 * mu3 + 2.0 * mu2 + 0.5 * mu,
+            0.5 * mu3 - 0.5 * mu2,
+        ],
+        axis=-1,
+    )
     eye = np.eye(4)
-    out = sum(eye[(k1 + off) % 4] * basis[..., j:j + 1] for j, off in enumerate((-1, 0, 1, 2)))
+    out = sum(eye[(k1 + off) % 4] * basis[..., j : j + 1] for j, off in enumerate((-1, 0, 1, 2)))
     return out
 
 
@@ -298,8 +310,7 @@ def recover_control_points(w: PFNNWeights) -> ControlPoints:
     for W, b in w.layers():
         Wc = np.tensordot(pinv, W.astype(np.float64), axes=(1, 0))
         bc = pinv @ b.astype(np.float64)
-        err = max(err, float(np.abs(np.tensordot(M, Wc, axes=(1, 0)) - W).max()),
-                  float(np.abs(M @ bc - b).max()))
+        err = max(err, float(np.abs(np.tensordot(M, Wc, axes=(1, 0)) - W).max()), float(np.abs(M @ bc - b).max()))
         layers.append((Wc, bc))
     return ControlPoints(layers=layers, max_abs_error=err)
 

@@ -95,18 +95,18 @@ def read_bvh(path):
             i += 1
         elif tok == "OFFSET":
             if last >= 0:
-                offsets.append([float(v) for v in tokens[i + 1:i + 4]])
+                offsets.append([float(v) for v in tokens[i + 1 : i + 4]])
             i += 4
         elif tok == "CHANNELS":
             k = int(tokens[i + 1])
-            channels.append(tokens[i + 2:i + 2 + k])
+            channels.append(tokens[i + 2 : i + 2 + k])
             i += 2 + k
         else:
             i += 1
     body = text[1].strip().splitlines()
     frames = int(body[0].split(":")[1])
     fps = round(1.0 / float(body[1].split(":")[1]))
-    data = np.array([[float(v) for v in line.split()] for line in body[2:2 + frames]])
+    data = np.array([[float(v) for v in line.split()] for line in body[2 : 2 + frames]])
     J = len(names)
     rots = np.zeros((frames, J, 4))
     root = np.zeros((frames, 3))

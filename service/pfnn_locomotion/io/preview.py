@@ -14,8 +14,11 @@ LEFT, RIGHT = (40, 110, 230), (220, 60, 50)
 
 def _arrays(res):
     F = res.frame_count
-    return (np.asarray(res.root_position_cm).reshape(F, 3), np.asarray(res.joint_positions_cm).reshape(F, 31, 3),
-            np.asarray(res.contacts).reshape(F, 4))
+    return (
+        np.asarray(res.root_position_cm).reshape(F, 3),
+        np.asarray(res.joint_positions_cm).reshape(F, 31, 3),
+        np.asarray(res.contacts).reshape(F, 4),
+    )
 
 
 def render_preview(results, paths_xz, heights_fn, out_path, title: str = "") -> None:
@@ -33,8 +36,9 @@ def render_preview(results, paths_xz, heights_fn, out_path, title: str = "") -> 
         xz = np.asarray(xz)
         return [(M + (x - lo[0]) * s, TOP_H - M - (z - lo[1]) * s) for x, z in xz]
 
-    d.text((M, 8), (title + "  top view: path (grey), root (black), footfalls left blue / right red").strip(),
-           fill="black")
+    d.text(
+        (M, 8), (title + "  top view: path (grey), root (black), footfalls left blue / right red").strip(), fill="black"
+    )
     for p in paths_xz:
         d.line(top(p), fill=(170, 170, 170), width=5)
     for r in results:
@@ -44,15 +48,18 @@ def render_preview(results, paths_xz, heights_fn, out_path, title: str = "") -> 
             on = (contacts[:, ci] > 0.5) | (contacts[:, ci + 1] > 0.5)  # heel or toe lands first
             starts = np.flatnonzero(on & ~np.r_[False, on[:-1]])
             for f in starts:
-                x, y = top(joints[f:f + 1, joint, [0, 2]])[0]
+                x, y = top(joints[f : f + 1, joint, [0, 2]])[0]
                 d.ellipse([x - 3, y - 3, x + 3, y + 3], fill=color)
     # Side view of the first character: feet heights above ground over time.
     root, joints, contacts = _arrays(results[0])
     F = len(root)
     y0 = TOP_H
     d.line([(0, y0), (W, y0)], fill=(200, 200, 200))
-    d.text((M, y0 + 6), "side view (first character): heel/toe height above the terrain under it, cm; "
-                        "bars = contact", fill="black")
+    d.text(
+        (M, y0 + 6),
+        "side view (first character): heel/toe height above the terrain under it, cm; bars = contact",
+        fill="black",
+    )
     feet = [(HEEL_L, LEFT, 0), (TOE_L, (120, 170, 250), 1), (HEEL_R, RIGHT, 2), (TOE_R, (250, 150, 140), 3)]
     rel = np.stack([joints[:, j, 1] - heights_fn(joints[:, j, [0, 2]]) for j, _, _ in feet], 1)
     top_cm = max(30.0, float(np.percentile(rel, 99)))

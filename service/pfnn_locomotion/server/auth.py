@@ -27,6 +27,7 @@ def load_token(token_file: str | None) -> str | None:
 
 def _refusal(handler: grpc.RpcMethodHandler, details: str) -> grpc.RpcMethodHandler:
     """A handler of the same streaming kind as `handler` that answers UNAUTHENTICATED."""
+
     def deny(_request, context):
         context.abort(grpc.StatusCode.UNAUTHENTICATED, details)
 
@@ -59,6 +60,9 @@ class TokenInterceptor(grpc.ServerInterceptor):
             return None
         if self._on_refused:
             self._on_refused(method, "missing" if sent is None else "wrong")
-        details = ("missing bearer token: send metadata 'authorization: Bearer <token>'" if sent is None
-                   else "wrong bearer token")
+        details = (
+            "missing bearer token: send metadata 'authorization: Bearer <token>'"
+            if sent is None
+            else "wrong bearer token"
+        )
         return _refusal(handler, details)

@@ -14,10 +14,8 @@ import threading
 import time
 
 from ..client.contract import RETRY_AFTER_KEY
-from ..proto import locomotion_pb2 as pb
 from ..engine.specs import Limits
-
-
+from ..proto import locomotion_pb2 as pb
 
 
 class ServiceError(Exception):
@@ -31,10 +29,15 @@ class ServiceError(Exception):
 
 def limits_proto(limits: Limits) -> pb.Limits:
     """The limits as GetServerInfo reports them."""
-    return pb.Limits(max_characters=limits.max_characters, max_frames=limits.max_frames,
-                     max_path_points=limits.max_path_points, max_mesh_triangles=limits.max_mesh_triangles,
-                     max_message_bytes=limits.max_message_bytes, max_concurrent_jobs=limits.max_concurrent_jobs,
-                     max_cached_terrains=limits.max_cached_terrains)
+    return pb.Limits(
+        max_characters=limits.max_characters,
+        max_frames=limits.max_frames,
+        max_path_points=limits.max_path_points,
+        max_mesh_triangles=limits.max_mesh_triangles,
+        max_message_bytes=limits.max_message_bytes,
+        max_concurrent_jobs=limits.max_concurrent_jobs,
+        max_cached_terrains=limits.max_cached_terrains,
+    )
 
 
 def terrain_triangles(terrain: pb.Terrain) -> int:
@@ -65,17 +68,21 @@ def check_terrain_size(terrain: pb.Terrain, limits: Limits, field: str = "terrai
     kind = terrain.WhichOneof("kind")
     triangles = terrain_triangles(terrain)
     if triangles > limits.max_mesh_triangles:
-        raise ServiceError("RESOURCE_EXHAUSTED",
-                           f"{field}.{kind}: {triangles} triangles is over this server's limit of "
-                           f"{limits.max_mesh_triangles}; decimate the ground mesh or send a coarser "
-                           f"heightfield")
+        raise ServiceError(
+            "RESOURCE_EXHAUSTED",
+            f"{field}.{kind}: {triangles} triangles is over this server's limit of "
+            f"{limits.max_mesh_triangles}; decimate the ground mesh or send a coarser "
+            f"heightfield",
+        )
     vertices = terrain_vertices(terrain)
     if vertices > limits.max_mesh_vertices:
         what = "vertices_cm" if kind == "mesh" else "heights_cm"
-        raise ServiceError("RESOURCE_EXHAUSTED",
-                           f"{field}.{kind}.{what}: {vertices} vertices is over this server's limit of "
-                           f"{limits.max_mesh_vertices}; weld duplicate vertices, decimate the ground mesh "
-                           f"or send a coarser heightfield")
+        raise ServiceError(
+            "RESOURCE_EXHAUSTED",
+            f"{field}.{kind}.{what}: {vertices} vertices is over this server's limit of "
+            f"{limits.max_mesh_vertices}; weld duplicate vertices, decimate the ground mesh "
+            f"or send a coarser heightfield",
+        )
     return triangles
 
 
@@ -83,15 +90,19 @@ def check_request_size(request: pb.AnimateRequest, limits: Limits) -> None:
     """Refuse a request whose size alone is past the limits (characters, path points, terrain triangles)."""
     n = len(request.characters)
     if n > limits.max_characters:
-        raise ServiceError("RESOURCE_EXHAUSTED",
-                           f"characters: {n} characters is over this server's limit of {limits.max_characters} "
-                           f"per request; split them over several requests")
+        raise ServiceError(
+            "RESOURCE_EXHAUSTED",
+            f"characters: {n} characters is over this server's limit of {limits.max_characters} "
+            f"per request; split them over several requests",
+        )
     for i, ch in enumerate(request.characters):
         points = len(ch.path_xz_cm) // 2
         if points > limits.max_path_points:
-            raise ServiceError("RESOURCE_EXHAUSTED",
-                               f"characters[{i}].path_xz_cm: {points} points is over this server's limit of "
-                               f"{limits.max_path_points}; resample the curve more coarsely")
+            raise ServiceError(
+                "RESOURCE_EXHAUSTED",
+                f"characters[{i}].path_xz_cm: {points} points is over this server's limit of "
+                f"{limits.max_path_points}; resample the curve more coarsely",
+            )
     if request.HasField("terrain"):
         check_terrain_size(request.terrain, limits)
 
@@ -123,10 +134,12 @@ class JobSlots:
         with self._cond:
             if self.running >= self.max_concurrent and self.queued >= self.max_queue:
                 hint = self.retry_after_ms()
-                raise ServiceError("RESOURCE_EXHAUSTED",
-                                   f"server busy: {self.running} jobs running and {self.queued} queued, the "
-                                   f"limit; retry in {hint / 1000:.1f} s",
-                                   ((RETRY_AFTER_KEY, str(hint)),))
+                raise ServiceError(
+                    "RESOURCE_EXHAUSTED",
+                    f"server busy: {self.running} jobs running and {self.queued} queued, the "
+                    f"limit; retry in {hint / 1000:.1f} s",
+                    ((RETRY_AFTER_KEY, str(hint)),),
+                )
             self.queued += 1
             ticket = object()
             self._waiting.append(ticket)
@@ -137,9 +150,11 @@ class JobSlots:
                         raise ServiceError("CANCELLED", "cancelled while queued")
                     wait = 0.05 if give_up is None else min(0.05, give_up - time.monotonic())
                     if wait <= 0:
-                        raise ServiceError("DEADLINE_EXCEEDED",
-                                           "deadline passed while waiting for a job slot; allow a longer "
-                                           "deadline or retry when the server is less busy")
+                        raise ServiceError(
+                            "DEADLINE_EXCEEDED",
+                            "deadline passed while waiting for a job slot; allow a longer "
+                            "deadline or retry when the server is less busy",
+                        )
                     self._cond.wait(wait)
             finally:
                 self.queued -= 1

@@ -22,17 +22,20 @@ class Metrics:
         self.registry = CollectorRegistry()
         r = self.registry
         self.requests = Counter("pfnn_requests", "RPCs finished, by method", ["method"], registry=r)
-        self.errors = Counter("pfnn_errors", "RPCs finished with a non-OK status, by method and code",
-                              ["method", "code"], registry=r)
-        self.latency = Histogram("pfnn_request_seconds", "RPC wall time, by method", ["method"],
-                                 buckets=LATENCY_BUCKETS, registry=r)
-        self.character_frames = Counter("pfnn_character_frames", "character-frames generated (60 fps)",
-                                        registry=r)
-        self.cancelled = Counter("pfnn_cancelled", "calls whose generation stopped because the client "
-                                 "cancelled or the deadline passed", registry=r)
+        self.errors = Counter(
+            "pfnn_errors", "RPCs finished with a non-OK status, by method and code", ["method", "code"], registry=r
+        )
+        self.latency = Histogram(
+            "pfnn_request_seconds", "RPC wall time, by method", ["method"], buckets=LATENCY_BUCKETS, registry=r
+        )
+        self.character_frames = Counter("pfnn_character_frames", "character-frames generated (60 fps)", registry=r)
+        self.cancelled = Counter(
+            "pfnn_cancelled",
+            "calls whose generation stopped because the client cancelled or the deadline passed",
+            registry=r,
+        )
         self.rejected = Counter("pfnn_rejected", "calls refused because the job queue was full", registry=r)
-        self.terrain_uploads = Counter("pfnn_terrain_uploads", "PutTerrain calls that stored a new terrain",
-                                       registry=r)
+        self.terrain_uploads = Counter("pfnn_terrain_uploads", "PutTerrain calls that stored a new terrain", registry=r)
         queue = Gauge("pfnn_queue_depth", "calls waiting for a job slot", registry=r)
         queue.set_function(lambda: jobs.queued)
         running = Gauge("pfnn_jobs_running", "jobs generating now", registry=r)
@@ -58,8 +61,7 @@ _LOG_LOCK = threading.Lock()
 
 def log_event(event: str, **fields) -> None:
     """One JSON object per line on stderr: `{"ts":..., "event":..., ...}`."""
-    line = json.dumps({"ts": round(time.time(), 3), "event": event, **fields}, separators=(",", ":"),
-                      default=str)
+    line = json.dumps({"ts": round(time.time(), 3), "event": event, **fields}, separators=(",", ":"), default=str)
     with _LOG_LOCK:
         sys.stderr.write(line + "\n")
         sys.stderr.flush()

@@ -16,9 +16,9 @@ import collections
 import dataclasses
 import threading
 
+from ..client.contract import terrain_id
 from ..engine.errors import RequestError
 from ..engine.geometry.terrain import sampler_nbytes
-from ..client.contract import terrain_id
 from ..proto import locomotion_pb2 as pb
 from .limits import ServiceError
 
@@ -66,10 +66,12 @@ class TerrainCache:
         terrain_id = terrain_id_of(terrain)
         nbytes = terrain.ByteSize() + sampler_nbytes(sampler)
         if nbytes > self.max_bytes:
-            raise ServiceError("RESOURCE_EXHAUSTED",
-                               f"terrain: {nbytes / 2**20:.1f} MiB in memory (message and built sampler) is over "
-                               f"this server's whole terrain cache of {self.max_bytes / 2**20:.1f} MiB "
-                               f"(--terrain-cache-mb); decimate the ground mesh or send a coarser heightfield")
+            raise ServiceError(
+                "RESOURCE_EXHAUSTED",
+                f"terrain: {nbytes / 2**20:.1f} MiB in memory (message and built sampler) is over "
+                f"this server's whole terrain cache of {self.max_bytes / 2**20:.1f} MiB "
+                f"(--terrain-cache-mb); decimate the ground mesh or send a coarser heightfield",
+            )
         with self._lock:
             entry = self._items.get(terrain_id)
             if entry is not None:
@@ -96,9 +98,12 @@ class TerrainCache:
             if entry is not None:
                 self._items.move_to_end(terrain_id)
                 return entry
-        raise RequestError("terrain.terrain_id",
-                           f"{terrain_id!r} is not in this server's terrain cache (evicted, or uploaded to "
-                           f"another replica); upload it again with PutTerrain", code="NOT_FOUND")
+        raise RequestError(
+            "terrain.terrain_id",
+            f"{terrain_id!r} is not in this server's terrain cache (evicted, or uploaded to "
+            f"another replica); upload it again with PutTerrain",
+            code="NOT_FOUND",
+        )
 
     def get(self, terrain_id: str) -> pb.Terrain:
         """The cached terrain; RequestError NOT_FOUND (field `terrain.terrain_id`) when absent."""

@@ -19,7 +19,9 @@ def _recorded(undoable=False):
             if undoable and not (kwargs.get("query") or kwargs.get("q")):
                 SCENE.before_change()
             return fn(*args, **kwargs)
+
         return call
+
     return wrap
 
 
@@ -119,7 +121,7 @@ def createNode(type_, name=None, parent=None):
 @_recorded(undoable=True)
 def delete(*names):
     for n in names:
-        for item in (n if isinstance(n, (list, tuple)) else [n]):
+        for item in n if isinstance(n, (list, tuple)) else [n]:
             SCENE.delete(item)
 
 
@@ -262,19 +264,36 @@ def _control(kind):
         if kind == "textScrollList":
             state["allItems"] = list(flags.get("append", []))
         SCENE.ui[name] = state
-        if kind in ("window", "columnLayout", "rowLayout", "frameLayout", "formLayout", "rowColumnLayout",
-                    "menu"):
+        if kind in ("window", "columnLayout", "rowLayout", "frameLayout", "formLayout", "rowColumnLayout", "menu"):
             SCENE.ui_parent = name
         if kind == "optionMenuGrp":
             SCENE.ui_option_menu = name
         return name
+
     control.__name__ = kind
     return control
 
 
-for _kind in ("window", "columnLayout", "rowLayout", "frameLayout", "formLayout", "rowColumnLayout", "menu",
-              "textFieldGrp", "textFieldButtonGrp", "optionMenuGrp", "checkBoxGrp", "intFieldGrp",
-              "floatFieldGrp", "textScrollList", "button", "text", "separator", "showWindow"):
+for _kind in (
+    "window",
+    "columnLayout",
+    "rowLayout",
+    "frameLayout",
+    "formLayout",
+    "rowColumnLayout",
+    "menu",
+    "textFieldGrp",
+    "textFieldButtonGrp",
+    "optionMenuGrp",
+    "checkBoxGrp",
+    "intFieldGrp",
+    "floatFieldGrp",
+    "textScrollList",
+    "button",
+    "text",
+    "separator",
+    "showWindow",
+):
     globals()[_kind] = _control(_kind)
 
 
@@ -307,4 +326,3 @@ def setParent(*args, menu=False):
 def deleteUI(name, window=False):
     for key in [k for k, v in SCENE.ui.items() if k == name or v.get("parent") == name]:
         SCENE.ui.pop(key, None)
-

@@ -84,5 +84,4 @@ def ease(points_xz: np.ndarray, radius_cm: float) -> EasedPath:
     tan = np.gradient(pts, axis=0)
     norm = np.linalg.norm(tan, axis=-1, keepdims=True)
     tan = tan / np.maximum(norm, 1e-12)
-    return EasedPath(xz=pts, s=s, tangent=tan, radius_cm=float(radius_cm),
-                     original_at=orig_at_eased)
+    return EasedPath(xz=pts, s=s, tangent=tan, radius_cm=float(radius_cm), original_at=orig_at_eased)

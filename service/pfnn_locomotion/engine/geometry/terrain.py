@@ -17,7 +17,6 @@ from collections.abc import Callable
 
 import numpy as np
 
-
 # The reference runtime's heightmap convention (demo/pfnn.cpp, Heightmap).
 HMAP_CELL_CM = 3.937007874
 HMAP_VERTICAL_SCALE = 3.0
@@ -76,8 +75,12 @@ class HeightfieldTerrain:
 
     @property
     def extent(self):
-        return (self.origin[0], self.origin[0] + (self.cols - 1) * self.cell,
-                self.origin[1], self.origin[1] + (self.rows - 1) * self.cell)
+        return (
+            self.origin[0],
+            self.origin[0] + (self.cols - 1) * self.cell,
+            self.origin[1],
+            self.origin[1] + (self.rows - 1) * self.cell,
+        )
 
 
 def load_reference_heightmap(path) -> HeightfieldTerrain:
@@ -130,7 +133,7 @@ class _GridLevel:
         keys, owners = [], []
         for s in range(0, len(tris), CHECK_TRIANGLES):
             check()
-            t = tris[s:s + CHECK_TRIANGLES]
+            t = tris[s : s + CHECK_TRIANGLES]
             i0 = self._cell_of(lo[t])
             i1 = self._cell_of(hi[t])
             nxs, nzs = i1[:, 0] - i0[:, 0] + 1, i1[:, 1] - i0[:, 1] + 1
@@ -210,8 +213,9 @@ class MeshTerrain:
 
     kind = "mesh"
 
-    def __init__(self, vertices_cm, indices, off_mesh_height_cm: float | None = None,
-                 check: Callable[[], None] | None = None):
+    def __init__(
+        self, vertices_cm, indices, off_mesh_height_cm: float | None = None, check: Callable[[], None] | None = None
+    ):
         check = check or _never
         v = np.asarray(vertices_cm, np.float64).reshape(-1, 3)
         t = np.asarray(indices, np.int64).reshape(-1, 3)
@@ -243,7 +247,7 @@ class MeshTerrain:
         self.levels = []
         for lv in np.unique(level):
             check()
-            self.levels.append(_GridLevel(self.lo, span, self.cell * 2.0 ** lv, live[level == lv], lo, hi, check))
+            self.levels.append(_GridLevel(self.lo, span, self.cell * 2.0**lv, live[level == lv], lo, hi, check))
         # The nearest-vertex k-d tree is built at the first off-mesh query (under a lock: a cached sampler is
         # shared by threads); `nbytes` counts it from the start so a cache's memory budget holds.
         self._tree = None
@@ -254,6 +258,7 @@ class MeshTerrain:
         duplicates gets the same tree as before), with the highest y at each position. Duplicates matter:
         cKDTree cannot split equal points, so 1M copies of one vertex made every query scan all of them."""
         from scipy.spatial import cKDTree
+
         check = check or _never
         xz = self.v[:, [0, 2]]
         order = np.lexsort((xz[:, 1], xz[:, 0]))
@@ -289,8 +294,12 @@ class MeshTerrain:
         arrays = (self.v, self.t, self.a, self.e1, self.e2, self.y, self.inv_det)
         n = sum(int(x.nbytes) for x in arrays) + sum(lv.nbytes for lv in self.levels)
         if self._tree is not None:
-            n += int(self._tree.data.nbytes + self._tree.indices.nbytes + self._tree_y.nbytes
-                     + self._tree.size * _KDTREE_NODE_BYTES)
+            n += int(
+                self._tree.data.nbytes
+                + self._tree.indices.nbytes
+                + self._tree_y.nbytes
+                + self._tree.size * _KDTREE_NODE_BYTES
+            )
         elif self.off_mesh_height_cm is None:  # not built yet: what it will take at most
             n += len(self.v) * _KDTREE_BYTES_PER_POINT
         return n
@@ -303,7 +312,7 @@ class MeshTerrain:
         q = xz.reshape(-1, 2)
         out = np.empty(len(q))
         for s in range(0, len(q), chunk):
-            out[s:s + chunk] = self._heights_flat(q[s:s + chunk], check or _never)
+            out[s : s + chunk] = self._heights_flat(q[s : s + chunk], check or _never)
         return out.reshape(shape)
 
     def _heights_flat(self, q, check):
@@ -348,6 +357,7 @@ class MeshTerrain:
 def nearest_vertex_heights(vertices_cm, xz) -> np.ndarray:
     """The seed's method: the height of the nearest mesh vertex in x,z (for comparison only)."""
     from scipy.spatial import cKDTree
+
     v = np.asarray(vertices_cm, np.float64).reshape(-1, 3)
     _, idx = cKDTree(v[:, [0, 2]]).query(np.asarray(xz, np.float64).reshape(-1, 2))
     return v[idx, 1].reshape(np.shape(xz)[:-1])
@@ -358,8 +368,9 @@ def sampler_nbytes(terrain) -> int:
     return int(getattr(terrain, "nbytes", 0))
 
 
-def to_heightfield(terrain, x_range, z_range, cell_cm: float = 4.0, max_cells: int = 4_000_000,
-                   check: Callable[[], None] | None = None):
+def to_heightfield(
+    terrain, x_range, z_range, cell_cm: float = 4.0, max_cells: int = 4_000_000, check: Callable[[], None] | None = None
+):
     """Rasterise any terrain over a rectangle (cm) into a HeightfieldTerrain (for the engine's frame loop):
     samples every `cell_cm` (coarser when that would exceed `max_cells` samples). Flat ground and
     heightfields are returned as they are.
@@ -380,6 +391,6 @@ def to_heightfield(terrain, x_range, z_range, cell_cm: float = 4.0, max_cells: i
     kwargs = {"check": check} if isinstance(terrain, MeshTerrain) else {}
     for r in range(0, rows, band):
         check()
-        grid = np.stack(np.meshgrid(xs, zs[r:r + band]), -1)
-        out[r:r + band] = terrain.heights(grid, **kwargs)
+        grid = np.stack(np.meshgrid(xs, zs[r : r + band]), -1)
+        out[r : r + band] = terrain.heights(grid, **kwargs)
     return HeightfieldTerrain(x_range[0], z_range[0], cell, out)

@@ -146,7 +146,14 @@ class MFnMesh:
 
 class MTime:
     kFilm, kPALFrame, kNTSCFrame, kShowScan, kPALField, kNTSCField, kGames = (
-        "film", "pal", "ntsc", "show", "palf", "ntscf", "game")
+        "film",
+        "pal",
+        "ntsc",
+        "show",
+        "palf",
+        "ntscf",
+        "game",
+    )
 
     def __init__(self, value=0.0, unit="film"):
         self.value, self.unit = float(value), unit

@@ -15,8 +15,12 @@ class MFnAnimCurve:
             raise RuntimeError("(kInvalidParameter): Object is incompatible with this method")
 
     def addKeys(self, times, values, tangentInType=0, tangentOutType=0, keepExistingKeys=False, change=None):
-        SCENE.record("OpenMayaAnim", "MFnAnimCurve.addKeys", (self._node.name, list(times), list(values)),
-                     {"tangentInType": tangentInType, "tangentOutType": tangentOutType})
+        SCENE.record(
+            "OpenMayaAnim",
+            "MFnAnimCurve.addKeys",
+            (self._node.name, list(times), list(values)),
+            {"tangentInType": tangentInType, "tangentOutType": tangentOutType},
+        )
         if len(times) != len(values):
             raise RuntimeError("(kInvalidParameter): times and values differ in length")
         ui = SCENE.units["time"]
