@@ -32,6 +32,18 @@ MOCAP_CADENCE = {"walk": (1.8, 2.1), "jog": (2.6, 2.7), "run": (3.2, 3.2)}
 MOCAP_FLOAT = {"heel": (8.0, 11.0), "toe": (3.0, 4.4)}
 
 
+def _foot_metrics(skate: dict, pen: dict, flt: dict) -> dict:
+    """The row fields of the feet: skate, penetration and float (metrics.py's dicts)."""
+    return {
+        "foot_skate_cm": skate["heel"],
+        "foot_skate_toe_cm": skate["toe"],
+        "penetration_cm": pen["max_cm"],
+        "penetration_share": pen["frames_share"],
+        "float_cm": flt["heel"],
+        "float_toe_cm": flt["toe"],
+    }
+
+
 def _within(v, lo, hi):
     return v is not None and lo <= v <= hi
 
@@ -152,12 +164,7 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     radius = spec.corner_radius_cm or auto_corner_radius(spec)
     corners = _sharp_corners(followed)
     return {
-        "foot_skate_cm": skate["heel"],
-        "foot_skate_toe_cm": skate["toe"],
-        "penetration_cm": pen["max_cm"],
-        "penetration_share": pen["frames_share"],
-        "float_cm": flt["heel"],
-        "float_toe_cm": flt["toe"],
+        **_foot_metrics(skate, pen, flt),
         "path_dev_mean_cm": dev["mean_cm"],
         "path_dev_max_cm": dev["max_cm"],
         "path_corners": corners,
@@ -286,12 +293,7 @@ def mocap_row(data_root: Path, clip: str, cut, out_dir) -> dict:
         "source": "mocap",
         "ik": None,
         "characters": 1,
-        "foot_skate_cm": skate["heel"],
-        "foot_skate_toe_cm": skate["toe"],
-        "penetration_cm": pen["max_cm"],
-        "penetration_share": pen["frames_share"],
-        "float_cm": flt["heel"],
-        "float_toe_cm": flt["toe"],
+        **_foot_metrics(skate, pen, flt),
         "path_dev_mean_cm": None,
         "path_dev_max_cm": None,
         "path_corners": None,

@@ -3,6 +3,7 @@ chunks, stats), the skeleton and the gaits as `GetServerInfo` reports them. Noth
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable, Iterator
 
 import numpy as np
@@ -55,12 +56,8 @@ def character_result(motion: CharacterMotion) -> pb.CharacterResult:
 
 
 def stats(result: AnimateResult) -> pb.AnimateStats:
-    return pb.AnimateStats(
-        character_frames=result.character_frames,
-        seconds=result.seconds,
-        network_seconds=result.network_seconds,
-        weights_sha256=result.weights_sha256,
-    )
+    """What the job cost (the message's fields are `AnimateResult`'s of the same names)."""
+    return pb.AnimateStats(**{f.name: getattr(result, f.name) for f in pb.AnimateStats.DESCRIPTOR.fields})
 
 
 def animate_response(result: AnimateResult) -> pb.AnimateResponse:
@@ -68,12 +65,7 @@ def animate_response(result: AnimateResult) -> pb.AnimateResponse:
 
 
 def progress_message(p: Progress) -> pb.Progress:
-    return pb.Progress(
-        frames_done=p.frames_done,
-        frames_total=p.frames_total,
-        characters_done=p.characters_done,
-        characters_total=p.characters_total,
-    )
+    return pb.Progress(**dataclasses.asdict(p))
 
 
 def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:

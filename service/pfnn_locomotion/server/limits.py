@@ -29,15 +29,7 @@ class ServiceError(Exception):
 
 def limits_proto(limits: Limits) -> pb.Limits:
     """The limits as GetServerInfo reports them."""
-    return pb.Limits(
-        max_characters=limits.max_characters,
-        max_frames=limits.max_frames,
-        max_path_points=limits.max_path_points,
-        max_mesh_triangles=limits.max_mesh_triangles,
-        max_message_bytes=limits.max_message_bytes,
-        max_concurrent_jobs=limits.max_concurrent_jobs,
-        max_cached_terrains=limits.max_cached_terrains,
-    )
+    return pb.Limits(**{f.name: getattr(limits, f.name) for f in pb.Limits.DESCRIPTOR.fields})
 
 
 def terrain_triangles(terrain: pb.Terrain) -> int:
