@@ -2,15 +2,24 @@
 
 Binds 127.0.0.1 by default and refuses any other address without TLS and a bearer token unless
 `--insecure`. Health (grpc.health.v1) reports NOT_SERVING until the engine is loaded and has run one tiny
-request, then SERVING; SIGTERM (or SIGINT) flips it back, drains the calls in flight and exits 0.
+request, then SERVING; SIGTERM (or SIGINT) flips it back, drains the calls in flight and exits 0 within
+`--drain-seconds` + 2 s whatever it is doing: work still running past the grace is cancelled and answered
+UNAVAILABLE, and a handler that still has not returned a second later is abandoned (logged, `os._exit`).
+
+Requests are received up to `--max-request-mb` (8 MiB: unary calls and each PutTerrain chunk; bigger
+terrains go through the chunked PutTerrain): grpc refuses a longer message from its length prefix,
+before buffering it. Responses may be up to `--max-message-mb`.
 """
 
 from __future__ import annotations
 
 import argparse
 import ipaddress
+import os
 import signal
+import sys
 import threading
+import time
 import traceback
 from concurrent import futures
 from pathlib import Path
@@ -22,8 +31,14 @@ from grpc_reflection.v1alpha import reflection
 from ..engine.specs import Limits
 from ..proto import locomotion_pb2_grpc as pb_grpc
 from .auth import TokenInterceptor, load_token
+from .memory import default_budget_bytes
 from .metrics import log_event
-from .service import DEFAULT_MAX_QUEUE, SERVICE_NAME, LocomotionService
+from .service import DEFAULT_MAX_QUEUE, DEFAULT_STREAM_WRITE_TIMEOUT_S, SERVICE_NAME, LocomotionService
+
+DEFAULT_MAX_REQUEST_MB = 8.0
+# After the drain grace: how long cancelled work has to answer UNAVAILABLE, then handlers to return.
+CANCEL_SECONDS = 1.0
+ABANDON_SECONDS = 0.8
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -67,6 +82,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=d.max_message_bytes / 2**20,
         help="largest request or response message, MiB",
     )
+    p.add_argument(
+        "--max-request-mb",
+        type=float,
+        default=DEFAULT_MAX_REQUEST_MB,
+        help=f"largest request message received, MiB: a unary call or one PutTerrain chunk (default "
+        f"{DEFAULT_MAX_REQUEST_MB:g}; upload bigger terrains with PutTerrain)",
+    )
+    p.add_argument(
+        "--memory-budget-mb",
+        type=float,
+        help="memory the running jobs may hold together, MiB, estimated per request before any work "
+        "(default: 70%% of the container's cgroup limit, else of the machine's memory)",
+    )
+    p.add_argument(
+        "--stream-write-timeout-s",
+        type=float,
+        default=DEFAULT_STREAM_WRITE_TIMEOUT_S,
+        help=f"cancel an AnimateStream whose client has not taken a message for this long (default "
+        f"{DEFAULT_STREAM_WRITE_TIMEOUT_S:g})",
+    )
     p.add_argument("--cached-terrains", type=int, default=d.max_cached_terrains, help="uploaded terrains kept (LRU)")
     p.add_argument(
         "--terrain-cache-mb",
@@ -75,7 +110,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="memory for uploaded terrains, MiB: messages plus built samplers (LRU past it)",
     )
     p.add_argument("--metrics-port", type=int, help="serve Prometheus /metrics on this port (0: a free one)")
-    p.add_argument("--metrics-host", default="127.0.0.1", help="address of the metrics endpoint")
+    p.add_argument(
+        "--metrics-host",
+        default="127.0.0.1",
+        help="address of the metrics endpoint (plain HTTP, no token: any non-loopback address needs --insecure)",
+    )
     p.add_argument(
         "--health-port",
         type=int,
@@ -133,16 +172,27 @@ def run(args) -> int:
             f"and a bearer token (--token-file or PFNN_TOKEN); add both, or --insecure on a trusted "
             f"network"
         )
+    if args.metrics_port is not None and not is_loopback(args.metrics_host) and not args.insecure:
+        return _fail(
+            f"--metrics-host {args.metrics_host}: the metrics endpoint is plain HTTP without a token; "
+            f"refusing to serve it beyond loopback without --insecure"
+        )
     if min(args.max_concurrent, args.max_characters, args.max_frames, args.cached_terrains) < 1 or args.max_queue < 0:
         return _fail(
             "--max-concurrent, --max-characters, --max-frames and --cached-terrains must be >= 1, --max-queue >= 0"
         )
+    if args.max_request_mb <= 0 or (args.memory_budget_mb is not None and args.memory_budget_mb <= 0):
+        return _fail("--max-request-mb and --memory-budget-mb must be > 0")
+    if args.stream_write_timeout_s <= 0:
+        return _fail("--stream-write-timeout-s must be > 0")
     limits = limits_from_args(args)
-    service = LocomotionService(limits, args.max_queue)
+    budget = default_budget_bytes() if args.memory_budget_mb is None else int(args.memory_budget_mb * 2**20)
+    service = LocomotionService(limits, args.max_queue, budget, args.stream_write_timeout_s)
+    max_request = min(int(args.max_request_mb * 2**20), limits.max_message_bytes)
 
-    def refused(method, why):
+    def refused(method, why, peer):
         service.metrics.observe(method.rsplit("/", 1)[-1], "UNAUTHENTICATED", 0.0)
-        log_event("call", method=method.rsplit("/", 1)[-1], code="UNAUTHENTICATED", token=why)
+        log_event("call", method=method.rsplit("/", 1)[-1], code="UNAUTHENTICATED", token=why, peer=peer)
 
     server = grpc.server(
         futures.ThreadPoolExecutor(
@@ -150,7 +200,7 @@ def run(args) -> int:
         ),
         interceptors=[TokenInterceptor(token, refused)] if token else [],
         options=[
-            ("grpc.max_receive_message_length", limits.max_message_bytes),
+            ("grpc.max_receive_message_length", max_request),
             ("grpc.max_send_message_length", limits.max_message_bytes),
             ("grpc.so_reuseport", 0),
         ],
@@ -208,13 +258,16 @@ def run(args) -> int:
         metrics_port=metrics_port,
         health_port=health_port,
         max_queue=args.max_queue,
+        max_request_bytes=max_request,
+        memory_budget_mb=round(budget / 2**20),
+        stream_write_timeout_s=args.stream_write_timeout_s,
         limits=limits.__dict__,
     )
 
     def load():
         try:
             service.load_engine(getattr(args, "weights", None))
-        except Exception as exc:  # the weights are missing or broken: say so and stop
+        except Exception as exc:  # noqa: BLE001  (the weights are missing or broken: say so and stop)
             log_event("engine_failed", error=str(exc), traceback=traceback.format_exc())
             outcome["rc"] = 1
             stop.set()
@@ -225,10 +278,35 @@ def run(args) -> int:
 
     threading.Thread(target=load, name="engine-loader", daemon=True).start()
     stop.wait()
+    return _shut_down(server, health_server, health_servicer, service, args.drain_seconds, outcome["rc"])
+
+
+def _shut_down(server, health_server, health_servicer, service: LocomotionService, grace: float, rc: int) -> int:
+    """Drain for `grace` seconds; then cancel what still runs (answered UNAVAILABLE) and give it
+    CANCEL_SECONDS to answer; a handler still busy ABANDON_SECONDS later is abandoned: the process exits
+    with `os._exit` (it cannot be interrupted from outside, and would keep the process alive)."""
+    started = time.monotonic()
     health_servicer.enter_graceful_shutdown()
-    log_event("draining", running=service.jobs.running, queued=service.jobs.queued, grace_seconds=args.drain_seconds)
-    server.stop(args.drain_seconds).wait()
+    log_event("draining", running=service.jobs.running, queued=service.jobs.queued, grace_seconds=grace)
+    drained = server.stop(grace + CANCEL_SECONDS)  # grpc itself cancels whatever remains after that
+    if not drained.wait(grace) or service.in_flight:
+        log_event(
+            "drain_grace_over",
+            running=service.jobs.running,
+            queued=service.jobs.queued,
+            in_flight=service.in_flight,
+            action="cancelling; answered UNAVAILABLE",
+        )
+        service.stopping.set()
+        drained.wait(CANCEL_SECONDS)
+    give_up = started + grace + CANCEL_SECONDS + ABANDON_SECONDS
+    while service.in_flight and time.monotonic() < give_up:
+        time.sleep(0.02)
     if health_server is not None:
-        health_server.stop(0).wait()
-    log_event("stopped", rc=outcome["rc"])
-    return outcome["rc"]
+        health_server.stop(0)
+    abandoned = service.in_flight
+    log_event("stopped", rc=rc, seconds=round(time.monotonic() - started, 2), abandoned=abandoned)
+    if abandoned:
+        sys.stderr.flush()
+        os._exit(rc)
+    return rc

@@ -36,6 +36,10 @@ class Metrics:
         )
         self.rejected = Counter("pfnn_rejected", "calls refused because the job queue was full", registry=r)
         self.terrain_uploads = Counter("pfnn_terrain_uploads", "PutTerrain calls that stored a new terrain", registry=r)
+        self.write_timeouts = Counter(
+            "pfnn_stream_write_timeouts", "streams cancelled because their client stopped reading", registry=r
+        )
+        self.memory_reserved = Gauge("pfnn_memory_reserved_bytes", "memory budget held by running jobs", registry=r)
         queue = Gauge("pfnn_queue_depth", "calls waiting for a job slot", registry=r)
         queue.set_function(lambda: jobs.queued)
         running = Gauge("pfnn_jobs_running", "jobs generating now", registry=r)

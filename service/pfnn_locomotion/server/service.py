@@ -7,6 +7,8 @@ Errors reach the client as a status and a message naming the field, never as a t
 
 from __future__ import annotations
 
+import contextlib
+import threading
 import time
 import traceback
 import uuid
@@ -17,17 +19,21 @@ from .. import __version__
 from ..client.contract import INTERNAL_FPS, MODES, OUTPUT_FPS, RETRY_AFTER_KEY
 from ..codec import Locomotion
 from ..codec.request import decode_terrain
-from ..codec.response import STREAM_CHUNK_FRAMES
-from ..engine.errors import Cancelled, RequestError
+from ..codec.response import STREAM_CHUNK_FRAMES, result_events
+from ..engine.errors import Cancelled, RequestError, check_cancel
 from ..engine.specs import Limits
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
 from .limits import JobSlots, ServiceError, check_request_size, check_terrain_size, limits_proto
+from .memory import MemoryBudget, default_budget_bytes, estimate
 from .metrics import Metrics, log_event
+from .streaming import WriteWatchdog, generate_in_worker
 from .terrain_cache import TerrainCache
 
 SERVICE_NAME = pb.DESCRIPTOR.services_by_name["Locomotion"].full_name
 DEFAULT_MAX_QUEUE = 16
+DEFAULT_STREAM_WRITE_TIMEOUT_S = 30.0
+SHUTDOWN_MESSAGE = "the server is shutting down: work still running past its drain grace was cancelled; retry"
 
 
 def warmup_request() -> pb.AnimateRequest:
@@ -92,9 +98,14 @@ class _Call:
         self.code, self.details, self.trailing = "OK", "", ()
         self.field, self.reason = "", ""  # the request field at fault, for the rich status
         self.fields: dict = {}
+        self._recorded = False
+        service.calls_started(self)
 
     def fail(self, exc: BaseException) -> None:
         self.code, self.details, self.trailing = _status(exc, self.context)
+        if self.service.stopping.is_set() and self.code in ("CANCELLED", "DEADLINE_EXCEEDED", "INTERNAL"):
+            self.code, self.details, self.trailing = "UNAVAILABLE", SHUTDOWN_MESSAGE, ()
+            self.fields["cancelled_by_shutdown"] = True
         if isinstance(exc, RequestError) and exc.field:
             self.field, self.reason = exc.field, exc.detail
         if self.code in ("CANCELLED", "DEADLINE_EXCEEDED"):
@@ -103,7 +114,11 @@ class _Call:
             self.service.metrics.rejected.inc()
 
     def record(self) -> None:
-        """Count the call in the metrics and write its log line."""
+        """Count the call in the metrics and write its log line (once)."""
+        if self._recorded:
+            return
+        self._recorded = True
+        self.service.calls_ended(self)
         seconds = time.monotonic() - self.started
         self.service.metrics.observe(self.method, self.code, seconds, self.fields.get("character_frames", 0))
         log_event(
@@ -129,12 +144,24 @@ class _Call:
 
 
 class LocomotionService(pb_grpc.LocomotionServicer):
-    def __init__(self, limits: Limits, max_queue: int):
+    def __init__(
+        self,
+        limits: Limits,
+        max_queue: int,
+        memory_budget_bytes: int | None = None,
+        stream_write_timeout_s: float = DEFAULT_STREAM_WRITE_TIMEOUT_S,
+    ):
         self.limits = limits
         self.jobs = JobSlots(limits.max_concurrent_jobs, max_queue)
         self.metrics = Metrics(self.jobs)
         self.terrains = TerrainCache(limits.max_cached_terrains, limits.max_terrain_cache_bytes)
-        self.engine = None  # set by load_engine once warm
+        self.memory = MemoryBudget(default_budget_bytes() if memory_budget_bytes is None else memory_budget_bytes)
+        self.metrics.memory_reserved.set_function(lambda: self.memory.reserved)
+        self.watchdog = WriteWatchdog(stream_write_timeout_s, lambda _ctx: self.metrics.write_timeouts.inc())
+        self.stopping = threading.Event()  # set past the drain grace: every job still running is cancelled
+        self.engine: Locomotion | None = None  # set by load_engine once warm
+        self._in_flight = 0
+        self._in_flight_lock = threading.Lock()
 
     # --- engine lifecycle -------------------------------------------------------------------------------
     def load_engine(self, weights=None) -> None:
@@ -153,16 +180,51 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             )
         return self.engine
 
+    # --- calls in flight, for the shutdown ------------------------------------------------------------------
+    def calls_started(self, call: _Call) -> None:
+        with self._in_flight_lock:
+            self._in_flight += 1
+
+    def calls_ended(self, call: _Call) -> None:
+        with self._in_flight_lock:
+            self._in_flight -= 1
+
+    @property
+    def in_flight(self) -> int:
+        """Calls whose handler has not finished (jobs, uploads, queued calls)."""
+        return self._in_flight
+
+    def _cancel_of(self, context):
+        """The job's `cancel()`: the client went away, the deadline passed, or the shutdown's grace ran out."""
+        return lambda: self.stopping.is_set() or not context.is_active()
+
     def _resolve_terrain(self, terrain_id: str):
         """The sampler built when the terrain was uploaded (NOT_FOUND once evicted)."""
         return self.terrains.get_sampler(terrain_id)
 
-    def _admit(self, request: pb.AnimateRequest, call: _Call):
-        """Checks every animate call passes before it may queue for a job slot."""
+    def _admit(self, request: pb.AnimateRequest, call: _Call, unary: bool):
+        """Checks every animate call passes before it may queue for a job slot: sizes, fields, and the memory
+        the job will need (over the budget, or a unary response over the message limit, is refused now)."""
         engine = self._ready_engine()
         call.fields["characters"] = len(request.characters)
         check_request_size(request, self.limits)
-        return engine, engine.validate(request)
+        characters = engine.validate(request)
+        cost = estimate(request, characters, self.limits)
+        call.fields["estimated_mb"] = round(cost.total_bytes / 2**20, 1)
+        self.memory.check(cost, self.limits, unary)
+        return engine, characters, cost
+
+    def _job(self, context, cost):
+        """A job slot (queued FIFO) and then the job's memory reservation, for a `with` block."""
+        cancel = self._cancel_of(context)
+        stack = contextlib.ExitStack()
+        stack.enter_context(self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)))
+        try:
+            stack.enter_context(self.memory.reserve(cost, self.jobs.retry_after_ms()))
+        except BaseException:
+            stack.close()
+            raise
+        return stack
 
     # --- RPCs -------------------------------------------------------------------------------------------
     def _answer(self, method: str, context, work, empty):
@@ -171,7 +233,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         reply = empty
         try:
             reply = work(call)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001  (every failure becomes the call's status, never a traceback)
             call.fail(exc)
         call.finish()
         return reply
@@ -185,7 +247,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             return pb.ServerInfo(
                 version=__version__,
                 weights_sha256=engine.weights_sha256,
-                modes=list(MODES.values()),
+                modes=list(MODES.values()),  # type: ignore[arg-type]
                 gaits=engine.gaits(),
                 limits=limits_proto(self.limits),
                 internal_fps=INTERNAL_FPS,
@@ -196,21 +258,23 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     def PutTerrain(self, request_iterator, context):
         return self._answer(
-            "PutTerrain", context, lambda call: self._put_terrain(request_iterator, call), pb.TerrainRef()
+            "PutTerrain", context, lambda call: self._put_terrain(request_iterator, context, call), pb.TerrainRef()
         )
 
-    def _put_terrain(self, chunks, call: _Call) -> pb.TerrainRef:
+    def _put_terrain(self, chunks, context, call: _Call) -> pb.TerrainRef:
         from google.protobuf.message import DecodeError
 
         data = bytearray()
+        most = min(self.limits.max_message_bytes, self.terrains.max_bytes)
         for chunk in chunks:
             data += chunk.data
-            if len(data) > self.limits.max_message_bytes:
+            if len(data) > most:
                 raise ServiceError(
                     "RESOURCE_EXHAUSTED",
-                    f"data: the terrain is over this server's limit of "
-                    f"{self.limits.max_message_bytes} bytes; decimate it",
+                    f"data: the terrain is over this server's limit of {most} bytes; decimate it",
                 )
+            if self.stopping.is_set():
+                raise Cancelled()
         call.fields["bytes"] = len(data)
         terrain = pb.Terrain()
         try:
@@ -221,12 +285,13 @@ class LocomotionService(pb_grpc.LocomotionServicer):
                 f"the {len(data)} bytes are not a serialized pfnn.locomotion.v1.Terrain "
                 f"message; send Terrain.SerializeToString() split into chunks",
             ) from None
+        del data
         kind = terrain.WhichOneof("kind")
         if kind is None or kind == "terrain_id":
             raise RequestError("data", f"the terrain must be a flat, heightfield or mesh, got {kind or 'nothing'}")
         check_terrain_size(terrain, self.limits)
-        sampler = decode_terrain(terrain, self.limits.max_mesh_triangles)
-        triangles = int(sampler.triangle_count)
+        sampler = decode_terrain(terrain, self.limits.max_mesh_triangles, check=check_cancel(self._cancel_of(context)))
+        triangles = int(getattr(sampler, "triangle_count", 0))
         terrain_id, already = self.terrains.put(terrain, triangles, sampler)
         if not already:
             self.metrics.terrain_uploads.inc()
@@ -239,11 +304,11 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         )
 
     def _animate(self, request, context, call: _Call) -> pb.AnimateResponse:
-        engine, characters = self._admit(request, call)
-        with self.jobs.slot(context.is_active, _deadline_seconds(context)):
+        engine, characters, cost = self._admit(request, call, unary=True)
+        with self._job(context, cost):
             reply = engine.animate(
                 request,
-                cancel=lambda: not context.is_active(),
+                cancel=self._cancel_of(context),
                 terrain_resolver=self._resolve_terrain,
                 characters=characters,
             )
@@ -261,23 +326,34 @@ class LocomotionService(pb_grpc.LocomotionServicer):
     def AnimateStream(self, request, context):
         call = _Call(self, "AnimateStream", context)
         try:
-            engine, characters = self._admit(request, call)
-            with self.jobs.slot(context.is_active, _deadline_seconds(context)):
-                events = engine.animate_events(
-                    request,
-                    cancel=lambda: not context.is_active(),
-                    terrain_resolver=self._resolve_terrain,
-                    chunk_frames=STREAM_CHUNK_FRAMES,
-                    characters=characters,
-                )
-                for event in events:
-                    if event.HasField("done"):
-                        call.fields["character_frames"] = event.done.character_frames
+            engine, characters, cost = self._admit(request, call, unary=False)
+
+            def run(progress):
+                with self._job(context, cost):
+                    return engine.animate(
+                        request,
+                        progress=progress,
+                        cancel=self._cancel_of(context),
+                        terrain_resolver=self._resolve_terrain,
+                        characters=characters,
+                    )
+
+            reply = None
+            for kind, item in generate_in_worker(run):  # the job never waits on this thread's writes
+                if kind == "progress":
+                    with self.watchdog.writing(context):
+                        yield pb.AnimateEvent(progress=item)
+                else:
+                    reply = item
+            assert reply is not None
+            call.fields["character_frames"] = reply.stats.character_frames
+            for event in result_events(reply.characters, reply.stats, STREAM_CHUNK_FRAMES):
+                with self.watchdog.writing(context):
                     yield event
-        except GeneratorExit:  # the client went away between two events
+        except GeneratorExit:  # the client went away, or stopped reading, between two events
             call.fail(Cancelled())
             call.record()
             raise
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001  (every failure becomes the call's status, never a traceback)
             call.fail(exc)
         call.finish()
