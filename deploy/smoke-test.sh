@@ -6,7 +6,9 @@
 #      listening on 0.0.0.0 inside its own network namespace and published on 127.0.0.1 only
 #   3. wait for the image's HEALTHCHECK (grpc.health.v1) to report SERVING
 #   4. animate one character through the published port (a client container on the host network);
-#      a call without the token must be refused
+#      a call without the token must be refused; then one attack of each kind of issue 13 (smoke/hostile_client.py:
+#      unauthenticated and oversized 250 MiB bodies, a request over the memory budget, a hostile mesh, a stream
+#      nobody reads) against the container's 2 GiB memory limit: each answered in time, the server still serving
 #   5. SIGTERM: the server must drain and exit 0 within the grace period
 #   6. compose.yaml with podman-compose: up, SERVING, published on 127.0.0.1 only, the real
 #      `pfnn-locomotion animate --server` through it, stop with exit 0, down
@@ -100,7 +102,7 @@ openssl req -x509 -newkey rsa:2048 -nodes -days 1 -subj /CN=localhost \
 openssl rand -hex 24 > "$work/secrets/token"
 # uid 10001 in the container reads them, as from a Kubernetes Secret volume (test-only material)
 chmod 755 "$work" "$work/secrets" "$work/client"; chmod 644 "$work/secrets/"*
-cp "$here/smoke/smoke_client.py" "$here/smoke/request.json" "$work/secrets/tls.crt" "$work/secrets/token" "$work/client/"
+cp "$here/smoke/smoke_client.py" "$here/smoke/hostile_client.py" "$here/smoke/request.json" "$work/secrets/tls.crt" "$work/secrets/token" "$work/client/"
 chmod 644 "$work/client/"*
 
 if [ -n "$(find "$weights/" \( -type f ! -perm -o=r \) -o \( -type d ! -perm -o=rx \) | head -1)" ]; then
@@ -111,13 +113,13 @@ if [ -n "$(find "$weights/" \( -type f ! -perm -o=r \) -o \( -type d ! -perm -o=
 fi
 
 port=$(python3 -c 'import socket; s=socket.socket(); s.bind(("127.0.0.1", 0)); print(s.getsockname()[1])')
-run_args=(-d --name "$name"
+run_args=(-d --name "$name" --memory 2g
           --read-only --tmpfs /tmp:rw,size=64m --cap-drop ALL --security-opt no-new-privileges
           -v "$weights:/weights:ro" -v "$volume:/cache" -v "$work/secrets:/run/secrets/pfnn:ro")
 # shellcheck disable=SC2206  # e.g. PFNN_SMOKE_RUN_ARGS="--cpus 1 --memory 1g" to measure sizing
 run_args+=(${PFNN_SMOKE_RUN_ARGS:-})
 secret_args=(--tls-cert /run/secrets/pfnn/tls.crt --tls-key /run/secrets/pfnn/tls.key
-             --token-file /run/secrets/pfnn/token)
+             --token-file /run/secrets/pfnn/token --stream-write-timeout-s 5)
 if [ "$network" = slirp4netns ]; then
     # its own network namespace: listen on every address there, publish on the host's loopback only
     inner_port=50051
@@ -168,6 +170,18 @@ if ! timeout 600 podman run --rm --name "$name-client" --network host --read-onl
     die "the animate call failed"
 fi
 sed 's/^/    /' "$work/client.out" >&2
+
+step "attacks (issue 13) against the 2 GiB container"
+if ! timeout 600 podman run --rm --name "$name-client" --network host --read-only --cap-drop ALL --no-healthcheck \
+    -v "$work/client:/smoke:ro" --entrypoint python "$image" /smoke/hostile_client.py \
+    --target "127.0.0.1:$port" --ca /smoke/tls.crt --token-file /smoke/token --write-timeout 5 \
+    > "$work/hostile.out" 2>&1; then
+    sed 's/^/    /' "$work/hostile.out" >&2
+    die "an attack was not answered as it should be"
+fi
+sed 's/^/    /' "$work/hostile.out" >&2
+[ "$(podman inspect --format '{{.State.Status}}' "$name")" = running ] || die "the server died under the attacks"
+podman inspect --format '{{.State.OOMKilled}}' "$name" | grep -q false || die "the server was OOM-killed"
 log "server container memory after the calls: $(podman stats --no-stream --format '{{.MemUsage}}' "$name" 2>/dev/null || echo '?')"
 
 step "SIGTERM: drain and exit"
