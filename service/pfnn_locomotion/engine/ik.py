@@ -115,8 +115,8 @@ def _leg_offsets(heel, toe, hc, tc, first):
     same = np.r_[False, anim[starts[1:]] == anim[starts[:-1]]]
     w = np.where(same & (gap < FADE_FRAMES), np.maximum(0.0, 1.0 - (gap + 1) / FADE_FRAMES), 0.0)
     carry = np.zeros((len(starts), 3))
-    for k in np.flatnonzero(w > 0):  # ascending, so carry[k - 1] is final
-        carry[k] = w[k] * (base[k - 1] + carry[k - 1])
+    for i in np.flatnonzero(w > 0):  # ascending, so carry[i - 1] is final
+        carry[i] = w[i] * (base[i - 1] + carry[i - 1])
     toe_lock = np.where(has_heel[:, None], toe[Hc] + heel[S] - heel[Hm1], toe[S]) + carry
     # Frames: the interval each belongs to (or last ended, for the fade after a release).
     k = np.cumsum(np.isin(np.arange(N), starts)) - 1
@@ -258,7 +258,7 @@ def solve(
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     # Both legs at once: they are separate chains below the hips.
-    for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
+    for leg, (hip, knee, heel_j, _, _, _) in enumerate(LEGS):
         local[:, hip], local[:, knee] = two_joint(
             g_pos[:, hip],
             g_pos[:, knee],
@@ -270,7 +270,7 @@ def solve(
             local[:, knee],
         )
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
-    for leg, (hip, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
+    for leg, (_, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         # The foot keeps that orientation, pitched up about the heel where the toe would still go through
         # the ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD).
         foot = feet_global[leg]

@@ -27,7 +27,21 @@ TIMEOUT_EXTRA_FRAMES = 2 * INTERNAL_FPS
 ARRIVED_CM = 3.0
 PROGRESS_EVERY_FRAMES = 10
 
-Raw = dict  # per character: name -> [T, ...] arrays of the frame records (network size)
+Raw = dict[str, np.ndarray]  # per character: name -> [T, ...] arrays of the frame records (network size)
+
+
+@dataclasses.dataclass
+class _ModeRun:
+    """One phase mode's characters stepping together: indices into the request, the controller, its records."""
+
+    idx: list[int]  # request order of the group's characters
+    ctrl: Controller
+    records: list[dict[str, np.ndarray]]  # one per frame: name -> [B, ...] (network size)
+    plan_len: np.ndarray  # [B] int, planned frames
+    limit: np.ndarray  # [B] int, the frame at which a character is stopped (timeout)
+    end: np.ndarray  # [B] path length (cm)
+    done_at: np.ndarray  # [B] int, frames run, -1 while running
+    finished: np.ndarray  # [B] bool, arrived (not timed out)
 
 
 @dataclasses.dataclass
@@ -78,7 +92,7 @@ def run(
     groups: dict[str, list[int]] = {}
     for i, p in enumerate(prepared):
         groups.setdefault(p.spec.mode, []).append(i)
-    runs = []
+    runs: list[_ModeRun] = []
     for mode, idx in groups.items():
         grp = [prepared[i] for i in idx]
         ctrl = Controller(
@@ -93,49 +107,49 @@ def run(
         plan_len = np.array([p.plan.frames for p in grp])
         limit = (plan_len * TIMEOUT_SLACK).astype(int) + TIMEOUT_EXTRA_FRAMES
         runs.append(
-            {
-                "idx": idx,
-                "ctrl": ctrl,
-                "records": [],
-                "plan_len": plan_len,
-                "limit": limit,
-                "end": np.array([p.path.length for p in grp]),
-                "done_at": np.full(len(grp), -1),
-                "finished": np.zeros(len(grp), bool),
-            }
+            _ModeRun(
+                idx=idx,
+                ctrl=ctrl,
+                records=[],
+                plan_len=plan_len,
+                limit=limit,
+                end=np.array([p.path.length for p in grp]),
+                done_at=np.full(len(grp), -1),
+                finished=np.zeros(len(grp), bool),
+            )
         )
     frame = 0
     estimate = max(p.plan.frames for p in prepared)
     step_t = 0.0
     n_total = len(prepared)
-    while any((r["done_at"] < 0).any() for r in runs):
+    while any((r.done_at < 0).any() for r in runs):
         if cancel is not None and cancel():
             raise Cancelled("cancelled")
         t0 = time.perf_counter()
         for r in runs:
-            if (r["done_at"] >= 0).all():
+            if (r.done_at >= 0).all():
                 continue
-            ctrl = r["ctrl"]
-            r["records"].append(ctrl.step())
-            finished = (ctrl.tau >= r["plan_len"] - 1) & (ctrl.progress >= r["end"] - ARRIVED_CM)
-            newly = (r["done_at"] < 0) & (finished | (frame + 1 >= r["limit"]))
-            r["finished"] |= newly & finished
-            r["done_at"][newly] = frame + 1
+            ctrl = r.ctrl
+            r.records.append(ctrl.step())
+            finished = (ctrl.tau >= r.plan_len - 1) & (ctrl.progress >= r.end - ARRIVED_CM)
+            newly = (r.done_at < 0) & (finished | (frame + 1 >= r.limit))
+            r.finished |= newly & finished
+            r.done_at[newly] = frame + 1
         step_t += time.perf_counter() - t0
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:
-            done = sum(int((r["done_at"] >= 0).sum()) for r in runs)
+            done = sum(int((r.done_at >= 0).sum()) for r in runs)
             progress(Progress(frame, max(estimate, frame), done, n_total))
     if progress is not None:
         progress(Progress(frame, frame, n_total, n_total))
-    raws: list = [None] * n_total
+    raws: list[Raw] = [{} for _ in range(n_total)]  # every slot is filled below (the groups partition the batch)
     timed_out = np.zeros(n_total, bool)
     for r in runs:
-        stacked = {key: np.stack([rec[key] for rec in r["records"]]) for key in r["records"][0]}
-        for k, i in enumerate(r["idx"]):
-            raws[i] = {key: val[: r["done_at"][k], k] for key, val in stacked.items()}
-            timed_out[i] = not r["finished"][k]
-    return LoopResult(raws, timed_out, sum(r["ctrl"].network_seconds for r in runs), step_t)
+        stacked = {key: np.stack([rec[key] for rec in r.records]) for key in r.records[0]}
+        for k, i in enumerate(r.idx):
+            raws[i] = {key: val[: r.done_at[k], k] for key, val in stacked.items()}
+            timed_out[i] = not r.finished[k]
+    return LoopResult(raws, timed_out, sum(r.ctrl.network_seconds for r in runs), step_t)
 
 
 def refine_arrivals(
@@ -151,19 +165,21 @@ def refine_arrivals(
     around gait changes), and run those characters once more. Deterministic, one pass."""
     redo = []
     for i, p in enumerate(prepared):
-        constrained = [sg for sg in p.segments if sg.arrival_frame_60 is not None]
+        constrained = [(sg, sg.arrival_frame_60) for sg in p.segments if sg.arrival_frame_60 is not None]
         if not constrained or first.timed_out[i]:
             continue
         root = np.stack([first.raws[i]["root"].real, first.raws[i]["root"].imag], -1)
         along = metrics.distance_along_path(root, p.path.xz)
-        misses = {}
-        for sg in constrained:
+        misses: dict[int, float] = {}
+        targets: dict[int, float] = {}  # segment index -> its arrival frame, as planned
+        for sg, target in constrained:
             crossed = metrics.crossing_frame(along, sg.end_cm)
-            misses[sg.index] = (len(along) if crossed is None else crossed) - sg.arrival_frame_60
+            misses[sg.index] = (len(along) if crossed is None else crossed) - target
+            targets[sg.index] = target
         if max(abs(m) for m in misses.values()) <= 0.5:
             continue
         shifted = [
-            dataclasses.replace(sg, arrival_frame_60=sg.arrival_frame_60 - misses[sg.index])
+            dataclasses.replace(sg, arrival_frame_60=targets[sg.index] - misses[sg.index])
             if sg.index in misses
             else sg
             for sg in p.segments

@@ -41,11 +41,11 @@ def foot_skate(joints: np.ndarray, contacts: np.ndarray) -> dict:
 def penetration(joints: np.ndarray, heights_fn) -> dict:
     """Largest depth (cm) of a heel/toe below terrain + clearance, and the share of frames with any: joints
     `[F,31,3]` (cm), `heights_fn(xz [F,2]) -> [F]` (cm) -> `{"max_cm", "frames_share"}`."""
-    depth = []
+    per_joint = []
     for j, clear in zip(FOOT_JOINTS, (HEEL_CLEAR, TOE_CLEAR, HEEL_CLEAR, TOE_CLEAR)):
         ground = heights_fn(joints[:, j, [0, 2]])
-        depth.append(ground + clear - joints[:, j, 1])
-    depth = np.stack(depth, 1)
+        per_joint.append(ground + clear - joints[:, j, 1])
+    depth = np.stack(per_joint, 1)
     return {"max_cm": float(max(depth.max(), 0.0)), "frames_share": float(np.mean((depth > 0).any(1)))}
 
 
@@ -180,7 +180,7 @@ def gait_change_frames(progress_cm, segments, length_cm: float) -> list[int]:
         return int(hit[0]) if hit.size else None
 
     prev = None
-    for gait, a, b in pieces:
+    for gait, a, _ in pieces:
         if gait == "stand":
             if a > STAND_TOL_CM:
                 frames.append(first_at(a - STAND_TOL_CM))

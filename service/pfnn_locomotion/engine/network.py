@@ -52,8 +52,8 @@ def evaluate_reference(
     phase_rad = np.asarray(phase_rad, np.float64)
     layers64 = [(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()]
     if mode == "constant":
-        k = phase_bin(phase_rad, weights_mod.N_BINS)
-        per_row = [[(W[k[r]], b[k[r]]) for W, b in layers64] for r in range(len(x))]
+        bin_idx = phase_bin(phase_rad, weights_mod.N_BINS)
+        per_row = [[(W[bin_idx[r]], b[bin_idx[r]]) for W, b in layers64] for r in range(len(x))]
     elif mode == "linear":
         idx, mix = linear_mix(phase_rad)
         bins = onnx_export.LINEAR_BINS

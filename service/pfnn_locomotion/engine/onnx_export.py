@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -125,19 +126,20 @@ def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict
     X = f"x[B,{layout.X_DIM}]"
     norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
     bins = fold_normalisation([(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()], *norm)
-    jobs = []
-    for i, p in enumerate(paths["constant"]):
-        jobs.append((p, lambda i=i: constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")))
-    for j, p in enumerate(paths["linear"]):
+
+    # Each job builds its model when it runs (one model in memory at a time).
+    def constant_job(i: int) -> Callable[[], onnx.ModelProto]:
+        return lambda: constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")
+
+    def linear_job(j: int) -> Callable[[], onnx.ModelProto]:
         a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
-        jobs.append(
-            (
-                p,
-                lambda a=a, c=c, j=j: mixed_model(
-                    [(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_linear_{j:02d}"
-                ),
-            )
-        )
+        return lambda: mixed_model([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_linear_{j:02d}")
+
+    jobs: list[tuple[Path, Callable[[], onnx.ModelProto]]] = []  # (file, build its model)
+    for i, p in enumerate(paths["constant"]):
+        jobs.append((p, constant_job(i)))
+    for j, p in enumerate(paths["linear"]):
+        jobs.append((p, linear_job(j)))
     cp = weights_mod.recover_control_points(w)
     cubic_layers = fold_normalisation(cp.layers, *norm)
     jobs.append((paths["cubic"][0], lambda: mixed_model(cubic_layers, 4, "coef", "pfnn_cubic")))

@@ -90,7 +90,7 @@ def _timeline(path, segments, scales, settle_frames):
     times = [0.0]
     dists = [0.0]
     names = [0]  # stand before starting
-    pause_after = {i: f for i, f in stops}
+    pause_after = dict(stops)
     for i in range(len(t)):
         times.append(t[i])
         dists.append(path.s[i])
@@ -126,9 +126,9 @@ def build_plan(
         span = slice(prev_end_idx + 1, k + 1)
         movers = [j for j in range(span.start, span.stop) if segments[j].gait != "stand"]
 
-        def arrival(c):
+        def arrival(scale, movers=movers, seg=seg):
             trial = scales.copy()
-            trial[movers] = c
+            trial[movers] = scale
             times, dists, _, _ = _timeline(path, segments, trial, settle_frames)
             return float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
 
@@ -138,16 +138,17 @@ def build_plan(
             raise RequestError(
                 f"{field}.segments[{seg.index}].arrival_frame",
                 f"cannot be met within the gaits' natural speed range: the end of this segment can be reached "
-                f"between frames {t_lo * output_fps / fps:.0f} and {t_hi * output_fps / fps:.0f} (at {output_fps} fps), "
+                f"between frames {t_lo * output_fps / fps:.0f} and {t_hi * output_fps / fps:.0f} "
+                f"(at {output_fps} fps), "
                 f"asked {target * output_fps / fps:.0f}; move the frame or change the gait",
             )
         a, b = lo, hi
         for _ in range(30):  # bisection: arrival time decreases with speed
-            c = 0.5 * (a + b)
-            if arrival(c) > target:
-                a = c
+            mid = 0.5 * (a + b)
+            if arrival(mid) > target:
+                a = mid
             else:
-                b = c
+                b = mid
             if b - a < 1e-4:
                 break
         scales[movers] = 0.5 * (a + b)

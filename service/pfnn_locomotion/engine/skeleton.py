@@ -103,6 +103,7 @@ def forward_kinematics(
         offsets = np.moveaxis(offsets, (-1, -2), (0, 1))
     root = np.moveaxis(np.broadcast_to(root_position, lead + (3,)), -1, 0)
     g_rot, g_pos = forward_kinematics_cmajor(sk, root, loc, offsets, upto)
+    assert g_rot is not None  # rotations=True: every joint's global rotation
     return np.moveaxis(g_rot, (0, 1), (-1, -2)), np.moveaxis(g_pos, (0, 1), (-1, -2))
 
 
@@ -173,7 +174,7 @@ def fit_rotations_to_positions(sk: Skeleton, global_rotation: np.ndarray, positi
 def fit_rotations_cmajor(sk: Skeleton, g_rot: np.ndarray, target: np.ndarray) -> np.ndarray:
     """`fit_rotations_to_positions` on component-major arrays, in place: rotations `[4, 31, ...]` (float64,
     overwritten and returned), positions `[3, 31, ...]`."""
-    fitted = {}  # FK positions of the joints fitted so far (the root is where the network put it)
+    fitted: dict[int, np.ndarray] = {}  # FK positions of the joints fitted so far (the root is where the network put it)
 
     def position(j):
         return fitted[j] if j in fitted else target[:, j]

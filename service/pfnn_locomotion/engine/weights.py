@@ -285,8 +285,7 @@ def catmull_rom_coefficients(phase_rad: np.ndarray) -> np.ndarray:
         axis=-1,
     )
     eye = np.eye(4)
-    out = sum(eye[(k1 + off) % 4] * basis[..., j : j + 1] for j, off in enumerate((-1, 0, 1, 2)))
-    return out
+    return sum((eye[(k1 + off) % 4] * basis[..., j : j + 1] for j, off in enumerate((-1, 0, 1, 2))), np.zeros(basis.shape))
 
 
 def bin_spline_matrix() -> np.ndarray:

@@ -26,7 +26,7 @@ def render_preview(results, paths_xz, heights_fn, out_path, title: str = "") -> 
     `heights_fn(xz[...,2])` the terrain (cm)."""
     img = Image.new("RGB", (W, TOP_H + SIDE_H), "white")
     d = ImageDraw.Draw(img)
-    allpts = np.vstack([p for p in paths_xz] + [_arrays(r)[0][:, [0, 2]] for r in results])
+    allpts = np.vstack(list(paths_xz) + [_arrays(r)[0][:, [0, 2]] for r in results])
     centre = (allpts.min(0) + allpts.max(0)) / 2
     half = np.maximum((allpts.max(0) - allpts.min(0)) / 2 + 30, 150.0)  # at least 3 m across
     lo, hi = centre - half, centre + half

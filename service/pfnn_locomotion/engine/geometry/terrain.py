@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -86,7 +87,8 @@ class HeightfieldTerrain:
 def load_reference_heightmap(path) -> HeightfieldTerrain:
     """A heightmap text file of the PFNN release (rows = x), centred on the origin like the reference runtime:
     3.937 cm per cell, heights `3.0 * (value - mean)`."""
-    rows = [np.array(line.split(), np.float64) for line in open(path) if line.strip()]
+    with open(path) as f:
+        rows = [np.array(line.split(), np.float64) for line in f if line.strip()]
     data = np.array(rows)  # [w (x), h (z)]
     w, h = data.shape
     heights = HMAP_VERTICAL_SCALE * (data - data.mean())
@@ -130,7 +132,8 @@ class _GridLevel:
         self.origin, self.cell = origin, cell
         self.nx = int(min(span[0] // cell, MAX_CELLS_PER_AXIS)) + 1
         self.nz = int(min(span[1] // cell, MAX_CELLS_PER_AXIS)) + 1
-        keys, owners = [], []
+        key_parts: list[np.ndarray] = []
+        owner_parts: list[np.ndarray] = []
         for s in range(0, len(tris), CHECK_TRIANGLES):
             check()
             t = tris[s : s + CHECK_TRIANGLES]
@@ -142,11 +145,11 @@ class _GridLevel:
             k = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
             cx = i0[rep, 0] + k % nxs[rep]
             cz = i0[rep, 1] + k // nxs[rep]
-            keys.append(cz * self.nx + cx)
-            owners.append(t[rep])
+            key_parts.append(cz * self.nx + cx)
+            owner_parts.append(t[rep])
         check()
-        keys = np.concatenate(keys) if keys else np.zeros(0, np.int64)
-        owners = np.concatenate(owners) if owners else np.zeros(0, np.int64)
+        keys = np.concatenate(key_parts) if key_parts else np.zeros(0, np.int64)
+        owners = np.concatenate(owner_parts) if owner_parts else np.zeros(0, np.int64)
         order = np.argsort(keys, kind="stable")
         keys = keys[order]
         self.tris = owners[order]
@@ -232,7 +235,8 @@ class MeshTerrain:
         self.inv_det = np.where(np.abs(det) > 1e-12, 1.0 / np.where(det == 0, 1, det), 0.0)
         check()
         live = np.flatnonzero(self.inv_det != 0)
-        self.lo, self.hi = (lo[live].min(0), hi[live].max(0)) if len(live) else (np.zeros(2), np.zeros(2))
+        self.lo: np.ndarray = lo[live].min(0) if len(live) else np.zeros(2)
+        self.hi: np.ndarray = hi[live].max(0) if len(live) else np.zeros(2)
         span = np.maximum(self.hi - self.lo, 1e-6)
         extent = np.max(hi[live] - lo[live], axis=1)
         typical = float(np.median(extent)) if len(live) else 1.0
@@ -250,7 +254,7 @@ class MeshTerrain:
             self.levels.append(_GridLevel(self.lo, span, self.cell * 2.0**lv, live[level == lv], lo, hi, check))
         # The nearest-vertex k-d tree is built at the first off-mesh query (under a lock: a cached sampler is
         # shared by threads); `nbytes` counts it from the start so a cache's memory budget holds.
-        self._tree = None
+        self._tree: Any = None  # scipy.spatial.cKDTree (scipy has no type stubs)
         self._tree_lock = threading.Lock()
 
     def _build_nearest(self, check):
