@@ -20,7 +20,7 @@ from pfnn_locomotion.engine import gaits
 from pfnn_locomotion.engine.engine import Engine
 from pfnn_locomotion.engine.geometry import path as path_mod
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
-from pfnn_locomotion.engine.units import ScaledTerrain
+from pfnn_locomotion.engine.units import ScaledGridTerrain
 
 
 def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="constant"):
@@ -39,7 +39,7 @@ def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="const
         plan_gait=np.stack([np.repeat(gaits.WEIGHTS[g][None], len(t), 0) for g, _ in combos]),
         plan_gain=np.ones((B, len(t))),
         plan_len=np.full(B, len(t)),
-        terrain=ScaledTerrain(FlatTerrain(0), np.ones(B)),
+        terrain=ScaledGridTerrain(FlatTerrain(0), np.ones(B)),
     )
     saved = C.LAG_HOLD_CM, C.CATCH_UP_FRAMES
     C.LAG_HOLD_CM, C.CATCH_UP_FRAMES = 1e9, 1e9

@@ -82,7 +82,7 @@ def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=No
 
     written = []
     sk = default_skeleton()
-    for i, res in enumerate(response.characters):
+    for res in response.characters:
         if out_bvh:
             p = Path(out_bvh)
             if len(response.characters) > 1:

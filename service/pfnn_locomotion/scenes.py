@@ -31,7 +31,7 @@ def demo_curve(n: int = 200) -> np.ndarray:
     return np.stack([x, z], -1)
 
 
-def demo_request(weights=None, mode: int = pb.PHASE_MODE_CONSTANT) -> tuple[pb.AnimateRequest, str]:
+def demo_request(weights=None, mode: pb.PhaseMode = pb.PHASE_MODE_CONSTANT) -> tuple[pb.AnimateRequest, str]:
     """Walk, jog, stand, crouch, walk along an S-curve over the rough heightmap (flat ground when the
     heightmap is not next to the weights). Returns the request and a note on the terrain used."""
     path = demo_curve()

@@ -49,7 +49,7 @@ def _bad_request_field(err: grpc.RpcError) -> str:
     """The first field violation of a rich status (`google.rpc.Status` with a `BadRequest` detail)."""
     try:
         trailing = err.trailing_metadata() or ()
-    except Exception:  # an error raised before any call
+    except Exception:  # noqa: BLE001 - an error raised before any call
         return ""
     raw = next((v for k, v in trailing if k == STATUS_DETAILS_KEY), None)
     if raw is None:
@@ -67,7 +67,7 @@ def _bad_request_field(err: grpc.RpcError) -> str:
 def _retry_after_ms(err: grpc.RpcError) -> int | None:
     try:
         trailing = err.trailing_metadata() or ()
-    except Exception:  # an error raised before any call, e.g. a channel that could not be made
+    except Exception:  # noqa: BLE001 - an error raised before any call, e.g. a channel that could not be made
         return None
     for key, value in trailing:
         if key == RETRY_AFTER_KEY:
@@ -139,7 +139,7 @@ class LocomotionClient:
         self.backoff_s = backoff_s
         token = token if token is not None else os.environ.get("PFNN_TOKEN")
         self._metadata = (("authorization", f"Bearer {token}"),) if token else ()
-        options = [
+        options: list[tuple[str, int | str]] = [
             ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
             ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
         ]
@@ -186,7 +186,7 @@ class LocomotionClient:
                 busy = code == grpc.StatusCode.RESOURCE_EXHAUSTED and hint is not None
                 if n == self.retries or not (code == grpc.StatusCode.UNAVAILABLE or busy):
                     raise RemoteError.of(err) from None
-                time.sleep(min(hint / 1000, 10.0) if busy else self.backoff_s * 2**n)
+                time.sleep(min(hint / 1000, 10.0) if busy and hint is not None else self.backoff_s * 2**n)
         raise AssertionError("unreachable")
 
     # --- RPCs ---------------------------------------------------------------------------------------------

@@ -23,12 +23,26 @@ How (per frame):
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 
 from . import rig_presets
+from .joint_map import (
+    MAP_PROPERTY,
+    MAYA_MAP_ATTRIBUTE,
+    Detection,
+    MapError,
+    check_map,
+    choose_map,
+    detect_preset,
+    map_from_json,
+    map_to_json,
+    mapping_rows,
+    missing_bones_message,
+    resolve_preset,
+)
 from .rotations import (
     IDENTITY,
+    Quat,
     make_continuous,
     quat_between,
     quat_conj,
@@ -42,127 +56,27 @@ from .rotations import (
     vsub,
 )
 
-MAP_PROPERTY = "pfnn_joint_map"  # Blender: custom property of the armature object (JSON text)
-MAYA_MAP_ATTRIBUTE = "pfnnJointMap"  # Maya: string attribute of the rig's root joint (JSON text)
+# The joint-map API lives in joint_map.py; the clients reach it through this module too.
+__all__ = [
+    "MAP_PROPERTY",
+    "MAYA_MAP_ATTRIBUTE",
+    "Detection",
+    "MapError",
+    "Retarget",
+    "RetargetFrames",
+    "RigRest",
+    "check_map",
+    "choose_map",
+    "detect_preset",
+    "leg_length",
+    "map_from_json",
+    "map_to_json",
+    "mapping_rows",
+    "missing_bones_message",
+    "resolve_preset",
+]
+
 _EPS_CM = 0.01
-
-
-class MapError(ValueError):
-    """The joint map does not fit the rig; the message names the bones and says what to do."""
-
-
-# ------------------------------------------------------------------------------------------ joint maps
-
-
-@dataclasses.dataclass(frozen=True)
-class Detection:
-    """A preset resolved on a rig's bone names."""
-
-    preset: str
-    prefix: str
-    joint_map: dict  # network joint -> rig bone, only bones the rig has
-    missing_required: dict  # required network joint -> the bone name the preset expected
-    score: float
-
-
-def _table(preset: str, joint_names):
-    if preset not in rig_presets.PRESETS:
-        raise MapError(f"unknown rig preset '{preset}': use one of {', '.join(rig_presets.PRESETS)}")
-    table, prefix = rig_presets.PRESETS[preset]
-    return ({n: n for n in joint_names} if table is None else table), prefix
-
-
-def resolve_preset(preset: str, joint_names, bone_names, prefix: str | None = None) -> Detection:
-    """The preset's map on this rig with `prefix` before every bone name (None: its usual prefix)."""
-    table, usual = _table(preset, joint_names)
-    prefix = usual if prefix is None else prefix
-    bones = set(bone_names)
-    found = {j: prefix + b for j, b in table.items() if prefix + b in bones}
-    missing = {j: prefix + table[j] for j in rig_presets.REQUIRED_JOINTS if j not in found}
-    # ties between presets sharing a table (Mixamo/HumanIK): their usual prefix wins, else the bare one
-    score = len(found) - 0.5 * (len(table) - len(found)) + (0.25 if prefix == usual else 0.1 if not usual else 0.0)
-    return Detection(preset, prefix, found, missing, score)
-
-
-def detect_preset(joint_names, bone_names) -> Detection:
-    """The preset (and name prefix) that fits the rig's bone names best: every required joint found
-    first, then the most names found with the fewest missing. The prefix is the preset's usual one or
-    whatever the rig puts before the preset's hips bone (`mixamorig1:`, `Character1_`)."""
-    best = None
-    for preset in rig_presets.PRESETS:
-        table, usual = _table(preset, joint_names)
-        hips = table["Hips"]
-        prefixes = {usual, ""} | {b[: len(b) - len(hips)] for b in bone_names if b.endswith(hips)}
-        for prefix in sorted(prefixes):
-            d = resolve_preset(preset, joint_names, bone_names, prefix)
-            key = (not d.missing_required, d.score)
-            if best is None or key > (not best.missing_required, best.score):
-                best = d
-    return best
-
-
-def check_map(joint_map: dict, joint_names, bone_names, rig_name: str = "the rig") -> dict:
-    """`joint_map` checked against the network's joints and the rig's bones; returns it without empty
-    entries. MapError naming every missing required joint, unknown bone or bone used twice."""
-    known = set(joint_names)
-    bones = set(bone_names)
-    out = {j: b for j, b in joint_map.items() if b}
-    unknown_joints = sorted(set(out) - known)
-    if unknown_joints:
-        raise MapError(
-            f"the joint map names {', '.join(unknown_joints)}, which the network does not have: "
-            f"map the network joints {', '.join(joint_names[:5])}, ..."
-        )
-    missing = [j for j in rig_presets.REQUIRED_JOINTS if j not in out]
-    absent = sorted(f"'{b}' ({j})" for j, b in out.items() if b not in bones)
-    problems = []
-    if absent:
-        problems.append(f"{rig_name} has no bone {', '.join(absent)}")
-    if missing:
-        problems.append(f"no rig bone is mapped to the required joint(s) {', '.join(missing)}")
-    used = {}
-    for j, b in out.items():
-        used.setdefault(b, []).append(j)
-    twice = [f"'{b}' ({' and '.join(js)})" for b, js in used.items() if len(js) > 1]
-    if twice:
-        problems.append(f"bones mapped twice: {', '.join(twice)}")
-    if problems:
-        raise MapError("; ".join(problems) + ": pick the bones in the joint map, or another preset")
-    return out
-
-
-def missing_bones_message(detection: Detection, rig_name: str) -> str:
-    """What to tell the artist when a preset lacks required bones on this rig."""
-    names = ", ".join(f"'{b}' ({j})" for j, b in detection.missing_required.items())
-    return (
-        f"{rig_name} has no bone {names} for the '{detection.preset}' preset: add or rename the bones, "
-        "pick the bones in the joint map, or choose another preset"
-    )
-
-
-def map_to_json(joint_map: dict, preset: str = "custom", **extra) -> str:
-    """The map as the JSON text stored with the scene: `{"preset", "joints": {joint: bone}, ...extra}`."""
-    return json.dumps({"preset": preset, "joints": dict(joint_map), **extra}, sort_keys=True)
-
-
-def map_from_json(text: str, where: str = "the stored joint map") -> dict:
-    """The dict stored by `map_to_json`; MapError when the text is not such a map."""
-    try:
-        data = json.loads(text)
-    except ValueError as err:
-        raise MapError(f"{where} is not valid JSON ({err}): re-detect the map or fix the text") from None
-    if (
-        not isinstance(data, dict)
-        or not isinstance(data.get("joints"), dict)
-        or not all(isinstance(k, str) and isinstance(v, str) for k, v in data["joints"].items())
-    ):
-        raise MapError(f'{where} must be {{"joints": {{network joint: bone name}}}}: re-detect the map')
-    return data
-
-
-def mapping_rows(joint_map: dict, joint_names):
-    """For the clients' map view: `(joint, bone or "", required)` for each network joint, in order."""
-    return [(j, joint_map.get(j, ""), j in rig_presets.REQUIRED_JOINTS) for j in joint_names]
 
 
 # -------------------------------------------------------------------------------------- the rig's rest
@@ -230,7 +144,7 @@ class Retarget:
         self.joint_bone = {j: b for b, j in self.bone_joint.items()}
         self.hips = self.joint_bone[0]
         n = len(rig.names)
-        children = [[] for _ in range(n)]
+        children: list[list[int]] = [[] for _ in range(n)]
         for b, p in enumerate(rig.parents):
             if p >= 0:
                 children[p].append(b)
@@ -272,7 +186,7 @@ class Retarget:
         lat_rig = vsub(rig.heads_cm[self.legs[0][0]], rig.heads_cm[self.legs[1][0]])
         lat_net = vsub(p0[net_legs[0][0]], p0[net_legs[1][0]])
         self.turn = quat_from_yaw(_yaw((-lat_net[2], 0.0, lat_net[0])) - _yaw((-lat_rig[2], 0.0, lat_rig[0])))
-        swing = {}
+        swing: dict[int, Quat] = {}
         for j in range(len(sk.names)):  # parents first: an end joint inherits its parent's swing
             if j not in self.joint_bone:
                 continue
@@ -323,7 +237,7 @@ class Retarget:
                     todo.extend(sk.children(c))
             if ends:
                 d_net, d_rig = vsub(vmean(ends), p0[j]), vsub(rig.tails_cm[b], head)
-        if d_net is None or vnorm(d_net) < _EPS_CM or vnorm(d_rig) < _EPS_CM:
+        if d_net is None or d_rig is None or vnorm(d_net) < _EPS_CM or vnorm(d_rig) < _EPS_CM:
             p = sk.parents[j]
             while p >= 0 and p not in swing:
                 p = sk.parents[p]
@@ -360,16 +274,21 @@ class Retarget:
         ankles = [self.sk.names.index(c[2]) for c in rig_presets.LEG_CHAINS]
         g0_root_inv = quat_conj(sk.rest_global()[0][0])
         n = len(rig.names)
-        locals_ = [[None] * F for _ in self.keyed]
-        hips_heads, heads = [None] * F, [None] * F
+        locals_: list[list[Quat]] = [[] for _ in self.keyed]  # [keyed bone][frame]
+        hips_heads: list[tuple] = []
+        heads: list[list[tuple]] = []
         gn = [IDENTITY] * nj
         for f in range(F):
             o = 4 * f * nj
             for j in range(nj):
                 q = (rot[o + 4 * j], rot[o + 4 * j + 1], rot[o + 4 * j + 2], rot[o + 4 * j + 3])
                 gn[j] = q if j == 0 else quat_mul(gn[sk.parents[j]], q)
-            net_pos = lambda j: (pos[3 * (f * nj + j)], pos[3 * (f * nj + j) + 1], pos[3 * (f * nj + j) + 2])  # noqa: E731
-            G, P = [IDENTITY] * n, [None] * n
+
+            def net_pos(j, f=f):
+                return (pos[3 * (f * nj + j)], pos[3 * (f * nj + j) + 1], pos[3 * (f * nj + j) + 2])
+
+            G = [IDENTITY] * n
+            P: list[tuple] = [()] * n  # every bone's head: _fk sets them all (self.order holds every bone)
             for b, j in self.bone_joint.items():
                 G[b] = quat_mul(gn[j], self.m_const[b])
             self._fk(G, P, (0.0, 0.0, 0.0))
@@ -384,24 +303,9 @@ class Retarget:
             for i, b in enumerate(self.keyed):
                 p = rig.parents[b]
                 parent = G[p] if p >= 0 else IDENTITY
-                locals_[i][f] = quat_mul(quat_conj(parent), G[b])
-            hips_heads[f] = P[self.hips]
-            heads[f] = P
+                locals_[i].append(quat_mul(quat_conj(parent), G[b]))
+            hips_heads.append(P[self.hips])
+            heads.append(P)
         for series in locals_:
             make_continuous(series)
         return RetargetFrames(self.keyed, tuple(rig.names[b] for b in self.keyed), locals_, hips_heads, heads)
-
-
-def choose_map(joint_names, bone_names, preset: str = "auto", stored: dict | None = None, rig_name: str = "the rig"):
-    """The joint map to animate with: the one stored with the scene when there is one, else the preset's
-    (`"auto"`: detected from the bone names). Returns `(joint_map, preset name)`; MapError naming the
-    missing bones."""
-    if stored is not None:
-        return check_map(stored["joints"], joint_names, bone_names, rig_name), str(stored.get("preset", "custom"))
-    if preset == "auto":
-        d = detect_preset(joint_names, bone_names)
-    else:
-        d = resolve_preset(preset, joint_names, bone_names)
-    if d.missing_required:
-        raise MapError(missing_bones_message(d, rig_name))
-    return d.joint_map, d.preset

@@ -74,7 +74,7 @@ def forward_kinematics(
     Parents must precede their children (they do in the network skeleton)."""
     n = len(parents)
     g_rot = [IDENTITY] * n
-    g_pos = [(0.0, 0.0, 0.0)] * n
+    g_pos: list[tuple[float, ...]] = [(0.0, 0.0, 0.0)] * n
     g_rot[0] = tuple(local_rotations[0])
     g_pos[0] = tuple(root_position_cm)
     for j in range(1, n):

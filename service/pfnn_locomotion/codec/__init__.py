@@ -78,7 +78,7 @@ class Locomotion:
                     terrain_resolver=terrain_resolver,
                     characters=characters,
                 )
-            except BaseException as exc:  # handed to the consumer thread
+            except BaseException as exc:  # noqa: BLE001 - handed to the consumer thread, which re-raises it
                 out["error"] = exc
             finally:
                 events.put(None)

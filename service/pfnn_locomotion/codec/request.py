@@ -170,7 +170,7 @@ def validate_request(request, limits: Limits | None = None) -> list[CharacterSpe
             "characters", f"has {n} characters, the limit is {limits.max_characters} per request; split the request"
         )
     specs = [validate_character(ch, i, limits) for i, ch in enumerate(request.characters)]
-    seen = {}
+    seen: dict[str, int] = {}  # character id -> its index
     for sp in specs:
         if sp.id in seen:
             raise RequestError(
@@ -183,7 +183,7 @@ def validate_request(request, limits: Limits | None = None) -> list[CharacterSpe
 
 def decode_terrain(
     msg, max_triangles: int | None = None, field: str = "terrain", check: Callable[[], None] | None = None
-) -> Terrain:
+) -> FlatTerrain | HeightfieldTerrain | MeshTerrain:
     """A height sampler (world cm) from a `pb.Terrain`, every field checked (the error names it). A
     `terrain_id` must have been resolved by the caller before (else NOT_FOUND). `check()` is called in
     bounded steps while a mesh is indexed and may raise to stop."""

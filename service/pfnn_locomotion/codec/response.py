@@ -118,7 +118,12 @@ def gait_infos(speeds: dict[str, tuple[float, float, float]]) -> list[pb.GaitInf
     """`Engine.gait_speeds()` as GetServerInfo lists them."""
     return [
         pb.GaitInfo(
-            gait=GAITS[n], name=n, natural_speed_cm_per_frame=v, min_speed_cm_per_frame=lo, max_speed_cm_per_frame=hi
+            # protoc's .pyi types enum fields as the enum class; protobuf takes its int values
+            gait=GAITS[n],  # type: ignore[arg-type]
+            name=n,
+            natural_speed_cm_per_frame=v,
+            min_speed_cm_per_frame=lo,
+            max_speed_cm_per_frame=hi,
         )
         for n, (v, lo, hi) in speeds.items()
     ]

@@ -19,7 +19,7 @@ import time
 import numpy as np
 
 from . import gaits, layout
-from .units import ScaledTerrain
+from .units import ScaledGridTerrain
 
 HISTORY = 64  # ring buffer of past frames (needs 61: the oldest sample is 60 frames back)
 FUTURE_OFFSETS = layout.SAMPLE_OFFSETS[layout.FUTURE]  # +10..+50 frames
@@ -67,7 +67,7 @@ class Batch:
     plan_gait: np.ndarray  # [B,P,6]
     plan_gain: np.ndarray  # [B,P] future trajectory speed-up (plan.Plan.show_gain)
     plan_len: np.ndarray  # [B]
-    terrain: ScaledTerrain  # heights under network-size points, per character's scale
+    terrain: ScaledGridTerrain  # heights under network-size points, per character's scale
 
 
 class Controller:

@@ -16,8 +16,8 @@ from .controller import Batch, Controller
 from .errors import Cancelled, RequestError
 from .plan import build_plan
 from .prepare import Prepared
-from .specs import Progress, Terrain
-from .units import ScaledTerrain
+from .specs import GridTerrain, Progress
+from .units import ScaledGridTerrain
 
 # A character that has not arrived after 1.5x its planned frames (+2 s) is stopped and reported: the
 # network lags its plan by a few percent at most on every benchmark scene, so this only ends a stuck one.
@@ -52,7 +52,7 @@ class LoopResult:
     loop_seconds: float
 
 
-def _batch(group: list[Prepared], loop_terrain: Terrain) -> Batch:
+def _batch(group: list[Prepared], loop_terrain: GridTerrain) -> Batch:
     """Paths and plans of a group padded to one batch (complex ground-plane points)."""
     M = max(len(p.path.s) for p in group)
     P = max(p.plan.frames for p in group)
@@ -77,14 +77,14 @@ def _batch(group: list[Prepared], loop_terrain: Terrain) -> Batch:
         plan_gait=pg,
         plan_gain=pgain,
         plan_len=np.array([p.plan.frames for p in group]),
-        terrain=ScaledTerrain(loop_terrain, np.array([p.spec.scale for p in group])),
+        terrain=ScaledGridTerrain(loop_terrain, np.array([p.spec.scale for p in group])),
     )
 
 
 def run(
     network,
     prepared: list[Prepared],
-    loop_terrain: Terrain,
+    loop_terrain: GridTerrain,
     progress: Callable[[Progress], None] | None = None,
     cancel: Callable[[], bool] | None = None,
 ) -> LoopResult:
@@ -156,7 +156,7 @@ def refine_arrivals(
     network,
     prepared: list[Prepared],
     first: LoopResult,
-    loop_terrain: Terrain,
+    loop_terrain: GridTerrain,
     progress: Callable[[Progress], None] | None = None,
     cancel: Callable[[], bool] | None = None,
 ) -> LoopResult:
@@ -179,9 +179,7 @@ def refine_arrivals(
         if max(abs(m) for m in misses.values()) <= 0.5:
             continue
         shifted = [
-            dataclasses.replace(sg, arrival_frame_60=targets[sg.index] - misses[sg.index])
-            if sg.index in misses
-            else sg
+            dataclasses.replace(sg, arrival_frame_60=targets[sg.index] - misses[sg.index]) if sg.index in misses else sg
             for sg in p.segments
         ]
         try:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from typing import cast
 
 import numpy as np
 
@@ -16,7 +17,7 @@ from .errors import RequestError
 from .geometry import path as path_mod
 from .geometry import terrain as terrain_mod
 from .plan import Plan, Segment, build_plan
-from .specs import CharacterSpec, Limits, Terrain
+from .specs import CharacterSpec, GridTerrain, Limits, Terrain
 from .units import to_network
 
 # A start pose farther than this from the path's first point walks there first (a lead-in), instead of
@@ -114,11 +115,11 @@ def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neu
 
 def loop_terrain_for(
     terrain: Terrain, specs: tuple[CharacterSpec, ...], check: Callable[[], None] | None = None
-) -> Terrain:
+) -> GridTerrain:
     """The sampler the frame loop reads every frame: a mesh is rasterised to a heightfield over the region
     the characters can reach (the exact mesh still serves foot IK). `check()` may raise to stop."""
     if not isinstance(terrain, terrain_mod.MeshTerrain):
-        return terrain
+        return cast(GridTerrain, terrain)  # flat ground or a heightfield: the meshes are the only non-grid terrains
     allp = np.vstack([s.path_xz_cm for s in specs] + [s.pose_cm[:, [0, 2]] for s in specs if s.pose_cm is not None])
     lo, hi = allp.min(0) - LOOP_TERRAIN_MARGIN_CM, allp.max(0) + LOOP_TERRAIN_MARGIN_CM
     return terrain_mod.to_heightfield(terrain, (lo[0], hi[0]), (lo[1], hi[1]), check=check)

@@ -174,7 +174,8 @@ def fit_rotations_to_positions(sk: Skeleton, global_rotation: np.ndarray, positi
 def fit_rotations_cmajor(sk: Skeleton, g_rot: np.ndarray, target: np.ndarray) -> np.ndarray:
     """`fit_rotations_to_positions` on component-major arrays, in place: rotations `[4, 31, ...]` (float64,
     overwritten and returned), positions `[3, 31, ...]`."""
-    fitted: dict[int, np.ndarray] = {}  # FK positions of the joints fitted so far (the root is where the network put it)
+    # FK positions of the joints fitted so far (the root is where the network put it)
+    fitted: dict[int, np.ndarray] = {}
 
     def position(j):
         return fitted[j] if j in fitted else target[:, j]

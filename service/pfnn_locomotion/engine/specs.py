@@ -66,9 +66,14 @@ class CharacterSpec:
 
 
 class Terrain(Protocol):
-    """A height sampler in world cm: `heights(xz[..., 2]) -> [...]` and `heights_xz(x, z) -> heights`."""
+    """A height sampler in world cm: `heights(xz[..., 2]) -> [...]`."""
 
     def heights(self, xz: np.ndarray) -> np.ndarray: ...
+
+
+class GridTerrain(Terrain, Protocol):
+    """A terrain that also samples separate x and z arrays, `heights_xz(x, z) -> heights` (flat ground, a
+    heightfield): what the frame loop reads (a mesh is rasterised to a heightfield for it first)."""
 
     def heights_xz(self, x: np.ndarray, z: np.ndarray) -> np.ndarray: ...
 

@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 
-from .specs import CharacterSpec, Terrain
+from .specs import CharacterSpec, GridTerrain, Terrain
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,13 +60,21 @@ class ScaledTerrain:
         self.terrain = terrain
         self.scale = np.asarray(scale, np.float64)  # [B]
 
-    def heights_complex(self, xz: np.ndarray) -> np.ndarray:
-        """Heights under network-size points `xz` (complex `x + iz`, `[B, ...]`), network cm."""
-        sc = self.scale.reshape((-1,) + (1,) * (xz.ndim - 1))
-        w = xz * sc
-        return self.terrain.heights_xz(w.real, w.imag) / sc
-
     def heights(self, xz: np.ndarray) -> np.ndarray:
         """Heights under network-size points `xz` (`[B, ..., 2]`), network cm."""
         sc = self.scale.reshape((-1,) + (1,) * (xz.ndim - 1))
         return self.terrain.heights(xz * sc) / sc[..., 0]
+
+
+class ScaledGridTerrain(ScaledTerrain):
+    """`ScaledTerrain` over a grid terrain (the frame loop's), which can also be read at complex points."""
+
+    def __init__(self, terrain: GridTerrain, scale: np.ndarray):
+        super().__init__(terrain, scale)
+        self.grid = terrain
+
+    def heights_complex(self, xz: np.ndarray) -> np.ndarray:
+        """Heights under network-size points `xz` (complex `x + iz`, `[B, ...]`), network cm."""
+        sc = self.scale.reshape((-1,) + (1,) * (xz.ndim - 1))
+        w = xz * sc
+        return self.grid.heights_xz(w.real, w.imag) / sc

@@ -285,7 +285,9 @@ def catmull_rom_coefficients(phase_rad: np.ndarray) -> np.ndarray:
         axis=-1,
     )
     eye = np.eye(4)
-    return sum((eye[(k1 + off) % 4] * basis[..., j : j + 1] for j, off in enumerate((-1, 0, 1, 2))), np.zeros(basis.shape))
+    return sum(
+        (eye[(k1 + off) % 4] * basis[..., j : j + 1] for j, off in enumerate((-1, 0, 1, 2))), np.zeros(basis.shape)
+    )
 
 
 def bin_spline_matrix() -> np.ndarray:

@@ -214,7 +214,7 @@ def run(args) -> int:
     def load():
         try:
             service.load_engine(getattr(args, "weights", None))
-        except Exception as exc:  # the weights are missing or broken: say so and stop
+        except Exception as exc:  # noqa: BLE001 - the weights are missing or broken: say so and stop
             log_event("engine_failed", error=str(exc), traceback=traceback.format_exc())
             outcome["rc"] = 1
             stop.set()

@@ -134,7 +134,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         self.jobs = JobSlots(limits.max_concurrent_jobs, max_queue)
         self.metrics = Metrics(self.jobs)
         self.terrains = TerrainCache(limits.max_cached_terrains, limits.max_terrain_cache_bytes)
-        self.engine = None  # set by load_engine once warm
+        self.engine: Locomotion | None = None  # set by load_engine once warm
 
     # --- engine lifecycle -------------------------------------------------------------------------------
     def load_engine(self, weights=None) -> None:
@@ -171,7 +171,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         reply = empty
         try:
             reply = work(call)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure becomes the call's status
             call.fail(exc)
         call.finish()
         return reply
@@ -185,7 +185,8 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             return pb.ServerInfo(
                 version=__version__,
                 weights_sha256=engine.weights_sha256,
-                modes=list(MODES.values()),
+                # protoc's .pyi types enum fields as the enum class; protobuf takes its int values
+                modes=list(MODES.values()),  # type: ignore[arg-type]
                 gaits=engine.gaits(),
                 limits=limits_proto(self.limits),
                 internal_fps=INTERNAL_FPS,
@@ -278,6 +279,6 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             call.fail(Cancelled())
             call.record()
             raise
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - any failure becomes the call's status
             call.fail(exc)
         call.finish()
