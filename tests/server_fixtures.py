@@ -218,7 +218,8 @@ def walk_request(
             pb.CharacterRequest(
                 id=f"c{i}",
                 path_xz_cm=[100.0 * i, 0.0, 100.0 * i, length_cm],
-                options=pb.CharacterOptions(mode=mode, settle_seconds=settle_seconds),
+                # protoc's .pyi types enum fields as the enum class; protobuf takes its int values
+                options=pb.CharacterOptions(mode=mode, settle_seconds=settle_seconds),  # type: ignore[arg-type]
             )
             for i in range(characters)
         ]

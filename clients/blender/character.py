@@ -147,7 +147,7 @@ def create_skinned_mesh(context, armature_obj, mesh: CharacterMesh, skeleton: Sk
     obj.parent = armature_obj
     for joint, pairs in sorted(skin_groups(mesh).items()):
         vg = obj.vertex_groups.new(name=skeleton.names[joint])
-        by_weight = {}
+        by_weight: dict[float, list[int]] = {}  # weight -> the vertices that have it
         for v, w in pairs:
             by_weight.setdefault(round(w, 6), []).append(v)
         for w, verts in by_weight.items():

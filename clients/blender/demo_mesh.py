@@ -83,7 +83,7 @@ def mesh_positions_blender(mesh: CharacterMesh, origin_cm=(0.0, 0.0, 0.0)) -> li
 
 def skin_groups(mesh: CharacterMesh, min_weight: float = 1e-4) -> dict:
     """Per joint, the `(vertex index, weight)` pairs of the skin: {joint: [(v, w), ...]}."""
-    groups = {}
+    groups: dict[int, list[tuple[int, float]]] = {}
     for i in range(mesh.vertex_count):
         for k in range(4):
             w = mesh.weights[4 * i + k]

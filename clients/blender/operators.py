@@ -164,13 +164,19 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         self._job = session.AnimateJob(conn, self._prepared.request, self._prepared.terrain)
         return True
 
+    def _the_job(self) -> session.AnimateJob:
+        assert self._job is not None, "_prepare() makes the job first"
+        return self._job
+
     def _finish(self, context):
-        job = self._job
+        job = self._the_job()
+        prepared = self._prepared
+        assert prepared is not None, "_prepare() reads the scene first"
         if job.error is not None:
             self.report({"ERROR"} if getattr(job.error, "code", "") != "CANCELLED" else {"WARNING"}, job.message())
             return {"CANCELLED"}
         try:
-            self.report({"INFO"}, workflow.apply_result(context, self._prepared, job.response))
+            self.report({"INFO"}, workflow.apply_result(context, prepared, job.response))
         except (ValueError, KeyError) as err:
             self.report({"ERROR"}, f"Could not key the result: {err}")
             return {"CANCELLED"}
@@ -180,14 +186,14 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         """Synchronous: scripts and headless runs (the same job, on this thread)."""
         if not self._prepare(context):
             return {"CANCELLED"}
-        self._job.run()
+        self._the_job().run()
         return self._finish(context)
 
     def invoke(self, context, event):
         if not self._prepare(context):
             return {"CANCELLED"}
         wm = context.window_manager
-        ui.RUNNING["job"] = self._job.start()
+        ui.RUNNING["job"] = self._the_job().start()
         self._timer = wm.event_timer_add(0.1, window=context.window)
         wm.progress_begin(0.0, 1.0)
         wm.modal_handler_add(self)
@@ -205,13 +211,14 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         ui.redraw(context)
 
     def modal(self, context, event):
-        step = session.modal_step(self._job, event.type, event.value)
+        job = self._the_job()
+        step = session.modal_step(job, event.type, event.value)
         if step == "pass":
             return {"PASS_THROUGH"}
-        context.window_manager.progress_update(self._job.fraction)
+        context.window_manager.progress_update(job.fraction)
         if context.workspace is not None:
             context.workspace.status_text_set(
-                f"PFNN: {self._job.frames_done}/{self._job.frames_total or '?'} frames (Esc to cancel)"
+                f"PFNN: {job.frames_done}/{job.frames_total or '?'} frames (Esc to cancel)"
             )
         ui.redraw(context)
         if step == "wait":
@@ -220,7 +227,7 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         return self._finish(context)
 
     def cancel(self, context):
-        self._job.cancel()
+        self._the_job().cancel()
         self._cleanup(context)
 
 

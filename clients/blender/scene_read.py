@@ -30,7 +30,7 @@ def path_xz_cm(curve_obj, depsgraph):
         evaluated.to_mesh_clear()
     if splines[0].use_cyclic_u and pts:
         pts.append(pts[0])
-    out = []
+    out: list[float] = []  # x0, z0, x1, z1, ... (service cm)
     for p in pts:
         x, _, z = axes.service_from_z_up(p, axes.CM_PER_M)
         if len(out) >= 2 and abs(out[-2] - x) < 1e-4 and abs(out[-1] - z) < 1e-4:

@@ -92,7 +92,7 @@ class AnimateJob:
         self.error: BaseException | None = None
         self._cancel = threading.Event()
         self._done = threading.Event()
-        self._thread = None
+        self._thread: threading.Thread | None = None
 
     @property
     def done(self) -> bool:

@@ -44,7 +44,8 @@ def _serve_with_main_python():
     def serve_command():
         return [server_python, *base()[1:]]
 
-    serve_command.pfnn_blender = True
+    # a marker on the wrapper (mypy does not model attributes set on functions)
+    serve_command.pfnn_blender = True  # type: ignore[attr-defined]
     server_fixtures.serve_command = serve_command
 
 

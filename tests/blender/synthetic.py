@@ -26,7 +26,8 @@ def character_result(
     offsets = [tuple(scale * c for c in t) for t in sk.rest_translation_cm]
     rng = random.Random(seed)
     res = pb.CharacterResult(id="synthetic", fps=fps, frame_count=frames)
-    rot, pos = [], []
+    rot: list[float] = []
+    pos: list[float] = []
     for f in range(frames):
         local = []
         for j in range(N_JOINTS):

@@ -4,6 +4,8 @@
 
 from __future__ import annotations
 
+from typing import cast
+
 from maya import cmds
 
 from pfnn_locomotion.client import contract
@@ -53,7 +55,9 @@ def _add_gait_row(*_):
 
 
 def _remove_gait_row(*_):
-    for index in sorted(cmds.textScrollList(C["gaits"], query=True, selectIndexedItem=True) or [], reverse=True):
+    # types-maya gives a query the union of every flag's value type: this one is the 1-based indices
+    selected = cast("list[int]", cmds.textScrollList(C["gaits"], query=True, selectIndexedItem=True) or [])
+    for index in sorted(selected, reverse=True):
         cmds.textScrollList(C["gaits"], edit=True, removeIndexedItem=index)
 
 
@@ -67,7 +71,7 @@ def read_settings() -> Settings:
         character_root=cmds.textFieldButtonGrp(C["root"], query=True, text=True),
         path_curve=cmds.textFieldButtonGrp(C["curve"], query=True, text=True),
         terrain_mesh=cmds.textFieldButtonGrp(C["terrain"], query=True, text=True),
-        gait_rows=list(cmds.textScrollList(C["gaits"], query=True, allItems=True) or []),
+        gait_rows=list(cast("list[str]", cmds.textScrollList(C["gaits"], query=True, allItems=True) or [])),
         mode=cmds.optionMenuGrp(C["mode"], query=True, value=True),
         foot_ik=bool(cmds.checkBoxGrp(C["foot_ik"], query=True, value1=True)),
         start_frame=float(start),
@@ -113,7 +117,7 @@ def on_detect_map(*_):
 
 def on_set_map_row(*_):
     row = cmds.textFieldButtonGrp(C["map_row"], query=True, text=True).strip()
-    joint, _, bone = row.partition("=")
+    joint, _eq, bone = row.partition("=")
     try:
         _show_map(workflow.set_map_entry(read_settings(), joint.strip(), bone.strip()))
     except UserError as err:
