@@ -4,9 +4,10 @@ shared client core (`pfnn_locomotion.client.retarget`), next to the network's ow
     python benchmarks/bench_retarget.py [--json FILE] [--weights DIR]
 
 Rigs (tests/rig_layouts.py, built as plain rest poses, no DCC): Mixamo-named T-pose at 0.9x, Rigify-named
-A-pose with twist segments at 1.05x, Unreal-named A-pose at 0.95x. Each scene runs through `Locomotion.animate` (codec + engine)
-with the rig's leg-length `scale`, then `Retarget.solve`; the metrics are `pfnn_locomotion.engine.metrics`'
-(`foot_skate`, `penetration`) on the rig's ankle and toe heads at 60 fps, with the network's contacts.
+A-pose with twist segments at 1.05x, Unreal-named A-pose at 0.95x. Each scene runs through
+`Locomotion.animate` (codec + engine) with the rig's leg-length `scale`, then `Retarget.solve`; the metrics
+are `pfnn_locomotion.engine.metrics`' (`foot_skate`, `penetration`) on the rig's ankle and toe heads at
+60 fps, with the network's contacts.
 `ankle_error_cm` is the largest distance of the rig's ankles from the network's (what the client IK
 closes). Rows carry `"rig": "<preset>"` (`pfnn` for the network's own skeleton).
 """
@@ -26,10 +27,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "service"))
 sys.path.insert(0, str(HERE.parent / "tests"))
 
-from pfnn_locomotion.client import (
-    axes,
-    retarget,
-)
+from pfnn_locomotion.client import axes, retarget  # noqa: E402
 from pfnn_locomotion.client.request_build import GaitMark, build_animate_request  # noqa: E402
 from pfnn_locomotion.client.rotations import quat_between  # noqa: E402
 from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402

@@ -84,7 +84,7 @@ def humanoid(
             bone("fore" + side, "arm" + side, elbow, wrist)
             bone("hand" + side, "fore" + side, wrist, hand_tail)
     for name, parent_role, head_fn in extras:
-        head = head_fn(dict((n, h) for n, _, h, _ in out))
+        head = head_fn({n: h for n, _, h, _ in out})
         out.append((name, names[parent_role], head, (head[0], head[1], head[2] + 0.05 * k)))
     return out
 

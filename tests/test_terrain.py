@@ -94,7 +94,8 @@ def test_heightfield_is_bilinear_and_clamps_outside():
 def test_reference_heightmap_follows_the_reference_runtime_convention(data_root):
     path = data_root / "heightmaps" / "hmap_001_smooth.txt"
     t = load_reference_heightmap(path)
-    data = np.array([[float(v) for v in line.split()] for line in open(path) if line.strip()])
+    with open(path) as f:
+        data = np.array([[float(v) for v in line.split()] for line in f if line.strip()])
     w, h = data.shape
     # demo/pfnn.cpp Heightmap::sample at a grid point (x index i, z index j): 3.0 * (data[i][j] - mean).
     i, j = 123, 77

@@ -4,6 +4,8 @@ reports what happened or what to fix; the work is in `workflow`, `character` and
 
 from __future__ import annotations
 
+import contextlib
+
 import bpy
 from bpy.props import BoolProperty
 
@@ -27,10 +29,9 @@ class PFNN_OT_create_character(bpy.types.Operator):
         if context.object is not None and context.object.mode != "OBJECT":
             bpy.ops.object.mode_set(mode="OBJECT")
         skeleton, source = SkeletonDef.bundled(), "bundled"
-        try:
+        # no server needed to build the rig: the bundled skeleton is the same
+        with contextlib.suppress(Exception):
             skeleton, source = current_connection(context).skeleton(timeout=2.0), "server"
-        except Exception:  # noqa: BLE001 -- no server needed to build the rig: the bundled one is the same
-            pass
         arm = character.create_armature(context, skeleton, tuple(context.scene.cursor.location))
         message = f"Created '{arm.name}' ({len(skeleton.names)} bones, {source} skeleton)"
         if self.with_mesh:

@@ -24,9 +24,10 @@ from .test_live import scene_state
 from .test_scene_read import curve_object
 
 FOOT_TOLERANCE_M = 0.02
+IDENTITY_4 = Matrix.Identity(4)  # the default armature matrix (one shared object, as a default argument was)
 
 
-def build_armature(name, bones, matrix=Matrix.Identity(4), to_data=lambda p: p, roll=0.0):
+def build_armature(name, bones, matrix=IDENTITY_4, to_data=lambda p: p, roll=0.0):
     """An armature object made with edit bones; `to_data` maps the Z-up metre layout into its data space."""
     arm = bpy.data.armatures.new(name)
     obj = bpy.data.objects.new(name, arm)

@@ -81,6 +81,6 @@ def test_terrain_mesh_is_world_triangles_in_service_space(scene):
     )
     assert len(indices) == 6 and len(vertices) == 12
     xs, ys, zs = vertices[0::3], vertices[1::3], vertices[2::3]
-    assert set(round(y, 4) for y in ys) == {50.0}  # Blender z 0.5 m -> service y 50 cm
+    assert {round(y, 4) for y in ys} == {50.0}  # Blender z 0.5 m -> service y 50 cm
     assert (min(xs), max(xs)) == pytest.approx((-100.0, 300.0))
     assert (min(zs), max(zs)) == pytest.approx((-300.0, -100.0))  # service z = -100 * Blender y
