@@ -15,15 +15,10 @@ PY=${PYTHON:-python3.11}
 command -v "$PY" >/dev/null 2>&1 || PY=python3
 VENV=${PFNN_VENV:-$ROOT/.venv}
 
-# ---- lint configuration (rules: [tool.ruff] and [tool.mypy] in pyproject.toml)
-# service/ and clients/ are being restructured on other branches, with the tests and benchmarks that belong to
-# them (SERVICE_OWNED). While LINT_STRICT_SERVICE=0 their findings are summarised but do not fail the lint step;
-# set it to 1 once the restructure has landed (then `./dev.sh fix`, and fix what remains by hand).
-LINT_STRICT_SERVICE=${LINT_STRICT_SERVICE:-0}
-LINT_PATHS=(benchmarks tools deploy tests)  # always clean: ruff; mypy on all but tests/
-SERVICE_PATHS=(service clients)
-SERVICE_OWNED=(benchmarks/bench_blender.py benchmarks/bench_retarget.py tests/blender tests/maya_fake
-  tests/rig_layouts.py "tests/test_maya_*.py" "tests/test_terrain*.py")
+# Lint targets (rules: [tool.ruff] and [tool.mypy] in pyproject.toml). Every finding fails the lint step.
+RUFF_PATHS=(service clients benchmarks tools deploy tests)
+MYPY_PATHS=(service clients benchmarks tools deploy)  # tests/ too as far as the code above imports it
+SIZE_PATHS=(service clients benchmarks tools deploy)  # tools/check_module_sizes.py: at most 400 lines a module
 
 setup() {
   if [ ! -x "$VENV/bin/python" ]; then
@@ -43,56 +38,28 @@ tools_ready() {
   [ -x "$VENV/bin/ruff" ] && [ -x "$VENV/bin/mypy" ] || setup
 }
 
-# Lint: ruff check, ruff format --check and mypy (python 3.11), then tools/check_module_sizes.py (at most 400 lines
-# a module). LINT_PATHS must be clean; SERVICE_PATHS and SERVICE_OWNED too once LINT_STRICT_SERVICE=1.
+# Lint: ruff check, ruff format --check, mypy (python 3.11) and the module sizes; all of them run, then any
+# finding fails.
 lint() {
-  local ruff="$VENV/bin/ruff" mypy="$VENV/bin/mypy" py="$VENV/bin/python" owned owned_re
-  owned=$(IFS=,; echo "${SERVICE_OWNED[*]}")
-  owned_re="^($(printf '%s|' "${SERVICE_OWNED[@]}" | sed 's/\./\\./g; s/\*/.*/g; s/|$//'))"
-  echo "== lint: ${LINT_PATHS[*]} (without ${SERVICE_OWNED[*]})"
   local failed=0
-  "$ruff" check --force-exclude --extend-exclude "$owned" "${LINT_PATHS[@]}" || failed=1
-  "$ruff" format --check --force-exclude --extend-exclude "$owned" "${LINT_PATHS[@]}" || failed=1
-  "$mypy" --follow-imports=silent --exclude "$owned_re" benchmarks tools deploy || failed=1
-  "$py" tools/check_module_sizes.py benchmarks tools || failed=1
-
-  local targets=("${SERVICE_PATHS[@]}") pattern file
-  for pattern in "${SERVICE_OWNED[@]}"; do
-    for file in $pattern; do [ -e "$file" ] && targets+=("$file"); done
-  done
-  if [ "$LINT_STRICT_SERVICE" = 1 ]; then
-    echo "== lint: ${targets[*]}"
-    "$ruff" check --force-exclude "${targets[@]}" || failed=1
-    "$ruff" format --check --force-exclude "${targets[@]}" || failed=1
-    "$mypy" "${SERVICE_PATHS[@]}" benchmarks/bench_blender.py benchmarks/bench_retarget.py || failed=1
-    "$py" tools/check_module_sizes.py "${SERVICE_PATHS[@]}" || failed=1
-  else
-    echo "== lint: ${targets[*]}: a summary, not fatal while LINT_STRICT_SERVICE=0" \
-      "(details: LINT_STRICT_SERVICE=1 ./dev.sh lint)"
-    "$ruff" check --force-exclude --statistics "${targets[@]}" || true
-    "$ruff" format --check --force-exclude "${targets[@]}" 2>&1 | tail -n 1 || true
-    "$mypy" "${SERVICE_PATHS[@]}" benchmarks/bench_blender.py benchmarks/bench_retarget.py 2>&1 | tail -n 1 || true
-    "$py" tools/check_module_sizes.py "${SERVICE_PATHS[@]}" || true
-  fi
+  echo "== lint: ruff check, ruff format --check (${RUFF_PATHS[*]}); mypy, module sizes (${MYPY_PATHS[*]})"
+  "$VENV/bin/ruff" check --force-exclude "${RUFF_PATHS[@]}" || failed=1
+  "$VENV/bin/ruff" format --check --force-exclude "${RUFF_PATHS[@]}" || failed=1
+  "$VENV/bin/mypy" "${MYPY_PATHS[@]}" || failed=1
+  "$VENV/bin/python" tools/check_module_sizes.py "${SIZE_PATHS[@]}" || failed=1
   if [ "$failed" = 1 ]; then
     echo "== lint failed (\`./dev.sh fix\` fixes what ruff can)" >&2
     return 1
   fi
 }
 
-# Fix: what ruff can fix by itself, then the formatter. Review the diff: an unused import may be a pytest fixture.
+# Fix: what ruff can fix by itself, then the formatter, on the lint paths (or on the paths given).
+# Review the diff: an import that looks unused may be a pytest fixture (keep it with `# noqa: F401`).
 fix() {
-  local targets=("$@")
-  if [ ${#targets[@]} -eq 0 ]; then
-    targets=("${LINT_PATHS[@]}")
-    if [ "$LINT_STRICT_SERVICE" = 1 ]; then targets+=("${SERVICE_PATHS[@]}"); fi
-  fi
-  local exclude=()
-  if [ "$LINT_STRICT_SERVICE" != 1 ] && [ $# -eq 0 ]; then
-    exclude=(--extend-exclude "$(IFS=,; echo "${SERVICE_OWNED[*]}")")
-  fi
-  "$VENV/bin/ruff" check --fix --force-exclude "${exclude[@]}" "${targets[@]}" || true
-  "$VENV/bin/ruff" format --force-exclude "${exclude[@]}" "${targets[@]}"
+  local targets=("${RUFF_PATHS[@]}")
+  if [ $# -gt 0 ]; then targets=("$@"); fi
+  "$VENV/bin/ruff" check --fix --force-exclude "${targets[@]}" || true
+  "$VENV/bin/ruff" format --force-exclude "${targets[@]}"
 }
 
 case "${1:-}" in
