@@ -247,6 +247,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             return pb.ServerInfo(
                 version=__version__,
                 weights_sha256=engine.weights_sha256,
+                # protoc's .pyi types enum fields as the enum class; protobuf takes its int values
                 modes=list(MODES.values()),  # type: ignore[arg-type]
                 gaits=engine.gaits(),
                 limits=limits_proto(self.limits),
