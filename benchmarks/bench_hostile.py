@@ -22,11 +22,11 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "service")]
+sys.path[:0] = [str(ROOT), str(ROOT / "service"), str(ROOT / "benchmarks")]
 
 import grpc  # noqa: E402
-from benchmarks.bench_terrain import attack_mesh, duplicate_vertex_mesh, sine_mesh  # noqa: E402
 
+from bench_terrain import attack_mesh, duplicate_vertex_mesh, sine_mesh  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2_grpc as pb_grpc  # noqa: E402
 from tests.server_fixtures import ServerProcess, walk_request  # noqa: E402

@@ -4,17 +4,21 @@ and bytes."""
 
 from __future__ import annotations
 
+import sys
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 import pytest
-from benchmarks.bench_terrain import attack_mesh, duplicate_vertex_mesh
 
-from pfnn_locomotion.codec.request import Limits
 from pfnn_locomotion.engine.geometry import terrain as terrain_mod
 from pfnn_locomotion.engine.geometry.terrain import MeshTerrain, to_heightfield
+from pfnn_locomotion.engine.specs import Limits
 from pfnn_locomotion.proto import locomotion_pb2 as pb
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+from bench_terrain import attack_mesh, duplicate_vertex_mesh
 from pfnn_locomotion.server.limits import ServiceError, check_terrain_size
 from pfnn_locomotion.server.terrain_cache import TerrainCache
 from tests.test_terrain import brute_force, grid_mesh
