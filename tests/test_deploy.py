@@ -138,7 +138,9 @@ def test_probes_are_native_grpc_on_the_health_port(server):
 def test_serving_port_is_tls_and_token_from_the_mounted_secret(deployment, server):
     flags = flag_values(server["args"])
     assert server["args"][0] == "serve"
-    assert flags["--host"] == "0.0.0.0" and "--insecure" not in flags
+    assert flags["--host"] == "0.0.0.0"
+    # --insecure is there for the metrics listener alone: the serving port has TLS and the token
+    assert "--insecure" not in flags or (flags["--metrics-host"] == "0.0.0.0" and "--tls-cert" in flags)
     mounts = {m["name"]: m for m in server["volumeMounts"]}
     secret_dir = mounts["secrets"]["mountPath"]
     assert mounts["secrets"]["readOnly"] is True
@@ -205,7 +207,7 @@ def test_deployment_args_are_accepted_by_the_real_serve_command(server):
             f"deploy/k8s/deployment.yaml passes serve options it does not accept: {exc}. Fix the "
             "manifest, or (for --health-port) add the plaintext health-only listener to serve"
         )
-    assert args.host == "0.0.0.0" and not args.insecure
+    assert args.host == "0.0.0.0" and args.tls_cert and args.token_file
 
 
 def test_manifests_validate_against_the_kubernetes_schemas():

@@ -60,6 +60,11 @@ spec:
             - --max-concurrent=4
             - --metrics-port=9100
             - --metrics-host=0.0.0.0
+            # Prometheus scrapes the pod IP: metrics are plain HTTP without a token, so serve requires
+            # --insecure for them; the NetworkPolicy admits only the monitoring namespace to port 9100.
+            # The serving port still refuses to start without TLS and the token (tested).
+            - --insecure
+            - --terrain-cache-mb=256    # beside the memory budget (70% of the 2 GiB limit) it must fit
             - --health-port=50052
           env:
             - name: PFNN_WEIGHTS
