@@ -80,6 +80,12 @@ lint() {
   fi
 }
 
+# Maya type check: the Maya client against published Maya stubs (types-maya + maya-stubs), so every maya.cmds flag
+# and API 2.0 name it uses exists (tools/maya_typecheck.py, clients/maya/mypy.ini). Always fatal.
+maya_typecheck() {
+  "$VENV/bin/python" tools/maya_typecheck.py
+}
+
 # Fix: what ruff can fix by itself, then the formatter. Review the diff: an unused import may be a pytest fixture.
 fix() {
   local targets=("$@")
@@ -105,6 +111,7 @@ case "${1:-}" in
   lint)
     tools_ready
     lint
+    maya_typecheck
     ;;
   fix)
     tools_ready
@@ -113,11 +120,13 @@ case "${1:-}" in
   test-fast)
     setup
     lint
+    maya_typecheck
     "$VENV/bin/python" -m pytest tests --ignore=tests/blender "${@:2}"
     ;;
   test)
     setup
     lint
+    maya_typecheck
     "$VENV/bin/python" -m pytest tests --ignore=tests/blender
     for extra in clients/blender/run_tests.sh deploy/smoke-test.sh; do
       if [ -f "$extra" ]; then

@@ -21,7 +21,7 @@ def create_skeleton(sk, units, name_prefix: str = "", parent: str | None = None)
             f"a joint named '{name_prefix + sk.names[0]}' already exists: delete it, or enter a "
             f"name prefix for the new skeleton"
         )
-    nodes = []
+    nodes: list[str] = []
     with keys.undo_chunk("Create PFNN skeleton"):
         for j, name in enumerate(sk.names):
             p = sk.parents[j]

@@ -71,7 +71,8 @@ def world_transforms(rig: Rig, rest: dict | None = None):
     `translate`/`rotate` values in `rest` ({name: [tx, ty, tz, rx, ry, rz]}, cm and radians) where given."""
     rest = rest or {}
     n = len(rig.joints)
-    rot, pos = [None] * n, [None] * n
+    rot: list[tuple | None] = [None] * n
+    pos: list[tuple | None] = [None] * n
     done = 0
     while done < n:
         for i, j in enumerate(rig.joints):
@@ -98,7 +99,7 @@ def rig_rest(rig: Rig, rest: dict | None = None) -> retarget.RigRest:
     rot, pos = world_transforms(rig, rest)
     basis = rig.space.basis_q
     heads = tuple(rig.space.point_to_service(p) for p in pos)
-    kids = {}
+    kids: dict[int, list[tuple]] = {}
     for i, j in enumerate(rig.joints):
         if j.parent >= 0:
             kids.setdefault(j.parent, []).append(heads[i])
@@ -123,7 +124,7 @@ def pose_service_cm(sk, rig: Rig, joint_map: dict):
         return None
     _, pos = world_transforms(rig)
     index = {n: i for i, n in enumerate(rig.names)}
-    out = []
+    out: list[float] = []
     for name in sk.names:
         out.extend(rig.space.point_to_service(pos[index[joint_map[name]]]))
     return out
@@ -183,7 +184,7 @@ def key_plan(
     for i, b in enumerate(frames.bones):
         rj = rig.joints[b]
         order = rig_math.ROTATE_ORDERS[rj.rotate_order]
-        series = []
+        series: list[tuple] = []
         for q in frames.local_rotations[i]:
             if b == hips:
                 q = quat_mul(to_parent, q)

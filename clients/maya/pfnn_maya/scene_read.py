@@ -79,8 +79,8 @@ def read_rig(root: str, units: SceneUnits) -> Rig:
     index = {n: i for i, n in enumerate(nodes)}
     joints, top_parents = [], {}
     for i, node in enumerate(nodes):
-        parent = (cmds.listRelatives(node, parent=True, fullPath=True) or [None])[0]
-        p = index.get(parent, -1)
+        parents = cmds.listRelatives(node, parent=True, fullPath=True) or []  # None (not []) when it has none
+        p = index.get(parents[0], -1) if parents else -1
         if p < 0:
             top_parents[i] = _world_transform(_dag_path(node).exclusiveMatrix())
         order = int(cmds.getAttr(node + ".rotateOrder"))

@@ -52,8 +52,14 @@ def _add_gait_row(*_):
     cmds.textScrollList(C["gaits"], edit=True, append=row)
 
 
+def _items(answer: object) -> list:
+    """A list query's answer as a list: Maya returns None when there is nothing (types-maya 0.6.1 types the
+    `allItems` and `selectIndexedItem` queries as bool and int, a stub gap)."""
+    return list(answer) if isinstance(answer, list | tuple) else []
+
+
 def _remove_gait_row(*_):
-    for index in sorted(cmds.textScrollList(C["gaits"], query=True, selectIndexedItem=True) or [], reverse=True):
+    for index in sorted(_items(cmds.textScrollList(C["gaits"], query=True, selectIndexedItem=True)), reverse=True):
         cmds.textScrollList(C["gaits"], edit=True, removeIndexedItem=index)
 
 
@@ -67,7 +73,7 @@ def read_settings() -> Settings:
         character_root=cmds.textFieldButtonGrp(C["root"], query=True, text=True),
         path_curve=cmds.textFieldButtonGrp(C["curve"], query=True, text=True),
         terrain_mesh=cmds.textFieldButtonGrp(C["terrain"], query=True, text=True),
-        gait_rows=list(cmds.textScrollList(C["gaits"], query=True, allItems=True) or []),
+        gait_rows=_items(cmds.textScrollList(C["gaits"], query=True, allItems=True)),
         mode=cmds.optionMenuGrp(C["mode"], query=True, value=True),
         foot_ik=bool(cmds.checkBoxGrp(C["foot_ik"], query=True, value1=True)),
         start_frame=float(start),
@@ -113,7 +119,7 @@ def on_detect_map(*_):
 
 def on_set_map_row(*_):
     row = cmds.textFieldButtonGrp(C["map_row"], query=True, text=True).strip()
-    joint, _, bone = row.partition("=")
+    joint, _sep, bone = row.partition("=")
     try:
         _show_map(workflow.set_map_entry(read_settings(), joint.strip(), bone.strip()))
     except UserError as err:

@@ -169,7 +169,7 @@ def build_request(settings: Settings, sk, info, units):
     character = read_character(settings, sk, units)
     max_points = info.limits.max_path_points or 4096
     points, _ = scene_read.sample_curve(settings.path_curve, PATH_SPACING_CM, max_points)
-    path_xz = []
+    path_xz: list[float] = []
     for p in points:
         x, _, z = units.space.point_to_service(p)
         path_xz.extend((x, z))
