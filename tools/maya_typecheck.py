@@ -111,6 +111,29 @@ def build_stub_tree(out: Path) -> Path:
     return out
 
 
+def cmds_flags() -> dict[str, set[str]]:
+    """Every `maya.cmds` function of types-maya with the union of its overloads' flag names (long and short)."""
+    flags: dict[str, set[str]] = {}
+    for line in (types_maya_dir() / "cmds.pyi").read_text().splitlines():
+        m = re.fullmatch(r"def (\w+)\((.*)\) -> .*: \.\.\.", line)
+        if m:
+            names = set(re.findall(r"(?:^|, )\*{0,2}(\w+):", m[2])) - {"args"}
+            flags.setdefault(m[1], set()).update(names)
+    return flags
+
+
+def api_constants(module: str) -> dict[str, dict[str, int]]:
+    """The integer class constants of maya-stubs' `maya.api.<module>` ({class: {name: value}}), as Maya has them."""
+    found: dict[str, dict[str, int]] = {}
+    cls = ""
+    for line in (maya_stubs_dir() / "api" / f"{module}.pyi").read_text().splitlines():
+        if m := re.match(r"class (\w+)", line):
+            cls = m[1]
+        elif m := re.fullmatch(r"    (k\w+): int = (-?\d+)", line):
+            found.setdefault(cls, {})[m[1]] = int(m[2])
+    return found
+
+
 def targets(client_dir: Path) -> list[str]:
     paths = [client_dir / "pfnn_maya", client_dir / "install.py", client_dir / PLUGIN]
     return [str(p) for p in paths if p.exists()]

@@ -3,13 +3,20 @@
 Kept as Maya keeps it: attribute values in internal units (centimetres, radians), `cmds` converting to
 and from the UI units of `currentUnit`, the API seeing internal units. Joints compose their local matrix
 (column vectors) as `T * JO * R * RA`, transforms as `T * R * S`; rotate orders as Maya's enum. Anim curves
-drive their destination attribute at `current_time` (linear between keys). Undo: an open chunk snapshots the
-scene; `cmds.undo()` restores the last snapshot. Changes through the API are not undoable (as in Maya).
-Every call lands in `SCENE.calls` with the undo chunk it ran in.
+drive their destination attribute at `current_time` (linear between keys).
+
+Undo as Maya's queue: every undoable command is a step with what it changed (the nodes and connections it
+touched, before and after); outside a chunk each step is one queue entry, inside one the chunk's steps are one
+entry, and a chunk with no step leaves no entry (so `cmds.undo()` after it undoes the entry before). `undo`
+reverts an entry's steps in reverse order, `redo` replays them. Changes through the API are not undoable (not
+on the queue, so a redo does not bring them back) unless an undoable plug-in command (`MPxCommand`) made them:
+its instance is the step, undone with `undoIt` and redone with `redoIt`. Every call lands in `SCENE.calls` with
+the undo chunk it ran in.
 """
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import math
@@ -60,6 +67,19 @@ def euler_matrix(angles, order: str = "xyz") -> np.ndarray:
     return m
 
 
+class StateStep:
+    """What one undoable `cmds` command changed: the touched nodes and connections before and after."""
+
+    def __init__(self, scene, before, after):
+        self.scene, self.before, self.after = scene, before, after
+
+    def undoIt(self):  # noqa: N802 (Maya's name)
+        self.scene._restore(self.before)
+
+    def redoIt(self):  # noqa: N802 (Maya's name)
+        self.scene._restore(self.after)
+
+
 class Scene:
     def __init__(self):
         self.reset()
@@ -72,11 +92,17 @@ class Scene:
         self.playback = {"minTime": 1.0, "maxTime": 120.0, "animationStartTime": 1.0, "animationEndTime": 120.0}
         self.current_time = 1.0
         self.calls: list[Call] = []
-        self.undo_stack: list[dict] = []
+        self.undo_queue: list[list] = []  # entries, each a list of steps (StateStep or an MPxCommand)
+        self.redo_queue: list[list] = []
         self.chunk_depth = 0
         self.chunk_serial = 0
         self.open_chunk: int | None = None
-        self._chunk_snapshot = None
+        self._chunk_steps: list = []
+        self.plugins: dict[str, object] = {}  # loaded plug-in name -> its module
+        self.commands: dict[str, object] = {}  # registered command name -> creator
+        self.command_result = None
+        self.autoload: dict[str, bool] = {}
+        self.user_script_dir = ""
         self.progress = {"active": False, "cancel_after_edits": None, "edits": 0, "cancelled": False}
         self.ui: dict[str, dict] = {}
         self.ui_parent: str | None = None
@@ -93,35 +119,62 @@ class Scene:
             if self.fail_on[name] == 0:
                 raise RuntimeError(f"fake Maya: injected failure in {name}")
 
-    def state(self) -> dict:
-        return {"nodes": self.nodes, "connections": self.connections}
+    def _capture(self, names, connections: bool):
+        nodes = {n: copy.deepcopy(self.nodes.get(n)) for n in names}
+        return nodes, (dict(self.connections) if connections else None)
 
-    def snapshot(self) -> dict:
-        return copy.deepcopy(self.state())
+    def _restore(self, captured):
+        nodes, connections = captured
+        for name, node in nodes.items():
+            if node is None:
+                self.nodes.pop(name, None)
+            else:
+                self.nodes[name] = copy.deepcopy(node)
+        if connections is not None:
+            self.connections = dict(connections)
 
-    def before_change(self):
-        """Called by undoable cmds before they modify the scene."""
-        if self.chunk_depth == 0:
-            self.undo_stack.append(self.snapshot())
+    @contextlib.contextmanager
+    def change(self, names=(), connections=False):
+        """An undoable command's change of nodes `names` (and of the connections): one undo step."""
+        before = self._capture(names, connections)
+        yield
+        self.push_step(StateStep(self, before, self._capture(names, connections)))
+
+    def push_step(self, step):
+        self.redo_queue.clear()
+        if self.chunk_depth:
+            self._chunk_steps.append(step)
+        else:
+            self.undo_queue.append([step])
 
     def open(self):
         if self.chunk_depth == 0:
             self.chunk_serial += 1
             self.open_chunk = self.chunk_serial
-            self._chunk_snapshot = self.snapshot()
+            self._chunk_steps = []
         self.chunk_depth += 1
 
     def close(self):
         self.chunk_depth = max(0, self.chunk_depth - 1)
-        if self.chunk_depth == 0 and self._chunk_snapshot is not None:
-            self.undo_stack.append(self._chunk_snapshot)
-            self._chunk_snapshot = None
+        if self.chunk_depth == 0 and self.open_chunk is not None:
+            if self._chunk_steps:  # an empty chunk leaves nothing on the queue, as in Maya
+                self.undo_queue.append(self._chunk_steps)
+            self._chunk_steps = []
             self.open_chunk = None
 
     def undo(self):
-        if self.undo_stack:
-            s = self.undo_stack.pop()
-            self.nodes, self.connections = s["nodes"], s["connections"]
+        if self.undo_queue:
+            entry = self.undo_queue.pop()
+            for step in reversed(entry):
+                step.undoIt()
+            self.redo_queue.append(entry)
+
+    def redo(self):
+        if self.redo_queue:
+            entry = self.redo_queue.pop()
+            for step in entry:
+                step.redoIt()
+            self.undo_queue.append(entry)
 
     # --- nodes -------------------------------------------------------------------------------
     def resolve(self, name: str) -> Node:

@@ -1,32 +1,33 @@
 """Fake `maya.cmds`: the subset the PFNN client calls, on `maya_fake.scene.SCENE`, every call recorded.
 
-Undoable commands snapshot the scene when no chunk is open (one undo step each), as Maya's queue does.
-UI commands keep their flags in `SCENE.ui`: create stores them, `edit=True` updates, `query=True` reads.
+Each function takes only flags that Maya's command has (long names, as published in the `types-maya` stubs;
+`tests/test_maya_stubs.py` compares them), so a misspelt flag is a TypeError here as it is in Maya.
+Undoable commands are steps on the scene's undo queue (see `maya_fake.scene`). UI commands keep their flags
+in `SCENE.ui`: create stores them, `edit=True` updates, `query=True` reads. Commands registered by a loaded
+plug-in (`loadPlugin`, `MFnPlugin.registerCommand`) are attributes of this module while it is loaded.
 """
 
 from __future__ import annotations
 
 import functools
+import importlib.util
+import inspect
+from pathlib import Path
 
 from maya_fake.scene import SCENE
 
 
-def _recorded(undoable=False):
-    def wrap(fn):
-        @functools.wraps(fn)
-        def call(*args, **kwargs):
-            SCENE.record("cmds", fn.__name__, args, kwargs)
-            if undoable and not (kwargs.get("query") or kwargs.get("q")):
-                SCENE.before_change()
-            return fn(*args, **kwargs)
+def _recorded(fn):
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        SCENE.record("cmds", fn.__name__, args, kwargs)
+        return fn(*args, **kwargs)
 
-        return call
-
-    return wrap
+    return call
 
 
 # --- units, time, undo ---------------------------------------------------------------------------------
-@_recorded()
+@_recorded
 def currentUnit(query=False, linear=None, time=None, angle=None):
     if query:
         key = "linear" if linear else "time" if time else "angle"
@@ -36,51 +37,113 @@ def currentUnit(query=False, linear=None, time=None, angle=None):
             SCENE.units[key] = value
 
 
-@_recorded()
+@_recorded
 def upAxis(query=False, axis=False):
     return SCENE.up_axis
 
 
-@_recorded()
-def playbackOptions(query=False, **flags):
+@_recorded
+def playbackOptions(query=False, minTime=None, maxTime=None, animationStartTime=None, animationEndTime=None):
+    flags = dict(minTime=minTime, maxTime=maxTime, animationStartTime=animationStartTime, animationEndTime=animationEndTime)
     if query:
         (key,) = [k for k, v in flags.items() if v]
         return SCENE.playback[key]
-    SCENE.playback.update({k: float(v) for k, v in flags.items()})
+    SCENE.playback.update({k: float(v) for k, v in flags.items() if v is not None})
 
 
-@_recorded()
-def undoInfo(openChunk=False, closeChunk=False, chunkName=None, query=False, **_):
+@_recorded
+def undoInfo(openChunk=False, closeChunk=False, chunkName=None):
     if openChunk:
         SCENE.open()
     if closeChunk:
         SCENE.close()
 
 
-@_recorded()
+@_recorded
 def undo():
     SCENE.undo()
 
 
-@_recorded()
-def currentTime(value=None, query=False):
-    if query:
-        return SCENE.current_time
-    SCENE.current_time = float(value)
+@_recorded
+def redo():
+    SCENE.redo()
+
+
+@_recorded
+def currentTime(time, update=True):
+    SCENE.current_time = float(time)
+
+
+# --- plug-ins ------------------------------------------------------------------------------------------
+@_recorded
+def loadPlugin(path, quiet=False):
+    """Import the plug-in file and run its `initializePlugin` (as Maya does with a Python plug-in)."""
+    name = Path(path).stem
+    if name in SCENE.plugins:
+        return [name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    if not hasattr(module, "maya_useNewAPI"):
+        raise RuntimeError(f"fake Maya: {path} does not declare maya_useNewAPI (an API 1.0 plug-in)")
+    SCENE.plugins[name] = module
+    from maya.api import OpenMaya
+
+    module.initializePlugin(OpenMaya.MObject(name))
+    return [name]
+
+
+@_recorded
+def unloadPlugin(name, force=False):
+    module = SCENE.plugins.pop(Path(name).stem)
+    from maya.api import OpenMaya
+
+    module.uninitializePlugin(OpenMaya.MObject(Path(name).stem))
+
+
+@_recorded
+def pluginInfo(name, query=False, loaded=False, edit=False, autoload=None):
+    if query and loaded:
+        return Path(name).stem in SCENE.plugins
+    if edit and autoload is not None:
+        SCENE.autoload[Path(name).stem] = bool(autoload)
+    return None
+
+
+def _run_command(name, creator):
+    def command(*args):
+        from maya.api import OpenMaya
+
+        SCENE.record("cmds", name, args, {})
+        cmd = creator()
+        SCENE.command_result = None
+        cmd.doIt(OpenMaya.MArgList(args))
+        if cmd.isUndoable():
+            SCENE.push_step(cmd)
+        return SCENE.command_result
+
+    command.__name__ = name
+    return command
+
+
+def __getattr__(name):
+    if name in SCENE.commands:
+        return _run_command(name, SCENE.commands[name])
+    raise AttributeError(f"module 'maya.cmds' has no attribute '{name}'")
 
 
 # --- nodes ---------------------------------------------------------------------------------------------
-@_recorded()
+@_recorded
 def objExists(name):
     return bool(name) and SCENE.exists(name.split(".")[0])
 
 
-@_recorded()
+@_recorded
 def nodeType(name):
     return SCENE.resolve(name).type
 
 
-@_recorded()
+@_recorded
 def ls(*names, long=False, selection=False, type=None):
     if selection:
         return [SCENE.full_path(n) if long else n for n in SCENE.selection]
@@ -91,7 +154,7 @@ def ls(*names, long=False, selection=False, type=None):
     return out
 
 
-@_recorded()
+@_recorded
 def listRelatives(name, allDescendents=False, shapes=False, parent=False, type=None, fullPath=False):
     node = SCENE.resolve(name)
     if parent:
@@ -113,19 +176,31 @@ def listRelatives(name, allDescendents=False, shapes=False, parent=False, type=N
     return [SCENE.full_path(n.name) if fullPath else n.name for n in found]
 
 
-@_recorded(undoable=True)
+@_recorded
 def createNode(type_, name=None, parent=None):
-    return SCENE.add(type_, name or type_ + "1", parent).name
+    new = SCENE.unique_name(name or type_ + "1")
+    with SCENE.change([new]):
+        return SCENE.add(type_, new, parent).name
 
 
-@_recorded(undoable=True)
+def _subtree(name):
+    node = SCENE.resolve(name)
+    names = [node.name]
+    for child in SCENE.children(node.name):
+        names += _subtree(child.name)
+    return names
+
+
+@_recorded
 def delete(*names):
-    for n in names:
-        for item in n if isinstance(n, (list, tuple)) else [n]:
+    items = [item for n in names for item in (n if isinstance(n, (list, tuple)) else [n])]
+    touched = [t for item in items for t in _subtree(item)]
+    with SCENE.change(touched, connections=True):
+        for item in items:
             SCENE.delete(item)
 
 
-@_recorded(undoable=True)
+@_recorded
 def connectAttr(src, dst, force=False):
     s_node, _, _ = SCENE.split_plug(src)
     d_node, attr, comp = SCENE.split_plug(dst)
@@ -136,10 +211,11 @@ def connectAttr(src, dst, force=False):
     key = f"{node.name}.{dst.split('.', 1)[1]}"
     if key in SCENE.connections and not force:
         raise RuntimeError(f"connectAttr: {dst} is already connected")
-    SCENE.connections[key] = f"{SCENE.resolve(s_node).name}.{src.split('.', 1)[1]}"
+    with SCENE.change(connections=True):
+        SCENE.connections[key] = f"{SCENE.resolve(s_node).name}.{src.split('.', 1)[1]}"
 
 
-@_recorded()
+@_recorded
 def listConnections(plug, source=True, destination=True, type=None):
     node_name, _, _ = SCENE.split_plug(plug)
     key = f"{SCENE.resolve(node_name).name}.{plug.split('.', 1)[1]}"
@@ -152,7 +228,7 @@ def listConnections(plug, source=True, destination=True, type=None):
     return [node.name]
 
 
-@_recorded()
+@_recorded
 def getAttr(plug):
     node_name, attr, comp = SCENE.split_plug(plug)
     node = SCENE.resolve(node_name)
@@ -161,7 +237,7 @@ def getAttr(plug):
     return [tuple(ui)] if isinstance(ui, list) else ui
 
 
-@_recorded(undoable=True)
+@_recorded
 def setAttr(plug, *values, type=None):
     node_name, attr, comp = SCENE.split_plug(plug)
     node = SCENE.resolve(node_name)
@@ -173,35 +249,52 @@ def setAttr(plug, *values, type=None):
         if sub in SCENE.connections:
             raise RuntimeError(f"setAttr: The attribute '{sub}' is locked or connected and cannot be modified.")
     internal = SCENE.to_internal(attr, list(values) if len(values) > 1 else values[0])
-    if comp is not None:
-        node.attrs[attr][comp] = internal
-    elif isinstance(node.attrs[attr], list):
-        node.attrs[attr] = list(internal)
-    else:
-        node.attrs[attr] = int(internal) if attr == "rotateOrder" else internal
+    with SCENE.change([node.name]):
+        if comp is not None:
+            node.attrs[attr][comp] = internal
+        elif isinstance(node.attrs[attr], list):
+            node.attrs[attr] = list(internal)
+        else:
+            node.attrs[attr] = int(internal) if attr == "rotateOrder" else internal
 
 
-@_recorded(undoable=True)
+@_recorded
 def addAttr(node, longName=None, dataType=None):
     target = SCENE.resolve(node)
     if longName in target.attrs:
         raise RuntimeError(f"addAttr: {node} already has an attribute '{longName}'")
-    target.attrs[longName] = "" if dataType == "string" else 0.0
+    with SCENE.change([target.name]):
+        target.attrs[longName] = "" if dataType == "string" else 0.0
 
 
-@_recorded()
+@_recorded
 def attributeQuery(name, node=None, exists=False):
     return name in SCENE.resolve(node).attrs
 
 
-@_recorded()
+@_recorded
 def select(*names, clear=False):
     SCENE.selection = [] if clear else [SCENE.resolve(n).name for n in names]
 
 
+@_recorded
+def internalVar(userScriptDir=False):
+    return SCENE.user_script_dir
+
+
 # --- progress and messages -----------------------------------------------------------------------------
-@_recorded()
-def progressWindow(query=False, edit=False, endProgress=False, isCancelled=False, **flags):
+@_recorded
+def progressWindow(
+    query=False,
+    edit=False,
+    endProgress=False,
+    isCancelled=False,
+    title=None,
+    status=None,
+    progress=None,
+    maxValue=None,
+    isInterruptable=None,
+):
     p = SCENE.progress
     if query and isCancelled:
         return p["cancelled"]
@@ -217,28 +310,61 @@ def progressWindow(query=False, edit=False, endProgress=False, isCancelled=False
     return True
 
 
-@_recorded()
-def confirmDialog(**flags):
-    SCENE.dialogs.append(flags)
+@_recorded
+def confirmDialog(title=None, message=None, button=None, icon=None):
+    SCENE.dialogs.append(dict(title=title, message=message, button=button, icon=icon))
     return "OK"
 
 
-@_recorded()
-def inViewMessage(**flags):
-    SCENE.dialogs.append(flags)
+@_recorded
+def inViewMessage(assistMessage=None, position=None, fade=False):
+    SCENE.dialogs.append(dict(assistMessage=assistMessage, position=position, fade=fade))
 
 
-@_recorded()
+@_recorded
 def warning(message):
     SCENE.dialogs.append({"warning": message})
 
 
 # --- UI ------------------------------------------------------------------------------------------------
-_QUERY_ALIASES = {"value": ("value", "value1", "text", "select"), "text": ("text",)}
+# The flags each fake control takes (all of them Maya's): what the client and the tests use.
+CONTROL_FLAGS = {
+    "window": ("query", "edit", "exists", "title", "widthHeight"),
+    "columnLayout": ("query", "edit", "exists", "adjustableColumn", "rowSpacing"),
+    "frameLayout": ("query", "edit", "exists", "label", "collapsable", "marginWidth"),
+    "menu": ("query", "edit", "exists", "label", "parent", "tearOff"),
+    "textFieldGrp": ("query", "edit", "exists", "label", "text"),
+    "textFieldButtonGrp": ("query", "edit", "exists", "label", "text", "buttonLabel", "buttonCommand"),
+    "optionMenuGrp": ("query", "edit", "exists", "label", "value"),
+    "checkBoxGrp": ("query", "edit", "exists", "label", "value1"),
+    "intFieldGrp": ("query", "edit", "exists", "label", "value1"),
+    "textScrollList": (
+        "query",
+        "edit",
+        "exists",
+        "numberOfRows",
+        "allowMultiSelection",
+        "append",
+        "allItems",
+        "selectIndexedItem",
+        "removeAll",
+        "removeIndexedItem",
+    ),
+    "button": ("query", "edit", "exists", "label", "command", "height"),
+    "text": ("query", "edit", "exists", "label", "align"),
+    "showWindow": (),
+}
+LAYOUTS = ("window", "columnLayout", "frameLayout", "menu")
 
 
 def _control(kind):
-    def control(*args, query=False, edit=False, exists=False, **flags):
+    allowed = CONTROL_FLAGS[kind]
+
+    def control(*args, **flags):
+        unknown = sorted(set(flags) - set(allowed))
+        if unknown:
+            raise TypeError(f"{kind}() got an unexpected keyword argument '{unknown[0]}'")
+        query, edit, exists = (flags.pop(k, False) for k in ("query", "edit", "exists"))
         SCENE.record("cmds", kind, args, dict(flags, query=query, edit=edit))
         if exists:
             return bool(args) and args[0] in SCENE.ui
@@ -256,49 +382,32 @@ def _control(kind):
                 if "removeIndexedItem" in flags:
                     del state["allItems"][flags.pop("removeIndexedItem") - 1]
             state.update(flags)
-            if kind == "optionMenuGrp" and "value" in flags:
-                state["value"] = flags["value"]
             return args[0]
         name = args[0] if args else f"{kind}{len(SCENE.ui) + 1}"
         state = dict(flags, kind=kind, parent=SCENE.ui_parent)
         if kind == "textScrollList":
             state["allItems"] = list(flags.get("append", []))
         SCENE.ui[name] = state
-        if kind in ("window", "columnLayout", "rowLayout", "frameLayout", "formLayout", "rowColumnLayout", "menu"):
+        if kind in LAYOUTS:
             SCENE.ui_parent = name
         if kind == "optionMenuGrp":
             SCENE.ui_option_menu = name
         return name
 
     control.__name__ = kind
+    control.__signature__ = inspect.Signature(  # type: ignore[attr-defined]
+        [inspect.Parameter("args", inspect.Parameter.VAR_POSITIONAL)]
+        + [inspect.Parameter(f, inspect.Parameter.KEYWORD_ONLY, default=None) for f in allowed]
+    )
     return control
 
 
-for _kind in (
-    "window",
-    "columnLayout",
-    "rowLayout",
-    "frameLayout",
-    "formLayout",
-    "rowColumnLayout",
-    "menu",
-    "textFieldGrp",
-    "textFieldButtonGrp",
-    "optionMenuGrp",
-    "checkBoxGrp",
-    "intFieldGrp",
-    "floatFieldGrp",
-    "textScrollList",
-    "button",
-    "text",
-    "separator",
-    "showWindow",
-):
+for _kind in CONTROL_FLAGS:
     globals()[_kind] = _control(_kind)
 
 
-@_recorded()
-def menuItem(*args, label=None, parent=None, command=None, **flags):
+@_recorded
+def menuItem(*args, label=None, parent=None, command=None):
     target = parent or SCENE.ui_option_menu or SCENE.ui_parent
     name = f"menuItem{len(SCENE.ui) + 1}"
     SCENE.ui[name] = {"kind": "menuItem", "label": label, "parent": target, "command": command}
@@ -309,7 +418,7 @@ def menuItem(*args, label=None, parent=None, command=None, **flags):
     return name
 
 
-@_recorded()
+@_recorded
 def setParent(*args, menu=False):
     if menu:
         SCENE.ui_option_menu = None
@@ -322,7 +431,7 @@ def setParent(*args, menu=False):
     SCENE.ui_option_menu = None
 
 
-@_recorded()
+@_recorded
 def deleteUI(name, window=False):
     for key in [k for k, v in SCENE.ui.items() if k == name or v.get("parent") == name]:
         SCENE.ui.pop(key, None)

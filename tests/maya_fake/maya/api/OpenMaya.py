@@ -145,22 +145,27 @@ class MFnMesh:
 
 
 class MTime:
-    kFilm, kPALFrame, kNTSCFrame, kShowScan, kPALField, kNTSCField, kGames = (
-        "film",
-        "pal",
-        "ntsc",
-        "show",
-        "palf",
-        "ntscf",
-        "game",
-    )
+    """Maya's time units are an enum (values as in Maya 2022+); `uiUnit()` is the scene's `currentUnit` time."""
 
-    def __init__(self, value=0.0, unit="film"):
+    kInvalid, kHours, kMinutes, kSeconds, kMilliseconds = 0, 1, 2, 3, 4
+    k15FPS = kGames = 5
+    k24FPS = kFilm = 6
+    k25FPS = kPALFrame = 7
+    k30FPS = kNTSCFrame = 8
+    k48FPS = kShowScan = 9
+    k50FPS = kPALField = 10
+    k60FPS = kNTSCField = 11
+    FPS = {5: 15.0, 6: 24.0, 7: 25.0, 8: 30.0, 9: 48.0, 10: 50.0, 11: 60.0}  # not Maya's: the fake's lookup
+    FROM_CURRENT_UNIT = {"game": 5, "film": 6, "pal": 7, "ntsc": 8, "show": 9, "palf": 10, "ntscf": 11}
+
+    def __init__(self, value=0.0, unit=k24FPS):
+        if unit not in self.FPS:
+            raise ValueError(f"fake MTime: unit {unit!r} is not a frame-rate MTime.Unit")
         self.value, self.unit = float(value), unit
 
     @staticmethod
     def uiUnit():
-        return SCENE.units["time"]
+        return MTime.FROM_CURRENT_UNIT[SCENE.units["time"]]
 
 
 class MTimeArray(list):
@@ -169,3 +174,64 @@ class MTimeArray(list):
 
 class MDoubleArray(list):
     pass
+
+
+class MArgList:
+    """The arguments of a command call, positional as given."""
+
+    def __init__(self, args=()):
+        self._args = list(args)
+
+    def __len__(self):
+        return len(self._args)
+
+    def asString(self, index):
+        return str(self._args[index])
+
+    def asDouble(self, index):
+        return float(self._args[index])
+
+    def asBool(self, index):
+        return bool(self._args[index])
+
+
+class MPxCommand:
+    """Base of plug-in commands: Maya calls doIt once, then undoIt/redoIt from the undo queue if isUndoable."""
+
+    def __init__(self):
+        pass
+
+    def doIt(self, args):
+        raise NotImplementedError
+
+    def undoIt(self):
+        pass
+
+    def redoIt(self):
+        pass
+
+    def isUndoable(self):
+        return False
+
+    @staticmethod
+    def setResult(value):
+        SCENE.command_result = value
+
+    @staticmethod
+    def displayError(message):
+        SCENE.dialogs.append({"error": message})
+
+
+class MFnPlugin:
+    def __init__(self, obj, vendor="Unknown", version="Unknown", apiVersion="Any"):
+        self._name = obj.name
+
+    def registerCommand(self, name, creator, createSyntax=None):
+        _rec("MFnPlugin.registerCommand", self._name, name)
+        if name in SCENE.commands:
+            raise RuntimeError(f"(kFailure): command {name} is already registered")
+        SCENE.commands[name] = creator
+
+    def deregisterCommand(self, name):
+        _rec("MFnPlugin.deregisterCommand", self._name, name)
+        del SCENE.commands[name]
