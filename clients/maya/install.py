@@ -6,9 +6,10 @@ Two ways to run it:
     `python clients/maya/install.py --mayapy /usr/autodesk/maya2024/bin/mayapy --scripts-dir ~/maya/scripts`.
 
 It (1) pip-installs grpcio, grpcio-health-checking and protobuf into Maya's Python (`mayapy -m pip install`),
-(2) copies (or with --link, symlinks) `pfnn_maya` and the light part of `pfnn_locomotion` (proto stubs,
-client, bundled skeleton; no engine, no numpy) into the user's scripts directory, and (3) adds two lines to
-`userSetup.py` there so the PFNN menu appears at every start.
+(2) copies (or with --link, symlinks) `pfnn_maya`, the `pfnnAddKeys` plug-in (`pfnn_maya_keys_cmd.py`, the
+undoable key command) and the light part of `pfnn_locomotion` (proto stubs, client, bundled skeleton; no
+engine, no numpy) into the user's scripts directory, and (3) adds lines to `userSetup.py` there so the PFNN
+menu appears and the plug-in is loaded (and marked for autoload) at every start.
 """
 
 from __future__ import annotations
@@ -31,6 +32,13 @@ USER_SETUP_LINES = (
     f"{USER_SETUP_MARK}\n"
     "import maya.utils\n"
     "maya.utils.executeDeferred('import pfnn_maya.ui as _pfnn; _pfnn.install_menu()')\n"
+)
+PLUGIN_FILE = "pfnn_maya_keys_cmd.py"
+PLUGIN_SETUP_MARK = "# pfnn-locomotion key command"
+PLUGIN_SETUP_LINES = (
+    f"{PLUGIN_SETUP_MARK}\n"
+    "import maya.utils\n"
+    "maya.utils.executeDeferred('import pfnn_maya.keys as _pfnn_keys; _pfnn_keys.load_plugin()')\n"
 )
 
 
@@ -85,6 +93,8 @@ def copy_modules(scripts_dir: Path, link: bool = False) -> list[Path]:
     placed = []
     _place(HERE / "pfnn_maya", scripts_dir / "pfnn_maya", link)
     placed.append(scripts_dir / "pfnn_maya")
+    _place(HERE / PLUGIN_FILE, scripts_dir / PLUGIN_FILE, link)
+    placed.append(scripts_dir / PLUGIN_FILE)
     target = scripts_dir / "pfnn_locomotion"
     if target.is_symlink():
         target.unlink()
@@ -98,8 +108,10 @@ def copy_modules(scripts_dir: Path, link: bool = False) -> list[Path]:
 def add_user_setup(scripts_dir: Path) -> Path:
     path = scripts_dir / "userSetup.py"
     text = path.read_text() if path.exists() else ""
-    if USER_SETUP_MARK not in text:
-        path.write_text(text + ("\n" if text and not text.endswith("\n") else "") + USER_SETUP_LINES)
+    for mark, lines in ((USER_SETUP_MARK, USER_SETUP_LINES), (PLUGIN_SETUP_MARK, PLUGIN_SETUP_LINES)):
+        if mark not in text:
+            text += ("\n" if text and not text.endswith("\n") else "") + lines
+    path.write_text(text)
     return path
 
 
@@ -133,8 +145,10 @@ def onMayaDroppedPythonFile(*_):  # noqa: N802 (Maya's name)
         return
     if str(scripts_dir) not in sys.path:
         sys.path.insert(0, str(scripts_dir))
+    import pfnn_maya.keys as keys
     import pfnn_maya.ui as ui
 
+    keys.load_plugin()
     ui.install_menu()
     ui.show()
 

@@ -19,6 +19,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
+import functools
 import math
 
 import numpy as np
@@ -334,3 +335,14 @@ class Scene:
 
 
 SCENE = Scene()
+
+
+def recorded(fn):
+    """A fake `maya.cmds` command: every call lands in `SCENE.calls` before it runs."""
+
+    @functools.wraps(fn)
+    def call(*args, **kwargs):
+        SCENE.record("cmds", fn.__name__, args, kwargs)
+        return fn(*args, **kwargs)
+
+    return call

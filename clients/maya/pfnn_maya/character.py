@@ -31,6 +31,7 @@ def create_skeleton(sk, units, name_prefix: str = "", parent: str | None = None)
             elif parent:
                 kwargs["parent"] = parent
             node = cmds.ls(cmds.createNode("joint", **kwargs), long=True)[0]
+            keys.changed()
             nodes.append(node)
             rest = sk.rest_rotation[j]
             t_cm = sk.rest_translation_cm[j]

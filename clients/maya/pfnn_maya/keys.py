@@ -2,16 +2,20 @@
 in one undo chunk with a cancellable progress window. Maya-facing: `maya.cmds`, OpenMaya 2.0 and
 OpenMayaAnim 2.0 only.
 
-Undo: every change goes through an undoable `cmds` command inside one chunk (`undo_chunk`), except the
-key values themselves, which `MFnAnimCurve.addKeys` writes fast into anim curves that the chunk created,
-so undoing the chunk deletes them with their keys. Each keyed attribute is first `setAttr` (undoable) to
-its first key's value, so that undo also restores the static value it had before.
+Undo: every change goes through an undoable `cmds` command inside one chunk (`undo_chunk`). The key values
+go in through the `pfnnAddKeys` plug-in command (`pfnn_maya_keys_cmd.py`: `MFnAnimCurve.addKeys` with an
+`MAnimCurveChange`, so undo and redo both hold) when it is loaded, else through `addKeys` directly into anim
+curves that the chunk created (undoing the chunk deletes them with their keys; a redo brings them back empty).
+Each keyed attribute is first `setAttr` (undoable) to its first key's value, so that undo also restores the
+static value it had before. On an error the chunk is undone only if a command in it succeeded: undoing an
+empty chunk would undo the artist's previous action instead.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
+from pathlib import Path
 
 from maya import cmds
 from maya.api import OpenMaya as om
@@ -22,19 +26,66 @@ from pfnn_locomotion.client.retarget import MAYA_MAP_ATTRIBUTE
 from .errors import UserError
 
 CHUNK_NAME = "PFNN locomotion"
+PLUGIN = "pfnn_maya_keys_cmd"  # the plug-in file's name (beside the pfnn_maya package)
+KEYS_COMMAND = "pfnnAddKeys"
+
+
+class _Chunk:
+    """The open undo chunk: its depth, and whether an undoable command in it succeeded (so it is on the queue)."""
+
+    depth = 0
+    changed = False
+
+
+def changed() -> None:
+    """Note that an undoable command inside `undo_chunk` succeeded. Call it after each such command."""
+    _Chunk.changed = True
 
 
 @contextlib.contextmanager
 def undo_chunk(name: str = CHUNK_NAME):
-    """One undo step for everything inside; on an exception the step is undone, so the scene is as it was."""
+    """One undo step for everything inside; on an exception the step is undone, so the scene is as it was.
+    Nothing is undone when nothing inside changed the scene (an empty chunk is not on Maya's undo queue)."""
+    if _Chunk.depth == 0:
+        _Chunk.changed = False
     cmds.undoInfo(openChunk=True, chunkName=name)
+    _Chunk.depth += 1
     try:
         yield
     except BaseException:
+        _Chunk.depth -= 1
         cmds.undoInfo(closeChunk=True)
-        cmds.undo()
+        if _Chunk.depth == 0 and _Chunk.changed:
+            cmds.undo()
         raise
+    _Chunk.depth -= 1
     cmds.undoInfo(closeChunk=True)
+
+
+def plugin_path() -> Path:
+    return Path(__file__).resolve().parent.parent / f"{PLUGIN}.py"
+
+
+def load_plugin() -> bool:
+    """Load the `pfnnAddKeys` plug-in (installed beside this package) unless it is loaded, and mark it for
+    autoload. False when the file is missing (keys then go in through addKeys directly)."""
+    if cmds.pluginInfo(PLUGIN, query=True, loaded=True):
+        return True
+    path = plugin_path()
+    if not path.is_file():
+        return False
+    cmds.loadPlugin(str(path), quiet=True)
+    cmds.pluginInfo(str(path), edit=True, autoload=True)
+    return True
+
+
+def _add_keys(curve: str, frames, values, times) -> None:
+    if cmds.pluginInfo(PLUGIN, query=True, loaded=True):
+        # a plug-in command is not in the cmds stubs: looked up by name
+        getattr(cmds, KEYS_COMMAND)(curve, " ".join(map(repr, frames)), " ".join(map(repr, values)))
+        return
+    fn = oma.MFnAnimCurve(_anim_curve_object(curve))
+    fn.addKeys(times, om.MDoubleArray(values), oma.MFnAnimCurve.kTangentAuto, oma.MFnAnimCurve.kTangentAuto)
 
 
 class Progress:
@@ -79,14 +130,16 @@ def apply_plan(plan, units, progress: Progress | None = None) -> int:
         old = cmds.listConnections(plug, source=True, destination=False, type="animCurve") or []
         if old:
             cmds.delete(old)
+            changed()
         ui = units.angle_rad if ch.angular else units.linear_cm
         cmds.setAttr(plug, ch.values[0] / ui)
+        changed()
         curve = cmds.createNode(
             "animCurveTA" if ch.angular else "animCurveTL", name=f"{ch.node.split('|')[-1]}_{ch.attribute}"
         )
+        changed()
         cmds.connectAttr(curve + ".output", plug)
-        fn = oma.MFnAnimCurve(_anim_curve_object(curve))
-        fn.addKeys(times, om.MDoubleArray(ch.values), oma.MFnAnimCurve.kTangentAuto, oma.MFnAnimCurve.kTangentAuto)
+        _add_keys(curve, plan.frames, ch.values, times)
     return plan.key_count
 
 
@@ -94,7 +147,9 @@ def write_map_attribute(node: str, text: str) -> None:
     """Store the joint map's JSON text on `node` as a string attribute (added when missing). Undoable."""
     if not cmds.attributeQuery(MAYA_MAP_ATTRIBUTE, node=node, exists=True):
         cmds.addAttr(node, longName=MAYA_MAP_ATTRIBUTE, dataType="string")
+        changed()
     cmds.setAttr(f"{node}.{MAYA_MAP_ATTRIBUTE}", text, type="string")
+    changed()
 
 
 def set_playback_to_cover(first: float, last: float) -> None:
