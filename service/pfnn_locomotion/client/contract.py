@@ -22,6 +22,9 @@ MODE_BY_VALUE = {0: "constant", **{v: k for k, v in MODES.items()}}
 # Gaits: name -> Gait enum value, in the order the service lists them.
 GAITS = {"stand": 1, "walk": 2, "jog": 3, "crouch": 4, "jump": 5}
 GAIT_BY_VALUE = {v: k for k, v in GAITS.items()}
+# Facing modes of a segment: name -> Facing enum value (0, UNSPECIFIED, means along the path).
+FACINGS = {"path": 1, "fixed": 2, "backward": 3, "target": 4}
+FACING_BY_VALUE = {0: "path", **{v: k for k, v in FACINGS.items()}}
 # Speeds the network settles at, cm per 60 fps frame at network scale (measured by
 # benchmarks/calibrate_speeds.py; docs/engine.md has the method). GetServerInfo reports the server's own.
 NATURAL_SPEED_CM_PER_FRAME = {"stand": 0.0, "walk": 1.76, "jog": 2.87, "crouch": 1.69, "jump": 2.81}

@@ -10,7 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from ..client.contract import GAIT_BY_VALUE, INTERNAL_FPS, MODE_BY_VALUE, OUTPUT_FPS
+from ..client.contract import FACING_BY_VALUE, GAIT_BY_VALUE, INTERNAL_FPS, MODE_BY_VALUE, OUTPUT_FPS
 from ..engine import gaits
 from ..engine.errors import RequestError
 from ..engine.geometry.path import polyline_length
@@ -19,6 +19,66 @@ from ..engine.skeleton import N_JOINTS
 from ..engine.specs import AnimateSpec, CharacterSpec, Limits, SegmentSpec, Terrain
 
 MAX_COORD_CM = 1e7  # 100 km: anything farther out is a unit mistake, not a scene
+MAX_JUMP_HEIGHT_CM = 100.0  # at network size; the training data's obstacles are up to about a metre
+MAX_YAW_RAD = 1e3  # a yaw is an angle: anything larger is a unit mistake
+
+
+def _point(msg, field: str) -> tuple[float, float]:
+    """A `GroundPoint` as world (x, z) cm, both finite."""
+    for k in ("x_cm", "z_cm"):
+        v = float(getattr(msg, k))
+        if not np.isfinite(v) or abs(v) > MAX_COORD_CM:
+            raise RequestError(f"{field}.{k}", f"must be finite and within +-{MAX_COORD_CM:.0e} cm, got {v}")
+    return float(msg.x_cm), float(msg.z_cm)
+
+
+def _yaw(v: float, field: str) -> float:
+    v = float(v)
+    if not np.isfinite(v) or abs(v) > MAX_YAW_RAD:
+        raise RequestError(field, f"must be a finite angle in radians (atan2(dir.x, dir.z)), got {v}")
+    return v
+
+
+def _facing(sg, name: str, sf: str) -> dict:
+    """A segment's facing fields for `SegmentSpec`, checked."""
+    facing = FACING_BY_VALUE.get(int(sg.facing))
+    if facing is None:
+        raise RequestError(
+            f"{sf}.facing",
+            f"unknown facing {sg.facing}; use FACING_ALONG_PATH, FACING_FIXED, FACING_BACKWARD or FACING_TARGET",
+        )
+    out: dict = {"facing": facing}
+    if facing == "fixed":
+        out["facing_yaw_rad"] = _yaw(sg.facing_yaw_rad, f"{sf}.facing_yaw_rad")
+    elif sg.facing_yaw_rad != 0.0:
+        raise RequestError(f"{sf}.facing_yaw_rad", "applies to FACING_FIXED only")
+    if facing == "target":
+        if not sg.HasField("facing_target"):
+            raise RequestError(f"{sf}.facing_target", "is required with FACING_TARGET: the point to keep facing")
+        out["facing_target_cm"] = _point(sg.facing_target, f"{sf}.facing_target")
+    elif sg.HasField("facing_target"):
+        raise RequestError(f"{sf}.facing_target", "applies to FACING_TARGET only")
+    if name == "stand" and facing != "path":
+        raise RequestError(
+            f"{sf}.facing",
+            "a GAIT_STAND segment keeps the facing it arrives with (a standing character cannot turn); "
+            "set the facing on the segment before, or use end_facing at the path end",
+        )
+    if facing == "backward" and name in ("jog", "jump"):
+        raise RequestError(
+            f"{sf}.facing",
+            f"FACING_BACKWARD with GAIT_{name.upper()}: the network cannot run backwards well "
+            "(it reaches about 85% of the speed and stumbles); walk or crouch backwards instead",
+        )
+    jump_h = float(sg.jump_height_cm)
+    if jump_h != 0.0 and name != "jump":
+        raise RequestError(f"{sf}.jump_height_cm", "applies to GAIT_JUMP segments only")
+    if not np.isfinite(jump_h) or not 0.0 <= jump_h <= MAX_JUMP_HEIGHT_CM:
+        raise RequestError(
+            f"{sf}.jump_height_cm", f"must be between 0 (40 cm) and {MAX_JUMP_HEIGHT_CM:.0f} (x scale), got {jump_h}"
+        )
+    out["jump_height_cm"] = jump_h
+    return out
 
 
 def _finite(values: np.ndarray, field: str):
@@ -137,12 +197,35 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
             raise RequestError(f"{sf}.stand_seconds", "applies to GAIT_STAND segments only")
         if sg.arrival_frame < 0:
             raise RequestError(f"{sf}.arrival_frame", f"must be >= 0 (0 = no constraint), got {sg.arrival_frame}")
-        segs.append(SegmentSpec(name, max(start, 0.0), min(end, length), scale_k, stand_s, int(sg.arrival_frame), j))
+        segs.append(
+            SegmentSpec(
+                name,
+                max(start, 0.0),
+                min(end, length),
+                scale_k,
+                stand_s,
+                int(sg.arrival_frame),
+                j,
+                **_facing(sg, name, sf),
+            )
+        )
         prev_end = end
     pose = _pose(ch.joint_positions_cm, f"{f}.joint_positions_cm")
     prev = _pose(ch.previous_joint_positions_cm, f"{f}.previous_joint_positions_cm")
     if prev is not None and pose is None:
         raise RequestError(f"{f}.previous_joint_positions_cm", "needs joint_positions_cm as well")
+    turn = float(opts.turn_in_place_deg)
+    if not np.isfinite(turn) or not 0.0 <= turn <= 180.0:
+        raise RequestError(f"{f}.options.turn_in_place_deg", f"must be between 0 (45 deg) and 180 (never), got {turn}")
+    end_yaw = end_target = None
+    if ch.HasField("end_facing"):
+        kind = ch.end_facing.WhichOneof("kind")
+        if kind == "yaw_rad":
+            end_yaw = _yaw(ch.end_facing.yaw_rad, f"{f}.end_facing.yaw_rad")
+        elif kind == "target":
+            end_target = _point(ch.end_facing.target, f"{f}.end_facing.target")
+        else:
+            raise RequestError(f"{f}.end_facing", "is empty; set yaw_rad or target (or leave end_facing out)")
     return CharacterSpec(
         index=index,
         id=ch.id or f"character-{index}",
@@ -156,6 +239,9 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
         scale=scale,
         pose_cm=pose,
         previous_pose_cm=prev,
+        turn_in_place_deg=turn or 45.0,
+        end_yaw_rad=end_yaw,
+        end_target_cm=end_target,
     )
 
 

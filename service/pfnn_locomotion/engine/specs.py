@@ -40,6 +40,10 @@ class SegmentSpec:
     stand_seconds: float  # stand segments only, else 0
     arrival_frame: int  # output frame at which end_cm is reached, 0 = none
     index: int  # position in the request, for error messages
+    facing: str = "path"  # a name of contract.FACINGS
+    facing_yaw_rad: float = 0.0  # "fixed": world yaw, atan2(dir.x, dir.z)
+    facing_target_cm: tuple[float, float] | None = None  # "target": world (x, z) cm
+    jump_height_cm: float = 0.0  # "jump": virtual obstacle height (world cm), 0 = the default
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,6 +62,9 @@ class CharacterSpec:
     scale: float  # character size / network size (leg-length ratio)
     pose_cm: np.ndarray | None  # [31,3] joint world positions to start from
     previous_pose_cm: np.ndarray | None  # [31,3] the frame before, for velocities
+    turn_in_place_deg: float = 45.0  # turn on the spot first when the path starts this far off the facing
+    end_yaw_rad: float | None = None  # turn in place after arriving to face this world yaw
+    end_target_cm: tuple[float, float] | None = None  # ... or toward this world point (x, z) cm
 
     @property
     def field(self) -> str:

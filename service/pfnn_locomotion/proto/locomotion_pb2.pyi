@@ -22,6 +22,14 @@ class Gait(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     GAIT_JOG: _ClassVar[Gait]
     GAIT_CROUCH: _ClassVar[Gait]
     GAIT_JUMP: _ClassVar[Gait]
+
+class Facing(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    FACING_UNSPECIFIED: _ClassVar[Facing]
+    FACING_ALONG_PATH: _ClassVar[Facing]
+    FACING_FIXED: _ClassVar[Facing]
+    FACING_BACKWARD: _ClassVar[Facing]
+    FACING_TARGET: _ClassVar[Facing]
 PHASE_MODE_UNSPECIFIED: PhaseMode
 PHASE_MODE_CONSTANT: PhaseMode
 PHASE_MODE_LINEAR: PhaseMode
@@ -32,6 +40,27 @@ GAIT_WALK: Gait
 GAIT_JOG: Gait
 GAIT_CROUCH: Gait
 GAIT_JUMP: Gait
+FACING_UNSPECIFIED: Facing
+FACING_ALONG_PATH: Facing
+FACING_FIXED: Facing
+FACING_BACKWARD: Facing
+FACING_TARGET: Facing
+
+class GroundPoint(_message.Message):
+    __slots__ = ("x_cm", "z_cm")
+    X_CM_FIELD_NUMBER: _ClassVar[int]
+    Z_CM_FIELD_NUMBER: _ClassVar[int]
+    x_cm: float
+    z_cm: float
+    def __init__(self, x_cm: _Optional[float] = ..., z_cm: _Optional[float] = ...) -> None: ...
+
+class EndFacing(_message.Message):
+    __slots__ = ("yaw_rad", "target")
+    YAW_RAD_FIELD_NUMBER: _ClassVar[int]
+    TARGET_FIELD_NUMBER: _ClassVar[int]
+    yaw_rad: float
+    target: GroundPoint
+    def __init__(self, yaw_rad: _Optional[float] = ..., target: _Optional[_Union[GroundPoint, _Mapping]] = ...) -> None: ...
 
 class GetSkeletonRequest(_message.Message):
     __slots__ = ()
@@ -170,37 +199,47 @@ class TerrainRef(_message.Message):
     def __init__(self, terrain_id: _Optional[str] = ..., triangles: _Optional[int] = ..., already_cached: _Optional[bool] = ...) -> None: ...
 
 class GaitSegment(_message.Message):
-    __slots__ = ("gait", "start_cm", "end_cm", "speed_scale", "stand_seconds", "arrival_frame")
+    __slots__ = ("gait", "start_cm", "end_cm", "speed_scale", "stand_seconds", "arrival_frame", "facing", "facing_yaw_rad", "facing_target", "jump_height_cm")
     GAIT_FIELD_NUMBER: _ClassVar[int]
     START_CM_FIELD_NUMBER: _ClassVar[int]
     END_CM_FIELD_NUMBER: _ClassVar[int]
     SPEED_SCALE_FIELD_NUMBER: _ClassVar[int]
     STAND_SECONDS_FIELD_NUMBER: _ClassVar[int]
     ARRIVAL_FRAME_FIELD_NUMBER: _ClassVar[int]
+    FACING_FIELD_NUMBER: _ClassVar[int]
+    FACING_YAW_RAD_FIELD_NUMBER: _ClassVar[int]
+    FACING_TARGET_FIELD_NUMBER: _ClassVar[int]
+    JUMP_HEIGHT_CM_FIELD_NUMBER: _ClassVar[int]
     gait: Gait
     start_cm: float
     end_cm: float
     speed_scale: float
     stand_seconds: float
     arrival_frame: int
-    def __init__(self, gait: _Optional[_Union[Gait, str]] = ..., start_cm: _Optional[float] = ..., end_cm: _Optional[float] = ..., speed_scale: _Optional[float] = ..., stand_seconds: _Optional[float] = ..., arrival_frame: _Optional[int] = ...) -> None: ...
+    facing: Facing
+    facing_yaw_rad: float
+    facing_target: GroundPoint
+    jump_height_cm: float
+    def __init__(self, gait: _Optional[_Union[Gait, str]] = ..., start_cm: _Optional[float] = ..., end_cm: _Optional[float] = ..., speed_scale: _Optional[float] = ..., stand_seconds: _Optional[float] = ..., arrival_frame: _Optional[int] = ..., facing: _Optional[_Union[Facing, str]] = ..., facing_yaw_rad: _Optional[float] = ..., facing_target: _Optional[_Union[GroundPoint, _Mapping]] = ..., jump_height_cm: _Optional[float] = ...) -> None: ...
 
 class CharacterOptions(_message.Message):
-    __slots__ = ("mode", "output_fps", "foot_ik", "corner_radius_cm", "settle_seconds")
+    __slots__ = ("mode", "output_fps", "foot_ik", "corner_radius_cm", "settle_seconds", "turn_in_place_deg")
     MODE_FIELD_NUMBER: _ClassVar[int]
     OUTPUT_FPS_FIELD_NUMBER: _ClassVar[int]
     FOOT_IK_FIELD_NUMBER: _ClassVar[int]
     CORNER_RADIUS_CM_FIELD_NUMBER: _ClassVar[int]
     SETTLE_SECONDS_FIELD_NUMBER: _ClassVar[int]
+    TURN_IN_PLACE_DEG_FIELD_NUMBER: _ClassVar[int]
     mode: PhaseMode
     output_fps: int
     foot_ik: bool
     corner_radius_cm: float
     settle_seconds: float
-    def __init__(self, mode: _Optional[_Union[PhaseMode, str]] = ..., output_fps: _Optional[int] = ..., foot_ik: _Optional[bool] = ..., corner_radius_cm: _Optional[float] = ..., settle_seconds: _Optional[float] = ...) -> None: ...
+    turn_in_place_deg: float
+    def __init__(self, mode: _Optional[_Union[PhaseMode, str]] = ..., output_fps: _Optional[int] = ..., foot_ik: _Optional[bool] = ..., corner_radius_cm: _Optional[float] = ..., settle_seconds: _Optional[float] = ..., turn_in_place_deg: _Optional[float] = ...) -> None: ...
 
 class CharacterRequest(_message.Message):
-    __slots__ = ("id", "joint_positions_cm", "previous_joint_positions_cm", "path_xz_cm", "segments", "options", "scale")
+    __slots__ = ("id", "joint_positions_cm", "previous_joint_positions_cm", "path_xz_cm", "segments", "options", "scale", "end_facing")
     ID_FIELD_NUMBER: _ClassVar[int]
     JOINT_POSITIONS_CM_FIELD_NUMBER: _ClassVar[int]
     PREVIOUS_JOINT_POSITIONS_CM_FIELD_NUMBER: _ClassVar[int]
@@ -208,6 +247,7 @@ class CharacterRequest(_message.Message):
     SEGMENTS_FIELD_NUMBER: _ClassVar[int]
     OPTIONS_FIELD_NUMBER: _ClassVar[int]
     SCALE_FIELD_NUMBER: _ClassVar[int]
+    END_FACING_FIELD_NUMBER: _ClassVar[int]
     id: str
     joint_positions_cm: _containers.RepeatedScalarFieldContainer[float]
     previous_joint_positions_cm: _containers.RepeatedScalarFieldContainer[float]
@@ -215,7 +255,8 @@ class CharacterRequest(_message.Message):
     segments: _containers.RepeatedCompositeFieldContainer[GaitSegment]
     options: CharacterOptions
     scale: float
-    def __init__(self, id: _Optional[str] = ..., joint_positions_cm: _Optional[_Iterable[float]] = ..., previous_joint_positions_cm: _Optional[_Iterable[float]] = ..., path_xz_cm: _Optional[_Iterable[float]] = ..., segments: _Optional[_Iterable[_Union[GaitSegment, _Mapping]]] = ..., options: _Optional[_Union[CharacterOptions, _Mapping]] = ..., scale: _Optional[float] = ...) -> None: ...
+    end_facing: EndFacing
+    def __init__(self, id: _Optional[str] = ..., joint_positions_cm: _Optional[_Iterable[float]] = ..., previous_joint_positions_cm: _Optional[_Iterable[float]] = ..., path_xz_cm: _Optional[_Iterable[float]] = ..., segments: _Optional[_Iterable[_Union[GaitSegment, _Mapping]]] = ..., options: _Optional[_Union[CharacterOptions, _Mapping]] = ..., scale: _Optional[float] = ..., end_facing: _Optional[_Union[EndFacing, _Mapping]] = ...) -> None: ...
 
 class AnimateRequest(_message.Message):
     __slots__ = ("characters", "terrain")
