@@ -12,7 +12,7 @@ from pfnn_locomotion.proto import locomotion_pb2_grpc as pb_grpc
 from pfnn_locomotion.scenes import character
 
 try:
-    from tests.server_fixtures import running_server  # noqa: F401
+    from tests.server_fixtures import running_server
 except ImportError:  # tests/ itself is on sys.path
     from server_fixtures import running_server  # noqa: F401
 
@@ -68,9 +68,8 @@ def test_bad_directing_input_in_process(engine, request_msg, field):
 
 
 @pytest.mark.parametrize("request_msg,field", _cases())
-def test_bad_directing_input_over_grpc(running_server, request_msg, field):  # noqa: F811
-    with grpc.insecure_channel(running_server.target) as channel:
-        with pytest.raises(grpc.RpcError) as err:
-            pb_grpc.LocomotionStub(channel).Animate(request_msg, timeout=30)
+def test_bad_directing_input_over_grpc(running_server, request_msg, field):
+    with grpc.insecure_channel(running_server.target) as channel, pytest.raises(grpc.RpcError) as err:
+        pb_grpc.LocomotionStub(channel).Animate(request_msg, timeout=30)
     assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT, err.value.details()
     assert err.value.details().startswith(field + ": "), err.value.details()
