@@ -18,6 +18,7 @@ import time
 
 import numpy as np
 
+from . import facing as facing_mod
 from . import gaits, layout
 from .units import ScaledTerrain
 
@@ -68,6 +69,9 @@ class Batch:
     plan_gain: np.ndarray  # [B,P] future trajectory speed-up (plan.Plan.show_gain)
     plan_len: np.ndarray  # [B]
     terrain: ScaledTerrain  # heights under network-size points, per character's scale
+    # Facing per plan frame (facing.FacingPlan's five arrays, each [B,P]); None: every character faces
+    # along its path (the directions shown are then the path tangents, as before facings existed).
+    facing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 class Controller:
@@ -132,6 +136,7 @@ class Controller:
         self.plan_gait_flat = batch.plan_gait.reshape(-1, layout.N_GAITS)
         self.plan_gain_flat = batch.plan_gain.reshape(-1)
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
+        self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
 
     def heights(self, xz: np.ndarray) -> np.ndarray:
         """Terrain heights under network-scale points `xz` (complex, `[B, ...]`), in network scale."""
@@ -141,7 +146,18 @@ class Controller:
         """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_INT (tau is a whole
         frame), and the speed-up of the shown trajectory `[B]` now."""
         i = np.minimum(self.tau.astype(np.int64)[:, None] + LOOKUP_INT, self.plan_last) + self.plan_base
+        self.lookup_idx = i
         return self.plan_dist_flat.take(i), self.plan_gait_flat[i], self.plan_gain_flat.take(i[:, 0])
+
+    def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
+        facing at those plan frames, evaluated at the samples' positions `pos` on tangents `tangent`."""
+        if self.facing_flat is None:
+            return tangent
+        ka, pa, kb, pb, w = (a.take(self.lookup_idx[:, LOOKUP_FUTURE]) for a in self.facing_flat)
+        da = facing_mod.directions(ka, pa, tangent, pos)
+        db = facing_mod.directions(kb, pb, tangent, pos)
+        return facing_mod.blend(da, db, w)
 
     def _path_at(self, d):
         """Eased path positions and unit directions (complex) at distances `d[B,K]`."""
@@ -173,6 +189,7 @@ class Controller:
         )
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
+        fut_dir = self._facing_dirs(fut_dir, fut_xz)
         traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d

@@ -54,6 +54,17 @@ def _batch(group: list[Prepared], loop_terrain: Terrain) -> Batch:
         pd[i, :t], pd[i, t:] = p.plan.distance_cm, p.plan.distance_cm[-1]
         pg[i, :t], pg[i, t:] = p.plan.gait, p.plan.gait[-1]
         pgain[i, :t] = p.plan.show_gain
+    facing = None
+    if any(p.plan.facing is not None for p in group):
+        ka, kb = np.zeros((B, P), np.int8), np.zeros((B, P), np.int8)
+        pa, pb, fw = np.zeros((B, P), complex), np.zeros((B, P), complex), np.zeros((B, P))
+        for i, p in enumerate(group):
+            f, t = p.plan.facing, p.plan.frames
+            if f is None:
+                continue
+            for dst, src in ((ka, f.kind_a), (pa, f.param_a), (kb, f.kind_b), (pb, f.param_b), (fw, f.w)):
+                dst[i, :t], dst[i, t:] = src, src[-1]
+        facing = (ka, pa, kb, pb, fw)
     return Batch(
         path_xz=pxz,
         path_dir=pdir,
@@ -64,6 +75,7 @@ def _batch(group: list[Prepared], loop_terrain: Terrain) -> Batch:
         plan_gain=pgain,
         plan_len=np.array([p.plan.frames for p in group]),
         terrain=ScaledTerrain(loop_terrain, np.array([p.spec.scale for p in group])),
+        facing=facing,
     )
 
 
@@ -169,7 +181,8 @@ def refine_arrivals(
             for sg in p.segments
         ]
         try:
-            plan = build_plan(p.path, shifted, int(round(p.spec.settle_seconds * INTERNAL_FPS)), "")
+            settle = int(round(p.spec.settle_seconds * INTERNAL_FPS))
+            plan = build_plan(p.path, shifted, settle, "", directing=p.directing)
         except RequestError:
             continue  # the corrected target is outside the gaits' range: keep the first result
         redo.append((i, dataclasses.replace(p, plan=plan, segments=shifted)))

@@ -14,6 +14,7 @@ import numpy as np
 
 from . import gaits, layout
 from .errors import RequestError
+from .facing import ALONG_PATH, Directing, FacingPlan, Spec, facing_plan
 from .geometry.path import EasedPath
 
 # Every plan begins standing this long (a fifth of a second) before it moves; chosen, not measured (the
@@ -46,6 +47,7 @@ class Plan:
     frames: int  # T
     arrival_frames: dict  # segment index -> plan frame of its end
     show_gain: np.ndarray  # [T] trajectory speed shown to the network / planned speed (see gaits.shown_speed)
+    facing: FacingPlan | None = None  # None: along the path on every frame
 
 
 def _speed_profile(path: EasedPath, segments: list[Segment], scale_per_segment: np.ndarray):
@@ -78,35 +80,64 @@ def _limit_acceleration(speed: np.ndarray, ds: np.ndarray, stop_idx: list[int], 
     return np.sqrt(np.maximum(u, 0.0))
 
 
-def _timeline(path, segments, scales, settle_frames):
+def _timeline(path, segments, scales, settle_frames, directing: Directing | None = None):
+    """The plan's key times: `(times, dists, gait names, facing specs, facing spans, grid times)`; entry
+    `k` holds from `times[k]` (frames) at distance `dists[k]` in gait `names[k]` facing `specs[k]`. Stands
+    (segments, the settle at the end) and turns in place are entries of zero motion; `grid times` are the
+    times the character passes each path sample (for arrival frames)."""
+    d = directing or Directing(specs=tuple(ALONG_PATH for _ in segments))
     speed, gait_idx, stops = _speed_profile(path, segments, scales)
     ds = np.diff(path.s)
     v = _limit_acceleration(speed, ds, [i for i, _ in stops], gaits.ACCELERATION)
     dt = 2.0 * ds / np.maximum(v[1:] + v[:-1], 1e-6)
-    t = START_STAND_FRAMES + np.concatenate([[0.0], np.cumsum(dt)])
+    t = START_STAND_FRAMES + d.turn_start_frames + np.concatenate([[0.0], np.cumsum(dt)])
     # Pauses: every grid time after a stop is pushed back by its stand time.
     for i, frames in stops:
         t[i + 1 :] += frames
-    times = [0.0]
-    dists = [0.0]
-    names = [0]  # stand before starting
-    pause_after = {i: f for i, f in stops}
+    face = np.full(len(path.s), -1)  # facing segment per grid sample (-1: a gap, along the path)
+    for k, seg in enumerate(segments):
+        if seg.gait != "stand":
+            face[(path.s >= seg.start_cm) & (path.s < seg.end_cm)] = k
+    spec_of = [d.specs[k] if k >= 0 else ALONG_PATH for k in face]
+    times: list[float] = []
+    dists: list[float] = []
+    names: list[int] = []
+    specs: list[Spec] = []
+
+    def add(time: float, dist: float, gait: int, spec: Spec) -> None:
+        times.append(float(time))
+        dists.append(float(dist))
+        names.append(int(gait))
+        specs.append(spec)
+
+    add(0.0, 0.0, gaits.STAND, d.start)  # stand before starting
+    spans: dict[int, tuple[float, float]] = {}
+    if d.turn_start_frames:
+        add(START_STAND_FRAMES, 0.0, gaits.WALK, d.start)  # turn on the spot in walking steps
+        spans[len(times)] = (float(START_STAND_FRAMES), float(START_STAND_FRAMES + d.turn_start_blend))
+    pause_after = dict(stops)
     for i in range(len(t)):
-        times.append(t[i])
-        dists.append(path.s[i])
-        names.append(gait_idx[i])
         if i in pause_after:
-            times.append(t[i] + 1e-6 + pause_after[i])
-            dists.append(path.s[i])
-            names.append(0)
-    times.append(t[-1] + settle_frames)
-    dists.append(path.s[-1])
-    names.append(0)
-    return np.array(times), np.array(dists), np.array(names), stops
+            add(t[i], path.s[i], gait_idx[i], spec_of[i - 1] if i else spec_of[0])  # facing as it arrived
+            add(t[i] + 1e-6 + pause_after[i], path.s[i], gaits.STAND, spec_of[i])
+        else:
+            add(t[i], path.s[i], gait_idx[i], spec_of[i])
+    specs[-1] = specs[-2] if len(specs) > 1 else specs[-1]  # the end sample is in no segment
+    if d.end is not None and d.turn_end_frames:
+        names[-1] = gaits.WALK  # turn on the spot in walking steps
+        add(t[-1] + d.turn_end_frames, path.s[-1], gaits.STAND, d.end)
+        spans[len(times) - 1] = (float(t[-1]), float(t[-1] + d.turn_end_blend))
+    add(times[-1] + settle_frames, path.s[-1], gaits.STAND, specs[-1])
+    return np.array(times), np.array(dists), np.array(names), specs, spans, t
 
 
 def build_plan(
-    path: EasedPath, segments: list[Segment], settle_frames: int, field: str, output_fps: int = layout.INTERNAL_FPS
+    path: EasedPath,
+    segments: list[Segment],
+    settle_frames: int,
+    field: str,
+    output_fps: int = layout.INTERNAL_FPS,
+    directing: Directing | None = None,
 ) -> Plan:
     """The per-frame plan of one character along `path` (its segments' distances on the eased path, cm),
     ending with `settle_frames` of standing; raises RequestError, naming `field`, when an arrival frame
@@ -126,11 +157,11 @@ def build_plan(
         span = slice(prev_end_idx + 1, k + 1)
         movers = [j for j in range(span.start, span.stop) if segments[j].gait != "stand"]
 
-        def arrival(c):
+        def arrival(c, movers=movers, seg=seg):
             trial = scales.copy()
             trial[movers] = c
-            times, dists, _, _ = _timeline(path, segments, trial, settle_frames)
-            return float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
+            grid_t = _timeline(path, segments, trial, settle_frames, directing)[-1]
+            return float(np.interp(seg.end_cm, path.s, grid_t))
 
         target = seg.arrival_frame_60
         t_lo, t_hi = arrival(hi), arrival(lo)  # faster arrives earlier
@@ -138,7 +169,8 @@ def build_plan(
             raise RequestError(
                 f"{field}.segments[{seg.index}].arrival_frame",
                 f"cannot be met within the gaits' natural speed range: the end of this segment can be reached "
-                f"between frames {t_lo * output_fps / fps:.0f} and {t_hi * output_fps / fps:.0f} (at {output_fps} fps), "
+                f"between frames {t_lo * output_fps / fps:.0f} and {t_hi * output_fps / fps:.0f} "
+                f"(at {output_fps} fps), "
                 f"asked {target * output_fps / fps:.0f}; move the frame or change the gait",
             )
         a, b = lo, hi
@@ -153,7 +185,7 @@ def build_plan(
         scales[movers] = 0.5 * (a + b)
         prev_end_idx = k
 
-    times, dists, names, stops = _timeline(path, segments, scales, settle_frames)
+    times, dists, names, specs, spans, grid_t = _timeline(path, segments, scales, settle_frames, directing)
     T = int(np.ceil(times[-1])) + 1
     frame_t = np.arange(T, dtype=np.float64)
     distance = np.interp(frame_t, times, dists)
@@ -162,16 +194,19 @@ def build_plan(
     onehot = np.stack([gaits.WEIGHTS[gaits.NAMES[n]] for n in names[which]])
     w = gaits.TRANSITION_FRAMES
     pad = np.concatenate([np.repeat(onehot[:1], w, 0), onehot, np.repeat(onehot[-1:], w, 0)])
-    c = np.cumsum(np.vstack([np.zeros((1, layout.N_GAITS)), pad]), 0)
-    smooth = (c[w:] - c[:-w]) / w  # box of w frames, centred (half before, half after)
+    cum = np.cumsum(np.vstack([np.zeros((1, layout.N_GAITS)), pad]), 0)
+    smooth = (cum[w:] - cum[:-w]) / w  # box of w frames, centred (half before, half after)
     gait = smooth[w // 2 : w // 2 + T]
     arrivals = {
-        seg.index: float(np.interp(seg.end_cm, dists[1:-1], times[1:-1]))
-        for seg in segments
-        if seg.arrival_frame_60 is not None
+        seg.index: float(np.interp(seg.end_cm, path.s, grid_t)) for seg in segments if seg.arrival_frame_60 is not None
     }
     return Plan(
-        distance_cm=distance, gait=gait, frames=T, arrival_frames=arrivals, show_gain=_show_gain(distance, gait)
+        distance_cm=distance,
+        gait=gait,
+        frames=T,
+        arrival_frames=arrivals,
+        show_gain=_show_gain(distance, gait),
+        facing=None if directing is None or directing.default else facing_plan(T, times, specs, spans),
     )
 
 

@@ -11,6 +11,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
+from . import facing as facing_mod
 from . import gaits, layout
 from .errors import RequestError
 from .geometry import path as path_mod
@@ -40,6 +41,7 @@ class Prepared:
     local_vel: np.ndarray  # [31,3] root-local joint velocities per frame
     lead_in_cm: float  # world cm walked before the drawn path starts
     segments: list[Segment] = dataclasses.field(default_factory=list)  # eased distances
+    directing: facing_mod.Directing | None = None  # facings and turns in place (None: along the path)
 
 
 def auto_corner_radius(spec: CharacterSpec) -> float:
@@ -85,6 +87,7 @@ def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neu
         yaw = float(np.arctan2(d[0], d[1]))
         local, local_vel = neutral_pos, np.zeros((31, 3))
     eased = path_mod.ease(path_xz, net.corner_radius)
+    has_pose = net.pose is not None
 
     # Segment distances are along the drawn path: shift by the lead-in and map onto the eased path.
     def along_eased(d: float) -> float:
@@ -102,14 +105,84 @@ def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neu
         )
         for s, (a, b) in zip(spec.segments, net.segment_bounds)
     ]
-    plan = build_plan(eased, plan_segments, int(round(spec.settle_seconds * INTERNAL_FPS)), spec.field, spec.output_fps)
+    directing, yaw = _directing(spec, eased, plan_segments, yaw, has_pose)
+    plan = build_plan(
+        eased, plan_segments, int(round(spec.settle_seconds * INTERNAL_FPS)), spec.field, spec.output_fps, directing
+    )
     if plan.frames > limits.max_frames:
         raise RequestError(
             f"{spec.field}.path_xz_cm",
             f"needs about {plan.frames} frames at {INTERNAL_FPS} fps, the limit is {limits.max_frames}; "
             "shorten the path or split it",
         )
-    return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * spec.scale, plan_segments)
+    return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * spec.scale, plan_segments, directing)
+
+
+def _spec_at(directing: facing_mod.Directing, segments: list[Segment], d: float) -> facing_mod.Spec:
+    """The facing spec of the moving segment at eased distance `d` (along the path in a gap)."""
+    for k, sg in enumerate(segments):
+        if sg.gait != "stand" and sg.start_cm - 1e-6 <= d <= sg.end_cm + 1e-6:
+            return directing.specs[k]
+    return facing_mod.ALONG_PATH
+
+
+def _facing_dir(spec: facing_mod.Spec, tangent: np.ndarray, pos: np.ndarray) -> complex:
+    """The unit facing (complex) a spec asks for at a path point `pos [2]` with tangent `tangent [2]`."""
+    k = np.array(spec[0])
+    out = facing_mod.directions(k, np.array(spec[1]), np.array(complex(*tangent)), np.array(complex(*pos)))
+    return complex(out)
+
+
+def _directing(
+    spec: CharacterSpec, eased: path_mod.EasedPath, segments: list[Segment], yaw: float, has_pose: bool
+) -> tuple[facing_mod.Directing, float]:
+    """The character's facings at network size and its start yaw: without a pose it starts facing the way
+    its first segment asks; with one, a start more than `turn_in_place_deg` off turns on the spot first."""
+    sc = spec.scale
+    specs: list[facing_mod.Spec] = []
+    for sg in spec.segments:
+        if sg.facing == "fixed":
+            specs.append((facing_mod.FIXED, facing_mod.yaw_dir(sg.facing_yaw_rad)))
+        elif sg.facing == "target" and sg.facing_target_cm is not None:
+            specs.append((facing_mod.TARGET, complex(*sg.facing_target_cm) / sc))
+        else:
+            specs.append((facing_mod.KINDS[sg.facing], 0j))
+    d = facing_mod.Directing(specs=tuple(specs))
+    first = _spec_at(d, segments, 0.0)
+    want = _facing_dir(first, eased.tangent[0], eased.xz[0])
+    turn = blend = 0
+    if not has_pose:
+        yaw = float(np.arctan2(want.real, want.imag)) if first != facing_mod.ALONG_PATH else yaw
+        start = first
+    else:
+        angle = float(np.angle(want / facing_mod.yaw_dir(yaw)))
+        start = first
+        if abs(angle) > np.radians(spec.turn_in_place_deg) + 1e-9 and spec.turn_in_place_deg < 180.0:
+            turn, blend = facing_mod.turn_frames(angle)
+            start = (facing_mod.FIXED, facing_mod.yaw_dir(yaw))
+    end: facing_mod.Spec | None = None
+    end_turn = end_blend = 0
+    if spec.end_yaw_rad is not None or spec.end_target_cm is not None:
+        if spec.end_yaw_rad is not None:
+            end = (facing_mod.FIXED, facing_mod.yaw_dir(spec.end_yaw_rad))
+        else:
+            end = (facing_mod.TARGET, complex(*spec.end_target_cm) / sc)  # type: ignore[misc]
+        last = _spec_at(d, segments, float(eased.length))
+        a = _facing_dir(last, eased.tangent[-1], eased.xz[-1])
+        b = _facing_dir(end, eased.tangent[-1], eased.xz[-1])
+        end_turn, end_blend = facing_mod.turn_frames(float(np.angle(b / a)))
+    return (
+        dataclasses.replace(
+            d,
+            start=start,
+            end=end,
+            turn_start_frames=turn,
+            turn_start_blend=blend,
+            turn_end_frames=end_turn,
+            turn_end_blend=end_blend,
+        ),
+        yaw,
+    )
 
 
 def loop_terrain_for(

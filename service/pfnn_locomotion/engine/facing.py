@@ -1,0 +1,108 @@
+"""Which way a character faces, separately from where it goes (issue 15).
+
+The path says where the root goes; the facing is shown to the network through its own trajectory-direction
+inputs (the future samples' directions), as the reference runtime's strafe does, and the network turns and
+steps by itself. A facing is a `Spec` `(kind, param)`: along the path, a fixed world direction, against the
+path, or toward a point (network cm). Per plan frame the plan holds two specs and a blend weight, so a change
+between segments turns the shown direction over `BLEND_FRAMES` (a turn in place over the whole turn).
+Ground-plane points and directions are complex `x + i*z`, as in `controller.py`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+PATH, FIXED, BACKWARD, TARGET = 0, 1, 2, 3
+KINDS = {"path": PATH, "fixed": FIXED, "backward": BACKWARD, "target": TARGET}
+Spec = tuple[int, complex]  # (kind, param): param is a unit direction (FIXED) or a point in network cm (TARGET)
+ALONG_PATH: Spec = (PATH, 0j)
+# A facing change between segments is shown over this many frames, centred on the change (the issue asks
+# for at least 20; the gait transitions use 20 too).
+BLEND_FRAMES = 20
+# Turning on the spot (walk gait at zero speed, the turn shown ahead): a probe measured 3-4 steps over
+# 60-90 frames for 180 deg, the root about 20 frames behind the shown turn. The shown facing turns over
+# TURN_BASE_FRAMES + TURN_FRAMES_PER_RAD x angle, then the character keeps stepping TURN_SETTLE_FRAMES more.
+TURN_BASE_FRAMES = 30.0
+TURN_FRAMES_PER_RAD = 60.0 / np.pi  # 90 frames for 180 deg, 45 for 45 deg
+TURN_SETTLE_FRAMES = 30
+
+
+def yaw_dir(yaw: float) -> complex:
+    """The unit facing of a yaw (rad about +Y, `atan2(dir.x, dir.z)`) as `x + i*z`."""
+    return complex(np.sin(yaw), np.cos(yaw))
+
+
+@dataclasses.dataclass(frozen=True)
+class Directing:
+    """A character's facings at network size: one spec per segment, the facing it starts with (a turn in
+    place blends from it), the end facing, and the frames of the turns in place (0: none)."""
+
+    specs: tuple[Spec, ...]  # per plan segment
+    start: Spec = ALONG_PATH
+    end: Spec | None = None
+    turn_start_frames: int = 0
+    turn_start_blend: int = 0  # frames over which the start turn is shown
+    turn_end_frames: int = 0
+    turn_end_blend: int = 0
+
+    @property
+    def default(self) -> bool:
+        """True when nothing differs from facing along the path (the plan then stores no facing)."""
+        return all(s[0] == PATH for s in self.specs) and not self.turn_start_frames and self.end is None
+
+
+def turn_frames(angle_rad: float) -> tuple[int, int]:
+    """(total frames standing on the spot, frames over which the turn is shown) for a turn of `angle_rad`."""
+    blend = int(round(TURN_BASE_FRAMES + TURN_FRAMES_PER_RAD * abs(angle_rad)))
+    return blend + TURN_SETTLE_FRAMES, blend
+
+
+def directions(kind: np.ndarray, param: np.ndarray, tangent: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    """Unit facings (complex, any shape) of specs `(kind, param)` for characters at `pos` on a path whose
+    tangent there is `tangent` (all broadcast together). A target under the character faces along the path."""
+    toward = param - pos
+    n = np.abs(toward)
+    toward = np.where(n > 1e-6, toward / np.maximum(n, 1e-9), tangent)
+    out = np.where(kind == FIXED, param, tangent)
+    out = np.where(kind == BACKWARD, -tangent, out)
+    return np.where(kind == TARGET, toward, out)
+
+
+def blend(a: np.ndarray, b: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Unit directions turned from `a` toward `b` by the share `w` of the (shorter) angle between them."""
+    return a * np.exp(1j * w * np.angle(b / a))
+
+
+@dataclasses.dataclass(frozen=True)
+class FacingPlan:
+    """Per plan frame `[T]`: two specs and the weight of the second (kinds int8, params complex)."""
+
+    kind_a: np.ndarray
+    param_a: np.ndarray
+    kind_b: np.ndarray
+    param_b: np.ndarray
+    w: np.ndarray
+
+
+def facing_plan(T: int, times: np.ndarray, spec_at: list[Spec], spans: dict[int, tuple[float, float]]) -> FacingPlan:
+    """The facing of every plan frame from the timeline: `spec_at[k]` holds from `times[k]`; a change at
+    entry `k` is shown over `spans[k]` (frames, a turn in place) or else over `BLEND_FRAMES` centred on it."""
+    frame_t = np.arange(T, dtype=np.float64)
+    which = np.clip(np.searchsorted(times, frame_t, side="right") - 1, 0, len(spec_at) - 1)
+    kinds = np.array([s[0] for s in spec_at], np.int8)
+    params = np.array([s[1] for s in spec_at], complex)
+    ka, pa = kinds[which], params[which]
+    kb, pb, w = ka.copy(), pa.copy(), np.zeros(T)
+    for k in range(1, len(spec_at)):
+        if spec_at[k] == spec_at[k - 1]:
+            continue
+        lo, hi = spans.get(k, (times[k] - BLEND_FRAMES / 2, times[k] + BLEND_FRAMES / 2))
+        m = (frame_t >= lo) & (frame_t < hi)
+        ka[m], pa[m] = kinds[k - 1], params[k - 1]
+        kb[m], pb[m] = kinds[k], params[k]
+        w[m] = (frame_t[m] - lo) / max(hi - lo, 1.0)
+        done = (frame_t >= hi) & (which == k - 1)  # a shown turn that ends before its entry: the new spec
+        ka[done], pa[done], kb[done], pb[done] = kinds[k], params[k], kinds[k], params[k]
+    return FacingPlan(ka, pa, kb, pb, w)
