@@ -112,6 +112,8 @@ def run(
                 "plan_len": plan_len,
                 "limit": limit,
                 "end": np.array([p.path.length for p in grp]),
+                # A turn in place after arriving may step off the end a little: done when the plan is.
+                "turns_at_end": np.array([p.directing is not None and p.directing.end is not None for p in grp]),
                 "done_at": np.full(len(grp), -1),
                 "finished": np.zeros(len(grp), bool),
             }
@@ -129,7 +131,7 @@ def run(
                 continue
             ctrl = r["ctrl"]
             r["records"].append(ctrl.step())
-            finished = (ctrl.tau >= r["plan_len"] - 1) & (ctrl.progress >= r["end"] - ARRIVED_CM)
+            finished = (ctrl.tau >= r["plan_len"] - 1) & ((ctrl.progress >= r["end"] - ARRIVED_CM) | r["turns_at_end"])
             newly = (r["done_at"] < 0) & (finished | (frame + 1 >= r["limit"]))
             r["finished"] |= newly & finished
             r["done_at"][newly] = frame + 1
