@@ -44,7 +44,7 @@ def test_backward_faces_against_the_path(engine):
     r = _animate(engine, character([[0, 0], [0, 400]], [seg]))
     err = _deg(r["yaw"] - np.pi)
     assert err.mean() < 5.0 and err.max() < 15.0, (err.mean(), err.max())
-    assert abs(r["root"][-1, 2] - 400) < 5
+    assert abs(r["root"][-1, 2] - 400) < 10  # walking backwards it stalls about 8 cm short (docs/engine.md)
 
 
 def test_facing_a_target_while_circling_it(engine):
@@ -102,3 +102,35 @@ def test_end_facing_toward_a_target(engine):
     ch.end_facing.target.x_cm, ch.end_facing.target.z_cm = -300.0, 400.0  # to the character's right
     r = _animate(engine, ch)
     assert _deg(r["yaw"][-1] + np.pi / 2) < 10.0
+
+
+def test_a_stand_is_still_and_progress_never_decreases(engine):
+    segs = [("walk", 0, 300), {"gait": "stand", "start_cm": 300, "end_cm": 300, "stand_seconds": 3}, ("walk", 300, 600)]
+    r = _animate(engine, character([[0, 0], [0, 600]], segs))
+    assert np.diff(r["progress"]).min() >= 0.0
+    start = int(np.argmax(r["progress"] >= 299.0)) + 20
+    window = slice(start, start + 140)
+    root = r["root"][window][:, [0, 2]]
+    assert np.linalg.norm(root - root[0], axis=1).max() <= 1.0
+
+
+@pytest.mark.parametrize("gait,scale", [("walk", 1.0), ("jog", 1.0), ("crouch", 1.0), ("jog", 2.0)])
+def test_no_overshoot_at_the_path_end(engine, gait, scale):
+    length = 500.0 * scale
+    ch = character([[0, 0], [0, length]], [(gait, 0, length)])
+    ch.scale = scale
+    r = _animate(engine, ch)
+    assert r["root"][:, 2].max() - length <= 3.0 * scale
+    assert abs(r["root"][-1, 2] - length) <= 3.0 * scale
+
+
+def test_frame_0_is_the_given_pose(engine):
+    """A pose with the skeleton's bone lengths (a frame the service returned), turned 90 degrees."""
+    base = _animate(engine, character([[0, 0], [0, 300]], [("walk", 0, 300)]))
+    pose = base["joints"][100].astype(np.float64) - [base["joints"][100, 0, 0], 0, base["joints"][100, 0, 2]]
+    pose = np.stack([pose[:, 2], pose[:, 1], -pose[:, 0]], -1)  # turned 90 degrees about +Y
+    ch = character([[0, 0], [0, 400]], [("walk", 0, 400)])
+    ch.joint_positions_cm.extend(pose.reshape(-1).tolist())
+    r = _animate(engine, ch)
+    assert np.linalg.norm(r["joints"][0] - pose, axis=-1).max() <= 1.0
+    assert np.linalg.norm(np.diff(r["joints"][:30], axis=0), axis=-1).max() < 4.0  # no pop

@@ -30,6 +30,9 @@ PAST_RING = layout.SAMPLE_OFFSETS[layout.PAST]  # -60..-10 frames
 # 10 cm gave 1.4-2.1 cm mean deviation walking (max 4.5) and the lowest skate.
 MAX_LATERAL_CM = 10.0
 LAG_HOLD_CM = 25.0  # the plan waits for a character that lags this far behind it
+# Before a stand (a stop, the path end) the plan clock waits for a character more than this short of the stop,
+# at most this many frames per character.
+ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES = 2.0, 120
 CATCH_UP_FRAMES = 30.0  # a lag is made up over this many frames of the future trajectory
 LAG_INTEGRAL_GAIN = 0.03  # a lag that persists (the network slower than shown) is remembered and added
 CROSS_TRACK = 0.5  # the future trajectory aims this share of the root's sideways offset past the path
@@ -37,6 +40,15 @@ CROSS_TRACK = 0.5  # the future trajectory aims this share of the root's sideway
 # frame's motion (at most about 3.6 cm) by far; chosen, not measured. Small enough that a path crossing
 # itself is followed rather than short-cut.
 PROJECT_BACK, PROJECT_AHEAD = 10, 40
+# No overshoot: past the path end each frame's advance is scaled by `1 - past / OVERSHOOT_CM`, so the root
+# never passes the end by more than this (network cm; x scale in the world; the issue allows 3).
+# Measured before: jog 8.0 cm past the end, crouch 5.4, walk 3.4 (network cm, plan stands at the end).
+OVERSHOOT_CM = 2.0
+# ...applied only within this distance of the end along the path (a closed path's start is near its end).
+END_ZONE_CM = 100.0
+# A given start pose is frame 0 exactly and blends into the network's pose over this many frames (smoothstep
+# weights): the network's first prediction differs from a given pose by up to 7-8 cm (measured, turned 90 deg).
+START_BLEND_FRAMES = 20
 JOINT_BLEND = 0.5  # the reference runtime's lerp(previous + velocity, predicted, 0.5) for joint positions
 TWO_PI = 2.0 * np.pi
 
@@ -86,10 +98,12 @@ class Controller:
         root_yaw: np.ndarray,
         joints_local_pos: np.ndarray,
         joints_local_vel: np.ndarray,
+        given_pose: np.ndarray | None = None,
     ):
         """`network` a `network.Network`, `mode` one of its modes; per character the root `root_xz [B,2]`
         (cm, network scale), `root_yaw [B]` (rad), and the pose local to that root: joint positions
-        `[B,31,3]` (cm, y above the ground) and velocities `[B,31,3]` (cm/frame)."""
+        `[B,31,3]` (cm, y above the ground) and velocities `[B,31,3]` (cm/frame). `given_pose [B]` (bool)
+        marks characters whose pose was given: their records start at it and blend into the network's."""
         self.net = network
         self.mode = mode
         self.b = batch
@@ -106,8 +120,13 @@ class Controller:
         self.j_y = lp[..., 1] + h0[:, None]
         self.v_xz = (lv[..., 0] + 1j * lv[..., 2]) * inv
         self.v_y = lv[..., 1].copy()
+        self.given = np.zeros(B, bool) if given_pose is None else np.asarray(given_pose, bool)
+        self.pose_local = lp[..., 0] + 1j * lp[..., 2]  # [B,31] the start pose in its root's frame
+        self.pose_y = self.j_y.copy()
+        self.frame = 0
         self.phase = np.zeros(B)
         self.tau = np.zeros(B)  # plan time (frames)
+        self.waited = np.zeros(B, np.int64)  # frames the plan clock waited for an arrival
         self.progress = np.zeros(B)  # distance along the eased path
         self.path_idx = np.zeros(B, np.int64)
         self.lag_sum = np.zeros(B)
@@ -123,6 +142,8 @@ class Controller:
         self.x = np.zeros((B, layout.X_DIM), np.float32)
         self.end_cm = (batch.path_n - 1) * batch.path_spacing
         self.last_idx = (batch.path_n - 1)[:, None]
+        self.end_xz = batch.path_xz[self.rows, batch.path_n - 1]
+        self.end_dir = batch.path_dir[self.rows, batch.path_n - 1]
         # Flat views for 1-D `take` (much cheaper than 2-D fancy indexing on small arrays).
         M, P = batch.path_xz.shape[1], batch.plan_dist.shape[1]
         self.path_base = self.rows[:, None] * M
@@ -234,12 +255,20 @@ class Controller:
         self.j_xz = (1 - JOINT_BLEND) * (self.j_xz + v_xz) + JOINT_BLEND * w_xz
         self.j_y = (1 - JOINT_BLEND) * (self.j_y + v_y) + JOINT_BLEND * w_y
         self.v_xz, self.v_y = v_xz, v_y
+        rec_xz, rec_y = self.j_xz, self.j_y
+        if self.frame < START_BLEND_FRAMES and self.given.any():
+            u = self.frame / START_BLEND_FRAMES
+            w = np.where(self.given, u * u * (3.0 - 2.0 * u), 1.0)[:, None]  # the network's share
+            placed = self.pose_local * inv + self.root[:, None]  # the start pose carried by the root
+            rec_xz = w * self.j_xz + (1.0 - w) * placed
+            rec_y = w * self.j_y + (1.0 - w) * self.pose_y
+        self.frame += 1
         record = {
             "root": self.root,
             "root_h": root_h,
             "yaw": self.yaw,
-            "j_xz": self.j_xz,
-            "j_y": self.j_y,
+            "j_xz": rec_xz,
+            "j_y": rec_y,
             "rot": y[:, layout.Y_JOINT_ROT],
             "contacts": y[:, layout.Y_CONTACTS],
             "phase": self.phase,
@@ -250,6 +279,7 @@ class Controller:
         stand_amount = np.sqrt(np.sqrt(np.maximum(1.0 - self.gait_now[:, gaits.STAND], 0.0)))
         new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount
         self.yaw = self.yaw - stand_amount * y[:, layout.Y_TURN]
+        old_root = self.root
         idx = np.minimum(np.maximum(self.path_idx[:, None] + self.project_window, 0), self.last_idx)
         cand = self.path_xz_flat.take(idx + self.path_base)
         diff = new_root[:, None] - cand
@@ -260,10 +290,24 @@ class Controller:
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
+        past = ((self.root - self.end_xz) * np.conj(self.end_dir)).real  # along the end tangent
+        near = (past > 0.0) & (self.path_idx * self.b.path_spacing > self.end_cm - END_ZONE_CM)
+        if near.any():
+            was = np.maximum(((old_root - self.end_xz) * np.conj(self.end_dir)).real, 0.0)
+            ahead = np.maximum(past - was, 0.0)  # this frame's advance past the end: shrinks to 0 at the limit
+            limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
+            self.root = self.root - np.where(near, past - limited, 0.0) * self.end_dir
         self.progress = self.path_idx * self.b.path_spacing
         self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan
         hold = (plan_d[:, LOOKUP_NEXT] - self.progress) > LAG_HOLD_CM
+        # ...or when a stand is coming in while it has not reached the stop yet: a standing root cannot move,
+        # so it would stand short of the stop (measured: 6 cm strafing, 22 cm walking backwards).
+        stand_in = plan_g[:, LOOKUP_NEXT, gaits.STAND] > plan_g[:, LOOKUP_NOW, gaits.STAND]
+        short = (plan_d[:, LOOKUP_NOW] - self.progress > ARRIVE_HOLD_CM) & (self.waited < ARRIVE_HOLD_FRAMES)
+        wait = stand_in & short & ~hold
+        self.waited += wait
+        hold |= wait
         self.tau = np.where(hold, self.tau, self.tau + 1)
         self.gait_now = np.where(hold[:, None], plan_g[:, LOOKUP_NOW], plan_g[:, LOOKUP_NEXT])
         # --- history

@@ -10,12 +10,19 @@ from __future__ import annotations
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
-from . import ik, quat
+from . import ik, layout, quat
 from . import skeleton as sk_mod
 from .loop import Raw
 from .prepare import Prepared
 from .specs import CharacterMotion, Terrain
 from .units import ScaledTerrain, to_world
+
+# Standing still: on frames fully in the stand gait a foot that moves less than this (cm/frame at network
+# size, the network's predicted foot) is planted, so foot IK holds it. Measured on a 3 s stand after a walk:
+# the network squares up with one re-plant (8.8 cm/10 frames), then its feet creep 0.1-0.3 cm per 10
+# frames with contacts of 0.5-0.9, which unlocked left a foot 2-9 cm from where it stood.
+STAND_FOOT_SPEED_CM = 0.3
+STAND_FULL = 0.999  # stand weight of a frame "fully standing" (gait transitions ramp over 20 frames)
 
 TIMED_OUT_WARNING = (
     "did not reach the end of the path in time; check the path for spots the character "
@@ -32,8 +39,9 @@ def finish_all(
     bounds = list(zip(ends - lengths, ends))
     cat = {
         k: np.concatenate([r[k] for r in raws])
-        for k in ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress")
+        for k in ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress", "gait")
     }
+    cat["contacts"] = plant_standing_feet(cat["contacts"], cat["j_xz"], cat["j_y"], cat["gait"][:, 0], ends)
     N = len(cat["yaw"])
     scale = np.repeat([p.spec.scale for p in prepared], lengths)
     hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
@@ -112,6 +120,21 @@ def finish_all(
     ]
 
 
+def plant_standing_feet(
+    contacts: np.ndarray, j_xz: np.ndarray, j_y: np.ndarray, stand: np.ndarray, ends: np.ndarray
+) -> np.ndarray:
+    """Contacts `[N,4]` with the feet of fully standing frames (`stand [N]` weight) that barely move
+    planted: the foot joints' speed from `j_xz` (complex `[N,31]`) and `j_y` `[N,31]` (network cm);
+    `ends` are the characters' frame ends (a character's first frame has no speed)."""
+    feet = list(layout.FOOT_JOINTS)
+    p = np.stack([j_xz[:, feet].real, j_y[:, feet], j_xz[:, feet].imag], -1)  # [N,4,3]
+    speed = np.zeros((len(p), 4))
+    speed[1:] = np.linalg.norm(np.diff(p, axis=0), axis=-1)
+    speed[ends[:-1]] = 0.0
+    still = (stand[:, None] >= STAND_FULL) & (speed < STAND_FOOT_SPEED_CM)
+    return np.where(still, np.maximum(contacts, 1.0), contacts)
+
+
 def _motion(
     sk: sk_mod.Skeleton, p: Prepared, series: dict, joints: np.ndarray, rotations: np.ndarray, timed_out: bool
 ) -> CharacterMotion:
@@ -124,7 +147,7 @@ def _motion(
         joint_rotations=rotations,
         contacts=np.clip(series["contacts"], 0, 1),
         phase_rad=np.mod(series["phase"], 2 * np.pi),
-        path_distance_cm=np.maximum(series["progress"] - p.lead_in_cm, 0.0),
+        path_distance_cm=np.maximum.accumulate(np.maximum(series["progress"] - p.lead_in_cm, 0.0)),
         bone_offsets_cm=to_world(sk.rest_translation_cm, p.spec.scale),
         warnings=[TIMED_OUT_WARNING] if timed_out else [],
     )

@@ -101,6 +101,7 @@ def run(
             np.array([p.yaw for p in grp]),
             np.array([p.local_pos for p in grp]),
             np.array([p.local_vel for p in grp]),
+            np.array([p.spec.pose_cm is not None for p in grp]),
         )
         plan_len = np.array([p.plan.frames for p in grp])
         limit = (plan_len * TIMEOUT_SLACK).astype(int) + TIMEOUT_EXTRA_FRAMES
@@ -131,7 +132,11 @@ def run(
                 continue
             ctrl = r["ctrl"]
             r["records"].append(ctrl.step())
-            finished = (ctrl.tau >= r["plan_len"] - 1) & ((ctrl.progress >= r["end"] - ARRIVED_CM) | r["turns_at_end"])
+            # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
+            # standing root cannot move any more: the clock waited for it before the stand came in).
+            standing = ctrl.gait_now[:, 0] >= 0.999
+            arrived = (ctrl.progress >= r["end"] - ARRIVED_CM) | r["turns_at_end"] | standing
+            finished = (ctrl.tau >= r["plan_len"] - 1) & arrived
             newly = (r["done_at"] < 0) & (finished | (frame + 1 >= r["limit"]))
             r["finished"] |= newly & finished
             r["done_at"][newly] = frame + 1

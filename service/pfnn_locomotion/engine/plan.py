@@ -117,11 +117,12 @@ def _timeline(path, segments, scales, settle_frames, directing: Directing | None
         spans[len(times)] = (float(START_STAND_FRAMES), float(START_STAND_FRAMES + d.turn_start_blend))
     pause_after = dict(stops)
     for i in range(len(t)):
-        if i in pause_after:
-            add(t[i], path.s[i], gait_idx[i], spec_of[i - 1] if i else spec_of[0])  # facing as it arrived
-            add(t[i] + 1e-6 + pause_after[i], path.s[i], gaits.STAND, spec_of[i])
+        if i in pause_after:  # stand still here, facing as it arrived, then go on in the next gait
+            add(t[i], path.s[i], gaits.STAND, spec_of[i - 1] if i else spec_of[0])
+            add(t[i] + 1e-6 + pause_after[i], path.s[i], gait_idx[i], spec_of[i])
         else:
             add(t[i], path.s[i], gait_idx[i], spec_of[i])
+    names[-1] = gaits.STAND  # arrived: stand (the settle)
     specs[-1] = specs[-2] if len(specs) > 1 else specs[-1]  # the end sample is in no segment
     if d.end is not None and d.turn_end_frames:
         names[-1] = gaits.WALK  # turn on the spot in walking steps
