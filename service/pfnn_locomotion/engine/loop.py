@@ -40,6 +40,7 @@ class _ModeRun:
     plan_len: np.ndarray  # [B] int, planned frames
     limit: np.ndarray  # [B] int, the frame at which a character is stopped (timeout)
     end: np.ndarray  # [B] path length (cm)
+    turns_at_end: np.ndarray  # [B] bool, turns in place after arriving (done when the plan is)
     done_at: np.ndarray  # [B] int, frames run, -1 while running
     finished: np.ndarray  # [B] bool, arrived (not timed out)
 
@@ -68,6 +69,17 @@ def _batch(group: list[Prepared], loop_terrain: GridTerrain) -> Batch:
         pd[i, :t], pd[i, t:] = p.plan.distance_cm, p.plan.distance_cm[-1]
         pg[i, :t], pg[i, t:] = p.plan.gait, p.plan.gait[-1]
         pgain[i, :t] = p.plan.show_gain
+    facing = None
+    if any(p.plan.facing is not None for p in group):
+        ka, kb = np.zeros((B, P), np.int8), np.zeros((B, P), np.int8)
+        pa, pb, fw = np.zeros((B, P), complex), np.zeros((B, P), complex), np.zeros((B, P))
+        for i, p in enumerate(group):
+            f, t = p.plan.facing, p.plan.frames
+            if f is None:
+                continue
+            for dst, src in ((ka, f.kind_a), (pa, f.param_a), (kb, f.kind_b), (pb, f.param_b), (fw, f.w)):
+                dst[i, :t], dst[i, t:] = src, src[-1]
+        facing = (ka, pa, kb, pb, fw)
     return Batch(
         path_xz=pxz,
         path_dir=pdir,
@@ -78,6 +90,7 @@ def _batch(group: list[Prepared], loop_terrain: GridTerrain) -> Batch:
         plan_gain=pgain,
         plan_len=np.array([p.plan.frames for p in group]),
         terrain=ScaledGridTerrain(loop_terrain, np.array([p.spec.scale for p in group])),
+        facing=facing,
     )
 
 
@@ -103,6 +116,7 @@ def run(
             np.array([p.yaw for p in grp]),
             np.array([p.local_pos for p in grp]),
             np.array([p.local_vel for p in grp]),
+            np.array([p.spec.pose_cm is not None for p in grp]),
         )
         plan_len = np.array([p.plan.frames for p in grp])
         limit = (plan_len * TIMEOUT_SLACK).astype(int) + TIMEOUT_EXTRA_FRAMES
@@ -114,6 +128,8 @@ def run(
                 plan_len=plan_len,
                 limit=limit,
                 end=np.array([p.path.length for p in grp]),
+                # A turn in place after arriving may step off the end a little: done when the plan is.
+                turns_at_end=np.array([p.directing is not None and p.directing.end is not None for p in grp]),
                 done_at=np.full(len(grp), -1),
                 finished=np.zeros(len(grp), bool),
             )
@@ -131,7 +147,11 @@ def run(
                 continue
             ctrl = r.ctrl
             r.records.append(ctrl.step())
-            finished = (ctrl.tau >= r.plan_len - 1) & (ctrl.progress >= r.end - ARRIVED_CM)
+            # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
+            # standing root cannot move any more: the clock waited for it before the stand came in).
+            standing = ctrl.gait_now[:, 0] >= 0.999
+            arrived = (ctrl.progress >= r.end - ARRIVED_CM) | r.turns_at_end | standing
+            finished = (ctrl.tau >= r.plan_len - 1) & arrived
             newly = (r.done_at < 0) & (finished | (frame + 1 >= r.limit))
             r.finished |= newly & finished
             r.done_at[newly] = frame + 1
@@ -183,7 +203,8 @@ def refine_arrivals(
             for sg in p.segments
         ]
         try:
-            plan = build_plan(p.path, shifted, int(round(p.spec.settle_seconds * INTERNAL_FPS)), "")
+            settle = int(round(p.spec.settle_seconds * INTERNAL_FPS))
+            plan = build_plan(p.path, shifted, settle, "", directing=p.directing)
         except RequestError:
             continue  # the corrected target is outside the gaits' range: keep the first result
         redo.append((i, dataclasses.replace(p, plan=plan, segments=shifted)))
