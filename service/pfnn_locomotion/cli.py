@@ -1,4 +1,4 @@
-"""`pfnn-locomotion`: the engine without a DCC. Subcommands: demo, animate, serve, weights, export-onnx.
+"""`pfnn-locomotion`: the engine without a DCC. Subcommands: demo, animate, cycle, serve, weights, export-onnx.
 
 Requests and responses are the service's protobuf messages; files use protobuf's JSON mapping.
 """
@@ -72,45 +72,83 @@ def _animate(request, args):
     return Locomotion(weights=args.weights).animate(request, progress=_progress_bar("animating"))
 
 
-def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=None, note=""):
+def _paths(value) -> list[str]:
+    if not value:
+        return []
+    return [str(value)] if isinstance(value, str | Path) else [str(v) for v in value]
+
+
+def mesh_dir(weights=None) -> Path:
+    """The folder of the demo character's mesh (`network/character_vertices.bin` next to the weights)."""
+    from .engine import weights as weights_mod
+
+    try:
+        return weights_mod.resolve_data_file("network/character_vertices.bin", weights).parent
+    except weights_mod.WeightsError as exc:
+        raise RequestError("WITH_MESH", f"the demo character's mesh is not next to the weights: {exc}") from None
+
+
+def check_output_names(out=None, preview=None) -> None:
+    """Fail before animating when an output's suffix names no format that is written."""
+    from .io.export import ANIMATION_SUFFIXES, PREVIEW_SUFFIXES, check_suffix
+
+    for p in _paths(out):
+        check_suffix(p, ANIMATION_SUFFIXES, "OUT")
+    for p in _paths(preview):
+        check_suffix(p, PREVIEW_SUFFIXES, "PREVIEW")
+
+
+def write_previews(results, paths_xz, heights_fn, previews, note="") -> list[str]:
+    """Still (`.png`) and moving (`.gif`, `.mp4`) previews; a moving one is listed with its stride and rate."""
+    written = []
+    for p in _paths(previews):
+        if p.lower().endswith(".png"):
+            from .io.preview import render_preview
+
+            render_preview(results, paths_xz, heights_fn, p, title=note)
+            written.append(p)
+        else:
+            from .io.preview_anim import render_animation
+
+            t0 = time.perf_counter()
+            info = render_animation(results, paths_xz, heights_fn, p, title=note)
+            written.append(
+                f"{p} ({info['frames']} frames: every {info['stride']} of {results[0].fps} fps, "
+                f"plays at {info['fps']:g} fps; drawn in {time.perf_counter() - t0:.1f} s)"
+            )
+    return written
+
+
+def write_outputs(request, response, out=None, out_json=None, out_preview=None, note="", mesh=None):
+    """Write the response: `out` animation file(s) by extension (.bvh, .glb/.gltf, .usd/.usda/.usdc),
+    `out_json` the response as JSON, `out_preview` preview(s) (.png, .gif, .mp4); `mesh` is the folder of
+    the demo mesh to skin into glTF files. Returns what was written."""
     import numpy as np
     from google.protobuf import json_format
 
     from .codec.request import decode_terrain
-    from .engine.skeleton import default_skeleton
-    from .io.bvh import write_bvh
+    from .io.motion import motion_from_result
 
     written = []
-    sk = default_skeleton()
-    for i, res in enumerate(response.characters):
-        if out_bvh:
-            p = Path(out_bvh)
-            if len(response.characters) > 1:
-                p = p.with_name(f"{p.stem}_{res.id}{p.suffix}")
-            F = res.frame_count
-            joints = np.asarray(res.joint_positions_cm).reshape(F, 31, 3)
-            rot = np.asarray(res.joint_rotations).reshape(F, 31, 4)
-            write_bvh(
-                p, sk.names, sk.parents, np.asarray(res.bone_offsets_cm).reshape(31, 3), joints[:, 0], rot, res.fps
-            )
-            written.append(str(p))
+    motions = [motion_from_result(res) for res in response.characters]
+    for p in _paths(out):
+        written += write_animation_file(p, motions, mesh)
     if out_json:
         Path(out_json).write_text(json.dumps(json_format.MessageToDict(response, preserving_proto_field_name=True)))
         written.append(out_json)
     if out_preview:
-        from .io.preview import render_preview
-
         terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
         paths = [np.asarray(c.path_xz_cm).reshape(-1, 2) for c in request.characters]
-        render_preview(list(response.characters), paths, terrain.heights, out_preview, title=note)
-        written.append(out_preview)
+        written += write_previews(list(response.characters), paths, terrain.heights, out_preview, note)
     return written
 
 
 def cmd_animate(args) -> int:
+    check_output_names(args.out, args.preview)
     request = load_request(args.request)
+    mesh = mesh_dir(args.weights) if args.with_mesh else None
     response = _animate(request, args)
-    written = write_outputs(request, response, args.out, args.json, args.preview)
+    written = write_outputs(request, response, args.out, args.json, args.preview, mesh=mesh)
     _summary(response, written)
     return 0
 
@@ -140,9 +178,55 @@ def cmd_demo(args) -> int:
     (out / "demo_request.json").write_text(json_format.MessageToJson(request, preserving_proto_field_name=True))
     print(f"demo scene: walk, jog, stand, crouch, walk along an S-curve over {note}")
     response = _animate(request, args)
-    written = write_outputs(request, response, out / "demo.bvh", out / "demo.json", out / "demo.png", note="demo")
+    try:
+        mesh = mesh_dir(args.weights)
+    except RequestError:
+        mesh = None  # the glTF then has the skeleton only
+    animations = [out / "demo.bvh", out / "demo.glb", out / "demo.usda"]
+    previews = [out / "demo.png", out / "demo.gif"]
+    written = write_outputs(request, response, animations, out / "demo.json", previews, note="demo", mesh=mesh)
     _summary(response, [str(out / "demo_request.json")] + written)
     return 0
+
+
+def cmd_cycle(args) -> int:
+    import numpy as np
+
+    from .io.cycle import make_cycle
+    from .io.export import result_of_motion
+    from .scenes import cycle_request, result_arrays
+
+    check_output_names(args.out, args.preview)
+    mesh = mesh_dir(args.weights) if args.with_mesh else None
+    request = cycle_request(args.gait, fps=args.fps, scale=args.scale)
+    res = _animate(request, args).characters[0]
+    run = result_arrays(res)
+    c = make_cycle(run, id=args.gait, fps=res.fps, root_motion=args.root_motion)
+    written = []
+    for p in args.out:
+        written += write_animation_file(p, [c.motion], mesh)
+    flat = lambda xz: np.zeros(np.shape(xz)[:-1])  # noqa: E731  (the run is on flat ground)
+    loop = result_of_motion(c.motion, run["contacts"][c.start_frame : c.end_frame])
+    written += write_previews([loop], [], flat, args.preview, note=f"{args.gait} cycle")
+    kind = "root motion as a separate channel" if args.root_motion else "in place"
+    print(
+        f"{args.gait} cycle: frames {c.start_frame}-{c.end_frame - 1} of the run ({c.motion.frame_count} frames, "
+        f"{c.cycles} gait cycle{'s' * (c.cycles > 1)}, {c.motion.frame_count / res.fps:.2f} s at {res.fps} fps), {kind}"
+    )
+    print(
+        f"seam: largest joint jump across the loop {c.seam_jump_cm:.2f} cm, inside it {c.max_jump_cm:.2f} cm "
+        f"(ratio {c.seam_ratio:.2f}); hips drift per loop before closing {c.drift_cm:.2f} cm"
+    )
+    for w in written:
+        print(f"wrote {w}")
+    return 0
+
+
+def write_animation_file(path, motions, mesh=None) -> list[str]:
+    """`io.export.write_animation`, with the demo mesh only where the format carries one (glTF)."""
+    from .io.export import write_animation
+
+    return write_animation(path, motions, mesh_dir=mesh if str(path).lower().endswith((".glb", ".gltf")) else None)
 
 
 def cmd_weights(args) -> int:
@@ -197,18 +281,36 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--tls-ca", help="CA certificate (PEM) to trust for a TLS --server")
         p.add_argument("--server-name", help="TLS name to expect when it differs from the --server host")
 
-    p = sub.add_parser("demo", help="animate the built-in scene and write BVH, JSON and a preview PNG")
+    def outputs(p):
+        p.add_argument(
+            "--out",
+            action="append",
+            default=[],
+            help="animation file by extension: .bvh (one per character), .glb/.gltf, .usd/.usda/.usdc; repeatable",
+        )
+        p.add_argument("--preview", action="append", default=[], help=".png still, .gif or .mp4 moving; repeatable")
+        p.add_argument("--with-mesh", action="store_true", help="skin the demo character's mesh into glTF files")
+
+    p = sub.add_parser("demo", help="animate the built-in scene: BVH, glTF, USD, JSON, a preview PNG and GIF")
     p.add_argument("--out", default="demo_out")
     remote(p)
     p.set_defaults(func=cmd_demo)
 
     p = sub.add_parser("animate", help="animate a request (AnimateRequest in protobuf JSON)")
     p.add_argument("request")
-    p.add_argument("--out", help="BVH file (one per character when there are several)")
+    outputs(p)
     p.add_argument("--json", help="the AnimateResponse as JSON")
-    p.add_argument("--preview", help="PNG: top view and foot heights")
     remote(p)
     p.set_defaults(func=cmd_animate)
+
+    p = sub.add_parser("cycle", help="a loopable cycle of one gait (in place), with its seam error")
+    p.add_argument("--gait", choices=["walk", "jog", "crouch"], default="walk")
+    p.add_argument("--fps", type=int, default=60, help="output frame rate (default 60)")
+    p.add_argument("--scale", type=float, default=1.0, help="character size / network size (default 1)")
+    p.add_argument("--root-motion", action="store_true", help="keep the forward motion as a separate root channel")
+    outputs(p)
+    remote(p)
+    p.set_defaults(func=cmd_cycle)
 
     p = sub.add_parser("weights", help="verify, link or fetch the PFNN weights")
     p.add_argument("action", choices=["verify", "link", "fetch"])

@@ -100,3 +100,14 @@ def result_arrays(res: pb.CharacterResult) -> dict:
         "progress": np.asarray(res.path_distance_cm),
         "offsets": np.asarray(res.bone_offsets_cm).reshape(31, 3),
     }
+
+
+def cycle_request(gait: str, fps: int = 60, seconds: float = 8.0, scale: float = 1.0) -> pb.AnimateRequest:
+    """One character going `gait` along a straight path toward +Z, long enough for about `seconds` at the
+    gait's natural speed: the run `io.cycle.make_cycle` cuts a loop from."""
+    from .client.contract import NATURAL_SPEED_CM_PER_FRAME
+
+    length = NATURAL_SPEED_CM_PER_FRAME[gait] * 60.0 * seconds
+    ch = character([[0.0, 0.0], [0.0, length]], [(gait, 0.0, length)], id=gait, fps=fps)
+    ch.scale = scale
+    return pb.AnimateRequest(characters=[ch], terrain=pb.Terrain(flat=pb.FlatTerrain(height_cm=0.0)))

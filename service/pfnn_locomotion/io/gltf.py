@@ -56,9 +56,7 @@ class _Packer:
         offset = len(self.blob)
         self.blob += data.tobytes()
         self.blob += b"\0" * (-len(self.blob) % 4)
-        self.gltf.bufferViews.append(
-            g.BufferView(buffer=0, byteOffset=offset, byteLength=data.nbytes, target=target)
-        )
+        self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=offset, byteLength=data.nbytes, target=target))
         count = data.shape[0]
         acc = g.Accessor(bufferView=len(self.gltf.bufferViews) - 1, componentType=component, count=count, type=kind)
         if bounds:
@@ -120,7 +118,9 @@ def _add_animation(gltf: g.GLTF2, pack: _Packer, m: Motion, top: int) -> None:
     def channel(node: int, path: str, values: np.ndarray, kind: str) -> None:
         out = pack.add(values.astype(np.float32), kind, g.FLOAT)
         anim.samplers.append(g.AnimationSampler(input=times, output=out, interpolation="LINEAR"))
-        anim.channels.append(g.AnimationChannel(sampler=len(anim.samplers) - 1, target=g.AnimationChannelTarget(node=node, path=path)))
+        anim.channels.append(
+            g.AnimationChannel(sampler=len(anim.samplers) - 1, target=g.AnimationChannelTarget(node=node, path=path))
+        )
 
     channel(top + 1, "translation", m.hips_cm * M_PER_CM, g.VEC3)
     if m.root_cm is not None:
@@ -144,7 +144,9 @@ def _add_mesh(gltf: g.GLTF2, pack: _Packer, mesh: dict, m: Motion, skin: int, sh
     attrs = g.Attributes(
         POSITION=position, NORMAL=shared["NORMAL"], JOINTS_0=shared["JOINTS_0"], WEIGHTS_0=shared["WEIGHTS_0"]
     )
-    gltf.meshes.append(g.Mesh(name=f"{m.id}_mesh", primitives=[g.Primitive(attributes=attrs, indices=shared["indices"])]))
+    gltf.meshes.append(
+        g.Mesh(name=f"{m.id}_mesh", primitives=[g.Primitive(attributes=attrs, indices=shared["indices"])])
+    )
     gltf.nodes.append(g.Node(name=f"{m.id}_mesh", mesh=len(gltf.meshes) - 1, skin=skin))
     gltf.scenes[0].nodes.append(len(gltf.nodes) - 1)
 
@@ -178,15 +180,13 @@ def read_gltf_joints(path) -> dict[str, np.ndarray]:
             values = array(anim.samplers[ch.sampler].output).astype(np.float64)
             local[ch.target.node][0 if ch.target.path == "translation" else 1] = values
         skin = next(s for s in gltf.skins if s.name == anim.name)
-        world = {}
-
-        def world_of(i: int):
-            if i not in world:
-                t, r = local[i]
-                wxyz = np.concatenate([r[:, 3:], r[:, :3]], 1)
-                mat = matrices(wxyz, t)
-                world[i] = mat if i not in parent else world_of(parent[i]) @ mat
-            return world[i]
-
-        out[anim.name] = np.stack([world_of(j)[:, :3, 3] for j in skin.joints], 1) / M_PER_CM
+        world: dict[int, np.ndarray] = {}
+        todo = [i for i in range(len(gltf.nodes)) if i not in parent]  # parents before children
+        while todo:
+            i = todo.pop()
+            t, r = local[i]
+            mat = matrices(np.concatenate([r[:, 3:], r[:, :3]], 1), t)  # glTF stores x, y, z, w
+            world[i] = mat if i not in parent else world[parent[i]] @ mat
+            todo += gltf.nodes[i].children or []
+        out[anim.name] = np.stack([world[j][:, :3, 3] for j in skin.joints], 1) / M_PER_CM
     return out

@@ -114,5 +114,3 @@ def read_usd_joints(path) -> dict[str, np.ndarray]:
 def is_usd(path) -> bool:
     """Whether `path` names a USD file by its suffix."""
     return str(path).lower().endswith(USD_SUFFIXES)
-
-
