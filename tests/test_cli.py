@@ -33,11 +33,12 @@ def test_demo_writes_files_a_person_can_open(tmp_path, weights_dir):
     r = cli("demo", "--out", str(out))
     assert r.returncode == 0, r.stderr
     assert "heightfield" in r.stdout  # the rough heightmap was found and used
-    for name in ("demo.bvh", "demo.json", "demo.png", "demo_request.json"):
+    for name in ("demo.bvh", "demo.json", "demo.png", "demo.gif", "demo.glb", "demo.usda", "demo_request.json"):
         assert (out / name).stat().st_size > 1000
     from PIL import Image
 
-    assert Image.open(out / "demo.png").size == (1000, 920)
+    assert Image.open(out / "demo.png").size == (1200, 900)
+    assert "demo.gif (" in r.stdout and "every 2 of 60 fps, plays at 30 fps" in r.stdout
     from pfnn_locomotion.io.bvh import read_bvh
 
     names, parents, offsets, fps, root, rot = read_bvh(out / "demo.bvh")
@@ -69,6 +70,20 @@ def test_animate_a_json_request_and_round_trip_bvh(tmp_path, weights_dir):
     joints = np.array(resp["joint_positions_cm"]).reshape(-1, 31, 3)
     _, pos = S.forward_kinematics(S.default_skeleton(), root, rot, offsets)
     assert np.abs(pos - joints).max() < 0.05
+
+
+def test_cycle_writes_a_loop_and_reports_its_seam(tmp_path, weights_dir):
+    outs = ["--out", str(tmp_path / "jog.glb"), "--out", str(tmp_path / "jog.bvh")]
+    r = cli("cycle", "--gait", "jog", "--fps", "30", *outs)
+    assert r.returncode == 0, r.stderr
+    ratio = float(r.stdout.split("(ratio ")[1].split(")")[0])
+    assert ratio <= 1.5 and "in place" in r.stdout
+    assert (tmp_path / "jog.glb").stat().st_size > 1000 and (tmp_path / "jog.bvh").stat().st_size > 1000
+
+
+def test_an_unknown_output_suffix_is_refused_before_animating(tmp_path, weights_dir):
+    r = cli("cycle", "--out", str(tmp_path / "walk.fbx"))
+    assert r.returncode == 2 and "OUT" in r.stderr and ".glb" in r.stderr and "Traceback" not in r.stderr
 
 
 def test_bad_request_is_one_clear_line_not_a_traceback(tmp_path, weights_dir):
