@@ -100,7 +100,7 @@ case "${1:-}" in
   demo)
     setup
     "$VENV/bin/pfnn-locomotion" demo --out "${2:-demo_out}"
-    echo "open demo_out/demo.png (preview), demo_out/demo.bvh (any DCC's BVH importer), demo_out/demo.json"
+    echo "open demo_out/demo.gif (moving preview), demo.png, demo.glb (any glTF viewer), demo.usda, demo.bvh, demo.json"
     ;;
   lint)
     tools_ready
