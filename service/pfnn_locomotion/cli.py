@@ -65,7 +65,9 @@ def _animate(request, args):
 
         token = Path(args.token_file).read_text().strip() if args.token_file else None
         tls = args.tls_ca or None
-        client = LocomotionClient(args.server, token=token, tls=tls, server_name=args.server_name)
+        client = LocomotionClient(
+            args.server, token=token, tls=tls, server_name=args.server_name, allow_insecure_token=args.insecure
+        )
         return client.animate(request, progress=_progress_bar("animating (remote)"))
     from .codec import Locomotion
 
@@ -82,7 +84,7 @@ def write_outputs(request, response, out_bvh=None, out_json=None, out_preview=No
 
     written = []
     sk = default_skeleton()
-    for i, res in enumerate(response.characters):
+    for res in response.characters:
         if out_bvh:
             p = Path(out_bvh)
             if len(response.characters) > 1:
@@ -196,6 +198,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--token-file", help="bearer token for --server")
         p.add_argument("--tls-ca", help="CA certificate (PEM) to trust for a TLS --server")
         p.add_argument("--server-name", help="TLS name to expect when it differs from the --server host")
+        p.add_argument(
+            "--insecure",
+            action="store_true",
+            help="send the token without TLS to a --server on another machine (refused otherwise)",
+        )
 
     p = sub.add_parser("demo", help="animate the built-in scene and write BVH, JSON and a preview PNG")
     p.add_argument("--out", default="demo_out")
@@ -230,12 +237,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     from .client import RemoteError
+    from .client.transport import InsecureTokenError
     from .engine.weights import WeightsError
 
     args = build_parser().parse_args(argv)
     try:
         return int(args.func(args) or 0)
-    except (RequestError, WeightsError) as exc:
+    except (RequestError, WeightsError, InsecureTokenError) as exc:
         sys.stderr.write(f"\nerror: {exc}\n")
         return 2
     except RemoteError as exc:

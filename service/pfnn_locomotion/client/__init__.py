@@ -5,11 +5,11 @@ and Maya clients vendor this package.
 on first use, so that importing a sibling module does not need grpc. The plain-Python core both DCC
 clients share, one job per module: `contract` (the service's facts), `axes` (the Z-up swap), `rotations`
 (quaternions, continuity, two-joint IK), `skeleton` (the network skeleton, FK), `request_build` (gait
-marks to an AnimateRequest), `errors` (an error as the artist reads it), `retarget` and `rig_presets`
-(the artist's own rig).
+marks to an AnimateRequest), `transport` (where a token may go in clear), `errors` (an error as the artist
+reads it), `retarget` and `rig_presets` (the artist's own rig).
 """
 
-__all__ = ["LocomotionClient", "RemoteError"]
+__all__ = ["InsecureTokenError", "LocomotionClient", "RemoteError"]
 
 
 def __getattr__(name):

@@ -5,7 +5,12 @@
 
 Calls are retried on UNAVAILABLE (server starting, restarting or draining) and on a busy server's
 RESOURCE_EXHAUSTED that carries a retry hint; a request naming an uploaded terrain the server has
-evicted (NOT_FOUND) uploads it again and retries. Other failures raise `RemoteError`.
+evicted (NOT_FOUND) uploads it again and retries once more (that retry is not counted against
+`retries`). Other failures raise `RemoteError`.
+
+A bearer token is never sent in clear to another machine: without TLS, a token and a non-loopback target
+raise `InsecureTokenError` (a ValueError) unless `allow_insecure_token=True`; in clear to this machine it
+warns (`InsecureTokenWarning`). See `transport`.
 """
 
 from __future__ import annotations
@@ -20,6 +25,9 @@ import grpc
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
 from .contract import FRAME_FIELDS, RETRY_AFTER_KEY
+from .transport import InsecureTokenError, InsecureTokenWarning, check_token_transport
+
+__all__ = ["InsecureTokenError", "InsecureTokenWarning", "LocomotionClient", "RemoteError", "StreamAssembler"]
 
 CHUNK_BYTES = 1 << 20
 MAX_MESSAGE_BYTES = 256 * 1024 * 1024
@@ -49,7 +57,7 @@ def _bad_request_field(err: grpc.RpcError) -> str:
     """The first field violation of a rich status (`google.rpc.Status` with a `BadRequest` detail)."""
     try:
         trailing = err.trailing_metadata() or ()
-    except Exception:  # an error raised before any call
+    except Exception:  # noqa: BLE001 -- an error raised before any call
         return ""
     raw = next((v for k, v in trailing if k == STATUS_DETAILS_KEY), None)
     if raw is None:
@@ -67,7 +75,7 @@ def _bad_request_field(err: grpc.RpcError) -> str:
 def _retry_after_ms(err: grpc.RpcError) -> int | None:
     try:
         trailing = err.trailing_metadata() or ()
-    except Exception:  # an error raised before any call, e.g. a channel that could not be made
+    except Exception:  # noqa: BLE001 -- an error raised before any call, e.g. a channel that could not be made
         return None
     for key, value in trailing:
         if key == RETRY_AFTER_KEY:
@@ -119,7 +127,8 @@ class LocomotionClient:
     tls: None/False for plaintext, True for TLS with the system's roots, or a CA certificate (a PEM path
     or PEM bytes) to trust, e.g. the server's self-signed certificate. server_name overrides the name
     checked in the server certificate. timeout: default deadline of each call in seconds (None: none).
-    retries: attempts after the first on UNAVAILABLE / busy.
+    retries: attempts after the first on UNAVAILABLE / busy. allow_insecure_token: send the token over
+    plaintext to a host other than this machine (refused by default: InsecureTokenError).
     """
 
     def __init__(
@@ -132,14 +141,16 @@ class LocomotionClient:
         timeout: float | None = None,
         retries: int = 4,
         backoff_s: float = 0.25,
+        allow_insecure_token: bool = False,
     ):
         self.target = target
         self.timeout = timeout
         self.retries = retries
         self.backoff_s = backoff_s
         token = token if token is not None else os.environ.get("PFNN_TOKEN")
+        check_token_transport(target, token, tls, allow_insecure_token)
         self._metadata = (("authorization", f"Bearer {token}"),) if token else ()
-        options = [
+        options: list[tuple[str, int | str]] = [
             ("grpc.max_receive_message_length", MAX_MESSAGE_BYTES),
             ("grpc.max_send_message_length", MAX_MESSAGE_BYTES),
         ]
@@ -171,23 +182,41 @@ class LocomotionClient:
         return self.timeout if timeout is None else timeout
 
     def _call(self, attempt: Callable, request: pb.AnimateRequest | None = None):
-        """Run `attempt()` with the retry policy; RemoteError when it fails for good."""
+        """Run `attempt()` with the retry policy; RemoteError when it fails for good.
+
+        UNAVAILABLE and a busy server's hinted RESOURCE_EXHAUSTED are retried `retries` times with backoff.
+        NOT_FOUND for a terrain this client uploaded (the server evicted it, or restarted) uploads it again
+        and retries once, whatever attempt it came on; a second NOT_FOUND is final."""
         reuploaded = False
-        for n in range(self.retries + 1):
+        n = 0  # retries used
+        while True:
             try:
                 return attempt()
             except grpc.RpcError as err:
                 code, hint = err.code(), _retry_after_ms(err)
                 terrain_id = _terrain_id_of(request) if request is not None else None
-                if code == grpc.StatusCode.NOT_FOUND and terrain_id in self._uploaded and not reuploaded:
+                if code == grpc.StatusCode.NOT_FOUND and terrain_id is not None:
+                    if reuploaded or terrain_id not in self._uploaded:
+                        raise self._not_found(err, terrain_id, reuploaded) from None
                     self.put_terrain(self._uploaded[terrain_id])
                     reuploaded = True
                     continue
                 busy = code == grpc.StatusCode.RESOURCE_EXHAUSTED and hint is not None
-                if n == self.retries or not (code == grpc.StatusCode.UNAVAILABLE or busy):
+                if n >= self.retries or not (code == grpc.StatusCode.UNAVAILABLE or busy):
                     raise RemoteError.of(err) from None
-                time.sleep(min(hint / 1000, 10.0) if busy else self.backoff_s * 2**n)
-        raise AssertionError("unreachable")
+                time.sleep(min(hint / 1000, 10.0) if busy and hint is not None else self.backoff_s * 2**n)
+                n += 1
+
+    def _not_found(self, err: grpc.RpcError, terrain_id: str, reuploaded: bool) -> RemoteError:
+        """The final NOT_FOUND of a request naming `terrain_id`, saying why it is final."""
+        remote = RemoteError.of(err)
+        if reuploaded:
+            why = "it was uploaded again and the server still does not have it (is its terrain cache too small?)"
+        else:
+            why = "this client did not upload it, so it cannot upload it again: send the terrain itself"
+        remote.details = f"{remote.details} -- terrain {terrain_id[:16]}: {why}"
+        remote.args = (f"{remote.code}: {remote.details}",)
+        return remote
 
     # --- RPCs ---------------------------------------------------------------------------------------------
     def health(self, service: str = "", timeout: float = 5.0) -> str:
