@@ -2,9 +2,10 @@
 
 The zip holds the add-on modules, `blender_manifest.toml` and the light half of the project package
 (`pfnn_locomotion/__init__.py`, `proto/`, `client/`, `data/skeleton.json`) under the add-on, so the
-extension needs no numpy and no checkout. grpcio and protobuf come as wheels listed in the manifest
-(Blender installs them on enable); `--no-wheels` leaves them out (for a Blender whose Python already
-has them, and for tests), `--platform` picks the wheels' platform (default: this machine's).
+extension needs no numpy and no checkout. grpcio, protobuf and googleapis-common-protos (google.rpc, the
+rich error details) come as wheels listed in the manifest (Blender installs them on enable); `--no-wheels`
+leaves them out (for a Blender whose Python already has them, and for tests), `--platform` picks the
+wheels' platform (default: this machine's).
 """
 
 from __future__ import annotations
@@ -34,7 +35,8 @@ ADDON_FILES = (
     "workflow.py",
 )
 VENDORED = ("__init__.py", "proto/*.py", "client/*.py", "data/skeleton.json")
-WHEEL_REQUIREMENTS = ("grpcio>=1.66", "protobuf>=7.35")
+# googleapis-common-protos: the `google.rpc` messages of the server's rich errors (the field at fault)
+WHEEL_REQUIREMENTS = ("grpcio>=1.66", "protobuf>=7.35", "googleapis-common-protos>=1.63")
 # pip platform tags -> Blender manifest platforms
 PLATFORMS = {
     "manylinux2014_x86_64": "linux-x64",
@@ -64,7 +66,7 @@ def host_platform() -> str:
 
 
 def download_wheels(platform_tag: str, dest: Path) -> list[Path]:
-    """grpcio and protobuf wheels for Blender's Python (3.11) on `platform_tag`."""
+    """The WHEEL_REQUIREMENTS wheels for Blender's Python (3.11) on `platform_tag`."""
     subprocess.run(
         [
             sys.executable,
@@ -121,7 +123,9 @@ def build(out_dir: Path, wheels: bool = True, platform_tag: str | None = None) -
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=ROOT / "dist", help="output folder (default: dist/)")
-    ap.add_argument("--no-wheels", action="store_true", help="do not bundle grpcio/protobuf wheels")
+    ap.add_argument(
+        "--no-wheels", action="store_true", help="do not bundle the grpcio/protobuf/googleapis-common-protos wheels"
+    )
     ap.add_argument("--platform", choices=sorted(PLATFORMS), help="wheel platform (default: this machine's)")
     args = ap.parse_args(argv)
     print(build(args.out, wheels=not args.no_wheels, platform_tag=args.platform))

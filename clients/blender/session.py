@@ -20,17 +20,32 @@ def explain(err: BaseException, target: str) -> str:
 
 class Connection:
     """One server: a `LocomotionClient` plus what is worth asking only once (skeleton, server info,
-    terrain ids by content hash)."""
+    terrain ids by content hash). The client is made on first use, so that a refusal to send the token
+    in clear (`InsecureTokenError`) is raised by the call that needed it and reported, not by the panel."""
 
-    def __init__(self, target: str, token: str | None = None, tls=None, retries: int = 2):
+    def __init__(
+        self, target: str, token: str | None = None, tls=None, retries: int = 2, allow_insecure_token: bool = False
+    ):
         self.target = target
-        self.client = remote.LocomotionClient(
-            target, token=token or None, tls=tls or None, retries=retries, backoff_s=0.2
+        self._client_args = dict(
+            token=token or None,
+            tls=tls or None,
+            retries=retries,
+            backoff_s=0.2,
+            allow_insecure_token=allow_insecure_token,
         )
+        self._client: remote.LocomotionClient | None = None
         self._skeleton = None
         self._info = None
         self._terrain_ids: dict[str, str] = {}
         self.uploads = 0
+
+    @property
+    def client(self):
+        """The LocomotionClient; InsecureTokenError when the settings would send the token in clear."""
+        if self._client is None:
+            self._client = remote.LocomotionClient(self.target, **self._client_args)
+        return self._client
 
     def skeleton(self, timeout: float = 10.0) -> SkeletonDef:
         if self._skeleton is None:
@@ -56,17 +71,18 @@ class Connection:
         return pb2.Terrain(terrain_id=self._terrain_ids[key])
 
     def close(self):
-        self.client.close()
+        if self._client is not None:
+            self._client.close()
 
 
 _connections: dict[tuple, Connection] = {}
 
 
-def connection(target: str, token: str | None = None, tls=None) -> Connection:
+def connection(target: str, token: str | None = None, tls=None, allow_insecure_token: bool = False) -> Connection:
     """The cached connection for these settings (a new one when any of them changed)."""
-    key = (target, token or None, tls or None)
+    key = (target, token or None, tls or None, bool(allow_insecure_token))
     if key not in _connections:
-        _connections[key] = Connection(target, token, tls)
+        _connections[key] = Connection(target, token, tls, allow_insecure_token=bool(allow_insecure_token))
     return _connections[key]
 
 
@@ -92,7 +108,7 @@ class AnimateJob:
         self.error: BaseException | None = None
         self._cancel = threading.Event()
         self._done = threading.Event()
-        self._thread = None
+        self._thread: threading.Thread | None = None
 
     @property
     def done(self) -> bool:

@@ -52,6 +52,12 @@ class PFNN_Preferences(bpy.types.AddonPreferences):
         default="",
         description="PEM certificate to trust (empty: the system's roots)",
     )
+    allow_insecure_token: BoolProperty(
+        name="Allow token without TLS",
+        default=False,
+        description="Send the token in clear to a server on another machine (anyone on the network can read "
+        "it). Off: a token goes without TLS only to this machine",
+    )
     mesh_dir: StringProperty(
         name="Demo character folder",
         subtype="DIR_PATH",
@@ -69,6 +75,10 @@ class PFNN_Preferences(bpy.types.AddonPreferences):
         sub = row.row()
         sub.enabled = self.use_tls
         sub.prop(self, "tls_ca", text="")
+        col.prop(self, "allow_insecure_token")
+        if (self.token or os.environ.get("PFNN_TOKEN")) and not self.use_tls:
+            reach = "to any server (allowed above)" if self.allow_insecure_token else "only to this machine"
+            col.label(text=f"No TLS: the token is sent in clear, {reach}", icon="ERROR")
         col.prop(self, "mesh_dir")
 
 
@@ -84,7 +94,7 @@ def current_connection(context) -> session.Connection:
     if prefs is None:
         return session.connection(os.environ.get("PFNN_SERVER", DEFAULT_SERVER))
     tls = (bpy.path.abspath(prefs.tls_ca) or True) if prefs.use_tls else None
-    return session.connection(prefs.server.strip(), prefs.token or None, tls)
+    return session.connection(prefs.server.strip(), prefs.token or None, tls, prefs.allow_insecure_token)
 
 
 def mesh_dir(context):

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Creates (idempotently) the Python 3.11 environment in which the Blender tests and benchmark run:
-# `bpy` from PyPI (which pins numpy<2, hence its own venv), grpcio, protobuf and pytest. The project's
+# `bpy` from PyPI (which pins numpy<2, hence its own venv), grpcio, protobuf, googleapis-common-protos
+# (google.rpc: the rich error details) and pytest. The project's
 # light client modules are put on the path with a .pth file pointing at service/ (no engine deps).
 #   usage: bash clients/blender/setup_test_env.sh [VENV_DIR]   (default: .venv-blender in the repo root)
 set -euo pipefail
@@ -13,9 +14,9 @@ if [ ! -x "$VENV/bin/python" ]; then
 fi
 want_bpy="5.0.1"
 if ! "$VENV/bin/python" -c "import importlib.metadata as m, sys; sys.exit(m.version('bpy') != '$want_bpy')" 2>/dev/null \
-   || ! "$VENV/bin/python" -c "import grpc, google.protobuf, pytest" 2>/dev/null; then
+   || ! "$VENV/bin/python" -c "import grpc, google.protobuf, google.rpc.error_details_pb2, pytest" 2>/dev/null; then
   "$VENV/bin/pip" install --quiet --disable-pip-version-check \
-    "bpy==$want_bpy" "grpcio>=1.66" "grpcio-health-checking>=1.66" "protobuf>=7.35" "pytest>=8"
+    "bpy==$want_bpy" "grpcio>=1.66" "grpcio-health-checking>=1.66" "protobuf>=7.35" "googleapis-common-protos>=1.63" "pytest>=8"
 fi
 SITE="$("$VENV/bin/python" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')"
 echo "$ROOT/service" > "$SITE/pfnn_locomotion_service.pth"

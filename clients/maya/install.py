@@ -5,7 +5,8 @@ Two ways to run it:
   * from a shell: `mayapy clients/maya/install.py` or
     `python clients/maya/install.py --mayapy /usr/autodesk/maya2024/bin/mayapy --scripts-dir ~/maya/scripts`.
 
-It (1) pip-installs grpcio, grpcio-health-checking and protobuf into Maya's Python (`mayapy -m pip install`),
+It (1) pip-installs grpcio, grpcio-health-checking, protobuf and googleapis-common-protos (the rich error
+details) into Maya's Python (`mayapy -m pip install`),
 (2) copies (or with --link, symlinks) `pfnn_maya` and the light part of `pfnn_locomotion` (proto stubs,
 client, bundled skeleton; no engine, no numpy) into the user's scripts directory, and (3) adds two lines to
 `userSetup.py` there so the PFNN menu appears at every start.
@@ -23,7 +24,13 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 REPO = HERE.parent.parent
 PACKAGE = REPO / "service" / "pfnn_locomotion"
-REQUIREMENTS = ["grpcio>=1.86", "grpcio-health-checking>=1.66", "protobuf>=7.35"]
+# googleapis-common-protos: the `google.rpc` messages of the server's rich errors (the field at fault)
+REQUIREMENTS = [
+    "grpcio>=1.86",
+    "grpcio-health-checking>=1.66",
+    "protobuf>=7.35",
+    "googleapis-common-protos>=1.63",
+]
 # What of pfnn_locomotion the client needs (import-light by design): relative paths.
 VENDORED = ["__init__.py", "proto", "client", "data/skeleton.json"]
 USER_SETUP_MARK = "# pfnn-locomotion menu"

@@ -90,10 +90,10 @@ def scene(addon):
 @pytest.fixture
 def prefs(addon):
     p = bpy.context.preferences.addons[ADDON].preferences
-    saved = (p.server, p.token, p.mesh_dir)
+    saved = (p.server, p.token, p.mesh_dir, p.use_tls, p.allow_insecure_token)
     p.mesh_dir = str(WEIGHTS / "network") if (WEIGHTS / "network").is_dir() else ""
     yield p
-    p.server, p.token, p.mesh_dir = saved
+    p.server, p.token, p.mesh_dir, p.use_tls, p.allow_insecure_token = saved
 
 
 @pytest.fixture(scope="session")

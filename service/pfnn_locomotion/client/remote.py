@@ -62,9 +62,14 @@ def _bad_request_field(err: grpc.RpcError) -> str:
     raw = next((v for k, v in trailing if k == STATUS_DETAILS_KEY), None)
     if raw is None:
         return ""
-    from google.rpc import error_details_pb2, status_pb2
-
-    status = status_pb2.Status.FromString(raw)
+    try:
+        from google.rpc import error_details_pb2, status_pb2
+    except ImportError:  # a DCC without googleapis-common-protos: the message still says it, as text
+        return ""
+    try:
+        status = status_pb2.Status.FromString(raw)
+    except Exception:  # noqa: BLE001 -- malformed details: no field rather than a crash in error handling
+        return ""
     for detail in status.details:
         bad = error_details_pb2.BadRequest()
         if detail.Unpack(bad) and bad.field_violations:
