@@ -292,8 +292,8 @@ def test_server_rejection_is_explained_and_changes_nothing(scene, running_server
     with ServerProcess("--max-frames", "120") as small:
         settings.server = small.target
         before, n = _state(), len(scene.calls)
-        # the field from the status details once the server sends it, else in the message
-        rejected = r"server rejected (path curve|the scene: characters\[0\]\.path_xz_cm): needs about .* frames"
+        # the field from the status details (google.rpc BadRequest), not from the message
+        rejected = r"server rejected path curve: needs about .* frames"
         with pytest.raises(UserError, match=rejected):
             workflow.generate(settings)
         _assert_untouched(scene, before, n)

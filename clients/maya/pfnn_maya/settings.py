@@ -23,6 +23,9 @@ DEFAULT_SERVER = "127.0.0.1:50051"
 class Settings:
     server: str = DEFAULT_SERVER
     token: str = ""
+    use_tls: bool = False
+    tls_ca: str = ""  # PEM certificate to trust with TLS (empty: the system's roots)
+    allow_insecure_token: bool = False  # send the token without TLS to another machine (off: loopback only)
     character_root: str = ""
     path_curve: str = ""
     terrain_mesh: str = ""  # empty: flat ground at height 0
@@ -80,6 +83,8 @@ def validate(settings: Settings) -> None:
     """Field checks that need no scene or server; UserError naming the field."""
     if ":" not in settings.server:
         raise UserError(f"Server '{settings.server}' needs a port: write host:port, e.g. {DEFAULT_SERVER}")
+    if settings.tls_ca and not settings.use_tls:
+        raise UserError(f"CA certificate '{settings.tls_ca}' is set but TLS is off: tick TLS, or clear the field")
     if settings.mode not in contract.MODES:
         raise UserError(f"Mode '{settings.mode}' is not one of {', '.join(contract.MODES)}")
     if settings.fps and settings.fps not in contract.OUTPUT_FPS:

@@ -17,6 +17,9 @@ MENU = "pfnnLocomotionMenu"
 C = {  # control names
     "server": "pfnnServer",
     "token": "pfnnToken",
+    "tls": "pfnnUseTls",
+    "tls_ca": "pfnnTlsCa",
+    "insecure": "pfnnAllowInsecureToken",
     "root": "pfnnRoot",
     "curve": "pfnnCurve",
     "terrain": "pfnnTerrain",
@@ -64,6 +67,9 @@ def read_settings() -> Settings:
     return Settings(
         server=cmds.textFieldGrp(C["server"], query=True, text=True),
         token=cmds.textFieldGrp(C["token"], query=True, text=True),
+        use_tls=bool(cmds.checkBoxGrp(C["tls"], query=True, value1=True)),
+        tls_ca=cmds.textFieldGrp(C["tls_ca"], query=True, text=True),
+        allow_insecure_token=bool(cmds.checkBoxGrp(C["insecure"], query=True, value1=True)),
         character_root=cmds.textFieldButtonGrp(C["root"], query=True, text=True),
         path_curve=cmds.textFieldButtonGrp(C["curve"], query=True, text=True),
         terrain_mesh=cmds.textFieldButtonGrp(C["terrain"], query=True, text=True),
@@ -148,6 +154,14 @@ def show(settings: Settings | None = None) -> str:
     cmds.columnLayout(adjustableColumn=True)
     cmds.textFieldGrp(C["server"], label="Server address", text=s.server)
     cmds.textFieldGrp(C["token"], label="Token", text=s.token)
+    cmds.checkBoxGrp(C["tls"], label="TLS", value1=s.use_tls)
+    cmds.textFieldGrp(C["tls_ca"], label="CA certificate (PEM)", text=s.tls_ca)
+    cmds.checkBoxGrp(
+        C["insecure"],
+        label="Allow token without TLS",
+        value1=s.allow_insecure_token,
+        annotation="Send the token in clear to a server on another machine; off: without TLS only to this one",
+    )
     cmds.setParent("..")
     cmds.setParent("..")
     cmds.frameLayout(label="Scene", collapsable=False, marginWidth=6)

@@ -12,6 +12,7 @@ import dataclasses
 from pfnn_locomotion.client import LocomotionClient, RemoteError, request_build, retarget
 from pfnn_locomotion.client.errors import explain_error
 from pfnn_locomotion.client.skeleton import SkeletonDef
+from pfnn_locomotion.client.transport import InsecureTokenError
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 
 from . import character as character_build
@@ -41,7 +42,7 @@ class Outcome:
     solved: object = None  # retarget.RetargetFrames: the rig's solved joint heads per frame
 
 
-SETTINGS_HINT = "the Server and Token fields of the PFNN window"
+SETTINGS_HINT = "the Server section (address, token, TLS) of the PFNN window"
 
 
 def explain(err: RemoteError, target: str) -> str:
@@ -51,7 +52,19 @@ def explain(err: RemoteError, target: str) -> str:
 
 
 def _client(settings: Settings) -> LocomotionClient:
-    return LocomotionClient(settings.server.strip(), token=settings.token.strip() or None, retries=2)
+    """The client for the window's server settings; UserError (nothing sent) when they would send the token
+    in clear to another machine."""
+    tls = (settings.tls_ca.strip() or True) if settings.use_tls else None
+    try:
+        return LocomotionClient(
+            settings.server.strip(),
+            token=settings.token.strip() or None,
+            tls=tls,
+            retries=2,
+            allow_insecure_token=settings.allow_insecure_token,
+        )
+    except InsecureTokenError as err:
+        raise UserError(explain_error(err, settings.server.strip(), SETTINGS_HINT)) from None
 
 
 def create_skeleton(settings: Settings, name_prefix: str = "") -> str:
@@ -61,7 +74,7 @@ def create_skeleton(settings: Settings, name_prefix: str = "") -> str:
     try:
         with _client(settings) as client:
             sk = SkeletonDef.from_message(client.skeleton(timeout=CALL_TIMEOUT_S))
-    except RemoteError:
+    except (RemoteError, UserError):  # no server (or one the token may not go to): the same bundled skeleton
         sk = SkeletonDef.bundled()
     root = character_build.create_skeleton(sk, units, name_prefix)
     settings.character_root = root
@@ -169,7 +182,7 @@ def build_request(settings: Settings, sk, info, units):
     character = read_character(settings, sk, units)
     max_points = info.limits.max_path_points or 4096
     points, _ = scene_read.sample_curve(settings.path_curve, PATH_SPACING_CM, max_points)
-    path_xz = []
+    path_xz: list[float] = []
     for p in points:
         x, _, z = units.space.point_to_service(p)
         path_xz.extend((x, z))
