@@ -73,9 +73,9 @@ def evaluate_reference(
     xn = (x - w.Xmean) / w.Xstd
     for r, layers in enumerate(per_row):
         h = xn[r]
-        for k, (W, b) in enumerate(layers):
+        for li, (W, b) in enumerate(layers):
             h = W @ h + b
-            if k < 2:
+            if li < 2:
                 h = _elu(h)
         out[r] = h * w.Ystd + w.Ymean
     return out
@@ -111,20 +111,22 @@ class Network:
         import onnxruntime as ort
 
         self.weights = weights_mod.load(weights)
-        self.model_dir = onnx_export.ensure_exported(self.weights, progress)
+        unknown = [m for m in modes if m not in MODES]
+        if unknown:
+            raise ValueError(f"mode: unknown {unknown[0]!r}; use one of {MODES}")
+        # each model read once and checked against the sha256 recorded at export, then loaded from those bytes
+        models = onnx_export.verified_models(self.weights, tuple(modes), progress)
+        self.model_dir = onnx_export.onnx_cache_dir(self.weights)
         _set_global_pool(threads or default_threads())
         so = ort.SessionOptions()
         so.use_per_session_threads = False
         so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
         so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
         so.log_severity_level = 3
-        paths = onnx_export.model_paths(self.model_dir)
         self.sessions: dict[str, list] = {}
         for mode in modes:
-            if mode not in MODES:
-                raise ValueError(f"mode: unknown {mode!r}; use one of {MODES}")
             self.sessions[mode] = [
-                ort.InferenceSession(str(p), so, providers=["CPUExecutionProvider"]) for p in paths[mode]
+                ort.InferenceSession(data, so, providers=["CPUExecutionProvider"]) for data in models[mode]
             ]
         self._local = threading.local()
 

@@ -9,10 +9,16 @@ Three model families, all with a dynamic batch axis `B`:
 * cubic: one model holding the 4 Catmull-Rom control points side by side, inputs `x[B,342]` and
   `coef[B,4]` (spline coefficients of each row's phase); each layer is one `[in, 4*out]` product, then a
   per-row weighted sum over the 4 blocks: the exact spline at any mix of phases in one call (1 file).
+
+`export.json` records the sha256 of every model written; `verified_models` reads each cached model once,
+checks it against that record and re-exports a missing, modified or unrecorded one (a cache is
+user-writable: a model swapped there would otherwise run as the network), then fails with
+`OnnxCacheError` if the fresh export does not verify either.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from pathlib import Path
@@ -27,6 +33,12 @@ from . import weights as weights_mod
 OPSET = 17
 FORMAT_VERSION = 1
 LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
+MODES = ("constant", "linear", "cubic")
+EXPORT_JSON = "export.json"
+
+
+class OnnxCacheError(RuntimeError):
+    """A cached model does not match the hash recorded when it was exported, even after exporting again."""
 
 
 def fold_normalisation(layers: list, Xmean: np.ndarray, Xstd: np.ndarray, Ymean: np.ndarray, Ystd: np.ndarray) -> list:
@@ -118,14 +130,33 @@ def model_paths(out_dir: Path) -> dict[str, list[Path]]:
     }
 
 
-def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict[str, list[Path]]:
-    """Write every model into `out_dir` (atomically, file by file) plus an `export.json` description."""
+def _sha256(data: bytes) -> str:
+    return hashlib.sha256(data).hexdigest()
+
+
+def read_export(out_dir: Path) -> dict:
+    """`export.json` of `out_dir` ({} when absent or unreadable)."""
+    try:
+        record = json.loads((out_dir / EXPORT_JSON).read_text())
+    except (OSError, ValueError):
+        return {}
+    return record if isinstance(record, dict) else {}
+
+
+def export_all(
+    w: weights_mod.PFNNWeights, out_dir: Path, progress=None, modes: tuple[str, ...] = MODES
+) -> dict[str, list[Path]]:
+    """Write the models of `modes` (default: all) into `out_dir` (atomically, file by file) plus an
+    `export.json` description with the sha256 of each model (kept for the models of other modes)."""
+    unknown = [m for m in modes if m not in MODES]
+    if unknown:
+        raise ValueError(f"modes: unknown {unknown}; use some of {MODES}")
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = model_paths(out_dir)
     X = f"x[B,{layout.X_DIM}]"
     norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
     bins = fold_normalisation([(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()], *norm)
-    jobs = []
+    jobs: list = []
     for i, p in enumerate(paths["constant"]):
         jobs.append((p, lambda i=i: constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")))
     for j, p in enumerate(paths["linear"]):
@@ -141,13 +172,20 @@ def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict
     cp = weights_mod.recover_control_points(w)
     cubic_layers = fold_normalisation(cp.layers, *norm)
     jobs.append((paths["cubic"][0], lambda: mixed_model(cubic_layers, 4, "coef", "pfnn_cubic")))
+    wanted = {p for m in modes for p in paths[m]}
+    jobs = [(p, make) for p, make in jobs if p in wanted]
+    previous = read_export(out_dir)
+    hashes = dict(previous.get("sha256") or {}) if previous.get("weights_sha256") == w.sha256 else {}
     for n, (p, make) in enumerate(jobs):
+        data = make().SerializeToString()
         tmp = p.with_suffix(".tmp")
-        onnx.save_model(make(), str(tmp))
+        tmp.write_bytes(data)
         os.replace(tmp, p)
+        hashes[p.name] = _sha256(data)
         if progress:
             progress(n + 1, len(jobs), p.name)
-    (out_dir / "export.json").write_text(
+    tmp_json = out_dir / (EXPORT_JSON + ".tmp")
+    tmp_json.write_text(
         json.dumps(
             {
                 "format_version": FORMAT_VERSION,
@@ -156,18 +194,57 @@ def export_all(w: weights_mod.PFNNWeights, out_dir: Path, progress=None) -> dict
                 "control_point_reconstruction_error": cp.max_abs_error,
                 "linear_bins": LINEAR_BINS,
                 "inputs": {"constant": [X], "linear": [X, "mix2[B,2]"], "cubic": [X, "coef[B,4]"]},
+                "sha256": dict(sorted(hashes.items())),
             },
             indent=1,
         )
     )
+    os.replace(tmp_json, out_dir / EXPORT_JSON)
     return paths
 
 
-def ensure_exported(w: weights_mod.PFNNWeights, progress=None) -> Path:
-    """Export into the cache keyed by the weights' hash on first use; return the directory."""
+def _read_verified(out_dir: Path, modes: tuple[str, ...]) -> tuple[dict[str, list[bytes]], list[str]]:
+    """The bytes of each model of `modes`, and the names that are missing or do not match `export.json`."""
+    recorded = read_export(out_dir).get("sha256") or {}
+    models: dict[str, list[bytes]] = {}
+    bad = []
+    for mode in modes:
+        models[mode] = []
+        for p in model_paths(out_dir)[mode]:
+            try:
+                data = p.read_bytes()
+            except OSError:
+                data = b""
+            if not data or recorded.get(p.name) != _sha256(data):
+                bad.append(p.name)
+            models[mode].append(data)
+    return models, bad
+
+
+def verified_models(w: weights_mod.PFNNWeights, modes=MODES, progress=None) -> dict[str, list[bytes]]:
+    """The serialized models of `modes` from the cache keyed by the weights' hash, each checked against the
+    sha256 recorded at export. Exports on first use; re-exports the modes of a missing, modified or
+    unrecorded model; OnnxCacheError if they still do not match."""
+    modes = tuple(modes)
     out_dir = onnx_cache_dir(w)
-    if not (out_dir / "export.json").is_file() or not all(
-        p.is_file() for ps in model_paths(out_dir).values() for p in ps
-    ):
-        export_all(w, out_dir, progress)
-    return out_dir
+    record = read_export(out_dir)
+    if record and record.get("weights_sha256") not in (None, w.sha256):
+        raise OnnxCacheError(f"{out_dir / EXPORT_JSON} is for weights {record['weights_sha256'][:16]}, not these")
+    models, bad = _read_verified(out_dir, modes)
+    if bad:
+        stale = tuple(m for m in modes if any(p.name in bad for p in model_paths(out_dir)[m]))
+        export_all(w, out_dir, progress, stale)
+        models, bad = _read_verified(out_dir, modes)
+        if bad:
+            raise OnnxCacheError(
+                f"{out_dir}: {', '.join(bad[:3])} do not match the sha256 recorded in {EXPORT_JSON} right after "
+                f"exporting them; is something else writing there? Delete the folder (or set PFNN_CACHE) and retry"
+            )
+    return models
+
+
+def ensure_exported(w: weights_mod.PFNNWeights, progress=None, modes=MODES) -> Path:
+    """Export (or repair) the cached models of `modes`, verified against their recorded hashes; return the
+    directory."""
+    verified_models(w, modes, progress)
+    return onnx_cache_dir(w)
