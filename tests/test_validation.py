@@ -200,8 +200,13 @@ def test_a_terrain_id_is_looked_up_with_the_resolver():
     request = valid_request()
     request.terrain.CopyFrom(pb.Terrain(terrain_id="abc"))
     ground = FlatTerrain(12.0)
-    asked = []
-    spec = decode_request(request, Limits(), terrain_resolver=lambda i: asked.append(i) or ground)
+    asked: list[str] = []
+
+    def resolve(terrain_id: str):
+        asked.append(terrain_id)
+        return ground
+
+    spec = decode_request(request, Limits(), terrain_resolver=resolve)
     assert spec.terrain is ground and asked == ["abc"]
 
 
