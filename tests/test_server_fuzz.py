@@ -1,5 +1,9 @@
 """Property tests: random, malformed and extreme requests sent to a real server. Every call gets a status
-(never INTERNAL for a well-formed message, never a traceback), and the server stays up and SERVING."""
+(never INTERNAL for a well-formed message, never a traceback), and the server stays up and SERVING.
+
+The near-valid requests know what they broke: each is a valid request with at most one field corrupted
+(`corrupted_request` draws the field and an invalid value for it), and the rejection must name exactly that
+field in its rich status (`google.rpc.BadRequest`, read back with `RemoteError.of(err).field`)."""
 
 from __future__ import annotations
 
@@ -10,6 +14,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from pfnn_locomotion.client import RemoteError
+from pfnn_locomotion.client.contract import GAIT_BY_VALUE, MODE_BY_VALUE, OUTPUT_FPS
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.proto import locomotion_pb2_grpc as pb_grpc
 
@@ -90,9 +96,8 @@ wild_request = st.builds(
 )
 
 
-@st.composite
-def near_valid_character(draw, index: int):
-    """A valid character (a short walk, jog or crouch) with at most one part swapped for a wild one."""
+def valid_character(draw, index: int) -> pb.CharacterRequest:
+    """A valid character: a short straight walk, then walk, jog or crouch."""
     x, z = draw(st.floats(-100, 100)), draw(st.floats(-100, 100))
     angle, length = draw(st.floats(0, 2 * math.pi)), draw(st.floats(20, 120))
     path = [x, z, x + length * math.sin(angle), z + length * math.cos(angle)]
@@ -102,41 +107,98 @@ def near_valid_character(draw, index: int):
         pb.GaitSegment(gait=pb.GAIT_WALK, start_cm=0.0, end_cm=split),
         pb.GaitSegment(gait=gait, start_cm=split, end_cm=length, speed_scale=draw(st.floats(0.6, 1.4))),
     ]
-    ch = pb.CharacterRequest(
+    return pb.CharacterRequest(
         id=f"c{index}",
         path_xz_cm=path,
-        segments=draw(st.sampled_from([[], segments])),
+        segments=segments,
         options=pb.CharacterOptions(
             mode=draw(st.integers(1, 3)), settle_seconds=0.1, output_fps=draw(st.sampled_from([0, 24, 30]))
         ),
     )
-    wild = draw(st.sampled_from(["none", "none", "path", "segments", "options", "pose", "scale", "id"]))
-    if wild == "path":
-        ch.path_xz_cm[draw(st.integers(0, 3))] = draw(st.sampled_from(EXTREME))
-    elif wild == "segments":
-        ch.segments.append(draw(segment))
-    elif wild == "options":
-        ch.options.CopyFrom(draw(options))
-    elif wild == "pose":
-        ch.joint_positions_cm.extend(draw(pose))
-    elif wild == "scale":
-        ch.scale = draw(small)
-    elif wild == "id" and index:
-        ch.id = "c0"
-    return ch
+
+
+def _outside(low: float, high: float):
+    """Values clearly outside [low, high] (a margin, so that the wire's float32 cannot round them in), NaN."""
+    margin_low, margin_high = 0.01 * max(1.0, abs(low)), 0.01 * max(1.0, abs(high))
+    return st.one_of(st.floats(-1e6, low - margin_low), st.floats(high + margin_high, 1e6), st.just(math.nan))
+
+
+# field (under characters[i]) -> how to corrupt it: fn(draw, character) sets an invalid value
+def _path_value(draw, ch):
+    ch.path_xz_cm[draw(st.integers(0, 3))] = draw(st.sampled_from([math.nan, math.inf, -math.inf, 1e30, -3.4e38]))
+
+
+def _seg1_start_overlaps(draw, ch):
+    split = ch.segments[0].end_cm
+    ch.segments[1].start_cm = draw(st.floats(0.0, split - 1.5))  # inside the path, before segment 0 ends
+
+
+def _seg1_past_the_path(draw, ch):
+    ch.segments[1].end_cm = ch.segments[1].end_cm + draw(st.floats(2.0, 1000.0))
+
+
+CHARACTER_CORRUPTIONS = {
+    "path_xz_cm": _path_value,
+    "options.mode": lambda d, ch: setattr(
+        ch.options, "mode", d(st.integers(-50, 50).filter(lambda v: v not in MODE_BY_VALUE))
+    ),
+    "options.output_fps": lambda d, ch: setattr(
+        ch.options, "output_fps", d(st.integers(-5, 1000).filter(lambda v: v != 0 and v not in OUTPUT_FPS))
+    ),
+    "options.corner_radius_cm": lambda d, ch: setattr(ch.options, "corner_radius_cm", d(_outside(0, 500))),
+    "options.settle_seconds": lambda d, ch: setattr(ch.options, "settle_seconds", d(_outside(0, 30))),
+    "scale": lambda d, ch: setattr(ch, "scale", d(_outside(0.2, 5.0).filter(lambda v: not abs(v) < 1e-3))),
+    "segments[1].gait": lambda d, ch: setattr(
+        ch.segments[1], "gait", d(st.integers(-20, 20).filter(lambda v: v not in GAIT_BY_VALUE))
+    ),
+    "segments[1].speed_scale": lambda d, ch: setattr(
+        ch.segments[1], "speed_scale", d(_outside(0.5, 1.5).filter(lambda v: not abs(v) < 1e-3))
+    ),
+    "segments[1].stand_seconds": lambda d, ch: setattr(ch.segments[1], "stand_seconds", d(st.floats(0.1, 600))),
+    "segments[1].arrival_frame": lambda d, ch: setattr(ch.segments[1], "arrival_frame", d(st.integers(-1000, -1))),
+    "segments[1].start_cm": _seg1_start_overlaps,
+    "segments[1]": _seg1_past_the_path,
+    "joint_positions_cm": lambda d, ch: ch.joint_positions_cm.extend(
+        d(st.lists(st.floats(-100, 100), min_size=1, max_size=200).filter(lambda v: len(v) != 93))
+    ),
+    "previous_joint_positions_cm": lambda d, ch: ch.previous_joint_positions_cm.extend(
+        d(st.lists(st.floats(-100, 100), min_size=93, max_size=93))
+    ),
+}
+TERRAIN_CORRUPTIONS = {
+    "terrain.flat.height_cm": lambda d, r: r.terrain.flat.CopyFrom(
+        pb.FlatTerrain(height_cm=d(st.sampled_from([math.nan, math.inf, -math.inf])))
+    ),
+    "terrain.heightfield.cell_size_cm": lambda d, r: r.terrain.heightfield.CopyFrom(
+        pb.Heightfield(rows=2, cols=2, heights_cm=[0.0] * 4, cell_size_cm=d(st.sampled_from([0.0, -1.0, math.nan])))
+    ),
+    "terrain.mesh.indices": lambda d, r: r.terrain.mesh.CopyFrom(
+        pb.TriangleMesh(vertices_cm=[0, 0, 0, 100, 0, 0, 0, 0, 100], indices=[0, 1, d(st.integers(3, 1000))])
+    ),
+}
 
 
 @st.composite
-def near_valid_request(draw):
+def corrupted_request(draw):
+    """(request, field): a valid request of 1-3 characters with exactly one field made invalid, and that
+    field's full name; or (a valid request, None)."""
     n = draw(st.integers(1, 3))
-    req = pb.AnimateRequest(characters=[draw(near_valid_character(i)) for i in range(n)])
-    ground = draw(st.one_of(st.none(), st.none(), terrain))
-    if ground is not None:
-        req.terrain.CopyFrom(ground)
-    return req
-
-
-request = st.one_of(wild_request, near_valid_request())
+    req = pb.AnimateRequest(characters=[valid_character(draw, i) for i in range(n)])
+    where = draw(st.sampled_from(["none", "character", "character", "character", "id", "terrain"]))
+    if where == "character":
+        i = draw(st.integers(0, n - 1))
+        name = draw(st.sampled_from(sorted(CHARACTER_CORRUPTIONS)))
+        CHARACTER_CORRUPTIONS[name](draw, req.characters[i])
+        return req, f"characters[{i}].{name}"
+    if where == "id" and n > 1:
+        i = draw(st.integers(1, n - 1))
+        req.characters[i].id = "c0"
+        return req, f"characters[{i}].id"
+    if where == "terrain":
+        name = draw(st.sampled_from(sorted(TERRAIN_CORRUPTIONS)))
+        TERRAIN_CORRUPTIONS[name](draw, req)
+        return req, name
+    return req, None
 
 
 @pytest.fixture(scope="module")
@@ -153,15 +215,38 @@ def _status(call):
         return err.code(), err.details() or ""
 
 
-@settings(max_examples=400, **SETTINGS)
-@given(req=request)
+def _rejection(call) -> tuple[grpc.StatusCode, RemoteError | None]:
+    try:
+        call()
+        return grpc.StatusCode.OK, None
+    except grpc.RpcError as err:
+        return err.code(), RemoteError.of(err)
+
+
+@settings(max_examples=300, **SETTINGS)
+@given(req=wild_request)
 def test_every_structured_request_gets_a_clear_status(channel, req):
     stub = pb_grpc.LocomotionStub(channel)
-    code, details = _status(lambda: stub.Animate(req, timeout=30))
-    assert code in ANSWERS, (code, details, req)
-    assert "Traceback" not in details
-    if code != grpc.StatusCode.OK:
-        assert details.split(":")[0].strip(), details  # names a field
+    code, err = _rejection(lambda: stub.Animate(req, timeout=30))
+    assert code in ANSWERS, (code, err, req)
+    if err is not None:
+        assert "Traceback" not in err.details
+    if code == grpc.StatusCode.INVALID_ARGUMENT:
+        assert err is not None and err.field, err  # the rich status names a field ...
+        assert err.details.startswith(err.field + ":"), err  # ... the one the message names
+
+
+@settings(max_examples=250, **SETTINGS)
+@given(case=corrupted_request())
+def test_a_rejection_names_the_field_the_request_broke(channel, case):
+    req, broken = case
+    stub = pb_grpc.LocomotionStub(channel)
+    code, err = _rejection(lambda: stub.Animate(req, timeout=30))
+    if broken is None:
+        assert code == grpc.StatusCode.OK, (err, req)
+        return
+    assert code == grpc.StatusCode.INVALID_ARGUMENT, (code, err, broken, req)
+    assert err is not None and err.field == broken, (err.field if err else None, broken, err)
 
 
 @settings(max_examples=1000, **SETTINGS)

@@ -41,7 +41,7 @@ def test_zip_holds_the_addon_and_the_light_package_and_no_pfnn_data(extension_zi
 
 
 @pytest.mark.slow
-def test_the_release_zip_installs_its_grpc_and_protobuf_wheels(tmp_path):
+def test_the_release_zip_installs_its_grpc_protobuf_and_google_rpc_wheels(tmp_path):
     dist = tmp_path / "dist"
     subprocess.run(
         [sys.executable, str(ROOT / "clients" / "blender" / "build.py"), "--out", str(dist)],
@@ -59,6 +59,7 @@ def test_the_release_zip_installs_its_grpc_and_protobuf_wheels(tmp_path):
         assert "bl_ext.user_default.pfnn_locomotion" in bpy.context.preferences.addons
         site = [r for r, d, f in os.walk({str(tmp_path / "user")!r}) if r.endswith("site-packages")]
         assert any(os.path.isdir(os.path.join(s, "grpc")) for s in site), site
+        assert any(os.path.isdir(os.path.join(s, "google", "rpc")) for s in site), site  # rich errors
         print("INSTALLED")
     """)
     run = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
