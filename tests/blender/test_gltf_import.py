@@ -57,10 +57,8 @@ def head_cm(arm, bone: str) -> tuple:
     return (100 * x, 100 * z, -100 * y)
 
 
-def test_imported_armatures_sit_on_the_engines_joints_at_five_frames(exported):
+def test_imported_armatures_sit_on_the_engines_joints_at_five_frames(exported, scene):
     path, characters = exported
-    bpy.ops.wm.read_factory_settings(use_empty=True)
-    scene = bpy.context.scene
     scene.render.fps, scene.render.fps_base = FPS, 1.0
     assert bpy.ops.import_scene.gltf(filepath=str(path)) == {"FINISHED"}
     joints = SkeletonDef.bundled().names

@@ -16,11 +16,11 @@ CONTROL_FLAGS = {
     "columnLayout": ("query", "edit", "exists", "adjustableColumn", "rowSpacing"),
     "frameLayout": ("query", "edit", "exists", "label", "collapsable", "marginWidth"),
     "menu": ("query", "edit", "exists", "label", "parent", "tearOff"),
-    "textFieldGrp": ("query", "edit", "exists", "label", "text"),
-    "textFieldButtonGrp": ("query", "edit", "exists", "label", "text", "buttonLabel", "buttonCommand"),
-    "optionMenuGrp": ("query", "edit", "exists", "label", "value"),
-    "checkBoxGrp": ("query", "edit", "exists", "label", "value1"),
-    "intFieldGrp": ("query", "edit", "exists", "label", "value1"),
+    "textFieldGrp": ("query", "edit", "exists", "annotation", "label", "text"),
+    "textFieldButtonGrp": ("query", "edit", "exists", "annotation", "label", "text", "buttonLabel", "buttonCommand"),
+    "optionMenuGrp": ("query", "edit", "exists", "annotation", "label", "value"),
+    "checkBoxGrp": ("query", "edit", "exists", "annotation", "label", "value1"),
+    "intFieldGrp": ("query", "edit", "exists", "annotation", "label", "value1"),
     "textScrollList": (
         "query",
         "edit",
@@ -33,8 +33,8 @@ CONTROL_FLAGS = {
         "removeAll",
         "removeIndexedItem",
     ),
-    "button": ("query", "edit", "exists", "label", "command", "height"),
-    "text": ("query", "edit", "exists", "label", "align"),
+    "button": ("query", "edit", "exists", "annotation", "label", "command", "height"),
+    "text": ("query", "edit", "exists", "annotation", "label", "align"),
     "showWindow": (),
 }
 LAYOUTS = ("window", "columnLayout", "frameLayout", "menu")
