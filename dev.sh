@@ -27,7 +27,7 @@ setup() {
   fi
   echo "== installing pfnn-locomotion and its test tools"
   "$VENV/bin/python" -m pip install -q --upgrade pip
-  "$VENV/bin/python" -m pip install -q -e ".[dev]"
+  "$VENV/bin/python" -m pip install -q -e ".[dev,export]"
   if [ -z "${PFNN_WEIGHTS:-}" ] && [ -d "$ROOT/../shared/pfnn/network/pfnn" ]; then
     echo "== verifying and linking the weights in ../shared/pfnn"
     "$VENV/bin/pfnn-locomotion" weights link "$ROOT/../shared/pfnn"

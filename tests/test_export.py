@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 import pytest
 from PIL import Image
@@ -151,3 +153,25 @@ def test_a_60_fps_gif_keeps_every_second_frame(tmp_path, engine):
     info = render_animation([res], [], decode_terrain(None).heights, tmp_path / "w.gif")
     assert info["stride"] == 2 and info["fps"] == 30
     assert Image.open(tmp_path / "w.gif").n_frames == (res.frame_count + 1) // 2
+
+
+def test_a_missing_export_extra_is_one_clear_error_naming_the_install(monkeypatch):
+    """The service image has no exporters' libraries: asking for a glTF there says what to install."""
+    import builtins
+
+    from pfnn_locomotion.engine.errors import RequestError
+    from pfnn_locomotion.io import optional
+
+    real_import = builtins.__import__
+
+    def no_pygltflib(name, *args, **kwargs):
+        if name == "pygltflib":
+            raise ModuleNotFoundError("No module named 'pygltflib'", name="pygltflib")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.delitem(sys.modules, "pfnn_locomotion.io.gltf", raising=False)
+    monkeypatch.delitem(sys.modules, "pygltflib", raising=False)
+    monkeypatch.setattr(builtins, "__import__", no_pygltflib)
+    with pytest.raises(RequestError) as err:
+        optional.require(".gltf", "OUT", "a glTF file")
+    assert err.value.field == "OUT" and "pfnn-locomotion[export]" in str(err.value) and "pygltflib" in str(err.value)

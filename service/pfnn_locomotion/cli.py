@@ -13,6 +13,7 @@ from pathlib import Path
 
 from . import __version__
 from .engine.errors import Cancelled, RequestError
+from .io.optional import require
 
 
 def _progress_bar(label: str):
@@ -105,15 +106,13 @@ def write_previews(results, paths_xz, heights_fn, previews, note="") -> list[str
     written = []
     for p in _paths(previews):
         if p.lower().endswith(".png"):
-            from .io.preview import render_preview
-
-            render_preview(results, paths_xz, heights_fn, p, title=note)
+            preview = require(".preview", "PREVIEW", "a preview picture")
+            preview.render_preview(results, paths_xz, heights_fn, p, title=note)
             written.append(p)
         else:
-            from .io.preview_anim import render_animation
-
+            preview_anim = require(".preview_anim", "PREVIEW", "a moving preview")
             t0 = time.perf_counter()
-            info = render_animation(results, paths_xz, heights_fn, p, title=note)
+            info = preview_anim.render_animation(results, paths_xz, heights_fn, p, title=note)
             written.append(
                 f"{p} ({info['frames']} frames: every {info['stride']} of {results[0].fps} fps, "
                 f"plays at {info['fps']:g} fps; drawn in {time.perf_counter() - t0:.1f} s)"

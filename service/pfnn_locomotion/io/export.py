@@ -10,6 +10,7 @@ import numpy as np
 from ..engine.errors import RequestError
 from ..engine.skeleton import default_skeleton
 from .motion import Motion
+from .optional import require
 
 ANIMATION_SUFFIXES = (".bvh", ".glb", ".gltf", ".usd", ".usda", ".usdc")
 PREVIEW_SUFFIXES = (".png", ".gif", ".mp4")
@@ -42,13 +43,9 @@ def write_animation(path, motions: list[Motion], mesh_dir=None) -> list[str]:
             written.append(str(p))
         return written
     if suffix in (".glb", ".gltf"):
-        from .gltf import write_gltf
-
-        write_gltf(path, motions, mesh_dir=mesh_dir)
+        require(".gltf", "OUT", "a glTF file").write_gltf(path, motions, mesh_dir=mesh_dir)
     else:
-        from .usd import write_usd
-
-        write_usd(path, motions)
+        require(".usd", "OUT", "a USD file").write_usd(path, motions)
     return [str(path)]
 
 
