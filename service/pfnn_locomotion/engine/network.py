@@ -1,24 +1,35 @@
 """The PFNN forward pass on onnxruntime (CPU), in three phase modes, for a batch of characters.
 
 `Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]`. Constant and linear mode group the batch by
-phase bin (one call per distinct bin); cubic mode is one call whatever the phases. `evaluate_reference` is
+phase bin (one call per distinct bin) or, for batches spread over many bins, run the cubic model with each
+row's bin as spline coefficients; cubic mode is one call whatever the phases. Models are float32 or int8
+(`precision`, `onnx_int8`); thread pools never spin (`threads`). `evaluate_reference` is
 the float64 numpy definition every mode is tested against.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import threading
 
 import numpy as np
 
 from . import layout, onnx_export
+from . import threads as threads_mod
 from . import weights as weights_mod
 
 MODES = ("constant", "linear", "cubic")
 TWO_PI = 2.0 * np.pi
-_POOL_LOCK = threading.Lock()
-_POOL_SET = False
+DEFAULT_PRECISION = "fp32"  # see docs/engine.md "Reduced precision" for int8's measured cost
+# When a constant / linear batch of B rows spread over G distinct bins (pairs) runs the wide cubic model once
+# instead of G per-bin calls: when G * call + B * row > wide + B * wide_row, in microseconds per precision.
+# Measured with 1 thread, B 4-64, G 2-8 (onnxruntime 1.32): float32 per-bin call ~110 + 12 per row, wide
+# ~460 + 44 per row (break-even G ~6.5 at B 8, ~23 at B 64); int8 per-bin call ~60 + 22 per row, wide
+# ~400 + 70 per row (int8's wide product is slow at B > 1: per-bin calls always won).
+WIDE_COST_US = {"fp32": (110.0, 12.0, 460.0, 44.0), "int8": (60.0, 22.0, 400.0, 70.0)}
+# Spline coefficients of each bin's phase 2 pi i / 50 (the bins are the spline sampled there).
+BIN_COEFFICIENTS = weights_mod.catmull_rom_coefficients(TWO_PI * np.arange(weights_mod.N_BINS) / weights_mod.N_BINS)
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -81,53 +92,46 @@ def evaluate_reference(
     return out
 
 
-def _set_global_pool(threads: int) -> None:
-    """All sessions share one process-wide intra-op pool (per-session spinning pools cost 20-50x here)."""
-    global _POOL_SET
-    with _POOL_LOCK:
-        if not _POOL_SET:
-            import onnxruntime as ort
-
-            ort.set_global_thread_pool_sizes(threads, 1)
-            _POOL_SET = True
-
-
-def default_threads() -> int:
-    """Intra-op threads of the shared pool: `PFNN_THREADS`, else up to 2. On a quiet 2-core machine two
-    threads halve batch-1 latency (constant mode 93 vs 163 us, phase advancing); on a machine shared with
-    other busy processes one thread is faster (a spinning worker competes with them): set PFNN_THREADS=1."""
-    return int(os.environ.get("PFNN_THREADS") or min(2, os.cpu_count() or 1))
+def default_precision() -> str:
+    """`PFNN_PRECISION` (one of `onnx_export.PRECISIONS`) if set, else `DEFAULT_PRECISION`."""
+    return onnx_export.check_precision(os.environ.get("PFNN_PRECISION") or DEFAULT_PRECISION)
 
 
 class Network:
-    """onnxruntime sessions for the requested modes, loaded once; thread-safe `evaluate`."""
+    """onnxruntime sessions for the requested modes at one precision, loaded once; thread-safe `evaluate`."""
 
     def __init__(
-        self, weights: str | os.PathLike | None = None, modes=MODES, threads: int | None = None, progress=None
+        self,
+        weights: str | os.PathLike | None = None,
+        modes=MODES,
+        threads: int | None = None,
+        progress=None,
+        precision: str | None = None,
     ):
         """Load the weights (`weights_mod.resolve_weights_dir` order), export the ONNX models on first use
         (`progress(done, total, name)` reports it) and open a session per model of each of `modes`;
-        `threads` sizes the shared pool (default `default_threads()`, only the first Network sets it)."""
+        `threads` intra-op threads per session (default `threads.default_threads()`, never spinning);
+        `precision` one of `onnx_export.PRECISIONS` (default `default_precision()`). Constant and linear
+        mode also load the cubic model (the wide path for batches of many bins)."""
         import onnxruntime as ort
 
         self.weights = weights_mod.load(weights)
         unknown = [m for m in modes if m not in MODES]
         if unknown:
             raise ValueError(f"mode: unknown {unknown[0]!r}; use one of {MODES}")
+        self.precision = onnx_export.check_precision(precision or default_precision())
+        self.threads = max(1, int(threads or threads_mod.default_threads()))
+        loaded = tuple(dict.fromkeys([*modes, "cubic"]))
         # each model read once and checked against the sha256 recorded at export, then loaded from those bytes
-        models = onnx_export.verified_models(self.weights, tuple(modes), progress)
+        models = onnx_export.verified_models(self.weights, loaded, progress, self.precision)
         self.model_dir = onnx_export.onnx_cache_dir(self.weights)
-        _set_global_pool(threads or default_threads())
-        so = ort.SessionOptions()
-        so.use_per_session_threads = False
-        so.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        so.log_severity_level = 3
+        so = threads_mod.session_options(self.threads)
         self.sessions: dict[str, list] = {}
-        for mode in modes:
+        for mode in loaded:
             self.sessions[mode] = [
                 ort.InferenceSession(data, so, providers=["CPUExecutionProvider"]) for data in models[mode]
             ]
+        self.modes = tuple(modes)
         self._local = threading.local()
 
     @property
@@ -167,14 +171,22 @@ class Network:
         return out.copy()
 
     def evaluate(self, x: np.ndarray, phase_rad: np.ndarray, mode: str = "constant") -> np.ndarray:
-        """`x[B,342]` float, `phase_rad[B]` -> `y[B,311]` float32."""
-        if mode not in self.sessions:
-            raise ValueError(f"mode: {mode!r} not loaded; loaded modes are {sorted(self.sessions)}")
+        """`x[B,342]` float, `phase_rad[B]` (radians) -> `y[B,311]` float32.
+
+        Constant and linear mode run one model per distinct bin (pair) of the batch, or, when the batch
+        holds so many distinct ones that it is cheaper (`WIDE_COST_US`), the cubic model once with each row's bin (mix of bins)
+        as spline coefficients: the bins are the spline sampled at `2 pi i / 50`, equal within the control
+        points' reconstruction error (weights 3e-6), so results differ from the per-bin ones in the last
+        float32 bits only."""
+        if mode not in self.modes:
+            raise ValueError(f"mode: {mode!r} not loaded; loaded modes are {sorted(self.modes)}")
         x = np.ascontiguousarray(x, np.float32)
         phase_rad = np.asarray(phase_rad, np.float64).reshape(-1)
         if x.ndim != 2 or x.shape[1] != layout.X_DIM or len(phase_rad) != len(x):
             raise ValueError(f"x must be [B,{layout.X_DIM}] with one phase per row; got {x.shape}, {phase_rad.shape}")
         sessions = self.sessions[mode]
+        if len(x) == 1 and mode != "cubic":
+            return self._evaluate_one(x, float(phase_rad[0]), mode)
         if mode == "cubic":
             coef = weights_mod.catmull_rom_coefficients(phase_rad).astype(np.float32)
             return self._run(sessions[0], {"x": x, "coef": coef})
@@ -184,13 +196,13 @@ class Network:
         else:
             groups, mix = linear_mix(phase_rad)
             mix = mix.astype(np.float32)
-        if len(x) == 1:
-            feeds = {"x": x} if mix is None else {"x": x, "mix2": mix}
-            return self._run(sessions[int(groups[0])], feeds)
-        y = np.empty((len(x), layout.Y_DIM), np.float32)
         order = np.argsort(groups, kind="stable")
         sorted_groups = groups[order]
         starts = np.flatnonzero(np.r_[True, sorted_groups[1:] != sorted_groups[:-1]])
+        call, row, wide, wide_row = WIDE_COST_US[self.precision]
+        if len(starts) * call + len(x) * row > wide + len(x) * wide_row:
+            return self._run(self.sessions["cubic"][0], {"x": x, "coef": wide_coefficients(groups, mix)})
+        y = np.empty((len(x), layout.Y_DIM), np.float32)
         ends = np.r_[starts[1:], len(order)]
         for s, e in zip(starts, ends):
             rows = order[s:e]
@@ -200,15 +212,38 @@ class Network:
             y[rows] = self._run(sessions[int(sorted_groups[s])], feeds)
         return y
 
+    def _evaluate_one(self, x: np.ndarray, phase: float, mode: str) -> np.ndarray:
+        """Batch 1, constant or linear: the bin (pair) in Python floats (`phase_bin` / `linear_mix` to the
+        bit: Python's float `%` and numpy's `mod` both take the divisor's sign), one call."""
+        p = phase % TWO_PI
+        if mode == "constant":
+            n = weights_mod.N_BINS
+            return self._run(self.sessions[mode][int(p / TWO_PI * n) % n], {"x": x})
+        s = p / TWO_PI * len(onnx_export.LINEAR_BINS)
+        m = s - math.floor(s)
+        mix = np.array([[1.0 - m, m]], np.float32)
+        return self._run(self.sessions[mode][int(math.floor(s)) % len(onnx_export.LINEAR_BINS)], {"x": x, "mix2": mix})
+
+
+def wide_coefficients(groups: np.ndarray, mix: np.ndarray | None) -> np.ndarray:
+    """Spline coefficients `[B,4]` float32 of constant-mode bins (`mix` None, `groups` = bin per row) or of
+    linear mode's mix `[B,2]` between the bins of pair `groups` (the mix of the two bins' coefficients)."""
+    if mix is None:
+        return BIN_COEFFICIENTS[groups].astype(np.float32)
+    bins = np.asarray(onnx_export.LINEAR_BINS)
+    a, c = bins[groups], bins[(groups + 1) % len(bins)]
+    return (mix[:, :1] * BIN_COEFFICIENTS[a] + mix[:, 1:] * BIN_COEFFICIENTS[c]).astype(np.float32)
+
 
 _SHARED: dict[tuple, Network] = {}
 _SHARED_LOCK = threading.Lock()
 
 
-def shared_network(weights: str | os.PathLike | None = None, modes=MODES) -> Network:
-    """One Network per (weights directory, modes) per process."""
-    key = (str(weights_mod.resolve_weights_dir(weights)), tuple(modes))
+def shared_network(weights: str | os.PathLike | None = None, modes=MODES, precision: str | None = None) -> Network:
+    """One Network per (weights directory, modes, precision) per process (precision: `default_precision()`)."""
+    precision = onnx_export.check_precision(precision or default_precision())
+    key = (str(weights_mod.resolve_weights_dir(weights)), tuple(modes), precision)
     with _SHARED_LOCK:
         if key not in _SHARED:
-            _SHARED[key] = Network(weights, modes)
+            _SHARED[key] = Network(weights, modes, precision=precision)
         return _SHARED[key]

@@ -10,6 +10,8 @@ Three model families, all with a dynamic batch axis `B`:
   `coef[B,4]` (spline coefficients of each row's phase); each layer is one `[in, 4*out]` product, then a
   per-row weighted sum over the 4 blocks: the exact spline at any mix of phases in one call (1 file).
 
+int8 versions of all three (`onnx_int8`, `PRECISIONS`) sit beside them with an `int8_` prefix.
+
 `export.json` records the sha256 of every model written; `verified_models` reads each cached model once,
 checks it against that record and re-exports a missing, modified or unrecorded one (a cache is
 user-writable: a model swapped there would otherwise run as the network), then fails with
@@ -28,13 +30,14 @@ import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
 
-from . import layout
+from . import layout, onnx_int8
 from . import weights as weights_mod
 
 OPSET = 17
 FORMAT_VERSION = 1
 LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
 MODES = ("constant", "linear", "cubic")
+PRECISIONS = ("fp32", "int8")  # float32 (the release's own numbers) and onnx_int8's blocked int8
 EXPORT_JSON = "export.json"
 
 
@@ -122,12 +125,21 @@ def onnx_cache_dir(w: weights_mod.PFNNWeights) -> Path:
     return weights_mod.cache_dir() / "onnx" / f"v{FORMAT_VERSION}-{w.sha256[:16]}"
 
 
-def model_paths(out_dir: Path) -> dict[str, list[Path]]:
-    """Model files per mode in `out_dir`: 50 constant (by bin), 10 linear (by LINEAR_BINS pair), 1 cubic."""
+def check_precision(precision: str) -> str:
+    """`precision` if it is one of PRECISIONS, else ValueError."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision: unknown {precision!r}; use one of {PRECISIONS}")
+    return precision
+
+
+def model_paths(out_dir: Path, precision: str = "fp32") -> dict[str, list[Path]]:
+    """Model files per mode in `out_dir`: 50 constant (by bin), 10 linear (by LINEAR_BINS pair), 1 cubic;
+    float32 names unprefixed, the others prefixed by their precision (`int8_constant_000.onnx`)."""
+    pre = "" if check_precision(precision) == "fp32" else f"{precision}_"
     return {
-        "constant": [out_dir / f"constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
-        "linear": [out_dir / f"linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
-        "cubic": [out_dir / "cubic.onnx"],
+        "constant": [out_dir / f"{pre}constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
+        "linear": [out_dir / f"{pre}linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
+        "cubic": [out_dir / f"{pre}cubic.onnx"],
     }
 
 
@@ -144,36 +156,62 @@ def read_export(out_dir: Path) -> dict:
     return record if isinstance(record, dict) else {}
 
 
+def _jobs(w: weights_mod.PFNNWeights, paths: dict[str, list[Path]], precision: str, cp) -> list:
+    """(file, build its model) for every model of `paths`; each job builds its model when it runs (one model
+    in memory at a time)."""
+    raw = [(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()]
+    if precision == "int8":
+        bins = onnx_int8.fold_output(raw, w.Ystd, w.Ymean)
+        cubic_layers = onnx_int8.fold_output(cp.layers, w.Ystd, w.Ymean)
+        xn = (w.Xmean, w.Xstd)
+
+        def constant(i):
+            return onnx_int8.constant_model([(W[i], b[i]) for W, b in bins], *xn, f"pfnn_int8_constant_{i:03d}")
+
+        def mixed(layers, n, coef, name):
+            return onnx_int8.mixed_model(layers, *xn, n, coef, name)
+    else:
+        norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
+        bins = fold_normalisation(raw, *norm)
+        cubic_layers = fold_normalisation(cp.layers, *norm)
+
+        def constant(i):
+            return constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")
+
+        def mixed(layers, n, coef, name):
+            return mixed_model(layers, n, coef, name)
+
+    tag = "" if precision == "fp32" else f"{precision}_"
+
+    def linear(j: int) -> Callable[[], onnx.ModelProto]:
+        a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
+        return lambda: mixed([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_{tag}linear_{j:02d}")
+
+    jobs: list[tuple[Path, Callable[[], onnx.ModelProto]]] = []
+    jobs += [(p, (lambda i=i: constant(i))) for i, p in enumerate(paths["constant"])]
+    jobs += [(p, linear(j)) for j, p in enumerate(paths["linear"])]
+    jobs.append((paths["cubic"][0], lambda: mixed(cubic_layers, 4, "coef", f"pfnn_{tag}cubic")))
+    return jobs
+
+
 def export_all(
-    w: weights_mod.PFNNWeights, out_dir: Path, progress=None, modes: tuple[str, ...] = MODES
+    w: weights_mod.PFNNWeights,
+    out_dir: Path,
+    progress=None,
+    modes: tuple[str, ...] = MODES,
+    precision: str = "fp32",
 ) -> dict[str, list[Path]]:
-    """Write the models of `modes` (default: all) into `out_dir` (atomically, file by file) plus an
-    `export.json` description with the sha256 of each model (kept for the models of other modes)."""
+    """Write the models of `modes` (default: all) at `precision` into `out_dir` (atomically, file by file)
+    plus an `export.json` description with the sha256 of each model (kept for the models of other modes and
+    precisions)."""
     unknown = [m for m in modes if m not in MODES]
     if unknown:
         raise ValueError(f"modes: unknown {unknown}; use some of {MODES}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    paths = model_paths(out_dir)
+    paths = model_paths(out_dir, precision)
     X = f"x[B,{layout.X_DIM}]"
-    norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
-    bins = fold_normalisation([(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()], *norm)
-
-    # Each job builds its model when it runs (one model in memory at a time).
-    def constant_job(i: int) -> Callable[[], onnx.ModelProto]:
-        return lambda: constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")
-
-    def linear_job(j: int) -> Callable[[], onnx.ModelProto]:
-        a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
-        return lambda: mixed_model([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_linear_{j:02d}")
-
-    jobs: list[tuple[Path, Callable[[], onnx.ModelProto]]] = []  # (file, build its model)
-    for i, p in enumerate(paths["constant"]):
-        jobs.append((p, constant_job(i)))
-    for j, p in enumerate(paths["linear"]):
-        jobs.append((p, linear_job(j)))
     cp = weights_mod.recover_control_points(w)
-    cubic_layers = fold_normalisation(cp.layers, *norm)
-    jobs.append((paths["cubic"][0], lambda: mixed_model(cubic_layers, 4, "coef", "pfnn_cubic")))
+    jobs = _jobs(w, paths, precision, cp)
     wanted = {p for m in modes for p in paths[m]}
     jobs = [(p, make) for p, make in jobs if p in wanted]
     previous = read_export(out_dir)
@@ -205,14 +243,17 @@ def export_all(
     return paths
 
 
-def _read_verified(out_dir: Path, modes: tuple[str, ...]) -> tuple[dict[str, list[bytes]], list[str]]:
-    """The bytes of each model of `modes`, and the names that are missing or do not match `export.json`."""
+def _read_verified(
+    out_dir: Path, modes: tuple[str, ...], precision: str = "fp32"
+) -> tuple[dict[str, list[bytes]], list[str]]:
+    """The bytes of each model of `modes` at `precision`, and the names that are missing or do not match
+    `export.json`."""
     recorded = read_export(out_dir).get("sha256") or {}
     models: dict[str, list[bytes]] = {}
     bad = []
     for mode in modes:
         models[mode] = []
-        for p in model_paths(out_dir)[mode]:
+        for p in model_paths(out_dir, precision)[mode]:
             try:
                 data = p.read_bytes()
             except OSError:
@@ -223,8 +264,11 @@ def _read_verified(out_dir: Path, modes: tuple[str, ...]) -> tuple[dict[str, lis
     return models, bad
 
 
-def verified_models(w: weights_mod.PFNNWeights, modes=MODES, progress=None) -> dict[str, list[bytes]]:
-    """The serialized models of `modes` from the cache keyed by the weights' hash, each checked against the
+def verified_models(
+    w: weights_mod.PFNNWeights, modes=MODES, progress=None, precision: str = "fp32"
+) -> dict[str, list[bytes]]:
+    """The serialized models of `modes` at `precision` from the cache keyed by the weights' hash, each checked
+    against the
     sha256 recorded at export. Exports on first use; re-exports the modes of a missing, modified or
     unrecorded model; OnnxCacheError if they still do not match."""
     modes = tuple(modes)
@@ -232,11 +276,11 @@ def verified_models(w: weights_mod.PFNNWeights, modes=MODES, progress=None) -> d
     record = read_export(out_dir)
     if record and record.get("weights_sha256") not in (None, w.sha256):
         raise OnnxCacheError(f"{out_dir / EXPORT_JSON} is for weights {record['weights_sha256'][:16]}, not these")
-    models, bad = _read_verified(out_dir, modes)
+    models, bad = _read_verified(out_dir, modes, precision)
     if bad:
-        stale = tuple(m for m in modes if any(p.name in bad for p in model_paths(out_dir)[m]))
-        export_all(w, out_dir, progress, stale)
-        models, bad = _read_verified(out_dir, modes)
+        stale = tuple(m for m in modes if any(p.name in bad for p in model_paths(out_dir, precision)[m]))
+        export_all(w, out_dir, progress, stale, precision)
+        models, bad = _read_verified(out_dir, modes, precision)
         if bad:
             raise OnnxCacheError(
                 f"{out_dir}: {', '.join(bad[:3])} do not match the sha256 recorded in {EXPORT_JSON} right after "
@@ -245,8 +289,8 @@ def verified_models(w: weights_mod.PFNNWeights, modes=MODES, progress=None) -> d
     return models
 
 
-def ensure_exported(w: weights_mod.PFNNWeights, progress=None, modes=MODES) -> Path:
-    """Export (or repair) the cached models of `modes`, verified against their recorded hashes; return the
-    directory."""
-    verified_models(w, modes, progress)
+def ensure_exported(w: weights_mod.PFNNWeights, progress=None, modes=MODES, precision: str = "fp32") -> Path:
+    """Export (or repair) the cached models of `modes` at `precision`, verified against their recorded hashes;
+    return the directory."""
+    verified_models(w, modes, progress, precision)
     return onnx_cache_dir(w)
