@@ -14,6 +14,12 @@ from pfnn_locomotion.engine import weights as W
 
 
 @pytest.fixture(scope="module")
+def fp32(weights_dir):
+    """The float32 network (the default precision may be a reduced one: tests/test_precision.py)."""
+    return network.shared_network(weights_dir, precision="fp32")
+
+
+@pytest.fixture(scope="module")
 def control_points(pfnn_weights):
     return W.recover_control_points(pfnn_weights)
 
@@ -41,17 +47,17 @@ def test_spline_coefficients_sum_to_one_and_hit_control_points():
 
 
 @pytest.mark.parametrize("mode", network.MODES)
-def test_onnx_matches_float64_reference(engine, pfnn_weights, control_points, inputs, mode):
+def test_onnx_matches_float64_reference(fp32, pfnn_weights, control_points, inputs, mode):
     x, phase = inputs
-    y = engine.engine.network.evaluate(x, phase, mode)
+    y = fp32.evaluate(x, phase, mode)
     ref = network.evaluate_reference(pfnn_weights, x, phase, mode, control_points)
     assert np.abs(y - ref).max() < 1e-4
 
 
-def test_constant_mode_at_bin_phase_equals_that_bin(engine, pfnn_weights, inputs):
+def test_constant_mode_at_bin_phase_equals_that_bin(fp32, pfnn_weights, inputs):
     x = np.repeat(inputs[0][:1], 50, 0)
     phase = 2 * np.pi * np.arange(50) / 50
-    y = engine.engine.network.evaluate(x, phase, "constant")
+    y = fp32.evaluate(x, phase, "constant")
     for i in (0, 7, 25, 49):
         xn = (x[i].astype(np.float64) - pfnn_weights.Xmean) / pfnn_weights.Xstd
         h = xn
@@ -63,28 +69,28 @@ def test_constant_mode_at_bin_phase_equals_that_bin(engine, pfnn_weights, inputs
         assert np.abs(y[i] - ref).max() < 1e-4
 
 
-def test_cubic_is_the_exact_spline_not_the_reference_runtime_bins(engine, pfnn_weights, inputs):
+def test_cubic_is_the_exact_spline_not_the_reference_runtime_bins(fp32, pfnn_weights, inputs):
     """At bin 12's phase the true spline equals bin 12; the reference runtime's cubic mode (control points
     at bins 0, 12, 25, 37) would not."""
     x = inputs[0][:4]
     phase = np.full(4, 2 * np.pi * 12 / 50)
-    yc = engine.engine.network.evaluate(x, phase, "cubic")
-    yb = engine.engine.network.evaluate(x, phase, "constant")
+    yc = fp32.evaluate(x, phase, "cubic")
+    yb = fp32.evaluate(x, phase, "constant")
     assert np.abs(yc - yb).max() < 2e-3
 
 
-def test_models_are_cached_by_weights_hash(engine, pfnn_weights):
+def test_models_are_cached_by_weights_hash(fp32, pfnn_weights):
     d = onnx_export.onnx_cache_dir(pfnn_weights)
-    assert d == engine.engine.network.model_dir
+    assert d == fp32.model_dir
     assert pfnn_weights.sha256[:16] in d.name
     paths = onnx_export.model_paths(d)
     assert len(paths["constant"]) == 50 and len(paths["linear"]) == 10 and len(paths["cubic"]) == 1
     assert all(p.is_file() for ps in paths.values() for p in ps)
 
 
-def test_network_rejects_bad_shapes(engine):
+def test_network_rejects_bad_shapes(fp32):
     with pytest.raises(ValueError, match="342"):
-        engine.engine.network.evaluate(np.zeros((2, 100), np.float32), np.zeros(2), "constant")
+        fp32.evaluate(np.zeros((2, 100), np.float32), np.zeros(2), "constant")
 
 
 def test_missing_weights_error_lists_every_place_and_the_fix(monkeypatch, tmp_path):

@@ -187,8 +187,11 @@ def _jobs(w: weights_mod.PFNNWeights, paths: dict[str, list[Path]], precision: s
         a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
         return lambda: mixed([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_{tag}linear_{j:02d}")
 
+    def constant_job(i: int) -> Callable[[], onnx.ModelProto]:
+        return lambda: constant(i)
+
     jobs: list[tuple[Path, Callable[[], onnx.ModelProto]]] = []
-    jobs += [(p, (lambda i=i: constant(i))) for i, p in enumerate(paths["constant"])]
+    jobs += [(p, constant_job(i)) for i, p in enumerate(paths["constant"])]
     jobs += [(p, linear(j)) for j, p in enumerate(paths["linear"])]
     jobs.append((paths["cubic"][0], lambda: mixed(cubic_layers, 4, "coef", f"pfnn_{tag}cubic")))
     return jobs

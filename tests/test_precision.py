@@ -1,0 +1,98 @@
+"""Each reduced precision against float32: one network step on inputs around the training mean, and whole
+animations (joint positions of the demo scene's characters), within the bounds measured for int8; int8 rows
+are independent of the rest of the batch (per-row activation quantization), and the models are cached and
+verified like the float32 ones."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pfnn_locomotion.engine import layout, network, onnx_export, onnx_int8
+from pfnn_locomotion.scenes import demo_request
+
+REDUCED = [p for p in onnx_export.PRECISIONS if p != "fp32"]
+# one step, inputs Xmean + 0.5 Xstd noise, joint positions (cm): int8 measured mean 0.12-0.14, max 1.8-2.4
+STEP_MEAN_CM, STEP_MAX_CM = 0.3, 5.0
+# whole animations (world cm, every joint and frame of the demo's characters): measured in
+# benchmarks/bench_precision.py; bound a few times over it
+ANIM_MEAN_CM = 5.0
+
+
+@pytest.fixture(scope="module")
+def inputs(pfnn_weights):
+    rng = np.random.default_rng(3)
+    w = pfnn_weights
+    x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((64, layout.X_DIM))).astype(np.float32)
+    return x, rng.uniform(0, 2 * np.pi, len(x))
+
+
+def test_block_quantization_round_trips_within_half_a_step():
+    rng = np.random.default_rng(0)
+    W = rng.standard_normal((7, 70))
+    blob, scale = onnx_int8.quantize_blocks(W)
+    assert blob.shape == (7, 3, onnx_int8.BLOCK) and blob.dtype == np.uint8 and scale.shape == (21,)
+    err = np.abs(onnx_int8.dequantize_blocks(blob, scale, 70) - W)
+    step = np.repeat(scale.reshape(7, 3), onnx_int8.BLOCK, 1)[:, :70]
+    assert (err <= 0.5 * step + 1e-7).all()
+
+
+@pytest.mark.parametrize("precision", REDUCED)
+@pytest.mark.parametrize("mode", network.MODES)
+def test_one_step_against_float32(weights_dir, inputs, precision, mode):
+    x, phase = inputs
+    ref = network.shared_network(weights_dir, precision="fp32")
+    net = network.shared_network(weights_dir, precision=precision)
+    assert net.precision == precision
+    for rows in (slice(0, 1), slice(0, 8)):  # batch 1 and a small batch: the reduced models themselves
+        d = np.abs(net.evaluate(x[rows], phase[rows], mode) - ref.evaluate(x[rows], phase[rows], mode))
+        jp = d[:, layout.Y_JOINT_POS]
+        assert jp.mean() < STEP_MEAN_CM and jp.max() < STEP_MAX_CM
+        assert jp.max() > 0  # really another model
+
+
+@pytest.mark.parametrize("precision", REDUCED)
+def test_rows_do_not_depend_on_the_rest_of_the_batch(weights_dir, inputs, precision):
+    x, phase = inputs
+    net = network.shared_network(weights_dir, precision=precision)
+    for mode in network.MODES:  # one bin (pair) for constant and linear: the same model for every row
+        phase = np.full(6, 0.3) if mode != "cubic" else phase
+        together = net.evaluate(x[:6], phase[:6], mode)
+        alone = np.concatenate([net.evaluate(x[r : r + 1], phase[r : r + 1], mode) for r in range(6)])
+        np.testing.assert_array_equal(together, alone)
+
+
+@pytest.mark.parametrize("precision", REDUCED)
+def test_animation_against_float32(weights_dir, precision):
+    from pfnn_locomotion.codec import Locomotion
+    from pfnn_locomotion.engine.engine import Engine
+
+    def positions(p):
+        loco = Locomotion(engine=Engine(weights=weights_dir, network=network.shared_network(weights_dir, precision=p)))
+        res = loco.animate(demo_request(weights_dir)[0])
+        return [np.asarray(c.joint_positions_cm, np.float64) for c in res.characters]
+
+    for a, b in zip(positions("fp32"), positions(precision)):
+        n = min(len(a), len(b)) // 3 * 3
+        d = np.linalg.norm((a[:n] - b[:n]).reshape(-1, 3), axis=1)
+        assert d.mean() < ANIM_MEAN_CM
+
+
+@pytest.mark.parametrize("precision", REDUCED)
+def test_reduced_models_are_exported_and_verified_like_float32(monkeypatch, tmp_path, pfnn_weights, precision):
+    monkeypatch.setenv("PFNN_CACHE", str(tmp_path / "cache"))
+    models = onnx_export.verified_models(pfnn_weights, ("cubic",), precision=precision)
+    out_dir = onnx_export.onnx_cache_dir(pfnn_weights)
+    name = f"{precision}_cubic.onnx"
+    assert onnx_export.read_export(out_dir)["sha256"].keys() == {name}
+    assert models["cubic"] == [(out_dir / name).read_bytes()]
+    (out_dir / name).write_bytes(b"swapped")
+    assert onnx_export.verified_models(pfnn_weights, ("cubic",), precision=precision) == models
+
+
+def test_unknown_precision_is_refused(weights_dir, monkeypatch):
+    with pytest.raises(ValueError, match="precision"):
+        network.Network(weights_dir, modes=("cubic",), precision="fp8")
+    monkeypatch.setenv("PFNN_PRECISION", "int4")
+    with pytest.raises(ValueError, match="precision"):
+        network.default_precision()
