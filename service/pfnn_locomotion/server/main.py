@@ -127,6 +127,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=30.0,
         help="on SIGTERM, how long calls in flight may take to finish (default 30)",
     )
+    p.add_argument(
+        "--precision",
+        choices=["fp32", "int8"],
+        help="network weights: int8 (default, see docs/engine.md) or fp32; sets PFNN_PRECISION",
+    )
 
 
 def is_loopback(host: str) -> bool:
@@ -159,6 +164,8 @@ def _fail(message: str) -> int:
 
 def run(args) -> int:
     """Serve until SIGTERM/SIGINT; 0 after a clean drain, 1 when the engine fails to load, 2 on bad options."""
+    if getattr(args, "precision", None):
+        os.environ["PFNN_PRECISION"] = args.precision  # read by network.shared_network when the engine loads
     if bool(args.tls_cert) != bool(args.tls_key):
         return _fail("--tls-cert and --tls-key go together; give both or neither")
     try:
