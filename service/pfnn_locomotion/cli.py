@@ -12,6 +12,7 @@ import time
 from pathlib import Path
 
 from . import __version__
+from .client.quality import report_lines
 from .engine.errors import Cancelled, RequestError
 
 
@@ -159,6 +160,8 @@ def _summary(response, written):
     for res in response.characters:
         warn = f"  warnings: {'; '.join(res.warnings)}" if res.warnings else ""
         print(f"{res.id}: {res.frame_count} frames at {res.fps} fps{warn}")
+        for line in report_lines(res.quality if res.HasField("quality") else None):
+            print(f"  {line}")
     st = response.stats
     if st.seconds:
         print(

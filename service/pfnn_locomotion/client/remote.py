@@ -264,6 +264,20 @@ class LocomotionClient:
             )
         )
 
+    def plan(self, request: pb.AnimateRequest, timeout: float | None = None) -> pb.PlanResponse:
+        """The characters' plans without running the network: frame counts, segment frames, arrival ranges."""
+        return self._call(
+            lambda: self._stub.PlanAnimate(request, timeout=self._timeout(timeout), metadata=self._metadata), request
+        )
+
+    def demo_mesh(self, timeout: float | None = None) -> pb.DemoMesh:
+        """The demo character's skinned mesh (RemoteError NOT_FOUND when the server has no release files)."""
+        return self._call(
+            lambda: self._stub.GetDemoMesh(
+                pb.GetDemoMeshRequest(), timeout=self._timeout(timeout), metadata=self._metadata
+            )
+        )
+
     def put_terrain(self, terrain: pb.Terrain, timeout: float | None = None) -> pb.TerrainRef:
         """Upload `terrain` (flat, heightfield or mesh) in chunks; returns its content-addressed reference.
         The client remembers it, to upload it again if the server later answers NOT_FOUND."""

@@ -11,9 +11,14 @@ import queue
 import threading
 from collections.abc import Callable, Iterator
 
+from ..engine import weights as weights_mod
 from ..engine.engine import Engine
 from ..engine.errors import check_cancel
+from ..engine.estimate import estimate_character
+from ..engine.geometry.terrain import FlatTerrain
+from ..engine.prepare import prepare_character
 from ..engine.specs import CharacterSpec, Limits, Terrain
+from ..io.gltf import load_mesh
 from ..proto import locomotion_pb2 as pb
 from . import response
 from .request import decode_request, validate_request
@@ -28,6 +33,7 @@ class Locomotion:
 
     def __init__(self, engine: Engine | None = None, weights=None, limits: Limits | None = None):
         self.engine = engine or Engine(weights=weights, limits=limits)
+        self.weights = weights  # where the release's other files (the demo mesh) are looked up
 
     @property
     def limits(self) -> Limits:
@@ -95,6 +101,24 @@ class Locomotion:
             raise out["error"]
         resp = out["response"]
         yield from response.result_events(resp.characters, resp.stats, chunk_frames)
+
+    def plan(
+        self,
+        request: pb.AnimateRequest,
+        terrain_resolver: Callable[[str], Terrain] | None = None,
+        characters: list[CharacterSpec] | None = None,
+    ) -> pb.PlanResponse:
+        """Each character's plan without the network: frame count, segment frames, arrival ranges."""
+        spec = decode_request(request, self.engine.limits, terrain_resolver, characters)
+        limits, neutral = self.engine.limits, self.engine.neutral_pos
+        prepared = [prepare_character(c, spec.terrain, limits, neutral) for c in spec.characters]
+        flat = isinstance(spec.terrain, FlatTerrain)
+        return response.plan_response([estimate_character(p, flat) for p in prepared])
+
+    def demo_mesh(self) -> pb.DemoMesh:
+        """The release's demo character mesh; WeightsError when the release files are not there."""
+        path = weights_mod.resolve_data_file("network/character_vertices.bin", self.weights)
+        return response.demo_mesh_message(load_mesh(path.parent))
 
     def skeleton(self) -> pb.Skeleton:
         return response.skeleton_message(self.engine.skeleton, self.engine.hip_height_cm())

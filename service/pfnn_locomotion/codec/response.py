@@ -10,6 +10,8 @@ import numpy as np
 
 from ..client.contract import FRAME_FIELDS, GAITS
 from ..engine import skeleton as sk_mod
+from ..engine.estimate import CharacterEstimate
+from ..engine.report import QualityReport
 from ..engine.specs import AnimateResult, CharacterMotion, Progress
 from ..proto import locomotion_pb2 as pb
 
@@ -47,11 +49,30 @@ _PACKED = (
 )
 
 
+def quality_message(q: QualityReport) -> pb.QualityReport:
+    """`engine.report.QualityReport` as its message (the facing errors only when a facing was asked)."""
+    msg = pb.QualityReport(
+        path_deviation_mean_cm=q.path_deviation_mean_cm,
+        path_deviation_max_cm=q.path_deviation_max_cm,
+        skate_heel_cm=q.skate_heel_cm,
+        skate_toe_cm=q.skate_toe_cm,
+        penetration_max_cm=q.penetration_max_cm,
+        arrivals=[pb.ArrivalReport(**dataclasses.asdict(a)) for a in q.arrivals],
+        warnings=q.warnings,
+        verdict=q.verdict,
+    )
+    if q.facing_error_mean_deg is not None and q.facing_error_max_deg is not None:
+        msg.facing_error_mean_deg, msg.facing_error_max_deg = q.facing_error_mean_deg, q.facing_error_max_deg
+    return msg
+
+
 def character_result(motion: CharacterMotion) -> pb.CharacterResult:
     """One character's motion as its result message (arrays packed as little-endian float32)."""
     res = pb.CharacterResult(id=motion.id, fps=motion.fps, frame_count=motion.frame_count, warnings=motion.warnings)
     fields = pb.CharacterResult.DESCRIPTOR.fields_by_name
     res.MergeFromString(b"".join(_packed_floats(fields[name].number, getattr(motion, name)) for name in _PACKED))
+    if motion.quality is not None:
+        res.quality.CopyFrom(quality_message(motion.quality))
     return res
 
 
@@ -69,7 +90,7 @@ def progress_message(p: Progress) -> pb.Progress:
 
 
 def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:
-    """Frames [a, b) of a result (the first slice also carries warnings and bone offsets)."""
+    """Frames [a, b) of a result (the first slice also carries warnings, bone offsets and the report)."""
     b = min(b, res.frame_count)
     part = pb.CharacterResult(id=res.id, fps=res.fps, frame_count=res.frame_count)
     for name, width in FRAME_FIELDS.items():
@@ -77,6 +98,8 @@ def slice_result(res: pb.CharacterResult, a: int, b: int) -> pb.CharacterResult:
     if a == 0:
         part.warnings.extend(res.warnings)
         part.bone_offsets_cm.extend(res.bone_offsets_cm)
+        if res.HasField("quality"):
+            part.quality.CopyFrom(res.quality)
     return part
 
 
@@ -119,3 +142,33 @@ def gait_infos(speeds: dict[str, tuple[float, float, float]]) -> list[pb.GaitInf
         )
         for n, (v, lo, hi) in speeds.items()
     ]
+
+
+def plan_response(estimates: list[CharacterEstimate]) -> pb.PlanResponse:
+    """`engine.estimate` per character as the PlanAnimate reply."""
+    return pb.PlanResponse(
+        characters=[
+            pb.CharacterPlan(
+                id=e.id,
+                fps=e.fps,
+                frame_count=e.frame_count,
+                frame_tolerance=e.frame_tolerance,
+                segments=[pb.SegmentPlan(**dataclasses.asdict(s)) for s in e.segments],
+            )
+            for e in estimates
+        ]
+    )
+
+
+def demo_mesh_message(mesh: dict) -> pb.DemoMesh:
+    """`io.gltf.load_mesh`'s arrays as the GetDemoMesh reply."""
+    msg = pb.DemoMesh()
+    fields = pb.DemoMesh.DESCRIPTOR.fields_by_name
+    msg.MergeFromString(
+        _packed_floats(fields["vertices_cm"].number, mesh["positions_cm"])
+        + _packed_floats(fields["normals"].number, mesh["normals"])
+        + _packed_floats(fields["joint_weights"].number, mesh["weights"])
+    )
+    msg.triangles.extend(np.asarray(mesh["triangles"]).reshape(-1).tolist())
+    msg.joint_indices.extend(np.asarray(mesh["joints"]).reshape(-1).tolist())
+    return msg

@@ -19,6 +19,7 @@ from .errors import RequestError, check_cancel
 from .finish import finish_all
 from .network import MODES, shared_network
 from .prepare import loop_terrain_for, prepare_character
+from .report import quality_report
 from .specs import AnimateResult, AnimateSpec, Limits, Progress
 
 
@@ -77,6 +78,8 @@ class Engine:
         first = loop.run(self.network, prepared, loop_terrain, progress, cancel)
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel)
         motions = finish_all(self.skeleton, prepared, done.raws, spec.terrain, done.timed_out)
+        for character, motion in zip(spec.characters, motions):
+            motion.quality = quality_report(character, motion, spec.terrain)
         self.last_timing = {"loop_seconds": done.loop_seconds, "network_seconds": done.network_seconds}
         return AnimateResult(
             characters=motions,

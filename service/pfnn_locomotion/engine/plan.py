@@ -132,23 +132,25 @@ def _timeline(path, segments, scales, settle_frames, directing: Directing | None
     return np.array(times), np.array(dists), np.array(names), specs, spans, t
 
 
-def build_plan(
+def solve_speed_scales(
     path: EasedPath,
     segments: list[Segment],
     settle_frames: int,
     field: str,
     output_fps: int = layout.INTERNAL_FPS,
     directing: Directing | None = None,
-) -> Plan:
-    """The per-frame plan of one character along `path` (its segments' distances on the eased path, cm),
-    ending with `settle_frames` of standing; raises RequestError, naming `field`, when an arrival frame
-    cannot be met (the message counts in output frames at `output_fps`, as the request does)."""
+    ranges: dict | None = None,
+) -> np.ndarray:
+    """Per segment, the multiple of its speed that meets the arrival frames (1 where none binds): the cruise
+    speed of each stretch before a constrained end, by bisection. `ranges`, when given, gets for every moving
+    segment index `(earliest, latest)` plan frames at which its end can be reached (earlier constraints met).
+    Raises RequestError, naming `field`, for an arrival frame outside its range (in output frames)."""
     fps = layout.INTERNAL_FPS
     scales = np.ones(len(segments))
     lo, hi = gaits.SPEED_SCALE_RANGE
     prev_end_idx = -1
     for k, seg in enumerate(segments):
-        if seg.arrival_frame_60 is None:
+        if seg.arrival_frame_60 is None and (ranges is None or seg.gait == "stand"):
             continue
         if seg.gait == "stand":
             raise RequestError(
@@ -164,8 +166,12 @@ def build_plan(
             grid_t = _timeline(path, segments, trial, settle_frames, directing)[-1]
             return float(np.interp(seg.end_cm, path.s, grid_t))
 
-        target = seg.arrival_frame_60
         t_lo, t_hi = arrival(hi), arrival(lo)  # faster arrives earlier
+        if ranges is not None:
+            ranges[seg.index] = (t_lo, t_hi)
+        target = seg.arrival_frame_60
+        if target is None:
+            continue
         if not (t_lo - 0.5 <= target <= t_hi + 0.5):
             raise RequestError(
                 f"{field}.segments[{seg.index}].arrival_frame",
@@ -185,7 +191,21 @@ def build_plan(
                 break
         scales[movers] = 0.5 * (a + b)
         prev_end_idx = k
+    return scales
 
+
+def build_plan(
+    path: EasedPath,
+    segments: list[Segment],
+    settle_frames: int,
+    field: str,
+    output_fps: int = layout.INTERNAL_FPS,
+    directing: Directing | None = None,
+) -> Plan:
+    """The per-frame plan of one character along `path` (its segments' distances on the eased path, cm),
+    ending with `settle_frames` of standing; raises RequestError, naming `field`, when an arrival frame
+    cannot be met (the message counts in output frames at `output_fps`, as the request does)."""
+    scales = solve_speed_scales(path, segments, settle_frames, field, output_fps, directing)
     times, dists, names, specs, spans, grid_t = _timeline(path, segments, scales, settle_frames, directing)
     T = int(np.ceil(times[-1])) + 1
     frame_t = np.arange(T, dtype=np.float64)

@@ -8,9 +8,12 @@ own `scale`); `engine/units.py` is the one place where they become network units
 from __future__ import annotations
 
 import dataclasses
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .report import QualityReport
 
 
 @dataclasses.dataclass(frozen=True)
@@ -119,6 +122,7 @@ class CharacterMotion:
     path_distance_cm: np.ndarray  # [F] along the artist's path
     bone_offsets_cm: np.ndarray  # [31,3] local offsets at the character's scale
     warnings: list[str]
+    quality: QualityReport | None = None  # engine/report.py: how well it did what was asked
 
     @property
     def frame_count(self) -> int:

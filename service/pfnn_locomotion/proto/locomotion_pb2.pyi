@@ -267,7 +267,7 @@ class AnimateRequest(_message.Message):
     def __init__(self, characters: _Optional[_Iterable[_Union[CharacterRequest, _Mapping]]] = ..., terrain: _Optional[_Union[Terrain, _Mapping]] = ...) -> None: ...
 
 class CharacterResult(_message.Message):
-    __slots__ = ("id", "fps", "frame_count", "root_position_cm", "root_yaw_rad", "joint_positions_cm", "joint_rotations", "contacts", "phase_rad", "path_distance_cm", "warnings", "bone_offsets_cm")
+    __slots__ = ("id", "fps", "frame_count", "root_position_cm", "root_yaw_rad", "joint_positions_cm", "joint_rotations", "contacts", "phase_rad", "path_distance_cm", "warnings", "bone_offsets_cm", "quality")
     ID_FIELD_NUMBER: _ClassVar[int]
     FPS_FIELD_NUMBER: _ClassVar[int]
     FRAME_COUNT_FIELD_NUMBER: _ClassVar[int]
@@ -280,6 +280,7 @@ class CharacterResult(_message.Message):
     PATH_DISTANCE_CM_FIELD_NUMBER: _ClassVar[int]
     WARNINGS_FIELD_NUMBER: _ClassVar[int]
     BONE_OFFSETS_CM_FIELD_NUMBER: _ClassVar[int]
+    QUALITY_FIELD_NUMBER: _ClassVar[int]
     id: str
     fps: int
     frame_count: int
@@ -292,7 +293,96 @@ class CharacterResult(_message.Message):
     path_distance_cm: _containers.RepeatedScalarFieldContainer[float]
     warnings: _containers.RepeatedScalarFieldContainer[str]
     bone_offsets_cm: _containers.RepeatedScalarFieldContainer[float]
-    def __init__(self, id: _Optional[str] = ..., fps: _Optional[int] = ..., frame_count: _Optional[int] = ..., root_position_cm: _Optional[_Iterable[float]] = ..., root_yaw_rad: _Optional[_Iterable[float]] = ..., joint_positions_cm: _Optional[_Iterable[float]] = ..., joint_rotations: _Optional[_Iterable[float]] = ..., contacts: _Optional[_Iterable[float]] = ..., phase_rad: _Optional[_Iterable[float]] = ..., path_distance_cm: _Optional[_Iterable[float]] = ..., warnings: _Optional[_Iterable[str]] = ..., bone_offsets_cm: _Optional[_Iterable[float]] = ...) -> None: ...
+    quality: QualityReport
+    def __init__(self, id: _Optional[str] = ..., fps: _Optional[int] = ..., frame_count: _Optional[int] = ..., root_position_cm: _Optional[_Iterable[float]] = ..., root_yaw_rad: _Optional[_Iterable[float]] = ..., joint_positions_cm: _Optional[_Iterable[float]] = ..., joint_rotations: _Optional[_Iterable[float]] = ..., contacts: _Optional[_Iterable[float]] = ..., phase_rad: _Optional[_Iterable[float]] = ..., path_distance_cm: _Optional[_Iterable[float]] = ..., warnings: _Optional[_Iterable[str]] = ..., bone_offsets_cm: _Optional[_Iterable[float]] = ..., quality: _Optional[_Union[QualityReport, _Mapping]] = ...) -> None: ...
+
+class ArrivalReport(_message.Message):
+    __slots__ = ("segment", "wanted_frame", "reached_frame", "error_frames")
+    SEGMENT_FIELD_NUMBER: _ClassVar[int]
+    WANTED_FRAME_FIELD_NUMBER: _ClassVar[int]
+    REACHED_FRAME_FIELD_NUMBER: _ClassVar[int]
+    ERROR_FRAMES_FIELD_NUMBER: _ClassVar[int]
+    segment: int
+    wanted_frame: int
+    reached_frame: float
+    error_frames: float
+    def __init__(self, segment: _Optional[int] = ..., wanted_frame: _Optional[int] = ..., reached_frame: _Optional[float] = ..., error_frames: _Optional[float] = ...) -> None: ...
+
+class QualityReport(_message.Message):
+    __slots__ = ("path_deviation_mean_cm", "path_deviation_max_cm", "skate_heel_cm", "skate_toe_cm", "penetration_max_cm", "arrivals", "facing_error_mean_deg", "facing_error_max_deg", "warnings", "verdict")
+    PATH_DEVIATION_MEAN_CM_FIELD_NUMBER: _ClassVar[int]
+    PATH_DEVIATION_MAX_CM_FIELD_NUMBER: _ClassVar[int]
+    SKATE_HEEL_CM_FIELD_NUMBER: _ClassVar[int]
+    SKATE_TOE_CM_FIELD_NUMBER: _ClassVar[int]
+    PENETRATION_MAX_CM_FIELD_NUMBER: _ClassVar[int]
+    ARRIVALS_FIELD_NUMBER: _ClassVar[int]
+    FACING_ERROR_MEAN_DEG_FIELD_NUMBER: _ClassVar[int]
+    FACING_ERROR_MAX_DEG_FIELD_NUMBER: _ClassVar[int]
+    WARNINGS_FIELD_NUMBER: _ClassVar[int]
+    VERDICT_FIELD_NUMBER: _ClassVar[int]
+    path_deviation_mean_cm: float
+    path_deviation_max_cm: float
+    skate_heel_cm: float
+    skate_toe_cm: float
+    penetration_max_cm: float
+    arrivals: _containers.RepeatedCompositeFieldContainer[ArrivalReport]
+    facing_error_mean_deg: float
+    facing_error_max_deg: float
+    warnings: _containers.RepeatedScalarFieldContainer[str]
+    verdict: str
+    def __init__(self, path_deviation_mean_cm: _Optional[float] = ..., path_deviation_max_cm: _Optional[float] = ..., skate_heel_cm: _Optional[float] = ..., skate_toe_cm: _Optional[float] = ..., penetration_max_cm: _Optional[float] = ..., arrivals: _Optional[_Iterable[_Union[ArrivalReport, _Mapping]]] = ..., facing_error_mean_deg: _Optional[float] = ..., facing_error_max_deg: _Optional[float] = ..., warnings: _Optional[_Iterable[str]] = ..., verdict: _Optional[str] = ...) -> None: ...
+
+class SegmentPlan(_message.Message):
+    __slots__ = ("segment", "start_frame", "end_frame", "earliest_end_frame", "latest_end_frame")
+    SEGMENT_FIELD_NUMBER: _ClassVar[int]
+    START_FRAME_FIELD_NUMBER: _ClassVar[int]
+    END_FRAME_FIELD_NUMBER: _ClassVar[int]
+    EARLIEST_END_FRAME_FIELD_NUMBER: _ClassVar[int]
+    LATEST_END_FRAME_FIELD_NUMBER: _ClassVar[int]
+    segment: int
+    start_frame: float
+    end_frame: float
+    earliest_end_frame: float
+    latest_end_frame: float
+    def __init__(self, segment: _Optional[int] = ..., start_frame: _Optional[float] = ..., end_frame: _Optional[float] = ..., earliest_end_frame: _Optional[float] = ..., latest_end_frame: _Optional[float] = ...) -> None: ...
+
+class CharacterPlan(_message.Message):
+    __slots__ = ("id", "fps", "frame_count", "frame_tolerance", "segments")
+    ID_FIELD_NUMBER: _ClassVar[int]
+    FPS_FIELD_NUMBER: _ClassVar[int]
+    FRAME_COUNT_FIELD_NUMBER: _ClassVar[int]
+    FRAME_TOLERANCE_FIELD_NUMBER: _ClassVar[int]
+    SEGMENTS_FIELD_NUMBER: _ClassVar[int]
+    id: str
+    fps: int
+    frame_count: int
+    frame_tolerance: int
+    segments: _containers.RepeatedCompositeFieldContainer[SegmentPlan]
+    def __init__(self, id: _Optional[str] = ..., fps: _Optional[int] = ..., frame_count: _Optional[int] = ..., frame_tolerance: _Optional[int] = ..., segments: _Optional[_Iterable[_Union[SegmentPlan, _Mapping]]] = ...) -> None: ...
+
+class PlanResponse(_message.Message):
+    __slots__ = ("characters",)
+    CHARACTERS_FIELD_NUMBER: _ClassVar[int]
+    characters: _containers.RepeatedCompositeFieldContainer[CharacterPlan]
+    def __init__(self, characters: _Optional[_Iterable[_Union[CharacterPlan, _Mapping]]] = ...) -> None: ...
+
+class GetDemoMeshRequest(_message.Message):
+    __slots__ = ()
+    def __init__(self) -> None: ...
+
+class DemoMesh(_message.Message):
+    __slots__ = ("vertices_cm", "normals", "triangles", "joint_indices", "joint_weights")
+    VERTICES_CM_FIELD_NUMBER: _ClassVar[int]
+    NORMALS_FIELD_NUMBER: _ClassVar[int]
+    TRIANGLES_FIELD_NUMBER: _ClassVar[int]
+    JOINT_INDICES_FIELD_NUMBER: _ClassVar[int]
+    JOINT_WEIGHTS_FIELD_NUMBER: _ClassVar[int]
+    vertices_cm: _containers.RepeatedScalarFieldContainer[float]
+    normals: _containers.RepeatedScalarFieldContainer[float]
+    triangles: _containers.RepeatedScalarFieldContainer[int]
+    joint_indices: _containers.RepeatedScalarFieldContainer[int]
+    joint_weights: _containers.RepeatedScalarFieldContainer[float]
+    def __init__(self, vertices_cm: _Optional[_Iterable[float]] = ..., normals: _Optional[_Iterable[float]] = ..., triangles: _Optional[_Iterable[int]] = ..., joint_indices: _Optional[_Iterable[int]] = ..., joint_weights: _Optional[_Iterable[float]] = ...) -> None: ...
 
 class AnimateResponse(_message.Message):
     __slots__ = ("characters", "stats")

@@ -60,6 +60,16 @@ class LocomotionStub:
                 request_serializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateRequest.SerializeToString,
                 response_deserializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateEvent.FromString,
                 _registered_method=True)
+        self.PlanAnimate = channel.unary_unary(
+                '/pfnn.locomotion.v1.Locomotion/PlanAnimate',
+                request_serializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateRequest.SerializeToString,
+                response_deserializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.PlanResponse.FromString,
+                _registered_method=True)
+        self.GetDemoMesh = channel.unary_unary(
+                '/pfnn.locomotion.v1.Locomotion/GetDemoMesh',
+                request_serializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.GetDemoMeshRequest.SerializeToString,
+                response_deserializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.DemoMesh.FromString,
+                _registered_method=True)
 
 
 class LocomotionServicer:
@@ -104,6 +114,23 @@ class LocomotionServicer:
         context.set_details('Method not implemented!')
         raise NotImplementedError('Method not implemented!')
 
+    def PlanAnimate(self, request, context):
+        """The plan of every character without running the network (cheap: validation and planning only):
+        planned frame counts, when each segment is reached, and the frames each segment end can be reached
+        in (the range an arrival_frame may take). Errors as Animate's (an impossible arrival_frame names it).
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
+    def GetDemoMesh(self, request, context):
+        """The demo character's skinned mesh in the rest pose (the release's character files), so a client can
+        build the character from the server alone. NOT_FOUND when the server has no release files.
+        """
+        context.set_code(grpc.StatusCode.UNIMPLEMENTED)
+        context.set_details('Method not implemented!')
+        raise NotImplementedError('Method not implemented!')
+
 
 def add_LocomotionServicer_to_server(servicer, server):
     rpc_method_handlers = {
@@ -131,6 +158,16 @@ def add_LocomotionServicer_to_server(servicer, server):
                     servicer.AnimateStream,
                     request_deserializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateRequest.FromString,
                     response_serializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateEvent.SerializeToString,
+            ),
+            'PlanAnimate': grpc.unary_unary_rpc_method_handler(
+                    servicer.PlanAnimate,
+                    request_deserializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateRequest.FromString,
+                    response_serializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.PlanResponse.SerializeToString,
+            ),
+            'GetDemoMesh': grpc.unary_unary_rpc_method_handler(
+                    servicer.GetDemoMesh,
+                    request_deserializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.GetDemoMeshRequest.FromString,
+                    response_serializer=pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.DemoMesh.SerializeToString,
             ),
     }
     generic_handler = grpc.method_handlers_generic_handler(
@@ -269,6 +306,60 @@ class Locomotion:
             '/pfnn.locomotion.v1.Locomotion/AnimateStream',
             pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateRequest.SerializeToString,
             pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateEvent.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def PlanAnimate(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/pfnn.locomotion.v1.Locomotion/PlanAnimate',
+            pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.AnimateRequest.SerializeToString,
+            pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.PlanResponse.FromString,
+            options,
+            channel_credentials,
+            insecure,
+            call_credentials,
+            compression,
+            wait_for_ready,
+            timeout,
+            metadata,
+            _registered_method=True)
+
+    @staticmethod
+    def GetDemoMesh(request,
+            target,
+            options=(),
+            channel_credentials=None,
+            call_credentials=None,
+            insecure=False,
+            compression=None,
+            wait_for_ready=None,
+            timeout=None,
+            metadata=None):
+        return grpc.experimental.unary_unary(
+            request,
+            target,
+            '/pfnn.locomotion.v1.Locomotion/GetDemoMesh',
+            pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.GetDemoMeshRequest.SerializeToString,
+            pfnn_dot_locomotion_dot_v1_dot_locomotion__pb2.DemoMesh.FromString,
             options,
             channel_credentials,
             insecure,

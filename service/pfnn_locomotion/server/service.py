@@ -22,6 +22,7 @@ from ..codec.request import decode_terrain
 from ..codec.response import STREAM_CHUNK_FRAMES, result_events
 from ..engine.errors import Cancelled, RequestError, check_cancel
 from ..engine.specs import Limits
+from ..engine.weights import WeightsError
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
 from .limits import JobSlots, ServiceError, check_request_size, check_terrain_size, limits_proto
@@ -323,6 +324,24 @@ class LocomotionService(pb_grpc.LocomotionServicer):
                 f"characters per request",
             )
         return reply
+
+    def PlanAnimate(self, request, context):
+        def work(call):
+            engine = self._ready_engine()
+            call.fields["characters"] = len(request.characters)
+            check_request_size(request, self.limits)
+            return engine.plan(request, terrain_resolver=self._resolve_terrain)
+
+        return self._answer("PlanAnimate", context, work, pb.PlanResponse())
+
+    def GetDemoMesh(self, request, context):
+        def work(call):
+            try:
+                return self._ready_engine().demo_mesh()
+            except WeightsError as exc:
+                raise ServiceError("NOT_FOUND", f"this server has no demo character mesh: {exc}") from None
+
+        return self._answer("GetDemoMesh", context, work, pb.DemoMesh())
 
     def AnimateStream(self, request, context):
         call = _Call(self, "AnimateStream", context)
