@@ -90,3 +90,14 @@ def skin_groups(mesh: CharacterMesh, min_weight: float = 1e-4) -> dict:
             if w > min_weight:
                 groups.setdefault(mesh.joints[4 * i + k], []).append((i, w))
     return groups
+
+
+def from_message(msg) -> CharacterMesh:
+    """The server's `DemoMesh` (GetDemoMesh) as a CharacterMesh (the same service-space layout)."""
+    return CharacterMesh(
+        array("f", msg.vertices_cm),
+        array("f", msg.normals),
+        array("I", msg.triangles),
+        array("f", msg.joint_weights),
+        [int(j) for j in msg.joint_indices],
+    )

@@ -1,6 +1,9 @@
-"""Writing keys on the armature (Blender calls): one layered action (Blender 4.4+/5.0: slots, layers, strips,
-channelbags) holding root location and every pose-bone quaternion, filled with
-`keyframe_points.foreach_set`. A second run refills the same action, so results never stack."""
+"""Writing keys on the armature (Blender calls). The generated motion is its own layer: a layered action
+(Blender 4.4+/5.0: slots, layers, strips, channelbags) holding root location and every pose-bone quaternion,
+filled with `keyframe_points.foreach_set`, played by an NLA track ("PFNN generated") under the artist's
+active action. The active action blends in Combine mode, so keys the artist adds on top are offsets from the
+generated motion (locations add, rotations multiply). A second run refills the generated action only; `bake`
+merges both into one plain action for export."""
 
 from __future__ import annotations
 
@@ -9,41 +12,69 @@ import bpy
 from .key_plan import PoseKeys
 
 ACTION_TAG = "pfnn_locomotion"  # custom property marking actions this add-on owns (and may overwrite)
+GENERATED_TRACK = "PFNN generated"  # the NLA track holding the generated action
 _LINEAR = bpy.types.Keyframe.bl_rna.properties["interpolation"].enum_items["LINEAR"].value
 
 
+def generated_track(armature_obj):
+    ad = armature_obj.animation_data
+    return None if ad is None else ad.nla_tracks.get(GENERATED_TRACK)
+
+
 def pfnn_action(armature_obj):
-    """The PFNN action assigned to `armature_obj`, or None."""
+    """The generated (PFNN) action of `armature_obj`: its NLA track's, or an older file's active one; or None."""
+    track = generated_track(armature_obj)
+    if track is not None and len(track.strips) and track.strips[0].action is not None:
+        return track.strips[0].action
     ad = armature_obj.animation_data
     if ad is not None and ad.action is not None and ad.action.get(ACTION_TAG):
         return ad.action
     return None
 
 
-def _prepare_action(armature_obj):
-    """The action to fill and its channelbag for the object, emptied; reuses our previous action."""
-    ad = armature_obj.animation_data or armature_obj.animation_data_create()
-    action = pfnn_action(armature_obj)
-    if action is None:
-        if ad.action is not None:  # an artist's own action: keep it in the file, don't overwrite it
-            ad.action.use_fake_user = True
-        action = bpy.data.actions.new(f"{armature_obj.name} PFNN")
-        action[ACTION_TAG] = 1
-    slot = ad.action_slot if ad.action is action and ad.action_slot is not None else None
-    if slot is None:
-        slot = next((s for s in action.slots if s.target_id_type == "OBJECT"), None) or action.slots.new(
-            id_type="OBJECT", name=armature_obj.name
-        )
+def object_slot(action, armature_obj):
+    return next((s for s in action.slots if s.target_id_type == "OBJECT"), None) or action.slots.new(
+        id_type="OBJECT", name=armature_obj.name
+    )
+
+
+def _empty_channelbag(action, slot):
     layer = action.layers[0] if action.layers else action.layers.new("PFNN")
     strip = layer.strips[0] if layer.strips else layer.strips.new(type="KEYFRAME")
     channelbag = strip.channelbag(slot, ensure=True)
     channelbag.fcurves.clear()
     for g in list(channelbag.groups):
         channelbag.groups.remove(g)
-    if ad.action is not action:
-        ad.action = action
-    ad.action_slot = slot
-    return action, channelbag
+    return channelbag
+
+
+def _generated_action(armature_obj):
+    """The generated action to fill (ours from an earlier run, else a new one), its slot and emptied channelbag."""
+    ad = armature_obj.animation_data or armature_obj.animation_data_create()
+    action = pfnn_action(armature_obj)
+    if action is not None and ad.action is action:  # an older file keyed it as the active action
+        ad.action = None
+    if action is None:
+        action = bpy.data.actions.new(f"{armature_obj.name} PFNN")
+        action[ACTION_TAG] = 1
+    slot = object_slot(action, armature_obj)
+    return action, slot, _empty_channelbag(action, slot)
+
+
+def _play_in_nla(armature_obj, action, slot) -> None:
+    """Put `action` alone on the generated track (made at the bottom when missing); the active action on
+    top blends in Combine mode."""
+    ad = armature_obj.animation_data
+    track = generated_track(armature_obj)
+    if track is None:
+        track = ad.nla_tracks.new()
+        track.name = GENERATED_TRACK
+    for old in list(track.strips):
+        track.strips.remove(old)
+    strip = track.strips.new(action.name, int(action.frame_range[0]), action)
+    strip.action_slot = slot
+    strip.blend_type = "REPLACE"
+    ad.action_blend_type = "COMBINE"
 
 
 def interleave_keys(frames, values) -> list:
@@ -65,19 +96,58 @@ def _add_curve(channelbag, group, data_path, index, frames, values):
     return fc
 
 
-def apply_keys(armature_obj, names, keys: PoseKeys):
-    """Key `keys` on `armature_obj`: root bone location (3 curves) and the quaternion of every bone in
-    `names` (4 curves each), one key per frame. Returns the action."""
-    action, channelbag = _prepare_action(armature_obj)
-    for pb in armature_obj.pose.bones:
-        if pb.name in names:
-            pb.rotation_mode = "QUATERNION"
+def _fill(channelbag, names, keys: PoseKeys, locations: dict | None = None) -> None:
+    """Root location and the quaternion of every bone of `names`; `locations`: {bone: [3][F]} for more."""
     for j, name in enumerate(names):
         group = channelbag.groups.new(name)
         bone_path = f'pose.bones["{bpy.utils.escape_identifier(name)}"]'
-        if j == 0:
+        loc = keys.root_location if j == 0 else (locations or {}).get(name)
+        if loc is not None:
             for c in range(3):
-                _add_curve(channelbag, group, bone_path + ".location", c, keys.frames, keys.root_location[c])
+                _add_curve(channelbag, group, bone_path + ".location", c, keys.frames, loc[c])
         for c in range(4):
             _add_curve(channelbag, group, bone_path + ".rotation_quaternion", c, keys.frames, keys.rotations[j][c])
+
+
+def apply_keys(armature_obj, names, keys: PoseKeys):
+    """Key `keys` on `armature_obj`'s generated layer: root bone location (3 curves) and the quaternion of
+    every bone in `names` (4 curves each), one key per frame. Returns the generated action."""
+    action, slot, channelbag = _generated_action(armature_obj)
+    for pb in armature_obj.pose.bones:
+        if pb.name in names:
+            pb.rotation_mode = "QUATERNION"
+    _fill(channelbag, names, keys)
+    _play_in_nla(armature_obj, action, slot)
     return action
+
+
+def bake(scene, armature_obj, first: int, last: int):
+    """Merge the generated layer and the artist's keys on top into one plain action (every pose bone's
+    location and quaternion per frame, as evaluated), made the active action; the generated track goes, the
+    artist's action is kept in the file (fake user). Returns the baked action."""
+    bones = [pb for pb in armature_obj.pose.bones if pb.rotation_mode == "QUATERNION"]
+    frames = list(range(first, last + 1))
+    loc = {pb.name: [[0.0] * len(frames) for _ in range(3)] for pb in bones}
+    rot = [[[0.0] * len(frames) for _ in range(4)] for _ in bones]
+    keep = scene.frame_current
+    for f_i, f in enumerate(frames):
+        scene.frame_set(f)
+        for b_i, pb in enumerate(bones):
+            for c in range(3):
+                loc[pb.name][c][f_i] = pb.location[c]
+            for c in range(4):
+                rot[b_i][c][f_i] = pb.rotation_quaternion[c]
+    scene.frame_set(keep)
+    ad = armature_obj.animation_data
+    if ad.action is not None:
+        ad.action.use_fake_user = True
+    track = generated_track(armature_obj)
+    if track is not None:
+        ad.nla_tracks.remove(track)
+    baked = bpy.data.actions.new(f"{armature_obj.name} baked")
+    ad.action = baked
+    ad.action_slot = object_slot(baked, armature_obj)
+    ad.action_blend_type = "REPLACE"
+    names = [pb.name for pb in bones]
+    _fill(_empty_channelbag(baked, ad.action_slot), names, PoseKeys(frames, loc[names[0]], rot), loc)
+    return baked

@@ -9,9 +9,39 @@ import contextlib
 import bpy
 from bpy.props import BoolProperty
 
-from . import character, demo_mesh, session, ui, workflow
+from . import character, demo_mesh, keys, session, ui, workflow
 from ._deps import SkeletonDef
 from .settings import current_connection, load_map_rows, mesh_dir
+
+
+def store_estimate(settings, request, plan) -> None:
+    """Keep the server's plan of `request` for the panel (its frame count and how exact it is)."""
+    settings.estimate_key = session.request_key(request)
+    settings.estimate_frames = plan.characters[0].frame_count
+    settings.estimate_tolerance = plan.characters[0].frame_tolerance
+
+
+def animate_now(context) -> tuple[bool, str]:
+    """Read the scene, call the server and key the result, on this thread: (done, what to report)."""
+    conn = current_connection(context)
+    try:
+        prepared = workflow.prepare_request(context, conn.cached_info())
+    except ValueError as err:  # SceneError and MapError are ValueErrors
+        return False, session.explain(err, conn.target)
+    job = session.AnimateJob(conn, prepared.request, prepared.terrain).run()
+    return finish_job(context, prepared, job)
+
+
+def finish_job(context, prepared, job) -> tuple[bool, str]:
+    """Apply a finished job's result (the scene is only changed when it is complete): (done, report)."""
+    if job.plan is not None:
+        store_estimate(context.scene.pfnn, job.request, job.plan)
+    if job.error is not None:
+        return False, job.message()
+    try:
+        return True, workflow.apply_result(context, prepared, job.response)
+    except (ValueError, KeyError) as err:
+        return False, f"Could not key the result: {err}"
 
 
 class PFNN_OT_create_character(bpy.types.Operator):
@@ -36,20 +66,24 @@ class PFNN_OT_create_character(bpy.types.Operator):
         message = f"Created '{arm.name}' ({len(skeleton.names)} bones, {source} skeleton)"
         if self.with_mesh:
             directory = mesh_dir(context)
-            if directory is None:
+            try:
+                if directory is not None:
+                    mesh, where = demo_mesh.load_character_mesh(directory), "the demo mesh folder"
+                else:  # no folder: the server has the release's files
+                    mesh, where = demo_mesh.from_message(current_connection(context).demo_mesh()), "the server"
+                character.create_skinned_mesh(context, arm, mesh, skeleton)
+                message += f" with the skinned demo mesh (from {where})"
+            except (OSError, ValueError) as err:
+                self.report({"WARNING"}, f"{message}; demo mesh not loaded: {err}")
+                message = ""
+            except Exception as err:  # noqa: BLE001 -- no folder and no server mesh: say where to point
                 self.report(
                     {"WARNING"},
-                    message + "; demo mesh not found: set its folder in Preferences > "
-                    "Add-ons > PFNN Locomotion (or PFNN_WEIGHTS)",
+                    message + "; demo mesh not found: the server has none "
+                    f"({session.explain(err, current_connection(context).target)}); set its folder in "
+                    "Preferences > Add-ons > PFNN Locomotion (or PFNN_WEIGHTS)",
                 )
                 message = ""
-            else:
-                try:
-                    character.create_skinned_mesh(context, arm, demo_mesh.load_character_mesh(directory), skeleton)
-                    message += " with the skinned demo mesh"
-                except (OSError, ValueError) as err:
-                    self.report({"WARNING"}, f"{message}; demo mesh not loaded: {err}")
-                    message = ""
         settings = context.scene.pfnn
         if settings.armature is None:
             settings.armature = arm
@@ -106,11 +140,17 @@ class PFNN_OT_check_server(bpy.types.Operator):
         except Exception as err:  # noqa: BLE001
             self.report({"ERROR"}, session.explain(err, conn.target))
             return {"CANCELLED"}
-        self.report(
-            {"INFO"},
+        text = (
             f"{conn.target}: pfnn-locomotion {info.version}, gaits "
-            f"{', '.join(g.name for g in info.gaits)}, up to {info.limits.max_frames} frames",
+            f"{', '.join(g.name for g in info.gaits)}, up to {info.limits.max_frames} frames"
         )
+        if context.scene.pfnn.armature is not None and context.scene.pfnn.path is not None:
+            try:
+                prepared = workflow.prepare_request(context, info)
+                store_estimate(context.scene.pfnn, prepared.request, conn.plan(prepared.request))
+            except Exception as err:  # noqa: BLE001 -- the estimate is extra: say why it is missing
+                text += f"; no estimate: {session.explain(err, conn.target)}"
+        self.report({"INFO"}, text)
         return {"FINISHED"}
 
 
@@ -173,14 +213,11 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         job = self._the_job()
         prepared = self._prepared
         assert prepared is not None, "_prepare() reads the scene first"
-        if job.error is not None:
-            self.report({"ERROR"} if getattr(job.error, "code", "") != "CANCELLED" else {"WARNING"}, job.message())
+        done, text = finish_job(context, prepared, job)
+        if not done:
+            self.report({"ERROR"} if getattr(job.error, "code", "") != "CANCELLED" else {"WARNING"}, text)
             return {"CANCELLED"}
-        try:
-            self.report({"INFO"}, workflow.apply_result(context, prepared, job.response))
-        except (ValueError, KeyError) as err:
-            self.report({"ERROR"}, f"Could not key the result: {err}")
-            return {"CANCELLED"}
+        self.report({"INFO"}, text)
         return {"FINISHED"}
 
     def execute(self, context):
@@ -232,6 +269,55 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
         self._cleanup(context)
 
 
+class PFNN_OT_retime_from_markers(bpy.types.Operator):
+    """Set each moved PFNN timing marker's segment to arrive at the marker's frame and animate again; a frame
+    the gaits cannot reach shows the reachable range and leaves the scene as it was"""
+
+    bl_idname = "pfnn.retime_from_markers"
+    bl_label = "Retime from Markers"
+    bl_options = {"REGISTER", "UNDO"}
+
+    def execute(self, context):
+        scene = context.scene
+        moved = workflow.moved_markers(scene)
+        if not moved:
+            self.report({"INFO"}, "No PFNN timing marker was moved")
+            return {"CANCELLED"}
+        rows = scene.pfnn.segments
+        before = {row: rows[row].arrival_frame for row, *_ in moved}
+        for row, _name, _was, now in moved:
+            rows[row].arrival_frame = now
+        done, text = animate_now(context)
+        if not done:  # leave the scene as it was: the arrival frames and the markers go back
+            for row, name, was, _now in moved:
+                rows[row].arrival_frame = before[row]
+                scene.timeline_markers[name].frame = was
+            self.report({"ERROR"}, text)
+            return {"CANCELLED"}
+        self.report({"INFO"}, text)
+        return {"FINISHED"}
+
+
+class PFNN_OT_bake(bpy.types.Operator):
+    """Merge the generated layer and your keys on top into one plain action, for export"""
+
+    bl_idname = "pfnn.bake"
+    bl_label = "Bake PFNN Layers"
+    bl_options = {"REGISTER", "UNDO"}
+
+    @classmethod
+    def poll(cls, context):
+        arm = context.scene.pfnn.armature
+        return arm is not None and keys.generated_track(arm) is not None
+
+    def execute(self, context):
+        s = context.scene.pfnn
+        first, last = s.result_start, s.result_start + max(s.result_frames, 1) - 1
+        baked = keys.bake(context.scene, s.armature, first, last)
+        self.report({"INFO"}, f"Baked frames {first}-{last} into '{baked.name}'")
+        return {"FINISHED"}
+
+
 classes = (
     PFNN_OT_create_character,
     PFNN_OT_segment_add,
@@ -239,4 +325,6 @@ classes = (
     PFNN_OT_check_server,
     PFNN_OT_detect_rig_map,
     PFNN_OT_animate_along_path,
+    PFNN_OT_retime_from_markers,
+    PFNN_OT_bake,
 )

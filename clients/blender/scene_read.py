@@ -3,6 +3,8 @@ changes to the scene. Thin: every conversion is the shared client core's (`axes`
 
 from __future__ import annotations
 
+import math
+
 from ._deps import axes, request_build, retarget, rotations
 
 
@@ -115,19 +117,46 @@ def pose_joint_positions_cm(armature_obj, names, depsgraph):
     return out
 
 
-def gait_marks(settings) -> list:
+def ground_point_cm(obj) -> tuple:
+    """An object's world location as a service ground point (x, z) cm."""
+    x, _, z = axes.service_from_z_up(tuple(obj.matrix_world.translation), axes.CM_PER_M)
+    return (x, z)
+
+
+def gait_marks(settings, first_frame: int = 0) -> list:
     """The panel's gait segment list as `request_build.GaitMark`s (contract gait names; start in cm or
-    percent)."""
-    return [
-        request_build.GaitMark(
-            gait=s.gait.lower(),
-            start=s.start_percent if s.start_unit == "PERCENT" else s.start_m * axes.CM_PER_M,
-            percent=s.start_unit == "PERCENT",
-            speed_scale=s.speed_scale,
-            stand_seconds=s.stand_seconds if s.gait == "STAND" else 0.0,
+    percent; an arrival as an output frame counted from `first_frame`; facings in service terms)."""
+    out = []
+    for i, s in enumerate(settings.segments):
+        facing = s.facing.lower()
+        if facing == "target" and s.facing_target is None:
+            raise SceneError(f"gait segment {i + 1} faces a target: pick the target object (or another facing)")
+        out.append(
+            request_build.GaitMark(
+                gait=s.gait.lower(),
+                start=s.start_percent if s.start_unit == "PERCENT" else s.start_m * axes.CM_PER_M,
+                percent=s.start_unit == "PERCENT",
+                speed_scale=s.speed_scale,
+                stand_seconds=s.stand_seconds if s.gait == "STAND" else 0.0,
+                arrival_frame=max(0, s.arrival_frame - first_frame) if s.arrival_frame else 0,
+                facing=facing,
+                facing_yaw_rad=s.facing_yaw,  # about Z from -Y is the service's yaw about Y from +Z
+                facing_target_cm=ground_point_cm(s.facing_target) if facing == "target" else None,
+            )
         )
-        for s in settings.segments
-    ]
+    return out
+
+
+def end_facing(settings, path_xz_cm) -> tuple | None:
+    """The panel's end facing as `build_animate_request`'s `end_facing`, or None."""
+    if settings.end_facing == "OBJECT":
+        if settings.end_facing_target is None:
+            raise SceneError("End facing is 'Object': pick the object to face at the end (or set it to None)")
+        return ("target", ground_point_cm(settings.end_facing_target))
+    if settings.end_facing == "CURVE_END":
+        dx, dz = path_xz_cm[-2] - path_xz_cm[-4], path_xz_cm[-1] - path_xz_cm[-3]
+        return ("yaw", math.atan2(dx, dz))
+    return None
 
 
 def output_fps(scene):

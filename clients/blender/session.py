@@ -5,7 +5,9 @@ No bpy here: the operator polls a job and applies its result on Blender's main t
 
 from __future__ import annotations
 
+import hashlib
 import threading
+import time
 
 from ._deps import SkeletonDef, contract, errors, pb2, remote
 
@@ -70,9 +72,22 @@ class Connection:
             self.uploads += 1
         return pb2.Terrain(terrain_id=self._terrain_ids[key])
 
+    def plan(self, request, timeout: float = 10.0):
+        """The server's plan of `request` (PlanAnimate: frame counts, segment frames, arrival ranges)."""
+        return self.client.plan(request, timeout=timeout)
+
+    def demo_mesh(self, timeout: float = 20.0):
+        """The server's demo character mesh (`DemoMesh`); RemoteError NOT_FOUND when it has none."""
+        return self.client.demo_mesh(timeout=timeout)
+
     def close(self):
         if self._client is not None:
             self._client.close()
+
+
+def request_key(request) -> str:
+    """A short content hash of a request (what the panel's cached estimate is for)."""
+    return hashlib.sha256(request.SerializeToString(deterministic=True)).hexdigest()[:16]
 
 
 _connections: dict[tuple, Connection] = {}
@@ -104,6 +119,7 @@ class AnimateJob:
         self.frames_done = 0
         self.frames_total = 0
         self.response = None
+        self.plan = None  # the server's PlanAnimate answer, asked before animating (the panel's estimate)
         self.skeleton = None
         self.error: BaseException | None = None
         self._cancel = threading.Event()
@@ -132,6 +148,7 @@ class AnimateJob:
                 self.request.terrain.CopyFrom(self.conn.terrain_reference(self.terrain))
             if self._cancel.is_set():
                 raise remote.RemoteError("CANCELLED", "cancelled by the artist")
+            self.plan = self.conn.plan(self.request)
             self.response = self.conn.client.animate(self.request, progress=self._progress, cancel=self._cancel.is_set)
         except Exception as err:  # noqa: BLE001 -- every failure becomes a report, never a traceback
             self.error = err
@@ -162,3 +179,25 @@ def modal_step(job: AnimateJob, event_type: str, event_value: str) -> str:
     if event_type != "TIMER":
         return "pass"
     return "finish" if job.done else "wait"
+
+
+class Debouncer:
+    """Live updates' timing: `changed()` on every edit; `due()` is True once, `delay_s` after the last one."""
+
+    def __init__(self, delay_s: float = 0.15, clock=time.monotonic):
+        self.delay_s = delay_s
+        self.clock = clock
+        self.last_change: float | None = None
+
+    def changed(self) -> None:
+        self.last_change = self.clock()
+
+    @property
+    def pending(self) -> bool:
+        return self.last_change is not None
+
+    def due(self) -> bool:
+        if self.last_change is None or self.clock() - self.last_change < self.delay_s:
+            return False
+        self.last_change = None
+        return True

@@ -29,6 +29,17 @@ _MODE_HELP = {
     "linear": "Linear interpolation between 10 phase bins",
     "cubic": "The exact cubic phase function (slowest, smoothest)",
 }
+FACING_ITEMS = [
+    ("PATH", "Along path", "Face the way the path goes"),
+    ("FIXED", "Fixed", "Keep one direction while following the path (strafe)"),
+    ("BACKWARD", "Backward", "Walk backwards along the path (walk and crouch)"),
+    ("TARGET", "Target", "Keep facing an object while moving"),
+]
+END_FACING_ITEMS = [
+    ("NONE", "None", "Stop facing the way it arrives"),
+    ("OBJECT", "Object", "Turn in place at the end to face an object"),
+    ("CURVE_END", "Curve end", "Turn in place at the end to face along the curve's last direction"),
+]
 MODE_ITEMS = [(m.upper(), m.title(), _MODE_HELP.get(m, "")) for m in contract.MODES]
 PRESET_ITEMS = [("AUTO", "Auto-detect", "Pick the preset that matches the most bone names")] + [
     (name.upper(), label, f"The {label} bone names") for name, label in retarget.rig_presets.PRESET_LABELS.items()
@@ -127,6 +138,23 @@ class PFNN_GaitSegment(bpy.types.PropertyGroup):
         description="x the gait's natural speed",
     )
     stand_seconds: FloatProperty(name="Seconds", min=0.0, default=2.0, description="How long to stand")
+    arrival_frame: IntProperty(
+        name="Arrive at",
+        default=0,
+        min=0,
+        description="Scene frame at which the character reaches this segment's end (0: as fast as the gait "
+        "goes); moving its timing marker sets it",
+    )
+    facing: EnumProperty(name="Facing", items=FACING_ITEMS, default="PATH")
+    facing_yaw: FloatProperty(
+        name="Facing direction",
+        subtype="ANGLE",
+        default=0.0,
+        description="Fixed facing: the direction to keep, turned about Z from -Y (the character's rest facing)",
+    )
+    facing_target: PointerProperty(
+        name="Target", type=bpy.types.Object, description="Face this object (an empty, the camera, a prop...)"
+    )
 
 
 class PFNN_MapRow(bpy.types.PropertyGroup):
@@ -230,8 +258,21 @@ class PFNN_Settings(bpy.types.PropertyGroup):
         description="Send the character's current pose as the first frame "
         "(else it starts in the rest pose at the path start)",
     )
+    end_facing: EnumProperty(name="End facing", items=END_FACING_ITEMS, default="NONE")
+    end_facing_target: PointerProperty(name="End target", type=bpy.types.Object)
+    live: BoolProperty(
+        name="Live",
+        default=False,
+        description="Re-animate in the background about 150 ms after the path, a segment, a facing or the terrain "
+        "changes (one undo step per update)",
+    )
     result_frames: IntProperty(name="Result frames", default=0)
     result_start: IntProperty(name="Result start", default=0)
+    report_text: StringProperty(name="Quality report", default="", description="The last result's quality report")
+    markers_json: StringProperty(default="", description="Timing markers as placed: {name: [frame, segment]}")
+    estimate_key: StringProperty(default="", options={"SKIP_SAVE"})
+    estimate_frames: IntProperty(default=0, options={"SKIP_SAVE"})
+    estimate_tolerance: IntProperty(default=0, options={"SKIP_SAVE"})
 
 
 classes = (PFNN_Preferences, PFNN_GaitSegment, PFNN_MapRow, PFNN_Settings)

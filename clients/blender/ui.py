@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import bpy
 
-from . import scene_read
+from . import scene_read, session, workflow
 from ._deps import request_build
 from .settings import current_connection
 
@@ -21,21 +23,41 @@ def redraw(context):
 
 
 def expected_frames(context):
-    """(frame count, path length cm, exact?) the service should return for the panel's settings, or None
-    when the path cannot be read. Exact once 'Check Server' or a run fetched the server's gait speeds."""
+    """(frame count, path length cm, tolerance in frames or None) the service should return for the panel's
+    settings, or None when the scene cannot make a request. The server's plan (PlanAnimate, asked by 'Check
+    Server' and by every run) when it is for these settings; else a local guess (tolerance None)."""
     s = context.scene.pfnn
     if s.path is None:
         return None
     try:
         path = scene_read.path_xz_cm(s.path, context.evaluated_depsgraph_get())
+        length = request_build.polyline_length(path)
+        if s.armature is not None and s.estimate_key:
+            request = workflow.prepare_request(context, current_connection(context).cached_info()).request
+            if session.request_key(request) == s.estimate_key:
+                return s.estimate_frames, length, s.estimate_tolerance
+        marks = scene_read.gait_marks(s)
     except ValueError:
         return None
-    length = request_build.polyline_length(path)
     info = current_connection(context).cached_info()
     fps = scene_read.output_fps(context.scene)
-    segments = request_build.gait_segments(scene_read.gait_marks(s), length)
+    segments = request_build.gait_segments(marks, length)
     frames = request_build.estimate_frame_count(length, segments, fps, request_build.natural_speeds(info))
-    return frames, length, info is not None
+    return frames, length, None
+
+
+def segment_summary(item) -> str:
+    """What a segment row does beyond its gait: facing, target, arrival frame."""
+    parts = []
+    if item.facing == "FIXED":
+        parts.append(f"faces {math.degrees(item.facing_yaw):.0f} deg")
+    elif item.facing == "BACKWARD":
+        parts.append("backward")
+    elif item.facing == "TARGET":
+        parts.append(f"faces {item.facing_target.name}" if item.facing_target else "faces (pick a target)")
+    if item.arrival_frame and item.gait != "STAND":
+        parts.append(f"ends at {item.arrival_frame}")
+    return ", ".join(parts)
 
 
 class PFNN_UL_segments(bpy.types.UIList):
@@ -50,6 +72,10 @@ class PFNN_UL_segments(bpy.types.UIList):
             row.prop(item, "stand_seconds", text="s")
         else:
             row.prop(item, "speed_scale", text="x")
+            row.prop(item, "facing", text="")
+        summary = segment_summary(item)
+        if summary:
+            row.label(text=summary)
 
 
 class PFNN_UL_joint_map(bpy.types.UIList):
@@ -111,6 +137,20 @@ class PFNN_PT_locomotion(bpy.types.Panel):
         sub = row.column(align=True)
         sub.operator("pfnn.segment_add", text="", icon="ADD")
         sub.operator("pfnn.segment_remove", text="", icon="REMOVE")
+        if 0 <= s.segment_index < len(s.segments):
+            seg = s.segments[s.segment_index]
+            box = layout.box()
+            box.prop(seg, "facing")
+            if seg.facing == "FIXED":
+                box.prop(seg, "facing_yaw")
+            elif seg.facing == "TARGET":
+                box.prop(seg, "facing_target")
+            if seg.gait != "STAND":
+                box.prop(seg, "arrival_frame")
+        row = layout.row(align=True)
+        row.prop(s, "end_facing")
+        if s.end_facing == "OBJECT":
+            row.prop(s, "end_facing_target", text="")
 
         col = layout.column()
         col.prop(s, "mode")
@@ -120,8 +160,14 @@ class PFNN_PT_locomotion(bpy.types.Panel):
         col.label(text=f"Start frame {scene.frame_current}, {scene.render.fps / scene.render.fps_base:g} fps")
         estimate = expected_frames(context)
         if estimate is not None:
-            frames, length_cm, exact = estimate
-            col.label(text=f"Path {length_cm / 100:.2f} m: {'' if exact else '~'}{frames} frames expected")
+            frames, length_cm, tolerance = estimate
+            if tolerance is None:
+                how = f"~{frames} frames (approximate: Check Server for the plan)"
+            elif tolerance <= 2:
+                how = f"{frames} frames planned"
+            else:
+                how = f"{frames} frames planned (approximate, +-{tolerance})"
+            col.label(text=f"Path {length_cm / 100:.2f} m: {how}")
 
         job = RUNNING["job"]
         if job is not None:
@@ -131,9 +177,18 @@ class PFNN_PT_locomotion(bpy.types.Panel):
                 text=f"{job.frames_done}/{job.frames_total or '?'} frames (Esc to cancel)",
             )
         else:
-            layout.operator("pfnn.animate_along_path", icon="PLAY")
+            row = layout.row(align=True)
+            row.operator("pfnn.animate_along_path", icon="PLAY")
+            row.prop(s, "live", toggle=True, icon="REC")
         if s.result_frames:
             layout.label(text=f"Last result: {s.result_frames} frames from {s.result_start}", icon="ACTION")
+            row = layout.row(align=True)
+            row.operator("pfnn.retime_from_markers", icon="MARKER_HLT")
+            row.operator("pfnn.bake", icon="NLA_PUSHDOWN")
+        if s.report_text:
+            box = layout.box()
+            for k, line in enumerate(s.report_text.split("\n")):
+                box.label(text=line, icon=("CHECKMARK" if line.startswith("Good") else "ERROR") if k == 0 else "BLANK1")
 
 
 classes = (PFNN_UL_segments, PFNN_UL_joint_map, PFNN_PT_locomotion)

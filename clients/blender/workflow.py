@@ -8,11 +8,14 @@ only by `apply_result`, after the server's result is complete.
 from __future__ import annotations
 
 import dataclasses
+import json
 
 import bpy
 
 from . import key_plan, keys, scene_read
-from ._deps import SkeletonDef, pb2, request_build, retarget
+from ._deps import SkeletonDef, pb2, quality, request_build, retarget
+
+MARKER_PREFIX = "PFNN "  # timing markers this add-on places: "PFNN <row> <gait> end"
 
 
 def store_joint_map(armature_obj, preset: str) -> str:
@@ -36,6 +39,7 @@ class Prepared:
     terrain: object  # pb2.Terrain to upload (once per content) or None
     rig: retarget.Retarget  # the armature's rest pose and joint map
     preset: str
+    segments: list = dataclasses.field(default_factory=list)  # (panel row, gait, start cm, end cm) as sent
 
 
 def prepare_request(context, info=None) -> Prepared:
@@ -65,10 +69,14 @@ def prepare_request(context, info=None) -> Prepared:
         terrain = request_build.mesh_terrain(pb2, *scene_read.terrain_triangles_cm(s.terrain, depsgraph))
     pose = scene_read.pose_joint_positions_cm(arm, names, depsgraph) if s.use_current_pose else None
     fps = scene_read.output_fps(context.scene)
+    first = context.scene.frame_current
+    marks = scene_read.gait_marks(s, first)
+    length = request_build.polyline_length(path)
+    segments = [(i, m.gait, a, b) for i, m, a, b in request_build.marked_segments(marks, length)]
     request = request_build.build_animate_request(
         pb2,
         path,
-        scene_read.gait_marks(s),
+        marks,
         character_id=arm.name,
         output_fps=int(fps) if fps == int(fps) else fps,
         mode=s.mode.lower(),
@@ -76,8 +84,9 @@ def prepare_request(context, info=None) -> Prepared:
         joint_positions_cm=pose,
         scale=rig.scale,
         allowed_fps=request_build.output_fps(info),
+        end_facing=scene_read.end_facing(s, path),
     )
-    return Prepared(arm.name, context.scene.frame_current, request, terrain, rig, preset)
+    return Prepared(arm.name, first, request, terrain, rig, preset, segments)
 
 
 def apply_result(context, prepared: Prepared, response) -> str:
@@ -96,6 +105,8 @@ def apply_result(context, prepared: Prepared, response) -> str:
         )
     s = context.scene.pfnn
     s.result_frames, s.result_start = plan.frame_count, prepared.first_frame
+    s.report_text = "\n".join(quality.report_lines(result.quality if result.HasField("quality") else None))
+    place_markers(context.scene, prepared, result)
     text = (
         f"Keyed {plan.frame_count} frames ({prepared.first_frame}-{prepared.first_frame + plan.frame_count - 1}) "
         f"on '{arm.name}' ({prepared.preset} joint map, {len(frames.names)} bones)"
@@ -103,3 +114,38 @@ def apply_result(context, prepared: Prepared, response) -> str:
     if result.warnings:
         text += "; server warnings: " + "; ".join(result.warnings)
     return text
+
+
+def _crossing(progress_cm, distance_cm: float) -> int:
+    """The first frame whose progress along the path `[F]` reaches `distance_cm` (within 1 cm)."""
+    for f, d in enumerate(progress_cm):
+        if d >= distance_cm - 1.0:
+            return f
+    return len(progress_cm) - 1
+
+
+def place_markers(scene, prepared: Prepared, result) -> None:
+    """A timeline marker at the end of every moving segment, named after its row and gait (earlier PFNN
+    markers replaced); where they were put is kept to tell later which one the artist moved."""
+    for m in [m for m in scene.timeline_markers if m.name.startswith(MARKER_PREFIX)]:
+        scene.timeline_markers.remove(m)
+    placed = {}
+    for row, gait, _start, end in prepared.segments:
+        if gait == "stand":
+            continue
+        name = f"{MARKER_PREFIX}{row + 1} {gait} end"
+        frame = prepared.first_frame + _crossing(result.path_distance_cm, end)
+        scene.timeline_markers.new(name, frame=frame)
+        placed[name] = [frame, row]
+    scene.pfnn.markers_json = json.dumps(placed)
+
+
+def moved_markers(scene) -> list:
+    """`(row, marker name, frame placed, frame now)` of the PFNN markers the artist moved."""
+    placed = json.loads(scene.pfnn.markers_json or "{}")
+    out = []
+    for name, (frame, row) in placed.items():
+        marker = scene.timeline_markers.get(name)
+        if marker is not None and marker.frame != frame and row < len(scene.pfnn.segments):
+            out.append((row, name, frame, marker.frame))
+    return out

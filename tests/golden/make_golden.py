@@ -87,10 +87,14 @@ def requests() -> dict[str, pb.AnimateRequest]:
 
 
 def digest(response: pb.AnimateResponse) -> str:
-    """sha256 of the serialized character results (the stats carry timings, so they are left out)."""
+    """sha256 of the serialized character results (the stats carry timings, so they are left out; the quality
+    report is measured from the motion, so the motion's hash says it all)."""
     h = hashlib.sha256()
     for res in response.characters:
-        h.update(res.SerializeToString(deterministic=True))
+        motion = pb.CharacterResult()
+        motion.CopyFrom(res)
+        motion.ClearField("quality")
+        h.update(motion.SerializeToString(deterministic=True))
     return h.hexdigest()
 
 

@@ -19,13 +19,19 @@ from . import contract
 class GaitMark:
     """A gait from a point along the path on, as an artist enters it: `gait` a contract name ("jog"),
     `start` in cm, or in percent of the path length when `percent` is true; `speed_scale` 0 means 1.0;
-    `stand_seconds` for "stand" only."""
+    `stand_seconds` for "stand" only. `arrival_frame`: reach the segment's end at this output frame (0: no
+    constraint); `facing`: a `contract.FACINGS` name with `facing_yaw_rad` ("fixed") or `facing_target_cm`
+    (world x, z; "target")."""
 
     gait: str
     start: float = 0.0
     percent: bool = False
     speed_scale: float = 1.0
     stand_seconds: float = 0.0
+    arrival_frame: int = 0
+    facing: str = "path"
+    facing_yaw_rad: float = 0.0
+    facing_target_cm: tuple | None = None
 
 
 def natural_speeds(info=None) -> dict:
@@ -54,23 +60,31 @@ def polyline_length(path_xz_cm: Sequence[float]) -> float:
     return total
 
 
-def gait_segments(marks: Iterable[GaitMark], path_length_cm: float) -> list:
-    """Gait marks -> sorted, non-overlapping `(gait, start_cm, end_cm, speed_scale, stand_seconds)`:
-    each segment ends where the next mark starts (or at the path end); a "stand" has zero length."""
+def marked_segments(marks: Iterable[GaitMark], path_length_cm: float) -> list:
+    """Gait marks -> sorted, non-overlapping `(mark index, GaitMark, start_cm, end_cm)`: each segment ends where
+    the next mark starts (or at the path end); a "stand" has zero length; a mark of no length is left out."""
     starts = []
-    for m in marks:
+    for i, m in enumerate(marks):
         s = m.start * path_length_cm / 100.0 if m.percent else m.start
-        starts.append((min(max(s, 0.0), path_length_cm), m))
+        starts.append((min(max(s, 0.0), path_length_cm), i, m))
     starts.sort(key=lambda t: t[0])
     out = []
-    for i, (s, m) in enumerate(starts):
-        end = starts[i + 1][0] if i + 1 < len(starts) else path_length_cm
+    for k, (s, i, m) in enumerate(starts):
+        end = starts[k + 1][0] if k + 1 < len(starts) else path_length_cm
         if m.gait == "stand":
             end = s
         elif end <= s:
             continue
-        out.append((m.gait, s, end, m.speed_scale or 1.0, m.stand_seconds))
+        out.append((i, m, s, end))
     return out
+
+
+def gait_segments(marks: Iterable[GaitMark], path_length_cm: float) -> list:
+    """Gait marks -> sorted, non-overlapping `(gait, start_cm, end_cm, speed_scale, stand_seconds)`
+    (`marked_segments` without the marks)."""
+    return [
+        (m.gait, s, e, m.speed_scale or 1.0, m.stand_seconds) for _, m, s, e in marked_segments(marks, path_length_cm)
+    ]
 
 
 def estimate_frame_count(
@@ -109,14 +123,16 @@ def build_animate_request(
     scale: float = 1.0,
     terrain=None,
     allowed_fps: Sequence[int] | None = None,
+    end_facing: tuple | None = None,
 ):
     """An `AnimateRequest` (of the `pb2` stubs module) for one character from plain lists.
 
     `path_xz_cm`: flat `[N*2]` world x,z in cm; `marks`: `GaitMark`s; `mode`: a `contract.MODES` name;
     `joint_positions_cm`: optional flat `[31*3]` initial pose in world cm; `scale`: the rig's leg length
     over the network's; `terrain`: a `Terrain` message or None for flat ground; `allowed_fps`: the
-    server's `output_fps(info)` (default the contract's). Raises ValueError with a message for the
-    artist when the inputs cannot make a valid request."""
+    server's `output_fps(info)` (default the contract's); `end_facing`: `("yaw", rad)` or `("target", (x, z))`
+    to turn in place after arriving. Raises ValueError with a message for the artist when the inputs cannot
+    make a valid request."""
     allowed = tuple(allowed_fps or contract.OUTPUT_FPS)
     if output_fps not in allowed:
         raise ValueError(
@@ -131,12 +147,21 @@ def build_animate_request(
     ch = pb2.CharacterRequest(id=character_id, path_xz_cm=path_xz_cm, scale=scale)
     if joint_positions_cm:
         ch.joint_positions_cm.extend(joint_positions_cm)
-    for gait, s, e, speed, stand in gait_segments(marks, length):
-        if gait not in contract.GAITS:
-            raise ValueError(f"unknown gait '{gait}': use one of {', '.join(contract.GAITS)}")
-        seg = ch.segments.add(gait=contract.GAITS[gait], start_cm=s, end_cm=e, speed_scale=speed)
-        if stand:
-            seg.stand_seconds = stand
+    for _, m, s, e in marked_segments(marks, length):
+        if m.gait not in contract.GAITS:
+            raise ValueError(f"unknown gait '{m.gait}': use one of {', '.join(contract.GAITS)}")
+        seg = ch.segments.add(gait=contract.GAITS[m.gait], start_cm=s, end_cm=e, speed_scale=m.speed_scale or 1.0)
+        if m.stand_seconds:
+            seg.stand_seconds = m.stand_seconds
+        if m.arrival_frame and m.gait != "stand":
+            seg.arrival_frame = int(m.arrival_frame)
+        _set_facing(seg, m)
+    if end_facing is not None:
+        kind, value = end_facing
+        if kind == "yaw":
+            ch.end_facing.yaw_rad = float(value)
+        else:
+            ch.end_facing.target.x_cm, ch.end_facing.target.z_cm = float(value[0]), float(value[1])
     ch.options.mode = contract.MODES[mode]
     ch.options.output_fps = int(output_fps)
     ch.options.foot_ik = bool(foot_ik)
@@ -144,6 +169,20 @@ def build_animate_request(
     if terrain is not None:
         req.terrain.CopyFrom(terrain)
     return req
+
+
+def _set_facing(seg, mark: GaitMark) -> None:
+    if mark.facing not in contract.FACINGS:
+        raise ValueError(f"unknown facing '{mark.facing}': use one of {', '.join(contract.FACINGS)}")
+    if mark.facing == "path":
+        return
+    if mark.facing == "target" and mark.facing_target_cm is None:
+        raise ValueError("a segment facing a target needs the target: pick its object")
+    seg.facing = contract.FACINGS[mark.facing]
+    if mark.facing == "fixed":
+        seg.facing_yaw_rad = float(mark.facing_yaw_rad)
+    elif mark.facing == "target" and mark.facing_target_cm is not None:
+        seg.facing_target.x_cm, seg.facing_target.z_cm = (float(c) for c in mark.facing_target_cm)
 
 
 def mesh_terrain(pb2, vertices_cm: Sequence[float], indices: Sequence[int]):
