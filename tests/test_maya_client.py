@@ -424,3 +424,30 @@ def test_menu_entries_open_the_window_and_refuse_a_second_skeleton(scene, runnin
     items["Create PFNN skeleton"]()
     assert "'Hips' already exists" in scene.dialogs[-1]["message"]
     assert sum(n.type == "joint" for n in scene.nodes.values()) == n_joints == 31
+
+
+def test_generate_shows_the_quality_report_and_places_a_bookmark_per_segment_end(scene, running_server):
+    settings, _root = _setup(running_server, rows=("walk 0", "jog 50%"))
+    outcome = workflow.generate(settings)
+    assert outcome.report and outcome.report[0].startswith(("Good", "Check"))
+    assert any(line.startswith("path deviation") for line in outcome.report)
+    marks = {n.attrs["name"]: n.attrs["timeRangeStart"] for n in scene.nodes.values() if n.type == "timeSliderBookmark"}
+    assert set(marks) == {"PFNN 1 walk end", "PFNN 2 jog end"}
+    assert outcome.first_frame < marks["PFNN 1 walk end"] < marks["PFNN 2 jog end"] <= outcome.last_frame
+    calls = [c for c in scene.calls if c.name == "createNode" and c.args[0] == "timeSliderBookmark"]
+    assert calls and all(c.chunk is not None for c in calls)  # in the result's undo chunk
+    workflow.generate(settings)  # a re-run replaces them
+    assert sum(1 for n in scene.nodes.values() if n.type == "timeSliderBookmark") == 2
+    cmds.undo()
+    cmds.undo()
+    assert not [n for n in scene.nodes.values() if n.type == "timeSliderBookmark"]
+
+
+def test_the_window_shows_the_report_after_a_run(scene, running_server):
+    settings, root = _setup(running_server)
+    ui.show(settings)
+    generate = next(v["command"] for v in scene.ui.values() if v.get("label") == "Generate")
+    generate()
+    lines = cmds.textScrollList(ui.C["report"], query=True, allItems=True)
+    assert lines and lines[0].startswith(("Good", "Check"))
+    assert cmds.text(ui.C["status"], query=True, label=True).startswith(lines[0])

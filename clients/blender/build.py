@@ -27,6 +27,7 @@ ADDON_FILES = (
     "demo_mesh.py",
     "key_plan.py",
     "keys.py",
+    "live.py",
     "operators.py",
     "scene_read.py",
     "session.py",

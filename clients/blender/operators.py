@@ -79,9 +79,9 @@ class PFNN_OT_create_character(bpy.types.Operator):
             except Exception as err:  # noqa: BLE001 -- no folder and no server mesh: say where to point
                 self.report(
                     {"WARNING"},
-                    message + "; demo mesh not found: the server has none "
-                    f"({session.explain(err, current_connection(context).target)}); set its folder in "
-                    "Preferences > Add-ons > PFNN Locomotion (or PFNN_WEIGHTS)",
+                    message + "; demo mesh not found: set its folder in Preferences > Add-ons > PFNN Locomotion "
+                    f"(or PFNN_WEIGHTS), or use a server that has it (this one: "
+                    f"{session.explain(err, current_connection(context).target)})",
                 )
                 message = ""
         settings = context.scene.pfnn

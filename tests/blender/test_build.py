@@ -25,6 +25,7 @@ def test_zip_holds_the_addon_and_the_light_package_and_no_pfnn_data(extension_zi
         "scene_read.py",
         "key_plan.py",
         "keys.py",
+        "live.py",
         "ui.py",
         "session.py",
         "character.py",

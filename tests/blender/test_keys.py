@@ -82,7 +82,8 @@ def test_one_key_per_frame_on_every_channel_and_quaternions_stay_on_one_hemisphe
         )
         for a, b in zip(quats, quats[1:]):
             assert sum(x.co.y * y.co.y for x, y in zip(a, b)) >= 0.0
-    assert rig.animation_data.action_slot == action.slots[0]
+    strip = rig.animation_data.nla_tracks["PFNN generated"].strips[0]
+    assert strip.action == action and strip.action_slot == action.slots[0]
 
 
 def test_a_second_result_replaces_the_first_instead_of_stacking(rig):
@@ -95,12 +96,13 @@ def test_a_second_result_replaces_the_first_instead_of_stacking(rig):
     assert max_head_error_m(rig, character_result(20, seed=4), [0, 19]) < TOLERANCE_M
 
 
-def test_an_artists_own_action_is_kept_not_overwritten(rig):
+def test_an_artists_own_action_stays_on_top_of_the_generated_layer(rig):
     own = bpy.data.actions.new("walk cycle by hand")
     rig.animation_data_create().action = own
     action, _ = key(rig, character_result(5))
-    assert action != own and own.name in bpy.data.actions and own.use_fake_user
-    assert rig.animation_data.action == action
+    assert action != own and own.name in bpy.data.actions
+    assert rig.animation_data.action == own and rig.animation_data.action_blend_type == "COMBINE"
+    assert rig.animation_data.nla_tracks["PFNN generated"].strips[0].action == action
 
 
 def test_keying_1000_frames_takes_under_two_seconds(rig):

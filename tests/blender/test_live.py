@@ -41,7 +41,7 @@ def test_animated_bones_sit_on_the_services_joints_at_every_checked_frame(live, 
         result = client.animate(request).characters[0]
     F = result.frame_count
     assert F > 60 and live.pfnn.result_frames == F and live.pfnn.result_start == 11
-    action = arm.animation_data.action
+    action = installed_module("keys").pfnn_action(arm)
     assert {len(fc.keyframe_points) for fc in channelbag(action).fcurves} == {F}
     assert len(channelbag(action).fcurves) == 3 + 4 * N_JOINTS
     assert max_head_error_m(arm, result, [0, F // 4, F // 2, 3 * F // 4, F - 1], first_frame=11) < TOLERANCE_M
@@ -56,11 +56,11 @@ def test_undo_takes_the_animation_back_in_one_step(live):
     bpy.ops.ed.undo_push(message="scene ready")
     # as from a button: the second argument asks for the operator's undo push, as the UI does
     assert bpy.ops.pfnn.animate_along_path("EXEC_DEFAULT", True) == {"FINISHED"}
-    assert pfnn_actions() and bpy.data.objects["PFNN Character"].animation_data.action is not None
+    assert pfnn_actions() and installed_module("keys").pfnn_action(bpy.data.objects["PFNN Character"]) is not None
     bpy.ops.ed.undo()
     arm = bpy.data.objects["PFNN Character"]
     assert not pfnn_actions()
-    assert arm.animation_data is None or arm.animation_data.action is None
+    assert arm.animation_data is None or installed_module("keys").pfnn_action(arm) is None
     assert "path" in bpy.data.objects  # only the animation went
     assert all(tuple(pb.rotation_quaternion) == (1.0, 0.0, 0.0, 0.0) for pb in arm.pose.bones)
     bpy.ops.ed.redo()
@@ -70,10 +70,10 @@ def test_undo_takes_the_animation_back_in_one_step(live):
 def test_a_second_run_replaces_the_action(live):
     arm = set_up(live)
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
-    first, first_frames = arm.animation_data.action, live.pfnn.result_frames
+    first, first_frames = installed_module("keys").pfnn_action(arm), live.pfnn.result_frames
     live.pfnn.path = curve_object("POLY", [(0, 0, 0), (0.0, -1.0, 0)], name="short path")
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
-    assert pfnn_actions() == [first] and arm.animation_data.action == first
+    assert pfnn_actions() == [first] and installed_module("keys").pfnn_action(arm) == first
     second_frames = live.pfnn.result_frames
     assert second_frames < first_frames
     assert {len(fc.keyframe_points) for fc in channelbag(first).fcurves} == {second_frames}
@@ -232,8 +232,11 @@ def test_gait_segments_from_the_panel_reach_the_server_and_the_estimate_is_close
         (3, round(length / 2, 3), round(length, 3)),
     ]
     assert segs[1].speed_scale == pytest.approx(1.2)
-    estimate, _, exact = installed_module("ui").expected_frames(bpy.context)
-    assert exact
+    estimate, _, tolerance = installed_module("ui").expected_frames(bpy.context)
+    assert tolerance is None  # the segments changed since the server planned: a local guess, shown as such
+    assert bpy.ops.pfnn.check_server() == {"FINISHED"}
+    estimate, _, tolerance = installed_module("ui").expected_frames(bpy.context)
+    assert tolerance is not None
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
     frames = live.pfnn.result_frames
     assert abs(estimate - frames) < 0.2 * frames

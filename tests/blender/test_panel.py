@@ -56,13 +56,13 @@ def test_panel_shows_settings_the_estimate_and_the_last_result(scene, prefs):
     log = draw_panel()
     assert ("operator", "pfnn.create_character") in log and ("operator", "pfnn.animate_along_path") in log
     assert ("label", prefs.server) in log
-    assert not [e for e in log if e[0] == "label" and "frames expected" in e[1]]  # no path yet
+    assert not [e for e in log if e[0] == "label" and "frames" in e[1]]  # no path yet
 
     scene.pfnn.path = curve_object("POLY", [(0, 0, 0), (3.0, 0, 0)])
     scene.render.fps = 30
     labels = [text for kind, text in draw_panel() if kind == "label"]
     assert "Start frame 1, 30 fps" in labels
-    assert any(t.startswith("Path 3.00 m: ~") and t.endswith("frames expected") for t in labels)
+    assert any(t.startswith("Path 3.00 m: ~") and "approximate" in t for t in labels)  # no server plan
 
     scene.pfnn.result_frames, scene.pfnn.result_start = 120, 5
     assert ("label", "Last result: 120 frames from 5") in draw_panel()

@@ -206,6 +206,8 @@ class Scene:
             node.attrs.update({"jointOrient": [0.0, 0.0, 0.0], "rotateAxis": [0.0, 0.0, 0.0]})
         if type_.startswith("animCurve"):
             node.keys = []
+        if type_ == "timeSliderBookmark":
+            node.attrs.update({"name": "", "timeRangeStart": 0.0, "timeRangeStop": 0.0})
         self.nodes[node.name] = node
         return node
 

@@ -158,3 +158,23 @@ def set_playback_to_cover(first: float, last: float) -> None:
     hi = cmds.playbackOptions(query=True, maxTime=True)
     if first < lo or last > hi:
         cmds.playbackOptions(minTime=min(lo, math.floor(first)), maxTime=max(hi, math.ceil(last)))
+
+
+BOOKMARK_TYPE = "timeSliderBookmark"  # Maya 2020+'s time-slider bookmark node (its plug-in ships with Maya)
+BOOKMARK_PREFIX = "pfnnTiming"
+
+
+def place_bookmarks(marks) -> list:
+    """A time-slider bookmark per `(name, scene frame)`, replacing this client's earlier ones. Undoable (run
+    it inside `undo_chunk`). Returns `marks`."""
+    old = [n for n in (cmds.ls(type=BOOKMARK_TYPE) or []) if n.startswith(BOOKMARK_PREFIX)]
+    if old:
+        cmds.delete(old)
+        changed()
+    for name, frame in marks:
+        node = cmds.createNode(BOOKMARK_TYPE, name=BOOKMARK_PREFIX + "1")
+        changed()
+        cmds.setAttr(node + ".name", name, type="string")
+        cmds.setAttr(node + ".timeRangeStart", frame)
+        cmds.setAttr(node + ".timeRangeStop", frame + 1)
+    return list(marks)

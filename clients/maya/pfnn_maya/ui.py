@@ -33,6 +33,7 @@ C = {  # control names
     "preset": "pfnnRigPreset",
     "map": "pfnnJointMapList",
     "map_row": "pfnnMapRow",
+    "report": "pfnnQualityReport",
 }
 SCENE_FPS = "scene"
 
@@ -145,7 +146,12 @@ def on_generate(*_):
     )
     if outcome.warnings:
         text += "; server: " + "; ".join(outcome.warnings)
+    if outcome.report:
+        text = f"{outcome.report[0]} -- {text}"
     _status(text)
+    cmds.textScrollList(C["report"], edit=True, removeAll=True)
+    for line in outcome.report:
+        cmds.textScrollList(C["report"], edit=True, append=line)
     show_info(text)
 
 
@@ -221,6 +227,7 @@ def show(settings: Settings | None = None) -> str:
     cmds.setParent("..")
     cmds.button(label="Generate", height=36, command=on_generate)
     cmds.text(C["status"], label="", align="left")
+    cmds.textScrollList(C["report"], numberOfRows=5, append=[])
     cmds.showWindow(WINDOW)
     return WINDOW
 

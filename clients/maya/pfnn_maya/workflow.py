@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from pfnn_locomotion.client import LocomotionClient, RemoteError, request_build, retarget
+from pfnn_locomotion.client import LocomotionClient, RemoteError, contract, quality, request_build, retarget
 from pfnn_locomotion.client.errors import explain_error
 from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.client.transport import InsecureTokenError
@@ -40,6 +40,8 @@ class Outcome:
     result: object  # the CharacterResult
     preset: str = ""  # the joint map's preset
     solved: object = None  # retarget.RetargetFrames: the rig's solved joint heads per frame
+    report: list = dataclasses.field(default_factory=list)  # the quality report's lines, verdict first
+    bookmarks: list = dataclasses.field(default_factory=list)  # (name, scene frame) of the timing bookmarks
 
 
 SETTINGS_HINT = "the Server section (address, token, TLS) of the PFNN window"
@@ -265,6 +267,7 @@ def generate(settings: Settings) -> Outcome:
             with keys.undo_chunk():
                 keys.write_map_attribute(settings.character_root, character.map_json())
                 n_keys = keys.apply_plan(plan, units, progress)
+                bookmarks = keys.place_bookmarks(timing_marks(request.characters[0], result, plan.frames))
         except RuntimeError as err:  # Maya refused a change (a locked or referenced attribute)
             raise UserError(
                 f"Maya refused to key the character ({err}); the scene was restored: unlock or "
@@ -285,4 +288,19 @@ def generate(settings: Settings) -> Outcome:
         result,
         character.preset,
         frames,
+        quality.report_lines(result.quality if result.HasField("quality") else None),
+        bookmarks,
     )
+
+
+def timing_marks(character_request, result, scene_frames) -> list:
+    """(name, scene frame) of every moving segment's end, where the result's root reached it."""
+    out = []
+    progress = list(result.path_distance_cm)
+    for k, seg in enumerate(character_request.segments):
+        gait = contract.GAIT_BY_VALUE.get(seg.gait, "walk")
+        if gait == "stand":
+            continue
+        f = next((i for i, d in enumerate(progress) if d >= seg.end_cm - 1.0), len(progress) - 1)
+        out.append((f"PFNN {k + 1} {gait} end", scene_frames[min(f, len(scene_frames) - 1)]))
+    return out

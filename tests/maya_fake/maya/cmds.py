@@ -140,6 +140,8 @@ def nodeType(name):
 def ls(*names, long=False, selection=False, type=None):
     if selection:
         return [SCENE.full_path(n) if long else n for n in SCENE.selection]
+    if type and not names:  # every node of that type, as Maya lists them
+        return [SCENE.full_path(n.name) if long else n.name for n in SCENE.nodes.values() if n.type == type]
     out = []
     for n in names:
         if SCENE.exists(n):
