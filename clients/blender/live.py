@@ -27,7 +27,8 @@ def _watched(settings) -> set:
     """The objects whose edits re-animate: path, terrain, facing targets (and the scene for the panel)."""
     objs = {settings.path, settings.terrain, settings.end_facing_target}
     objs |= {seg.facing_target for seg in settings.segments}
-    return {o for o in objs if o is not None}
+    objs = {o for o in objs if o is not None}
+    return objs | {o.data for o in objs if o.data is not None}  # editing a curve's points updates its data
 
 
 def on_depsgraph_update(scene, depsgraph) -> None:

@@ -5,6 +5,7 @@ server, and a facing target."""
 from __future__ import annotations
 
 import math
+import types
 
 import bpy
 import pytest
@@ -36,9 +37,12 @@ def test_moving_a_curve_point_re_animates_through_the_live_path_in_one_undo_step
     # the edit: the curve's end moves 1 m further; the handler notes it (as the depsgraph would call it)
     s.path.data.splines[0].bezier_points[-1].co.x += 1.0
     s.path.data.update_tag()
-    bpy.context.view_layer.update()
-    live_mod.on_depsgraph_update(live, bpy.context.evaluated_depsgraph_get())
+    bpy.context.view_layer.update()  # Blender calls the handler here when it runs depsgraph handlers
+    if not live_mod.STATE["debounce"].pending:  # headless: the update as the depsgraph reports it
+        update = types.SimpleNamespace(id=s.path.data)
+        live_mod.on_depsgraph_update(live, types.SimpleNamespace(updates=[update]))
     assert live_mod.STATE["debounce"].pending  # noted, not yet sent: debounced
+    assert not live_mod.STATE["debounce"].due()  # within 150 ms of the edit
     assert live_mod.flush(bpy.context)
     job = live_mod.STATE["job"]
     assert job.wait(120)
@@ -122,17 +126,14 @@ def test_moving_a_timing_marker_moves_the_arrival_within_a_frame(live):
     assert "segment 1 arrival: asked frame" in live.pfnn.report_text
 
 
-def test_an_impossible_marker_shows_the_reachable_range_and_leaves_the_scene_unchanged(live, monkeypatch):
+def test_an_impossible_marker_shows_the_reachable_range_and_leaves_the_scene_unchanged(live):
     arm = _arrival_scene(live)
     before = [p.co[1] for p in generated_fcurve(arm, HIPS_LOC, 0).keyframe_points]
     marker = live.timeline_markers["PFNN 1 walk end"]
     was = marker.frame
     marker.frame = was // 4
-    reports = []
-    ops = installed_module("operators")
-    monkeypatch.setattr(ops.PFNN_OT_retime_from_markers, "report", lambda self, kind, text: reports.append(text))
-    assert bpy.ops.pfnn.retime_from_markers() == {"CANCELLED"}
-    assert any("between frames" in r for r in reports), reports
+    with pytest.raises(RuntimeError, match="can be reached between frames [0-9]+ and [0-9]+"):
+        bpy.ops.pfnn.retime_from_markers()  # the operator's error report
     assert live.timeline_markers["PFNN 1 walk end"].frame == was and live.pfnn.segments[0].arrival_frame == 0
     assert [p.co[1] for p in generated_fcurve(arm, HIPS_LOC, 0).keyframe_points] == before
 

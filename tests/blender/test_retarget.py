@@ -124,7 +124,7 @@ def check_rig(live, obj, result, ankle_bones):
         for pb in obj.pose.bones:
             assert (pb.tail - pb.head).length == pytest.approx(lengths[pb.name], rel=1e-4), pb.name
     quats = {}
-    for fc in channelbag(obj.animation_data.action).fcurves:
+    for fc in channelbag(installed_module("keys").pfnn_action(obj)).fcurves:
         if fc.data_path.endswith("rotation_quaternion"):
             values = [0.0] * (2 * len(fc.keyframe_points))
             fc.keyframe_points.foreach_get("co", values)
