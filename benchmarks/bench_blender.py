@@ -7,7 +7,10 @@ clients/blender/setup_test_env.sh):
    tests/blender/direct_keys + the add-on's layered-action fcurves filled with foreach_set), target under 2 s;
 2. the whole "Animate Along Path" operator (read scene, stream from the server, key) on a path long enough
    for about 1000 frames at 60 fps, against a local server: `--server`, or one started here from the main
-   environment's Python (PFNN_SERVER_PYTHON, default `.venv/bin/python`).
+   environment's Python (PFNN_SERVER_PYTHON, default `.venv/bin/python`);
+3. `live_update_ms`: a curve edit to keys applied through the live path, 600 frames at 60 fps, warm server,
+   median of 10 edits (target <= 400 ms); `estimate_error_frames`: the largest |result - PlanAnimate| frame
+   count over the benchmark scenes (target <= 2; each scene's stated tolerance is checked too).
 Prints a table and writes `{"frames": 1000, "bones": 31, "key_seconds": ..., "total_seconds": ...}` plus
 the operator's own frame count and timing breakdown.
 """
@@ -105,6 +108,52 @@ def time_operator(target, repeats):
     return statistics.median(totals), frames
 
 
+def time_live(target, edits: int = 10):
+    """Milliseconds from a curve edit to keys applied through the live path (debounce left out: it is a wait
+    by design), for a 10 s walk (600 frames at 60 fps) on a warm server: the median of `edits` edits."""
+    live = sys.modules[ADDON + ".live"]
+    fresh_scene(target)
+    scene = bpy.context.scene
+    scene.render.fps, scene.render.fps_base = 60, 1.0
+    conn = sys.modules[ADDON + ".settings"].current_connection(bpy.context)
+    speed = request_build.natural_speeds(conn.server_info())["walk"]
+    scene.pfnn.path = long_path(0.81 * 540 * speed / 100.0)  # the S-curve is longer than its chord: ~600 frames
+    scene.pfnn.live = True
+    times, frames = [], 0
+    point = scene.pfnn.path.data.splines[0].bezier_points[-1]
+    for i in range(edits + 1):  # the first one warms the connection and the server
+        point.co.y += 0.01 if i % 2 else -0.01
+        bpy.context.view_layer.update()
+        start = time.perf_counter()
+        assert live.flush(bpy.context)
+        live.STATE["job"].wait(120)
+        assert live.apply_done(bpy.context) is True, live.STATE["message"]
+        if i:
+            times.append(1000 * (time.perf_counter() - start))
+        frames = scene.pfnn.result_frames
+    scene.pfnn.live = False
+    return statistics.median(times), frames
+
+
+def estimate_errors(target):
+    """Per benchmark scene (crowds left out): |result frames - PlanAnimate's estimate| and its tolerance."""
+    from google.protobuf import json_format
+
+    from pfnn_locomotion.client import LocomotionClient
+    from pfnn_locomotion.proto import locomotion_pb2 as pb
+
+    out = {}
+    with LocomotionClient(target) as client:
+        for path in sorted((ROOT / "benchmarks" / "scenes").glob("*.json")):
+            if path.stem.startswith("crowd"):
+                continue
+            request = json_format.Parse(path.read_text(), pb.AnimateRequest())
+            plan = client.plan(request).characters[0]
+            got = client.animate(request).characters[0].frame_count
+            out[path.stem] = (abs(got - plan.frame_count), plan.frame_tolerance)
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="Blender client speed (keying and the whole operator)")
     ap.add_argument("--json", type=Path, help="write the results here")
@@ -127,6 +176,8 @@ def main(argv=None) -> int:
         fresh_scene(target)
         key_seconds, math_seconds = time_keying(args.repeats)
         total_seconds, op_frames = time_operator(target, args.repeats)
+        live_ms, live_frames = time_live(target)
+        errors = estimate_errors(target)
     finally:
         if started is not None:
             started.stop()
@@ -136,6 +187,8 @@ def main(argv=None) -> int:
         ("  of which pose maths (direct_keys)", f"{math_seconds:.3f} s", ""),
         (f"whole operator ({op_frames} frames, local server)", f"{total_seconds:.3f} s", ""),
         ("  per frame", f"{1000 * total_seconds / max(op_frames, 1):.2f} ms", ""),
+        (f"live update, edit to keys ({live_frames} frames)", f"{live_ms:.0f} ms", "target <= 400 ms"),
+        *[(f"  estimate error {name}", f"{e} fr", f"stated +-{tol}") for name, (e, tol) in errors.items()],
     ]
     width = max(len(r[0]) for r in rows)
     print(f"{'measure':<{width}}  {'time':>10}  note")
@@ -148,6 +201,11 @@ def main(argv=None) -> int:
         "total_seconds": round(total_seconds, 4),
         "key_math_seconds": round(math_seconds, 4),
         "operator_frames": op_frames,
+        "live_update_ms": round(live_ms, 1),
+        "live_update_frames": live_frames,
+        "estimate_error_frames": max(e for e, _ in errors.values()),
+        "estimate_error_frames_by_scene": {name: e for name, (e, _) in errors.items()},
+        "estimate_within_stated_tolerance": all(e <= tol for e, tol in errors.values()),
         "blender": bpy.app.version_string,
     }
     if args.json:
