@@ -19,7 +19,8 @@ import time
 import numpy as np
 
 from . import facing as facing_mod
-from . import gaits, layout
+from . import gaits, lanes, layout
+from .lanes import Lane
 from .units import ScaledGridTerrain
 
 HISTORY = 64  # ring buffer of past frames (needs 61: the oldest sample is 60 frames back)
@@ -87,7 +88,11 @@ class Batch:
 
 
 class Controller:
-    """State of B characters; `step()` advances all of them by one 60 fps frame and returns its record."""
+    """State of B characters in lanes; `step()` advances all of them by one 60 fps frame, returns its record.
+
+    Lanes join (`merge`) and leave (`split`) at frame boundaries; every operation is per row or per lane
+    (terrain look-ups, network calls, the start blend, the end clamp), so a lane's results are byte-identical
+    whatever else shares the batch."""
 
     def __init__(
         self,
@@ -106,10 +111,12 @@ class Controller:
         marks characters whose pose was given: their records start at it and blend into the network's."""
         self.net = network
         self.mode = mode
-        self.b = batch
         B = len(root_xz)
         self.B = B
         self.rows = np.arange(B)
+        self.lanes = [Lane(batch.terrain, bool(np.any(given_pose)), batch.facing is not None)]
+        self.bounds = [(0, B)]  # rows of each lane
+        self.flat_ranges = [(0, B * batch.path_xz.shape[1] + 1, 0, B * batch.plan_dist.shape[1])]
         self.root = np.asarray(root_xz, np.float64) @ np.array([1.0, 1j])
         self.yaw = np.array(root_yaw, np.float64)
         h0 = self.heights(self.root)
@@ -123,14 +130,12 @@ class Controller:
         self.given = np.zeros(B, bool) if given_pose is None else np.asarray(given_pose, bool)
         self.pose_local = lp[..., 0] + 1j * lp[..., 2]  # [B,31] the start pose in its root's frame
         self.pose_y = self.j_y.copy()
-        self.frame = 0
         self.phase = np.zeros(B)
         self.tau = np.zeros(B)  # plan time (frames)
         self.waited = np.zeros(B, np.int64)  # frames the plan clock waited for an arrival
         self.progress = np.zeros(B)  # distance along the eased path
         self.path_idx = np.zeros(B, np.int64)
         self.lag_sum = np.zeros(B)
-        self.network_seconds = 0.0  # time inside Network.evaluate
         self.cross = np.zeros(B, complex)  # root minus its nearest path point
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
@@ -149,6 +154,7 @@ class Controller:
         self.path_base = self.rows[:, None] * M
         self.path_xz_flat = np.append(batch.path_xz.reshape(-1), batch.path_xz[-1, -1])
         self.path_dir_flat = np.append(batch.path_dir.reshape(-1), batch.path_dir[-1, -1])
+        self.spacing = np.asarray(batch.path_spacing, np.float64)
         self.inv_spacing = 1.0 / batch.path_spacing[:, None]
         self.last_seg = np.maximum(batch.path_n - 2, 0)[:, None]
         self.plan_base = self.rows[:, None] * P
@@ -159,9 +165,46 @@ class Controller:
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
 
+    @classmethod
+    def merge(cls, parts: list[Controller]) -> Controller:
+        """One controller stepping the lanes of `parts` side by side (`lanes.merge`)."""
+        return lanes.merge(parts)
+
+    def split(self) -> list[Controller]:
+        """One controller per lane (`lanes.split`)."""
+        return lanes.split(self)
+
+    @property
+    def network_seconds(self) -> float:
+        """Time inside Network.evaluate, all lanes."""
+        return sum(ln.network_seconds for ln in self.lanes)
+
     def heights(self, xz: np.ndarray) -> np.ndarray:
         """Terrain heights under network-scale points `xz` (complex, `[B, ...]`), in network scale."""
-        return self.b.terrain.heights_complex(xz)
+        if len(self.lanes) == 1:
+            return self.lanes[0].terrain.heights_complex(xz)
+        return np.concatenate([ln.terrain.heights_complex(xz[a:b]) for ln, (a, b) in zip(self.lanes, self.bounds)])
+
+    def _evaluate(self, x: np.ndarray) -> np.ndarray:
+        """The network's `y [B,311]` float32: one `Network.evaluate` per lane (the calls a lane alone makes)."""
+        if len(self.lanes) == 1:
+            t0 = time.perf_counter()
+            y = self.net.evaluate(x, self.phase, self.mode)
+            self.lanes[0].network_seconds += time.perf_counter() - t0
+            return y
+        y = np.empty((self.B, layout.Y_DIM), np.float32)
+        for ln, (a, b) in zip(self.lanes, self.bounds):
+            t0 = time.perf_counter()
+            y[a:b] = self.net.evaluate(x[a:b], self.phase[a:b], self.mode)
+            ln.network_seconds += time.perf_counter() - t0
+        return y
+
+    def _lane_any(self, mask: np.ndarray) -> np.ndarray:
+        """`[B]` bool: True on every row of a lane where `mask` is True on some row of it."""
+        if len(self.lanes) == 1:
+            return np.full(self.B, bool(mask.any()))
+        starts = np.array([a for a, _ in self.bounds])
+        return np.repeat(np.logical_or.reduceat(mask, starts), [b - a for a, b in self.bounds])
 
     def _plan_lookup(self):
         """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_INT (tau is a whole
@@ -178,7 +221,11 @@ class Controller:
         ka, pa, kb, pb, w = (a.take(self.lookup_idx[:, LOOKUP_FUTURE]) for a in self.facing_flat)
         da = facing_mod.directions(ka, pa, tangent, pos)
         db = facing_mod.directions(kb, pb, tangent, pos)
-        return facing_mod.blend(da, db, w)
+        out = facing_mod.blend(da, db, w)
+        if not all(ln.facing for ln in self.lanes):  # lanes without a facing plan show the tangents
+            rows = np.repeat([ln.facing for ln in self.lanes], [b - a for a, b in self.bounds])
+            out = np.where(rows[:, None], out, tangent)
+        return out
 
     def _path_at(self, d):
         """Eased path positions and unit directions (complex) at distances `d[B,K]`."""
@@ -243,9 +290,7 @@ class Controller:
         x[:, layout.X_JOINT_VEL_Z] = vl.imag
         x[:, layout.X_HEIGHTS] = hs - root_h[:, None]
         # --- network
-        t0 = time.perf_counter()
-        y = self.net.evaluate(x, self.phase, self.mode)
-        self.network_seconds += time.perf_counter() - t0
+        y = self._evaluate(x)
         # --- pose in the current root frame, blended with the previous pose moved by the velocities
         inv = 1.0 / ec
         w_xz = (y[:, layout.Y_JOINT_POS_X] + 1j * y[:, layout.Y_JOINT_POS_Z]) * inv + self.root[:, None]
@@ -256,13 +301,17 @@ class Controller:
         self.j_y = (1 - JOINT_BLEND) * (self.j_y + v_y) + JOINT_BLEND * w_y
         self.v_xz, self.v_y = v_xz, v_y
         rec_xz, rec_y = self.j_xz, self.j_y
-        if self.frame < START_BLEND_FRAMES and self.given.any():
-            u = self.frame / START_BLEND_FRAMES
-            w = np.where(self.given, u * u * (3.0 - 2.0 * u), 1.0)[:, None]  # the network's share
-            placed = self.pose_local * inv + self.root[:, None]  # the start pose carried by the root
-            rec_xz = w * self.j_xz + (1.0 - w) * placed
-            rec_y = w * self.j_y + (1.0 - w) * self.pose_y
-        self.frame += 1
+        for ln, (a, b) in zip(self.lanes, self.bounds):
+            if ln.age < START_BLEND_FRAMES and ln.given:
+                if rec_xz is self.j_xz:
+                    rec_xz, rec_y = self.j_xz.copy(), self.j_y.copy()
+                u = ln.age / START_BLEND_FRAMES
+                w = np.where(self.given[a:b], u * u * (3.0 - 2.0 * u), 1.0)[:, None]  # the network's share
+                placed = self.pose_local[a:b] * inv[a:b] + self.root[a:b, None]  # the start pose carried by the root
+                rec_xz[a:b] = w * self.j_xz[a:b] + (1.0 - w) * placed
+                rec_y[a:b] = w * self.j_y[a:b] + (1.0 - w) * self.pose_y[a:b]
+        for ln in self.lanes:
+            ln.age += 1
         record = {
             "root": self.root,
             "root_h": root_h,
@@ -291,13 +340,14 @@ class Controller:
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
         past = ((self.root - self.end_xz) * np.conj(self.end_dir)).real  # along the end tangent
-        near = (past > 0.0) & (self.path_idx * self.b.path_spacing > self.end_cm - END_ZONE_CM)
-        if near.any():
+        near = (past > 0.0) & (self.path_idx * self.spacing > self.end_cm - END_ZONE_CM)
+        if near.any():  # applied to every row of a lane with a row near its end (as when the lane runs alone)
             was = np.maximum(((old_root - self.end_xz) * np.conj(self.end_dir)).real, 0.0)
             ahead = np.maximum(past - was, 0.0)  # this frame's advance past the end: shrinks to 0 at the limit
             limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
-            self.root = self.root - np.where(near, past - limited, 0.0) * self.end_dir
-        self.progress = self.path_idx * self.b.path_spacing
+            fix = self._lane_any(near)
+            self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * self.end_dir, self.root)
+        self.progress = self.path_idx * self.spacing
         self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan
         hold = (plan_d[:, LOOKUP_NEXT] - self.progress) > LAG_HOLD_CM

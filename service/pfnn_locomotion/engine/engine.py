@@ -19,7 +19,13 @@ from .errors import RequestError, check_cancel
 from .finish import finish_all
 from .network import MODES, shared_network
 from .prepare import loop_terrain_for, prepare_character
-from .specs import AnimateResult, AnimateSpec, Limits, Progress
+from .specs import AnimateResult, AnimateSpec, CharacterMotion, Limits, Progress
+
+# Post-processing runs over this many characters at a time, each block's frame records freed once its motions
+# are made: working memory is one block's, not the request's (results are the same whatever the block: every
+# step is per frame or per character).
+FINISH_BLOCK = 16
+Runner = Callable[..., loop.LoopResult]  # loop.run's signature: (network, prepared, terrain, progress, cancel)
 
 
 class Engine:
@@ -69,19 +75,35 @@ class Engine:
         spec: AnimateSpec,
         progress: Callable[[Progress], None] | None = None,
         cancel: Callable[[], bool] | None = None,
+        runner: Runner | None = None,
     ) -> AnimateResult:
         """Animate every character of `spec`; `progress` gets `Progress` every few frames, `cancel()`
-        returning True stops the work (raises `Cancelled`)."""
+        returning True stops the work (raises `Cancelled`). `runner` steps the frame loop (default
+        `loop.run`, in this thread; a `scheduler.Scheduler.run` shares its batch with other jobs)."""
         t0 = time.perf_counter()
         prepared, loop_terrain = self.prepare(spec, cancel)
-        first = loop.run(self.network, prepared, loop_terrain, progress, cancel)
-        done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel)
-        motions = finish_all(self.skeleton, prepared, done.raws, spec.terrain, done.timed_out)
+        run = runner or loop.run
+        first = run(self.network, prepared, loop_terrain, progress, cancel)
+        done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)
+        del first
+        frames = int(sum(len(r["yaw"]) for r in done.raws))
+        motions = self.finish(prepared, done, spec)
         self.last_timing = {"loop_seconds": done.loop_seconds, "network_seconds": done.network_seconds}
         return AnimateResult(
             characters=motions,
-            character_frames=int(sum(len(r["yaw"]) for r in done.raws)),
+            character_frames=frames,
             seconds=time.perf_counter() - t0,
             network_seconds=done.network_seconds,
             weights_sha256=self.weights_sha256,
         )
+
+    def finish(self, prepared: list, done: loop.LoopResult, spec: AnimateSpec) -> list[CharacterMotion]:
+        """Post-processing in blocks of `FINISH_BLOCK` characters; `done.raws` entries are emptied as used."""
+        motions: list[CharacterMotion] = []
+        for a in range(0, len(prepared), FINISH_BLOCK):
+            b = min(a + FINISH_BLOCK, len(prepared))
+            raws = done.raws[a:b]
+            done.raws[a:b] = [{} for _ in raws]
+            motions += finish_all(self.skeleton, prepared[a:b], raws, spec.terrain, done.timed_out[a:b])
+            del raws
+        return motions

@@ -31,26 +31,124 @@ Raw = dict[str, np.ndarray]  # per character: name -> [T, ...] arrays of the fra
 
 
 @dataclasses.dataclass
-class _ModeRun:
-    """One phase mode's characters stepping together: indices into the request, the controller, its records."""
-
-    idx: list[int]  # request order of the group's characters
-    ctrl: Controller
-    records: list[dict[str, np.ndarray]]  # one per frame: name -> [B, ...] (network size)
-    plan_len: np.ndarray  # [B] int, planned frames
-    limit: np.ndarray  # [B] int, the frame at which a character is stopped (timeout)
-    end: np.ndarray  # [B] path length (cm)
-    turns_at_end: np.ndarray  # [B] bool, turns in place after arriving (done when the plan is)
-    done_at: np.ndarray  # [B] int, frames run, -1 while running
-    finished: np.ndarray  # [B] bool, arrived (not timed out)
-
-
-@dataclasses.dataclass
 class LoopResult:
     raws: list[Raw]  # per character, request order
     timed_out: np.ndarray  # [n] bool
     network_seconds: float
     loop_seconds: float
+
+
+# Frame records are kept in blocks of this many characters and chunks of this many frames, so a block's
+# records are freed as soon as its characters are extracted (chosen: the per-frame copy then costs one slice
+# per block and record field; a 256-character crowd has 16 blocks).
+RECORD_BLOCK, RECORD_CHUNK = 16, 64
+
+
+class Recorder:
+    """Frame records of `n` characters, compact: `[RECORD_CHUNK, block, ...]` arrays per character block, in
+    the dtypes the controller gives (float32 network outputs are copied out of `y`, which is then freed)."""
+
+    def __init__(self, n: int):
+        self.bounds = [(a, min(a + RECORD_BLOCK, n)) for a in range(0, n, RECORD_BLOCK)]
+        self.chunks: list[list[dict[str, np.ndarray]]] = [[] for _ in self.bounds]
+        self.frames = 0
+
+    def append(self, rec: dict[str, np.ndarray], offset: int = 0) -> None:
+        """Store one frame: rows `offset .. offset + n` of the record's `[B, ...]` arrays."""
+        t = self.frames % RECORD_CHUNK
+        for (a, b), chunks in zip(self.bounds, self.chunks):
+            if t == 0:
+                chunks.append({k: np.empty((RECORD_CHUNK, b - a) + v.shape[1:], v.dtype) for k, v in rec.items()})
+            ch = chunks[-1]
+            for k, v in rec.items():
+                ch[k][t] = v[offset + a : offset + b]
+        self.frames += 1
+
+    def take(self, j: int, lengths: np.ndarray) -> list[Raw]:
+        """Block `j`'s characters as `[T, ...]` arrays (`lengths[k]` frames of character k); frees the block."""
+        chunks, self.chunks[j] = self.chunks[j], []
+        a, b = self.bounds[j]
+        out = []
+        for k in range(b - a):
+            T = int(lengths[a + k])
+            nc = -(-T // RECORD_CHUNK)
+            out.append(
+                {
+                    key: np.concatenate(
+                        [chunks[i][key][: min(RECORD_CHUNK, T - i * RECORD_CHUNK), k] for i in range(nc)]
+                    )
+                    for key in chunks[0]
+                }
+            )
+        return out
+
+
+class ModeRun:
+    """One phase mode's characters of a request stepping together (one `controller.Lane`): indices into the
+    request, its controller (until merged into a shared one), its records and when each character is done."""
+
+    def __init__(self, network, mode: str, idx: list[int], grp: list[Prepared], loop_terrain: GridTerrain):
+        self.idx = idx  # request order of the group's characters
+        self.ctrl = Controller(
+            network,
+            mode,
+            _batch(grp, loop_terrain),
+            np.array([p.root_xz for p in grp]),
+            np.array([p.yaw for p in grp]),
+            np.array([p.local_pos for p in grp]),
+            np.array([p.local_vel for p in grp]),
+            np.array([p.spec.pose_cm is not None for p in grp]),
+        )
+        self.lane = self.ctrl.lanes[0]
+        self.records = Recorder(len(grp))
+        self.plan_len = np.array([p.plan.frames for p in grp])  # [B] int, planned frames
+        # [B] int, the frame at which a character is stopped (timeout)
+        self.limit = (self.plan_len * TIMEOUT_SLACK).astype(int) + TIMEOUT_EXTRA_FRAMES
+        self.end = np.array([p.path.length for p in grp])  # [B] path length (cm)
+        # [B] bool: a turn in place after arriving may step off the end a little: done when the plan is.
+        self.turns_at_end = np.array([p.directing is not None and p.directing.end is not None for p in grp])
+        self.done_at = np.full(len(grp), -1)  # [B] int, frames run, -1 while running
+        self.finished = np.zeros(len(grp), bool)  # [B] bool, arrived (not timed out)
+        self.frame = 0
+
+    @property
+    def running(self) -> bool:
+        return bool((self.done_at < 0).any())
+
+    def observe(self, ctrl: Controller, a: int, rec: dict[str, np.ndarray]) -> None:
+        """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record, mark who is done."""
+        b = a + len(self.idx)
+        self.records.append(rec, a)
+        # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
+        # standing root cannot move any more: the clock waited for it before the stand came in).
+        standing = ctrl.gait_now[a:b, 0] >= 0.999
+        arrived = (ctrl.progress[a:b] >= self.end - ARRIVED_CM) | self.turns_at_end | standing
+        finished = (ctrl.tau[a:b] >= self.plan_len - 1) & arrived
+        newly = (self.done_at < 0) & (finished | (self.frame + 1 >= self.limit))
+        self.finished |= newly & finished
+        self.done_at[newly] = self.frame + 1
+        self.frame += 1
+
+
+def mode_runs(network, prepared: list[Prepared], loop_terrain: GridTerrain) -> list[ModeRun]:
+    """The request's characters as one lane per phase mode."""
+    groups: dict[str, list[int]] = {}
+    for i, p in enumerate(prepared):
+        groups.setdefault(p.spec.mode, []).append(i)
+    return [ModeRun(network, mode, idx, [prepared[i] for i in idx], loop_terrain) for mode, idx in groups.items()]
+
+
+def collect(runs: list[ModeRun], n_total: int, loop_seconds: float) -> LoopResult:
+    """Per-character raw records in request order (each record block freed as it is extracted)."""
+    raws: list[Raw] = [{} for _ in range(n_total)]  # every slot is filled below (the groups partition the batch)
+    timed_out = np.zeros(n_total, bool)
+    for r in runs:
+        for j, (a, _) in enumerate(r.records.bounds):
+            for k, raw in enumerate(r.records.take(j, r.done_at), a):
+                raws[r.idx[k]] = raw
+        for k, i in enumerate(r.idx):
+            timed_out[i] = not r.finished[k]
+    return LoopResult(raws, timed_out, sum(r.lane.network_seconds for r in runs), loop_seconds)
 
 
 def _batch(group: list[Prepared], loop_terrain: GridTerrain) -> Batch:
@@ -102,59 +200,18 @@ def run(
     cancel: Callable[[], bool] | None = None,
 ) -> LoopResult:
     """Step every mode group together until each character has finished; per-character raw records."""
-    groups: dict[str, list[int]] = {}
-    for i, p in enumerate(prepared):
-        groups.setdefault(p.spec.mode, []).append(i)
-    runs: list[_ModeRun] = []
-    for mode, idx in groups.items():
-        grp = [prepared[i] for i in idx]
-        ctrl = Controller(
-            network,
-            mode,
-            _batch(grp, loop_terrain),
-            np.array([p.root_xz for p in grp]),
-            np.array([p.yaw for p in grp]),
-            np.array([p.local_pos for p in grp]),
-            np.array([p.local_vel for p in grp]),
-            np.array([p.spec.pose_cm is not None for p in grp]),
-        )
-        plan_len = np.array([p.plan.frames for p in grp])
-        limit = (plan_len * TIMEOUT_SLACK).astype(int) + TIMEOUT_EXTRA_FRAMES
-        runs.append(
-            _ModeRun(
-                idx=idx,
-                ctrl=ctrl,
-                records=[],
-                plan_len=plan_len,
-                limit=limit,
-                end=np.array([p.path.length for p in grp]),
-                # A turn in place after arriving may step off the end a little: done when the plan is.
-                turns_at_end=np.array([p.directing is not None and p.directing.end is not None for p in grp]),
-                done_at=np.full(len(grp), -1),
-                finished=np.zeros(len(grp), bool),
-            )
-        )
+    runs = mode_runs(network, prepared, loop_terrain)
     frame = 0
     estimate = max(p.plan.frames for p in prepared)
     step_t = 0.0
     n_total = len(prepared)
-    while any((r.done_at < 0).any() for r in runs):
+    while any(r.running for r in runs):
         if cancel is not None and cancel():
             raise Cancelled("cancelled")
         t0 = time.perf_counter()
         for r in runs:
-            if (r.done_at >= 0).all():
-                continue
-            ctrl = r.ctrl
-            r.records.append(ctrl.step())
-            # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
-            # standing root cannot move any more: the clock waited for it before the stand came in).
-            standing = ctrl.gait_now[:, 0] >= 0.999
-            arrived = (ctrl.progress >= r.end - ARRIVED_CM) | r.turns_at_end | standing
-            finished = (ctrl.tau >= r.plan_len - 1) & arrived
-            newly = (r.done_at < 0) & (finished | (frame + 1 >= r.limit))
-            r.finished |= newly & finished
-            r.done_at[newly] = frame + 1
+            if r.running:
+                r.observe(r.ctrl, 0, r.ctrl.step())
         step_t += time.perf_counter() - t0
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:
@@ -162,14 +219,7 @@ def run(
             progress(Progress(frame, max(estimate, frame), done, n_total))
     if progress is not None:
         progress(Progress(frame, frame, n_total, n_total))
-    raws: list[Raw] = [{} for _ in range(n_total)]  # every slot is filled below (the groups partition the batch)
-    timed_out = np.zeros(n_total, bool)
-    for r in runs:
-        stacked = {key: np.stack([rec[key] for rec in r.records]) for key in r.records[0]}
-        for k, i in enumerate(r.idx):
-            raws[i] = {key: val[: r.done_at[k], k] for key, val in stacked.items()}
-            timed_out[i] = not r.finished[k]
-    return LoopResult(raws, timed_out, sum(r.ctrl.network_seconds for r in runs), step_t)
+    return collect(runs, n_total, step_t)
 
 
 def refine_arrivals(
@@ -179,6 +229,7 @@ def refine_arrivals(
     loop_terrain: GridTerrain,
     progress: Callable[[Progress], None] | None = None,
     cancel: Callable[[], bool] | None = None,
+    runner: Callable[..., LoopResult] | None = None,
 ) -> LoopResult:
     """Characters with arrival frames: measure when the root really crossed each constrained segment
     end, move the plan's targets by the miss (the network answers a plan a frame or two early or late
@@ -210,7 +261,7 @@ def refine_arrivals(
         redo.append((i, dataclasses.replace(p, plan=plan, segments=shifted)))
     if not redo:
         return first
-    again = run(network, [p for _, p in redo], loop_terrain, progress, cancel)
+    again = (runner or run)(network, [p for _, p in redo], loop_terrain, progress, cancel)
     raws, timed_out = list(first.raws), np.array(first.timed_out)
     for (i, _), raw, t in zip(redo, again.raws, again.timed_out):
         raws[i], timed_out[i] = raw, t

@@ -1,0 +1,131 @@
+"""Lanes: groups of rows of a `controller.Controller` that join and leave a shared batch at frame boundaries.
+
+A lane is one request's characters of one phase mode, stepping together from their first frame. The
+controller does every per-frame operation per row, or per lane where a lane alone would decide for all its
+rows (its terrain look-ups, its network calls, the start-pose blend, the end clamp), so merging lanes into one
+batch and splitting them again never changes a lane's numbers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from .units import ScaledGridTerrain
+
+
+@dataclasses.dataclass(eq=False)
+class Lane:
+    """One group of rows that stepped together from its first frame (one request's characters of one mode):
+    its own terrain and network calls, so each row's result never depends on rows of other lanes."""
+
+    terrain: ScaledGridTerrain
+    given: bool  # some character of the lane has a given start pose (the start blend runs on its rows)
+    facing: bool  # the lane has a facing plan (directions blended on its rows)
+    age: int = 0  # frames stepped
+    network_seconds: float = 0.0  # time inside Network.evaluate for this lane
+
+
+# Per-row state (axis 0 = rows) that `Controller.merge` concatenates and `split` slices; `hist_*` are rings.
+ROW_FIELDS = [
+    "root",
+    "yaw",
+    "j_xz",
+    "j_y",
+    "v_xz",
+    "v_y",
+    "given",
+    "pose_local",
+    "pose_y",
+    "phase",
+    "tau",
+    "waited",
+    "progress",
+    "path_idx",
+    "lag_sum",
+    "cross",
+    "gait_now",
+    "hist_xz",
+    "hist_dir",
+    "hist_h",
+    "hist_gait",
+    "x",
+    "end_cm",
+    "last_idx",
+    "end_xz",
+    "end_dir",
+    "spacing",
+    "inv_spacing",
+    "last_seg",
+    "plan_last",
+]
+PATH_FLAT, PLAN_FLAT = ("path_xz_flat", "path_dir_flat"), ("plan_dist_flat", "plan_gait_flat", "plan_gain_flat")
+
+
+def merge(parts: list):
+    """One controller stepping the lanes of `parts` (same network and mode) side by side, in order.
+    The history rings are turned to the first part's head; flat path/plan tables are concatenated."""
+    first = parts[0]
+    if len(parts) == 1:
+        return first
+    c = object.__new__(type(first))
+    c.net, c.mode, c.head = first.net, first.mode, first.head
+    for name in ROW_FIELDS:
+        arrs = [getattr(p, name) for p in parts]
+        if name.startswith("hist_"):
+            arrs = [np.roll(a, c.head - p.head, axis=1) for a, p in zip(arrs, parts)]
+        setattr(c, name, np.concatenate(arrs))
+    c.B = len(c.root)
+    c.rows = np.arange(c.B)
+    c.lanes, c.bounds, c.flat_ranges = [], [], []
+    path_off = plan_off = row_off = 0
+    bases: dict[str, list] = {"path_base": [], "plan_base": []}
+    for p in parts:
+        c.lanes += p.lanes
+        c.bounds += [(a + row_off, b + row_off) for a, b in p.bounds]
+        c.flat_ranges += [(a + path_off, b + path_off, e + plan_off, f + plan_off) for a, b, e, f in p.flat_ranges]
+        bases["path_base"].append(p.path_base + path_off)
+        bases["plan_base"].append(p.plan_base + plan_off)
+        path_off += len(p.path_xz_flat)
+        plan_off += len(p.plan_dist_flat)
+        row_off += p.B
+    c.path_base, c.plan_base = (np.concatenate(v) for v in bases.values())
+    for name in PATH_FLAT + PLAN_FLAT:
+        setattr(c, name, np.concatenate([getattr(p, name) for p in parts]))
+    if all(p.facing_flat is None for p in parts):
+        c.facing_flat = None
+    else:  # parts without a facing plan get zeros (their rows show the tangents: Lane.facing is False)
+        c.facing_flat = tuple(
+            np.concatenate(
+                [
+                    np.zeros(len(p.plan_dist_flat), first_dtype) if p.facing_flat is None else p.facing_flat[k]
+                    for p in parts
+                ]
+            )
+            for k, first_dtype in enumerate((np.int8, complex, np.int8, complex, np.float64))
+        )
+    c.project_window = first.project_window
+    return c
+
+
+def split(self) -> list:
+    """One controller per lane (copies of its rows and of its part of the flat tables)."""
+    if len(self.lanes) == 1:
+        return [self]
+    out = []
+    for ln, (a, b), (pa, pb, qa, qb) in zip(self.lanes, self.bounds, self.flat_ranges):
+        c = object.__new__(type(self))
+        c.net, c.mode, c.head, c.project_window = self.net, self.mode, self.head, self.project_window
+        for name in ROW_FIELDS:
+            setattr(c, name, getattr(self, name)[a:b].copy())
+        c.B, c.rows = b - a, np.arange(b - a)
+        c.lanes, c.bounds, c.flat_ranges = [ln], [(0, b - a)], [(0, pb - pa, 0, qb - qa)]
+        c.path_base, c.plan_base = self.path_base[a:b] - pa, self.plan_base[a:b] - qa
+        for name in PATH_FLAT:
+            setattr(c, name, getattr(self, name)[pa:pb].copy())
+        for name in PLAN_FLAT:
+            setattr(c, name, getattr(self, name)[qa:qb].copy())
+        c.facing_flat = None if not ln.facing else tuple(f[qa:qb].copy() for f in self.facing_flat)
+        out.append(c)
+    return out
