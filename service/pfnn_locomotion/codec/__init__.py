@@ -13,7 +13,7 @@ from collections.abc import Callable, Iterator
 
 from ..engine.engine import Engine
 from ..engine.errors import check_cancel
-from ..engine.specs import CharacterSpec, Limits, Terrain
+from ..engine.specs import AnimateResult, CharacterSpec, Limits, Terrain
 from ..proto import locomotion_pb2 as pb
 from . import response
 from .request import decode_request, validate_request
@@ -48,12 +48,28 @@ class Locomotion:
         cancel: Callable[[], bool] | None = None,
         terrain_resolver: Callable[[str], Terrain] | None = None,
         characters: list[CharacterSpec] | None = None,
+        runner=None,
     ) -> pb.AnimateResponse:
         """The whole response; `progress` gets `pb.Progress` messages, `cancel()` True stops the work.
-        `characters`: the request's specs when the caller validated it already."""
+        `characters`: the request's specs when the caller validated it already; `runner`: who steps the
+        frame loop (`Engine.animate`; the server passes its `scheduler.Scheduler.run`)."""
+        return response.animate_response(
+            self.animate_result(request, progress, cancel, terrain_resolver, characters, runner)
+        )
+
+    def animate_result(
+        self,
+        request: pb.AnimateRequest,
+        progress: Callable[[pb.Progress], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+        terrain_resolver: Callable[[str], Terrain] | None = None,
+        characters: list[CharacterSpec] | None = None,
+        runner=None,
+    ) -> AnimateResult:
+        """`animate` before encoding: the engine's result (a stream encodes one character at a time)."""
         spec = decode_request(request, self.engine.limits, terrain_resolver, characters, check_cancel(cancel))
         on_progress = None if progress is None else (lambda p: progress(response.progress_message(p)))
-        return response.animate_response(self.engine.animate(spec, on_progress, cancel))
+        return self.engine.animate(spec, on_progress, cancel, runner=runner)
 
     def animate_events(
         self,

@@ -1,0 +1,183 @@
+"""Continuous batching: one thread steps the frame loops of every running job in shared batches.
+
+`Scheduler.run` has `loop.run`'s signature, so `Engine.animate(..., runner=scheduler.run)` puts a job's
+characters into the shared batches instead of stepping them in the caller's thread. A job's lanes (one per
+phase mode, `loop.ModeRun`) join a batch at the next frame boundary and leave it when all their characters
+are done; the caller's thread waits, forwards progress, checks its own `cancel()` (the scheduler drops a
+cancelled job's lanes at the next boundary) and then post-processes its own results while the scheduler
+goes on stepping the others (the network calls and the post-processing overlap on two cores).
+
+Identical results: every controller operation is per row or per lane (`lanes.py`), including one network
+call per lane, so a job's numbers are byte-identical to the same job run alone (`loop.run`).
+
+Fairness: jobs of at most `SMALL_JOB_CHARACTERS` characters share one batch per mode (their Python work per
+frame is paid once for all of them); a larger job gets a batch of its own. The scheduler always steps the
+batch with the least virtual time, which grows by each step's seconds over the number of jobs in the
+batch: every job gets an equal share of the stepping time, so a small request arriving during a large one
+runs at about half its lone speed instead of waiting for the large one to end.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Callable
+
+from . import loop
+from .controller import Controller
+from .errors import Cancelled
+from .prepare import Prepared
+from .specs import GridTerrain, Progress
+
+# Jobs up to this many characters share a batch (per mode); chosen: a batch of 8 single characters is what
+# the concurrency benchmark sends, and above a few dozen characters a job's own batch is already wide.
+SMALL_JOB_CHARACTERS = 16
+POLL_SECONDS = 0.02  # the caller checks cancel() and forwards progress this often
+
+
+@dataclasses.dataclass(eq=False)
+class _Job:
+    runs: list[loop.ModeRun]
+    n_total: int
+    estimate: int  # planned frames of the longest character
+    done: threading.Event = dataclasses.field(default_factory=threading.Event)
+    cancelled: bool = False
+    error: BaseException | None = None
+    step_seconds: float = 0.0
+    progress: Progress | None = None
+
+    @property
+    def small(self) -> bool:
+        return self.n_total <= SMALL_JOB_CHARACTERS
+
+
+@dataclasses.dataclass(eq=False)
+class _Batch:
+    """Lanes of one mode stepping together: `members[k]` owns the rows of `ctrl.lanes[k]`."""
+
+    ctrl: Controller
+    members: list[tuple[_Job, loop.ModeRun]]
+    vtime: float
+    small: bool
+
+    def offsets(self) -> list[int]:
+        return [a for a, _ in self.ctrl.bounds]
+
+    def jobs(self) -> int:
+        return len({id(j) for j, _ in self.members})
+
+
+class Scheduler:
+    """The shared frame loop. Thread-safe; its thread starts with the first job and idles when none runs."""
+
+    def __init__(self) -> None:
+        self._cond = threading.Condition()
+        self._incoming: list[_Job] = []
+        self._batches: list[_Batch] = []
+        self._thread: threading.Thread | None = None
+        self.widest = 0  # most lanes a batch has held (for tests and metrics)
+
+    def run(
+        self,
+        network,
+        prepared: list[Prepared],
+        loop_terrain: GridTerrain,
+        progress: Callable[[Progress], None] | None = None,
+        cancel: Callable[[], bool] | None = None,
+    ) -> loop.LoopResult:
+        """`loop.run`, stepped in the shared batches; blocks until the job's characters are all done."""
+        job = _Job(loop.mode_runs(network, prepared, loop_terrain), len(prepared), max(p.plan.frames for p in prepared))
+        with self._cond:
+            self._incoming.append(job)
+            if self._thread is None:
+                self._thread = threading.Thread(target=self._loop, name="pfnn-scheduler", daemon=True)
+                self._thread.start()
+            self._cond.notify()
+        sent = None
+        while not job.done.wait(POLL_SECONDS):
+            if cancel is not None and cancel():
+                job.cancelled = True
+                raise Cancelled("cancelled")
+            if progress is not None and job.progress is not None and job.progress is not sent:
+                sent = job.progress
+                progress(sent)
+        if job.error is not None:
+            raise job.error
+        frames = max(r.frame for r in job.runs)
+        if progress is not None:
+            progress(Progress(frames, frames, job.n_total, job.n_total))
+        return loop.collect(job.runs, job.n_total, job.step_seconds)
+
+    # --- the scheduler's thread ---------------------------------------------------------------------------
+    def _loop(self) -> None:
+        while True:
+            with self._cond:
+                while not self._incoming and not self._batches:
+                    self._cond.wait()
+                incoming, self._incoming = self._incoming, []
+            for job in incoming:
+                self._admit(job)
+            self._drop_cancelled()
+            if not self._batches:
+                continue
+            batch = min(self._batches, key=lambda b: b.vtime)
+            try:
+                self._step(batch)
+            except BaseException as exc:  # noqa: BLE001  (handed to every job of the batch, which re-raise it)
+                for job, _ in batch.members:
+                    job.error = exc
+                    job.done.set()
+                self._batches.remove(batch)
+
+    def _admit(self, job: _Job) -> None:
+        """The job's lanes join a batch of their mode (the shared small one) or a new one of their own."""
+        start = min((b.vtime for b in self._batches), default=0.0)
+        for run in job.runs:
+            shared = None
+            if job.small:
+                shared = next((b for b in self._batches if b.small and b.ctrl.mode == run.ctrl.mode), None)
+            if shared is None:
+                self._batches.append(_Batch(run.ctrl, [(job, run)], start, job.small))
+            else:
+                shared.ctrl = Controller.merge([shared.ctrl, run.ctrl])
+                shared.members.append((job, run))
+                self.widest = max(self.widest, len(shared.members))
+                for _, r in shared.members:
+                    r.ctrl = shared.ctrl  # the lone controller's state now lives in the shared one
+
+    def _step(self, batch: _Batch) -> None:
+        t0 = time.perf_counter()
+        rec = batch.ctrl.step()
+        for (job, run), a in zip(batch.members, batch.offsets()):
+            run.observe(batch.ctrl, a, rec)
+        del rec
+        elapsed = time.perf_counter() - t0
+        batch.vtime += elapsed / batch.jobs()
+        for job in {id(j): j for j, _ in batch.members}.values():
+            job.step_seconds += elapsed
+            frames = max(r.frame for r in job.runs)
+            done = sum(int((r.done_at >= 0).sum()) for r in job.runs)
+            job.progress = Progress(frames, max(job.estimate, frames), done, job.n_total)
+        if any(not run.running for _, run in batch.members):
+            self._regroup(batch, lambda job, run: run.running)
+
+    def _drop_cancelled(self) -> None:
+        for batch in list(self._batches):
+            if any(job.cancelled for job, _ in batch.members):
+                self._regroup(batch, lambda job, run: not job.cancelled)
+
+    def _regroup(self, batch: _Batch, keep: Callable[[_Job, loop.ModeRun], bool]) -> None:
+        """Lanes for which `keep` is False leave the batch; a job whose lanes have all ended is done."""
+        parts = batch.ctrl.split()
+        kept = [(m, c) for m, c in zip(batch.members, parts) if keep(*m)]
+        for job, run in batch.members:
+            if not keep(job, run) and not job.cancelled and not any(r.running for r in job.runs):
+                job.done.set()
+        if not kept:
+            self._batches.remove(batch)
+            return
+        batch.members = [m for m, _ in kept]
+        batch.ctrl = Controller.merge([c for _, c in kept])
+        for _, run in batch.members:
+            run.ctrl = batch.ctrl

@@ -1,0 +1,118 @@
+"""Continuous batching (issue 14): requests stepped in the scheduler's shared batches, side by side with
+others joining and leaving at other frames, give byte-identical results to the same requests run alone."""
+
+from __future__ import annotations
+
+import sys
+import threading
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pfnn_locomotion.engine.scheduler import Scheduler
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+from pfnn_locomotion.scenes import character
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "golden"))
+import make_golden
+
+
+def _crowd(seed: int, n: int, modes: tuple[str, ...]) -> pb.AnimateRequest:
+    rng = np.random.default_rng(seed)
+    chars = []
+    for i in range(n):
+        length = 150.0 + 250.0 * rng.random()
+        z = np.linspace(0.0, length, 12)
+        x = 80.0 * i + 40.0 * np.sin(z / 120.0 + seed)
+        gait = ("walk", "jog", "crouch")[(seed + i) % 3]
+        segs = [(gait, 0, length, 0.9 + 0.2 * rng.random())]
+        chars.append(character(np.stack([x, z], -1), segs, id=f"r{seed}c{i}", mode=modes[i % len(modes)]))
+    return pb.AnimateRequest(characters=chars)
+
+
+def _directed(engine) -> pb.AnimateRequest:
+    """A given start pose (the start blend), a facing plan and an end facing beside a plain character."""
+    p = engine.engine.neutral_pos
+    c, s = np.cos(2.0), np.sin(2.0)
+    world = np.stack([p[:, 0] * c + p[:, 2] * s, p[:, 1], -p[:, 0] * s + p[:, 2] * c], -1)
+    posed = character([[0, 0], [0, 300]], [("walk", 0, 300)], id="posed")
+    posed.joint_positions_cm.extend(world.reshape(-1).tolist())
+    posed.end_facing.yaw_rad = np.pi
+    seg = {"gait": "walk", "start_cm": 0, "end_cm": 300, "facing": pb.FACING_FIXED, "facing_yaw_rad": np.pi / 2}
+    strafe = character([[200, 0], [200, 300]], [seg], id="strafe", mode="cubic")
+    plain = character([[-200, 0], [-200, 250]], [("jog", 0, 250)], id="plain")
+    return pb.AnimateRequest(characters=[posed, strafe, plain])
+
+
+def _strip(resp: pb.AnimateResponse) -> bytes:
+    resp.stats.seconds = 0.0
+    resp.stats.network_seconds = 0.0
+    return resp.SerializeToString(deterministic=True)
+
+
+@pytest.fixture(scope="module")
+def requests(engine) -> list[pb.AnimateRequest]:
+    return [
+        *make_golden.requests().values(),  # every mode, a mesh terrain, arrival frames (a re-run), scale != 1
+        _directed(engine),
+        _crowd(1, 1, ("constant",)),
+        _crowd(2, 3, ("constant", "cubic")),
+        _crowd(5, 20, ("constant", "linear")),  # a larger job: a batch of its own
+        _crowd(6, 1, ("cubic",)),
+    ]
+
+
+@pytest.fixture(scope="module")
+def alone(engine, requests):
+    return [_strip(engine.animate(r)) for r in requests]
+
+
+def test_batched_equals_alone(engine, requests, alone):
+    sched = Scheduler()
+    out: dict[int, bytes] = {}
+    errors: list[BaseException] = []
+
+    def work(i: int) -> None:
+        try:
+            out[i] = _strip(engine.animate(requests[i], runner=sched.run))
+        except BaseException as exc:  # noqa: BLE001
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(requests))]
+    for k, t in enumerate(threads):
+        t.start()
+        if k % 2:
+            threading.Event().wait(0.05)  # some join while others already run
+    for t in threads:
+        t.join(300)
+    assert not errors
+    assert sched.widest >= 3  # lanes of several requests really shared a batch
+    for i, expected in enumerate(alone):
+        assert out[i] == expected, f"request {i} differs when batched"
+
+
+def test_cancel_leaves_others_identical(engine, requests, alone):
+    sched = Scheduler()
+    stop = threading.Event()
+    result: dict[str, object] = {}
+
+    def cancelled() -> None:
+        try:
+            engine.animate(requests[-2], runner=sched.run, cancel=stop.is_set)
+        except BaseException as exc:  # noqa: BLE001
+            result["exc"] = exc
+
+    t = threading.Thread(target=cancelled)
+    t.start()
+    threading.Event().wait(0.1)
+    other = threading.Thread(
+        target=lambda: result.setdefault("other", _strip(engine.animate(requests[1], runner=sched.run)))
+    )
+    other.start()
+    threading.Event().wait(0.1)
+    stop.set()
+    t.join(60)
+    other.join(120)
+    assert type(result["exc"]).__name__ == "Cancelled"
+    assert result["other"] == alone[1]
