@@ -149,7 +149,7 @@ class Scheduler:
     def _step(self, batch: _Batch) -> None:
         t0 = time.perf_counter()
         rec = batch.ctrl.step()
-        for (job, run), a in zip(batch.members, batch.offsets()):
+        for (_job, run), a in zip(batch.members, batch.offsets()):
             run.observe(batch.ctrl, a, rec)
         del rec
         elapsed = time.perf_counter() - t0

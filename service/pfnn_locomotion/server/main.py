@@ -66,6 +66,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"jobs generating at once (default {d.max_concurrent_jobs})",
     )
     p.add_argument(
+        "--no-batching",
+        action="store_true",
+        help="step each job's frame loop in its own thread instead of the shared continuous batch",
+    )
+    p.add_argument(
         "--max-queue",
         type=int,
         default=DEFAULT_MAX_QUEUE,
@@ -187,7 +192,9 @@ def run(args) -> int:
         return _fail("--stream-write-timeout-s must be > 0")
     limits = limits_from_args(args)
     budget = default_budget_bytes() if args.memory_budget_mb is None else int(args.memory_budget_mb * 2**20)
-    service = LocomotionService(limits, args.max_queue, budget, args.stream_write_timeout_s)
+    service = LocomotionService(
+        limits, args.max_queue, budget, args.stream_write_timeout_s, continuous_batching=not args.no_batching
+    )
     max_request = min(int(args.max_request_mb * 2**20), limits.max_message_bytes)
 
     def refused(method, why, peer):

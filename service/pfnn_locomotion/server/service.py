@@ -19,8 +19,9 @@ from .. import __version__
 from ..client.contract import INTERNAL_FPS, MODES, OUTPUT_FPS, RETRY_AFTER_KEY
 from ..codec import Locomotion
 from ..codec.request import decode_terrain
-from ..codec.response import STREAM_CHUNK_FRAMES, result_events
+from ..codec.response import STREAM_CHUNK_FRAMES, character_result, result_events, stats
 from ..engine.errors import Cancelled, RequestError, check_cancel
+from ..engine.scheduler import Scheduler
 from ..engine.specs import Limits
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
@@ -150,8 +151,12 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         max_queue: int,
         memory_budget_bytes: int | None = None,
         stream_write_timeout_s: float = DEFAULT_STREAM_WRITE_TIMEOUT_S,
+        continuous_batching: bool = True,
     ):
         self.limits = limits
+        # Continuous batching: every running job's characters step in the scheduler's shared batches
+        # (results byte-identical to a job alone); job slots and the memory budget stay the admission control.
+        self.runner = Scheduler().run if continuous_batching else None
         self.jobs = JobSlots(limits.max_concurrent_jobs, max_queue)
         self.metrics = Metrics(self.jobs)
         self.terrains = TerrainCache(limits.max_cached_terrains, limits.max_terrain_cache_bytes)
@@ -312,6 +317,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
                 cancel=self._cancel_of(context),
                 terrain_resolver=self._resolve_terrain,
                 characters=characters,
+                runner=self.runner,
             )
         call.fields["character_frames"] = reply.stats.character_frames
         size = reply.ByteSize()
@@ -331,24 +337,32 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
             def run(progress):
                 with self._job(context, cost):
-                    return engine.animate(
+                    return engine.animate_result(
                         request,
                         progress=progress,
                         cancel=self._cancel_of(context),
                         terrain_resolver=self._resolve_terrain,
                         characters=characters,
+                        runner=self.runner,
                     )
 
-            reply = None
+            result = None
             for kind, item in generate_in_worker(run):  # the job never waits on this thread's writes
                 if kind == "progress":
                     with self.watchdog.writing(context):
                         yield pb.AnimateEvent(progress=item)
                 else:
-                    reply = item
-            assert reply is not None
-            call.fields["character_frames"] = reply.stats.character_frames
-            for event in result_events(reply.characters, reply.stats, STREAM_CHUNK_FRAMES):
+                    result = item
+            assert result is not None
+            call.fields["character_frames"] = result.character_frames
+            done, motions = stats(result), result.characters
+            result = None
+
+            def encoded():  # each character encoded when it is sent, and its frames released after
+                while motions:
+                    yield character_result(motions.pop(0))
+
+            for event in result_events(encoded(), done, STREAM_CHUNK_FRAMES):
                 with self.watchdog.writing(context):
                     yield event
         except GeneratorExit:  # the client went away, or stopped reading, between two events

@@ -67,9 +67,9 @@ class WriteWatchdog:
                 self._pending.pop(key, None)
 
 
-def generate_in_worker(run: Callable[[Callable[[pb.Progress], None]], pb.AnimateResponse]) -> Iterator[tuple]:
+def generate_in_worker(run: Callable[[Callable[[pb.Progress], None]], object]) -> Iterator[tuple]:
     """Run `run(progress)` in a daemon thread; yield ("progress", pb.Progress) while it works (stale ones
-    dropped: only the newest waiting is yielded), then ("done", response). Its exception is re-raised here."""
+    dropped: only the newest waiting is yielded), then ("done", its result). Its exception is re-raised here."""
     events: queue.Queue = queue.Queue()
 
     def work() -> None:
