@@ -13,8 +13,8 @@ call per lane, so a job's numbers are byte-identical to the same job run alone (
 Fairness: jobs of at most `SMALL_JOB_CHARACTERS` characters share one batch per mode (their Python work per
 frame is paid once for all of them); a larger job gets a batch of its own. The scheduler always steps the
 batch with the least virtual time, which grows by each step's seconds over the number of jobs in the
-batch: every job gets an equal share of the stepping time, so a small request arriving during a large one
-runs at about half its lone speed instead of waiting for the large one to end.
+batch (small jobs weighted `SMALL_WEIGHT` times): a small request arriving during a large one gets most of
+the stepping time instead of waiting for the large one to end, and the large one still advances.
 """
 
 from __future__ import annotations
@@ -33,6 +33,11 @@ from .specs import GridTerrain, Progress
 # Jobs up to this many characters share a batch (per mode); chosen: a batch of 8 single characters is what
 # the concurrency benchmark sends, and above a few dozen characters a job's own batch is already wide.
 SMALL_JOB_CHARACTERS = 16
+# A small jobs' batch counts each of its jobs this many times in the time shares: a small request arriving during
+# a large one gets 4/5 of the stepping time (its latency is what an artist waits on; the large one slows by
+# a fifth at most). Measured with equal shares (weight 1): the small request took 4.5x its lone time beside a
+# 128-character one, the large one's post-processing competing for the cores as well.
+SMALL_WEIGHT = 4.0
 POLL_SECONDS = 0.02  # the caller checks cancel() and forwards progress this often
 
 
@@ -153,7 +158,7 @@ class Scheduler:
             run.observe(batch.ctrl, a, rec)
         del rec
         elapsed = time.perf_counter() - t0
-        batch.vtime += elapsed / batch.jobs()
+        batch.vtime += elapsed / (batch.jobs() * (SMALL_WEIGHT if batch.small else 1.0))
         for job in {id(j): j for j, _ in batch.members}.values():
             job.step_seconds += elapsed
             frames = max(r.frame for r in job.runs)

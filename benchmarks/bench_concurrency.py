@@ -1,0 +1,138 @@
+"""Concurrent artists against one real server: continuous batching (issue 14).
+
+    python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 5]
+
+Two servers run side by side: the default (continuous batching) and `--no-batching` (each job steps its own
+frame loop in its thread, the old way). Cases, each measured in this run:
+- `sequential`: the `--clients` single-character 600-frame requests one at a time (batching server);
+- `concurrent`: the same requests all at once from one thread each (batching server);
+- `lone` / `lone_no_batching`: one such request alone, `--repeats` times, on each server;
+- `large_128`: a 128-character request alone; `small_during_large`: a 1-character request sent while the
+  128-character one runs.
+JSON `{"rows": [{"case", "seconds", "char_frames_per_s", "p50_ms", "p99_ms"}], "speedup", "lone_p50_ratio",
+"small_during_large_ratio"}`: `speedup` is concurrent over sequential throughput (target >= 3),
+`lone_p50_ratio` the lone p50 with batching over without (<= 1.15), `small_during_large_ratio` the small
+request's latency during the large one over its lone p50 (<= 3).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path[:0] = [str(ROOT), str(ROOT / "service")]
+
+from tests.server_fixtures import ServerProcess, walk_request  # noqa: E402
+
+WALK_600_CM = 800.0  # a walk of about 600 frames at 60 fps (start, stop and 0.2 s settle included)
+SERVE_ARGS = ("--max-concurrent", "16", "--max-queue", "64")
+
+
+def percentile(values: list[float], q: float) -> float:
+    s = sorted(values)
+    return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
+
+
+def timed(client, request) -> tuple[float, int]:
+    t0 = time.perf_counter()
+    resp = client.animate(request)
+    return time.perf_counter() - t0, sum(c.frame_count for c in resp.characters)
+
+
+def row(case: str, seconds: float, char_frames: int, latencies: list[float]) -> dict:
+    return {
+        "case": case,
+        "seconds": round(seconds, 3),
+        "char_frames_per_s": round(char_frames / seconds, 1),
+        "p50_ms": round(1000 * statistics.median(latencies), 1),
+        "p99_ms": round(1000 * percentile(latencies, 0.99), 1),
+    }
+
+
+def concurrent(server, requests) -> tuple[float, int, list[float]]:
+    out: list[tuple[float, int]] = [(0.0, 0)] * len(requests)
+    clients = [server.client(timeout=600) for _ in requests]
+    barrier = threading.Barrier(len(requests))
+
+    def work(i: int) -> None:
+        barrier.wait()
+        out[i] = timed(clients[i], requests[i])
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(len(requests))]
+    t0 = time.perf_counter()
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    wall = time.perf_counter() - t0
+    for c in clients:
+        c.close()
+    return wall, sum(cf for _, cf in out), [s for s, _ in out]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json")
+    ap.add_argument("--clients", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--large", type=int, default=128)
+    args = ap.parse_args()
+    requests = [walk_request(WALK_600_CM + 7.0 * i) for i in range(args.clients)]
+    lone_req = walk_request(WALK_600_CM)
+    rows = []
+    with ServerProcess(*SERVE_ARGS) as batched, ServerProcess(*SERVE_ARGS, "--no-batching") as plain:
+        with batched.client(timeout=600) as bc, plain.client(timeout=600) as pc:
+            for c in (bc, pc):  # warm: onnxruntime plans each batch shape on its first call
+                timed(c, lone_req)
+                concurrent(batched if c is bc else plain, requests[:2])
+            lone, lone_plain = [], []
+            for _ in range(args.repeats):  # interleaved
+                lone.append(timed(bc, lone_req)[0])
+                lone_plain.append(timed(pc, lone_req)[0])
+            cf_lone = timed(bc, lone_req)[1]
+            rows.append(row("lone", sum(lone), cf_lone * len(lone), lone))
+            rows.append(row("lone_no_batching", sum(lone_plain), cf_lone * len(lone_plain), lone_plain))
+            seq = [timed(bc, r) for r in requests]
+            rows.append(row("sequential", sum(s for s, _ in seq), sum(cf for _, cf in seq), [s for s, _ in seq]))
+            wall, cf, lat = concurrent(batched, requests)
+            rows.append(row("concurrent", wall, cf, lat))
+            wall_p, cf_p, lat_p = concurrent(plain, requests)
+            rows.append(row("concurrent_no_batching", wall_p, cf_p, lat_p))
+            large_req = walk_request(WALK_600_CM, characters=args.large)
+            timed(bc, large_req)  # warm the large batch shapes
+            large_out: dict[str, tuple[float, int]] = {}
+            t = threading.Thread(
+                target=lambda: large_out.setdefault("large", timed(batched.client(timeout=600), large_req))
+            )
+            t.start()
+            time.sleep(0.5)  # the large request is stepping
+            small_s, small_cf = timed(bc, lone_req)
+            t.join()
+            large_s, large_cf = large_out["large"]
+            rows.append(row(f"large_{args.large}", large_s, large_cf, [large_s]))
+            rows.append(row("small_during_large", small_s, small_cf, [small_s]))
+    by = {r["case"]: r for r in rows}
+    result = {
+        "rows": rows,
+        "speedup": round(by["concurrent"]["char_frames_per_s"] / by["sequential"]["char_frames_per_s"], 3),
+        "lone_p50_ratio": round(by["lone"]["p50_ms"] / by["lone_no_batching"]["p50_ms"], 3),
+        "small_during_large_ratio": round(by["small_during_large"]["p50_ms"] / by["lone"]["p50_ms"], 3),
+    }
+    print(f"{'case':24} {'seconds':>8} {'char-frames/s':>14} {'p50 ms':>8} {'p99 ms':>8}")
+    for r in rows:
+        print(
+            f"{r['case']:24} {r['seconds']:8.2f} {r['char_frames_per_s']:14.0f} {r['p50_ms']:8.1f} {r['p99_ms']:8.1f}"
+        )
+    print({k: v for k, v in result.items() if k != "rows"})
+    if args.json:
+        Path(args.json).write_text(json.dumps(result, indent=1))
+
+
+if __name__ == "__main__":
+    main()
