@@ -47,9 +47,12 @@ _PACKED = (
 )
 
 
-def character_result(motion: CharacterMotion) -> pb.CharacterResult:
-    """One character's motion as its result message (arrays packed as little-endian float32)."""
-    res = pb.CharacterResult(id=motion.id, fps=motion.fps, frame_count=motion.frame_count, warnings=motion.warnings)
+def character_result(motion: CharacterMotion, res: pb.CharacterResult | None = None) -> pb.CharacterResult:
+    """One character's motion as its result message (arrays packed as little-endian float32), filled into
+    `res` when given (an element of a response: no copy of the message)."""
+    res = pb.CharacterResult() if res is None else res
+    res.id, res.fps, res.frame_count = motion.id, motion.fps, motion.frame_count
+    res.warnings.extend(motion.warnings)
     fields = pb.CharacterResult.DESCRIPTOR.fields_by_name
     res.MergeFromString(b"".join(_packed_floats(fields[name].number, getattr(motion, name)) for name in _PACKED))
     return res
@@ -61,7 +64,13 @@ def stats(result: AnimateResult) -> pb.AnimateStats:
 
 
 def animate_response(result: AnimateResult) -> pb.AnimateResponse:
-    return pb.AnimateResponse(characters=[character_result(m) for m in result.characters], stats=stats(result))
+    """The response message; `result.characters` is emptied as each is encoded (its arrays freed at once:
+    the motions and the message never both hold every frame)."""
+    resp = pb.AnimateResponse(stats=stats(result))
+    motions = result.characters
+    while motions:
+        character_result(motions.pop(0), resp.characters.add())
+    return resp
 
 
 def progress_message(p: Progress) -> pb.Progress:
