@@ -86,8 +86,8 @@ def main() -> None:
     requests = [walk_request(WALK_600_CM + 7.0 * i) for i in range(args.clients)]
     lone_req = walk_request(WALK_600_CM)
     rows = []
-    with ServerProcess(*SERVE_ARGS) as batched, ServerProcess(*SERVE_ARGS, "--no-batching") as plain:
-        with batched.client(timeout=600) as bc, plain.client(timeout=600) as pc:  # noqa: SIM117
+    with ServerProcess(*SERVE_ARGS) as batched, ServerProcess(*SERVE_ARGS, "--no-batching") as plain:  # noqa: SIM117
+        with batched.client(timeout=600) as bc, plain.client(timeout=600) as pc:
             for c in (bc, pc):  # warm: onnxruntime plans each batch shape on its first call
                 timed(c, lone_req)
                 concurrent(batched if c is bc else plain, requests[:2])

@@ -114,9 +114,10 @@ def loaded_row(engine: Locomotion, rounds: int = 3) -> dict:
 
 
 def _peak_rss_kb() -> int:
-    for line in open("/proc/self/status"):
-        if line.startswith("VmHWM:"):
-            return int(line.split()[1])
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1])
     return 0
 
 

@@ -123,9 +123,9 @@ class Controller:
         lp = np.asarray(joints_local_pos, np.float64)
         lv = np.asarray(joints_local_vel, np.float64)
         inv = 1.0 / heading(self.yaw)[:, None]
-        self.j_xz = (lp[..., 0] + 1j * lp[..., 2]) * inv + self.root[:, None]
+        self.j_xz: np.ndarray = (lp[..., 0] + 1j * lp[..., 2]) * inv + self.root[:, None]
         self.j_y = lp[..., 1] + h0[:, None]
-        self.v_xz = (lv[..., 0] + 1j * lv[..., 2]) * inv
+        self.v_xz: np.ndarray = (lv[..., 0] + 1j * lv[..., 2]) * inv
         self.v_y = lv[..., 1].copy()
         self.given = np.zeros(B, bool) if given_pose is None else np.asarray(given_pose, bool)
         self.pose_local = lp[..., 0] + 1j * lp[..., 2]  # [B,31] the start pose in its root's frame
