@@ -20,6 +20,7 @@ import numpy as np
 
 from . import facing as facing_mod
 from . import gaits, layout
+from .jump import Obstacles
 from .units import ScaledGridTerrain
 
 HISTORY = 64  # ring buffer of past frames (needs 61: the oldest sample is 60 frames back)
@@ -84,6 +85,8 @@ class Batch:
     # Facing per plan frame (facing.FacingPlan's five arrays, each [B,P]); None: every character faces
     # along its path (the directions shown are then the path tangents, as before facings existed).
     facing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    # Virtual obstacles of jump segments, shown to the network only (jump.py); None: nobody jumps.
+    jumps: Obstacles | None = None
 
 
 class Controller:
@@ -138,6 +141,7 @@ class Controller:
         self.hist_dir = np.repeat(facing(self.yaw)[:, None], HISTORY, 1)
         self.hist_h = np.repeat(h0[:, None], HISTORY, 1)
         self.hist_gait = np.repeat(self.gait_now[:, None], HISTORY, 1)
+        self.hist_d = np.zeros((B, HISTORY))  # progress along the path (the jumps' obstacles are placed by it)
         self.head = 0  # ring index of the current frame
         self.x = np.zeros((B, layout.X_DIM), np.float32)
         self.end_cm = (batch.path_n - 1) * batch.path_spacing
@@ -216,6 +220,9 @@ class Controller:
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
         hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
+        if self.b.jumps is not None:  # a jump's box across the path, under all three rows of samples
+            along = np.concatenate([self.hist_d[:, past], self.progress[:, None], fut_d], 1)
+            hs = hs + np.tile(self.b.jumps.heights(along), 3)
         n = layout.N_SAMPLES
         root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block
         self.hist_h[:, self.head] = root_h
@@ -315,4 +322,5 @@ class Controller:
         self.hist_xz[:, self.head] = self.root
         self.hist_dir[:, self.head] = facing(self.yaw)
         self.hist_gait[:, self.head] = self.gait_now
+        self.hist_d[:, self.head] = self.progress
         return record

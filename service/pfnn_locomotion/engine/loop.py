@@ -14,6 +14,7 @@ from ..client.contract import INTERNAL_FPS
 from . import metrics
 from .controller import Batch, Controller
 from .errors import Cancelled, RequestError
+from .jump import obstacles, segment_obstacles
 from .plan import build_plan
 from .prepare import Prepared
 from .specs import GridTerrain, Progress
@@ -91,6 +92,7 @@ def _batch(group: list[Prepared], loop_terrain: GridTerrain) -> Batch:
         plan_len=np.array([p.plan.frames for p in group]),
         terrain=ScaledGridTerrain(loop_terrain, np.array([p.spec.scale for p in group])),
         facing=facing,
+        jumps=obstacles([segment_obstacles(p.segments, p.spec.segments, p.spec.scale) for p in group]),
     )
 
 
