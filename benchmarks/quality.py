@@ -48,6 +48,7 @@ from pfnn_locomotion.engine import weights as weights_mod  # noqa: E402
 from pfnn_locomotion.io.preview import render_preview  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
 from pfnn_locomotion.scenes import character  # noqa: E402
+from quality_directing import directing_detail  # noqa: E402
 from quality_metrics import MOCAP_CLIPS, TARGETS, evaluate, mocap_row  # noqa: E402
 from quality_metrics import MOCAP_FLOAT as MOCAP_FLOAT  # noqa: E402  (re-exported for tests/test_quality.py)
 
@@ -147,6 +148,14 @@ def print_table(rows: list[dict]) -> None:
         ("arr", lambda r: _f(r["arrival_error_frames"], 1)),
         ("bone%", lambda r: _f(None if r["bone_length_change"] is None else 100 * r["bone_length_change"], 3)),
         ("start", lambda r: _f(r["start_offset_cm"], 1)),
+        ("scale", lambda r: _f(r.get("scale"), 1)),
+        ("face° m/x", lambda r: _pair(r.get("facing_error_deg_mean"), r.get("facing_error_deg_max"), 1)),
+        ("stand r/f", lambda r: _pair(r.get("stand_root_drift_cm"), r.get("stand_foot_motion_cm"), 1)),
+        ("over", lambda r: _f(r.get("overshoot_cm"), 1)),
+        ("tip cm/°", lambda r: _pair(r.get("turn_in_place_path_cm"), r.get("turn_in_place_facing_error_deg"), 1)),
+        ("pose", lambda r: _f(r.get("start_pose_error_cm"), 2)),
+        ("shin", lambda r: _f(r.get("shin_gap_cm_min"), 1)),
+        ("jump cm/fr", lambda r: _pair(r.get("jump_rise_cm"), r.get("airborne_frames"), 0)),
     ]
     cols += [(key, _check_cell(key)) for key, _, _ in TARGETS]
     cells = [[fn(r) for _, fn in cols] for r in rows]
@@ -186,7 +195,7 @@ def _failure_detail(r, key) -> str:
         "start": lambda: f"{r['start_offset_cm']:.1f} cm (5)",
         "arrival": lambda: f"{r['arrival_error_frames']:.2f} frames (1)",
     }
-    return detail[key]()
+    return detail[key]() if key in detail else directing_detail(r, key)
 
 
 def rig_rows(engine) -> list[dict]:

@@ -12,6 +12,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "service"))
 
 from pfnn_locomotion.codec.request import decode_terrain, validate_request
 from pfnn_locomotion.engine import metrics
+from pfnn_locomotion.engine import metrics_directing as md
 from pfnn_locomotion.engine import skeleton as sk_mod
 from pfnn_locomotion.engine.geometry.path import polyline_length
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
@@ -20,12 +21,14 @@ from pfnn_locomotion.io.bvh import read_bvh
 from pfnn_locomotion.io.preview import render_preview
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import result_arrays
+from quality_directing import DIRECTING_KEYS, DIRECTING_TARGETS, MIN_KEYS, directing_metrics
 
 MOCAP_CLIPS = {"LocomotionFlat04_000": 2332, "LocomotionFlat09_000": None, "NewCaptures10_000": None}  # 120 fps cut
 STEADY_MARGIN = 45  # frames left out around gait changes, starts and stops when measuring cadence and speed
 RAISED_CM, RAISED_MARGIN = 20.0, 60
 SHARP_TURN_DEG = 20.0  # a path vertex turning more than this is a corner: deviation bounded by the easing radius
 SMOOTH_DEV_MAX_CM = 10.0
+STAND_AT_CM = 3.0  # frames this close to a stand pause (cm along the path; the engine arrives within 3) stand
 
 # quality.md's reference and goals.
 MOCAP_CADENCE = {"walk": (1.8, 2.1), "jog": (2.6, 2.7), "run": (3.2, 3.2)}
@@ -48,6 +51,11 @@ def _within(v, lo, hi):
     return v is not None and lo <= v <= hi
 
 
+def _s(row) -> float:
+    """The row's character scale: every centimetre target is for the network's size, times this."""
+    return row.get("scale") or 1.0
+
+
 def _cadence_ok(row):
     judged = [
         _within(row["cadence_steps_per_s"].get(g), 0.8 * lo, 1.2 * hi)
@@ -57,24 +65,30 @@ def _cadence_ok(row):
     return all(judged) if judged else None
 
 
-# (column, what it asks, check of a row -> True / False / None when it does not apply)
+# (column, what it asks, check of a row -> True / False / None when it does not apply). Lengths are for the
+# network's size, times the row's scale (quality.md); the directing targets of issue 15 follow.
 TARGETS = [
-    ("skate_heel", "heel skate <= 0.25 cm/frame", lambda r: r["foot_skate_cm"] <= 0.25),
-    ("skate_toe", "toe skate <= 0.15 cm/frame", lambda r: r["foot_skate_toe_cm"] <= 0.15),
-    ("penetr", "no penetration with IK on (<= 0.05 cm)", lambda r: r["penetration_cm"] <= 0.05 if r["ik"] else None),
+    ("skate_heel", "heel skate <= 0.25 cm/frame", lambda r: r["foot_skate_cm"] <= 0.25 * _s(r)),
+    ("skate_toe", "toe skate <= 0.15 cm/frame", lambda r: r["foot_skate_toe_cm"] <= 0.15 * _s(r)),
+    (
+        "penetr",
+        "no penetration with IK on (<= 0.05 cm)",
+        lambda r: r["penetration_cm"] <= 0.05 * _s(r) if r["ik"] else None,
+    ),
     (
         "float",
         "float within 1 cm of mocap (heel 7-12, toe 2-5.4 cm)",
         lambda r: (
-            _within(r["float_cm"], MOCAP_FLOAT["heel"][0] - 1, MOCAP_FLOAT["heel"][1] + 1)
-            and _within(r["float_toe_cm"], MOCAP_FLOAT["toe"][0] - 1, MOCAP_FLOAT["toe"][1] + 1)
+            _within(r["float_cm"], (MOCAP_FLOAT["heel"][0] - 1) * _s(r), (MOCAP_FLOAT["heel"][1] + 1) * _s(r))
+            and _within(r["float_toe_cm"], (MOCAP_FLOAT["toe"][0] - 1) * _s(r), (MOCAP_FLOAT["toe"][1] + 1) * _s(r))
         ),
     ),
     (
         "path_dev",
         "path deviation: smooth paths mean < 3 cm and max < 10 cm; paths with corners max < easing radius",
         lambda r: (
-            r["path_dev_max_cm"] < r["path_dev_max_target_cm"] and (r["path_corners"] or r["path_dev_mean_cm"] < 3.0)
+            r["path_dev_max_cm"] < r["path_dev_max_target_cm"]
+            and (r["path_corners"] or r["path_dev_mean_cm"] < 3.0 * _s(r))
         ),
     ),
     ("yaw", "facing change <= 6 deg/frame", lambda r: r["max_yaw_step_deg"] <= 6.0),
@@ -85,12 +99,13 @@ TARGETS = [
     ),
     ("cadence", "walk/jog cadence within 20% of mocap", _cadence_ok),
     ("bones", "bone length change < 0.1%", lambda r: r["bone_length_change"] < 1e-3),
-    ("start", "start offset < 5 cm", lambda r: r["start_offset_cm"] < 5.0),
+    ("start", "start offset < 5 cm", lambda r: r["start_offset_cm"] < 5.0 * _s(r)),
     (
         "arrival",
         "arrival frames met within 1 frame",
         lambda r: None if r["arrival_error_frames"] is None else r["arrival_error_frames"] <= 1.0,
     ),
+    *DIRECTING_TARGETS,
 ]
 
 
@@ -104,12 +119,15 @@ def _sharp_corners(path_xz) -> bool:
     return bool((turn > SHARP_TURN_DEG).any())
 
 
-def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN) -> dict:
+def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN, scale=1.0) -> dict:
     """Gait name -> frames `[F]` inside a moving piece of that gait and `margin` frames away from every event."""
     away = np.ones(F, bool)
     for f in events:
         away[max(f - margin, 0) : f + margin] = False
     masks: dict[str, np.ndarray] = {}
+    for gait, a, _ in pieces:
+        if gait == "stand":
+            away &= np.abs(progress - a) > STAND_AT_CM * scale  # standing at a pause is no gait's steady motion
     for gait, a, b in pieces:
         if gait == "stand":
             continue
@@ -132,8 +150,9 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     a = result_arrays(res)
     joints, contacts, progress, fps = a["joints"], a["contacts"], a["progress"], res.fps
     F = res.frame_count
+    sc = spec.scale
     skate = metrics.foot_skate(joints, contacts)
-    pen = metrics.penetration(joints, terrain.heights)
+    pen = metrics.penetration(joints, terrain.heights, sc)
     flt = metrics.float_height(joints, contacts, terrain.heights)
     # A character posed away from the path walks to its start first (the engine's lead-in): that walk is
     # part of the path it is asked to follow.
@@ -143,19 +162,22 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     dev = metrics.path_deviation(a["root"][:, [0, 2]], followed)
     length = float(polyline_length(spec.path_xz_cm)[-1])
     segs = [(s.gait, s.start_cm, s.end_cm) for s in spec.segments] or [("walk", 0.0, length)]
-    changes = metrics.gait_change_frames(progress, segs, length)
-    moving = np.flatnonzero(progress > metrics.STAND_TOL_CM)
-    ends = np.flatnonzero(progress >= length - metrics.STAND_TOL_CM)
+    changes = metrics.gait_change_frames(progress, segs, length, sc)
+    moving = np.flatnonzero(progress > metrics.STAND_TOL_CM * sc)
+    ends = np.flatnonzero(progress >= length - metrics.STAND_TOL_CM * sc)
     events = changes + ([int(moving[0])] if moving.size else []) + ([int(ends[0])] if ends.size else [])
     cadence, speed = _gait_stats(
-        a["root"][:, [0, 2]], contacts, _steady_masks(progress, metrics.gait_pieces(segs, length), events, F), fps
+        a["root"][:, [0, 2]],
+        contacts,
+        _steady_masks(progress, metrics.gait_pieces(segs, length, sc), events, F, scale=sc),
+        fps,
     )
     if spec.pose_cm is not None:
         start = float(np.linalg.norm(joints[0, 0, [0, 2]] - spec.pose_cm[0, [0, 2]]))
     else:
         start = float(np.linalg.norm(a["root"][0, [0, 2]] - spec.path_xz_cm[0]))
     along = (
-        metrics.distance_along_path(a["root"][:, [0, 2]], spec.path_xz_cm)
+        metrics.distance_along_path(a["root"][:, [0, 2]], spec.path_xz_cm, scale=sc)
         if any(s.arrival_frame for s in spec.segments)
         else None
     )
@@ -168,17 +190,18 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
         "path_dev_mean_cm": dev["mean_cm"],
         "path_dev_max_cm": dev["max_cm"],
         "path_corners": corners,
-        "path_dev_max_target_cm": radius if corners else SMOOTH_DEV_MAX_CM,
+        "path_dev_max_target_cm": radius if corners else SMOOTH_DEV_MAX_CM * sc,
         "max_yaw_step_deg": metrics.max_yaw_step_deg(a["yaw"]),
         "transition_ratio": metrics.transition_ratio(joints, changes) if changes else None,
         "gait_change_frames": changes,
         "speed_mps": speed,
         "cadence_steps_per_s": cadence,
         "arrival_error_frames": max(errors) if errors else None,
-        "bone_length_change": metrics.bone_length_change(joints, parents),
+        "bone_length_change": metrics.bone_length_change(joints, parents, sc),
         "fk_mismatch_cm": metrics.fk_mismatch_cm(joints, a["rot"], a["offsets"]),
         "start_offset_cm": start,
         "frames": F,
+        **directing_metrics(spec, a, terrain),
     }
 
 
@@ -197,7 +220,9 @@ def aggregate(rows: list[dict]) -> dict:
             out[key] = {g: float(np.mean([v[g] for v in vals if g in v])) for g in gaits_seen}
         elif any(v is None for v in vals):
             kept = [v for v in vals if v is not None]
-            out[key] = max(kept) if kept else None
+            out[key] = (min(kept) if key in MIN_KEYS else max(kept)) if kept else None
+        elif key in MIN_KEYS:
+            out[key] = min(vals)
         elif key in MEAN_KEYS:
             out[key] = float(np.mean(vals))
         else:
@@ -310,6 +335,9 @@ def mocap_row(data_root: Path, clip: str, cut, out_dir) -> dict:
         "frames": F,
         "raised_foot_frames": int(raised.sum()),
         "cadence_footsteps_steps_per_s": footsteps,
+        "scale": 1.0,
+        **dict.fromkeys(DIRECTING_KEYS),
+        "shin_gap_cm_min": float(md.shin_gap_cm(joints[ground]).min()),  # the human reference
         "checks": {key: None for key, _, _ in TARGETS},
     }
     if out_dir is not None:

@@ -128,6 +128,88 @@ def jump():
     return _request([character([[0, 0], [0, 1100]], [("jog", 0, 500), ("jump", 500, 650), ("jog", 650, 1100)])])
 
 
+# ---- directing (issue 15): facings, turns in place, stands, stops, a jump on flat ground, other sizes
+
+
+def strafe():
+    """6 m straight ahead (+Z) facing +X all along: 90 degrees off the path."""
+    seg = dict(gait="walk", start_cm=0, end_cm=600, facing=pb.FACING_FIXED, facing_yaw_rad=float(np.pi / 2))
+    return _request([character([[0, 0], [0, 600]], [seg])])
+
+
+def backward():
+    """Walk backwards 4 m."""
+    return _request(
+        [character([[0, 0], [0, 400]], [dict(gait="walk", start_cm=0, end_cm=400, facing=pb.FACING_BACKWARD)])]
+    )
+
+
+def face_target():
+    """A circle of radius 3 m around the origin, facing the origin all the way round."""
+    th = np.linspace(0.0, 2 * np.pi, 73)
+    path = np.round(np.stack([300 * np.cos(th), 300 * np.sin(th)], -1), 1)
+    seg = dict(
+        gait="walk",
+        start_cm=0,
+        end_cm=float(np.floor(_length(path))),
+        facing=pb.FACING_TARGET,
+        facing_target=pb.GroundPoint(x_cm=0.0, z_cm=0.0),
+    )
+    return _request([character(path, [seg])])
+
+
+def standing_pose(yaw_rad: float) -> np.ndarray:
+    """A standing pose `[31,3]` with the skeleton's bone lengths (frame 0 the service returns for a walk: the
+    network's neutral pose, rotations fitted and positions rebuilt), at the origin facing `yaw_rad`. Runs the
+    engine: needs the weights."""
+    from pfnn_locomotion.codec import Locomotion
+    from pfnn_locomotion.scenes import result_arrays
+
+    res = Locomotion().animate(_request([character([[0, 0], [0, 100]], [("walk", 0, 100)])])).characters[0]
+    p = result_arrays(res)["joints"][0].astype(np.float64)
+    p -= [p[0, 0], 0.0, p[0, 2]]  # the path starts at the origin facing +Z (yaw 0)
+    c, s = np.cos(yaw_rad), np.sin(yaw_rad)
+    return np.round(np.stack([p[:, 0] * c + p[:, 2] * s, p[:, 1], -p[:, 0] * s + p[:, 2] * c], -1), 3)
+
+
+def turn_in_place():
+    """Standing at the path start facing away from it (180 degrees): it turns on the spot, then walks 4 m."""
+    ch = character([[0, 0], [0, 400]], [("walk", 0, 400)])
+    ch.joint_positions_cm.extend(standing_pose(np.pi).reshape(-1).tolist())
+    return _request([ch])
+
+
+def end_facing():
+    """Walk 4 m, arrive, and turn 180 degrees on the spot."""
+    ch = character([[0, 0], [0, 400]], [("walk", 0, 400)])
+    ch.end_facing.yaw_rad = float(np.pi)
+    return _request([ch])
+
+
+def stand_still():
+    """Walk 3 m, stand 3 s, walk 3 m."""
+    segs = [("walk", 0, 300), dict(gait="stand", start_cm=300, end_cm=300, stand_seconds=3.0), ("walk", 300, 600)]
+    return _request([character([[0, 0], [0, 600]], segs)])
+
+
+def stop_crouch():
+    """Crouch 5 m to a stop at the path end."""
+    return _request([_walk([[0, 0], [0, 500]], "crouch")])
+
+
+def jump_flat():
+    """A jog with a jump segment (the default 40 cm virtual obstacle) on flat ground."""
+    segs = [("jog", 0, 400), ("jump", 400, 550), ("jog", 550, 900)]
+    return _request([character([[0, 0], [0, 900]], segs)], pb.Terrain(flat=pb.FlatTerrain(height_cm=0.0)))
+
+
+def straight_walk_scale(scale: float):
+    """The straight walk for a character `scale` times the network's size (the path scaled with it)."""
+    ch = _walk([[0, 0], [0, 1200 * scale]])
+    ch.scale = scale
+    return _request([ch])
+
+
 SCENES = {
     f.__name__: f
     for f in (
@@ -142,8 +224,18 @@ SCENES = {
         crowd_64,
         arrival,
         jump,
+        strafe,
+        backward,
+        face_target,
+        turn_in_place,
+        end_facing,
+        stand_still,
+        stop_crouch,
+        jump_flat,
     )
 }
+SCENES["straight_walk_scale_0.5"] = lambda: straight_walk_scale(0.5)
+SCENES["straight_walk_scale_2"] = lambda: straight_walk_scale(2.0)
 
 # Rough terrain: a region of the release's heightmap (x, z ranges in its centred frame, cm), an S-curve across it.
 ROUGH: dict[str, Any] = {

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import layout, quat
+from . import layout, quat, shins
 from . import skeleton as S
 
 CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
@@ -37,6 +37,7 @@ MAX_PITCH_SINE = 0.95
 # solve stays off the straight-leg singularity; the rest lowers the hips. Chosen, not measured.
 MAX_REACH = 0.995
 SPREAD_HALF_FRAMES = 3  # a terrain lift and a hip drop are spread over 2*3+1 frames (no pops); chosen
+SHIN_PASSES = 3  # shin separation (shins.py): each pass re-measures the solved legs; 3 met 5 cm on the strafe
 # (hip, knee, heel, toe, heel contact column, toe contact column) per leg.
 LEGS = (
     (S.HIP_L, S.KNEE_L, S.HEEL_L, S.TOE_L, layout.CONTACT_HEEL_L, layout.CONTACT_TOE_L),
@@ -258,18 +259,30 @@ def solve(
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     # Both legs at once: they are separate chains below the hips.
-    for leg, (hip, knee, heel_j, _, _, _) in enumerate(LEGS):
-        local[:, hip], local[:, knee] = two_joint(
-            g_pos[:, hip],
-            g_pos[:, knee],
-            g_pos[:, heel_j],
-            target_heel[:, leg],
-            g_rot[:, hip],
-            g_rot[:, knee],
-            local[:, hip],
-            local[:, knee],
-        )
+    pre_rot, pre_pos, pre_hip_knee = g_rot, g_pos, {j: local[:, j].copy() for leg in LEGS for j in leg[:2]}
+
+    def solve_legs(targets: np.ndarray) -> None:
+        for leg, (hip, knee, heel_j, _, _, _) in enumerate(LEGS):
+            local[:, hip], local[:, knee] = two_joint(
+                pre_pos[:, hip],
+                pre_pos[:, knee],
+                pre_pos[:, heel_j],
+                targets[:, leg],
+                pre_rot[:, hip],
+                pre_rot[:, knee],
+                pre_hip_knee[hip],
+                pre_hip_knee[knee],
+            )
+
+    solve_legs(target_heel)
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
+    for _ in range(SHIN_PASSES):  # shins that pass through each other: open them (shins.py), re-solve
+        moves = shins.heel_moves(g_pos, contacts, bounds)
+        if moves is None:
+            break
+        target_heel = target_heel + moves
+        solve_legs(target_heel)
+        g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     for leg, (_, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
         # The foot keeps that orientation, pitched up about the heel where the toe would still go through
         # the ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD).

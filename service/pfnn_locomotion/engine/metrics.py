@@ -2,6 +2,8 @@
 
 Used by the tests (properties on small scenes) and by `benchmarks/quality.py` (the full table, engine and
 mocap side by side). All functions take plain arrays: `joints [F,31,3]`, `contacts [F,4]`.
+Every centimetre threshold is for the network's own size (quality.md): a function with a threshold takes the
+character's `scale` and multiplies it (a character at scale 2 stands with its heels 2 x 9 cm up).
 """
 
 from __future__ import annotations
@@ -17,12 +19,12 @@ HEEL_CLEAR, TOE_CLEAR = 5.0, 2.0  # penetration counts a heel below 5 cm, a toe 
 BVH_SCALE = 5.644  # the release's BVH offsets times this are the network's centimetres (pfnn-runtime.md)
 
 
-def mocap_contacts(joints: np.ndarray) -> np.ndarray:
+def mocap_contacts(joints: np.ndarray, scale: float = 1.0) -> np.ndarray:
     """Contacts `[F,4]` bool (FOOT_JOINTS order) of mocap joints `[F,31,3]` (cm) from foot joint speeds
-    (squared horizontal displacement below 0.15 cm^2 per frame)."""
+    (squared horizontal displacement below 0.15 x scale^2 cm^2 per frame)."""
     feet = joints[:, list(FOOT_JOINTS)][..., [0, 2]]
     d2 = np.sum(np.diff(feet, axis=0) ** 2, -1)
-    return np.vstack([d2[:1], d2]) < MOCAP_CONTACT_DISP2
+    return np.vstack([d2[:1], d2]) < MOCAP_CONTACT_DISP2 * scale * scale
 
 
 def foot_skate(joints: np.ndarray, contacts: np.ndarray) -> dict:
@@ -38,13 +40,14 @@ def foot_skate(joints: np.ndarray, contacts: np.ndarray) -> dict:
     return {"heel": float(heel.mean()) if heel.size else 0.0, "toe": float(toe.mean()) if toe.size else 0.0}
 
 
-def penetration(joints: np.ndarray, heights_fn) -> dict:
-    """Largest depth (cm) of a heel/toe below terrain + clearance, and the share of frames with any: joints
-    `[F,31,3]` (cm), `heights_fn(xz [F,2]) -> [F]` (cm) -> `{"max_cm", "frames_share"}`."""
+def penetration(joints: np.ndarray, heights_fn, scale: float = 1.0) -> dict:
+    """Largest depth (cm) of a heel/toe below terrain + clearance (heel 5, toe 2 cm, x `scale`), and the
+    share of frames with any: joints `[F,31,3]` (cm), `heights_fn(xz [F,2]) -> [F]` (cm) ->
+    `{"max_cm", "frames_share"}`."""
     per_joint = []
     for j, clear in zip(FOOT_JOINTS, (HEEL_CLEAR, TOE_CLEAR, HEEL_CLEAR, TOE_CLEAR)):
         ground = heights_fn(joints[:, j, [0, 2]])
-        per_joint.append(ground + clear - joints[:, j, 1])
+        per_joint.append(ground + clear * scale - joints[:, j, 1])
     depth = np.stack(per_joint, 1)
     return {"max_cm": float(max(depth.max(), 0.0)), "frames_share": float(np.mean((depth > 0).any(1)))}
 
@@ -117,13 +120,13 @@ def cadence_steps_per_s(contacts: np.ndarray, fps: int = layout.INTERNAL_FPS) ->
     return steps / (len(c) / fps)
 
 
-def bone_length_change(joints: np.ndarray, parents) -> float:
-    """Largest relative change of any bone's length (bones longer than 1 cm) over the animation, joints
-    `[F,31,3]` (cm), `parents [31]`; a ratio."""
+def bone_length_change(joints: np.ndarray, parents, scale: float = 1.0) -> float:
+    """Largest relative change of any bone's length (bones longer than 1 cm x `scale`) over the animation,
+    joints `[F,31,3]` (cm), `parents [31]`; a ratio."""
     worst = 0.0
     for j in range(1, joints.shape[1]):
         L = np.linalg.norm(joints[:, j] - joints[:, parents[j]], axis=-1)
-        if L.mean() > 1.0:
+        if L.mean() > 1.0 * scale:
             worst = max(worst, float((L.max() - L.min()) / L.mean()))
     return worst
 
@@ -153,26 +156,30 @@ def despike(x: np.ndarray) -> np.ndarray:
     return out
 
 
-def gait_pieces(segments, length_cm: float) -> list:
+def gait_pieces(segments, length_cm: float, scale: float = 1.0) -> list:
     """The path as consecutive `(gait, start_cm, end_cm)` pieces: the given segments (tuples of name, start,
-    end), gaps filled with walk (as the engine does); stand segments stay as zero-length pieces."""
+    end), gaps (longer than STAND_TOL_CM x `scale`) filled with walk (as the engine does); stand segments
+    stay as zero-length pieces."""
     pieces, at = [], 0.0
+    tol = STAND_TOL_CM * scale
     for gait, a, b in segments:
-        if a > at + STAND_TOL_CM:
+        if a > at + tol:
             pieces.append(("walk", at, a))
         pieces.append((gait, a, b))
         at = max(at, b)
-    if at < length_cm - STAND_TOL_CM:
+    if at < length_cm - tol:
         pieces.append(("walk", at, length_cm))
     return pieces
 
 
-def gait_change_frames(progress_cm, segments, length_cm: float) -> list[int]:
+def gait_change_frames(progress_cm, segments, length_cm: float, scale: float = 1.0) -> list[int]:
     """Frames where the requested gait changes, from the progress along the path `[F]` (cm): the first frame
     past each boundary between moving pieces of different gaits, and for each stand pause the frame it is
-    reached and the frame it is left (a pause at the very start or end adds only one of them)."""
+    reached and the frame it is left (within STAND_TOL_CM x `scale`; a pause at the very start or end adds
+    only one of them)."""
     prog = np.asarray(progress_cm, np.float64)
-    pieces = gait_pieces(segments, length_cm)
+    pieces = gait_pieces(segments, length_cm, scale)
+    tol = STAND_TOL_CM * scale
     frames = []
 
     def first_at(d):
@@ -182,10 +189,10 @@ def gait_change_frames(progress_cm, segments, length_cm: float) -> list[int]:
     prev = None
     for gait, a, _ in pieces:
         if gait == "stand":
-            if a > STAND_TOL_CM:
-                frames.append(first_at(a - STAND_TOL_CM))
-            if a < length_cm - STAND_TOL_CM:
-                frames.append(first_at(a + STAND_TOL_CM))
+            if a > tol:
+                frames.append(first_at(a - tol))
+            if a < length_cm - tol:
+                frames.append(first_at(a + tol))
         elif prev is not None and prev != "stand" and prev != gait:
             frames.append(first_at(a))
         prev = gait
@@ -226,11 +233,12 @@ def cadence_and_speed(
     return {"cadence_steps_per_s": steps / ((frames + 1) / fps), "speed_mps": dist / frames * fps / 100.0}
 
 
-def distance_along_path(root_xz, path_xz, window_cm: float = 100.0) -> np.ndarray:
-    """Distance along the polyline `[N,2]` of its point nearest to each root position `[F,2]` (cm, to 0.5 cm),
-    searched within `window_cm` of the previous frame's answer, so a path that passes near itself again (a
-    circle, a square) is followed in order."""
-    pts, s = resample(np.asarray(path_xz, np.float64), 0.5)
+def distance_along_path(root_xz, path_xz, window_cm: float = 100.0, scale: float = 1.0) -> np.ndarray:
+    """Distance along the polyline `[N,2]` of its point nearest to each root position `[F,2]` (cm, to 0.5 cm
+    x `scale`), searched within `window_cm` x `scale` of the previous frame's answer, so a path that passes
+    near itself again (a circle, a square) is followed in order."""
+    window_cm *= scale
+    pts, s = resample(np.asarray(path_xz, np.float64), 0.5 * scale)
     out = np.empty(len(root_xz))
     prev = 0.0
     for f, p in enumerate(np.asarray(root_xz, np.float64)):
