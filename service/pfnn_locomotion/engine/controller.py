@@ -41,8 +41,9 @@ CROSS_TRACK = 0.5  # the future trajectory aims this share of the root's sideway
 # frame's motion (at most about 3.6 cm) by far; chosen, not measured. Small enough that a path crossing
 # itself is followed rather than short-cut.
 PROJECT_BACK, PROJECT_AHEAD = 10, 40
-# No overshoot: past the path end each frame's advance is scaled by `1 - past / OVERSHOOT_CM`, so the root
-# never passes the end by more than this (network cm; x scale in the world; the issue allows 3).
+# No overshoot: past the path end (or a stand pause in force) each frame's advance is scaled by
+# `1 - past / OVERSHOOT_CM`, so the root never passes the stop by more than this (network cm; x scale in the
+# world; the issue allows 3).
 # Measured before: jog 8.0 cm past the end, crouch 5.4, walk 3.4 (network cm, plan stands at the end).
 OVERSHOOT_CM = 2.0
 # ...applied only within this distance of the end along the path (a closed path's start is near its end).
@@ -85,6 +86,8 @@ class Batch:
     # Facing per plan frame (facing.FacingPlan's five arrays, each [B,P]); None: every character faces
     # along its path (the directions shown are then the path tangents, as before facings existed).
     facing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    # Path sample of the stop in force per plan frame [B,P] (plan.Plan.stop_idx); None: the path end.
+    plan_stop: np.ndarray | None = None
     # Virtual obstacles of jump segments, shown to the network only (jump.py); None: nobody jumps.
     jumps: Obstacles | None = None
 
@@ -162,6 +165,7 @@ class Controller:
         self.plan_gain_flat = batch.plan_gain.reshape(-1)
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
+        self.plan_stop_flat = None if batch.plan_stop is None else batch.plan_stop.reshape(-1)
 
     def heights(self, xz: np.ndarray) -> np.ndarray:
         """Terrain heights under network-scale points `xz` (complex, `[B, ...]`), in network scale."""
@@ -297,13 +301,21 @@ class Controller:
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
-        past = ((self.root - self.end_xz) * np.conj(self.end_dir)).real  # along the end tangent
-        near = (past > 0.0) & (self.path_idx * self.b.path_spacing > self.end_cm - END_ZONE_CM)
+        # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
+        # stand after a walk, the plan braking in time but the network stopping late).
+        stop_xz, stop_dir, stop_cm = self.end_xz, self.end_dir, self.end_cm
+        if self.plan_stop_flat is not None:
+            si = self.plan_stop_flat.take(self.lookup_idx[:, 0])
+            stop_xz = self.path_xz_flat.take(si + self.path_base[:, 0])
+            stop_dir = self.path_dir_flat.take(si + self.path_base[:, 0])
+            stop_cm = si * self.b.path_spacing
+        past = ((self.root - stop_xz) * np.conj(stop_dir)).real  # along the stop's tangent
+        near = (past > 0.0) & (np.abs(self.path_idx * self.b.path_spacing - stop_cm) < END_ZONE_CM)
         if near.any():
-            was = np.maximum(((old_root - self.end_xz) * np.conj(self.end_dir)).real, 0.0)
-            ahead = np.maximum(past - was, 0.0)  # this frame's advance past the end: shrinks to 0 at the limit
+            was = np.maximum(((old_root - stop_xz) * np.conj(stop_dir)).real, 0.0)
+            ahead = np.maximum(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
             limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
-            self.root = self.root - np.where(near, past - limited, 0.0) * self.end_dir
+            self.root = self.root - np.where(near, past - limited, 0.0) * stop_dir
         self.progress = self.path_idx * self.b.path_spacing
         self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan

@@ -70,6 +70,13 @@ def _batch(group: list[Prepared], loop_terrain: GridTerrain) -> Batch:
         pd[i, :t], pd[i, t:] = p.plan.distance_cm, p.plan.distance_cm[-1]
         pg[i, :t], pg[i, t:] = p.plan.gait, p.plan.gait[-1]
         pgain[i, :t] = p.plan.show_gain
+    stops = None
+    if any(p.plan.stop_idx is not None for p in group):
+        stops = np.zeros((B, P), np.int64)
+        for i, p in enumerate(group):
+            t, last = p.plan.frames, len(p.path.s) - 1
+            src = p.plan.stop_idx if p.plan.stop_idx is not None else np.full(t, last)
+            stops[i, :t], stops[i, t:] = src, last
     facing = None
     if any(p.plan.facing is not None for p in group):
         ka, kb = np.zeros((B, P), np.int8), np.zeros((B, P), np.int8)
@@ -92,6 +99,7 @@ def _batch(group: list[Prepared], loop_terrain: GridTerrain) -> Batch:
         plan_len=np.array([p.plan.frames for p in group]),
         terrain=ScaledGridTerrain(loop_terrain, np.array([p.spec.scale for p in group])),
         facing=facing,
+        plan_stop=stops,
         jumps=obstacles([segment_obstacles(p.segments, p.spec.segments, p.spec.scale) for p in group]),
     )
 

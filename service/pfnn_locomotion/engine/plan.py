@@ -48,6 +48,16 @@ class Plan:
     arrival_frames: dict  # segment index -> plan frame of its end
     show_gain: np.ndarray  # [T] trajectory speed shown to the network / planned speed (see gaits.shown_speed)
     facing: FacingPlan | None = None  # None: along the path on every frame
+    # Per plan frame, the path sample of the stop in force (a stand pause until it ends, then the path end):
+    # the frame loop keeps the root from passing it (controller.OVERSHOOT_CM). None: the path end throughout.
+    stop_idx: np.ndarray | None = None
+
+
+def _stop_index(s: np.ndarray, d: float) -> int:
+    """The distance-grid sample `s [M]` (cm) nearest to a stop at `d` (cm). (The first sample at or past it,
+    as before, stood 2 cm late: a 2 cm grid's 300 cm is 300.0001.)"""
+    half = 0.5 * (s[1] - s[0]) if len(s) > 1 else 0.0
+    return min(int(np.searchsorted(s, d - half)), len(s) - 1)
 
 
 def _speed_profile(path: EasedPath, segments: list[Segment], scale_per_segment: np.ndarray):
@@ -58,7 +68,7 @@ def _speed_profile(path: EasedPath, segments: list[Segment], scale_per_segment: 
     stops: list[tuple[int, int]] = []  # (grid index, stand frames)
     for k, seg in enumerate(segments):
         if seg.gait == "stand":
-            stops.append((int(np.searchsorted(s, seg.start_cm)), seg.stand_frames))
+            stops.append((_stop_index(s, seg.start_cm), seg.stand_frames))
             continue
         m = (s >= seg.start_cm) & (s < seg.end_cm)
         speed[m] = gaits.NATURAL_SPEED[seg.gait] * seg.speed_scale * scale_per_segment[k]
@@ -201,6 +211,14 @@ def build_plan(
     arrivals = {
         seg.index: float(np.interp(seg.end_cm, path.s, grid_t)) for seg in segments if seg.arrival_frame_60 is not None
     }
+    stop_idx = np.full(T, len(path.s) - 1, np.int64)
+    pauses = sorted(
+        (_stop_index(path.s, seg.start_cm), seg.stand_frames)
+        for seg in segments
+        if seg.gait == "stand" and seg.stand_frames > 0
+    )
+    for i, frames in reversed(pauses):  # the earliest pause not yet over wins
+        stop_idx[frame_t <= grid_t[i] + frames] = i
     return Plan(
         distance_cm=distance,
         gait=gait,
@@ -208,6 +226,7 @@ def build_plan(
         arrival_frames=arrivals,
         show_gain=_show_gain(distance, gait),
         facing=None if directing is None or directing.default else facing_plan(T, times, specs, spans),
+        stop_idx=stop_idx if pauses else None,
     )
 
 
