@@ -102,7 +102,27 @@ def test_stand_walk_stand_is_smooth(engine):
     assert row["transition_ratio"] < 1.5
 
 
-def test_arrival_frame_met_within_one_frame(engine):
+def _crossing_frame(root_xz: np.ndarray, path_xz: np.ndarray, distance_cm: float) -> float:
+    """When the root first reaches `distance_cm` along the drawn polyline, computed here (not with the
+    engine's `metrics`, which it uses to correct its own arrivals): each frame's nearest point on every
+    segment of the drawn path by brute force, its arc length, then linear interpolation between frames."""
+    a, b = path_xz[:-1], path_xz[1:]
+    seg = b - a
+    seg_len = np.linalg.norm(seg, axis=1)
+    start = np.r_[0.0, np.cumsum(seg_len)[:-1]]
+    t = np.clip(np.einsum("fsk,sk->fs", root_xz[:, None] - a[None], seg) / seg_len**2, 0.0, 1.0)
+    nearest = a[None] + t[..., None] * seg[None]
+    k = np.argmin(np.linalg.norm(root_xz[:, None] - nearest, axis=-1), axis=1)
+    along = start[k] + t[np.arange(len(k)), k] * seg_len[k]
+    i = int(np.flatnonzero(along >= distance_cm)[0])
+    return i - 1 + (distance_cm - along[i - 1]) / (along[i] - along[i - 1])
+
+
+@pytest.mark.parametrize("path", [[[0, 0], [0, 600]], [[0, 0], [0, 300], [300, 600]]])
+def test_arrival_frame_met_within_one_frame(engine, path):
     segs = [dict(gait="walk", start_cm=0, end_cm=400, arrival_frame=270), ("walk", 400, 600)]
-    row = measure(engine, character([[0, 0], [0, 600]], segs))
-    assert row["arrival_error_frames"] <= 1.0
+    req = pb.AnimateRequest(characters=[character(path, segs)])
+    res = engine.animate(req).characters[0]
+    root = np.asarray(res.root_position_cm).reshape(-1, 3)[:, [0, 2]]
+    crossed = _crossing_frame(root, np.asarray(path, np.float64), 400.0)
+    assert abs(crossed - 270) <= 1.0, crossed
