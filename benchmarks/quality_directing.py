@@ -15,6 +15,7 @@ from pfnn_locomotion.engine import metrics
 from pfnn_locomotion.engine import metrics_directing as md
 from pfnn_locomotion.engine.geometry.path import polyline_length, resample
 from pfnn_locomotion.engine.prepare import facing_from_pose
+from pfnn_locomotion.engine.skeleton import default_skeleton
 
 BLEND_MARGIN_FRAMES = 20  # frames left out of the facing error on each side of a change of the asked facing
 TANGENT_HALF_CM = 20.0  # the drawn path's direction at a point: the chord over +-this (cm x scale)
@@ -24,6 +25,7 @@ STAND_LEAVE_FRAMES = 10  # ...to this many frames before it is planned to end (t
 SETOFF_CM = 5.0  # a turn in place has ended when the returned path distance passes this (cm x scale)
 END_SETTLE_FRAMES = 30  # an end facing is judged on the last frames: the turn has ended, the settle stands
 JUMP_APPROACH_CM = (300.0, 100.0)  # the running height is the hips' median this far before a jump (cm x scale)
+POSE_BONE_TOL_CM = 0.5  # a given pose has the skeleton's bone lengths within this (cm x scale)
 JUMP_MARGIN_CM = 100.0  # a jump's peak and airborne frames are looked for within this of its segment (cm x scale)
 
 
@@ -75,6 +77,11 @@ def _asked_facing(spec, root_xz, along, tangent):
             yaw[f] = _yaw(tangent[f])
         keys.append((kind, None if sg is None else (sg.facing_yaw_rad, sg.facing_target_cm)))
     return yaw, keys
+
+
+def _bone_lengths(pose: np.ndarray) -> np.ndarray:
+    parents = default_skeleton().parents
+    return np.array([np.linalg.norm(pose[j] - pose[parents[j]]) for j in range(1, len(pose))])
 
 
 def _longest_run(mask: np.ndarray) -> int:
@@ -142,11 +149,9 @@ def directing_metrics(spec, a: dict, terrain) -> dict:
     out["overshoot_cm"] = md.overshoot_cm(root, path, along >= length - JUMP_MARGIN_CM * sc)
     # Turns in place: at the start (a pose facing away from the path) and after arriving (an end facing).
     strays, errors = [], []
-    if spec.pose_cm is not None:
-        first_dir = (
-            (path[0] - spec.pose_cm[0, [0, 2]]) if np.linalg.norm(path[0] - spec.pose_cm[0, [0, 2]]) > 5 * sc else None
-        )
-        want = _yaw(first_dir if first_dir is not None else path[1] - path[0])
+    # (A pose away from the path start walks a lead-in first: its turn is not on the spot and is not judged.)
+    if spec.pose_cm is not None and np.linalg.norm(path[0] - spec.pose_cm[0, [0, 2]]) <= 5 * sc:
+        want = _yaw(path[1] - path[0])
         if md.angle_deg(facing_from_pose(spec.pose_cm) - want) > spec.turn_in_place_deg:
             setoff = _first(prog > SETOFF_CM * sc)
             if setoff is not None:
@@ -159,6 +164,10 @@ def directing_metrics(spec, a: dict, terrain) -> dict:
     out["turn_in_place_facing_error_deg"] = max(errors, default=None)
     out["start_pose_error_cm"] = (
         None if spec.pose_cm is None else float(np.linalg.norm(joints[0] - spec.pose_cm, axis=-1).max())
+    )
+    # The exact start is promised for poses with the skeleton's bone lengths (others match bone directions).
+    out["start_pose_bones_match"] = spec.pose_cm is not None and bool(
+        np.abs(_bone_lengths(spec.pose_cm) - _bone_lengths(joints[0])).max() <= POSE_BONE_TOL_CM * sc
     )
     out["shin_gap_cm_min"] = float(md.shin_gap_cm(joints).min())
     # Jumps: the hips' rise over their running height and the frames with both feet off the ground.
@@ -236,8 +245,10 @@ _DIRECTING = [
     ("shins", "shin gap >= 4 cm x scale", lambda r: _opt(r.get("shin_gap_cm_min"), lambda v: v >= 4.0 * r["scale"])),
     (
         "pose",
-        "start pose error <= 1 cm x scale",
-        lambda r: _opt(r.get("start_pose_error_cm"), lambda v: v <= r["scale"]),
+        "start pose error <= 1 cm x scale (poses with the skeleton's bone lengths)",
+        lambda r: _opt(
+            r.get("start_pose_error_cm") if r.get("start_pose_bones_match") else None, lambda v: v <= r["scale"]
+        ),
     ),
     (
         "jump",
