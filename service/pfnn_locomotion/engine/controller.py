@@ -20,6 +20,7 @@ import numpy as np
 
 from . import facing as facing_mod
 from . import gaits, lanes, layout
+from .jump import Obstacles
 from .lanes import Lane
 from .units import ScaledGridTerrain
 
@@ -41,8 +42,9 @@ CROSS_TRACK = 0.5  # the future trajectory aims this share of the root's sideway
 # frame's motion (at most about 3.6 cm) by far; chosen, not measured. Small enough that a path crossing
 # itself is followed rather than short-cut.
 PROJECT_BACK, PROJECT_AHEAD = 10, 40
-# No overshoot: past the path end each frame's advance is scaled by `1 - past / OVERSHOOT_CM`, so the root
-# never passes the end by more than this (network cm; x scale in the world; the issue allows 3).
+# No overshoot: past the path end (or a stand pause in force) each frame's advance is scaled by
+# `1 - past / OVERSHOOT_CM`, so the root never passes the stop by more than this (network cm; x scale in the
+# world; the issue allows 3).
 # Measured before: jog 8.0 cm past the end, crouch 5.4, walk 3.4 (network cm, plan stands at the end).
 OVERSHOOT_CM = 2.0
 # ...applied only within this distance of the end along the path (a closed path's start is near its end).
@@ -85,6 +87,10 @@ class Batch:
     # Facing per plan frame (facing.FacingPlan's five arrays, each [B,P]); None: every character faces
     # along its path (the directions shown are then the path tangents, as before facings existed).
     facing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
+    # Path sample of the stop in force per plan frame [B,P] (plan.Plan.stop_idx); None: the path end.
+    plan_stop: np.ndarray | None = None
+    # Virtual obstacles of jump segments, shown to the network only (jump.py); None: nobody jumps.
+    jumps: Obstacles | None = None
 
 
 class Controller:
@@ -143,6 +149,7 @@ class Controller:
         self.hist_dir = np.repeat(facing(self.yaw)[:, None], HISTORY, 1)
         self.hist_h = np.repeat(h0[:, None], HISTORY, 1)
         self.hist_gait = np.repeat(self.gait_now[:, None], HISTORY, 1)
+        self.hist_d = np.zeros((B, HISTORY))  # progress along the path (the jumps' obstacles are placed by it)
         self.head = 0  # ring index of the current frame
         self.x = np.zeros((B, layout.X_DIM), np.float32)
         self.end_cm = (batch.path_n - 1) * batch.path_spacing
@@ -164,6 +171,16 @@ class Controller:
         self.plan_gain_flat = batch.plan_gain.reshape(-1)
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
+        # The stop per plan frame (a path sample index): the path's last sample where the plan has no stand pause.
+        stops = batch.plan_stop if batch.plan_stop is not None else np.repeat((batch.path_n - 1)[:, None], P, 1)
+        self.plan_stop_flat = np.asarray(stops, np.int64).reshape(-1)
+        # Jump obstacles per row, `[B,K]` (K = 0 when nobody jumps; rows without jumps have height 0).
+        jumps = batch.jumps
+        zeros = np.zeros((B, 0))
+        self.jump_centre = zeros if jumps is None else jumps.centre
+        self.jump_half = zeros if jumps is None else jumps.half
+        self.jump_height = zeros if jumps is None else jumps.height
+        self.jump_rows: np.ndarray = np.asarray((self.jump_height > 0.0).any(1))
 
     @classmethod
     def merge(cls, parts: list[Controller]) -> Controller:
@@ -263,6 +280,10 @@ class Controller:
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
         hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
+        if self.jump_rows.any():  # a jump's box across the path, under all three rows of samples
+            along = np.concatenate([self.hist_d[:, past], self.progress[:, None], fut_d], 1)
+            box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
+            hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
         n = layout.N_SAMPLES
         root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block
         self.hist_h[:, self.head] = root_h
@@ -339,14 +360,21 @@ class Controller:
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
-        past = ((self.root - self.end_xz) * np.conj(self.end_dir)).real  # along the end tangent
-        near = (past > 0.0) & (self.path_idx * self.spacing > self.end_cm - END_ZONE_CM)
-        if near.any():  # applied to every row of a lane with a row near its end (as when the lane runs alone)
-            was = np.maximum(((old_root - self.end_xz) * np.conj(self.end_dir)).real, 0.0)
-            ahead = np.maximum(past - was, 0.0)  # this frame's advance past the end: shrinks to 0 at the limit
+        # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
+        # stand after a walk, the plan braking in time but the network stopping late). Rows without stand
+        # pauses have the path's last sample as their stop all along (the end clamp as before).
+        si = self.plan_stop_flat.take(self.lookup_idx[:, 0])
+        stop_xz = self.path_xz_flat.take(si + self.path_base[:, 0])
+        stop_dir = self.path_dir_flat.take(si + self.path_base[:, 0])
+        stop_cm = si * self.spacing
+        past = ((self.root - stop_xz) * np.conj(stop_dir)).real  # along the stop's tangent
+        near = (past > 0.0) & (np.abs(self.path_idx * self.spacing - stop_cm) < END_ZONE_CM)
+        if near.any():  # applied to every row of a lane with a row near its stop (as when the lane runs alone)
+            was = np.maximum(((old_root - stop_xz) * np.conj(stop_dir)).real, 0.0)
+            ahead = np.maximum(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
             limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
             fix = self._lane_any(near)
-            self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * self.end_dir, self.root)
+            self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * stop_dir, self.root)
         self.progress = self.path_idx * self.spacing
         self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan
@@ -365,4 +393,5 @@ class Controller:
         self.hist_xz[:, self.head] = self.root
         self.hist_dir[:, self.head] = facing(self.yaw)
         self.hist_gait[:, self.head] = self.gait_now
+        self.hist_d[:, self.head] = self.progress
         return record

@@ -50,6 +50,8 @@ ROW_FIELDS = [
     "hist_dir",
     "hist_h",
     "hist_gait",
+    "hist_d",
+    "jump_rows",
     "x",
     "end_cm",
     "last_idx",
@@ -60,7 +62,9 @@ ROW_FIELDS = [
     "last_seg",
     "plan_last",
 ]
-PATH_FLAT, PLAN_FLAT = ("path_xz_flat", "path_dir_flat"), ("plan_dist_flat", "plan_gait_flat", "plan_gain_flat")
+PATH_FLAT = ("path_xz_flat", "path_dir_flat")
+PLAN_FLAT = ("plan_dist_flat", "plan_gait_flat", "plan_gain_flat", "plan_stop_flat")
+JUMP_FIELDS = ("jump_centre", "jump_half", "jump_height")  # [B,K] per row, padded to the widest K on merge
 
 
 def merge(parts: list):
@@ -76,6 +80,10 @@ def merge(parts: list):
         if name.startswith("hist_"):
             arrs = [np.roll(a, c.head - p.head, axis=1) for a, p in zip(arrs, parts)]
         setattr(c, name, np.concatenate(arrs))
+    K = max(getattr(p, JUMP_FIELDS[0]).shape[1] for p in parts)
+    for name in JUMP_FIELDS:
+        arrs = [getattr(p, name) for p in parts]
+        setattr(c, name, np.concatenate([np.pad(a, ((0, 0), (0, K - a.shape[1]))) for a in arrs]))
     c.B = len(c.root)
     c.rows = np.arange(c.B)
     c.lanes, c.bounds, c.flat_ranges = [], [], []
@@ -117,7 +125,7 @@ def split(self) -> list:
     for ln, (a, b), (pa, pb, qa, qb) in zip(self.lanes, self.bounds, self.flat_ranges):
         c = object.__new__(type(self))
         c.net, c.mode, c.head, c.project_window = self.net, self.mode, self.head, self.project_window
-        for name in ROW_FIELDS:
+        for name in ROW_FIELDS + list(JUMP_FIELDS):
             setattr(c, name, getattr(self, name)[a:b].copy())
         c.B, c.rows = b - a, np.arange(b - a)
         c.lanes, c.bounds, c.flat_ranges = [ln], [(0, b - a)], [(0, pb - pa, 0, qb - qa)]
