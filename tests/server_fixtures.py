@@ -82,8 +82,14 @@ class ServerProcess:
 
     # --- lifecycle ----------------------------------------------------------------------------------------
     @property
+    def host(self) -> str:
+        """The address it listens on (the last --host given wins, as in argparse)."""
+        hosts = [a for i, a in enumerate(self.serve_args) if i and self.serve_args[i - 1] == "--host"]
+        return hosts[-1] if hosts else "127.0.0.1"
+
+    @property
     def target(self) -> str:
-        return f"127.0.0.1:{self.port}"
+        return f"{self.host}:{self.port}"
 
     def wait_listening(self, timeout: float = 60.0) -> None:
         give_up = time.monotonic() + timeout
@@ -227,3 +233,31 @@ def walk_request(
     if terrain is not None:
         request.terrain.CopyFrom(terrain)
     return request
+
+
+# A loopback address that the token-transport tests treat as another machine: the client's rule (no token
+# in clear off loopback) is exercised end to end while no traffic leaves the loopback range.
+STAND_IN_REMOTE_HOST = "127.0.0.2"
+
+
+def treat_as_remote(monkeypatch, host: str = STAND_IN_REMOTE_HOST) -> None:
+    """Make every loaded copy of `pfnn_locomotion.client.transport` (the DCCs vendor their own) see `host`
+    as another machine."""
+    for name, module in list(sys.modules.items()):
+        if name.endswith("pfnn_locomotion.client.transport") and hasattr(module, "is_loopback"):
+            real = module.is_loopback
+
+            def stand_in(target: str, real=real, module=module) -> bool:
+                return False if module.target_host(target) == host else real(target)
+
+            monkeypatch.setattr(module, "is_loopback", stand_in)
+
+
+def cli_treating_as_remote(*args: str, host: str = STAND_IN_REMOTE_HOST) -> list[str]:
+    """A `pfnn-locomotion` command line (for subprocess) whose client sees `host` as another machine."""
+    code = (
+        "import sys; from pfnn_locomotion.client import transport as t; real = t.is_loopback; "
+        f"t.is_loopback = lambda target: False if t.target_host(target) == {host!r} else real(target); "
+        "from pfnn_locomotion.cli import main; sys.exit(main(sys.argv[1:]))"
+    )
+    return [sys.executable, "-c", code, *args]

@@ -6,9 +6,7 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import subprocess
-import sys
 import warnings
 from pathlib import Path
 
@@ -18,7 +16,7 @@ import pytest
 from pfnn_locomotion.client import LocomotionClient, RemoteError
 from pfnn_locomotion.client.transport import InsecureTokenError, InsecureTokenWarning, is_loopback, target_host
 from pfnn_locomotion.proto import locomotion_pb2 as pb
-from server_fixtures import ServerProcess, walk_request
+from server_fixtures import STAND_IN_REMOTE_HOST, ServerProcess, cli_treating_as_remote, treat_as_remote, walk_request
 
 ROOT = Path(__file__).resolve().parent.parent
 TOKEN = "hardening-token"
@@ -140,31 +138,19 @@ def test_no_token_or_tls_means_no_warning():
         LocomotionClient("192.0.2.1:50051", token=TOKEN, tls=True).close()
 
 
-def _this_machine_address() -> str | None:
-    """A non-loopback address of this machine (the route out), or None."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.connect(("192.0.2.254", 9))  # no packet is sent for a UDP connect
-            address = s.getsockname()[0]
-        except OSError:
-            return None
-    return None if address.startswith("127.") or address == "0.0.0.0" else address
-
-
 @pytest.fixture(scope="module")
 def lan_server(tmp_path_factory):
-    address = _this_machine_address()
-    if address is None:
-        pytest.skip("this machine has no non-loopback address")
+    """A server on the stand-in "other machine" (a loopback address the client is told to treat as remote)."""
     token_file = tmp_path_factory.mktemp("token") / "token"
     token_file.write_text(TOKEN + "\n")
-    with ServerProcess("--host", "0.0.0.0", "--insecure", "--token-file", str(token_file), token=TOKEN) as server:
-        server.lan_target = f"{address}:{server.port}"
+    with ServerProcess("--host", STAND_IN_REMOTE_HOST, "--token-file", str(token_file), token=TOKEN) as server:
+        server.lan_target = server.target
         server.token_file = token_file
         yield server
 
 
-def test_allow_insecure_token_reaches_a_server_on_another_address(lan_server):
+def test_allow_insecure_token_reaches_a_server_on_another_address(lan_server, monkeypatch):
+    treat_as_remote(monkeypatch)
     with pytest.warns(InsecureTokenWarning, match=lan_server.lan_target):
         client = LocomotionClient(lan_server.lan_target, token=TOKEN, allow_insecure_token=True, retries=0)
     with client:
@@ -176,9 +162,7 @@ def test_allow_insecure_token_reaches_a_server_on_another_address(lan_server):
 def _cli(*args):
     env = dict(os.environ)
     env["PYTHONPATH"] = os.pathsep.join([str(ROOT / "service"), env.get("PYTHONPATH", "")])
-    return subprocess.run(
-        [sys.executable, "-m", "pfnn_locomotion", *args], capture_output=True, text=True, env=env, timeout=300
-    )
+    return subprocess.run(cli_treating_as_remote(*args), capture_output=True, text=True, env=env, timeout=300)
 
 
 def test_cli_refuses_a_token_in_clear_without_insecure(lan_server, tmp_path):

@@ -5,7 +5,6 @@ installer asks for the google.rpc protos that carry the field of a rejection."""
 from __future__ import annotations
 
 import copy
-import socket
 import subprocess
 import sys
 from pathlib import Path
@@ -23,7 +22,7 @@ from maya_fake.scene import SCENE  # noqa: E402
 from pfnn_maya import ui, workflow  # noqa: E402
 from pfnn_maya.errors import UserError  # noqa: E402
 from pfnn_maya.settings import Settings  # noqa: E402
-from server_fixtures import ServerProcess  # noqa: E402
+from server_fixtures import STAND_IN_REMOTE_HOST, ServerProcess, treat_as_remote  # noqa: E402
 
 TOKEN = "maya-secure-token"
 PATH_CM = [(0.0, 0.0, 0.0), (0.0, 0.0, 150.0), (100.0, 0.0, 250.0)]
@@ -80,24 +79,12 @@ def test_a_ca_certificate_without_tls_is_a_user_error(scene):
         workflow.generate(settings)
 
 
-def _this_machine_address() -> str | None:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.connect(("192.0.2.254", 9))  # a UDP connect sends nothing
-            address = s.getsockname()[0]
-        except OSError:
-            return None
-    return None if address.startswith("127.") or address == "0.0.0.0" else address
-
-
-def test_allow_token_without_tls_reaches_a_server_on_another_address(scene, tmp_path):
-    address = _this_machine_address()
-    if address is None:
-        pytest.skip("this machine has no non-loopback address")
+def test_allow_token_without_tls_reaches_a_server_on_another_address(scene, tmp_path, monkeypatch):
     (tmp_path / "token").write_text(TOKEN + "\n")
-    args = ("--host", "0.0.0.0", "--insecure", "--token-file", str(tmp_path / "token"))
+    args = ("--host", STAND_IN_REMOTE_HOST, "--token-file", str(tmp_path / "token"))
     with ServerProcess(*args, token=TOKEN) as lan:
-        target = f"{address}:{lan.port}"
+        treat_as_remote(monkeypatch)  # a loopback address stands in for another machine
+        target = lan.target
         settings = _settings(target)
         with pytest.raises(UserError, match=REFUSED.format(target)):
             workflow.generate(settings)

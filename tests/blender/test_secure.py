@@ -4,8 +4,6 @@ field from the rich status details (google.rpc, a bundled wheel)."""
 
 from __future__ import annotations
 
-import socket
-
 import bpy
 import pytest
 
@@ -13,17 +11,6 @@ from .conftest import server_fixtures
 from .test_live import scene_state, set_up
 
 TOKEN = "blender-secure-token"
-
-
-def this_machine_address() -> str | None:
-    """A non-loopback address of this machine (the route out), or None."""
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-        try:
-            s.connect(("192.0.2.254", 9))  # a UDP connect sends nothing
-            address = s.getsockname()[0]
-        except OSError:
-            return None
-    return None if address.startswith("127.") or address == "0.0.0.0" else address
 
 
 def test_a_token_in_clear_to_another_machine_is_refused_and_the_report_says_why(scene, prefs):
@@ -45,15 +32,13 @@ def test_the_allow_option_defaults_off():
     assert type(prefs).bl_rna.properties["allow_insecure_token"].default is False
 
 
-def test_allow_token_without_tls_reaches_a_server_on_another_address(scene, prefs, tmp_path):
-    address = this_machine_address()
-    if address is None:
-        pytest.skip("this machine has no non-loopback address")
+def test_allow_token_without_tls_reaches_a_server_on_another_address(scene, prefs, tmp_path, monkeypatch):
     token_file = tmp_path / "token"
     token_file.write_text(TOKEN + "\n")
-    args = ("--host", "0.0.0.0", "--insecure", "--token-file", str(token_file))
+    args = ("--host", server_fixtures.STAND_IN_REMOTE_HOST, "--token-file", str(token_file))
     with server_fixtures.ServerProcess(*args, token=TOKEN) as lan:
-        prefs.server, prefs.token, prefs.use_tls = f"{address}:{lan.port}", TOKEN, False
+        server_fixtures.treat_as_remote(monkeypatch)  # the add-on's copy too: a loopback address as another machine
+        prefs.server, prefs.token, prefs.use_tls = lan.target, TOKEN, False
         set_up(scene)
         prefs.allow_insecure_token = False
         with pytest.raises(RuntimeError, match="Refused to send the token in clear"):
