@@ -22,9 +22,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-sys.path[:0] = [str(ROOT), str(ROOT / "service"), str(ROOT / "benchmarks")]
+sys.path[:0] = [str(ROOT), str(ROOT / "service"), str(ROOT / "benchmarks"), str(ROOT / "deploy" / "smoke")]
 
 import grpc  # noqa: E402
+from hostile_client import code_of  # noqa: E402  (the smoke test's attack client: one status reading)
 
 from bench_terrain import attack_mesh, duplicate_vertex_mesh, sine_mesh  # noqa: E402
 from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
@@ -159,14 +160,6 @@ def measure(server: ServerProcess, name: str, attack) -> Row:
         seconds = time.monotonic() - started
     alive = server.proc.poll() is None and healthy(server)
     return Row(name, code, round(seconds, 2), round(rss.peak, 1), alive, rss.before, server.rss_mb(), note)
-
-
-def code_of(fn) -> str:
-    try:
-        fn()
-        return "OK"
-    except grpc.RpcError as err:
-        return err.code().name
 
 
 # --- the attacks ---------------------------------------------------------------------------------------------

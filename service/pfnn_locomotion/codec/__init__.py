@@ -47,21 +47,10 @@ class Locomotion:
         """The request's characters as specs; raises RequestError naming the first bad field."""
         return validate_request(request, self.engine.limits)
 
-    def animate(
-        self,
-        request: pb.AnimateRequest,
-        progress: Callable[[pb.Progress], None] | None = None,
-        cancel: Callable[[], bool] | None = None,
-        terrain_resolver: Callable[[str], Terrain] | None = None,
-        characters: list[CharacterSpec] | None = None,
-        runner=None,
-    ) -> pb.AnimateResponse:
-        """The whole response; `progress` gets `pb.Progress` messages, `cancel()` True stops the work.
-        `characters`: the request's specs when the caller validated it already; `runner`: who steps the
-        frame loop (`Engine.animate`; the server passes its `scheduler.Scheduler.run`)."""
-        return response.animate_response(
-            self.animate_result(request, progress, cancel, terrain_resolver, characters, runner)
-        )
+    def animate(self, request: pb.AnimateRequest, *args, **kwargs) -> pb.AnimateResponse:
+        """The whole response; takes `animate_result`'s arguments (progress, cancel, terrain_resolver,
+        characters, runner)."""
+        return response.animate_response(self.animate_result(request, *args, **kwargs))
 
     def animate_result(
         self,
@@ -72,7 +61,10 @@ class Locomotion:
         characters: list[CharacterSpec] | None = None,
         runner=None,
     ) -> AnimateResult:
-        """`animate` before encoding: the engine's result (a stream encodes one character at a time)."""
+        """`animate` before encoding: the engine's result (a stream encodes one character at a time).
+        `progress` gets `pb.Progress` messages, `cancel()` True stops the work; `characters`: the request's
+        specs when the caller validated it already; `runner`: who steps the frame loop (`Engine.animate`;
+        the server passes its `scheduler.Scheduler.run`)."""
         spec = decode_request(request, self.engine.limits, terrain_resolver, characters, check_cancel(cancel))
         on_progress = None if progress is None else (lambda p: progress(response.progress_message(p)))
         return self.engine.animate(spec, on_progress, cancel, runner=runner)
