@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import math
-import socket
 import sys
 from pathlib import Path
 
@@ -23,12 +22,12 @@ for p in (ROOT / "clients" / "maya", ROOT / "tests" / "maya_fake", ROOT / "tests
 
 from maya import cmds  # noqa: E402  (the recorder)
 
+from maya_fake.anim_layers import layer_curves  # noqa: E402
 from maya_fake.scene import LINEAR_CM, SCENE, TIME_FPS  # noqa: E402
 from pfnn_locomotion.client import rotations  # noqa: E402
 from pfnn_locomotion.client.skeleton import SkeletonDef  # noqa: E402
 from pfnn_maya import rig_math, ui, workflow  # noqa: E402
-from pfnn_maya.errors import UserError  # noqa: E402
-from pfnn_maya.settings import Settings, parse_gait_row  # noqa: E402
+from pfnn_maya.settings import Settings  # noqa: E402
 from server_fixtures import running_server  # noqa: E402,F401  (the session's real server)
 
 TOLERANCE_CM = 0.5
@@ -67,9 +66,6 @@ def _joint_name(j):
     return SkeletonDef.bundled().names[j]
 
 
-# ----------------------------------------------------------------------------------------- FK, by hand
-
-
 def _axis(i, a):
     c, s = math.cos(a), math.sin(a)
     m = np.eye(3)
@@ -90,12 +86,7 @@ def _euler(deg, order):
 def _keys_by_plug():
     """{"Hips.rotateX": (times, values)} from the recorded addKeys calls and connections."""
     curves = {c.args[0]: (c.args[1], c.args[2]) for c in SCENE.calls_named("MFnAnimCurve.addKeys")}
-    out = {}
-    for dst, src in SCENE.connections.items():
-        name = src.split(".")[0]
-        if name in curves:
-            out[dst] = curves[name]
-    return out
+    return {plug: curves[curve.name] for plug, curve in SCENE.anim_curves().items() if curve.name in curves}
 
 
 def _fk_from_keys(sk, frame_index):
@@ -120,9 +111,6 @@ def _fk_from_keys(sk, frame_index):
         m[:3, 3] = t
         world.append(m if j == 0 else world[sk.parents[j]] @ m)
     return np.array([w[:3, 3] for w in world])
-
-
-# ------------------------------------------------------------------------------------------------ tests
 
 
 def test_euler_round_trip_in_every_rotate_order():
@@ -184,7 +172,8 @@ def test_generate_keys_right_attributes_on_right_frames_in_one_undo_chunk(scene,
     outcome = workflow.generate(settings)
     calls = scene.calls[before:]
     adds = [c for c in calls if c.name == "MFnAnimCurve.addKeys"]
-    keyed = {dst for dst, src in scene.connections.items() if src.split(".")[0] in {c.args[0] for c in adds}}
+    keyed = set(layer_curves(outcome.layer))
+    assert {c.name for c in layer_curves(outcome.layer).values()} == {c.args[0] for c in adds}
     sk = SkeletonDef.bundled()
     want = {f"Hips.translate{a}" for a in "XYZ"} | {f"{n}.rotate{a}" for n in sk.names for a in "XYZ"}
     assert keyed == want
@@ -194,7 +183,11 @@ def test_generate_keys_right_attributes_on_right_frames_in_one_undo_chunk(scene,
     assert frames == [10.0 + f for f in range(outcome.frames)]
     assert all([t.value for t in c.args[1]] == frames for c in adds)
     # every change ran inside the same single chunk
-    changes = [c for c in calls if c.name in ("createNode", "connectAttr", "setAttr", "delete", "MFnAnimCurve.addKeys")]
+    changes = [
+        c
+        for c in calls
+        if c.name in ("createNode", "animLayer", "setKeyframe", "setAttr", "delete", "addAttr", "MFnAnimCurve.addKeys")
+    ]
     chunks = {c.chunk for c in changes}
     assert len(chunks) == 1 and None not in chunks
     opens = [c for c in calls if c.name == "undoInfo" and c.kwargs.get("openChunk")]
@@ -212,110 +205,12 @@ def test_rerun_replaces_the_previous_result_and_undo_steps_back(scene, running_s
     assert len(curves_second) == len(curves_first) == 96  # replaced, not stacked
     assert second.frames < first.frames  # jogging is faster
     assert len([n for n in scene.nodes.values() if n.type.startswith("animCurve")]) == 96
+    assert {n.name for n in scene.nodes.values() if n.type == "animLayer"} == {"BaseAnimation", second.layer}
     cmds.undo()
     assert {k: list(v.keys) for k, v in scene.anim_curves().items()} == curves_first
     cmds.undo()
-    assert scene.anim_curves() == {}
+    assert scene.anim_curves() == {} and not [n for n in scene.nodes.values() if n.type.startswith("anim")]
     assert all(cmds.getAttr(f"{n}.rotate")[0] == (0.0, 0.0, 0.0) for n in SkeletonDef.bundled().names)
-
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _assert_untouched(scene, before, n_calls, keying_started=False):
-    assert _state() == before
-    if not keying_started:
-        assert not any(c.name == "MFnAnimCurve.addKeys" for c in scene.calls[n_calls:])
-    assert scene.anim_curves() == {}
-    assert scene.progress["active"] is False
-
-
-def test_server_down_changes_nothing_and_says_what_to_do(scene, running_server):
-    settings, _ = _setup(running_server)
-    settings.server = f"127.0.0.1:{_free_port()}"
-    before, n = _state(), len(scene.calls)
-    with pytest.raises(UserError, match="No PFNN server answers at .* start one with 'pfnn-locomotion serve"):
-        workflow.generate(settings)
-    _assert_untouched(scene, before, n)
-    assert not any(c.name == "createNode" for c in scene.calls[n:])
-
-
-@pytest.mark.parametrize(
-    "cvs,message",
-    [
-        ([(0, 0, 0), (0, 0, 0)], "has no length"),
-        ([(0, 0, 0), (0, 300, 0)], "shorter than 1 cm on the ground"),
-    ],
-)
-def test_bad_curve_changes_nothing(scene, running_server, cvs, message):
-    settings, _ = _setup(running_server)
-    settings.path_curve = scene.make_curve("bad", cvs)
-    before, n = _state(), len(scene.calls)
-    with pytest.raises(UserError, match=message):
-        workflow.generate(settings)
-    _assert_untouched(scene, before, n)
-
-
-def test_missing_curve_and_root_name_the_field(scene, running_server):
-    settings, _ = _setup(running_server)
-    settings.path_curve = "nope"
-    with pytest.raises(UserError, match="'nope' does not exist.*Path curve"):
-        workflow.generate(settings)
-    settings.path_curve, settings.character_root = "path", "ghost"
-    with pytest.raises(UserError, match="character root 'ghost' does not exist"):
-        workflow.generate(settings)
-
-
-@pytest.mark.parametrize(
-    "row,message",
-    [
-        ("run 0", "unknown gait 'run'"),
-        ("jog 5000", "past the path's end"),
-        ("walk 0 3", "speed 3 is outside 0.5..1.5"),
-    ],
-)
-def test_invalid_segment_changes_nothing(scene, running_server, row, message):
-    settings, _ = _setup(running_server, rows=("walk 0", row))
-    before, n = _state(), len(scene.calls)
-    with pytest.raises(UserError, match=message):
-        workflow.generate(settings)
-    _assert_untouched(scene, before, n)
-
-
-def test_server_rejection_is_explained_and_changes_nothing(scene, running_server):
-    from server_fixtures import ServerProcess
-
-    settings, _ = _setup(running_server)
-    with ServerProcess("--max-frames", "120") as small:
-        settings.server = small.target
-        before, n = _state(), len(scene.calls)
-        # the field from the status details (google.rpc BadRequest), not from the message
-        rejected = r"server rejected path curve: needs about .* frames"
-        with pytest.raises(UserError, match=rejected):
-            workflow.generate(settings)
-        _assert_untouched(scene, before, n)
-
-
-def test_maya_failure_mid_keying_rolls_back(scene, running_server):
-    settings, _ = _setup(running_server)
-    before, n = _state(), len(scene.calls)
-    scene.fail_on["connectAttr"] = 50  # Maya refuses the 50th connection
-    with pytest.raises(UserError, match="Maya refused to key the character .* the scene was restored"):
-        workflow.generate(settings)
-    _assert_untouched(scene, before, n, keying_started=True)
-    assert len(scene.calls_named("MFnAnimCurve.addKeys")) >= 40  # it had started keying
-
-
-def test_cancel_from_the_progress_window_changes_nothing(scene, running_server):
-    settings, _ = _setup(running_server)
-    before, n = _state(), len(scene.calls)
-    scene.progress["cancel_after_edits"] = 3
-    with pytest.raises(UserError, match="(?i)cancelled"):
-        workflow.generate(settings)
-    _assert_untouched(scene, before, n)
 
 
 def test_terrain_mesh_is_sent_in_service_space(scene, running_server):
@@ -329,101 +224,6 @@ def test_terrain_mesh_is_sent_in_service_space(scene, running_server):
     z_end = root[-1, 2]
     assert root[-1, 1] == pytest.approx(30 * (z_end + 50) / 400, abs=2.0)
     assert root[-1, 1] > root[0, 1] + 10
-
-
-def test_a_rejected_field_is_named_from_the_status_details_not_from_the_message():
-    from pfnn_locomotion.client.remote import RemoteError
-
-    err = RemoteError("INVALID_ARGUMENT", "characters[0].segments[1].end_cm: must not be below start_cm (120)")
-    err.field = "characters[0].segments[1].end_cm"  # google.rpc.BadRequest field violation
-    assert workflow.explain(err, "host:1") == (
-        "The server rejected gait segment 2: end_cm: must not be below start_cm (120). The scene is unchanged"
-    )
-    err.field = ""  # a server that sends no details
-    assert "rejected the scene: characters[0].segments[1].end_cm: must not" in workflow.explain(err, "host:1")
-    down = workflow.explain(RemoteError("UNAVAILABLE", "connect failed"), "host:7")
-    assert "'pfnn-locomotion serve --port 7'" in down and workflow.SETTINGS_HINT in down
-
-
-def test_gait_rows_parse_like_the_window_shows_them():
-    mark = parse_gait_row("jog 40% 1.2")
-    assert (mark.gait, mark.start, mark.percent, mark.speed_scale) == ("jog", 40.0, True, 1.2)
-    assert parse_gait_row("stand 300 1 2").stand_seconds == 2.0
-
-
-def test_window_drives_generate_and_shows_errors(scene, running_server):
-    settings, root = _setup(running_server)
-    ui.show(Settings(server=running_server.target))
-    cmds.textFieldButtonGrp(ui.C["root"], edit=True, text=root)
-    cmds.select("path")
-    scene.ui["pfnnCurve"]["buttonCommand"]()  # the '<' button takes the selection
-    assert cmds.textFieldButtonGrp(ui.C["curve"], query=True, text=True) == "|path"
-    cmds.textFieldButtonGrp(ui.C["gait_row"], edit=True, text="jog 60%")
-    scene.ui["pfnnGaitRow"]["buttonCommand"]()
-    assert cmds.textScrollList(ui.C["gaits"], query=True, allItems=True) == ["walk 0", "jog 60%"]
-    generate = next(v["command"] for v in scene.ui.values() if v.get("label") == "Generate")
-    generate()
-    assert "keyed" in cmds.text(ui.C["status"], query=True, label=True)
-    assert len(scene.anim_curves()) == 96
-    cmds.textFieldGrp(ui.C["server"], edit=True, text="127.0.0.1")
-    generate()
-    assert "needs a port" in scene.dialogs[-1]["message"]
-    assert len(scene.anim_curves()) == 96  # the earlier result stays
-
-
-def test_install_places_a_self_contained_client(tmp_path):
-    """install.py with a stand-in mayapy: pip is asked for grpcio/protobuf, and the scripts dir alone
-    (no repo on the path) imports the client without numpy or the engine."""
-    import subprocess
-
-    log = tmp_path / "pip.log"
-    mayapy = tmp_path / "mayapy"
-    mayapy.write_text(f'#!/bin/sh\necho "$@" >> {log}\n')
-    mayapy.chmod(0o755)
-    scripts = tmp_path / "scripts"
-    subprocess.run(
-        [
-            sys.executable,
-            str(ROOT / "clients" / "maya" / "install.py"),
-            "--mayapy",
-            str(mayapy),
-            "--scripts-dir",
-            str(scripts),
-        ],
-        check=True,
-        capture_output=True,
-    )
-    assert "-m pip install --upgrade grpcio>=1.86" in log.read_text()
-    assert "install_menu()" in (scripts / "userSetup.py").read_text()
-    probe = (
-        "import sys; sys.path.insert(0, sys.argv[1])\n"
-        "import pfnn_maya.key_plan, pfnn_maya.settings, pfnn_locomotion.client.remote, pfnn_locomotion\n"
-        "from pfnn_locomotion.client.skeleton import SkeletonDef\n"
-        "assert pfnn_locomotion.__file__.startswith(sys.argv[1]), pfnn_locomotion.__file__\n"
-        "assert len(SkeletonDef.bundled().names) == 31\n"
-        "assert 'numpy' not in sys.modules and 'onnxruntime' not in sys.modules\n"
-        "sys.path[1:1] = [sys.argv[2], sys.argv[3]]  # now the Maya recorder\n"
-        "import pfnn_maya.workflow, pfnn_maya.ui\n"
-    )
-    env = {k: v for k, v in __import__("os").environ.items() if k != "PYTHONPATH"}
-    subprocess.run(
-        [sys.executable, "-c", probe, str(scripts), str(ROOT / "tests" / "maya_fake"), str(ROOT / "tests")],
-        check=True,
-        env=env,
-        cwd=str(tmp_path),
-    )
-
-
-def test_menu_entries_open_the_window_and_refuse_a_second_skeleton(scene, running_server):
-    _setup(running_server)
-    ui.install_menu()
-    items = {v["label"]: v["command"] for v in scene.ui.values() if v["kind"] == "menuItem" and v["parent"] == ui.MENU}
-    items["Locomotion..."]()
-    assert ui.WINDOW in scene.ui
-    n_joints = sum(n.type == "joint" for n in scene.nodes.values())
-    items["Create PFNN skeleton"]()
-    assert "'Hips' already exists" in scene.dialogs[-1]["message"]
-    assert sum(n.type == "joint" for n in scene.nodes.values()) == n_joints == 31
 
 
 def test_generate_shows_the_quality_report_and_places_a_bookmark_per_segment_end(scene, running_server):

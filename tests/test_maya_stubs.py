@@ -181,8 +181,8 @@ def _curve_keys(scene):
 
 @pytest.mark.parametrize("plugin", [True, False])
 def test_redo_after_undo_of_generate(scene, running_server, plugin):
-    """With the plug-in loaded a redo brings every key back; without it the curves come back empty, as
-    `addKeys` outside an undoable command is not on Maya's undo queue."""
+    """With the plug-in loaded a redo brings every key back; without it the curves come back with only the
+    key `setKeyframe` made them with, as `addKeys` outside an undoable command is not on Maya's undo queue."""
     if plugin:
         keys.load_plugin()
     settings = Settings(server=running_server.target, start_frame=10)
@@ -200,7 +200,7 @@ def test_redo_after_undo_of_generate(scene, running_server, plugin):
         assert again == keyed
         assert len(scene.calls_named(keys.KEYS_COMMAND)) == 96
     else:
-        assert not any(again.values())
+        assert all(len(v) == 1 for v in again.values())
 
 
 def test_install_copies_the_plugin_and_loads_it_at_start(tmp_path):

@@ -110,6 +110,8 @@ class Scene:
         self.ui_option_menu: str | None = None
         self.selection: list[str] = []
         self.dialogs: list[dict] = []
+        self.script_jobs: dict[int, tuple] = {}  # scriptJob id -> (attribute plug, callable)
+        self.deferred: list = []  # maya.utils.executeDeferred's queue, run by `run_deferred`
         self.fail_on: dict[str, int] = {}  # cmds name -> raise RuntimeError on that call number (1-based)
 
     # --- recording and undo -------------------------------------------------------------------
@@ -227,7 +229,26 @@ class Scene:
         node = self.resolve(name)
         for c in self.children(node.name):
             self.delete(c.name)
+        if node.type == "animLayer" and "_children" not in node.attrs:  # a layer (not the root) goes
+            from maya_fake.anim_layers import ROOT, _remove_from_layers
+
+            for plug in list(node.attrs["_plugs"]):
+                curve = node.attrs["_plugs"].pop(plug)
+                if curve:
+                    self.nodes.pop(curve, None)
+                if not any(
+                    plug in n.attrs["_plugs"]
+                    for n in self.nodes.values()
+                    if n.type == "animLayer" and n.name != ROOT and n is not node
+                ):
+                    _remove_from_layers(plug, delete_curves=True)
+            self.nodes[ROOT].attrs["_children"].remove(node.name)
         del self.nodes[node.name]
+        for other in self.nodes.values():  # a deleted anim curve leaves its layer's plug without a curve
+            if other.type == "animLayer":
+                for plug, curve in other.attrs["_plugs"].items():
+                    if curve == node.name:
+                        other.attrs["_plugs"][plug] = None
         for dst, src in list(self.connections.items()):
             if dst.split(".")[0] == node.name or src.split(".")[0] == node.name:
                 del self.connections[dst]
@@ -263,7 +284,11 @@ class Scene:
             v = list(v)
             for i, axis in enumerate("XYZ"):
                 src = self.connections.get(f"{node.name}.{attr}{axis}")
-                if src:
+                if src and self.nodes[src.split(".")[0]].type.startswith("animBlend"):
+                    from maya_fake.anim_layers import layered_value
+
+                    v[i] = layered_value(self, f"{node.name}.{attr}{axis}", self.current_time)
+                elif src:
                     v[i] = self.evaluate(self.nodes[src.split(".")[0]], self.current_time)
             return v if comp is None else v[comp]
         return v
@@ -324,16 +349,41 @@ class Scene:
         shape.triangles = [list(map(int, f)) for f in triangles]
         return t.name
 
+    def run_deferred(self) -> int:
+        """Run what `maya.utils.executeDeferred` queued (Maya runs it on the main thread when idle)."""
+        n = 0
+        while self.deferred:
+            fn, args, kwargs = self.deferred.pop(0)
+            fn(*args, **kwargs)
+            n += 1
+        return n
+
+    def fire_attribute_change(self, plug: str) -> int:
+        """Run the scriptJobs watching `plug` (or its node's compound parent), as Maya does after a change."""
+        fired = 0
+        for watched, fn in list(self.script_jobs.values()):
+            if watched == plug or plug.startswith(watched):
+                fn()
+                fired += 1
+        return fired
+
     def calls_named(self, name: str) -> list[Call]:
         return [c for c in self.calls if c.name == name]
 
     def anim_curves(self) -> dict[str, Node]:
-        """Destination plug -> anim curve node, for every connected curve."""
-        return {
+        """Destination plug -> anim curve node, for every connected curve; a plug in animation layers maps to
+        its curve on the lowest layer holding one (the generated layer)."""
+        out = {
             dst: self.nodes[src.split(".")[0]]
             for dst, src in self.connections.items()
             if self.nodes[src.split(".")[0]].type.startswith("animCurve")
         }
+        root = self.nodes.get("BaseAnimation")
+        for name in root.attrs["_children"] if root is not None else []:
+            for plug, curve in self.nodes[name].attrs["_plugs"].items():
+                if curve and plug not in out:
+                    out[plug] = self.nodes[curve]
+        return out
 
 
 SCENE = Scene()

@@ -19,7 +19,8 @@ CONTROL_FLAGS = {
     "textFieldGrp": ("query", "edit", "exists", "annotation", "label", "text"),
     "textFieldButtonGrp": ("query", "edit", "exists", "annotation", "label", "text", "buttonLabel", "buttonCommand"),
     "optionMenuGrp": ("query", "edit", "exists", "annotation", "label", "value"),
-    "checkBoxGrp": ("query", "edit", "exists", "annotation", "label", "value1"),
+    "checkBoxGrp": ("query", "edit", "exists", "annotation", "label", "value1", "changeCommand"),
+    "floatFieldGrp": ("query", "edit", "exists", "annotation", "label", "value1"),
     "intFieldGrp": ("query", "edit", "exists", "annotation", "label", "value1"),
     "textScrollList": (
         "query",

@@ -2,6 +2,10 @@
 in one undo chunk with a cancellable progress window. Maya-facing: `maya.cmds`, OpenMaya 2.0 and
 OpenMayaAnim 2.0 only.
 
+Layers: the generated motion goes on its own animation layer (`PFNN_<root>`, an override layer made the first
+child of `BaseAnimation`, so every layer of the artist's evaluates after it and adds to it). A re-run replaces
+that layer's curves only; `bake` merges every layer into plain keys on the base (`bakeResults`).
+
 Undo: every change goes through an undoable `cmds` command inside one chunk (`undo_chunk`). The key values
 go in through the `pfnnAddKeys` plug-in command (`pfnn_maya_keys_cmd.py`: `MFnAnimCurve.addKeys` with an
 `MAnimCurveChange`, so undo and redo both hold) when it is loaded, else through `addKeys` directly into anim
@@ -16,6 +20,7 @@ from __future__ import annotations
 import contextlib
 import math
 from pathlib import Path
+from typing import Any
 
 from maya import cmds
 from maya.api import OpenMaya as om
@@ -115,32 +120,100 @@ def _anim_curve_object(name: str):
     return sel.getDependNode(0)
 
 
-def apply_plan(plan, units, progress: Progress | None = None) -> int:
-    """Key every channel of `plan` (replacing any animation on those attributes). Run it inside
-    `undo_chunk`. Returns the number of keys set."""
+def layer_name(root: str) -> str:
+    """The generated layer of the character under `root`."""
+    return "PFNN_" + "".join(c if c.isalnum() else "_" for c in root.split("|")[-1])
+
+
+def _list(answer: object) -> list:
+    """A list answer as a list: Maya returns None for none (types-maya types some list queries as bool/str)."""
+    return list(answer) if isinstance(answer, list | tuple) else []
+
+
+def layer_curve(layer: str, plug: str) -> str | None:
+    """The anim curve holding `plug`'s keys on `layer`, or None. `findCurveForPlug` takes the plug in query
+    mode (Maya's documentation: "In query mode, this flag needs a value"); types-maya 0.6.1 types that query
+    as a bool flag, a stub gap, so this one call goes through an untyped reference."""
+    query: Any = cmds.animLayer
+    found = _list(query(layer, query=True, findCurveForPlug=plug))
+    return str(found[0]) if found else None
+
+
+def ensure_layer(name: str) -> str:
+    """The generated layer `name` (an override layer), made when missing as the first child of the root
+    layer: under every layer of the artist's. Undoable."""
+    if cmds.objExists(name) and cmds.nodeType(name) == "animLayer":
+        return name
+    layer = cmds.animLayer(name, override=True)
+    changed()
+    root = cmds.animLayer(query=True, root=True)
+    others = [k for k in _list(cmds.animLayer(root, query=True, children=True)) if k != layer]
+    if others:
+        cmds.animLayer(layer, edit=True, moveLayerBefore=others[0])
+    return layer
+
+
+def layer_plugs(layer: str) -> list:
+    return [str(p) for p in _list(cmds.animLayer(layer, query=True, attribute=True))]
+
+
+def apply_plan(plan, units, layer: str, progress: Progress | None = None) -> int:
+    """Key every channel of `plan` on the animation layer `layer` (replacing that layer's curves on those
+    attributes; other layers and the base keep theirs). Run it inside `undo_chunk`. Returns the keys set."""
     time_unit = om.MTime.uiUnit()
     times = om.MTimeArray()
     for f in plan.frames:
         times.append(om.MTime(f, time_unit))
     n = len(plan.channels)
+    in_layer = set(layer_plugs(layer))
     for i, ch in enumerate(plan.channels):
         if progress is not None and i % 8 == 0:
             progress.step(i / n, f"keying {ch.node.split('|')[-1]} ({i}/{n} channels)")
         plug = f"{ch.node}.{ch.attribute}"
-        old = cmds.listConnections(plug, source=True, destination=False, type="animCurve") or []
+        short = f"{ch.node.split('|')[-1]}.{ch.attribute}"
+        if short not in in_layer:
+            cmds.animLayer(layer, edit=True, attribute=plug)
+            changed()
+        old = layer_curve(layer, plug)
         if old:
-            cmds.delete(old)
+            cmds.delete(old)  # a new curve, so that an undo without the plug-in brings the old keys back
             changed()
         ui = units.angle_rad if ch.angular else units.linear_cm
-        cmds.setAttr(plug, ch.values[0] / ui)
+        cmds.setKeyframe(plug, animLayer=layer, time=plan.frames[0], value=ch.values[0] / ui)
         changed()
-        curve = cmds.createNode(
-            "animCurveTA" if ch.angular else "animCurveTL", name=f"{ch.node.split('|')[-1]}_{ch.attribute}"
-        )
-        changed()
-        cmds.connectAttr(curve + ".output", plug)
+        curve = layer_curve(layer, plug)
+        if curve is None:
+            raise RuntimeError(f"no curve for {plug} on animation layer {layer}")
         _add_keys(curve, plan.frames, ch.values, times)
+    for attr, value in (("pfnnFirstFrame", plan.frames[0]), ("pfnnLastFrame", plan.frames[-1])):
+        if not cmds.attributeQuery(attr, node=layer, exists=True):
+            cmds.addAttr(layer, longName=attr, attributeType="double")
+        cmds.setAttr(f"{layer}.{attr}", value)
     return plan.key_count
+
+
+def bake(layer: str) -> tuple:
+    """Merge every animation layer on the generated layer's attributes into plain keys on the base (one key
+    per frame of the generated range, as evaluated: the generated motion plus the artist's layers), then
+    delete the generated layer. Run inside `undo_chunk`. Returns (first, last, plug count)."""
+    plugs = layer_plugs(layer)
+    if not plugs:
+        raise RuntimeError(f"the animation layer {layer} holds no attributes")
+    first = float(cmds.getAttr(layer + ".pfnnFirstFrame"))
+    last = float(cmds.getAttr(layer + ".pfnnLastFrame"))
+    cmds.bakeResults(
+        plugs,
+        time=(first, last),
+        sampleBy=1.0,
+        simulation=False,
+        preserveOutsideKeys=True,
+        removeBakedAttributeFromLayer=True,
+        removeBakedAnimFromLayer=True,
+        minimizeRotation=True,
+    )
+    changed()
+    cmds.delete(layer)
+    return first, last, len(plugs)
 
 
 def write_map_attribute(node: str, text: str) -> None:
@@ -165,16 +238,21 @@ BOOKMARK_PREFIX = "pfnnTiming"
 
 
 def place_bookmarks(marks) -> list:
-    """A time-slider bookmark per `(name, scene frame)`, replacing this client's earlier ones. Undoable (run
-    it inside `undo_chunk`). Returns `marks`."""
+    """A time-slider bookmark per `(name, scene frame, gait row)`, replacing this client's earlier ones, each
+    with its row and the frame it was placed at (`pfnnRow`, `pfnnPlacedFrame`: what "Retime from bookmarks"
+    compares with). Undoable (run it inside `undo_chunk`). Returns `marks`."""
     old = [n for n in (cmds.ls(type=BOOKMARK_TYPE) or []) if n.startswith(BOOKMARK_PREFIX)]
     if old:
         cmds.delete(old)
         changed()
-    for name, frame in marks:
+    for name, frame, row in marks:
         node = cmds.createNode(BOOKMARK_TYPE, name=BOOKMARK_PREFIX + "1")
         changed()
         cmds.setAttr(node + ".name", name, type="string")
         cmds.setAttr(node + ".timeRangeStart", frame)
         cmds.setAttr(node + ".timeRangeStop", frame + 1)
+        cmds.addAttr(node, longName="pfnnRow", attributeType="long")
+        cmds.setAttr(node + ".pfnnRow", row)
+        cmds.addAttr(node, longName="pfnnPlacedFrame", attributeType="double")
+        cmds.setAttr(node + ".pfnnPlacedFrame", frame)
     return list(marks)

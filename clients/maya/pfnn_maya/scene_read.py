@@ -142,3 +142,45 @@ def mesh_triangles(mesh: str):
     points = [(p[0], p[1], p[2]) for p in fn.getPoints(om.MSpace.kWorld)]
     _, vertices = fn.getTriangles()  # per face its triangles, as mesh vertex ids (indices into points)
     return points, [int(v) for v in vertices]
+
+
+def world_position_cm(node: str, what: str = "Facing target") -> tuple:
+    """World position (Maya axes, cm) of a transform (a locator, the camera, any DAG node)."""
+    if not node or not cmds.objExists(node):
+        raise UserError(f"{what} '{node}' does not exist: pick a locator or any transform")
+    m = _dag_path(node).inclusiveMatrix()
+    return (m[12], m[13], m[14])
+
+
+def read_bookmarks(prefix: str) -> list:
+    """`(node, name, frame now, row, frame placed)` of this client's time-slider bookmarks (the row and the
+    placed frame are stored on each by `keys.place_bookmarks`)."""
+    out = []
+    for node in cmds.ls(type="timeSliderBookmark") or []:
+        if not node.startswith(prefix) or not cmds.attributeQuery("pfnnRow", node=node, exists=True):
+            continue
+        out.append(
+            (
+                node,
+                str(cmds.getAttr(node + ".name")),
+                float(cmds.getAttr(node + ".timeRangeStart")),
+                int(cmds.getAttr(node + ".pfnnRow")),
+                float(cmds.getAttr(node + ".pfnnPlacedFrame")),
+            )
+        )
+    return out
+
+
+def watched_plugs(curve: str, terrain: str, targets) -> list:
+    """The plugs whose change re-animates a live character: the path curve's CVs and transform, the terrain
+    mesh's vertex tweaks and transform, each facing target's translate."""
+    plugs = []
+    for name, kind, what in ((curve, "nurbsCurve", "Path curve"), (terrain, "mesh", "Terrain mesh")):
+        if not name:
+            continue
+        shape = _shape(name, kind, what)
+        plugs.append(shape + (".controlPoints" if kind == "nurbsCurve" else ".pnts"))
+        transform = name if cmds.nodeType(name) != kind else (cmds.listRelatives(name, parent=True) or [name])[0]
+        plugs += [f"{transform}.{a}" for a in ("translate", "rotate", "scale")]
+    plugs += [f"{t}.translate" for t in targets if t and cmds.objExists(t)]
+    return plugs

@@ -8,17 +8,18 @@ and not at all on an error.
 from __future__ import annotations
 
 import dataclasses
+import math
 
-from pfnn_locomotion.client import LocomotionClient, RemoteError, contract, quality, request_build, retarget
+from pfnn_locomotion.client import LocomotionClient, RemoteError, quality, request_build, retarget
 from pfnn_locomotion.client.errors import explain_error
 from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.client.transport import InsecureTokenError
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 
 from . import character as character_build
-from . import key_plan, keys, scene_read
+from . import key_plan, keys, scene_read, timing
 from .errors import UserError
-from .settings import Settings, parse_gait_row, validate
+from .settings import Settings, parse_row, strip_summary, validate
 
 PATH_SPACING_CM = 5.0  # curve sampling step; the service resamples anyway
 CALL_TIMEOUT_S = 15.0  # skeleton, server info, terrain upload
@@ -41,7 +42,8 @@ class Outcome:
     preset: str = ""  # the joint map's preset
     solved: object = None  # retarget.RetargetFrames: the rig's solved joint heads per frame
     report: list = dataclasses.field(default_factory=list)  # the quality report's lines, verdict first
-    bookmarks: list = dataclasses.field(default_factory=list)  # (name, scene frame) of the timing bookmarks
+    bookmarks: list = dataclasses.field(default_factory=list)  # (name, scene frame, row) of the timing bookmarks
+    layer: str = ""  # the animation layer holding the generated motion
 
 
 SETTINGS_HINT = "the Server section (address, token, TLS) of the PFNN window"
@@ -83,12 +85,12 @@ def create_skeleton(settings: Settings, name_prefix: str = "") -> str:
     return root
 
 
-def _terrain(settings, units, limits):
+def _terrain(settings, units, limits=None):
     if not settings.terrain_mesh:
         return None
     points, indices = scene_read.mesh_triangles(settings.terrain_mesh)
     triangles = len(indices) // 3
-    if limits.max_mesh_triangles and triangles > limits.max_mesh_triangles:
+    if limits is not None and limits.max_mesh_triangles and triangles > limits.max_mesh_triangles:
         raise UserError(
             f"terrain mesh '{settings.terrain_mesh}' has {triangles} triangles, the server takes at "
             f"most {limits.max_mesh_triangles}: reduce it (Mesh > Reduce) or use a proxy"
@@ -178,28 +180,44 @@ def map_rows(joint_map: dict, joint_names) -> list:
     ]
 
 
-def build_request(settings: Settings, sk, info, units):
-    """Read the scene into an AnimateRequest (`sk`: SkeletonDef, `info`: ServerInfo).
-    Returns (request, character, path_length_cm)."""
+@dataclasses.dataclass
+class Prepared:
+    """The scene read into a request (main thread), before any call: what the call and the keying need."""
+
+    request: pb.AnimateRequest
+    character: Character
+    length_cm: float
+    start: float  # the first key's scene frame
+    scene_fps: float
+    segment_rows: list  # per request segment, the gait row it came from
+    root: str
+
+
+def _scene_to_output(frame: float, start: float, scene_fps: float, fps: int) -> int:
+    return int(round((frame - start) * fps / scene_fps))
+
+
+def _end_facing(settings: Settings, units, path_xz: list):
+    if settings.end_facing == "transform":
+        x, _, z = units.space.point_to_service(scene_read.world_position_cm(settings.end_facing_target, "End target"))
+        return ("target", (x, z))
+    if settings.end_facing == "curve end":  # the curve's last direction on the ground
+        return ("yaw", math.atan2(path_xz[-2] - path_xz[-4], path_xz[-1] - path_xz[-3]))
+    return None
+
+
+def build_request(settings: Settings, sk, info, units, start: float | None = None) -> Prepared:
+    """Read the scene into an AnimateRequest (`sk`: SkeletonDef, `info`: ServerInfo, or None for the
+    contract's limits). Segments carry each row's facing (a target's world position) and arrival frame."""
     character = read_character(settings, sk, units)
-    max_points = info.limits.max_path_points or 4096
+    start = units.playback_start if start is None else start
+    max_points = (info.limits.max_path_points if info is not None else 0) or 4096
     points, _ = scene_read.sample_curve(settings.path_curve, PATH_SPACING_CM, max_points)
     path_xz: list[float] = []
     for p in points:
         x, _, z = units.space.point_to_service(p)
         path_xz.extend((x, z))
     length = request_build.polyline_length(path_xz)
-    marks = []
-    for i, row in enumerate(settings.gait_rows):
-        mark = parse_gait_row(row, i)
-        if not mark.percent:
-            mark.start *= units.linear_cm
-            if mark.start > length + 1e-3:
-                raise UserError(
-                    f"gait row {i + 1} ('{row}') starts at {mark.start / units.linear_cm:g}, past the "
-                    f"path's end at {length / units.linear_cm:.4g} (scene units): lower it or use %"
-                )
-        marks.append(mark)
     allowed_fps = request_build.output_fps(info)
     fps = settings.fps or int(round(units.fps))
     if not settings.fps and (abs(fps - units.fps) > 1e-3 or fps not in allowed_fps):
@@ -207,6 +225,26 @@ def build_request(settings: Settings, sk, info, units):
             f"the scene runs at {units.fps:.4g} fps, which the service cannot produce: set Fps to one "
             f"of {', '.join(map(str, allowed_fps))} (keys are spread to fit)"
         )
+    marks = []
+    for i, row in enumerate(settings.gait_rows):
+        parsed = parse_row(row, i)
+        mark = parsed.mark
+        if not mark.percent:
+            mark.start *= units.linear_cm
+            if mark.start > length + 1e-3:
+                raise UserError(
+                    f"gait row {i + 1} ('{strip_summary(row)}') starts at {mark.start / units.linear_cm:g}, past "
+                    f"the path's end at {length / units.linear_cm:.4g} (scene units): lower it or use %"
+                )
+        if parsed.target:
+            x, _, z = units.space.point_to_service(scene_read.world_position_cm(parsed.target))
+            mark.facing_target_cm = (x, z)
+        if parsed.arrive:
+            mark.arrival_frame = _scene_to_output(parsed.arrive, start, units.fps, fps)
+            if mark.arrival_frame < 1:
+                raise UserError(f"gait row {i + 1}: arrive={parsed.arrive:g} is not after the start frame {start:g}")
+        marks.append(mark)
+    rows = [i for i, *_ in request_build.marked_segments(marks, length)]
     try:
         request = request_build.build_animate_request(
             pb,
@@ -218,63 +256,52 @@ def build_request(settings: Settings, sk, info, units):
             foot_ik=settings.foot_ik,
             joint_positions_cm=key_plan.pose_service_cm(sk, character.rig, character.joint_map),
             scale=character.solver.scale,
-            terrain=_terrain(settings, units, info.limits),
+            terrain=_terrain(settings, units, info.limits if info is not None else None),
             allowed_fps=allowed_fps,
+            end_facing=_end_facing(settings, units, path_xz),
         )
     except ValueError as err:
         raise UserError(str(err)) from None
-    return request, character, length
+    return Prepared(request, character, length, start, units.fps, rows, settings.character_root)
 
 
-def generate(settings: Settings) -> Outcome:
-    """Animate the character along the path and key the result (replacing an earlier one) in one undo
-    step. UserError on anything that stops it; the scene is then unchanged."""
-    validate(settings)
-    units = scene_read.read_units()
-    start = units.playback_start if settings.start_frame is None else float(settings.start_frame)
-    progress = keys.Progress("PFNN locomotion", f"asking {settings.server} ...")
+def call_server(client, prepared: Prepared, progress=None, cancel=None, server: str = ""):
+    """Upload the terrain (a mesh) and animate; UserError (explained) on a server error. Any thread."""
+    request = prepared.request
     try:
-        with _client(settings) as client:
-            try:
-                skeleton = client.skeleton(timeout=CALL_TIMEOUT_S)
-                sk = SkeletonDef.from_message(skeleton)
-                info = client.server_info(timeout=CALL_TIMEOUT_S)
-                request, character, length = build_request(settings, sk, info, units)
-                if request.terrain.WhichOneof("kind") == "mesh":
-                    request.terrain.CopyFrom(client.terrain_reference(request.terrain))
-                progress.step(0.0, "generating motion (Esc cancels)")
+        if request.terrain.WhichOneof("kind") == "mesh":
+            request.terrain.CopyFrom(client.terrain_reference(request.terrain))
+        return client.animate(request, progress=progress, cancel=cancel, timeout=ANIMATE_TIMEOUT_S)
+    except RemoteError as err:
+        if err.code == "INVALID_ARGUMENT" and (err.field or "").endswith("arrival_frame"):
+            raise UserError(timing.explain_arrival(client, prepared, err, CALL_TIMEOUT_S)) from None
+        raise UserError(explain(err, server)) from None
 
-                def on_progress(p):
-                    total = max(p.frames_total, 1)
-                    progress.update(
-                        0.8 * p.frames_done / total, f"generating frame {p.frames_done}/{total} (Esc cancels)"
-                    )
 
-                response = client.animate(
-                    request, progress=on_progress, cancel=progress.cancelled, timeout=ANIMATE_TIMEOUT_S
-                )
-            except RemoteError as err:
-                raise UserError(explain(err, settings.server)) from None
-        result = response.characters[0]
-        try:
-            frames = character.solver.solve(result)
-        except ValueError as err:
-            raise UserError(
-                f"the server sent an incomplete result ({err}): run again, and report it if it repeats"
-            ) from None
-        plan = key_plan.key_plan(character.solver, frames, character.rig, result, start, units.fps, character.rest)
-        try:
-            with keys.undo_chunk():
-                keys.write_map_attribute(settings.character_root, character.map_json())
-                n_keys = keys.apply_plan(plan, units, progress)
-                bookmarks = keys.place_bookmarks(timing_marks(request.characters[0], result, plan.frames))
-        except RuntimeError as err:  # Maya refused a change (a locked or referenced attribute)
-            raise UserError(
-                f"Maya refused to key the character ({err}); the scene was restored: unlock or "
-                f"disconnect the character's translate/rotate attributes and run again"
-            ) from None
-    finally:
-        progress.close()
+def apply_result(settings: Settings, prepared: Prepared, response, progress=None) -> Outcome:
+    """Key the response's character on its generated layer, store the joint map and place the timing
+    bookmarks, in one undo chunk; UserError (the scene as it was) when Maya refuses a change."""
+    result = response.characters[0]
+    character = prepared.character
+    units = scene_read.read_units()
+    try:
+        frames = character.solver.solve(result)
+    except ValueError as err:
+        raise UserError(
+            f"the server sent an incomplete result ({err}): run again, and report it if it repeats"
+        ) from None
+    plan = key_plan.key_plan(character.solver, frames, character.rig, result, prepared.start, units.fps, character.rest)
+    try:
+        with keys.undo_chunk():
+            keys.write_map_attribute(prepared.root, character.map_json())
+            layer = keys.ensure_layer(keys.layer_name(prepared.root))
+            n_keys = keys.apply_plan(plan, units, layer, progress)
+            bookmarks = keys.place_bookmarks(timing.timing_marks(prepared, result, plan.frames))
+    except RuntimeError as err:  # Maya refused a change (a locked or referenced attribute)
+        raise UserError(
+            f"Maya refused to key the character ({err}); the scene was restored: unlock or "
+            f"disconnect the character's translate/rotate attributes and run again"
+        ) from None
     keys.set_playback_to_cover(plan.frames[0], plan.frames[-1])
     return Outcome(
         int(result.frame_count),
@@ -283,24 +310,43 @@ def generate(settings: Settings) -> Outcome:
         n_keys,
         len(plan.channels),
         int(result.fps),
-        length,
+        prepared.length_cm,
         list(result.warnings),
         result,
         character.preset,
         frames,
         quality.report_lines(result.quality if result.HasField("quality") else None),
         bookmarks,
+        layer,
     )
 
 
-def timing_marks(character_request, result, scene_frames) -> list:
-    """(name, scene frame) of every moving segment's end, where the result's root reached it."""
-    out = []
-    progress = list(result.path_distance_cm)
-    for k, seg in enumerate(character_request.segments):
-        gait = contract.GAIT_BY_VALUE.get(seg.gait, "walk")
-        if gait == "stand":
-            continue
-        f = next((i for i, d in enumerate(progress) if d >= seg.end_cm - 1.0), len(progress) - 1)
-        out.append((f"PFNN {k + 1} {gait} end", scene_frames[min(f, len(scene_frames) - 1)]))
-    return out
+SERVER_INFO: dict = {}  # server address -> its ServerInfo, from the last run (live updates read it)
+
+
+def generate(settings: Settings) -> Outcome:
+    """Animate the character along the path and key the result on its generated layer (replacing an earlier
+    one) in one undo step. UserError on anything that stops it; the scene is then unchanged."""
+    validate(settings)
+    units = scene_read.read_units()
+    start = units.playback_start if settings.start_frame is None else float(settings.start_frame)
+    progress = keys.Progress("PFNN locomotion", f"asking {settings.server} ...")
+    try:
+        with _client(settings) as client:
+            try:
+                sk = SkeletonDef.from_message(client.skeleton(timeout=CALL_TIMEOUT_S))
+                info = client.server_info(timeout=CALL_TIMEOUT_S)
+            except RemoteError as err:
+                raise UserError(explain(err, settings.server)) from None
+            SERVER_INFO[settings.server] = info
+            prepared = build_request(settings, sk, info, units, start)
+            progress.step(0.0, "generating motion (Esc cancels)")
+
+            def on_progress(p):
+                total = max(p.frames_total, 1)
+                progress.update(0.8 * p.frames_done / total, f"generating frame {p.frames_done}/{total} (Esc cancels)")
+
+            response = call_server(client, prepared, on_progress, progress.cancelled, settings.server)
+        return apply_result(settings, prepared, response, progress)
+    finally:
+        progress.close()

@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+from maya_fake.anim_layers import *  # noqa: F403  (animLayer, setKeyframe, bakeResults)
 from maya_fake.scene import SCENE
 from maya_fake.scene import recorded as _recorded
 from maya_fake.ui_cmds import *  # noqa: F403  (the UI commands)
@@ -190,6 +191,7 @@ def _subtree(name):
 def delete(*names):
     items = [item for n in names for item in (n if isinstance(n, (list, tuple)) else [n])]
     touched = [t for item in items for t in _subtree(item)]
+    touched += [n.name for n in SCENE.nodes.values() if n.type.startswith(("animLayer", "animBlend", "animCurve"))]
     with SCENE.change(touched, connections=True):
         for item in items:
             SCENE.delete(item)
@@ -254,12 +256,14 @@ def setAttr(plug, *values, type=None):
 
 
 @_recorded
-def addAttr(node, longName=None, dataType=None):
+def addAttr(node, longName=None, dataType=None, attributeType=None):
     target = SCENE.resolve(node)
     if longName in target.attrs:
         raise RuntimeError(f"addAttr: {node} already has an attribute '{longName}'")
+    if attributeType not in (None, "double", "long"):
+        raise TypeError(f"fake addAttr: attributeType '{attributeType}' is not modelled")
     with SCENE.change([target.name]):
-        target.attrs[longName] = "" if dataType == "string" else 0.0
+        target.attrs[longName] = "" if dataType == "string" else 0 if attributeType == "long" else 0.0
 
 
 @_recorded
@@ -319,3 +323,24 @@ def inViewMessage(assistMessage=None, position=None, fade=False):
 @_recorded
 def warning(message):
     SCENE.dialogs.append({"warning": message})
+
+
+# --- script jobs -----------------------------------------------------------------------------------------
+@_recorded
+def scriptJob(attributeChange=None, allChildren=False, killWithScene=False, kill=None, force=False, exists=None):
+    """`attributeChange=(plug, callable)` registers a job (its id returned); `kill=id` removes it; `exists=id`.
+    Tests fire the jobs with `SCENE.fire_attribute_change(plug)`."""
+    if exists is not None:
+        return exists in SCENE.script_jobs
+    if kill is not None:
+        for job in [kill] if isinstance(kill, int) else kill:
+            SCENE.script_jobs.pop(job, None)
+        return None
+    plug, fn = attributeChange
+    node, _, attr = plug.partition(".")
+    target = SCENE.resolve(node)
+    if attr.rstrip("XYZ") not in target.attrs and attr not in ("controlPoints", "pnts"):
+        raise RuntimeError(f"scriptJob: {plug} is not an attribute")
+    job = max(SCENE.script_jobs, default=0) + 1
+    SCENE.script_jobs[job] = (f"{target.name}.{attr}", fn)
+    return job
