@@ -153,7 +153,9 @@ def test_window_drives_generate_and_shows_errors(scene, running_server):
     assert cmds.textFieldButtonGrp(ui.C["curve"], query=True, text=True) == "|path"
     cmds.textFieldButtonGrp(ui.C["gait_row"], edit=True, text="jog 60%")
     scene.ui["pfnnGaitRow"]["buttonCommand"]()
-    assert cmds.textScrollList(ui.C["gaits"], query=True, allItems=True) == ["walk 0", "jog 60%"]
+    listed = cmds.textScrollList(ui.C["gaits"], query=True, allItems=True)
+    assert listed == ["walk 0  # walk from 0", "jog 60%  # jog from 60%"]  # each row and what it does
+    assert ui.read_settings().gait_rows == ["walk 0", "jog 60%"]
     generate = next(v["command"] for v in scene.ui.values() if v.get("label") == "Generate")
     generate()
     assert "keyed" in cmds.text(ui.C["status"], query=True, label=True)

@@ -233,9 +233,7 @@ class Scene:
             from maya_fake.anim_layers import ROOT, _remove_from_layers
 
             for plug in list(node.attrs["_plugs"]):
-                curve = node.attrs["_plugs"].pop(plug)
-                if curve:
-                    self.nodes.pop(curve, None)
+                self.nodes.pop(node.attrs["_plugs"].pop(plug) or "", None)
                 if not any(
                     plug in n.attrs["_plugs"]
                     for n in self.nodes.values()

@@ -184,3 +184,7 @@ def watched_plugs(curve: str, terrain: str, targets) -> list:
         plugs += [f"{transform}.{a}" for a in ("translate", "rotate", "scale")]
     plugs += [f"{t}.translate" for t in targets if t and cmds.objExists(t)]
     return plugs
+
+
+def is_anim_layer(name: str) -> bool:
+    return bool(cmds.objExists(name)) and cmds.nodeType(name) == "animLayer"

@@ -177,6 +177,17 @@ def format_gait_row(
     return row
 
 
+def set_rows_option(rows, picked, key: str, value: str) -> list:
+    """`rows` with `key=value` on the rows at 1-based indices `picked`; UserError when none is picked or a
+    changed row no longer parses."""
+    if not picked:
+        raise UserError("select the gait rows to change (click them in the list), then press the button again")
+    new = [with_option(r, key, value) if i + 1 in picked else strip_summary(r) for i, r in enumerate(rows)]
+    for i, row in enumerate(new):
+        parse_row(row, i)
+    return new
+
+
 def validate(settings: Settings) -> None:
     """Field checks that need no scene or server; UserError naming the field."""
     if ":" not in settings.server:

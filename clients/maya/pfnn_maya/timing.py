@@ -40,16 +40,24 @@ def explain_arrival(client, prepared, err: RemoteError, timeout_s: float = 15.0)
 
 
 def timing_marks(prepared, result, scene_frames) -> list:
-    """(name, scene frame, gait row) of every moving segment's end, where the result's root reached it."""
+    """(name, scene frame, gait row) of every moving segment's end: where the server measured its arrival for
+    a constrained segment (the quality report's `reached_frame`), else where the root's progress reached it."""
     out = []
     progress = list(result.path_distance_cm)
+    reached = {}
+    if result.HasField("quality"):
+        reached = {a.segment: a.reached_frame for a in result.quality.arrivals if a.reached_frame >= 0}
     for k, seg in enumerate(prepared.request.characters[0].segments):
         gait = contract.GAIT_BY_VALUE.get(seg.gait, "walk")
         if gait == "stand":
             continue
         row = prepared.segment_rows[k]
-        f = next((i for i, d in enumerate(progress) if d >= seg.end_cm - 1.0), len(progress) - 1)
-        out.append((f"PFNN {row + 1} {gait} end", scene_frames[min(f, len(scene_frames) - 1)], row))
+        if k in reached:
+            frame = float(round(prepared.start + reached[k] * prepared.scene_fps / (result.fps or 60)))
+        else:
+            f = next((i for i, d in enumerate(progress) if d >= seg.end_cm - 1.0), len(progress) - 1)
+            frame = scene_frames[min(f, len(scene_frames) - 1)]
+        out.append((f"PFNN {row + 1} {gait} end", frame, row))
     return out
 
 

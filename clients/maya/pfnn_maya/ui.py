@@ -5,12 +5,13 @@
 from __future__ import annotations
 
 from maya import cmds
+from maya import utils as maya_utils
 
 from pfnn_locomotion.client import contract
 
-from . import workflow
+from . import iterate, live, scene_read, workflow
 from .errors import UserError
-from .settings import RIG_PRESETS, Settings, parse_gait_row
+from .settings import END_FACINGS, RIG_PRESETS, Settings, listed_row, parse_row, set_rows_option, strip_summary
 
 WINDOW = "pfnnLocomotionWindow"
 MENU = "pfnnLocomotionMenu"
@@ -34,7 +35,15 @@ C = {  # control names
     "map": "pfnnJointMapList",
     "map_row": "pfnnMapRow",
     "report": "pfnnQualityReport",
+    "facing": "pfnnFacing",
+    "facing_yaw": "pfnnFacingYaw",
+    "facing_target": "pfnnFacingTarget",
+    "end_facing": "pfnnEndFacing",
+    "end_target": "pfnnEndTarget",
+    "live": "pfnnLive",
 }
+FACING_CHOICES = ("path", "backward", "fixed", "target")
+LIVE: dict = {"live": None, "jobs": []}  # the window's live updater and its scriptJob ids
 SCENE_FPS = "scene"
 
 
@@ -48,12 +57,40 @@ def _pick(field: str):
 
 def _add_gait_row(*_):
     row = cmds.textFieldButtonGrp(C["gait_row"], query=True, text=True).strip()
+    rows = _items(cmds.textScrollList(C["gaits"], query=True, allItems=True))
     try:
-        parse_gait_row(row)
+        cmds.textScrollList(C["gaits"], edit=True, append=listed_row(row, len(rows)))
     except UserError as err:
         show_error(str(err))
         return
-    cmds.textScrollList(C["gaits"], edit=True, append=row)
+    _notify_live()
+
+
+def _show_rows(rows) -> None:
+    """Refill the gait list: each row followed by what it does."""
+    cmds.textScrollList(C["gaits"], edit=True, removeAll=True)
+    for i, row in enumerate(rows):
+        cmds.textScrollList(C["gaits"], edit=True, append=listed_row(row, i))
+
+
+def _set_facing(*_):
+    """The facing controls' choice on every selected gait row (face=...)."""
+    choice = cmds.optionMenuGrp(C["facing"], query=True, value=True)
+    value = {
+        "path": "path",
+        "backward": "backward",
+        "fixed": f"fixed:{cmds.floatFieldGrp(C['facing_yaw'], query=True, value1=True):g}",
+        "target": "target:" + cmds.textFieldButtonGrp(C["facing_target"], query=True, text=True).strip(),
+    }[choice]
+    rows = _items(cmds.textScrollList(C["gaits"], query=True, allItems=True))
+    picked = _items(cmds.textScrollList(C["gaits"], query=True, selectIndexedItem=True))
+    try:
+        new = set_rows_option(rows, picked, "face", value)
+    except UserError as err:
+        show_error(str(err))
+        return
+    _show_rows(new)
+    _notify_live()
 
 
 def _items(answer: object) -> list:
@@ -65,6 +102,7 @@ def _items(answer: object) -> list:
 def _remove_gait_row(*_):
     for index in sorted(_items(cmds.textScrollList(C["gaits"], query=True, selectIndexedItem=True)), reverse=True):
         cmds.textScrollList(C["gaits"], edit=True, removeIndexedItem=index)
+    _notify_live()
 
 
 def read_settings() -> Settings:
@@ -80,12 +118,15 @@ def read_settings() -> Settings:
         character_root=cmds.textFieldButtonGrp(C["root"], query=True, text=True),
         path_curve=cmds.textFieldButtonGrp(C["curve"], query=True, text=True),
         terrain_mesh=cmds.textFieldButtonGrp(C["terrain"], query=True, text=True),
-        gait_rows=_items(cmds.textScrollList(C["gaits"], query=True, allItems=True)),
+        gait_rows=[strip_summary(r) for r in _items(cmds.textScrollList(C["gaits"], query=True, allItems=True))],
         mode=cmds.optionMenuGrp(C["mode"], query=True, value=True),
         foot_ik=bool(cmds.checkBoxGrp(C["foot_ik"], query=True, value1=True)),
         start_frame=float(start),
         fps=0 if fps == SCENE_FPS else int(fps),
         rig_preset=cmds.optionMenuGrp(C["preset"], query=True, value=True),
+        end_facing=cmds.optionMenuGrp(C["end_facing"], query=True, value=True),
+        end_facing_target=cmds.textFieldButtonGrp(C["end_target"], query=True, text=True),
+        live=bool(cmds.checkBoxGrp(C["live"], query=True, value1=True)),
     )
 
 
@@ -133,6 +174,77 @@ def on_set_map_row(*_):
         show_error(str(err))
 
 
+def _notify_live() -> None:
+    LIVE["live"] and LIVE["live"].changed()
+
+
+def _stop_live() -> None:
+    for job in LIVE["jobs"]:
+        if cmds.scriptJob(exists=job):
+            cmds.scriptJob(kill=job, force=True)
+    if LIVE["live"] is not None:
+        LIVE["live"].stop()
+    LIVE.update(live=None, jobs=[])
+
+
+def _live_done(updater) -> None:
+    _status(updater.message)
+    if updater.outcome is not None:
+        _show_report(updater.outcome.report)
+
+
+def on_live(*_) -> None:
+    """The Live checkbox: watch the path curve, the terrain and the facing targets with attribute-change
+    scriptJobs (and the gait rows through the window), re-animating through `live.Live`; off: stop."""
+    _stop_live()
+    settings = read_settings()
+    if not settings.live:
+        _status("live updates off")
+        return
+    targets = [parse_row(r, i).target for i, r in enumerate(settings.gait_rows)] + [settings.end_facing_target]
+    try:
+        plugs = scene_read.watched_plugs(settings.path_curve, settings.terrain_mesh, targets)
+    except UserError as err:
+        cmds.checkBoxGrp(C["live"], edit=True, value1=False)
+        show_error(str(err))
+        return
+    updater = live.Live(read_settings, maya_utils.executeDeferred)
+    updater.on_done = _live_done
+    LIVE["live"] = updater
+    LIVE["jobs"] = [
+        cmds.scriptJob(attributeChange=(plug, updater.changed), allChildren=True, killWithScene=True) for plug in plugs
+    ]
+    _status(f"live: watching {len(plugs)} attributes; edits re-animate about 150 ms after the last one")
+
+
+def _show_report(lines) -> None:
+    cmds.textScrollList(C["report"], edit=True, removeAll=True)
+    for line in lines:
+        cmds.textScrollList(C["report"], edit=True, append=line)
+
+
+def on_retime(*_):
+    settings = read_settings()
+    try:
+        outcome = iterate.retime(settings)
+    except UserError as err:
+        _status("nothing changed: " + str(err).split(":")[0])
+        show_error(str(err))
+        return
+    _show_rows(settings.gait_rows)
+    _finish(outcome)
+
+
+def on_bake(*_):
+    try:
+        text = iterate.bake(read_settings())
+    except UserError as err:
+        show_error(str(err))
+        return
+    _status(text)
+    show_info(text)
+
+
 def on_generate(*_):
     try:
         outcome = workflow.generate(read_settings())
@@ -140,6 +252,10 @@ def on_generate(*_):
         _status("nothing changed: " + str(err).split(":")[0])
         show_error(str(err))
         return
+    _finish(outcome)
+
+
+def _finish(outcome) -> None:
     text = (
         f"keyed {outcome.frames} frames ({outcome.first_frame:g}-{outcome.last_frame:g}) at "
         f"{outcome.fps} fps, {outcome.keys} keys ({outcome.preset} joint map); Ctrl+Z undoes it"
@@ -149,9 +265,7 @@ def on_generate(*_):
     if outcome.report:
         text = f"{outcome.report[0]} -- {text}"
     _status(text)
-    cmds.textScrollList(C["report"], edit=True, removeAll=True)
-    for line in outcome.report:
-        cmds.textScrollList(C["report"], edit=True, append=line)
+    _show_report(outcome.report)
     show_info(text)
 
 
@@ -202,12 +316,36 @@ def show(settings: Settings | None = None) -> str:
     cmds.setParent("..")
     cmds.frameLayout(label="Gaits along the path: <gait> <start>[%] [speed] [stand seconds]", marginWidth=6)
     cmds.columnLayout(adjustableColumn=True)
-    cmds.textScrollList(C["gaits"], numberOfRows=5, allowMultiSelection=True, append=list(s.gait_rows))
+    cmds.textScrollList(C["gaits"], numberOfRows=5, allowMultiSelection=True, append=[])
+    _show_rows(s.gait_rows)
     cmds.textFieldButtonGrp(
         C["gait_row"], label="Add row", text="jog 50%", buttonLabel="Add", buttonCommand=_add_gait_row
     )
     cmds.button(label="Remove selected rows", command=_remove_gait_row)
-    cmds.text(label="gaits: " + ", ".join(contract.GAITS), align="left")
+    cmds.text(label="gaits: " + ", ".join(contract.GAITS) + "; options face=..., arrive=<frame>", align="left")
+    cmds.optionMenuGrp(C["facing"], label="Facing")
+    for choice in FACING_CHOICES:
+        cmds.menuItem(label=choice)
+    cmds.floatFieldGrp(C["facing_yaw"], label="Fixed yaw (deg)", value1=0.0)
+    cmds.textFieldButtonGrp(
+        C["facing_target"],
+        label="Target (any transform)",
+        text="",
+        buttonLabel="<",
+        buttonCommand=_pick("facing_target"),
+    )
+    cmds.button(label="Set facing on selected rows", command=_set_facing)
+    cmds.optionMenuGrp(C["end_facing"], label="End facing")
+    for choice in END_FACINGS:
+        cmds.menuItem(label=choice)
+    cmds.optionMenuGrp(C["end_facing"], edit=True, value=s.end_facing)
+    cmds.textFieldButtonGrp(
+        C["end_target"],
+        label="End target",
+        text=s.end_facing_target,
+        buttonLabel="<",
+        buttonCommand=_pick("end_target"),
+    )
     cmds.setParent("..")
     cmds.setParent("..")
     cmds.frameLayout(label="Motion", marginWidth=6)
@@ -226,6 +364,15 @@ def show(settings: Settings | None = None) -> str:
     cmds.setParent("..")
     cmds.setParent("..")
     cmds.button(label="Generate", height=36, command=on_generate)
+    cmds.checkBoxGrp(
+        C["live"],
+        label="Live",
+        value1=s.live,
+        changeCommand=on_live,
+        annotation="Re-animate in the background ~150 ms after the path, a target, the terrain or a row changes",
+    )
+    cmds.button(label="Retime from bookmarks", command=on_retime)
+    cmds.button(label="Bake layers", command=on_bake)
     cmds.text(C["status"], label="", align="left")
     cmds.textScrollList(C["report"], numberOfRows=5, append=[])
     cmds.showWindow(WINDOW)

@@ -55,7 +55,7 @@ def explain(err: RemoteError, target: str) -> str:
     return explain_error(err, target, SETTINGS_HINT)
 
 
-def _client(settings: Settings) -> LocomotionClient:
+def client_for(settings: Settings) -> LocomotionClient:
     """The client for the window's server settings; UserError (nothing sent) when they would send the token
     in clear to another machine."""
     tls = (settings.tls_ca.strip() or True) if settings.use_tls else None
@@ -76,7 +76,7 @@ def create_skeleton(settings: Settings, name_prefix: str = "") -> str:
     the server cannot be reached). Returns the root joint, also stored in `settings.character_root`."""
     units = scene_read.read_units()
     try:
-        with _client(settings) as client:
+        with client_for(settings) as client:
             sk = SkeletonDef.from_message(client.skeleton(timeout=CALL_TIMEOUT_S))
     except (RemoteError, UserError):  # no server (or one the token may not go to): the same bundled skeleton
         sk = SkeletonDef.bundled()
@@ -332,7 +332,7 @@ def generate(settings: Settings) -> Outcome:
     start = units.playback_start if settings.start_frame is None else float(settings.start_frame)
     progress = keys.Progress("PFNN locomotion", f"asking {settings.server} ...")
     try:
-        with _client(settings) as client:
+        with client_for(settings) as client:
             try:
                 sk = SkeletonDef.from_message(client.skeleton(timeout=CALL_TIMEOUT_S))
                 info = client.server_info(timeout=CALL_TIMEOUT_S)
