@@ -18,7 +18,7 @@ VENV=${PFNN_VENV:-$ROOT/.venv}
 # Lint targets (rules: [tool.ruff] and [tool.mypy] in pyproject.toml). Every finding fails the lint step.
 RUFF_PATHS=(service clients benchmarks tools deploy tests)
 MYPY_PATHS=(service clients benchmarks tools deploy)  # tests/ too as far as the code above imports it
-SIZE_PATHS=(service clients benchmarks tools deploy)  # tools/check_module_sizes.py: at most 400 lines a module
+SIZE_PATHS=(service clients benchmarks tools deploy tests)  # tools/check_module_sizes.py: at most 400 lines a module
 
 setup() {
   if [ ! -x "$VENV/bin/python" ]; then
