@@ -145,6 +145,10 @@ SCENES = {
     )
 }
 
+from crowd_scenes import CROWD_SCENES  # noqa: E402  (issue 18: crossing_8, plaza_64, corridor_2)
+
+SCENES.update(CROWD_SCENES)
+
 # Rough terrain: a region of the release's heightmap (x, z ranges in its centred frame, cm), an S-curve across it.
 ROUGH: dict[str, Any] = {
     "heightmap": "heightmaps/hmap_001_smooth.txt",

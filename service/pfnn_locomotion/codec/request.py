@@ -16,11 +16,14 @@ from ..engine.errors import RequestError
 from ..engine.geometry.path import polyline_length
 from ..engine.geometry.terrain import FlatTerrain, HeightfieldTerrain, MeshTerrain
 from ..engine.skeleton import N_JOINTS
-from ..engine.specs import AnimateSpec, CharacterSpec, Limits, SegmentSpec, Terrain
+from ..engine.specs import AnimateSpec, AvoidanceSpec, CharacterSpec, Limits, SegmentSpec, Terrain
 
 MAX_COORD_CM = 1e7  # 100 km: anything farther out is a unit mistake, not a scene
 MAX_JUMP_HEIGHT_CM = 100.0  # at network size; the training data's obstacles are up to about a metre
 MAX_YAW_RAD = 1e3  # a yaw is an angle: anything larger is a unit mistake
+MAX_AVOID_RADIUS_CM = 500.0  # a body radius past 5 m is a unit mistake
+MAX_AVOID_CORRIDOR_CM = 500.0  # a sideways give past 5 m is a new path, not a give
+MAX_YIELD_SECONDS = 60.0  # the most avoidance may delay one character
 
 
 def _point(msg, field: str) -> tuple[float, float]:
@@ -226,6 +229,11 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
             end_target = _point(ch.end_facing.target, f"{f}.end_facing.target")
         else:
             raise RequestError(f"{f}.end_facing", "is empty; set yaw_rad or target (or leave end_facing out)")
+    avoid_r = float(ch.avoid_radius_cm)
+    if not np.isfinite(avoid_r) or not 0.0 <= avoid_r <= MAX_AVOID_RADIUS_CM:
+        raise RequestError(
+            f"{f}.avoid_radius_cm", f"must be between 0 (the request's radius x scale) and {MAX_AVOID_RADIUS_CM:.0f}"
+        )
     return CharacterSpec(
         index=index,
         id=ch.id or f"character-{index}",
@@ -242,6 +250,25 @@ def validate_character(ch, index: int, limits: Limits) -> CharacterSpec:
         turn_in_place_deg=turn or 45.0,
         end_yaw_rad=end_yaw,
         end_target_cm=end_target,
+        avoid_priority=int(ch.avoid_priority),
+        avoid_radius_cm=avoid_r,
+    )
+
+
+def decode_avoidance(request) -> AvoidanceSpec:
+    """The request's avoidance options, checked; on by default when it has two or more characters."""
+    a = request.avoidance
+    enabled = a.enabled if a.HasField("enabled") else len(request.characters) > 1
+    radius, corridor, most = float(a.radius_cm), float(a.avoid_corridor_cm), float(a.max_yield_seconds)
+    for name, v, hi in (
+        ("radius_cm", radius, MAX_AVOID_RADIUS_CM),
+        ("avoid_corridor_cm", corridor, MAX_AVOID_CORRIDOR_CM),
+        ("max_yield_seconds", most, MAX_YIELD_SECONDS),
+    ):
+        if not np.isfinite(v) or not 0.0 <= v <= hi:
+            raise RequestError(f"avoidance.{name}", f"must be between 0 (the default) and {hi:g}, got {v}")
+    return AvoidanceSpec(
+        enabled=bool(enabled), radius_cm=radius or 30.0, corridor_cm=corridor, max_yield_seconds=most or 10.0
     )
 
 
@@ -349,5 +376,8 @@ def decode_request(
                 f"{msg.terrain_id!r} is not known here; send the terrain itself in-process",
                 code="NOT_FOUND",
             )
-        return AnimateSpec(characters=tuple(specs), terrain=terrain_resolver(msg.terrain_id))
-    return AnimateSpec(characters=tuple(specs), terrain=decode_terrain(msg, limits.max_mesh_triangles, check=check))
+        return AnimateSpec(
+            characters=tuple(specs), terrain=terrain_resolver(msg.terrain_id), avoidance=decode_avoidance(request)
+        )
+    terrain = decode_terrain(msg, limits.max_mesh_triangles, check=check)
+    return AnimateSpec(characters=tuple(specs), terrain=terrain, avoidance=decode_avoidance(request))

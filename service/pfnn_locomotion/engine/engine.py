@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import gaits, layout, loop
+from . import avoid, gaits, layout, loop
 from . import skeleton as sk_mod
 from .errors import RequestError, check_cancel
 from .finish import finish_all
@@ -34,6 +34,7 @@ class Engine:
             layout.N_JOINTS, 3
         )  # the mean pose, root-local, as the first frame's input
         self.last_timing: dict[str, float] = {}
+        self.last_avoidance = avoid.Report()  # what avoidance did in the last prepare()
 
     @property
     def weights_sha256(self) -> str:
@@ -55,6 +56,7 @@ class Engine:
         """Every character's eased path, start state and plan, and the frame loop's terrain sampler."""
         loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check_cancel(cancel))
         prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
+        prepared, self.last_avoidance = avoid.apply(prepared, spec.avoidance)
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
             raise RequestError(
@@ -77,6 +79,8 @@ class Engine:
         first = loop.run(self.network, prepared, loop_terrain, progress, cancel)
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel)
         motions = finish_all(self.skeleton, prepared, done.raws, spec.terrain, done.timed_out)
+        for m, p in zip(motions, prepared):
+            m.warnings.extend(p.warnings)
         self.last_timing = {"loop_seconds": done.loop_seconds, "network_seconds": done.network_seconds}
         return AnimateResult(
             characters=motions,

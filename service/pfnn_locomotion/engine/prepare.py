@@ -43,6 +43,7 @@ class Prepared:
     lead_in_cm: float  # world cm walked before the drawn path starts
     segments: list[Segment] = dataclasses.field(default_factory=list)  # eased distances
     directing: facing_mod.Directing | None = None  # facings and turns in place (None: along the path)
+    warnings: list[str] = dataclasses.field(default_factory=list)  # said in the result (e.g. by avoidance)
 
 
 def auto_corner_radius(spec: CharacterSpec) -> float:

@@ -65,6 +65,8 @@ class CharacterSpec:
     turn_in_place_deg: float = 45.0  # turn on the spot first when the path starts this far off the facing
     end_yaw_rad: float | None = None  # turn in place after arriving to face this world yaw
     end_target_cm: tuple[float, float] | None = None  # ... or toward this world point (x, z) cm
+    avoid_priority: int = 0  # avoidance: the higher keeps its way (ties: the later in the request yields)
+    avoid_radius_cm: float = 0.0  # body radius for avoidance, world cm; 0 = AvoidanceSpec.radius_cm x scale
 
     @property
     def field(self) -> str:
@@ -86,11 +88,22 @@ class GridTerrain(Terrain, Protocol):
 
 
 @dataclasses.dataclass(frozen=True)
+class AvoidanceSpec:
+    """How the characters of a job give way to each other (engine/avoid.py); lengths in world cm."""
+
+    enabled: bool = True
+    radius_cm: float = 30.0  # body radius at scale 1 (x the character's scale)
+    corridor_cm: float = 0.0  # sideways give for head-on meetings on one path; 0 = none
+    max_yield_seconds: float = 10.0  # the most one character may be delayed in all
+
+
+@dataclasses.dataclass(frozen=True)
 class AnimateSpec:
     """A whole job: every character steps in one batch per phase mode over one terrain."""
 
     characters: tuple[CharacterSpec, ...]
     terrain: Terrain
+    avoidance: AvoidanceSpec | None = None  # None: off (the codec turns it on for two or more characters)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -239,7 +239,7 @@ class CharacterOptions(_message.Message):
     def __init__(self, mode: _Optional[_Union[PhaseMode, str]] = ..., output_fps: _Optional[int] = ..., foot_ik: _Optional[bool] = ..., corner_radius_cm: _Optional[float] = ..., settle_seconds: _Optional[float] = ..., turn_in_place_deg: _Optional[float] = ...) -> None: ...
 
 class CharacterRequest(_message.Message):
-    __slots__ = ("id", "joint_positions_cm", "previous_joint_positions_cm", "path_xz_cm", "segments", "options", "scale", "end_facing")
+    __slots__ = ("id", "joint_positions_cm", "previous_joint_positions_cm", "path_xz_cm", "segments", "options", "scale", "end_facing", "avoid_priority", "avoid_radius_cm")
     ID_FIELD_NUMBER: _ClassVar[int]
     JOINT_POSITIONS_CM_FIELD_NUMBER: _ClassVar[int]
     PREVIOUS_JOINT_POSITIONS_CM_FIELD_NUMBER: _ClassVar[int]
@@ -248,6 +248,8 @@ class CharacterRequest(_message.Message):
     OPTIONS_FIELD_NUMBER: _ClassVar[int]
     SCALE_FIELD_NUMBER: _ClassVar[int]
     END_FACING_FIELD_NUMBER: _ClassVar[int]
+    AVOID_PRIORITY_FIELD_NUMBER: _ClassVar[int]
+    AVOID_RADIUS_CM_FIELD_NUMBER: _ClassVar[int]
     id: str
     joint_positions_cm: _containers.RepeatedScalarFieldContainer[float]
     previous_joint_positions_cm: _containers.RepeatedScalarFieldContainer[float]
@@ -256,15 +258,31 @@ class CharacterRequest(_message.Message):
     options: CharacterOptions
     scale: float
     end_facing: EndFacing
-    def __init__(self, id: _Optional[str] = ..., joint_positions_cm: _Optional[_Iterable[float]] = ..., previous_joint_positions_cm: _Optional[_Iterable[float]] = ..., path_xz_cm: _Optional[_Iterable[float]] = ..., segments: _Optional[_Iterable[_Union[GaitSegment, _Mapping]]] = ..., options: _Optional[_Union[CharacterOptions, _Mapping]] = ..., scale: _Optional[float] = ..., end_facing: _Optional[_Union[EndFacing, _Mapping]] = ...) -> None: ...
+    avoid_priority: int
+    avoid_radius_cm: float
+    def __init__(self, id: _Optional[str] = ..., joint_positions_cm: _Optional[_Iterable[float]] = ..., previous_joint_positions_cm: _Optional[_Iterable[float]] = ..., path_xz_cm: _Optional[_Iterable[float]] = ..., segments: _Optional[_Iterable[_Union[GaitSegment, _Mapping]]] = ..., options: _Optional[_Union[CharacterOptions, _Mapping]] = ..., scale: _Optional[float] = ..., end_facing: _Optional[_Union[EndFacing, _Mapping]] = ..., avoid_priority: _Optional[int] = ..., avoid_radius_cm: _Optional[float] = ...) -> None: ...
+
+class AvoidanceOptions(_message.Message):
+    __slots__ = ("enabled", "radius_cm", "avoid_corridor_cm", "max_yield_seconds")
+    ENABLED_FIELD_NUMBER: _ClassVar[int]
+    RADIUS_CM_FIELD_NUMBER: _ClassVar[int]
+    AVOID_CORRIDOR_CM_FIELD_NUMBER: _ClassVar[int]
+    MAX_YIELD_SECONDS_FIELD_NUMBER: _ClassVar[int]
+    enabled: bool
+    radius_cm: float
+    avoid_corridor_cm: float
+    max_yield_seconds: float
+    def __init__(self, enabled: _Optional[bool] = ..., radius_cm: _Optional[float] = ..., avoid_corridor_cm: _Optional[float] = ..., max_yield_seconds: _Optional[float] = ...) -> None: ...
 
 class AnimateRequest(_message.Message):
-    __slots__ = ("characters", "terrain")
+    __slots__ = ("characters", "terrain", "avoidance")
     CHARACTERS_FIELD_NUMBER: _ClassVar[int]
     TERRAIN_FIELD_NUMBER: _ClassVar[int]
+    AVOIDANCE_FIELD_NUMBER: _ClassVar[int]
     characters: _containers.RepeatedCompositeFieldContainer[CharacterRequest]
     terrain: Terrain
-    def __init__(self, characters: _Optional[_Iterable[_Union[CharacterRequest, _Mapping]]] = ..., terrain: _Optional[_Union[Terrain, _Mapping]] = ...) -> None: ...
+    avoidance: AvoidanceOptions
+    def __init__(self, characters: _Optional[_Iterable[_Union[CharacterRequest, _Mapping]]] = ..., terrain: _Optional[_Union[Terrain, _Mapping]] = ..., avoidance: _Optional[_Union[AvoidanceOptions, _Mapping]] = ...) -> None: ...
 
 class CharacterResult(_message.Message):
     __slots__ = ("id", "fps", "frame_count", "root_position_cm", "root_yaw_rad", "joint_positions_cm", "joint_rotations", "contacts", "phase_rad", "path_distance_cm", "warnings", "bone_offsets_cm")

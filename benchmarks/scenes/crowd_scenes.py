@@ -1,0 +1,76 @@
+"""The crowd quality scenes of issue 18 (avoidance), written by `make_scenes.py` with the others.
+
+- `crossing_8`: eight characters through one crossing at the same time: two per direction (one 1.5 m behind
+  the other) along four lanes, each beside its street's centre line (two crossing streets): every lane crosses
+  two others.
+- `plaza_64`: 64 characters on random straight paths across a 20 m square: each starts on the square's edge
+  and ends 1 m outside another side (starts 1.25 m apart, ends 1.37 m apart: nobody starts or stands inside
+  another's radius).
+- `corridor_2`: two characters head-on along one 12 m path, with a 90 cm sideways corridor.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+from pfnn_locomotion.scenes import character
+
+LANE_CM = 50.0  # a lane's offset from its street's centre line (opposite lanes pass 1 m apart)
+HALF_STREET_CM = 600.0  # each lane runs from 6 m before the crossing to 6 m after it
+FOLLOW_CM = 150.0  # the second character of a lane starts this far behind the first
+PLAZA_CM = 2000.0  # the plaza's side
+CORRIDOR_CM = 90.0  # corridor_2's sideways give: more than the sum of radii + the planning margin (75 cm)
+
+
+def _walk(path, **kw) -> pb.CharacterRequest:
+    path = np.round(np.asarray(path, np.float64), 1)
+    length = float(np.linalg.norm(np.diff(path, axis=0), axis=-1).sum())
+    return character(path, [("walk", 0.0, length)], **kw)
+
+
+def crossing_8() -> pb.AnimateRequest:
+    chars = []
+    for k, (dx, dz) in enumerate(((0, 1), (1, 0), (0, -1), (-1, 0))):
+        d = np.array([dx, dz], np.float64)
+        side = np.array([dz, -dx], np.float64)  # the lane's side of the centre line (+X when facing +Z)
+        for n in range(2):
+            start = side * LANE_CM - d * (HALF_STREET_CM + n * FOLLOW_CM)
+            chars.append(_walk([start, start + d * 2 * HALF_STREET_CM], id=f"x{k}{n}"))
+    return pb.AnimateRequest(characters=chars)
+
+
+def plaza_64() -> pb.AnimateRequest:
+    rng = np.random.default_rng(20)
+    h = PLAZA_CM / 2
+
+    def ring(n: int, half: float, offset: float) -> tuple[np.ndarray, np.ndarray]:
+        """`n` points evenly round a square of half-side `half` (and the side each is on)."""
+        u = (np.arange(n) + offset) / n * 4.0
+        side = np.floor(u).astype(int)
+        f = u - side
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]], np.float64) * half
+        return corners[side] + (corners[side + 1] - corners[side]) * f[:, None], side
+
+    starts, s_side = ring(64, h, 0.5)
+    ends, e_side = ring(64, h + 100.0, 0.25)
+    order = rng.permutation(64)
+    for _ in range(200):  # re-draw until no one ends on the side it starts from
+        bad = np.flatnonzero(s_side == e_side[order])
+        if not len(bad):
+            break
+        order[bad] = order[rng.permutation(bad)] if len(bad) > 1 else order[bad]
+        if len(bad) == 1:
+            j = int(rng.integers(64))
+            order[[bad[0], j]] = order[[j, bad[0]]]
+    chars = [_walk([starts[i], ends[order[i]]], id=f"p{i:02d}") for i in range(64)]
+    return pb.AnimateRequest(characters=chars)
+
+
+def corridor_2() -> pb.AnimateRequest:
+    req = pb.AnimateRequest(characters=[_walk([[0, 0], [0, 1200]], id="north"), _walk([[0, 1200], [0, 0]], id="south")])
+    req.avoidance.avoid_corridor_cm = CORRIDOR_CM
+    return req
+
+
+CROWD_SCENES = {f.__name__: f for f in (crossing_8, plaza_64, corridor_2)}
