@@ -1,4 +1,4 @@
-"""`pfnn-locomotion`: the engine without a DCC. Subcommands: demo, animate, cycle, serve, weights, export-onnx.
+"""`pfnn-locomotion`: the engine without a DCC. Subcommands: demo, animate, cycle, crowd, serve, weights, export-onnx.
 
 Requests and responses are the service's protobuf messages; files use protobuf's JSON mapping.
 """
@@ -60,6 +60,10 @@ def load_request(path: str):
 
 
 def _animate(request, args):
+    if getattr(args, "server", None) and "," in args.server:  # several targets: the crowd client shards
+        from .crowd_cli import animate_remote
+
+        return animate_remote(request, args, _progress_bar("animating (crowd)"))
     if getattr(args, "server", None):
         from .client import LocomotionClient
 
@@ -278,7 +282,11 @@ def build_parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
 
     def remote(p):
-        p.add_argument("--server", help="HOST:PORT of a running service (default: run the engine in-process)")
+        p.add_argument(
+            "--server",
+            help="HOST:PORT of a running service, or several comma-separated (a crowd sharded over them); "
+            "default: run the engine in-process",
+        )
         p.add_argument("--token-file", help="bearer token for --server")
         p.add_argument("--tls-ca", help="CA certificate (PEM) to trust for a TLS --server")
         p.add_argument("--server-name", help="TLS name to expect when it differs from the --server host")
@@ -328,6 +336,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export-onnx", help="export the ONNX models (constant, linear, cubic) to a directory")
     p.add_argument("--out", required=True)
     p.set_defaults(func=cmd_export)
+
+    from . import crowd_cli
+
+    crowd_cli.add_parser(sub, remote, outputs)
 
     from .server import main as server_main
 

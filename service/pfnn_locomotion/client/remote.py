@@ -133,7 +133,9 @@ class LocomotionClient:
     or PEM bytes) to trust, e.g. the server's self-signed certificate. server_name overrides the name
     checked in the server certificate. timeout: default deadline of each call in seconds (None: none).
     retries: attempts after the first on UNAVAILABLE / busy. allow_insecure_token: send the token over
-    plaintext to a host other than this machine (refused by default: InsecureTokenError).
+    plaintext to a host other than this machine (refused by default: InsecureTokenError). lb_policy: gRPC's
+    load-balancing policy, e.g. "round_robin" for a DNS name that resolves to several servers (a headless
+    Service); `client.crowd.CrowdClient` shards a crowd over several targets.
     """
 
     def __init__(
@@ -147,6 +149,7 @@ class LocomotionClient:
         retries: int = 4,
         backoff_s: float = 0.25,
         allow_insecure_token: bool = False,
+        lb_policy: str | None = None,
     ):
         self.target = target
         self.timeout = timeout
@@ -161,6 +164,8 @@ class LocomotionClient:
         ]
         if server_name:
             options.append(("grpc.ssl_target_name_override", server_name))
+        if lb_policy:
+            options.append(("grpc.lb_policy_name", lb_policy))
         if tls:
             roots = None
             if isinstance(tls, bytes):

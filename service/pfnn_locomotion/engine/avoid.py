@@ -100,6 +100,23 @@ def apply(prepared: list[Prepared], avoid: AvoidanceSpec | None) -> tuple[list[P
     return out, report
 
 
+def crowd_parts(specs, avoid: AvoidanceSpec | None, limits) -> tuple[list[list[int]], list[int]]:
+    """The connected parts of the interaction graph of validated character specs (request order; one part
+    per character when avoidance is off) and each character's planned frames (its cost): what the crowd
+    client and the crowd Job shard by. The plans are the engine's own (`prepare_character`; the terrain only
+    places a start pose's height, so flat ground gives the same plans)."""
+    from .geometry.terrain import FlatTerrain
+    from .prepare import prepare_character
+
+    zero = np.zeros((31, 3))
+    prepared = [prepare_character(s, FlatTerrain(0.0), limits, zero) for s in specs]
+    frames = [p.plan.frames for p in prepared]
+    if avoid is None or not avoid.enabled or len(prepared) < 2:
+        return [[i] for i in range(len(prepared))], frames
+    pairs = interaction_pairs([track_of(p, avoid) for p in prepared], slack_frames(avoid))
+    return components(len(prepared), pairs), frames
+
+
 def _first_conflict(xz: np.ndarray, radius: float, others, skip: set[int], margin: float = MARGIN_CM):
     """The earliest frame at which track `xz [T,2]` comes within `radius + r_j + margin` of another's track:
     `(frame, j, distance)` or None. `others` are `(j, Track)`; those in `skip` are ignored."""
@@ -308,7 +325,8 @@ def _arrival_notes(notes: list[str], other_id: str) -> list[str]:
 def _candidates(plan: Plan, s_c: float, shift: int, t_c: int):
     """Ways to lose `shift` frames before eased distance `s_c` (reached at frame `t_c`), gentlest first:
     `(kind, at, frames, length)`."""
-    v = float(np.mean(np.diff(plan.distance_cm[max(t_c - 30, 0) : t_c + 1]))) if t_c > 1 else 0.0
+    t = min(t_c, plan.frames - 1)
+    v = float(np.mean(np.diff(plan.distance_cm[max(t - 30, 0) : t + 1]))) if t > 1 else 0.0
     if 0 < shift <= SLOW_MAX_FRAMES and v > 0.5:
         length = shift * v * SLOW_SCALE / (1 - SLOW_SCALE)
         if s_c - length > 20.0:

@@ -23,7 +23,7 @@ from .specs import AvoidanceSpec
 
 # Frames between the samples of a track for the graph (the yields are checked every frame): fine enough that
 # the padding (half the distance a character covers in that time, added per character) stays a few cm.
-SAMPLE_FRAMES = 4
+SAMPLE_FRAMES = 8
 # Plan frames the arrival refinement may move a character after avoidance (it corrects a frame or two of
 # miss, docs/engine.md "Arrival frames"); added to the slack. Chosen with a wide margin.
 REFINE_SLACK_FRAMES = 30
@@ -116,9 +116,9 @@ def interaction_pairs(tracks: list[Track], slack: int) -> np.ndarray:
             thr = radius[a] + radius[b] + MARGIN_CM + pad[a] + pad[b]
             close = np.einsum("ij,ij->i", pts[a] - pts[b], pts[a] - pts[b]) < thr * thr
             wa, wb = who[a[close]], who[b[close]]
-            found.append(np.stack([np.minimum(wa, wb), np.maximum(wa, wb)], -1))
-    pairs = np.concatenate(found) if found else np.zeros((0, 2), np.int64)
-    return np.unique(pairs, axis=0) if len(pairs) else pairs
+            found.append(np.unique(np.minimum(wa, wb) * len(tracks) + np.maximum(wa, wb)))  # pair keys
+    keys = np.unique(np.concatenate(found)) if found else np.zeros(0, np.int64)
+    return np.stack([keys // len(tracks), keys % len(tracks)], -1).astype(np.int64)
 
 
 def components(n: int, pairs: np.ndarray) -> list[list[int]]:
