@@ -89,14 +89,27 @@ def test_a_server_killed_mid_job_has_its_shard_retried(servers, crowd, single):
     assert all(any(s == shard and st == "ok" for s, _, st in log) for shard in failed)  # ...done elsewhere
 
 
+def job_container():
+    """The crowd Job (deploy/k8s/crowd-job.yaml) and its container."""
+    import yaml
+
+    docs = [d for d in yaml.safe_load_all((ROOT / "deploy" / "k8s" / "crowd-job.yaml").read_text()) if d]
+    (job,) = [d for d in docs if d["kind"] == "Job"]
+    (container,) = job["spec"]["template"]["spec"]["containers"]
+    return job, container
+
+
 def test_the_crowd_job_command_per_index_merges_into_the_same_result(tmp_path, crowd, single):
+    job, container = job_container()
     request = tmp_path / "crowd.json"
     request.write_text(json_format.MessageToJson(crowd))
     out = tmp_path / "out"
-    cmd = [sys.executable, "-m", "pfnn_locomotion", "crowd", "run", str(request), "--shards", "3"]
-    for index in range(3):
-        env = server_env({**ONE_THREAD, "JOB_COMPLETION_INDEX": str(index)})
-        subprocess.run([*cmd, "--out-dir", str(out)], env=env, cwd=str(ROOT), check=True, timeout=600)
+    mounts = {"/crowd/in/request.json": str(request), "/crowd/out": str(out)}  # the volumes, here
+    cmd = [sys.executable, "-m", "pfnn_locomotion", *(mounts.get(a, a) for a in container["args"])]
+    env_of_job = {e["name"]: e["value"] for e in container["env"] if e["name"] == "PFNN_THREADS"}
+    for index in range(job["spec"]["completions"]):  # as the Indexed Job's pods would, one after another
+        env = server_env({**env_of_job, "JOB_COMPLETION_INDEX": str(index)})
+        subprocess.run(cmd, env=env, cwd=str(ROOT), check=True, timeout=600)
     merged_json = tmp_path / "merged.json"
     subprocess.run(
         [sys.executable, "-m", "pfnn_locomotion", "crowd", "merge", str(request), str(out), "--shards", "3",
@@ -107,3 +120,17 @@ def test_the_crowd_job_command_per_index_merges_into_the_same_result(tmp_path, c
     assert characters_bytes(merged) == characters_bytes(single)
     assert len(list(tmp_path.glob("crowd*.bvh"))) == CHARACTERS
     assert os.path.getsize(out / "shard-0000.pb") > 0
+
+
+def test_the_crowd_job_manifest():
+    job, container = job_container()
+    spec = job["spec"]
+    args = container["args"]
+    assert spec["completionMode"] == "Indexed" and spec["completions"] == int(args[args.index("--shards") + 1])
+    assert spec["backoffLimitPerIndex"] >= 1 and spec["template"]["spec"]["restartPolicy"] == "Never"
+    assert {e["name"]: e["value"] for e in container["env"]}["PFNN_THREADS"] == "1"
+    assert container["securityContext"]["readOnlyRootFilesystem"] is True
+    from pfnn_locomotion.cli import build_parser
+
+    parsed = build_parser().parse_args(args)  # the container's args are the real CLI's
+    assert parsed.crowd_command == "run" and parsed.out_dir == "/crowd/out"

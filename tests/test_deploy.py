@@ -86,7 +86,8 @@ def flag_values(args: list[str]) -> dict[str, str | bool]:
 def test_kustomization_lists_every_manifest():
     kust = yaml.safe_load((K8S / "kustomization.yaml").read_text())
     listed = set(kust["resources"])
-    on_disk = {p.name for p in K8S.glob("*.yaml")} - {"kustomization.yaml", "secrets.example.yaml"}
+    # the crowd Job is applied on its own, per crowd (deploy/README.md "Offline crowd jobs")
+    on_disk = {p.name for p in K8S.glob("*.yaml")} - {"kustomization.yaml", "secrets.example.yaml", "crowd-job.yaml"}
     assert listed == on_disk
     assert kust["namespace"] == "pfnn"
 
