@@ -93,6 +93,9 @@ TARGETS = [
     ),
 ]
 
+from crowd_metrics import CROWD_TARGETS, crowd_fields  # noqa: E402  (issue 18: crowd rows, avoidance)
+
+TARGETS += CROWD_TARGETS
 
 # ---- engine metrics
 
@@ -212,6 +215,7 @@ def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse
     parents = sk_mod.default_skeleton().parents
     per = [character_metrics(s, r, terrain, parents) for s, r in zip(specs, response.characters)]
     row = {"name": name, "source": "engine", "ik": ik, "characters": len(per), **aggregate(per)}
+    row.update(crowd_fields(request, response))
     row["checks"] = {key: check(row) for key, _, check in TARGETS}
     return row
 

@@ -77,21 +77,29 @@ CROWD_SCENES = {f.__name__: f for f in (crossing_8, plaza_64, corridor_2)}
 
 
 def crowd_groups(characters: int, path_cm: float, group: int = 5, seed: int = 18, settle_seconds: float = 0.2):
-    """A large crowd for sharding (tests, `bench_crowd.py`): groups of `group` characters crossing a circle of
-    diameter `path_cm` (starts evenly round it, each going to about the opposite side, so a group meets in
-    the middle), the groups on a grid far enough apart that no two groups can ever meet. Walk, constant
-    mode; the phase modes alternate per group so both batching paths are exercised."""
+    """A large crowd for sharding (tests, `bench_crowd.py`): groups of `group` characters on chords of a
+    circle (starts evenly round it, each going about 135 degrees on, so every path crosses several others
+    inside the circle; a chord is about `path_cm` long), the groups on a grid far enough apart that no two
+    groups can ever meet. Walk at 0.8-1.2 x its natural speed; the phase mode alternates per group so every
+    batching path is exercised."""
     rng = np.random.default_rng(seed)
-    r = path_cm / 2
-    pitch = path_cm + 400.0  # between group centres: more than the sum of radii, the margin and the pads
+    r = path_cm / (2 * np.sin(3 * np.pi / 8))  # a chord over 135 degrees of a circle of radius r
+    pitch = 2 * r + 400.0  # between group centres: more than the sum of radii, the margin and the pads
     cols = int(np.ceil(np.sqrt(characters / group)))
     chars = []
     for i in range(characters):
         g, k = divmod(i, group)
         centre = np.array([pitch * (g % cols), pitch * (g // cols)])
-        a = 2 * np.pi * k / group + rng.uniform(-0.2, 0.2)
-        b = a + np.pi + rng.uniform(-0.5, 0.5)
+        a = 2 * np.pi * k / group + rng.uniform(-0.1, 0.1)
+        b = a + 0.75 * np.pi + rng.uniform(-0.1, 0.1)  # ends stay apart: nobody stands in another
         start, end = centre + r * np.array([np.sin(a), np.cos(a)]), centre + r * np.array([np.sin(b), np.cos(b)])
         mode = ("constant", "linear", "cubic")[g % 3]
-        chars.append(_walk([start, end], id=f"g{g:03d}c{k}", mode=mode, settle_seconds=settle_seconds))
+        path = np.round([start, end], 1)
+        length = float(np.linalg.norm(path[1] - path[0]))
+        speed = float(rng.uniform(0.8, 1.2))  # speeds differ, so the crossings do not stay in step
+        chars.append(
+            character(
+                path, [("walk", 0.0, length, speed)], id=f"g{g:03d}c{k}", mode=mode, settle_seconds=settle_seconds
+            )
+        )
     return pb.AnimateRequest(characters=chars)

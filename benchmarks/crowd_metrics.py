@@ -1,0 +1,118 @@
+"""Crowd rows of the quality table (issue 18): how close characters get, and what giving way cost.
+
+    python benchmarks/crowd_metrics.py [--json FILE] [--scenes crossing_8,plaza_64,corridor_2]
+
+`crowd_fields(request, response)` adds to a scene row: `min_separation_cm` (the closest two roots ever get,
+over the scene; a character that has finished stands at its end), `collisions` (pairs of characters whose
+roots come closer than the sum of their body radii, on any frame), `collision_frames` (pair-frames), and
+`yield_delay_s_max` (the most any character arrives later than its plan without avoidance, seconds: the
+network's own lag of a frame or two included), `avoid_warnings` (what avoidance could not do, said in the
+characters' warnings). `main` runs the crowd scenes with avoidance on and off (IK on): with it off the
+scenes must collide (they test something), with it on not.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent / "service"))
+
+from pfnn_locomotion.codec.request import decode_avoidance, validate_request  # noqa: E402
+from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
+from pfnn_locomotion.engine.prepare import prepare_character  # noqa: E402
+from pfnn_locomotion.engine.specs import Limits  # noqa: E402
+from pfnn_locomotion.proto import locomotion_pb2 as pb  # noqa: E402
+
+ARRIVED_CM = 3.0  # a character has arrived within this of its path's final progress (the engine's test)
+CROWD_SCENES = ("crossing_8", "plaza_64", "corridor_2")
+
+# (column, what it asks, check): appended to quality_metrics.TARGETS; None where a row has no crowd fields.
+CROWD_TARGETS = [
+    (
+        "collide",
+        "no two roots closer than their radii with avoidance on",
+        lambda r: None if r.get("collisions") is None or not r.get("avoidance", True) else r["collisions"] == 0,
+    ),
+]
+
+
+def _roots(response: pb.AnimateResponse, frames: int) -> np.ndarray:
+    """Ground-plane roots `[C, frames, 2]` (world cm), each padded with its last frame."""
+    out = []
+    for r in response.characters:
+        xz = np.asarray(r.root_position_cm, np.float64).reshape(-1, 3)[:, [0, 2]]
+        out.append(np.vstack([xz, np.repeat(xz[-1:], frames - len(xz), 0)]))
+    return np.stack(out)
+
+
+def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> dict:
+    """The crowd fields of a row (all None for a single character)."""
+    none = dict.fromkeys(("min_separation_cm", "collisions", "collision_frames", "yield_delay_s_max"))
+    if len(request.characters) < 2:
+        return {**none, "avoid_warnings": 0}
+    specs = validate_request(request, Limits(max_characters=len(request.characters)))
+    avoid = decode_avoidance(request)
+    radius = np.array([s.avoid_radius_cm or avoid.radius_cm * s.scale for s in specs])
+    fps = {r.fps for r in response.characters}
+    frames = max(r.frame_count for r in response.characters)
+    xz = _roots(response, frames)
+    best, pairs, pair_frames = np.inf, 0, 0
+    for i in range(len(xz) - 1):
+        d = np.linalg.norm(xz[i + 1 :] - xz[i][None], axis=-1)  # [C-i-1, F]
+        best = min(best, float(d.min()))
+        close = d < (radius[i] + radius[i + 1 :])[:, None]
+        pairs += int(close.any(1).sum())
+        pair_frames += int(close.sum())
+    delays = []
+    for s, r in zip(specs, response.characters):
+        plan = prepare_character(s, FlatTerrain(0.0), Limits(), np.zeros((31, 3))).plan
+        planned = float(np.searchsorted(plan.distance_cm, plan.distance_cm[-1] - 1e-6)) / 60.0  # plan reaches its end
+        progress = np.asarray(r.path_distance_cm)
+        arrived = int(np.searchsorted(progress, progress[-1] - ARRIVED_CM)) / r.fps
+        delays.append(arrived - planned)
+    return {
+        "avoidance": avoid.enabled,
+        "min_separation_cm": round(best, 1),
+        "collisions": pairs,
+        "collision_frames": pair_frames if len(fps) == 1 else None,
+        "yield_delay_s_max": round(max(0.0, max(delays)), 2),
+        "avoid_warnings": sum(1 for r in response.characters for w in r.warnings if w.startswith("avoidance")),
+    }
+
+
+def main(argv=None) -> int:
+    from google.protobuf import json_format
+
+    from pfnn_locomotion.codec import Locomotion
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--json")
+    ap.add_argument("--scenes", default=",".join(CROWD_SCENES))
+    args = ap.parse_args(argv)
+    engine = Locomotion()
+    rows = []
+    for name in args.scenes.split(","):
+        request = json_format.Parse((HERE / "scenes" / f"{name}.json").read_text(), pb.AnimateRequest())
+        for on in (True, False):
+            req = pb.AnimateRequest()
+            req.CopyFrom(request)
+            req.avoidance.enabled = on
+            response = engine.animate(req)
+            row = {"name": name, **crowd_fields(req, response), "seconds": round(response.stats.seconds, 1)}
+            row["avoid_seconds"] = round(engine.engine.last_avoidance.seconds, 3)
+            row["checks"] = {key: check(row) for key, _, check in CROWD_TARGETS}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+    if args.json:
+        Path(args.json).write_text(json.dumps(rows, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
