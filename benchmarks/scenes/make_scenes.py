@@ -237,6 +237,10 @@ SCENES = {
 SCENES["straight_walk_scale_0.5"] = lambda: straight_walk_scale(0.5)
 SCENES["straight_walk_scale_2"] = lambda: straight_walk_scale(2.0)
 
+from crowd_scenes import CROWD_SCENES  # noqa: E402  (issue 18: crossing_8, plaza_64, corridor_2)
+
+SCENES.update(CROWD_SCENES)
+
 # Rough terrain: a region of the release's heightmap (x, z ranges in its centred frame, cm), an S-curve across it.
 ROUGH: dict[str, Any] = {
     "heightmap": "heightmaps/hmap_001_smooth.txt",

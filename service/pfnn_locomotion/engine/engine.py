@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from . import gaits, layout, loop
+from . import avoid, gaits, layout, loop
 from . import skeleton as sk_mod
 from .errors import RequestError, check_cancel
 from .finish import finish_all
@@ -41,6 +41,7 @@ class Engine:
             layout.N_JOINTS, 3
         )  # the mean pose, root-local, as the first frame's input
         self.last_timing: dict[str, float] = {}
+        self.last_avoidance = avoid.Report()  # what avoidance did in the last prepare()
 
     @property
     def weights_sha256(self) -> str:
@@ -62,6 +63,7 @@ class Engine:
         """Every character's eased path, start state and plan, and the frame loop's terrain sampler."""
         loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check_cancel(cancel))
         prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
+        prepared, self.last_avoidance = avoid.apply(prepared, spec.avoidance)
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
             raise RequestError(
@@ -107,7 +109,8 @@ class Engine:
             done.raws[a:b] = [{} for _ in raws]
             block = finish_all(self.skeleton, prepared[a:b], raws, spec.terrain, done.timed_out[a:b])
             del raws
-            for character, motion in zip(spec.characters[a:b], block):
+            for character, motion, p in zip(spec.characters[a:b], block, prepared[a:b]):
+                motion.warnings.extend(p.warnings)  # avoidance's, before the report copies them
                 motion.quality = quality_report(character, motion, spec.terrain)
             motions += block
         return motions
