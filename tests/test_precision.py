@@ -62,6 +62,21 @@ def test_rows_do_not_depend_on_the_rest_of_the_batch(weights_dir, inputs, precis
         np.testing.assert_array_equal(together, alone)
 
 
+@pytest.mark.parametrize("precision", onnx_export.PRECISIONS)
+def test_a_rows_bits_never_depend_on_which_rows_share_its_batch(weights_dir, inputs, precision):
+    """What sharding a crowd and continuous batching rely on (one onnxruntime thread, as the crowd Job and
+    `bench_crowd` run): 64 rows over spread phases, evaluated together, in uneven slices and alone, agree to
+    the bit in every mode (no path is chosen by the batch's size or spread)."""
+    x, phase = inputs
+    net = network.Network(weights_dir, precision=precision, threads=1)
+    for mode in network.MODES:
+        together = net.evaluate(x, phase, mode)
+        sliced = np.concatenate([net.evaluate(x[a:b], phase[a:b], mode) for a, b in ((0, 5), (5, 21), (21, 64))])
+        alone = np.concatenate([net.evaluate(x[r : r + 1], phase[r : r + 1], mode) for r in range(0, 64, 9)])
+        np.testing.assert_array_equal(together, sliced, err_msg=mode)
+        np.testing.assert_array_equal(together[::9], alone, err_msg=mode)
+
+
 @pytest.mark.parametrize("precision", REDUCED)
 def test_animation_against_float32(weights_dir, precision):
     from pfnn_locomotion.codec import Locomotion

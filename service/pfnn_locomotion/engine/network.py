@@ -22,20 +22,11 @@ from . import weights as weights_mod
 MODES = ("constant", "linear", "cubic")
 TWO_PI = 2.0 * np.pi
 DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/engine.md "Reduced precision")
-# When a constant / linear batch of B rows spread over G distinct bins (pairs) runs the wide float32 cubic
-# model once instead of G per-bin calls: when G * call + B * row > WIDE_US + B * WIDE_ROW_US (microseconds).
-# Measured with 1 thread, B 4-64, G 2-8 (onnxruntime 1.32, a machine shared with other work): float32 per-bin
-# call ~110 + 12 per row (linear pairs ~250 + 15), int8 ~60 + 22 (linear ~170 + 22); the wide model ~460 + 44
-# per row (break-even G ~6.5 at B 8, ~23 at B 64 for float32 constant mode).
-PER_BIN_US = {("fp32", "constant"): (110.0, 12.0), ("fp32", "linear"): (250.0, 15.0),
-              ("int8", "constant"): (60.0, 22.0), ("int8", "linear"): (170.0, 22.0)}  # fmt: skip
-WIDE_US, WIDE_ROW_US = 460.0, 44.0
-# int8's wide product is slower than float32's once the batch is compute-bound (cubic, 1 thread: batch 1
-# 266 against 557 us, batch 64 58 against 46 us per row): from this many rows the int8 precision runs the
-# float32 cubic model (cubic mode, and the wide path of constant and linear mode).
-INT8_WIDE_MAX_ROWS = 16
-# Spline coefficients of each bin's phase 2 pi i / 50 (the bins are the spline sampled there).
-BIN_COEFFICIENTS = weights_mod.catmull_rom_coefficients(TWO_PI * np.arange(weights_mod.N_BINS) / weights_mod.N_BINS)
+# A character's numbers never depend on which other rows share its batch (a request run alone, sharded across
+# servers, or stepping beside other requests): the model a row runs is chosen by its mode and the precision
+# alone, never by the batch's size or spread. Measured, and given up for it: running spread constant/linear
+# batches through the wide cubic product (about 2x faster at batch 64, but its bits differ from the per-bin
+# models'), and float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -117,8 +108,7 @@ class Network:
         """Load the weights (`weights_mod.resolve_weights_dir` order), export the ONNX models on first use
         (`progress(done, total, name)` reports it) and open a session per model of each of `modes`;
         `threads` intra-op threads per session (default `threads.default_threads()`, never spinning);
-        `precision` one of `onnx_export.PRECISIONS` (default `default_precision()`). Constant and linear
-        mode also load the cubic model (the wide path for batches of many bins)."""
+        `precision` one of `onnx_export.PRECISIONS` (default `default_precision()`)."""
         import onnxruntime as ort
 
         self.weights = weights_mod.load(weights)
@@ -127,7 +117,7 @@ class Network:
             raise ValueError(f"mode: unknown {unknown[0]!r}; use one of {MODES}")
         self.precision = onnx_export.check_precision(precision or default_precision())
         self.threads = max(1, int(threads or threads_mod.default_threads()))
-        loaded = tuple(dict.fromkeys([*modes, "cubic"]))
+        loaded = tuple(modes)
         # each model read once and checked against the sha256 recorded at export, then loaded from those bytes
         models = onnx_export.verified_models(self.weights, loaded, progress, self.precision)
         self.model_dir = onnx_export.onnx_cache_dir(self.weights)
@@ -137,9 +127,6 @@ class Network:
             return ort.InferenceSession(data, so, providers=["CPUExecutionProvider"])
 
         self.sessions: dict[str, list] = {mode: [session(d) for d in models[mode]] for mode in loaded}
-        self.wide = self.sessions["cubic"][0]  # float32 cubic: the wide path of big batches
-        if self.precision != "fp32":
-            self.wide = session(onnx_export.verified_models(self.weights, ("cubic",), progress)["cubic"][0])
         self.modes = tuple(modes)
         self._local = threading.local()
 
@@ -182,12 +169,8 @@ class Network:
     def evaluate(self, x: np.ndarray, phase_rad: np.ndarray, mode: str = "constant") -> np.ndarray:
         """`x[B,342]` float, `phase_rad[B]` (radians) -> `y[B,311]` float32.
 
-        Constant and linear mode run one model per distinct bin (pair) of the batch, or, when the batch
-        holds so many distinct ones that it is cheaper (`PER_BIN_US`), the cubic model once with each row's
-        bin (mix of bins) as spline coefficients: the bins are the spline sampled at `2 pi i / 50`, equal within
-        the control points' reconstruction error (weights 3e-6), so results differ from the per-bin ones in
-        the last float32 bits only. At int8 precision, batches of `INT8_WIDE_MAX_ROWS` rows or more that take the
-        wide path (and cubic mode) run the float32 cubic model."""
+        Constant and linear mode run one model per distinct bin (pair) of the batch, cubic mode the one cubic
+        model, all at the network's precision: a row's result does not depend on the rest of the batch."""
         if mode not in self.modes:
             raise ValueError(f"mode: {mode!r} not loaded; loaded modes are {sorted(self.modes)}")
         x = np.ascontiguousarray(x, np.float32)
@@ -199,7 +182,7 @@ class Network:
             return self._evaluate_one(x, float(phase_rad[0]), mode)
         if mode == "cubic":
             coef = weights_mod.catmull_rom_coefficients(phase_rad).astype(np.float32)
-            return self._run(sessions[0] if len(x) < INT8_WIDE_MAX_ROWS else self.wide, {"x": x, "coef": coef})
+            return self._run(sessions[0], {"x": x, "coef": coef})
         if mode == "constant":
             groups = phase_bin(phase_rad, weights_mod.N_BINS)
             mix = None
@@ -209,10 +192,6 @@ class Network:
         order = np.argsort(groups, kind="stable")
         sorted_groups = groups[order]
         starts = np.flatnonzero(np.r_[True, sorted_groups[1:] != sorted_groups[:-1]])
-        call, row = PER_BIN_US[self.precision, mode]
-        if len(starts) * call + len(x) * row > WIDE_US + len(x) * WIDE_ROW_US:
-            wide = self.sessions["cubic"][0] if len(x) < INT8_WIDE_MAX_ROWS else self.wide
-            return self._run(wide, {"x": x, "coef": wide_coefficients(groups, mix)})
         y = np.empty((len(x), layout.Y_DIM), np.float32)
         ends = np.r_[starts[1:], len(order)]
         for s, e in zip(starts, ends):
@@ -234,16 +213,6 @@ class Network:
         m = s - math.floor(s)
         mix = np.array([[1.0 - m, m]], np.float32)
         return self._run(self.sessions[mode][int(math.floor(s)) % len(onnx_export.LINEAR_BINS)], {"x": x, "mix2": mix})
-
-
-def wide_coefficients(groups: np.ndarray, mix: np.ndarray | None) -> np.ndarray:
-    """Spline coefficients `[B,4]` float32 of constant-mode bins (`mix` None, `groups` = bin per row) or of
-    linear mode's mix `[B,2]` between the bins of pair `groups` (the mix of the two bins' coefficients)."""
-    if mix is None:
-        return BIN_COEFFICIENTS[groups].astype(np.float32)
-    bins = np.asarray(onnx_export.LINEAR_BINS)
-    a, c = bins[groups], bins[(groups + 1) % len(bins)]
-    return (mix[:, :1] * BIN_COEFFICIENTS[a] + mix[:, 1:] * BIN_COEFFICIENTS[c]).astype(np.float32)
 
 
 _SHARED: dict[tuple, Network] = {}
