@@ -71,10 +71,10 @@ def test_the_network_runs_the_genuine_model_over_a_tampered_cache(cache, pfnn_we
 
     x = np.random.default_rng(0).normal(size=(3, 342)).astype(np.float32) * 0.1
     phase = np.array([0.3, 2.0, 5.0])
-    reference = Network(weights_dir, modes=CUBIC, threads=1).evaluate(x, phase, "cubic")
+    reference = Network(weights_dir, modes=CUBIC, threads=1, precision="fp32").evaluate(x, phase, "cubic")
     model = cache / "cubic.onnx"
     data = bytearray(model.read_bytes())
     data[-5] ^= 0x01
     model.write_bytes(bytes(data))
-    again = Network(weights_dir, modes=CUBIC, threads=1).evaluate(x, phase, "cubic")
+    again = Network(weights_dir, modes=CUBIC, threads=1, precision="fp32").evaluate(x, phase, "cubic")
     assert np.array_equal(again, reference)
