@@ -73,7 +73,7 @@ case "${1:-}" in
   demo)
     setup
     "$VENV/bin/pfnn-locomotion" demo --out "${2:-demo_out}"
-    echo "open demo_out/demo.gif (moving preview), demo.png, demo.glb (any glTF viewer), demo.usda, demo.bvh, demo.json"
+    echo "open ${2:-demo_out}/demo.gif (moving preview), demo.png, demo.glb (any glTF viewer), demo.usda, demo.bvh, demo.json"
     ;;
   lint)
     tools_ready
