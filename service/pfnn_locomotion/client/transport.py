@@ -41,16 +41,23 @@ def target_host(target: str) -> str:
     return t.rpartition(":")[0] if ":" in t else t
 
 
-def is_loopback(target: str) -> bool:
-    """True when `target` names this machine (a loopback address, "localhost", a unix socket). Other names
-    are not resolved: a name's address is not the caller's to vouch for."""
-    host = target_host(target).lower().rstrip(".")
-    if host == "" or host in LOOPBACK_NAMES:
+def is_loopback_host(host: str) -> bool:
+    """True when `host` (an address or name, IPv6 with or without brackets) is this machine's loopback.
+    Names are not resolved: a name's address is not the caller's to vouch for. The server's bind checks
+    use it too."""
+    host = host.strip("[]").lower().rstrip(".")
+    if host in LOOPBACK_NAMES:
         return True
     try:
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+def is_loopback(target: str) -> bool:
+    """True when the gRPC `target` names this machine (a loopback address or name, a unix socket)."""
+    host = target_host(target)
+    return host == "" or is_loopback_host(host)
 
 
 def check_token_transport(target: str, token: str | None, tls, allow_insecure_token: bool = False) -> None:

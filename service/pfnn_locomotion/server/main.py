@@ -14,7 +14,6 @@ before buffering it. Responses may be up to `--max-message-mb`.
 from __future__ import annotations
 
 import argparse
-import ipaddress
 import os
 import signal
 import sys
@@ -28,6 +27,7 @@ import grpc
 from grpc_health.v1 import health, health_pb2, health_pb2_grpc
 from grpc_reflection.v1alpha import reflection
 
+from ..client.transport import is_loopback_host
 from ..engine.specs import Limits
 from ..proto import locomotion_pb2_grpc as pb_grpc
 from .auth import TokenInterceptor, load_token
@@ -139,15 +139,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
-def is_loopback(host: str) -> bool:
-    if host == "localhost":
-        return True
-    try:
-        return ipaddress.ip_address(host.strip("[]")).is_loopback
-    except ValueError:
-        return False
-
-
 def limits_from_args(args) -> Limits:
     return Limits(
         max_characters=args.max_characters,
@@ -178,13 +169,13 @@ def run(args) -> int:
     except (OSError, ValueError) as exc:
         return _fail(f"--token-file: {exc}")
     tls = bool(args.tls_cert)
-    if not is_loopback(args.host) and not (tls and token) and not args.insecure:
+    if not is_loopback_host(args.host) and not (tls and token) and not args.insecure:
         return _fail(
             f"--host {args.host}: refusing to listen beyond loopback without TLS (--tls-cert/--tls-key) "
             f"and a bearer token (--token-file or PFNN_TOKEN); add both, or --insecure on a trusted "
             f"network"
         )
-    if args.metrics_port is not None and not is_loopback(args.metrics_host) and not args.insecure:
+    if args.metrics_port is not None and not is_loopback_host(args.metrics_host) and not args.insecure:
         return _fail(
             f"--metrics-host {args.metrics_host}: the metrics endpoint is plain HTTP without a token; "
             f"refusing to serve it beyond loopback without --insecure"
