@@ -1,8 +1,17 @@
 """The behaviour-freeze scenes of the one-boundary redesign (issue 12): the demo and five benchmark-like
 scenes covering all three phase modes, a mesh terrain, several characters and scale != 1.
 
-`python tests/golden/make_golden.py` rewrites `hashes.json`: only after a change that is meant to alter
-results, with the reason in its commit. `tests/test_golden.py` checks the hashes."""
+Two records, checked by `tests/test_golden.py`:
+- `hashes.json`: the sha256 of the serialized results per platform (`platform()`: the CPU's vector ISA,
+  onnxruntime's version and the precision). onnxruntime picks its kernels by CPU, so the bytes are exact
+  only on one platform; where none is recorded the hash test is skipped.
+- `reference.npz`: the motion itself, compact (frame counts, roots every frame, joints every 15th frame, in
+  whole millimetres), checked on every platform within tolerances wider than the int8-vs-fp32 difference.
+
+`python tests/golden/make_golden.py` re-records both after a change that is meant to alter results (with the
+reason in its commit): the other platforms' hashes are dropped, as they can only be recorded on such a
+machine. `--add-platform` records this platform's hashes beside the others (and the reference only if there is
+none): for a new machine whose results pass the reference check."""
 
 from __future__ import annotations
 
@@ -98,15 +107,65 @@ def digest(response: pb.AnimateResponse) -> str:
     return h.hexdigest()
 
 
-def main() -> int:
+JOINT_STRIDE = 15  # reference.npz keeps every 15th frame's joints (the roots every frame)
+
+
+def platform() -> str:
+    """What the exact bytes depend on: the CPU's widest vector ISA (onnxruntime's MLAS picks kernels by it),
+    onnxruntime's major.minor and the network precision."""
+    import onnxruntime
+
+    from pfnn_locomotion.engine import network
+
+    flags: set[str] = set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                break
+    except OSError:
+        pass
+    isa = "avx512" if "avx512f" in flags else "avx2" if "avx2" in flags else "other"
+    ort = ".".join(onnxruntime.__version__.split(".")[:2])
+    return f"{isa}-ort{ort}-{network.default_precision()}"
+
+
+def load_hashes() -> dict[str, dict[str, str]]:
+    """Platform -> scene -> sha256."""
+    return json.loads((HERE / "hashes.json").read_text())["platforms"]
+
+
+def reference_arrays(results: dict[str, pb.AnimateResponse]) -> dict[str, np.ndarray]:
+    """The motion in whole millimetres (int32): `<scene>/<i>/root` [F,3], `<scene>/<i>/joints` [F/15,31,3]."""
+    out: dict[str, np.ndarray] = {}
+    for name, response in results.items():
+        for i, res in enumerate(response.characters):
+            root = np.asarray(res.root_position_cm, np.float64).reshape(res.frame_count, 3)
+            joints = np.asarray(res.joint_positions_cm, np.float64).reshape(res.frame_count, -1, 3)
+            out[f"{name}/{i}/root"] = np.rint(root * 10).astype(np.int32)
+            out[f"{name}/{i}/joints"] = np.rint(joints[::JOINT_STRIDE] * 10).astype(np.int32)
+    return out
+
+
+def main(argv: list[str]) -> int:
     from pfnn_locomotion.codec import Locomotion
 
     engine = Locomotion()
-    hashes = {name: digest(engine.animate(req)) for name, req in requests().items()}
-    (HERE / "hashes.json").write_text(json.dumps(hashes, indent=1) + "\n")
-    print(json.dumps(hashes, indent=1))
+    results = {name: engine.animate(req) for name, req in requests().items()}
+    hashes = {name: digest(res) for name, res in results.items()}
+    here = platform()
+    if "--add-platform" in argv:
+        platforms = load_hashes()
+        platforms[here] = hashes
+        if not (HERE / "reference.npz").exists():
+            np.savez_compressed(HERE / "reference.npz", **reference_arrays(results))
+    else:
+        platforms = {here: hashes}
+        np.savez_compressed(HERE / "reference.npz", **reference_arrays(results))
+    (HERE / "hashes.json").write_text(json.dumps({"platforms": platforms}, indent=1) + "\n")
+    print(f"{here}: " + json.dumps(hashes, indent=1))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(main(sys.argv[1:]))
