@@ -24,6 +24,8 @@ ADDON_FILES = (
     "__init__.py",
     "_deps.py",
     "character.py",
+    "crowd.py",
+    "crowd_ui.py",
     "demo_mesh.py",
     "key_plan.py",
     "keys.py",

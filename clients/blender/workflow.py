@@ -42,11 +42,14 @@ class Prepared:
     segments: list = dataclasses.field(default_factory=list)  # (panel row, gait, start cm, end cm) as sent
 
 
-def prepare_request(context, info=None) -> Prepared:
+def prepare_request(context, info=None, arm=None, source=None) -> Prepared:
     """Read the scene into a request; `info`: the server's ServerInfo when known (its output frame rates),
-    else the contract's. Raises SceneError / MapError (ValueErrors) with the fix in the message."""
+    else the contract's. Raises SceneError / MapError (ValueErrors) with the fix in the message.
+    `arm`, `source`: another character and where its path, gait segments and end facing are (a crowd's
+    per-character settings, `crowd`); default the panel's armature and settings."""
     s = context.scene.pfnn
-    arm = s.armature
+    src = s if source is None else source
+    arm = s.armature if arm is None else arm
     if arm is None:
         raise scene_read.SceneError("pick the character armature in the PFNN panel (or 'Create PFNN Character')")
     sk = SkeletonDef.bundled()
@@ -54,7 +57,7 @@ def prepare_request(context, info=None) -> Prepared:
     rig_name = f"the armature '{arm.name}'"
     rest = scene_read.rig_rest(arm)
     joint_map, preset = retarget.choose_map(
-        names, rest.names, s.rig_preset.lower(), scene_read.stored_joint_map(arm), rig_name
+        names, rest.names, (s.rig_preset if src is s else "AUTO").lower(), scene_read.stored_joint_map(arm), rig_name
     )
     rig = retarget.Retarget(sk, rest, joint_map, rig_name)
     if s.use_current_pose and any(joint_map.get(n) != n for n in names):
@@ -63,14 +66,14 @@ def prepare_request(context, info=None) -> Prepared:
             f"{preset} joint map: untick it (the character starts at the path start)"
         )
     depsgraph = context.evaluated_depsgraph_get()
-    path = scene_read.path_xz_cm(s.path, depsgraph)
+    path = scene_read.path_xz_cm(src.path, depsgraph)
     terrain = None
     if s.terrain is not None:
         terrain = request_build.mesh_terrain(pb2, *scene_read.terrain_triangles_cm(s.terrain, depsgraph))
     pose = scene_read.pose_joint_positions_cm(arm, names, depsgraph) if s.use_current_pose else None
     fps = scene_read.output_fps(context.scene)
     first = context.scene.frame_current
-    marks = scene_read.gait_marks(s, first)
+    marks = scene_read.gait_marks(src, first)
     length = request_build.polyline_length(path)
     segments = [(i, m.gait, a, b) for i, m, a, b in request_build.marked_segments(marks, length)]
     request = request_build.build_animate_request(
@@ -84,7 +87,7 @@ def prepare_request(context, info=None) -> Prepared:
         joint_positions_cm=pose,
         scale=rig.scale,
         allowed_fps=request_build.output_fps(info),
-        end_facing=scene_read.end_facing(s, path),
+        end_facing=scene_read.end_facing(src, path),
     )
     return Prepared(arm.name, first, request, terrain, rig, preset, segments)
 
