@@ -9,7 +9,7 @@ from maya import utils as maya_utils
 
 from pfnn_locomotion.client import contract
 
-from . import iterate, live, scene_read, workflow
+from . import crowd_ui, iterate, live, scene_read, workflow
 from .errors import UserError
 from .settings import END_FACINGS, RIG_PRESETS, Settings, listed_row, parse_row, set_rows_option, strip_summary
 
@@ -373,6 +373,7 @@ def show(settings: Settings | None = None) -> str:
     )
     cmds.button(label="Retime from bookmarks", command=on_retime)
     cmds.button(label="Bake layers", command=on_bake)
+    crowd_ui.add_section()
     cmds.text(C["status"], label="", align="left")
     cmds.textScrollList(C["report"], numberOfRows=5, append=[])
     cmds.showWindow(WINDOW)
