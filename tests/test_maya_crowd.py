@@ -46,7 +46,7 @@ def make_crowd(server, prefixes=tuple(PATHS), priorities=None):
     """A skeleton per prefix, each with its curve and rows stored on its root; all roots selected."""
     settings = Settings(server=server.target, start_frame=10)
     roots = []
-    for k, prefix in enumerate(prefixes):
+    for prefix in prefixes:
         root = workflow.create_skeleton(settings, name_prefix=prefix)
         x, z = PATHS[prefix][0][0], PATHS[prefix][0][2]  # the character starts where it stands: at its curve's start
         cmds.setAttr(f"{root}.translate", x, cmds.getAttr(f"{root}.translate")[0][1], z)

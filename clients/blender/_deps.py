@@ -5,7 +5,16 @@ import importlib.util
 
 if importlib.util.find_spec(__package__ + ".pfnn_locomotion") is not None:  # the extension zip
     from .pfnn_locomotion import client as remote
-    from .pfnn_locomotion.client import axes, contract, crowd_report, errors, quality, request_build, retarget, rotations
+    from .pfnn_locomotion.client import (
+        axes,
+        contract,
+        crowd_report,
+        errors,
+        quality,
+        request_build,
+        retarget,
+        rotations,
+    )
     from .pfnn_locomotion.client.skeleton import SkeletonDef
     from .pfnn_locomotion.proto import locomotion_pb2 as pb2
 else:  # the source tree

@@ -14,8 +14,15 @@ from __future__ import annotations
 import dataclasses
 
 import bpy
-from bpy.props import BoolProperty, CollectionProperty, EnumProperty, FloatProperty, IntProperty, PointerProperty
-from bpy.props import StringProperty
+from bpy.props import (
+    BoolProperty,
+    CollectionProperty,
+    EnumProperty,
+    FloatProperty,
+    IntProperty,
+    PointerProperty,
+    StringProperty,
+)
 
 from . import character, key_plan, keys, scene_read, session, workflow
 from ._deps import crowd_report, pb2, retarget
@@ -84,8 +91,10 @@ def unregister():
 
 def is_pfnn_character(context, obj) -> bool:
     """A PFNN character: an armature made by the add-on, one with a joint map stored, or the panel's."""
-    return obj is not None and obj.type == "ARMATURE" and (
-        character.ARMATURE_TAG in obj or retarget.MAP_PROPERTY in obj or obj == context.scene.pfnn.armature
+    return (
+        obj is not None
+        and obj.type == "ARMATURE"
+        and (character.ARMATURE_TAG in obj or retarget.MAP_PROPERTY in obj or obj == context.scene.pfnn.armature)
     )
 
 

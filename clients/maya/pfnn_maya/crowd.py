@@ -90,11 +90,11 @@ def store_character(settings: Settings, priority: int = 0, radius_cm: float = 0.
 
 def is_character_root(settings: Settings, node: str) -> bool:
     """A PFNN character root: one with crowd settings or a stored joint map, or the window's."""
-    return bool(node) and (
-        cmds.attributeQuery(PATH_ATTR, node=node, exists=True)
-        or cmds.attributeQuery(MAYA_MAP_ATTRIBUTE, node=node, exists=True)
-        or node.split("|")[-1] == settings.character_root.split("|")[-1]
-    )
+    if not node:
+        return False
+    if node.split("|")[-1] == settings.character_root.split("|")[-1]:
+        return True
+    return any(bool(cmds.attributeQuery(a, node=node, exists=True)) for a in (PATH_ATTR, MAYA_MAP_ATTRIBUTE))
 
 
 def crowd_roots(settings: Settings) -> list:
@@ -231,7 +231,5 @@ def _apply(prepared, request, response, plan, progress) -> CrowdOutcome:
         ) from None
     keys.set_playback_to_cover(min(d[2] for d in done), max(d[3] for d in done))
     report = crowd_report.avoidance_report(request, response, plan)
-    per_char = {
-        p.root: quality.report_lines(r.quality if r.HasField("quality") else None) for p, r, _ in work
-    }
+    per_char = {p.root: quality.report_lines(r.quality if r.HasField("quality") else None) for p, r, _ in work}
     return CrowdOutcome(done, report, crowd_report.report_lines(report), per_char)

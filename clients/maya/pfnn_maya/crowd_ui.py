@@ -19,7 +19,7 @@ C = {
 
 
 def _ui():
-    from . import ui  # noqa: PLC0415 -- the window module imports this one
+    from . import ui
 
     return ui
 

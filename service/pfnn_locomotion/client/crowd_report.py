@@ -136,7 +136,9 @@ def avoidance_report(request, response, plan=None) -> AvoidanceReport:
         notes = [w for w in r.warnings if w.startswith(AVOID_PREFIX)]
         verdict = r.quality.verdict if r.HasField("quality") else ""
         chars.append(
-            CharacterAvoidance(r.id, delay, delay > 0 or bool(notes), closest[k][1], closest[k][0], hits[k], notes, verdict)
+            CharacterAvoidance(
+                r.id, delay, delay > 0 or bool(notes), closest[k][1], closest[k][0], hits[k], notes, verdict
+            )
         )
     report = AvoidanceReport(enabled, chars, best, best_pair, collisions)
     report.verdict = _verdict(report)
