@@ -104,19 +104,27 @@ def avoidance_report(request, response, plan=None) -> AvoidanceReport:
     frames = max((len(r) for r in roots), default=0)
     for r in roots:  # a finished character stands where it ended
         r.extend([r[-1]] * (frames - len(r)) if r else [])
+    xs = [[p[0] for p in r] for r in roots]
+    zs = [[p[1] for p in r] for r in roots]
+    boxes = [(min(x), max(x), min(z), max(z)) if x else (0.0, 0.0, 0.0, 0.0) for x, z in zip(xs, zs)]
     ids = [r.id for r in response.characters]
     closest = [(math.inf, "")] * n
     hits = [0] * n
     collisions = []
-    best, best_pair = math.inf, ("", "")
     for i in range(n):
         for j in range(i + 1, n):
             limit = _radius(request, i) + _radius(request, j)
-            d_min, close = math.inf, 0
-            for (ax, az), (bx, bz) in zip(roots[i], roots[j]):
-                d = math.hypot(ax - bx, az - bz)
-                d_min = min(d_min, d)
-                close += d < limit
+            a, b = boxes[i], boxes[j]
+            gap = math.hypot(max(0.0, a[0] - b[1], b[0] - a[1]), max(0.0, a[2] - b[3], b[2] - a[3]))
+            if gap >= limit and gap >= closest[i][0] and gap >= closest[j][0]:
+                continue  # never nearer than their tracks' boxes: neither a collision nor a new closest
+            d2_min, close, limit2 = math.inf, 0, limit * limit
+            for ax, az, bx, bz in zip(xs[i], zs[i], xs[j], zs[j]):
+                d2 = (ax - bx) * (ax - bx) + (az - bz) * (az - bz)
+                if d2 < d2_min:
+                    d2_min = d2
+                close += d2 < limit2
+            d_min = math.sqrt(d2_min)
             if close:
                 collisions.append((ids[i], ids[j], close))
                 hits[i] += 1
@@ -125,8 +133,9 @@ def avoidance_report(request, response, plan=None) -> AvoidanceReport:
                 closest[i] = (d_min, ids[j])
             if d_min < closest[j][0]:
                 closest[j] = (d_min, ids[i])
-            if d_min < best:
-                best, best_pair = d_min, (ids[i], ids[j])
+    k_best = min(range(n), key=lambda k: closest[k][0], default=-1)
+    best = closest[k_best][0] if n > 1 else math.inf
+    best_pair = tuple(sorted((ids[k_best], closest[k_best][1]), key=ids.index)) if n > 1 else ("", "")
     planned = {c.id: c for c in plan.characters} if plan is not None else {}
     chars = []
     for k, r in enumerate(response.characters):
