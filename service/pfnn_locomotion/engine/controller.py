@@ -143,6 +143,7 @@ class Controller:
         self.path_idx = np.zeros(B, np.int64)
         self.lag_sum = np.zeros(B)
         self.cross = np.zeros(B, complex)  # root minus its nearest path point
+        self.cross_sum = np.zeros(B, complex)  # strafing rows' integral of it, path frame (facing.cross_integral)
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
         self.hist_xz = np.repeat(self.root[:, None], HISTORY, 1)
@@ -274,7 +275,12 @@ class Controller:
         )
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
+        tangent0, speed0 = fut_dir[:, 0], (plan_d[:, 1] - plan_d[:, 0]) * 0.1
         fut_dir = self._facing_dirs(fut_dir, fut_xz)
+        if self.facing_flat is not None:  # strafing rows: a persistent offset is made up (facing.cross_lead)
+            fut_xz = (
+                fut_xz - facing_mod.cross_lead(self.cross_sum, self.cross, fut_dir[:, 0], tangent0, speed0)[:, None]
+            )
         traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
@@ -360,6 +366,8 @@ class Controller:
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
+        if self.facing_flat is not None:
+            self.cross_sum = facing_mod.cross_integral(self.cross_sum, self.cross, fut_dir[:, 0], tangent0, speed0)
         # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
         # stand after a walk, the plan braking in time but the network stopping late). Rows without stand
         # pauses have the path's last sample as their stop all along (the end clamp as before).

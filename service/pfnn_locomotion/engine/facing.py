@@ -29,6 +29,40 @@ TURN_FRAMES_PER_RAD = 60.0 / np.pi  # 90 frames for 180 deg, 45 for 45 deg
 TURN_SETTLE_FRAMES = 30
 
 
+# Strafing, the network's root trails the shown trajectory in its own facing direction (measured on `strafe`,
+# walk facing 90 deg off a straight path: 6 cm behind the path on average, path deviation mean 4.9 cm / max
+# 10.0 against 3 / 10): a steady offset the controller's proportional pull (CROSS_TRACK) leaves. Rows whose
+# shown facing is off the path integrate their offset from it in the path's frame (x along the tangent, so it
+# follows a curve), weighted by |sin| of that angle (0 facing along or against the path: those rows are
+# untouched), and the shown future positions aim that much further the other way.
+# The offset grows with the speed (a stand has none): the integral is taken, and shown, in proportion to
+# the planned speed up to CROSS_FULL_SPEED (cm/frame), so it fades as a character stops at an end.
+CROSS_INTEGRAL_GAIN = 0.05
+CROSS_INTEGRAL_CM = 15.0  # the integral's magnitude is clamped to this (network cm)
+CROSS_FULL_SPEED = 1.0
+CROSS_EXTRA_PULL = 1.0  # ...and the proportional pull of those rows is this much stronger (x |sin|)
+
+
+def cross_integral(
+    total: np.ndarray, cross: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray
+) -> np.ndarray:
+    """The strafe offset integral `[B]` (complex, network cm, in the path's frame: real along the tangent) after
+    a frame: `total` before, the root's offset from the path `cross` (world), the direction shown at the first
+    future sample `shown`, the path's `tangent` there (complex units) and the planned speed (cm/frame)."""
+    side = np.abs((shown * np.conj(tangent)).imag) * np.minimum(speed / CROSS_FULL_SPEED, 1.0)
+    total = total + CROSS_INTEGRAL_GAIN * side * (cross * np.conj(tangent))
+    n = np.abs(total)
+    return total * np.minimum(1.0, CROSS_INTEGRAL_CM / np.maximum(n, 1e-9))
+
+
+def cross_lead(total: np.ndarray, cross: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray):
+    """How much further `[B]` (complex, world) the future samples aim: the integral (`total`, path frame) at
+    the planned `speed`, plus the stronger pull on the root's offset `cross`, for rows shown a facing off the
+    path (`shown` vs `tangent`, the first future sample's)."""
+    side = np.abs((shown * np.conj(tangent)).imag)
+    return total * tangent * np.minimum(speed / CROSS_FULL_SPEED, 1.0) + CROSS_EXTRA_PULL * side * cross
+
+
 def yaw_dir(yaw: float) -> complex:
     """The unit facing of a yaw (rad about +Y, `atan2(dir.x, dir.z)`) as `x + i*z`."""
     return complex(np.sin(yaw), np.cos(yaw))

@@ -45,6 +45,7 @@ ROW_FIELDS = [
     "path_idx",
     "lag_sum",
     "cross",
+    "cross_sum",
     "gait_now",
     "hist_xz",
     "hist_dir",
