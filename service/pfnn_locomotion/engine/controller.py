@@ -286,12 +286,12 @@ class Controller:
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
         hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
-        if self.jump_rows.any():  # a jump's box across the path, under all three rows of samples
+        n = layout.N_SAMPLES
+        root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block (real terrain only)
+        if self.jump_rows.any():  # a jump's box across the path, under all three rows of samples (jump.py)
             along = np.concatenate([self.hist_d[:, past], self.progress[:, None], fut_d], 1)
             box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
             hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
-        n = layout.N_SAMPLES
-        root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec

@@ -3,9 +3,10 @@
 The network learned its jumps from obstacles in its terrain input: on flat ground the jump gait alone lifts
 the hips by about 1-4 cm, over a 40 cm box in the terrain the character clears it. So a GAIT_JUMP segment
 shows the network a box across the path at the segment's middle, `JUMP_HEIGHT_CM` high by default (the
-request's `jump_height_cm`): only in the heights of the network's input (and in the root height taken from
-them, which is what lifts the body as it would over a real box); never in the terrain that foot IK and the
-metrics use. Obstacles are intervals of distance along the eased path (network cm), so a sample's
+request's `jump_height_cm`): only in the heights of the network's input, relative to a root height that is
+the real terrain's (the ground under the feet is flat: a root height lifted by the box lifted planted feet too,
+which IK then pulled down, the sharpest accelerations of the take-off); never in the terrain that foot IK and
+the metrics use. Obstacles are intervals of distance along the eased path (network cm), so a sample's
 obstacle height is a look-up of its distance along the path.
 """
 
@@ -21,9 +22,12 @@ JUMP_HEIGHT_CM = 40.0
 # The obstacle's length along the path (network cm), and the ramp of each of its edges. Measured on a jog
 # with a 150 cm jump segment, 40 cm high (benchmarks/quality.py's jump_flat): a 60 cm box gives a hips rise
 # of about 20 cm and a clean take-off; much shorter boxes fall between the 10-frame samples (about 29 cm
-# apart at a jog) and the jump is smaller; a box as long as the segment is jumped onto and off.
+# apart at a jog) and the jump is smaller; a box as long as the segment is jumped onto and off. The ramps
+# ease the box into the samples as they reach it: 10 cm ramps (with the box in the root height) gave
+# transition ratios 1.10-1.73 over six jog jumps, 60 cm ramps (box not in the root height) 1.29-1.42, hips
+# rise 16-19 cm instead of 23-26, 37-41 airborne frames.
 JUMP_LENGTH_CM = 60.0
-JUMP_RAMP_CM = 10.0
+JUMP_RAMP_CM = 60.0
 
 
 @dataclasses.dataclass(frozen=True)
