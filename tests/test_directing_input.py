@@ -73,3 +73,28 @@ def test_bad_directing_input_over_grpc(running_server, request_msg, field):
         pb_grpc.LocomotionStub(channel).Animate(request_msg, timeout=30)
     assert err.value.code() == grpc.StatusCode.INVALID_ARGUMENT, err.value.details()
     assert err.value.details().startswith(field + ": "), err.value.details()
+
+
+# Jogging sideways: the network reaches about 85% of its forward speed there; the result says so.
+_JOG_STRAFE = {"gait": "jog", "facing": pb.FACING_FIXED, "facing_yaw_rad": 1.5708}
+_WARNS = ("GAIT_JOG with FACING_FIXED", "85%", "use GAIT_WALK for strafing")
+
+
+def _check_jog_warning(res: pb.CharacterResult) -> None:
+    for warnings in (res.warnings, res.quality.warnings):
+        hits = [w for w in warnings if w.startswith(f"{SEG}: ")]
+        assert len(hits) == 1 and all(s in hits[0] for s in _WARNS), list(warnings)
+
+
+def test_jog_strafe_warns_in_process(engine):
+    _check_jog_warning(engine.animate(_request(_JOG_STRAFE)).characters[0])
+    # A walk strafes well, and a jog facing along the path (a fixed yaw on it) is a plain jog: no warning.
+    for seg in ({**_JOG_STRAFE, "gait": "walk"}, {**_JOG_STRAFE, "facing_yaw_rad": 0.1}):
+        res = engine.animate(_request(seg)).characters[0]
+        assert not [w for w in res.warnings if "FACING" in w], list(res.warnings)
+
+
+def test_jog_strafe_warns_over_grpc(running_server):
+    with grpc.insecure_channel(running_server.target) as channel:
+        res = pb_grpc.LocomotionStub(channel).Animate(_request(_JOG_STRAFE), timeout=60)
+    _check_jog_warning(res.characters[0])

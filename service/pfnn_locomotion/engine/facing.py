@@ -87,6 +87,37 @@ class Directing:
         return all(s[0] == PATH for s in self.specs) and not self.turn_start_frames and self.end is None
 
 
+# Jogging with the facing off the path (sideways, backwards) the network is weak: a probe measured strafe and
+# backward jogs at 1.35-1.39 m/s, about 85% of the forward jog (1.72 m/s). A jog or jump segment whose asked
+# facing is more than this far off the path somewhere gets a warning in the result (FACING_BACKWARD is refused).
+JOG_OFF_PATH_WARN_DEG = 45.0
+FAST_GAITS = ("jog", "jump")
+
+
+def jog_off_path_warnings(specs, segments, xz: np.ndarray, tangent: np.ndarray, s: np.ndarray, field: str) -> list[str]:
+    """What to say about jog/jump segments facing off the path: `specs` and `segments` (plan.Segment, eased
+    distances) per segment, the eased path's points `xz [M,2]`, unit tangents `[M,2]` and distances `s [M]`
+    (network cm), `field` the character's request field."""
+    out = []
+    for spec, sg in zip(specs, segments):
+        if sg.gait not in FAST_GAITS or spec[0] not in (FIXED, TARGET):
+            continue
+        m = (s >= sg.start_cm - 1e-6) & (s <= sg.end_cm + 1e-6)
+        if not m.any():
+            continue
+        tan, pos = tangent[m] @ np.array([1.0, 1j]), xz[m] @ np.array([1.0, 1j])
+        off = np.degrees(np.abs(np.angle(directions(np.array(spec[0]), np.array(spec[1]), tan, pos) / tan))).max()
+        if off > JOG_OFF_PATH_WARN_DEG:
+            kind = "FACING_FIXED" if spec[0] == FIXED else "FACING_TARGET"
+            out.append(
+                f"{field}.segments[{sg.index}]: GAIT_{sg.gait.upper()} with {kind} faces up to {off:.0f} deg off the "
+                "path: the network jogs sideways or backwards at only about 85% of its forward speed, so this "
+                "stretch runs slower than planned (and arrival frames may be missed); use GAIT_WALK for strafing, "
+                "or expect slower motion"
+            )
+    return out
+
+
 def turn_frames(angle_rad: float) -> tuple[int, int]:
     """(total frames standing on the spot, frames over which the turn is shown) for a turn of `angle_rad`."""
     blend = int(round(TURN_BASE_FRAMES + TURN_FRAMES_PER_RAD * abs(angle_rad)))

@@ -117,7 +117,12 @@ def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neu
             f"needs about {plan.frames} frames at {INTERNAL_FPS} fps, the limit is {limits.max_frames}; "
             "shorten the path or split it",
         )
-    return Prepared(spec, eased, plan, root_xz, yaw, local, local_vel, lead * spec.scale, plan_segments, directing)
+    warns = facing_mod.jog_off_path_warnings(
+        directing.specs, plan_segments, eased.xz, eased.tangent, eased.s, spec.field
+    )
+    return Prepared(
+        spec, eased, plan, root_xz, yaw, local, local_vel, lead * spec.scale, plan_segments, directing, warns
+    )
 
 
 def _spec_at(directing: facing_mod.Directing, segments: list[Segment], d: float) -> facing_mod.Spec:
