@@ -63,6 +63,26 @@ def test_facing_a_target_while_circling_it(engine):
     assert err.mean() < 5.0 and err.max() < 15.0, (err.mean(), err.max())
 
 
+def test_facing_a_target_while_walking_past_it_then_turning(engine):
+    """The facing turns fast as it passes a target 3 m to the side (about 180 deg over 4 m), then it turns on
+    the spot: the facing is judged while it walks, and the quality report leaves the turn out."""
+    seg = {"gait": "walk", "start_cm": 0, "end_cm": 800, "facing": pb.FACING_TARGET}
+    ch = character([[0, 0], [0, 800]], [{**seg, "facing_target": pb.GroundPoint(x_cm=300, z_cm=400)}])
+    ch.end_facing.yaw_rad = np.pi
+    res = engine.animate(pb.AnimateRequest(characters=[ch])).characters[0]
+    r = result_arrays(res)
+    toward = np.array([300.0, 400.0]) - r["root"][:, [0, 2]]
+    err = _deg(r["yaw"] - np.arctan2(toward[:, 0], toward[:, 1]))
+    walking = err[20 : int(np.argmax(r["progress"] >= 797.0)) - 20]
+    assert walking.mean() < 5.0 and walking.max() < 15.0, (walking.mean(), walking.max())
+    assert _deg(r["yaw"][-1] - np.pi) < 10.0
+    q = res.quality
+    assert q.facing_error_mean_deg < 5.0 and q.facing_error_max_deg < 15.0, (
+        q.facing_error_mean_deg,
+        q.facing_error_max_deg,
+    )
+
+
 def test_facing_changes_blend_between_segments(engine):
     segs = [
         {"gait": "walk", "start_cm": 0, "end_cm": 300},

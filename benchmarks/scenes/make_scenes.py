@@ -158,6 +158,17 @@ def face_target():
     return _request([character(path, [seg])])
 
 
+def face_target_pass():
+    """Walk 8 m straight past a target 3 m to the side of the path's middle, facing it (the facing turns fast as
+    it passes: about 180 deg over 4 m), then turn on the spot to face back along the path (180 deg)."""
+    seg = dict(
+        gait="walk", start_cm=0, end_cm=800, facing=pb.FACING_TARGET, facing_target=pb.GroundPoint(x_cm=300, z_cm=400)
+    )
+    ch = character([[0, 0], [0, 800]], [seg])
+    ch.end_facing.yaw_rad = float(np.pi)
+    return _request([ch])
+
+
 def standing_pose(yaw_rad: float) -> np.ndarray:
     """A standing pose `[31,3]` with the skeleton's bone lengths (frame 0 the service returns for a walk: the
     network's neutral pose, rotations fitted and positions rebuilt), at the origin facing `yaw_rad`. Runs the
@@ -227,6 +238,7 @@ SCENES = {
         strafe,
         backward,
         face_target,
+        face_target_pass,
         turn_in_place,
         end_facing,
         stand_still,

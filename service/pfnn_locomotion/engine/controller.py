@@ -144,6 +144,7 @@ class Controller:
         self.lag_sum = np.zeros(B)
         self.cross = np.zeros(B, complex)  # root minus its nearest path point
         self.cross_sum = np.zeros(B, complex)  # strafing rows' integral of it, path frame (facing.cross_integral)
+        self.yaw_sum = np.zeros(B)  # ...and of their facing error (rad, facing.yaw_integral)
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
         self.hist_xz = np.repeat(self.root[:, None], HISTORY, 1)
@@ -231,12 +232,12 @@ class Controller:
         self.lookup_idx = i
         return self.plan_dist_flat.take(i), self.plan_gait_flat[i], self.plan_gain_flat.take(i[:, 0])
 
-    def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray, cols: slice = LOOKUP_FUTURE) -> np.ndarray:
         """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
-        facing at those plan frames, evaluated at the samples' positions `pos` on tangents `tangent`."""
+        facing at those plan frames (`cols` of the look-up), evaluated at positions `pos` on tangents `tangent`."""
         if self.facing_flat is None:
             return tangent
-        ka, pa, kb, pb, w = (a.take(self.lookup_idx[:, LOOKUP_FUTURE]) for a in self.facing_flat)
+        ka, pa, kb, pb, w = (a.take(self.lookup_idx[:, cols]) for a in self.facing_flat)
         da = facing_mod.directions(ka, pa, tangent, pos)
         db = facing_mod.directions(kb, pb, tangent, pos)
         out = facing_mod.blend(da, db, w)
@@ -277,10 +278,13 @@ class Controller:
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
         tangent0, speed0 = fut_dir[:, 0], (plan_d[:, 1] - plan_d[:, 0]) * 0.1
         fut_dir = self._facing_dirs(fut_dir, fut_xz)
-        if self.facing_flat is not None:  # strafing rows: a persistent offset is made up (facing.cross_lead)
-            fut_xz = (
-                fut_xz - facing_mod.cross_lead(self.cross_sum, self.cross, fut_dir[:, 0], tangent0, speed0)[:, None]
-            )
+        if self.facing_flat is not None:  # strafing rows: persistent offsets are made up (facing.cross_lead ...)
+            shown0 = fut_dir[:, 0]
+            fut_xz = fut_xz - facing_mod.cross_lead(self.cross_sum, self.cross, shown0, tangent0, speed0)[:, None]
+            tan_now = self.path_dir_flat.take(self.path_idx + self.path_base[:, 0])[:, None]
+            now = self._facing_dirs(tan_now, self.root[:, None], slice(LOOKUP_NOW, LOOKUP_NOW + 1))[:, 0]
+            self.yaw_sum = facing_mod.yaw_integral(self.yaw_sum, now, facing(self.yaw), shown0, tangent0, speed0)
+            fut_dir = fut_dir * facing_mod.yaw_lead(self.yaw_sum, speed0)[:, None]
         traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
@@ -367,7 +371,7 @@ class Controller:
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
         if self.facing_flat is not None:
-            self.cross_sum = facing_mod.cross_integral(self.cross_sum, self.cross, fut_dir[:, 0], tangent0, speed0)
+            self.cross_sum = facing_mod.cross_integral(self.cross_sum, self.cross, shown0, tangent0, speed0)
         # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
         # stand after a walk, the plan braking in time but the network stopping late). Rows without stand
         # pauses have the path's last sample as their stop all along (the end clamp as before).

@@ -63,6 +63,29 @@ def cross_lead(total: np.ndarray, cross: np.ndarray, shown: np.ndarray, tangent:
     return total * tangent * np.minimum(speed / CROSS_FULL_SPEED, 1.0) + CROSS_EXTRA_PULL * side * cross
 
 
+# Facing off the path, the root's yaw is also pulled toward the direction of motion: 3-5 deg strafing 90 deg
+# off, 5-8 deg facing a target 140 deg off (face_target_pass). The same rows integrate the root's facing error
+# against the facing asked now, and the shown future directions are turned by it, in proportion to the planned
+# speed as the offset's lead (so a turn on the spot after arriving is shown as asked).
+YAW_INTEGRAL_GAIN = 0.06
+YAW_INTEGRAL_RAD = np.radians(15.0)
+
+
+def yaw_integral(
+    total: np.ndarray, asked: np.ndarray, actual: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray
+) -> np.ndarray:
+    """The facing error integral `[B]` (rad, a turn of the complex directions) after a frame: `total` before,
+    the facing asked now `asked` and the root's `actual` (complex units), and as in `cross_integral` the
+    first future sample's shown direction, tangent and the planned speed (which weight it)."""
+    side = np.abs((shown * np.conj(tangent)).imag) * np.minimum(speed / CROSS_FULL_SPEED, 1.0)
+    return np.clip(total + YAW_INTEGRAL_GAIN * side * np.angle(asked / actual), -YAW_INTEGRAL_RAD, YAW_INTEGRAL_RAD)
+
+
+def yaw_lead(total: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """The turn `[B]` (complex unit) applied to the shown directions: the integral `total` at the planned speed."""
+    return np.exp(1j * total * np.minimum(speed / CROSS_FULL_SPEED, 1.0))
+
+
 def yaw_dir(yaw: float) -> complex:
     """The unit facing of a yaw (rad about +Y, `atan2(dir.x, dir.z)`) as `x + i*z`."""
     return complex(np.sin(yaw), np.cos(yaw))

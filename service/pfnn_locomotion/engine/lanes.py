@@ -46,6 +46,7 @@ ROW_FIELDS = [
     "lag_sum",
     "cross",
     "cross_sum",
+    "yaw_sum",
     "gait_now",
     "hist_xz",
     "hist_dir",

@@ -60,9 +60,16 @@ def _penetration(joints: np.ndarray, terrain: Terrain, scale: float) -> float:
     return metrics.penetration(joints / scale, heights)["max_cm"] * scale
 
 
+# With an end facing, the segments' facing is judged until the root is this close to the path end (cm x scale,
+# the engine's arrival), and the end facing on the last half second (the settle after the turn).
+END_ARRIVE_CM, END_JUDGE_SECONDS = 3.0, 0.5
+
+
 def _facing_error(spec: CharacterSpec, motion: CharacterMotion, root_xz: np.ndarray) -> tuple[float, float] | None:
     """Mean and max (deg) of the root's facing against what the segments asked, on frames inside a segment
-    with a facing and farther than `BLEND_FRAMES` (at 60 fps) from its start and end."""
+    with a facing and farther than `BLEND_FRAMES` (at 60 fps) from its start and end; with an end facing, up to
+    the arrival at the path end, plus the end facing on the last frames (the turn on the spot is not judged: it
+    was counted against the segment's facing, 9-12 deg mean walking past a target and turning 180 deg)."""
     asked = [s for s in spec.segments if s.facing != "path" and s.gait != "stand"]
     if not asked:
         return None
@@ -73,6 +80,18 @@ def _facing_error(spec: CharacterSpec, motion: CharacterMotion, root_xz: np.ndar
     margin = BLEND_FRAMES * motion.fps / 60.0
     frames = np.arange(len(prog))
     errors = []
+    ends = spec.end_yaw_rad is not None or spec.end_target_cm is not None
+    if ends:  # an end facing turns on the spot after arriving: those frames are the turn's, the last ones its result
+        arrived = np.flatnonzero(prog >= s_path[-1] - END_ARRIVE_CM * spec.scale)
+        if arrived.size:
+            prog = np.where(frames > arrived[0], np.inf, prog)
+        last = frames[-int(END_JUDGE_SECONDS * motion.fps) :]
+        if spec.end_yaw_rad is not None:
+            want_end = np.full(len(last), spec.end_yaw_rad)
+        else:
+            d = np.asarray(spec.end_target_cm) - root_xz[last]
+            want_end = np.arctan2(d[:, 0], d[:, 1])
+        errors.append(np.degrees(np.abs(np.angle(np.exp(1j * (yaw[last] - want_end))))))
     for seg in asked:
         inside = np.flatnonzero((prog >= seg.start_cm) & (prog <= seg.end_cm))
         if not inside.size:
