@@ -143,8 +143,7 @@ class Controller:
         self.path_idx = np.zeros(B, np.int64)
         self.lag_sum = np.zeros(B)
         self.cross = np.zeros(B, complex)  # root minus its nearest path point
-        self.cross_sum = np.zeros(B, complex)  # strafing rows' integral of it, path frame (facing.cross_integral)
-        self.yaw_sum = np.zeros(B)  # ...and of their facing error (rad, facing.yaw_integral)
+        self.steer = np.zeros((B, 2), complex)  # rows facing off the path: offset and yaw integrals (facing.steer)
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
         self.hist_xz = np.repeat(self.root[:, None], HISTORY, 1)
@@ -276,15 +275,7 @@ class Controller:
         )
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
-        tangent0, speed0 = fut_dir[:, 0], (plan_d[:, 1] - plan_d[:, 0]) * 0.1
-        fut_dir = self._facing_dirs(fut_dir, fut_xz)
-        if self.facing_flat is not None:  # strafing rows: persistent offsets are made up (facing.cross_lead ...)
-            shown0 = fut_dir[:, 0]
-            fut_xz = fut_xz - facing_mod.cross_lead(self.cross_sum, self.cross, shown0, tangent0, speed0)[:, None]
-            tan_now = self.path_dir_flat.take(self.path_idx + self.path_base[:, 0])[:, None]
-            now = self._facing_dirs(tan_now, self.root[:, None], slice(LOOKUP_NOW, LOOKUP_NOW + 1))[:, 0]
-            self.yaw_sum = facing_mod.yaw_integral(self.yaw_sum, now, facing(self.yaw), shown0, tangent0, speed0)
-            fut_dir = fut_dir * facing_mod.yaw_lead(self.yaw_sum, speed0)[:, None]
+        fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
         traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
@@ -370,8 +361,6 @@ class Controller:
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
         self.cross = off * (1.0 - pull)
-        if self.facing_flat is not None:
-            self.cross_sum = facing_mod.cross_integral(self.cross_sum, self.cross, shown0, tangent0, speed0)
         # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
         # stand after a walk, the plan braking in time but the network stopping late). Rows without stand
         # pauses have the path's last sample as their stop all along (the end clamp as before).

@@ -11,8 +11,12 @@ Ground-plane points and directions are complex `x + i*z`, as in `controller.py`.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .controller import Controller
 
 PATH, FIXED, BACKWARD, TARGET = 0, 1, 2, 3
 KINDS = {"path": PATH, "fixed": FIXED, "backward": BACKWARD, "target": TARGET}
@@ -84,6 +88,24 @@ def yaw_integral(
 def yaw_lead(total: np.ndarray, speed: np.ndarray) -> np.ndarray:
     """The turn `[B]` (complex unit) applied to the shown directions: the integral `total` at the planned speed."""
     return np.exp(1j * total * np.minimum(speed / CROSS_FULL_SPEED, 1.0))
+
+
+def steer(c: Controller, fut_xz: np.ndarray, tangent: np.ndarray, plan_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The future samples' positions and directions `[B,5]` (complex) a controller `c` shows: its planned
+    facings (`Controller._facing_dirs`) on the path positions `fut_xz` with tangents `tangent`; rows facing off
+    the path also get the leads of their integrals (`c.steer [B,2]`: offset, yaw), updated here from the last
+    frame's offset `c.cross` and the root's yaw. `plan_d [B,7]` the plan's distances (now, the samples, next)."""
+    dirs = c._facing_dirs(tangent, fut_xz)
+    if c.facing_flat is None:
+        return fut_xz, dirs
+    t0, shown, speed = tangent[:, 0], dirs[:, 0], (plan_d[:, 1] - plan_d[:, 0]) * 0.1
+    c.steer[:, 0] = cross_integral(c.steer[:, 0], c.cross, shown, t0, speed)
+    tan_now = c.path_dir_flat.take(c.path_idx + c.path_base[:, 0])[:, None]
+    now = c._facing_dirs(tan_now, c.root[:, None], slice(0, 1))[:, 0]
+    yaw = yaw_integral(c.steer[:, 1].real, now, np.sin(c.yaw) + 1j * np.cos(c.yaw), shown, t0, speed)
+    c.steer[:, 1] = yaw
+    fut_xz = fut_xz - cross_lead(c.steer[:, 0], c.cross, shown, t0, speed)[:, None]
+    return fut_xz, dirs * yaw_lead(yaw, speed)[:, None]
 
 
 def yaw_dir(yaw: float) -> complex:
