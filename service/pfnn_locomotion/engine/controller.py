@@ -285,8 +285,9 @@ class Controller:
         root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block (real terrain only)
         if self.jump_rows.any():  # a jump's box across the path, under all three rows of samples (jump.py)
             along = np.concatenate([self.hist_d[:, past], self.progress[:, None], fut_d], 1)
-            box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
-            hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
+            obstacles = Obstacles(self.jump_centre, self.jump_half, self.jump_height)
+            hs = np.where(self.jump_rows[:, None], hs + np.tile(obstacles.heights(along), 3), hs)
+            root_h = np.where(self.jump_rows, root_h + obstacles.lift(self.progress), root_h)  # over it, smoothly
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec

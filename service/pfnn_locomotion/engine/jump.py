@@ -6,7 +6,8 @@ shows the network a box across the path at the segment's middle, `JUMP_HEIGHT_CM
 request's `jump_height_cm`): only in the heights of the network's input, relative to a root height that is
 the real terrain's (the ground under the feet is flat: a root height lifted by the box lifted planted feet too,
 which IK then pulled down, the sharpest accelerations of the take-off); never in the terrain that foot IK and
-the metrics use. Obstacles are intervals of distance along the eased path (network cm), so a sample's
+the metrics use. A height other than the default also lifts the body in the flight (`Obstacles.lift`). Obstacles
+are intervals of distance along the eased path (network cm), so a sample's
 obstacle height is a look-up of its distance along the path.
 """
 
@@ -28,6 +29,11 @@ JUMP_HEIGHT_CM = 40.0
 # rise 16-19 cm instead of 23-26, 37-41 airborne frames.
 JUMP_LENGTH_CM = 60.0
 JUMP_RAMP_CM = 60.0
+# The network's own jump grows little with the box it is shown (hips rise 14.9 / 17.8 / 19.4 / 20.5 cm over 20 /
+# 40 / 60 / 80 cm boxes, the box not in the root height): a box higher or lower than the default also lifts or
+# lowers the body during the flight (measured on jump_flat: airborne from 63 cm before the box centre to 43 cm
+# after it) by a share of the difference, so `jump_height_cm` sets the jump; the default jump is the network's.
+LIFT_HALF_CM, LIFT_SHIFT_CM, LIFT_SHARE = 35.0, -10.0, 0.25
 
 
 @dataclasses.dataclass(frozen=True)
@@ -45,6 +51,14 @@ class Obstacles:
         off = np.abs(d[:, :, None] - self.centre[:, None, :]) - self.half[:, None, :]  # [B,S,K]
         w = np.clip(0.5 - off / JUMP_RAMP_CM, 0.0, 1.0)
         return (w * self.height[:, None, :]).sum(-1)
+
+    def lift(self, d: np.ndarray) -> np.ndarray:
+        """The body's lift `[B]` (network cm) with the root at distance `d [B]` along the path: a raised cosine
+        `LIFT_HALF_CM` either side of `LIFT_SHIFT_CM` past each box's centre (inside the flight), `LIFT_SHARE` of
+        the box's height above the default at the top (a lower box lowers it)."""
+        x = np.clip(np.abs(d[:, None] - self.centre - LIFT_SHIFT_CM) / LIFT_HALF_CM, 0.0, 1.0)  # [B,K]
+        extra = np.where(self.height > 0.0, self.height - JUMP_HEIGHT_CM, 0.0)
+        return (LIFT_SHARE * extra * 0.5 * (1.0 + np.cos(np.pi * x))).sum(-1)
 
 
 def obstacles(per_character: list[list[tuple[float, float]]]) -> Obstacles | None:
