@@ -24,6 +24,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "service"))
 
 from pfnn_locomotion.codec.request import decode_avoidance, validate_request  # noqa: E402
+from pfnn_locomotion.engine import avoid as avoid_mod  # noqa: E402
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
 from pfnn_locomotion.engine.prepare import prepare_character  # noqa: E402
 from pfnn_locomotion.engine.specs import Limits  # noqa: E402
@@ -40,6 +41,21 @@ CROWD_TARGETS = [
         lambda r: None if r.get("collisions") is None or not r.get("avoidance", True) else r["collisions"] == 0,
     ),
 ]
+
+
+def planned_paths(request: pb.AnimateRequest) -> list:
+    """Per character, the path avoidance planned it along when that is not its drawn path (world cm `[N,2]`,
+    the eased path given sideways within `avoid_corridor_cm` at a head-on meeting), else None. The engine's
+    own planning (prepare and `avoid.apply`, flat ground places nothing but a start height); only a request
+    with a corridor can move a path, so the others are not planned here."""
+    none: list = [None] * len(request.characters)
+    avoid = decode_avoidance(request)
+    if len(request.characters) < 2 or not avoid.enabled or avoid.corridor_cm <= 0:
+        return none
+    specs = validate_request(request, Limits(max_characters=len(request.characters)))
+    prepared = [prepare_character(s, FlatTerrain(0.0), Limits(), np.zeros((31, 3))) for s in specs]
+    out, _ = avoid_mod.apply(prepared, avoid)
+    return [None if o.path is p.path else o.path.xz * o.spec.scale for o, p in zip(out, prepared)]
 
 
 def _roots(response: pb.AnimateResponse, frames: int) -> np.ndarray:

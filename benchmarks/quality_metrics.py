@@ -108,7 +108,7 @@ TARGETS = [
     *DIRECTING_TARGETS,
 ]
 
-from crowd_metrics import CROWD_TARGETS, crowd_fields  # noqa: E402  (issue 18: crowd rows, avoidance)
+from crowd_metrics import CROWD_TARGETS, crowd_fields, planned_paths  # noqa: E402  (issue 18: crowd rows, avoidance)
 
 TARGETS += CROWD_TARGETS
 
@@ -148,8 +148,11 @@ def _gait_stats(root_xz, contacts, masks, fps) -> tuple[dict, dict]:
     return cadence, speed
 
 
-def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
-    """Every metric of quality.md for one engine character (its validated spec and result)."""
+def character_metrics(spec, res: pb.CharacterResult, terrain, parents, planned=None) -> dict:
+    """Every metric of quality.md for one engine character (its validated spec and result). `planned [N,2]`:
+    the path avoidance planned it along when that is not the drawn one (a sideways give within the request's
+    `avoid_corridor_cm`, `crowd_metrics.planned_paths`): deviation is measured from it, and the give itself is
+    `path_give_cm_max`."""
     a = result_arrays(res)
     joints, contacts, progress, fps = a["joints"], a["contacts"], a["progress"], res.fps
     F = res.frame_count
@@ -162,6 +165,10 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     followed = spec.path_xz_cm
     if spec.pose_cm is not None and np.linalg.norm(spec.pose_cm[0, [0, 2]] - spec.path_xz_cm[0]) > LEAD_IN_MIN_CM:
         followed = np.vstack([spec.pose_cm[0, [0, 2]], spec.path_xz_cm])
+    give = None
+    if planned is not None:
+        give = metrics.path_deviation(planned, followed)["max_cm"]
+        followed = planned
     dev = metrics.path_deviation(a["root"][:, [0, 2]], followed)
     length = float(polyline_length(spec.path_xz_cm)[-1])
     segs = [(s.gait, s.start_cm, s.end_cm) for s in spec.segments] or [("walk", 0.0, length)]
@@ -192,6 +199,7 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
         **_foot_metrics(skate, pen, flt),
         "path_dev_mean_cm": dev["mean_cm"],
         "path_dev_max_cm": dev["max_cm"],
+        "path_give_cm_max": give,
         "path_corners": corners,
         "path_dev_max_target_cm": radius if corners else SMOOTH_DEV_MAX_CM * sc,
         "max_yaw_step_deg": metrics.max_yaw_step_deg(a["yaw"]),
@@ -238,7 +246,8 @@ def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse
     specs = validate_request(request)
     terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
     parents = sk_mod.default_skeleton().parents
-    per = [character_metrics(s, r, terrain, parents) for s, r in zip(specs, response.characters)]
+    planned = planned_paths(request)
+    per = [character_metrics(s, r, terrain, parents, g) for s, r, g in zip(specs, response.characters, planned)]
     row = {"name": name, "source": "engine", "ik": ik, "characters": len(per), **aggregate(per)}
     row.update(crowd_fields(request, response))
     row["checks"] = {key: check(row) for key, _, check in TARGETS}
@@ -325,6 +334,7 @@ def mocap_row(data_root: Path, clip: str, cut, out_dir) -> dict:
         **_foot_metrics(skate, pen, flt),
         "path_dev_mean_cm": None,
         "path_dev_max_cm": None,
+        "path_give_cm_max": None,
         "path_corners": None,
         "path_dev_max_target_cm": None,
         "max_yaw_step_deg": metrics.max_yaw_step_deg(yaw),

@@ -20,31 +20,36 @@ import time
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
+from . import avoid_yield as ay
 from .avoid_graph import MARGIN_CM, Track, components, interaction_pairs, plan_xz, slack_frames
-from .errors import RequestError
-from .facing import ALONG_PATH, Directing
-from .geometry import path as path_mod
-from .plan import Plan, Segment, build_plan
+from .plan import Plan
 from .prepare import Prepared
 from .specs import AvoidanceSpec
 
-# Conflicts one character resolves at most (each yield moves its first conflict past the last one).
-MAX_YIELDS = 12
+# Conflicts one character resolves at most (each yield moves its first conflict further along its path).
+MAX_YIELDS = 16
 # A needed delay up to this (frames) is tried as a slower stretch first: braking to a stop and setting off
 # again costs about speed / acceleration = 35 frames on its own at walking speed (plan.py's limit).
 SLOW_MAX_FRAMES = 40
-SLOW_SCALE = 0.6  # speed of a slower stretch, x the segment's; within the gaits' response curves (>= 0.6 walk)
-# A stop is placed this far (network cm) before where the conflict begins, then farther back if that fails.
+# Stops are tried this far (network cm) before where the conflict begins, then at the last point before it
+# that is clear of the other's whole track (out of its swept corridor), then at the start.
 BACKOFFS_CM = (10.0, 40.0, 90.0)
-# Extra delay (frames) added per retry when the rebuilt plan still meets the same character.
-RETRY_STEP_FRAMES = 15
-RETRIES = 4
-# A sideways give ramps in and out over this much path (world cm) around the stretch where two pass.
-CORRIDOR_RAMP_CM = 150.0
+# Frames added to a realised wait when the rebuilt plan still meets someone (braking and setting off are not
+# a pure time shift).
+RETRY_FRAMES = (0, 12, 30, 55)
+SHIFT_STEP = 4  # frames between the time shifts tried
+CHECK_STEP = 2  # frames between the positions compared when looking for a shift (2 cm apart at a walk)
+# World cm added to the radii where the yielder stands still (waiting, or at its ends): a standing root stays
+# put, so only the passer's wander from its plan needs room. Moving, MARGIN_CM (avoid_graph.py).
+STAND_MARGIN_CM = 6.0
+STILL_CM2 = 0.05**2  # a track moving less than this (squared cm per frame) stands still
 # A stop nearer the path start than this is made at the start itself: the plan needs room between two
 # points of zero speed (it takes a stop a few grid samples of 2 cm long at least).
 MIN_STOP_CM = 10.0
 HEAD_ON_COS = -0.7  # directions closer to opposite than ~135 degrees meet head-on
+# Reorderings per part, x its size: a character that cannot give way to one planned before it is planned
+# before that one instead (at most once per pair), and the part is resumed from there.
+RESTARTS_PER_CHARACTER = 0
 
 
 @dataclasses.dataclass
@@ -54,6 +59,7 @@ class Report:
     seconds: float = 0.0
     parts: int = 0
     yielded: int = 0  # characters whose plan changed
+    reorders: int = 0  # characters planned before one of higher or equal rank that blocked them
     delay_frames: dict[int, float] = dataclasses.field(default_factory=dict)  # character -> largest delay
 
 
@@ -85,19 +91,45 @@ def apply(prepared: list[Prepared], avoid: AvoidanceSpec | None) -> tuple[list[P
         if len(part) < 2:
             continue
         report.parts += 1
-        order = sorted(part, key=lambda i: (-prepared[i].spec.avoid_priority, i))
-        fixed: dict[int, Track] = {}
-        for k in order:
-            others = [(j, fixed[j]) for j in sorted(nbrs.get(k, ())) if j in fixed]
-            if others:
-                out[k], delay = _resolve(prepared[k], tracks[k], others, prepared, avoid)
-                if out[k] is not prepared[k]:
-                    report.yielded += 1
-                    report.delay_frames[k] = delay
-                    tracks[k] = track_of(out[k], avoid)
-            fixed[k] = tracks[k]
+        for k, (p, _, delay) in _plan_part(part, prepared, tracks, nbrs, avoid, report).items():
+            out[k] = p
+            if delay is not None:
+                report.yielded += 1
+                report.delay_frames[k] = delay
     report.seconds = time.perf_counter() - t0
     return out, report
+
+
+def _plan_part(part, prepared, tracks, nbrs, avoid, report) -> dict:
+    """Plan one connected part in priority order (ties: request order), each character clear of those before
+    it; one that cannot give way to an earlier one is moved before it and the part resumed from there
+    (bounded). Returns character -> (Prepared, Track, delay frames or None when unchanged)."""
+    order = sorted(part, key=lambda i: (-prepared[i].spec.avoid_priority, i))
+    done: dict[int, tuple] = {}
+    swapped: set[tuple[int, int]] = set()
+    budget = RESTARTS_PER_CHARACTER * len(part)
+    pos = 0
+    while pos < len(order):
+        k = order[pos]
+        before = set(order[:pos])
+        others = [(j, done[j][1]) for j in sorted(nbrs.get(k, ())) if j in before]
+        if not others:
+            done[k] = (prepared[k], tracks[k], None)
+            pos += 1
+            continue
+        p, delay, blockers = _resolve(prepared[k], tracks[k], others, prepared, avoid)
+        swap = next((j for j in blockers if (k, j) not in swapped and (j, k) not in swapped), None)
+        if swap is not None and budget > 0:
+            budget -= 1
+            report.reorders += 1
+            swapped.add((k, swap))
+            pj = order.index(swap)
+            order = order[:pj] + [k] + [i for i in order[pj:] if i != k]
+            pos = pj
+            continue
+        done[k] = (p, tracks[k] if delay is None else track_of(p, avoid), delay)
+        pos += 1
+    return done
 
 
 def crowd_parts(specs, avoid: AvoidanceSpec | None, limits) -> tuple[list[list[int]], list[int]]:
@@ -117,142 +149,95 @@ def crowd_parts(specs, avoid: AvoidanceSpec | None, limits) -> tuple[list[list[i
     return components(len(prepared), pairs), frames
 
 
-def _first_conflict(xz: np.ndarray, radius: float, others, skip: set[int], margin: float = MARGIN_CM):
-    """The earliest frame at which track `xz [T,2]` comes within `radius + r_j + margin` of another's track:
-    `(frame, j, distance)` or None. `others` are `(j, Track)`; those in `skip` are ignored."""
-    others = [(j, tr) for j, tr in others if j not in skip]
-    if not others:
+class _Others:
+    """The fixed tracks one character keeps clear of, padded to a common horizon: `xz [J,H,2]`, thresholds
+    `thr [J]` (sum of radii + `margin`), ids `ids [J]`."""
+
+    def __init__(self, others, radius: float, horizon: int, margin: float = MARGIN_CM):
+        self.ids = [j for j, _ in others]
+        self.tracks = dict(others)
+        self.h = max(horizon, max(len(tr.xz) for _, tr in others)) + 1
+        self.xz = np.stack([tr.at(self.h) for _, tr in others])
+        self.thr = np.array([radius + tr.radius + margin for _, tr in others])
+        self.lo, self.hi = self.xz.min(1), self.xz.max(1)  # [J,2] bounding boxes
+
+    def first_conflict(self, xz: np.ndarray, skip: set[int], margin_cut: float = 0.0):
+        """The earliest `(frame, j)` at which track `xz [T,2]` (standing at its end after) comes within a
+        threshold (less `margin_cut`) of another's, or None; those in `skip` are ignored. Where the track
+        stands still the margin is STAND_MARGIN_CM: a standing root does not wander."""
+        live = [n for n, j in enumerate(self.ids) if j not in skip]
+        if not live:
+            return None
+        n = max(len(xz), self.h)
+        mine = Track(xz, 0.0).at(n)
+        theirs = self.xz[live] if n <= self.h else np.stack([Track(self.xz[i], 0.0).at(n) for i in live])
+        d2 = _sq(theirs[:, :n] - mine[None])
+        still = np.r_[_sq(np.diff(mine, axis=0)) < STILL_CM2, True]
+        thr = (self.thr[live] - margin_cut)[:, None] - np.where(still, MARGIN_CM - STAND_MARGIN_CM, 0.0)[None]
+        hit = d2 < np.maximum(thr, 0.0) ** 2
+        frames = np.flatnonzero(hit.any(0))
+        if not len(frames):
+            return None
+        t = int(frames[0])
+        return t, self.ids[live[int(np.argmax(hit[:, t]))]]
+
+    def needed_wait(self, xz: np.ndarray, t_w: int, limit: int, stand: bool = True, only=None) -> int | None:
+        """Frames to hold track `xz [T,2]` at its frame-`t_w` point (a pure time shift of the rest, SHIFT_STEP
+        steps) so that it keeps clear of every fixed track (or of `only`'s) from then on, standing there
+        meanwhile (`stand`; else the hold is spent moving slower before it); None if no wait up to `limit`.
+        Checked every CHECK_STEP frames, against the tracks that come near the rest at all."""
+        rest = xz[t_w:]
+        end = self.h - 1  # compare up to the horizon (the finished stand at their ends)
+        rows = [n for n, j in enumerate(self.ids) if only is None or j == only]
+        if stand:
+            still = self.thr[rows] - MARGIN_CM + STAND_MARGIN_CM
+            close = (_sq(self.xz[rows, t_w:] - xz[t_w]) < (still**2)[:, None]).any(0)
+            clear_until = t_w + (int(np.argmax(close)) if close.any() else end)
+        else:
+            clear_until = end
+        # The (track, rest frame) pairs that can meet at all: rest points inside the track's box + threshold.
+        u = np.r_[np.arange(0, len(rest), CHECK_STEP), len(rest) - 1]
+        pts = rest[u]
+        jj_l, uu_l = [], []
+        for n in rows:
+            inside = ((pts >= self.lo[n] - self.thr[n]) & (pts <= self.hi[n] + self.thr[n])).all(1)
+            jj_l.append(np.full(int(inside.sum()), n))
+            uu_l.append(u[inside])
+        jj, uu = np.concatenate(jj_l), np.concatenate(uu_l)
+        thr2 = self.thr[jj] ** 2
+        last = len(rest) - 1
+        tail_rows = np.array(rows)
+        tail_thr2 = (self.thr[tail_rows] ** 2)[:, None]
+        for w0 in range(0, limit + 1, SHIFT_STEP * 16):
+            ws = np.arange(w0, min(limit, w0 + SHIFT_STEP * 15) + 1, SHIFT_STEP)
+            ws = ws[t_w + ws + last < end] if len(ws) else ws
+            if not len(ws):
+                return None
+            ok = np.ones(len(ws), bool)
+            if len(jj):
+                at = t_w + ws[:, None] + uu[None]
+                ok &= (_sq(self.xz[jj[None], at] - rest[uu][None]) >= thr2[None]).all(1)
+            if stand:
+                ok &= t_w + ws <= clear_until
+            for k in np.flatnonzero(ok):  # after its end it stands there
+                tail = self.xz[tail_rows, t_w + ws[k] + last :: CHECK_STEP]
+                if (_sq(tail - rest[-1]) >= tail_thr2).all():
+                    return int(ws[k])
+            if stand and t_w + ws[-1] > clear_until:
+                return None
         return None
-    n = max(len(xz), max(len(tr.xz) for _, tr in others))
-    mine = Track(xz, radius).at(n)
-    d = np.linalg.norm(np.stack([tr.at(n) for _, tr in others]) - mine[None], axis=-1)  # [J, n]
-    thr = np.array([radius + tr.radius + margin for _, tr in others])[:, None]
-    hit = d < thr
-    if not hit.any():
-        return None
-    t = int(np.argmax(hit.any(0)))
-    k = int(np.argmax(hit[:, t]))
-    return t, others[k][0], float(d[k].min())
 
 
-def _needed_shift(xz: np.ndarray, radius: float, others, t_c: int, t_pass: int, limit: int) -> int | None:
-    """Frames to delay track `xz [T,2]` (a pure time shift, 5-frame steps) so it keeps clear of every track
-    of `others` ((j, Track)) from a second before the meeting at frame `t_c` until it has passed the meeting
-    place (frame `t_pass` of the unshifted track); None if no shift up to `limit` does."""
-    n = len(xz)
-    window = np.arange(max(t_c - 60, 0), min(max(t_pass, t_c + 1), n))
-    horizon = n + limit
-    theirs = np.stack([tr.at(horizon) for _, tr in others])  # [J, H, 2]
-    thr = np.array([radius + tr.radius + MARGIN_CM for _, tr in others])[:, None]
-    mine = xz[window][None]
-    for shift in range(0, limit + 1, 5):
-        d = np.linalg.norm(mine - theirs[:, window + shift], axis=-1)
-        if (d >= thr).all():
-            return shift
-    return None
-
-
-def _replan(p: Prepared, segments: list[Segment], path, directing) -> tuple[Plan, list[str]]:
-    """The plan of `segments` along `path`; arrival frames avoidance has made impossible are dropped (the
-    rest kept) and said."""
-    settle = int(round(p.spec.settle_seconds * INTERNAL_FPS))
-    notes: list[str] = []
-    segs = list(segments)
-    while True:
-        try:
-            plan = build_plan(path, segs, settle, p.spec.field, p.spec.output_fps, directing)
-            return plan, notes
-        except RequestError:
-            k = max(i for i, s in enumerate(segs) if s.arrival_frame_60 is not None)
-            asked = segs[k].arrival_frame_60 * p.spec.output_fps / INTERNAL_FPS  # type: ignore[operator]
-            notes.append(f"segments[{segs[k].index}].arrival_frame {asked:.0f}")
-            segs[k] = dataclasses.replace(segs[k], arrival_frame_60=None)
-            segments[k] = segs[k]
-
-
-def _split(segments: list[Segment], specs: list, at: float, length: float) -> int:
-    """Split the segment (or gap) containing eased distance `at` on a path `length` long; returns the index of
-    the piece starting at `at` (a gap becomes a walk segment from `at` to the next segment). Mutates
-    `segments` and `specs` (new Segment objects: the originals are shared with the unchanged Prepared)."""
-    for k, sg in enumerate(segments):
-        if sg.gait != "stand" and abs(sg.start_cm - at) < 1e-6:
-            return k
-        if sg.gait != "stand" and sg.start_cm < at < sg.end_cm:
-            head = dataclasses.replace(sg, end_cm=at, arrival_frame_60=None)
-            tail = dataclasses.replace(sg, start_cm=at)
-            segments[k : k + 1] = [head, tail]
-            specs[k : k + 1] = [specs[k], specs[k]]
-            return k + 1
-    nxt = next((k for k, sg in enumerate(segments) if sg.start_cm >= at), len(segments))
-    end = segments[nxt].start_cm if nxt < len(segments) else length
-    segments.insert(nxt, Segment(gait="walk", start_cm=at, end_cm=end, index=-1))
-    specs.insert(nxt, ALONG_PATH)
-    return nxt
-
-
-def _with_yield(
-    p: Prepared, path, segments: list[Segment], directing, kind: str, at: float, frames: float, length: float
-):
-    """Segments (and facings) with a yield: `kind` "stand" waits `frames` at eased distance `at`; "slow"
-    runs the stretch `[at - length, at]` at SLOW_SCALE."""
-    segs = list(segments)
-    d = directing or Directing(specs=tuple(ALONG_PATH for _ in segs))
-    specs = list(d.specs)
-    total = float(path.length)
-    if kind == "stand":
-        for k, sg in enumerate(segs):  # a stand already there: wait longer
-            if sg.gait == "stand" and abs(sg.start_cm - at) < 1e-6:
-                segs[k] = dataclasses.replace(sg, stand_frames=sg.stand_frames + int(round(frames)))
-                return segs, dataclasses.replace(d, specs=tuple(specs))
-        k = _split(segs, specs, at, total)
-        segs.insert(k, Segment(gait="stand", start_cm=at, end_cm=at, stand_frames=int(round(frames)), index=-1))
-        specs.insert(k, specs[k - 1] if k else ALONG_PATH)
-    else:
-        k0 = _split(segs, specs, max(at - length, 1.0), total)
-        k1 = _split(segs, specs, at, total)
-        for k in range(k0, k1):
-            if segs[k].gait != "stand":
-                segs[k] = dataclasses.replace(segs[k], speed_scale=segs[k].speed_scale * SLOW_SCALE)
-    return segs, dataclasses.replace(d, specs=tuple(specs))
-
-
-def _corridor_path(p: Prepared, avoid: AvoidanceSpec, s_meet: float, half: float, side: float):
-    """The eased path given sideways by up to `corridor_cm` (world) around eased distance `s_meet` (network
-    cm), a plateau `half` wide each side and smooth ramps; returns `(path, map old distance -> new)`."""
-    sc = p.spec.scale
-    path = p.path
-    s = path.s
-    ramp = CORRIDOR_RAMP_CM / sc
-    rise = np.clip((s - (s_meet - half - ramp)) / ramp, 0, 1)
-    fall = np.clip(((s_meet + half + ramp) - s) / ramp, 0, 1)
-    ends = np.clip(np.minimum(s, path.length - s) / ramp, 0, 1)  # the drawn start and end stay put
-    w = np.minimum(rise, fall) * ends
-    w = w * w * (3 - 2 * w)  # smoothstep
-    right = np.stack([-path.tangent[:, 1], path.tangent[:, 0]], -1)
-    moved = path.xz + side * (avoid.corridor_cm / sc) * w[:, None] * right
-    cum = path_mod.polyline_length(moved)
-    pts, s_new = path_mod.resample(moved)
-    tan = np.gradient(pts, axis=0)
-    tan = tan / np.maximum(np.linalg.norm(tan, axis=-1, keepdims=True), 1e-12)
-    orig_at = np.interp(s_new, cum, path.original_at)
-    new = path_mod.EasedPath(xz=pts, s=s_new, tangent=tan, radius_cm=path.radius_cm, original_at=orig_at)
-    return new, (lambda d: float(np.interp(d, s, cum)))
-
-
-def _direction(xz: np.ndarray, t: int) -> np.ndarray:
-    """Unit direction of motion of a track `xz [T,2]` around frame `t` (zero when standing)."""
-    t = min(t, len(xz) - 1)
-    a, b = xz[max(t - 8, 0)], xz[min(t + 8, len(xz) - 1)]
-    v = b - a
-    n = np.linalg.norm(v)
-    return v / n if n > 1e-6 else np.zeros(2)
+def _sq(v: np.ndarray) -> np.ndarray:
+    return np.einsum("...i,...i->...", v, v)
 
 
 def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid: AvoidanceSpec):
-    """Plan `p` clear of the fixed tracks `others` ((j, Track)); returns the new Prepared (the same object
-    when nothing had to change) and its largest delay (plan frames)."""
+    """Plan `p` clear of the fixed tracks `others` ((j, Track)): returns the new Prepared (the same object when
+    nothing had to change), its largest delay (plan frames) and the characters it could not give way to."""
     r = track.radius
     limit = int(round(avoid.max_yield_seconds * INTERNAL_FPS))
+    fixed = _Others(others, r, len(track.xz) + limit + 60)
     segs, directing, path, plan = list(p.segments), p.directing, p.path, p.plan
     xz = track.xz
     orig_dist = p.plan.distance_cm
@@ -260,93 +245,103 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
     skip: set[int] = set()
     changed = bumped = False
     for _ in range(MAX_YIELDS):
-        c = _first_conflict(xz, r, others, skip)
+        c = fixed.first_conflict(xz, skip)
         if c is None:
             break
-        t_c, j, _ = c
-        other = dict(others)[j]
+        t_c, j = c
+        other = fixed.tracks[j]
         thr = r + other.radius + MARGIN_CM
-        s_c = float(plan.distance_cm[min(t_c, plan.frames - 1)])
-        head_on = float(_direction(xz, t_c) @ _direction(other.xz, t_c)) < HEAD_ON_COS
+        head_on = float(ay.direction(xz, t_c) @ ay.direction(other.xz, t_c)) < HEAD_ON_COS
         if head_on and avoid.corridor_cm > 0 and not bumped:
-            near = np.linalg.norm(other.at(len(xz)) - xz, axis=-1)
-            t_m = int(np.argmin(near))
+            t_m = int(np.argmin(_sq(other.at(len(xz)) - xz)))
             s_m = float(plan.distance_cm[min(t_m, plan.frames - 1)])
-            path2, remap = _corridor_path(p, avoid, s_m, (thr + 40.0) / p.spec.scale, 1.0)
+            path2, remap = ay.corridor_path(p, avoid, s_m, (thr + 40.0) / p.spec.scale, 1.0)
             segs = [dataclasses.replace(sg, start_cm=remap(sg.start_cm), end_cm=remap(sg.end_cm)) for sg in segs]
             orig_dist = np.array([remap(d) for d in orig_dist])
-            plan, notes = _replan(p, segs, path2, directing)
+            plan, notes = ay.replan(p, segs, path2, directing)
             path, bumped, changed = path2, True, True
-            warnings += _arrival_notes(notes, prepared[j].spec.id)
+            warnings += ay.arrival_notes(notes, prepared[j].spec.id)
             xz = plan_xz(path.xz, path.s, plan.distance_cm, p.spec.scale)
             continue
-        best, best_at = None, s_c + 1.0  # a yield must move the first conflict further along the path
-        live = [(i, tr) for i, tr in others if i not in skip]
-        t_pass = int(np.searchsorted(plan.distance_cm, s_c + 2 * thr / p.spec.scale))
-        shift = _needed_shift(xz, r, live, t_c, t_pass, limit)
-        if shift is not None and t_c > 0:
-            for kind, at, frames, length in _candidates(plan, s_c, shift, t_c):
-                for retry in range(RETRIES):
-                    extra = retry * RETRY_STEP_FRAMES
-                    segs2, dir2 = _with_yield(p, path, segs, directing, kind, at, frames + extra, length + extra * 1.8)
-                    plan2, notes = _replan(p, segs2, path, dir2)
-                    if _delay(orig_dist, plan2.distance_cm) > limit:
-                        break
-                    xz2 = plan_xz(path.xz, path.s, plan2.distance_cm, p.spec.scale)
-                    c2 = _first_conflict(xz2, r, others, skip)
-                    at_c2 = np.inf if c2 is None else float(plan2.distance_cm[min(c2[0], plan2.frames - 1)])
-                    if at_c2 > best_at:
-                        best, best_at = (segs2, dir2, plan2, xz2, notes), at_c2
-                    if c2 is None or c2[1] != j or at_c2 > s_c + 2 * thr / p.spec.scale:
-                        break  # this one is cleared (longer waits would not do better)
-                if best_at > s_c + 2 * thr / p.spec.scale:
-                    break
+        best = _give_way(p, fixed, j, t_c, thr, (segs, directing, path, plan, xz), orig_dist, skip, limit)
         if best is None:
-            skip.add(j)  # cannot give way to this one: keep the plan and say so if they would touch
-            if _first_conflict(xz, r, [(j, other)], set(), margin=0.0) is not None:
-                warnings.append(
-                    f"avoidance: cannot give way to {prepared[j].spec.id} (they come closer than their radii)"
-                )
+            skip.add(j)  # cannot give way to this one: keep the plan (the caller may reorder) and say so
             continue
         segs, directing, plan, xz, notes = best
         changed = True
-        warnings += _arrival_notes(notes, prepared[j].spec.id)
+        warnings += ay.arrival_notes(notes, prepared[j].spec.id)
+    blockers = [j for j in fixed.ids if j in skip and fixed.first_conflict(xz, set(fixed.ids) - {j}) is not None]
+    for j in blockers:
+        if fixed.first_conflict(xz, set(fixed.ids) - {j}, margin_cut=MARGIN_CM) is not None:
+            warnings.append(f"avoidance: cannot give way to {prepared[j].spec.id} (they come closer than their radii)")
     if not changed:
-        return (p if not warnings else dataclasses.replace(p, warnings=p.warnings + warnings)), 0.0
+        return (p if not warnings else dataclasses.replace(p, warnings=p.warnings + warnings)), None, blockers
     done = dataclasses.replace(p, path=path, plan=plan, segments=segs, directing=directing)
     done.warnings = p.warnings + warnings
-    return done, _delay(orig_dist, plan.distance_cm)
+    return done, ay.delay_frames(orig_dist, plan.distance_cm), blockers
 
 
-def _arrival_notes(notes: list[str], other_id: str) -> list[str]:
-    return [f"avoidance: {n} cannot be met while giving way to {other_id}; dropped" for n in notes]
-
-
-def _candidates(plan: Plan, s_c: float, shift: int, t_c: int):
-    """Ways to lose `shift` frames before eased distance `s_c` (reached at frame `t_c`), gentlest first:
-    `(kind, at, frames, length)`."""
+def _give_way(p: Prepared, fixed: _Others, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int):
+    """A yield that moves the first conflict (with `j`, at frame `t_c`) further along the path: a slower
+    stretch for a small delay, else a wait at a point before the meeting, the wait found as a pure time shift
+    of the rest of the track that keeps clear of the fixed tracks, then realised, rebuilt and checked.
+    Returns `(segments, directing, plan, xz, notes)` or None."""
+    segs, directing, path, plan, xz = state
+    if t_c <= 0:
+        return None
+    sc = p.spec.scale
+    s_c = float(plan.distance_cm[min(t_c, plan.frames - 1)])
     t = min(t_c, plan.frames - 1)
     v = float(np.mean(np.diff(plan.distance_cm[max(t - 30, 0) : t + 1]))) if t > 1 else 0.0
-    if 0 < shift <= SLOW_MAX_FRAMES and v > 0.5:
-        length = shift * v * SLOW_SCALE / (1 - SLOW_SCALE)
-        if s_c - length > 20.0:
-            yield ("slow", s_c - BACKOFFS_CM[0], shift, length)
     stop_cost = v / 0.05 if v > 0 else 0.0  # braking and setting off again, frames (plan's acceleration)
-    for back in BACKOFFS_CM:
-        at = s_c - back
-        if at > MIN_STOP_CM:
-            yield ("stand", at, max(shift - 0.5 * stop_cost, 10.0), 0.0)
-    yield ("stand", 0.0, float(shift), 0.0)  # wait at the start (the plan stands there already)
+    tries: list[tuple[str, float, float, float]] = []  # (kind, at, frames, length), gentlest first
+    t_before = int(np.searchsorted(plan.distance_cm, s_c - BACKOFFS_CM[0]))
+    shift = fixed.needed_wait(xz, t_before, limit, stand=False)
+    if shift is not None and 0 < shift <= SLOW_MAX_FRAMES and v > 0.5:
+        length = shift * v * ay.SLOW_SCALE / (1 - ay.SLOW_SCALE)
+        if s_c - length > 20.0:
+            tries.append(("slow", s_c - BACKOFFS_CM[0], shift, length))
+    for at in _wait_points(path, plan, sc, s_c, fixed.tracks[j], thr):
+        t_w = int(np.searchsorted(plan.distance_cm, at)) if at > 0 else 0
+        w = fixed.needed_wait(xz, t_w, limit)
+        if w is None:
+            w = fixed.needed_wait(xz, t_w, limit, only=j)  # clear of this one at least; the rest come next
+        if w is not None:
+            tries.append(("stand", at, max(w - (0.5 * stop_cost if at > 0 else 0.0), 4.0), 0.0))
+    best, best_at = None, s_c + 1.0
+    for kind, at, frames, length in tries:
+        for extra in RETRY_FRAMES:
+            segs2, dir2 = ay.with_yield(p, path, segs, directing, kind, at, frames + extra, length + extra * 1.8)
+            plan2, notes = ay.replan(p, segs2, path, dir2)
+            if ay.delay_frames(orig_dist, plan2.distance_cm) > limit:
+                break
+            xz2 = plan_xz(path.xz, path.s, plan2.distance_cm, sc)
+            c2 = fixed.first_conflict(xz2, skip)
+            at_c2 = np.inf if c2 is None else float(plan2.distance_cm[min(c2[0], plan2.frames - 1)])
+            if at_c2 > best_at:
+                best, best_at = (segs2, dir2, plan2, xz2, notes), at_c2
+            if at_c2 > best_at - 1e-9 and (c2 is None or fixed.first_conflict(xz2, set(fixed.ids) - {j}) is None):
+                return best  # this one is cleared: take it (longer waits would not do better)
+    return best
 
 
-def _delay(orig: np.ndarray, new: np.ndarray) -> float:
-    """The largest |delay| (frames) of plan distances `new [T']` against `orig [T]`: per frame, how far in
-    time the original plan was from being where the new one is (0 where it was there at that frame; before
-    its start and after its end the original stands at its ends)."""
-    t = np.arange(len(new), dtype=np.float64)
-    lo = np.searchsorted(orig, new - 1e-6, "left").astype(np.float64)  # first original frame there
-    hi = np.searchsorted(orig, new + 1e-6, "right").astype(np.float64) - 1  # last original frame there
-    lo[new <= orig[0] + 1e-6] = -np.inf
-    hi[new >= orig[-1] - 1e-6] = np.inf
-    d = np.where(t < lo, lo - t, np.where(t > hi, t - hi, 0.0))
-    return float(d.max()) if len(d) else 0.0
+def _wait_points(path, plan: Plan, scale: float, s_c: float, other: Track, thr: float) -> list[float]:
+    """Eased distances (network cm) to wait at before a conflict that begins at `s_c`: a little before it,
+    the last path point before it that is clear of the other's whole track (outside its swept corridor,
+    so any wait there is safe from it), and the start."""
+    s = path.s
+    before = np.flatnonzero((s < s_c - 2.0) & (s > MIN_STOP_CM))
+    pts = path.xz[before] * scale
+    theirs = other.xz[::2]
+    out = [s_c - b for b in BACKOFFS_CM]
+    if len(before):
+        lo, hi = theirs.min(0) - thr, theirs.max(0) + thr
+        inside = np.flatnonzero(((pts >= lo) & (pts <= hi)).all(1))
+        clear = np.ones(len(before), bool)
+        for chunk in np.array_split(inside, max(1, len(inside) // 256)):
+            if len(chunk):
+                d2 = _sq(pts[chunk, None] - theirs[None]).min(1)
+                clear[chunk] = d2 >= thr * thr
+        if clear.any():
+            out.append(float(s[before[np.flatnonzero(clear)[-1]]]) - 2.0)
+    return sorted({round(a, 3) for a in out if a > MIN_STOP_CM}, reverse=True) + [0.0]

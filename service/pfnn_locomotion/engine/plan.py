@@ -126,12 +126,17 @@ def _timeline(path, segments, scales, settle_frames, directing: Directing | None
         add(START_STAND_FRAMES, 0.0, gaits.WALK, d.start)  # turn on the spot in walking steps
         spans[len(times)] = (float(START_STAND_FRAMES), float(START_STAND_FRAMES + d.turn_start_blend))
     pause_after = dict(stops)
-    for i in range(len(t)):
-        if i in pause_after:  # stand still here, facing as it arrived, then go on in the next gait
-            add(t[i], path.s[i], gaits.STAND, spec_of[i - 1] if i else spec_of[0])
-            add(t[i] + 1e-6 + pause_after[i], path.s[i], gait_idx[i], spec_of[i])
-        else:
-            add(t[i], path.s[i], gait_idx[i], spec_of[i])
+    base = len(times)  # one entry per grid sample (in bulk), then each pause's two entries in its place
+    times += t.tolist()
+    dists += path.s.astype(np.float64).tolist()
+    names += np.asarray(gait_idx).astype(int).tolist()
+    specs += spec_of
+    for i in sorted(pause_after, reverse=True):  # stand still here, facing as it arrived, then go on
+        k = base + i
+        times[k : k + 1] = [float(t[i]), float(t[i] + 1e-6 + pause_after[i])]
+        dists[k : k + 1] = [float(path.s[i])] * 2
+        names[k : k + 1] = [int(gaits.STAND), int(gait_idx[i])]
+        specs[k : k + 1] = [spec_of[i - 1] if i else spec_of[0], spec_of[i]]
     names[-1] = gaits.STAND  # arrived: stand (the settle)
     specs[-1] = specs[-2] if len(specs) > 1 else specs[-1]  # the end sample is in no segment
     if d.end is not None and d.turn_end_frames:
@@ -222,7 +227,7 @@ def build_plan(
     distance = np.interp(frame_t, times, dists)
     # Gait per frame: the gait of the interval each frame falls in, then a linear transition.
     which = np.clip(np.searchsorted(times, frame_t, side="right") - 1, 0, len(names) - 1)
-    onehot = np.stack([gaits.WEIGHTS[gaits.NAMES[n]] for n in names[which]])
+    onehot = np.stack([gaits.WEIGHTS[g] for g in gaits.NAMES])[names[which]]  # one row per frame
     w = gaits.TRANSITION_FRAMES
     pad = np.concatenate([np.repeat(onehot[:1], w, 0), onehot, np.repeat(onehot[-1:], w, 0)])
     cum = np.cumsum(np.vstack([np.zeros((1, layout.N_GAITS)), pad]), 0)
