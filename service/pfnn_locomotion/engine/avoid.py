@@ -38,6 +38,7 @@ BACKOFFS_CM = (10.0, 40.0, 90.0)
 # a pure time shift).
 RETRY_FRAMES = (0, 12, 30, 55)
 SHIFT_STEP = 4  # frames between the time shifts tried
+PATH_STRIDE = 4  # path samples (2 cm apart) per cell of the near-stretch table (`_Others.bind`)
 CHECK_STEP = 2  # frames between the positions compared when looking for a shift (2 cm apart at a walk)
 # World cm added to the radii where the yielder stands still (waiting, or at its ends): a standing root stays
 # put, so only the passer's wander from its plan needs room. Moving, MARGIN_CM (avoid_graph.py).
@@ -161,6 +162,22 @@ class _Others:
         self.thr = np.array([radius + tr.radius + margin for _, tr in others])
         self.lo, self.hi = self.xz.min(1), self.xz.max(1)  # [J,2] bounding boxes
 
+    def bind(self, path, scale: float) -> None:
+        """Which stretches of the yielder's (eased, network cm) path come near each fixed track at all:
+        `near [J, M / PATH_STRIDE]`, path samples every PATH_STRIDE within threshold + their spacing."""
+        self.path_s = path.s
+        pts = path.xz[::PATH_STRIDE] * scale
+        pad = float(np.max(np.linalg.norm(np.diff(pts, axis=0), axis=-1))) if len(pts) > 1 else 0.0
+        self.near = np.zeros((len(self.ids), len(pts)), bool)
+        for n in range(len(self.ids)):
+            lim = self.thr[n] + pad + 8.0  # + the track's own sampling (every 4 frames)
+            box = ((pts >= self.lo[n] - lim) & (pts <= self.hi[n] + lim)).all(1)
+            idx = np.flatnonzero(box)
+            if len(idx):
+                theirs = self.xz[n, ::4]
+                d2 = _sq(pts[idx, None] - theirs[None]).min(1)
+                self.near[n, idx] = d2 < lim * lim
+
     def first_conflict(self, xz: np.ndarray, skip: set[int], margin_cut: float = 0.0):
         """The earliest `(frame, j)` at which track `xz [T,2]` (standing at its end after) comes within a
         threshold (less `margin_cut`) of another's, or None; those in `skip` are ignored. Where the track
@@ -181,11 +198,12 @@ class _Others:
         t = int(frames[0])
         return t, self.ids[live[int(np.argmax(hit[:, t]))]]
 
-    def needed_wait(self, xz: np.ndarray, t_w: int, limit: int, stand: bool = True, only=None) -> int | None:
+    def needed_wait(self, xz, dist, t_w: int, limit: int, stand: bool = True, only=None) -> int | None:
         """Frames to hold track `xz [T,2]` at its frame-`t_w` point (a pure time shift of the rest, SHIFT_STEP
         steps) so that it keeps clear of every fixed track (or of `only`'s) from then on, standing there
         meanwhile (`stand`; else the hold is spent moving slower before it); None if no wait up to `limit`.
-        Checked every CHECK_STEP frames, against the tracks that come near the rest at all."""
+        `dist [T]`: the track's plan distances. Checked every CHECK_STEP frames, where the path comes near the
+        track at all."""
         rest = xz[t_w:]
         end = self.h - 1  # compare up to the horizon (the finished stand at their ends)
         rows = [n for n, j in enumerate(self.ids) if only is None or j == only]
@@ -195,15 +213,13 @@ class _Others:
             clear_until = t_w + (int(np.argmax(close)) if close.any() else end)
         else:
             clear_until = end
-        # The (track, rest frame) pairs that can meet at all: rest points inside the track's box + threshold.
+        # The (track, rest frame) pairs that can meet at all: where the rest is on a stretch of the path near
+        # that track (`bind`).
         u = np.r_[np.arange(0, len(rest), CHECK_STEP), len(rest) - 1]
-        pts = rest[u]
-        jj_l, uu_l = [], []
-        for n in rows:
-            inside = ((pts >= self.lo[n] - self.thr[n]) & (pts <= self.hi[n] + self.thr[n])).all(1)
-            jj_l.append(np.full(int(inside.sum()), n))
-            uu_l.append(u[inside])
-        jj, uu = np.concatenate(jj_l), np.concatenate(uu_l)
+        grid = np.minimum(np.searchsorted(self.path_s, dist[np.minimum(t_w + u, len(dist) - 1)]), len(self.path_s) - 1)
+        near = self.near[rows][:, grid // PATH_STRIDE]  # [rows, u]
+        r_idx, u_idx = np.nonzero(near)
+        jj, uu = np.array(rows, np.int64)[r_idx], u[u_idx]
         thr2 = self.thr[jj] ** 2
         last = len(rest) - 1
         tail_rows = np.array(rows)
@@ -238,6 +254,7 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
     r = track.radius
     limit = int(round(avoid.max_yield_seconds * INTERNAL_FPS))
     fixed = _Others(others, r, len(track.xz) + limit + 60)
+    fixed.bind(p.path, p.spec.scale)
     segs, directing, path, plan = list(p.segments), p.directing, p.path, p.plan
     xz = track.xz
     orig_dist = p.plan.distance_cm
@@ -260,6 +277,7 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
             orig_dist = np.array([remap(d) for d in orig_dist])
             plan, notes = ay.replan(p, segs, path2, directing)
             path, bumped, changed = path2, True, True
+            fixed.bind(path, p.spec.scale)
             warnings += ay.arrival_notes(notes, prepared[j].spec.id)
             xz = plan_xz(path.xz, path.s, plan.distance_cm, p.spec.scale)
             continue
@@ -296,16 +314,18 @@ def _give_way(p: Prepared, fixed: _Others, j: int, t_c: int, thr: float, state, 
     stop_cost = v / 0.05 if v > 0 else 0.0  # braking and setting off again, frames (plan's acceleration)
     tries: list[tuple[str, float, float, float]] = []  # (kind, at, frames, length), gentlest first
     t_before = int(np.searchsorted(plan.distance_cm, s_c - BACKOFFS_CM[0]))
-    shift = fixed.needed_wait(xz, t_before, limit, stand=False)
+    shift = fixed.needed_wait(xz, plan.distance_cm, t_before, limit, stand=False)
     if shift is not None and 0 < shift <= SLOW_MAX_FRAMES and v > 0.5:
         length = shift * v * ay.SLOW_SCALE / (1 - ay.SLOW_SCALE)
         if s_c - length > 20.0:
             tries.append(("slow", s_c - BACKOFFS_CM[0], shift, length))
     for at in _wait_points(path, plan, sc, s_c, fixed.tracks[j], thr):
         t_w = int(np.searchsorted(plan.distance_cm, at)) if at > 0 else 0
-        w = fixed.needed_wait(xz, t_w, limit)
+        w = fixed.needed_wait(xz, plan.distance_cm, t_w, limit)
         if w is None:
-            w = fixed.needed_wait(xz, t_w, limit, only=j)  # clear of this one at least; the rest come next
+            w = fixed.needed_wait(
+                xz, plan.distance_cm, t_w, limit, only=j
+            )  # clear of this one at least; the rest come next
         if w is not None:
             tries.append(("stand", at, max(w - (0.5 * stop_cost if at > 0 else 0.0), 4.0), 0.0))
     best, best_at = None, s_c + 1.0
