@@ -4,7 +4,9 @@
 
 `crowd_fields(request, response)` adds to a scene row: `min_separation_cm` (the closest two roots ever get,
 over the scene; a character that has finished stands at its end), `collisions` (pairs of characters whose
-roots come closer than the sum of their body radii, on any frame), `collision_frames` (pair-frames), and
+roots come closer than the sum of their body radii, on any frame), `collisions_at_ends` (those of them whose
+paths start or end closer than the sum of radii: the two stand there, so no yield along their paths can part
+them; the target judges the others), `collision_frames` (pair-frames), and
 `yield_delay_s_max` (the most any character arrives later than its plan without avoidance, seconds: the
 network's own lag of a frame or two included), `avoid_warnings` (what avoidance could not do, said in the
 characters' warnings). `main` runs the crowd scenes with avoidance on and off (IK on): with it off the
@@ -38,7 +40,11 @@ CROWD_TARGETS = [
     (
         "collide",
         "no two roots closer than their radii with avoidance on",
-        lambda r: None if r.get("collisions") is None or not r.get("avoidance", True) else r["collisions"] == 0,
+        lambda r: (
+            None
+            if r.get("collisions") is None or not r.get("avoidance", True)
+            else r["collisions"] - r["collisions_at_ends"] == 0
+        ),
     ),
 ]
 
@@ -69,7 +75,9 @@ def _roots(response: pb.AnimateResponse, frames: int) -> np.ndarray:
 
 def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> dict:
     """The crowd fields of a row (all None for a single character)."""
-    none = dict.fromkeys(("min_separation_cm", "collisions", "collision_frames", "yield_delay_s_max"))
+    none = dict.fromkeys(
+        ("min_separation_cm", "collisions", "collisions_at_ends", "collision_frames", "yield_delay_s_max")
+    )
     if len(request.characters) < 2:
         return {**none, "avoid_warnings": 0}
     specs = validate_request(request, Limits(max_characters=len(request.characters)))
@@ -78,12 +86,16 @@ def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> di
     fps = {r.fps for r in response.characters}
     frames = max(r.frame_count for r in response.characters)
     xz = _roots(response, frames)
-    best, pairs, pair_frames = np.inf, 0, 0
+    best, pairs, pair_frames, fixed_pairs = np.inf, 0, 0, 0
     for i in range(len(xz) - 1):
         d = np.linalg.norm(xz[i + 1 :] - xz[i][None], axis=-1)  # [C-i-1, F]
         best = min(best, float(d.min()))
         close = d < (radius[i] + radius[i + 1 :])[:, None]
         pairs += int(close.any(1).sum())
+        ends = np.array([[s.path_xz_cm[0], s.path_xz_cm[-1]] for s in specs[i + 1 :]])  # [C-i-1, 2, 2]
+        mine = np.array([specs[i].path_xz_cm[0], specs[i].path_xz_cm[-1]])
+        apart = np.linalg.norm(ends[:, :, None] - mine[None, None], axis=-1).min((1, 2))
+        fixed_pairs += int((close.any(1) & (apart < radius[i] + radius[i + 1 :])).sum())
         pair_frames += int(close.sum())
     delays = []
     for s, r in zip(specs, response.characters):
@@ -96,6 +108,7 @@ def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> di
         "avoidance": avoid.enabled,
         "min_separation_cm": round(best, 1),
         "collisions": pairs,
+        "collisions_at_ends": fixed_pairs,
         "collision_frames": pair_frames if len(fps) == 1 else None,
         "yield_delay_s_max": round(max(0.0, max(delays)), 2),
         "avoid_warnings": sum(1 for r in response.characters for w in r.warnings if w.startswith("avoidance")),

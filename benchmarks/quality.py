@@ -194,7 +194,10 @@ def _failure_detail(r, key) -> str:
         "bones": lambda: f"{100 * r['bone_length_change']:.3f}% (0.1%)",
         "start": lambda: f"{r['start_offset_cm']:.1f} cm (5)",
         "arrival": lambda: f"{r['arrival_error_frames']:.2f} frames (1)",
-        "collide": lambda: f"{r['collisions']} pairs, closest {_f(r.get('min_separation_cm'))} cm (0 pairs)",
+        "collide": lambda: (
+            f"{r['collisions']} pairs ({r['collisions_at_ends']} at their ends), "
+            f"closest {_f(r.get('min_separation_cm'))} cm (0 pairs)"
+        ),
     }
     return detail[key]() if key in detail else directing_detail(r, key)
 

@@ -50,7 +50,8 @@ MIN_STOP_CM = 10.0
 HEAD_ON_COS = -0.7  # directions closer to opposite than ~135 degrees meet head-on
 # Reorderings per part, x its size: a character that cannot give way to one planned before it is planned
 # before that one instead (at most once per pair), and the part is resumed from there.
-RESTARTS_PER_CHARACTER = 0
+RESTARTS_PER_CHARACTER = 1
+MAX_REORDERS = 8  # and at most this many per part (each replans the part from the moved one on)
 
 
 @dataclasses.dataclass
@@ -108,7 +109,7 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report) -> dict:
     order = sorted(part, key=lambda i: (-prepared[i].spec.avoid_priority, i))
     done: dict[int, tuple] = {}
     swapped: set[tuple[int, int]] = set()
-    budget = RESTARTS_PER_CHARACTER * len(part)
+    budget = min(RESTARTS_PER_CHARACTER * len(part), MAX_REORDERS)
     pos = 0
     while pos < len(order):
         k = order[pos]
