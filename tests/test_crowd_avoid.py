@@ -1,0 +1,53 @@
+"""Avoidance on hard meetings, measured on the output roots (issue 18): a near-opposite crossing whose paths
+run within the radii for about 4 m (the yielder waits outside the other's swept corridor until it has passed
+the whole shared stretch) and the crowded start edge of `plaza_64` (five characters 1.25 m apart whose paths
+cut across each other's starts). With avoidance on no two roots come closer than their radii; with it off
+they do (the scenes test something)."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks" / "scenes"))
+
+import crowd_scenes
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+from pfnn_locomotion.scenes import result_arrays
+
+RADII_CM = 60.0  # two default body radii (30 cm each at scale 1)
+
+
+def near_opposite() -> pb.AnimateRequest:
+    return pb.AnimateRequest(
+        characters=[
+            crowd_scenes._walk([[0, 0], [0, 1200]], id="a"),
+            crowd_scenes._walk([[150, 1000], [-150, 200]], id="b"),  # 20 degrees off head-on
+        ]
+    )
+
+
+def plaza_edge() -> pb.AnimateRequest:
+    return pb.AnimateRequest(characters=list(crowd_scenes.plaza_64().characters[:5]))
+
+
+def closest(response: pb.AnimateResponse) -> float:
+    """The closest two roots ever get (cm); a character that has finished stands at its end."""
+    roots = [result_arrays(r)["root"][:, [0, 2]] for r in response.characters]
+    n = max(len(r) for r in roots)
+    xz = np.stack([np.vstack([r, np.repeat(r[-1:], n - len(r), 0)]) for r in roots])
+    return min(float(np.linalg.norm(xz[i + 1 :] - xz[i], axis=-1).min()) for i in range(len(xz) - 1))
+
+
+@pytest.mark.parametrize("scene", [near_opposite, plaza_edge])
+def test_hard_meetings_keep_the_real_roots_apart(engine, scene):
+    on = engine.animate(scene())
+    assert closest(on) >= RADII_CM
+    assert not [w for r in on.characters for w in r.warnings]  # nothing left unresolved
+    assert engine.engine.last_avoidance.yielded >= 1
+    off_req = scene()
+    off_req.avoidance.enabled = False
+    assert closest(engine.animate(off_req)) < RADII_CM
