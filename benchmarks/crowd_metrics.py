@@ -5,8 +5,9 @@
 `crowd_fields(request, response)` adds to a scene row: `min_separation_cm` (the closest two roots ever get,
 over the scene; a character that has finished stands at its end), `collisions` (pairs of characters whose
 roots come closer than the sum of their body radii, on any frame), `collisions_at_ends` (those of them whose
-paths start or end closer than the sum of radii: the two stand there, so no yield along their paths can part
-them; the target judges the others), `collision_frames` (pair-frames), and
+paths start or end closer than the sum of radii, or whose ends each lie on the other's path: whoever stands
+there first is in the other's way for good, so no yield along their paths can part them; the target judges
+the others), `collision_frames` (pair-frames), and
 `yield_delay_s_max` (the most any character arrives later than its plan without avoidance, seconds: the
 network's own lag of a frame or two included), `avoid_warnings` (what avoidance could not do, said in the
 characters' warnings). `main` runs the crowd scenes with avoidance on and off (IK on): with it off the
@@ -27,6 +28,7 @@ sys.path.insert(0, str(HERE.parent / "service"))
 
 from pfnn_locomotion.codec.request import decode_avoidance, validate_request  # noqa: E402
 from pfnn_locomotion.engine import avoid as avoid_mod  # noqa: E402
+from pfnn_locomotion.engine import metrics  # noqa: E402
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
 from pfnn_locomotion.engine.prepare import prepare_character  # noqa: E402
 from pfnn_locomotion.engine.specs import Limits  # noqa: E402
@@ -47,6 +49,18 @@ CROWD_TARGETS = [
         ),
     ),
 ]
+
+
+def _stand_in_the_way(a, b, apart: float) -> bool:
+    """Whether two characters' paths make them meet whatever either waits: their ends (or starts) closer than
+    `apart`, or each one's end on the other's path (closer than `apart` to it): whoever arrives first stands
+    in the other's way for good."""
+    pa, pb = a.path_xz_cm, b.path_xz_cm
+    if min(float(np.linalg.norm(x - y)) for x in (pa[0], pa[-1]) for y in (pb[0], pb[-1])) < apart:
+        return True
+    return (
+        metrics.path_deviation(pa[-1:], pb)["max_cm"] < apart and metrics.path_deviation(pb[-1:], pa)["max_cm"] < apart
+    )
 
 
 def planned_paths(request: pb.AnimateRequest) -> list:
@@ -92,10 +106,8 @@ def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> di
         best = min(best, float(d.min()))
         close = d < (radius[i] + radius[i + 1 :])[:, None]
         pairs += int(close.any(1).sum())
-        ends = np.array([[s.path_xz_cm[0], s.path_xz_cm[-1]] for s in specs[i + 1 :]])  # [C-i-1, 2, 2]
-        mine = np.array([specs[i].path_xz_cm[0], specs[i].path_xz_cm[-1]])
-        apart = np.linalg.norm(ends[:, :, None] - mine[None, None], axis=-1).min((1, 2))
-        fixed_pairs += int((close.any(1) & (apart < radius[i] + radius[i + 1 :])).sum())
+        for k in np.flatnonzero(close.any(1)):
+            fixed_pairs += _stand_in_the_way(specs[i], specs[i + 1 + k], radius[i] + radius[i + 1 + k])
         pair_frames += int(close.sum())
     delays = []
     for s, r in zip(specs, response.characters):

@@ -43,6 +43,7 @@ CHECK_STEP = 2  # frames between the positions compared when looking for a shift
 # World cm added to the radii where the yielder stands still (waiting, or at its ends): a standing root stays
 # put, so only the passer's wander from its plan needs room. Moving, MARGIN_CM (avoid_graph.py).
 STAND_MARGIN_CM = 6.0
+BOTH_STILL_MARGIN_CM = 1.0  # where both stand still (at their ends, say): neither wanders
 STILL_CM2 = 0.05**2  # a track moving less than this (squared cm per frame) stands still
 # A stop nearer the path start than this is made at the start itself: the plan needs room between two
 # points of zero speed (it takes a stop a few grid samples of 2 cm long at least).
@@ -162,6 +163,12 @@ class _Others:
         self.xz = np.stack([tr.at(self.h) for _, tr in others])
         self.thr = np.array([radius + tr.radius + margin for _, tr in others])
         self.lo, self.hi = self.xz.min(1), self.xz.max(1)  # [J,2] bounding boxes
+        self.still = np.concatenate([_sq(np.diff(self.xz, axis=1)) < STILL_CM2, np.ones((len(self.ids), 1), bool)], 1)
+
+    def still_at(self, rows, n: int) -> np.ndarray:
+        """`[len(rows), n]`: where those fixed tracks stand still (after the horizon they stand at their ends)."""
+        s = self.still[rows]
+        return s[:, :n] if n <= self.h else np.concatenate([s, np.ones((len(rows), n - self.h), bool)], 1)
 
     def bind(self, path, scale: float) -> None:
         """Which stretches of the yielder's (eased, network cm) path come near each fixed track at all:
@@ -191,7 +198,9 @@ class _Others:
         theirs = self.xz[live] if n <= self.h else np.stack([Track(self.xz[i], 0.0).at(n) for i in live])
         d2 = _sq(theirs[:, :n] - mine[None])
         still = np.r_[_sq(np.diff(mine, axis=0)) < STILL_CM2, True]
-        thr = (self.thr[live] - margin_cut)[:, None] - np.where(still, MARGIN_CM - STAND_MARGIN_CM, 0.0)[None]
+        both = still[None] & self.still_at(live, n)
+        cut = np.where(both, MARGIN_CM - BOTH_STILL_MARGIN_CM, np.where(still, MARGIN_CM - STAND_MARGIN_CM, 0.0)[None])
+        thr = (self.thr[live] - margin_cut)[:, None] - cut
         hit = d2 < np.maximum(thr, 0.0) ** 2
         frames = np.flatnonzero(hit.any(0))
         if not len(frames):
@@ -224,7 +233,7 @@ class _Others:
         thr2 = self.thr[jj] ** 2
         last = len(rest) - 1
         tail_rows = np.array(rows)
-        tail_thr2 = (self.thr[tail_rows] ** 2)[:, None]
+        tail_thr2 = ((self.thr[tail_rows] - MARGIN_CM + STAND_MARGIN_CM) ** 2)[:, None]  # it stands at its end
         for w0 in range(0, limit + 1, SHIFT_STEP * 16):
             ws = np.arange(w0, min(limit, w0 + SHIFT_STEP * 15) + 1, SHIFT_STEP)
             ws = ws[t_w + ws + last < end] if len(ws) else ws
