@@ -63,19 +63,35 @@ def _stand_in_the_way(a, b, apart: float) -> bool:
     )
 
 
-def planned_paths(request: pb.AnimateRequest) -> list:
-    """Per character, the path avoidance planned it along when that is not its drawn path (world cm `[N,2]`,
-    the eased path given sideways within `avoid_corridor_cm` at a head-on meeting), else None. The engine's
-    own planning (prepare and `avoid.apply`, flat ground places nothing but a start height); only a request
-    with a corridor can move a path, so the others are not planned here."""
-    none: list = [None] * len(request.characters)
+YIELD_SPEED_CM = 0.1  # a plan frame whose speed differs from the unavoided plan's by this (cm/frame) yields
+
+
+def planned_paths(request: pb.AnimateRequest) -> tuple[list, list]:
+    """Per character, what avoidance planned (the engine's own prepare and `avoid.apply`; flat ground places
+    nothing but a start height): the path it was planned along when that is not its drawn path (world cm
+    `[N,2]`, the eased path given sideways within `avoid_corridor_cm` at a head-on meeting) else None, and the
+    stretches `[(from_cm, to_cm)]` along its path where it yields (moves slower or stops: its planned speed is
+    not the speed it would have without avoidance)."""
+    n = len(request.characters)
     avoid = decode_avoidance(request)
-    if len(request.characters) < 2 or not avoid.enabled or avoid.corridor_cm <= 0:
-        return none
-    specs = validate_request(request, Limits(max_characters=len(request.characters)))
+    if n < 2 or not avoid.enabled:
+        return [None] * n, [[] for _ in range(n)]
+    specs = validate_request(request, Limits(max_characters=n))
     prepared = [prepare_character(s, FlatTerrain(0.0), Limits(), np.zeros((31, 3))) for s in specs]
     out, _ = avoid_mod.apply(prepared, avoid)
-    return [None if o.path is p.path else o.path.xz * o.spec.scale for o, p in zip(out, prepared)]
+    paths = [None if o.path is p.path else o.path.xz * o.spec.scale for o, p in zip(out, prepared)]
+    return paths, [_yield_stretches(p, o) for p, o in zip(prepared, out)]
+
+
+def _yield_stretches(before, after) -> list:
+    if after.plan is before.plan or after.path is not before.path:
+        return []
+    d0, d1 = before.plan.distance_cm, after.plan.distance_cm
+    v0 = np.interp(d1, d0, np.gradient(d0))  # the unavoided speed where the yielder is
+    busy = np.abs(np.gradient(d1) - v0) > YIELD_SPEED_CM
+    edges = np.flatnonzero(np.diff(np.r_[0, busy.astype(np.int8), 0]))
+    sc = after.spec.scale
+    return [(float(d1[a]) * sc, float(d1[b - 1]) * sc) for a, b in zip(edges[::2], edges[1::2])]
 
 
 def _roots(response: pb.AnimateResponse, frames: int) -> np.ndarray:
@@ -107,7 +123,7 @@ def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> di
         close = d < (radius[i] + radius[i + 1 :])[:, None]
         pairs += int(close.any(1).sum())
         for k in np.flatnonzero(close.any(1)):
-            fixed_pairs += _stand_in_the_way(specs[i], specs[i + 1 + k], radius[i] + radius[i + 1 + k])
+            fixed_pairs += int(_stand_in_the_way(specs[i], specs[i + 1 + k], float(radius[i] + radius[i + 1 + k])))
         pair_frames += int(close.sum())
     delays = []
     for s, r in zip(specs, response.characters):

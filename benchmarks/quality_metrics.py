@@ -122,11 +122,16 @@ def _sharp_corners(path_xz) -> bool:
     return bool((turn > SHARP_TURN_DEG).any())
 
 
-def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN, scale=1.0) -> dict:
-    """Gait name -> frames `[F]` inside a moving piece of that gait and `margin` frames away from every event."""
+def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN, scale=1.0, yields=()) -> dict:
+    """Gait name -> frames `[F]` inside a moving piece of that gait and `margin` frames away from every event
+    (and from avoidance's yield stretches, `(from_cm, to_cm)` along the path)."""
     away = np.ones(F, bool)
     for f in events:
         away[max(f - margin, 0) : f + margin] = False
+    for lo, hi in yields:
+        inside = np.flatnonzero((progress >= lo - STAND_AT_CM * scale) & (progress <= hi + STAND_AT_CM * scale))
+        if len(inside):
+            away[max(int(inside[0]) - margin, 0) : int(inside[-1]) + margin] = False
     masks: dict[str, np.ndarray] = {}
     for gait, a, _ in pieces:
         if gait == "stand":
@@ -148,11 +153,12 @@ def _gait_stats(root_xz, contacts, masks, fps) -> tuple[dict, dict]:
     return cadence, speed
 
 
-def character_metrics(spec, res: pb.CharacterResult, terrain, parents, planned=None) -> dict:
+def character_metrics(spec, res: pb.CharacterResult, terrain, parents, planned=None, yields=()) -> dict:
     """Every metric of quality.md for one engine character (its validated spec and result). `planned [N,2]`:
     the path avoidance planned it along when that is not the drawn one (a sideways give within the request's
     `avoid_corridor_cm`, `crowd_metrics.planned_paths`): deviation is measured from it, and the give itself is
-    `path_give_cm_max`."""
+    `path_give_cm_max`. `yields`: stretches `(from_cm, to_cm)` along the path where avoidance slows or stops it:
+    like stand pauses, they are no gait's steady motion (cadence and speed leave them out)."""
     a = result_arrays(res)
     joints, contacts, progress, fps = a["joints"], a["contacts"], a["progress"], res.fps
     F = res.frame_count
@@ -179,7 +185,7 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents, planned=N
     cadence, speed = _gait_stats(
         a["root"][:, [0, 2]],
         contacts,
-        _steady_masks(progress, metrics.gait_pieces(segs, length, sc), events, F, scale=sc),
+        _steady_masks(progress, metrics.gait_pieces(segs, length, sc), events, F, scale=sc, yields=yields),
         fps,
     )
     if spec.pose_cm is not None:
@@ -246,8 +252,10 @@ def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse
     specs = validate_request(request)
     terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
     parents = sk_mod.default_skeleton().parents
-    planned = planned_paths(request)
-    per = [character_metrics(s, r, terrain, parents, g) for s, r, g in zip(specs, response.characters, planned)]
+    paths, yields = planned_paths(request)
+    per = [
+        character_metrics(s, r, terrain, parents, g, y) for s, r, g, y in zip(specs, response.characters, paths, yields)
+    ]
     row = {"name": name, "source": "engine", "ik": ik, "characters": len(per), **aggregate(per)}
     row.update(crowd_fields(request, response))
     row["checks"] = {key: check(row) for key, _, check in TARGETS}
