@@ -3,13 +3,16 @@ than the sum of their body radii give way along their own paths.
 
 Per connected part of the interaction graph (`avoid_graph`), characters are planned in priority order
 (higher `avoid_priority` first; ties in request order): each keeps the tracks of those planned before it
-clear by `radius_i + radius_j + MARGIN_CM`. At its first conflict it yields: the delay that clears the
-meeting is found on the original track (shifted in time), then realised in the plan as a slower stretch
-before the meeting (small delays) or a stand segment a little before it (a stop and a wait), and the plan
-is rebuilt by `plan.build_plan`, so the same acceleration limits, gait transitions and arrival bisection
-apply; an arrival frame that can no longer be met is dropped and said in the character's warnings. A
-head-on meeting on the same path gives sideways instead, within `corridor_cm`, when the request allows one.
-Characters with no conflict keep their plans untouched (the same objects: results are byte-identical).
+clear by `radius_i + radius_j + MARGIN_CM` (less where it stands still). At its first conflict it yields:
+a wait that keeps the rest of its track clear of every fixed track (a pure time shift, so it stays out of
+the others' swept corridors for as long as they overlap) is found at a point before the meeting, then
+realised as a slower stretch (small delays) or a stand segment, and the plan is rebuilt by
+`plan.build_plan` (`avoid_yield`), so the same acceleration limits, gait transitions and arrival bisection
+apply; an arrival frame that can no longer be met is dropped and said in the character's warnings. The
+rebuilt track is checked against all fixed tracks again, to a bounded number of rounds. One that cannot
+give way to an earlier one is planned before it instead (bounded). A head-on meeting gives sideways
+instead, within `corridor_cm`, when the request allows one. Characters with no conflict keep their plans
+untouched (the same objects: results are byte-identical).
 """
 
 from __future__ import annotations
