@@ -108,7 +108,7 @@ TARGETS = [
     *DIRECTING_TARGETS,
 ]
 
-from crowd_metrics import CROWD_TARGETS, crowd_fields  # noqa: E402  (issue 18: crowd rows, avoidance)
+from crowd_metrics import CROWD_TARGETS, crowd_fields, planned_paths  # noqa: E402  (issue 18: crowd rows, avoidance)
 
 TARGETS += CROWD_TARGETS
 
@@ -122,11 +122,16 @@ def _sharp_corners(path_xz) -> bool:
     return bool((turn > SHARP_TURN_DEG).any())
 
 
-def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN, scale=1.0) -> dict:
-    """Gait name -> frames `[F]` inside a moving piece of that gait and `margin` frames away from every event."""
+def _steady_masks(progress, pieces, events, F, margin=STEADY_MARGIN, scale=1.0, yields=()) -> dict:
+    """Gait name -> frames `[F]` inside a moving piece of that gait and `margin` frames away from every event
+    (and from avoidance's yield stretches, `(from_cm, to_cm)` along the path)."""
     away = np.ones(F, bool)
     for f in events:
         away[max(f - margin, 0) : f + margin] = False
+    for lo, hi in yields:
+        inside = np.flatnonzero((progress >= lo - STAND_AT_CM * scale) & (progress <= hi + STAND_AT_CM * scale))
+        if len(inside):
+            away[max(int(inside[0]) - margin, 0) : int(inside[-1]) + margin] = False
     masks: dict[str, np.ndarray] = {}
     for gait, a, _ in pieces:
         if gait == "stand":
@@ -148,8 +153,12 @@ def _gait_stats(root_xz, contacts, masks, fps) -> tuple[dict, dict]:
     return cadence, speed
 
 
-def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
-    """Every metric of quality.md for one engine character (its validated spec and result)."""
+def character_metrics(spec, res: pb.CharacterResult, terrain, parents, planned=None, yields=()) -> dict:
+    """Every metric of quality.md for one engine character (its validated spec and result). `planned [N,2]`:
+    the path avoidance planned it along when that is not the drawn one (a sideways give within the request's
+    `avoid_corridor_cm`, `crowd_metrics.planned_paths`): deviation is measured from it, and the give itself is
+    `path_give_cm_max`. `yields`: stretches `(from_cm, to_cm)` along the path where avoidance slows or stops it:
+    like stand pauses, they are no gait's steady motion (cadence and speed leave them out)."""
     a = result_arrays(res)
     joints, contacts, progress, fps = a["joints"], a["contacts"], a["progress"], res.fps
     F = res.frame_count
@@ -162,6 +171,10 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     followed = spec.path_xz_cm
     if spec.pose_cm is not None and np.linalg.norm(spec.pose_cm[0, [0, 2]] - spec.path_xz_cm[0]) > LEAD_IN_MIN_CM:
         followed = np.vstack([spec.pose_cm[0, [0, 2]], spec.path_xz_cm])
+    give = None
+    if planned is not None:
+        give = metrics.path_deviation(planned, followed)["max_cm"]
+        followed = planned
     dev = metrics.path_deviation(a["root"][:, [0, 2]], followed)
     length = float(polyline_length(spec.path_xz_cm)[-1])
     segs = [(s.gait, s.start_cm, s.end_cm) for s in spec.segments] or [("walk", 0.0, length)]
@@ -172,7 +185,7 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
     cadence, speed = _gait_stats(
         a["root"][:, [0, 2]],
         contacts,
-        _steady_masks(progress, metrics.gait_pieces(segs, length, sc), events, F, scale=sc),
+        _steady_masks(progress, metrics.gait_pieces(segs, length, sc), events, F, scale=sc, yields=yields),
         fps,
     )
     if spec.pose_cm is not None:
@@ -192,6 +205,7 @@ def character_metrics(spec, res: pb.CharacterResult, terrain, parents) -> dict:
         **_foot_metrics(skate, pen, flt),
         "path_dev_mean_cm": dev["mean_cm"],
         "path_dev_max_cm": dev["max_cm"],
+        "path_give_cm_max": give,
         "path_corners": corners,
         "path_dev_max_target_cm": radius if corners else SMOOTH_DEV_MAX_CM * sc,
         "max_yaw_step_deg": metrics.max_yaw_step_deg(a["yaw"]),
@@ -238,7 +252,10 @@ def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse
     specs = validate_request(request)
     terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
     parents = sk_mod.default_skeleton().parents
-    per = [character_metrics(s, r, terrain, parents) for s, r in zip(specs, response.characters)]
+    paths, yields = planned_paths(request)
+    per = [
+        character_metrics(s, r, terrain, parents, g, y) for s, r, g, y in zip(specs, response.characters, paths, yields)
+    ]
     row = {"name": name, "source": "engine", "ik": ik, "characters": len(per), **aggregate(per)}
     row.update(crowd_fields(request, response))
     row["checks"] = {key: check(row) for key, _, check in TARGETS}
@@ -325,6 +342,7 @@ def mocap_row(data_root: Path, clip: str, cut, out_dir) -> dict:
         **_foot_metrics(skate, pen, flt),
         "path_dev_mean_cm": None,
         "path_dev_max_cm": None,
+        "path_give_cm_max": None,
         "path_corners": None,
         "path_dev_max_target_cm": None,
         "max_yaw_step_deg": metrics.max_yaw_step_deg(yaw),
