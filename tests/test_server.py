@@ -193,6 +193,30 @@ def test_cancelling_a_stream_stops_its_generation(running_server, client):
     assert lines[-1]["code"] in ("CANCELLED", "DEADLINE_EXCEEDED")
 
 
+def test_cancelling_a_unary_call_stops_its_generation(running_server, client):
+    """What live updates do with the call in flight when the artist edits again: the unary call polled
+    with `cancel` stops, the server's job too."""
+    cancelled_before = running_server.metric("pfnn_cancelled_total")
+    started = time.monotonic()
+    with pytest.raises(RemoteError) as err:
+        client.animate(
+            walk_request(LONG_WALK_CM, characters=4), timeout=300, cancel=lambda: time.monotonic() > started + 0.5
+        )
+    assert err.value.code == "CANCELLED" and time.monotonic() - started < 3.0
+    wait_for(
+        lambda: running_server.metric("pfnn_cancelled_total") == cancelled_before + 1,
+        5,
+        "pfnn_cancelled_total counts the cancelled unary call",
+    )
+    wait_for(lambda: running_server.metric("pfnn_jobs_running") == 0, 5, "the job slot is free again")
+    assert [e for e in running_server.log_events("call") if e["method"] == "Animate"][-1]["code"] == "CANCELLED"
+
+
+def test_a_unary_call_with_cancel_never_asked_equals_the_plain_one(client):
+    request = walk_request(300.0)
+    assert client.animate(request, cancel=lambda: False).characters == client.animate(request).characters
+
+
 def test_deadline_stops_the_generation(running_server, client):
     cancelled_before = running_server.metric("pfnn_cancelled_total")
     started = time.monotonic()

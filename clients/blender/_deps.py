@@ -5,12 +5,30 @@ import importlib.util
 
 if importlib.util.find_spec(__package__ + ".pfnn_locomotion") is not None:  # the extension zip
     from .pfnn_locomotion import client as remote
-    from .pfnn_locomotion.client import axes, contract, errors, quality, request_build, retarget, rotations
+    from .pfnn_locomotion.client import (
+        axes,
+        contract,
+        errors,
+        quality,
+        request_build,
+        retarget,
+        retarget_batch,
+        rotations,
+    )
     from .pfnn_locomotion.client.skeleton import SkeletonDef
     from .pfnn_locomotion.proto import locomotion_pb2 as pb2
 else:  # the source tree
     from pfnn_locomotion import client as remote
-    from pfnn_locomotion.client import axes, contract, errors, quality, request_build, retarget, rotations
+    from pfnn_locomotion.client import (
+        axes,
+        contract,
+        errors,
+        quality,
+        request_build,
+        retarget,
+        retarget_batch,
+        rotations,
+    )
     from pfnn_locomotion.client.skeleton import SkeletonDef
     from pfnn_locomotion.proto import locomotion_pb2 as pb2
 
@@ -24,5 +42,6 @@ __all__ = [
     "remote",
     "request_build",
     "retarget",
+    "retarget_batch",
     "rotations",
 ]

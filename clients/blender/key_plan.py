@@ -1,4 +1,4 @@
-"""What to key on a Blender armature for a retargeted result, in plain Python (no bpy): per pose bone a
+"""What to key on a Blender armature for a retargeted result, in numpy (no bpy): per pose bone a
 quaternion relative to its rest, and the hips' pose location. `keys` writes them into the scene.
 
 Blender's pose rule: a pose bone's `rotation_quaternion` is its rotation from rest in its own rest frame
@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from ._deps import axes, retarget, rotations
+import numpy as np
+
+from ._deps import axes, retarget, retarget_batch, rotations
 
 
 @dataclasses.dataclass
@@ -30,19 +32,18 @@ class PoseKeys:
 def pose_keys(
     solver: retarget.Retarget, frames: retarget.RetargetFrames, object_scale: float = 1.0, first_frame: int = 1
 ) -> PoseKeys:
-    """`PoseKeys` for the pose bones `frames.names` (hips first), solved by `solver`, on an armature object
-    of uniform `object_scale`, keyed from scene frame `first_frame` on."""
-    F = frames.frame_count
-    quats = []
-    for i, b in enumerate(frames.bones):
-        inv = rotations.quat_conj(solver.rest_local[b])
-        qs = [rotations.quat_mul(inv, q) for q in frames.local_rotations[i]]
-        quats.append([[q[c] for q in qs] for c in range(4)])
-    to_bone = rotations.quat_conj(solver.rig.frames[solver.hips])
-    rest = solver.rig.heads_cm[solver.hips]
-    k = 1.0 / (axes.CM_PER_M * object_scale)
-    loc = [[0.0] * F for _ in range(3)]
-    for f, head in enumerate(frames.hips_head_cm):
-        d = rotations.quat_rotate(to_bone, rotations.vsub(head, rest))
-        loc[0][f], loc[1][f], loc[2][f] = d[0] * k, d[1] * k, d[2] * k
-    return PoseKeys(list(range(first_frame, first_frame + F)), loc, quats)
+    """`PoseKeys` for the pose bones `frames.names` (hips first), solved by `solver` (`retarget_batch.solve`'s
+    arrays or the reference's lists), on an armature object of uniform `object_scale`, keyed from scene frame
+    `first_frame` on. Channels are float32 arrays (`foreach_set` copies them as one buffer)."""
+    local = np.asarray(frames.local_rotations, np.float64)  # [K, F, 4]
+    F = local.shape[1]
+    inv = np.array([rotations.quat_conj(solver.rest_local[b]) for b in frames.bones])  # [K, 4]
+    quats = retarget_batch.qmul(inv[:, None, :], local)  # [K, F, 4]
+    to_bone = np.array(rotations.quat_conj(solver.rig.frames[solver.hips]))
+    d = np.asarray(frames.hips_head_cm, np.float64) - np.asarray(solver.rig.heads_cm[solver.hips])
+    loc = retarget_batch.qrot(to_bone, d) / (axes.CM_PER_M * object_scale)  # [F, 3]
+    return PoseKeys(
+        list(range(first_frame, first_frame + F)),
+        list(loc.T.astype(np.float32)),
+        list(np.moveaxis(quats, 2, 1).astype(np.float32)),
+    )

@@ -8,6 +8,7 @@ merges both into one plain action for export."""
 from __future__ import annotations
 
 import bpy
+import numpy as np
 
 from .key_plan import PoseKeys
 
@@ -38,10 +39,14 @@ def object_slot(action, armature_obj):
     )
 
 
-def _empty_channelbag(action, slot):
+def _channelbag(action, slot):
     layer = action.layers[0] if action.layers else action.layers.new("PFNN")
     strip = layer.strips[0] if layer.strips else layer.strips.new(type="KEYFRAME")
-    channelbag = strip.channelbag(slot, ensure=True)
+    return strip.channelbag(slot, ensure=True)
+
+
+def _empty_channelbag(action, slot):
+    channelbag = _channelbag(action, slot)
     channelbag.fcurves.clear()
     for g in list(channelbag.groups):
         channelbag.groups.remove(g)
@@ -49,7 +54,8 @@ def _empty_channelbag(action, slot):
 
 
 def _generated_action(armature_obj):
-    """The generated action to fill (ours from an earlier run, else a new one), its slot and emptied channelbag."""
+    """The generated action to fill (ours from an earlier run, else a new one), its slot and channelbag (its
+    curves are refilled, see `_curve`)."""
     ad = armature_obj.animation_data or armature_obj.animation_data_create()
     action = pfnn_action(armature_obj)
     if action is not None and ad.action is action:  # an older file keyed it as the active action
@@ -58,7 +64,7 @@ def _generated_action(armature_obj):
         action = bpy.data.actions.new(f"{armature_obj.name} PFNN")
         action[ACTION_TAG] = 1
     slot = object_slot(action, armature_obj)
-    return action, slot, _empty_channelbag(action, slot)
+    return action, slot, _channelbag(action, slot)
 
 
 def _play_in_nla(armature_obj, action, slot) -> None:
@@ -77,17 +83,29 @@ def _play_in_nla(armature_obj, action, slot) -> None:
     ad.action_blend_type = "COMBINE"
 
 
-def interleave_keys(frames, values) -> list:
-    """`[f0, v0, f1, v1, ...]` of frames `[F]` and values `[F]`, for `keyframe_points.foreach_set("co", ...)`."""
-    out = [0.0] * (2 * len(frames))
+def interleave_keys(frames, values) -> np.ndarray:
+    """`[f0, v0, f1, v1, ...]` (float32) of frames `[F]` and values `[F]`, for `keyframe_points.foreach_set("co",
+    ...)`, which copies a float32 array as one buffer."""
+    out = np.empty(2 * len(frames), np.float32)
     out[0::2] = frames
     out[1::2] = values
     return out
 
 
-def _add_curve(channelbag, group, data_path, index, frames, values):
+def _curve(channelbag, group_name: str, data_path: str, index: int):
+    """The channel's fcurve: an earlier run's with its keys removed (refilling it costs a third of making
+    it anew, which matters for live updates), else a new one in the group `group_name`."""
+    fc = channelbag.fcurves.find(data_path, index=index)
+    if fc is not None:
+        fc.keyframe_points.clear()
+        return fc
     fc = channelbag.fcurves.new(data_path, index=index)
-    fc.group = group
+    fc.group = channelbag.groups.get(group_name) or channelbag.groups.new(group_name)
+    return fc
+
+
+def _add_curve(channelbag, group_name, data_path, index, frames, values):
+    fc = _curve(channelbag, group_name, data_path, index)
     points = fc.keyframe_points
     points.add(len(frames))
     points.foreach_set("co", interleave_keys(frames, values))
@@ -97,16 +115,19 @@ def _add_curve(channelbag, group, data_path, index, frames, values):
 
 
 def _fill(channelbag, names, keys: PoseKeys, locations: dict | None = None) -> None:
-    """Root location and the quaternion of every bone of `names`; `locations`: {bone: [3][F]} for more."""
+    """Root location and the quaternion of every bone of `names`; `locations`: {bone: [3][F]} for more.
+    Curves of other channels (an earlier run's bones) are removed."""
+    written = set()
     for j, name in enumerate(names):
-        group = channelbag.groups.new(name)
         bone_path = f'pose.bones["{bpy.utils.escape_identifier(name)}"]'
         loc = keys.root_location if j == 0 else (locations or {}).get(name)
-        if loc is not None:
-            for c in range(3):
-                _add_curve(channelbag, group, bone_path + ".location", c, keys.frames, loc[c])
-        for c in range(4):
-            _add_curve(channelbag, group, bone_path + ".rotation_quaternion", c, keys.frames, keys.rotations[j][c])
+        channels = [(".location", c, loc[c]) for c in range(3)] if loc is not None else []
+        channels += [(".rotation_quaternion", c, keys.rotations[j][c]) for c in range(4)]
+        for prop, c, values in channels:
+            _add_curve(channelbag, name, bone_path + prop, c, keys.frames, values)
+            written.add((bone_path + prop, c))
+    for fc in [fc for fc in channelbag.fcurves if (fc.data_path, fc.array_index) not in written]:
+        channelbag.fcurves.remove(fc)
 
 
 def apply_keys(armature_obj, names, keys: PoseKeys):

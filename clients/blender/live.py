@@ -66,7 +66,7 @@ def flush(context) -> bool:
     if key == STATE["applied_key"]:
         return False
     STATE["prepared"], STATE["key"] = prepared, key
-    STATE["job"] = session.AnimateJob(conn, prepared.request, prepared.terrain).start()
+    STATE["job"] = session.AnimateJob(conn, prepared.request, prepared.terrain, live=True).start()
     return True
 
 

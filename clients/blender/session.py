@@ -110,10 +110,13 @@ def close_all():
 class AnimateJob:
     """One animate call: uploads the terrain (once per content), streams the request with progress, and
     keeps the result or the error. `run()` blocks; `start()` runs it on a daemon thread; `cancel()` stops
-    the call at the next event from the server."""
+    the call at the next event from the server. `live`: a live update, which leaves out the PlanAnimate
+    asked first for the panel's estimate and the progress stream (one cancellable unary call), the quickest
+    way from an edit to keys."""
 
-    def __init__(self, conn: Connection, request, terrain=None):
+    def __init__(self, conn: Connection, request, terrain=None, live: bool = False):
         self.conn = conn
+        self.live = live
         self.request = request
         self.terrain = terrain
         self.frames_done = 0
@@ -148,8 +151,10 @@ class AnimateJob:
                 self.request.terrain.CopyFrom(self.conn.terrain_reference(self.terrain))
             if self._cancel.is_set():
                 raise remote.RemoteError("CANCELLED", "cancelled by the artist")
-            self.plan = self.conn.plan(self.request)
-            self.response = self.conn.client.animate(self.request, progress=self._progress, cancel=self._cancel.is_set)
+            if not self.live:
+                self.plan = self.conn.plan(self.request)
+            progress = None if self.live else self._progress
+            self.response = self.conn.client.animate(self.request, progress=progress, cancel=self._cancel.is_set)
         except Exception as err:  # noqa: BLE001 -- every failure becomes a report, never a traceback
             self.error = err
         finally:

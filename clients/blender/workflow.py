@@ -13,7 +13,7 @@ import json
 import bpy
 
 from . import key_plan, keys, scene_read
-from ._deps import SkeletonDef, pb2, quality, request_build, retarget
+from ._deps import SkeletonDef, pb2, quality, request_build, retarget, retarget_batch
 
 MARKER_PREFIX = "PFNN "  # timing markers this add-on places: "PFNN <row> <gait> end"
 
@@ -95,7 +95,7 @@ def apply_result(context, prepared: Prepared, response) -> str:
     arm = bpy.data.objects[prepared.armature_name]
     result = response.characters[0]
     _, _, o_scale = scene_read.object_transform(arm)
-    frames = prepared.rig.solve(result)
+    frames = retarget_batch.solve(prepared.rig, result)
     plan = key_plan.pose_keys(prepared.rig, frames, o_scale, first_frame=prepared.first_frame)
     keys.apply_keys(arm, frames.names, plan)
     if retarget.MAP_PROPERTY not in arm:
