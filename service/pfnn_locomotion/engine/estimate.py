@@ -2,12 +2,23 @@
 plan, its output frame count, when each segment starts and ends, and the frames each segment's end can be
 reached in (the range its arrival frame may take). Cheap: validation and `prepare` only.
 
-The frame loop stops when the plan has ended and the root has arrived, and its clock holds while the root
-lags (`controller.py`), so the result is the plan's length plus a few frames. Measured on the benchmark
-scenes (result - plan, 60 fps): +1..+4 on flat ground, -1 with a jump, +8 on a 30% slope, +10 with arrival
-frames (the corrected second run). The estimate adds the typical `FRAME_BIAS_60` and says how far off it may
-be (`frame_tolerance`, output frames): 2 in the common case, more where the measurements say so
-(`tests/test_estimate.py` checks every scene).
+The frame loop stops on the frame its plan clock reaches the plan's last frame (`plan.frames - 1` frames)
+once the root has arrived; the clock holds while the root lags (`controller.py`), so the result is that plus
+the frames held. Where they are held, measured on the benchmark scenes and on straight paths of 3-16 m
+(result - (plan - 1), 60 fps):
+- at the path end, by the gait arriving there: walk 1-5 (`STOP_HOLD_60` 3), crouch 0-3 (1), jog 0; none
+  when the character turns in place after arriving (its loop ends with the plan) and none at stands on the
+  way (the clock waits there inside the stand's own frames);
+- walking backwards the network is slower than planned, about 1.0 cm/frame at network size
+  (`BACKWARD_SPEED_CM`): the clock is simulated with the root at that speed (`_held_frames`), as the
+  controller holds it (more than `LAG_HOLD_CM` behind; a stop not reached: up to `ARRIVE_HOLD_FRAMES`);
+  -4 on the backward scene (tolerance 6: 0.01 cm/frame of speed moves it by about 4 frames);
+- facing sideways (45-135 degrees off the path) the stop takes longer: strafe 21, face_target 34
+  (`SIDEWAYS_STOP_HOLD_60` 27, tolerance 8);
+- arrival frames (the corrected second run, +7 more on the benchmark scene) and slopes (+6 at 30 degrees)
+  are not modelled: their tolerance says so.
+`frame_tolerance` (output frames) is the largest |result - estimate| measured for the kinds a character
+has; `tests/test_estimate.py` checks the scenes in-process.
 """
 
 from __future__ import annotations
@@ -16,12 +27,22 @@ import dataclasses
 
 import numpy as np
 
-from . import layout
+from . import facing, gaits, layout
+from .controller import ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES, LAG_HOLD_CM
+from .loop import ARRIVED_CM
 from .plan import solve_speed_scales
 from .prepare import Prepared
 
-FRAME_BIAS_60 = 3  # the clock's typical hold (60 fps frames), see the module docstring
-TOLERANCE_60 = {"flat": 2, "jump": 4, "terrain": 6, "arrival": 8}  # |result - estimate| bounds, 60 fps frames
+# Frames held at the path end, by gait, after a stretch (from the last stand) shorter / longer than
+# LONG_STRETCH_CM at network size (measured on straight paths of 3-16 m: walk 1 / 2-5, crouch 0-2 / 0-3)
+STOP_HOLD_60 = {"walk": (1, 4), "crouch": (1, 1), "jog": (0, 0), "jump": (0, 0)}
+LONG_STRETCH_CM = 600.0
+SIDEWAYS_STOP_HOLD_60 = 27  # ...facing sideways (measured: strafe 21, face_target 34)
+BACKWARD_SPEED_CM = 1.0  # the network's walk backwards, cm per 60 fps frame at network size (measured: 1.0)
+MOVING_CM = 0.05  # planned cm/frame above which a character counts as moving along the path
+SIDEWAYS_RAD, BACKWARD_RAD = np.radians(45.0), np.radians(135.0)  # facing this far off the path
+# |result - estimate| bounds (60 fps frames) per kind, the largest measured (module docstring)
+TOLERANCE_60 = {"flat": 2, "jump": 4, "terrain": 6, "arrival": 8, "sideways": 8, "backward": 6}
 REACHED_CM = 1.0  # a distance along the path counts as reached this close
 
 
@@ -60,10 +81,72 @@ def _last_at(distance: np.ndarray, d: float) -> float:
     return float(hit[-1]) if hit.size else 0.0
 
 
-def frame_tolerance(p: Prepared, flat_ground: bool) -> int:
+def facing_off_path(p: Prepared) -> np.ndarray:
+    """Per plan frame `[T]`, how far (rad, 0..pi) the planned facing is from the path's direction there
+    while moving (0 while standing or turning on the spot)."""
+    plan = p.plan
+    if plan.facing is None:
+        return np.zeros(plan.frames)
+    moving = np.gradient(plan.distance_cm) > MOVING_CM
+    idx = np.clip(np.round(plan.distance_cm / p.path.spacing).astype(np.int64), 0, len(p.path.xz) - 1)
+    tangent = p.path.tangent[idx, 0] + 1j * p.path.tangent[idx, 1]
+    pos = p.path.xz[idx, 0] + 1j * p.path.xz[idx, 1]
+    f = plan.facing
+    a = facing.directions(f.kind_a, f.param_a, tangent, pos)
+    b = facing.directions(f.kind_b, f.param_b, tangent, pos)
+    return np.where(moving, np.abs(np.angle(facing.blend(a, b, f.w) / tangent)), 0.0)
+
+
+def _held_frames(p: Prepared, speed_cap: np.ndarray) -> int:
+    """Frames the plan clock holds for a root that follows the plan but moves at most `speed_cap [T]`
+    cm/frame (by plan frame), by the controller's rules: held while more than LAG_HOLD_CM behind, and
+    before a stand while short of it (at most ARRIVE_HOLD_FRAMES)."""
+    d, T = p.plan.distance_cm, p.plan.frames
+    stand = p.plan.gait[:, gaits.STAND]
+    planned = np.diff(d, append=d[-1])
+    tau, root, waited, held = 0, 0.0, 0, 0
+    while tau < T - 1 and held < 3 * T:
+        nxt = tau + 1
+        root = min(root + min(max(planned[tau] + (d[tau] - root), 0.0), speed_cap[tau]), d[-1])
+        hold = d[nxt] - root > LAG_HOLD_CM
+        if not hold and stand[nxt] > stand[tau] and d[tau] - root > ARRIVE_HOLD_CM and waited < ARRIVE_HOLD_FRAMES:
+            waited, hold = waited + 1, True
+        held += hold
+        tau += 0 if hold else 1
+    return held
+
+
+def estimated_frames_60(p: Prepared, off_path: np.ndarray) -> int:
+    """The frame count (60 fps) the loop will give: the plan's, minus the last frame, plus the held frames
+    (module docstring)."""
+    segs = [s for s in p.segments if s.gait != "stand" and s.start_cm < s.end_cm]
+    turns_at_end = p.directing is not None and p.directing.end is not None
+    held = 0
+    if segs and not turns_at_end:
+        last = segs[-1]
+        moving = np.flatnonzero(np.diff(p.plan.distance_cm) > 0)
+        off_at_end = off_path[moving[-1]] if moving.size else 0.0
+        stands = [sg.start_cm for sg in p.segments if sg.gait == "stand" and sg.stand_frames > 0]
+        stretch = p.path.length - max([0.0] + [c for c in stands if c < p.path.length - ARRIVED_CM])
+        by_length = STOP_HOLD_60[last.gait][int(stretch >= LONG_STRETCH_CM)]
+        if off_at_end <= SIDEWAYS_RAD:
+            held += by_length
+        elif off_at_end <= BACKWARD_RAD:
+            held += SIDEWAYS_STOP_HOLD_60  # (backwards, the simulated clock below holds at the stop)
+    if (off_path > BACKWARD_RAD).any():
+        held += _held_frames(p, np.where(off_path > BACKWARD_RAD, BACKWARD_SPEED_CM, np.inf))
+    return p.plan.frames - 1 + held
+
+
+def frame_tolerance(p: Prepared, flat_ground: bool, off_path: np.ndarray | None = None) -> int:
     """How far (output frames) the result's frame count may be from the estimate, by what the measurements
-    found harder to predict: arrival frames, uneven ground, jumps."""
+    found harder to predict: arrival frames, uneven ground, jumps, facing off the path."""
     kinds = ["flat"]
+    off = np.zeros(1) if off_path is None else off_path
+    if (off > BACKWARD_RAD).any():
+        kinds.append("backward")
+    if ((off > SIDEWAYS_RAD) & (off <= BACKWARD_RAD)).any():
+        kinds.append("sideways")
     if any(s.arrival_frame_60 is not None for s in p.segments):
         kinds.append("arrival")
     if not flat_ground:
@@ -88,5 +171,6 @@ def estimate_character(p: Prepared, flat_ground: bool = True) -> CharacterEstima
         end = _last_at(dist, seg.end_cm) if seg.gait == "stand" else _first_at(dist, seg.end_cm)
         lo, hi = ranges.get(seg.index, (0.0, 0.0))
         out.append(SegmentEstimate(seg.index, start * k, end * k, lo * k, hi * k))
-    frames = output_frames(p.plan.frames + FRAME_BIAS_60, fps)
-    return CharacterEstimate(p.spec.id, fps, frames, frame_tolerance(p, flat_ground), out)
+    off_path = facing_off_path(p)
+    frames = output_frames(estimated_frames_60(p, off_path), fps)
+    return CharacterEstimate(p.spec.id, fps, frames, frame_tolerance(p, flat_ground, off_path), out)

@@ -1,0 +1,64 @@
+"""PlanAnimate's frame estimate (engine/estimate.py) against the real result, in-process on the real
+network: within 2 frames where the estimate models the loop's holds (stops by gait, turns in place, stands,
+jumps), within the stated tolerance everywhere (walking backwards or sideways, slopes, arrivals)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from google.protobuf import json_format
+
+from pfnn_locomotion.proto import locomotion_pb2 as pb
+
+SCENES = Path(__file__).resolve().parent.parent / "benchmarks" / "scenes"
+WITHIN_2 = [
+    "straight_walk",
+    "circle",
+    "square",
+    "stand_still",
+    "gait_sequence",
+    "stop_crouch",
+    "jump_flat",
+    "end_facing",
+    "turn_in_place",
+]
+STATED = ["backward", "strafe", "face_target", "arrival", "slope_30"]
+
+
+def scene(name: str) -> pb.AnimateRequest:
+    return json_format.Parse((SCENES / f"{name}.json").read_text(), pb.AnimateRequest())
+
+
+def frames(engine, request) -> tuple[int, int, int]:
+    """(result frames, estimated frames, stated tolerance) of the request's first character."""
+    plan = engine.plan(request).characters[0]
+    return engine.animate(request).characters[0].frame_count, plan.frame_count, plan.frame_tolerance
+
+
+@pytest.mark.parametrize("name", WITHIN_2)
+def test_the_estimate_is_within_2_frames(engine, name):
+    got, estimate, tolerance = frames(engine, scene(name))
+    assert abs(got - estimate) <= 2, (got, estimate)
+    assert tolerance <= 4  # and it says so (2, or the jump's 4)
+
+
+@pytest.mark.parametrize("name", STATED)
+def test_the_estimate_is_within_its_stated_tolerance(engine, name):
+    got, estimate, tolerance = frames(engine, scene(name))
+    assert abs(got - estimate) <= tolerance, (got, estimate, tolerance)
+    assert tolerance > 2  # the kinds the estimate does not model say so
+
+
+@pytest.mark.parametrize("gait,length_cm", [("GAIT_WALK", 450.0), ("GAIT_WALK", 1000.0), ("GAIT_JOG", 800.0)])
+def test_the_estimate_holds_off_the_benchmark_scenes(engine, gait, length_cm):
+    """Paths the measurements were not taken on: a walk ending in the middle of the short/long stop hold
+    boundary's sides and a jog, at 30 fps (the estimate resamples like the result)."""
+    request = json.loads((SCENES / "straight_walk.json").read_text())
+    c = request["characters"][0]
+    c["pathXzCm"] = [0.0, 0.0, 300.0, length_cm]
+    c["segments"] = [{"gait": gait, "endCm": length_cm}]
+    c["options"]["outputFps"] = 30
+    got, estimate, tolerance = frames(engine, json_format.Parse(json.dumps(request), pb.AnimateRequest()))
+    assert abs(got - estimate) <= max(tolerance, 1) and tolerance <= 2, (got, estimate)
