@@ -6,7 +6,8 @@ The frame loop stops on the frame its plan clock reaches the plan's last frame (
 once the root has arrived; the clock holds while the root lags (`controller.py`), so the result is that plus
 the frames held. Where they are held, measured on the benchmark scenes and on straight paths of 3-16 m
 (result - (plan - 1), 60 fps):
-- at the path end, by the gait arriving there: walk 1-5 (`STOP_HOLD_60` 3), crouch 0-3 (1), jog 0; none
+- at the path end, by the gait arriving there and the stretch since the last stand (`STOP_HOLD_60`): walk
+  1 under 6 m, 2-5 over (4), crouch 0-3 (1), jog 0; none
   when the character turns in place after arriving (its loop ends with the plan) and none at stands on the
   way (the clock waits there inside the stand's own frames);
 - walking backwards the network is slower than planned, about 1.0 cm/frame at network size
