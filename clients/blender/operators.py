@@ -283,15 +283,10 @@ class PFNN_OT_retime_from_markers(bpy.types.Operator):
         if not moved:
             self.report({"INFO"}, "No PFNN timing marker was moved")
             return {"CANCELLED"}
-        rows = scene.pfnn.segments
-        before = {row: rows[row].arrival_frame for row, *_ in moved}
-        for row, _name, _was, now in moved:
-            rows[row].arrival_frame = now
+        saved = workflow.retime_rows(scene, moved)
         done, text = animate_now(context)
         if not done:  # leave the scene as it was: the arrival frames and the markers go back
-            for row, name, was, _now in moved:
-                rows[row].arrival_frame = before[row]
-                scene.timeline_markers[name].frame = was
+            workflow.restore_timing(scene, saved)
             self.report({"ERROR"}, text)
             return {"CANCELLED"}
         self.report({"INFO"}, text)

@@ -263,13 +263,14 @@ class PFNN_Settings(bpy.types.PropertyGroup):
     live: BoolProperty(
         name="Live",
         default=False,
-        description="Re-animate in the background about 150 ms after the path, a segment, a facing or the terrain "
-        "changes (one undo step per update)",
+        description="Re-animate in the background about 150 ms after the path, a segment, a facing, the terrain "
+        "or a PFNN timing marker changes (one undo step per update)",
     )
     result_frames: IntProperty(name="Result frames", default=0)
     result_start: IntProperty(name="Result start", default=0)
     report_text: StringProperty(name="Quality report", default="", description="The last result's quality report")
     markers_json: StringProperty(default="", description="Timing markers as placed: {name: [frame, segment]}")
+    live_message: StringProperty(default="", options={"SKIP_SAVE"}, description="Why the last live update failed")
     estimate_key: StringProperty(default="", options={"SKIP_SAVE"})
     estimate_frames: IntProperty(default=0, options={"SKIP_SAVE"})
     estimate_tolerance: IntProperty(default=0, options={"SKIP_SAVE"})

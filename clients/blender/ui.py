@@ -180,6 +180,8 @@ class PFNN_PT_locomotion(bpy.types.Panel):
             row = layout.row(align=True)
             row.operator("pfnn.animate_along_path", icon="PLAY")
             row.prop(s, "live", toggle=True, icon="REC")
+        if s.live and s.live_message:
+            layout.label(text=s.live_message, icon="ERROR")
         if s.result_frames:
             layout.label(text=f"Last result: {s.result_frames} frames from {s.result_start}", icon="ACTION")
             row = layout.row(align=True)

@@ -149,3 +149,31 @@ def moved_markers(scene) -> list:
         if marker is not None and marker.frame != frame and row < len(scene.pfnn.segments):
             out.append((row, name, frame, marker.frame))
     return out
+
+
+def retime_rows(scene, moved) -> list:
+    """Set each moved marker's segment to arrive at the marker's frame and note the markers where they are
+    now (so they count as moved no more); returns what `restore_timing` puts back."""
+    rows = scene.pfnn.segments
+    placed = json.loads(scene.pfnn.markers_json or "{}")
+    saved = []
+    for row, name, was, now in moved:
+        saved.append((row, name, was, rows[row].arrival_frame))
+        rows[row].arrival_frame = now
+        placed[name] = [now, row]
+    scene.pfnn.markers_json = json.dumps(placed)
+    return saved
+
+
+def restore_timing(scene, saved) -> None:
+    """Undo `retime_rows`: the arrival frames and the markers go back (the scene as it was)."""
+    rows = scene.pfnn.segments
+    placed = json.loads(scene.pfnn.markers_json or "{}")
+    for row, name, was, arrival in saved:
+        if row < len(rows):
+            rows[row].arrival_frame = arrival
+        marker = scene.timeline_markers.get(name)
+        if marker is not None:
+            marker.frame = was
+        placed[name] = [was, row]
+    scene.pfnn.markers_json = json.dumps(placed)

@@ -138,6 +138,41 @@ def test_an_impossible_marker_shows_the_reachable_range_and_leaves_the_scene_unc
     assert [p.co[1] for p in generated_fcurve(arm, HIPS_LOC, 0).keyframe_points] == before
 
 
+def test_with_live_on_moving_a_marker_re_animates_and_moves_the_arrival_within_a_frame(live):
+    live_mod = installed_module("live")
+    _arrival_scene(live)
+    marker = live.timeline_markers["PFNN 1 walk end"]
+    target = marker.frame + 20
+    marker.frame = target
+    assert live_mod.check_markers(bpy.context) is False  # Live off: only Retime on the next press
+    assert live.pfnn.segments[0].arrival_frame == 0
+    live.pfnn.live = True
+    assert live_mod.check_markers(bpy.context)  # what the marker timer calls (headless runs no timers)
+    assert live.pfnn.segments[0].arrival_frame == target
+    assert live_mod.check_markers(bpy.context) is False  # noted: not sent twice
+    assert live_mod.STATE["job"].wait(120) and live_mod.apply_done(bpy.context) is True, live_mod.STATE["message"]
+    assert abs(live.timeline_markers["PFNN 1 walk end"].frame - target) <= 1
+    assert "segment 1 arrival: asked frame" in live.pfnn.report_text and not live.pfnn.live_message
+    live.pfnn.live = False
+
+
+def test_with_live_on_an_impossible_marker_shows_the_range_and_leaves_the_scene_unchanged(live):
+    live_mod = installed_module("live")
+    arm = _arrival_scene(live)
+    before = [p.co[1] for p in generated_fcurve(arm, HIPS_LOC, 0).keyframe_points]
+    marker = live.timeline_markers["PFNN 1 walk end"]
+    was = marker.frame
+    marker.frame = was // 4
+    live.pfnn.live = True
+    assert live_mod.check_markers(bpy.context)
+    assert live_mod.STATE["job"].wait(120) and live_mod.apply_done(bpy.context) is False
+    assert "can be reached between frames" in live.pfnn.live_message
+    assert live.timeline_markers["PFNN 1 walk end"].frame == was and live.pfnn.segments[0].arrival_frame == 0
+    assert [p.co[1] for p in generated_fcurve(arm, HIPS_LOC, 0).keyframe_points] == before
+    assert live_mod.check_markers(bpy.context) is False  # put back where it was placed: nothing moved
+    live.pfnn.live = False
+
+
 def test_the_quality_report_and_the_servers_estimate_are_shown(live):
     set_up(live)
     assert bpy.ops.pfnn.animate_along_path() == {"FINISHED"}
