@@ -216,3 +216,44 @@ def test_a_dead_server_in_a_live_update_changes_nothing(scene, running_server):
     updater.job.thread.join(30)
     assert updater.apply(updater.job) is False
     assert "No PFNN server answers" in updater.message and _state() == before
+
+
+def test_with_live_on_a_dragged_bookmark_retimes_its_row_and_reanimates(scene, running_server):
+    settings = _arrival_scene(scene, running_server)
+    ui.show(settings)
+    cmds.checkBoxGrp(ui.C["live"], edit=True, value1=True)
+    ui.on_live()
+    mark = _bookmark(scene, "PFNN 1 walk end")
+    assert mark.name + ".timeRangeStart" in {plug for plug, _ in scene.script_jobs.values()}
+    target = mark.attrs["timeRangeStart"] + 20
+    cmds.setAttr(mark.name + ".timeRangeStart", target)  # the artist drags the bookmark
+    assert scene.fire_attribute_change(mark.name + ".timeRangeStart") == 1
+    _wait(lambda: scene.deferred)  # debounced, then flush queued for the main thread
+    scene.run_deferred()  # flush: the row retimed in the window, the worker started
+    assert ui.read_settings().gait_rows[0] == f"walk 0 arrive={target:g}"
+    updater = ui.LIVE["live"]
+    updater.job.thread.join(60)
+    scene.run_deferred()  # apply
+    assert updater.message.startswith("live: keyed"), updater.message
+    moved = _bookmark(scene, "PFNN 1 walk end")
+    assert abs(moved.attrs["timeRangeStart"] - target) <= 1
+    assert moved.name + ".timeRangeStart" in {plug for plug, _ in scene.script_jobs.values()}  # watched anew
+    cmds.checkBoxGrp(ui.C["live"], edit=True, value1=False)
+    ui.on_live()
+    assert not scene.script_jobs
+
+
+def test_with_live_on_an_impossible_bookmark_puts_the_bookmark_and_rows_back(scene, running_server):
+    settings = _arrival_scene(scene, running_server)
+    rows, before = list(settings.gait_rows), _state()
+    mark = _bookmark(scene, "PFNN 1 walk end")
+    was = mark.attrs["timeRangeStart"]
+    cmds.setAttr(mark.name + ".timeRangeStart", 10 + (was - 10) // 4)
+    shown: list = []
+    updater = live.Live(lambda: settings, lambda fn, *a: None, set_rows=shown.append)
+    assert updater.flush() and shown[-1][0].startswith("walk 0 arrive=")
+    updater.job.thread.join(60)
+    assert updater.apply(updater.job) is False
+    assert "can be reached between frames" in updater.message
+    assert _bookmark(scene, "PFNN 1 walk end").attrs["timeRangeStart"] == was and shown[-1] == rows
+    assert _state() == before

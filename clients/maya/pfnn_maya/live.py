@@ -4,19 +4,22 @@ installs) restarts a 150 ms debounce timer; when it fires, `flush` runs on Maya'
 Maya's `maya.utils.executeDeferred`): it cancels the request in flight, reads the scene into a request and
 starts a worker thread for the server call; the worker hands the result back through `defer` to `apply`,
 which keys it on the main thread in one undo chunk. A request equal to the last one applied is not sent, and
-a result overtaken by a later edit is dropped. Nothing here blocks Maya's UI: only reading the scene and
-keying run on its thread. Tests call `changed`, `flush` and the deferred `apply` directly.
+a result overtaken by a later edit is dropped. A PFNN timing bookmark the artist moved (its scriptJob from
+`live_marks.watch`) sets its row's arrival in `flush`; when that update fails, the rows (`set_rows`) and the
+bookmarks go back. Nothing here blocks Maya's UI: only reading the scene and keying run on its thread. Tests
+call `changed`, `flush` and the deferred `apply` directly.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import threading
 from collections.abc import Callable
 
 from pfnn_locomotion.client.skeleton import SkeletonDef
 
-from . import scene_read, workflow
+from . import live_marks, scene_read, workflow
 from .errors import UserError
 from .settings import Settings
 
@@ -47,10 +50,17 @@ class Job:
 
 class Live:
     """The live updater of one window: `read_settings()` gives its current fields, `defer(fn, *args)` runs
-    `fn` on Maya's main thread."""
+    `fn` on Maya's main thread, `set_rows(rows)` shows retimed gait rows in the window."""
 
-    def __init__(self, read_settings: Callable[[], Settings], defer: Callable, delay_s: float = DEBOUNCE_S):
-        self.read_settings, self.defer, self.delay_s = read_settings, defer, delay_s
+    def __init__(
+        self,
+        read_settings: Callable[[], Settings],
+        defer: Callable,
+        delay_s: float = DEBOUNCE_S,
+        set_rows: Callable[[list], None] | None = None,
+    ):
+        self.read_settings, self.defer, self.delay_s, self.set_rows = read_settings, defer, delay_s, set_rows
+        self.retimed: tuple[list, list] | None = None  # (rows before, bookmarks moved) of an update in flight
         self.timer: threading.Timer | None = None
         self.job: Job | None = None
         self.applied_key = ""
@@ -74,6 +84,12 @@ class Live:
             self.job.cancelled.set()
             self.job = None
         settings = self.read_settings()
+        rows, moved = live_marks.retimed_rows(settings.gait_rows)
+        if moved:  # a timing bookmark was dragged: its row arrives there (the window shows it)
+            self.retimed = self.retimed or (list(settings.gait_rows), moved)
+            settings = dataclasses.replace(settings, gait_rows=rows)
+            if self.set_rows is not None:
+                self.set_rows(rows)
         try:
             units = scene_read.read_units()
             start = units.playback_start if settings.start_frame is None else float(settings.start_frame)
@@ -81,6 +97,7 @@ class Live:
             prepared = workflow.build_request(settings, SkeletonDef.bundled(), info, units, start)
         except UserError as err:
             self.message = f"live: nothing changed: {err}"
+            self._put_back()
             return False
         probe = type(prepared.request)()
         probe.CopyFrom(prepared.request)
@@ -112,9 +129,23 @@ class Live:
                 self.applied_key, self.message, done = job.key, f"live: keyed {self.outcome.frames} frames", True
             except UserError as err:
                 self.message, done = f"live: nothing changed: {err}", False
+        if done:
+            self.retimed = None
+        else:
+            self._put_back()
         if self.on_done is not None:
             self.on_done(self)
         return done
+
+    def _put_back(self) -> None:
+        """A retimed update failed: the bookmarks and the rows as they were."""
+        if self.retimed is None:
+            return
+        rows, moved = self.retimed
+        self.retimed = None
+        live_marks.put_back(moved)
+        if self.set_rows is not None:
+            self.set_rows(rows)
 
     def stop(self) -> None:
         if self.timer is not None:

@@ -9,7 +9,7 @@ from maya import utils as maya_utils
 
 from pfnn_locomotion.client import contract
 
-from . import iterate, live, scene_read, workflow
+from . import iterate, live, live_marks, scene_read, workflow
 from .errors import UserError
 from .settings import END_FACINGS, RIG_PRESETS, Settings, listed_row, parse_row, set_rows_option, strip_summary
 
@@ -179,9 +179,7 @@ def _notify_live() -> None:
 
 
 def _stop_live() -> None:
-    for job in LIVE["jobs"]:
-        if cmds.scriptJob(exists=job):
-            cmds.scriptJob(kill=job, force=True)
+    live_marks.unwatch(LIVE["jobs"])
     if LIVE["live"] is not None:
         LIVE["live"].stop()
     LIVE.update(live=None, jobs=[])
@@ -189,13 +187,14 @@ def _stop_live() -> None:
 
 def _live_done(updater) -> None:
     _status(updater.message)
+    live_marks.watch(updater)  # the apply made the bookmarks anew
     if updater.outcome is not None:
         _show_report(updater.outcome.report)
 
 
 def on_live(*_) -> None:
-    """The Live checkbox: watch the path curve, the terrain and the facing targets with attribute-change
-    scriptJobs (and the gait rows through the window), re-animating through `live.Live`; off: stop."""
+    """The Live checkbox: watch the path curve, the terrain, the facing targets and the timing bookmarks with
+    attribute-change scriptJobs (the gait rows through the window), re-animating through `live.Live`."""
     _stop_live()
     settings = read_settings()
     if not settings.live:
@@ -208,13 +207,14 @@ def on_live(*_) -> None:
         cmds.checkBoxGrp(C["live"], edit=True, value1=False)
         show_error(str(err))
         return
-    updater = live.Live(read_settings, maya_utils.executeDeferred)
+    updater = live.Live(read_settings, maya_utils.executeDeferred, set_rows=_show_rows)
     updater.on_done = _live_done
     LIVE["live"] = updater
     LIVE["jobs"] = [
         cmds.scriptJob(attributeChange=(plug, updater.changed), allChildren=True, killWithScene=True) for plug in plugs
     ]
-    _status(f"live: watching {len(plugs)} attributes; edits re-animate about 150 ms after the last one")
+    marks = live_marks.watch(updater)
+    _status(f"live: watching {len(plugs)} attributes, {marks} bookmarks; edits re-animate 150 ms after the last one")
 
 
 def _show_report(lines) -> None:
