@@ -135,7 +135,7 @@ def apply_keys(armature_obj, names, keys: PoseKeys):
     every bone in `names` (4 curves each), one key per frame. Returns the generated action."""
     action, slot, channelbag = _generated_action(armature_obj)
     for pb in armature_obj.pose.bones:
-        if pb.name in names:
+        if pb.name in names and pb.rotation_mode != "QUATERNION":
             pb.rotation_mode = "QUATERNION"
     _fill(channelbag, names, keys)
     _play_in_nla(armature_obj, action, slot)
