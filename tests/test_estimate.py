@@ -51,14 +51,19 @@ def test_the_estimate_is_within_its_stated_tolerance(engine, name):
     assert tolerance > 2  # the kinds the estimate does not model say so
 
 
-@pytest.mark.parametrize("gait,length_cm", [("GAIT_WALK", 450.0), ("GAIT_WALK", 1000.0), ("GAIT_JOG", 800.0)])
-def test_the_estimate_holds_off_the_benchmark_scenes(engine, gait, length_cm):
-    """Paths the measurements were not taken on: a walk ending in the middle of the short/long stop hold
-    boundary's sides and a jog, at 30 fps (the estimate resamples like the result)."""
+@pytest.mark.parametrize(
+    "gait,length_cm,yaw",
+    [("GAIT_WALK", 450.0, None), ("GAIT_WALK", 1000.0, None), ("GAIT_JOG", 800.0, None), ("GAIT_WALK", 800.0, 1.1)],
+)
+def test_the_estimate_holds_off_the_benchmark_scenes(engine, gait, length_cm, yaw):
+    """Paths the measurements were not taken on: walks either side of the short/long stop hold boundary, a
+    jog, and a walk facing 63 degrees off the path, at 30 fps (the estimate resamples like the result)."""
     request = json.loads((SCENES / "straight_walk.json").read_text())
     c = request["characters"][0]
     c["pathXzCm"] = [0.0, 0.0, 300.0, length_cm]
     c["segments"] = [{"gait": gait, "endCm": length_cm}]
+    if yaw is not None:
+        c["segments"][0].update(facing="FACING_FIXED", facingYawRad=yaw)
     c["options"]["outputFps"] = 30
     got, estimate, tolerance = frames(engine, json_format.Parse(json.dumps(request), pb.AnimateRequest()))
-    assert abs(got - estimate) <= max(tolerance, 1) and tolerance <= 2, (got, estimate)
+    assert abs(got - estimate) <= tolerance and tolerance <= (2 if yaw is None else 8), (got, estimate)

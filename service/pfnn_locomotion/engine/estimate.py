@@ -14,8 +14,10 @@ the frames held. Where they are held, measured on the benchmark scenes and on st
   (`BACKWARD_SPEED_CM`): the clock is simulated with the root at that speed (`_held_frames`), as the
   controller holds it (more than `LAG_HOLD_CM` behind; a stop not reached: up to `ARRIVE_HOLD_FRAMES`);
   -4 on the backward scene (tolerance 6: 0.01 cm/frame of speed moves it by about 4 frames);
-- facing sideways (45-135 degrees off the path) the stop takes longer: strafe 21, face_target 34
-  (`SIDEWAYS_STOP_HOLD_60` 27, tolerance 8);
+- facing a fixed direction or a target 45 degrees or more off the path, the stop takes longer, most at
+  90 degrees (`OFF_PATH_HOLD_60` by the angle at the stop, measured on 4-15 m strafes: 1-5 at 45-70, 17-28
+  at 80-100, 2-11 at 110-135; face_target 34, 14 over the table): tolerance 16; beyond 135 degrees the network may stop short
+  and the clock wait its full `ARRIVE_HOLD_FRAMES` (measured 10 and 120): tolerance 120 (shown approximate);
 - arrival frames (the corrected second run, +7 more on the benchmark scene) and slopes (+6 at 30 degrees)
   are not modelled: their tolerance says so.
 `frame_tolerance` (output frames) is the largest |result - estimate| measured for the kinds a character
@@ -38,12 +40,14 @@ from .prepare import Prepared
 # LONG_STRETCH_CM at network size (measured on straight paths of 3-16 m: walk 1 / 2-5, crouch 0-2 / 0-3)
 STOP_HOLD_60 = {"walk": (1, 4), "crouch": (1, 1), "jog": (0, 0), "jump": (0, 0)}
 LONG_STRETCH_CM = 600.0
-SIDEWAYS_STOP_HOLD_60 = 27  # ...facing sideways (measured: strafe 21, face_target 34)
+# ...facing a fixed direction or a target off the path, by the angle off it at the stop (degrees; measured)
+OFF_PATH_DEG = (45.0, 69.0, 80.0, 90.0, 100.0, 112.0, 126.0, 135.0, 180.0)
+OFF_PATH_HOLD_60 = (3.0, 3.0, 18.0, 22.0, 15.0, 10.0, 7.0, 10.0, 10.0)
 BACKWARD_SPEED_CM = 1.0  # the network's walk backwards, cm per 60 fps frame at network size (measured: 1.0)
 MOVING_CM = 0.05  # planned cm/frame above which a character counts as moving along the path
 SIDEWAYS_RAD, BACKWARD_RAD = np.radians(45.0), np.radians(135.0)  # facing this far off the path
 # |result - estimate| bounds (60 fps frames) per kind, the largest measured (module docstring)
-TOLERANCE_60 = {"flat": 2, "jump": 4, "terrain": 6, "arrival": 8, "sideways": 8, "backward": 6}
+TOLERANCE_60 = {"flat": 2, "jump": 4, "terrain": 6, "arrival": 8, "sideways": 16, "away": 120, "backward": 6}
 REACHED_CM = 1.0  # a distance along the path counts as reached this close
 
 
@@ -117,25 +121,36 @@ def _held_frames(p: Prepared, speed_cap: np.ndarray) -> int:
     return held
 
 
+def walks_backward(p: Prepared, off_path: np.ndarray) -> np.ndarray:
+    """Per plan frame `[T]`: moving with a FACING_BACKWARD segment's facing (mostly) in force."""
+    f = p.plan.facing
+    if f is None:
+        return np.zeros(p.plan.frames, bool)
+    kind = np.where(f.w < 0.5, f.kind_a, f.kind_b)
+    return (kind == facing.BACKWARD) & (off_path > BACKWARD_RAD)
+
+
 def estimated_frames_60(p: Prepared, off_path: np.ndarray) -> int:
     """The frame count (60 fps) the loop will give: the plan's, minus the last frame, plus the held frames
     (module docstring)."""
     segs = [s for s in p.segments if s.gait != "stand" and s.start_cm < s.end_cm]
     turns_at_end = p.directing is not None and p.directing.end is not None
+    backward = walks_backward(p, off_path)
     held = 0
     if segs and not turns_at_end:
         last = segs[-1]
         moving = np.flatnonzero(np.diff(p.plan.distance_cm) > 0)
-        off_at_end = off_path[moving[-1]] if moving.size else 0.0
+        at_end = moving[-1] if moving.size else 0
         stands = [sg.start_cm for sg in p.segments if sg.gait == "stand" and sg.stand_frames > 0]
         stretch = p.path.length - max([0.0] + [c for c in stands if c < p.path.length - ARRIVED_CM])
-        by_length = STOP_HOLD_60[last.gait][int(stretch >= LONG_STRETCH_CM)]
-        if off_at_end <= SIDEWAYS_RAD:
-            held += by_length
-        elif off_at_end <= BACKWARD_RAD:
-            held += SIDEWAYS_STOP_HOLD_60  # (backwards, the simulated clock below holds at the stop)
-    if (off_path > BACKWARD_RAD).any():
-        held += _held_frames(p, np.where(off_path > BACKWARD_RAD, BACKWARD_SPEED_CM, np.inf))
+        if backward[at_end]:
+            pass  # the simulated clock below holds at the stop
+        elif off_path[at_end] <= SIDEWAYS_RAD:
+            held += STOP_HOLD_60[last.gait][int(stretch >= LONG_STRETCH_CM)]
+        else:
+            held += int(round(np.interp(np.degrees(off_path[at_end]), OFF_PATH_DEG, OFF_PATH_HOLD_60)))
+    if backward.any():
+        held += _held_frames(p, np.where(backward, BACKWARD_SPEED_CM, np.inf))
     return p.plan.frames - 1 + held
 
 
@@ -143,11 +158,14 @@ def frame_tolerance(p: Prepared, flat_ground: bool, off_path: np.ndarray | None 
     """How far (output frames) the result's frame count may be from the estimate, by what the measurements
     found harder to predict: arrival frames, uneven ground, jumps, facing off the path."""
     kinds = ["flat"]
-    off = np.zeros(1) if off_path is None else off_path
-    if (off > BACKWARD_RAD).any():
+    off = np.zeros(p.plan.frames) if off_path is None else off_path
+    backward = walks_backward(p, off)
+    if backward.any():
         kinds.append("backward")
     if ((off > SIDEWAYS_RAD) & (off <= BACKWARD_RAD)).any():
         kinds.append("sideways")
+    if ((off > BACKWARD_RAD) & ~backward).any():
+        kinds.append("away")
     if any(s.arrival_frame_60 is not None for s in p.segments):
         kinds.append("arrival")
     if not flat_ground:
