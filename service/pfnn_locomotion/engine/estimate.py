@@ -16,8 +16,9 @@ the frames held. Where they are held, measured on the benchmark scenes and on st
   -4 on the backward scene (tolerance 6: 0.01 cm/frame of speed moves it by about 4 frames);
 - facing a fixed direction or a target 45 degrees or more off the path, the stop takes longer, most at
   90 degrees (`OFF_PATH_HOLD_60` by the angle at the stop, measured on 4-15 m strafes: 1-5 at 45-70, 17-28
-  at 80-100, 2-11 at 110-135; face_target 34, 14 over the table): tolerance 16; beyond 135 degrees the network may stop short
-  and the clock wait its full `ARRIVE_HOLD_FRAMES` (measured 10 and 120): tolerance 120 (shown approximate);
+  at 80-100, 2-11 at 110-135; face_target 34, 14 over the table): tolerance 16; beyond 135 degrees the
+  network may stop short and the clock wait its full `ARRIVE_HOLD_FRAMES` (measured 10 and 120): tolerance
+  120 (shown approximate);
 - arrival frames (the corrected second run, +7 more on the benchmark scene) and slopes (+6 at 30 degrees)
   are not modelled: their tolerance says so.
 `frame_tolerance` (output frames) is the largest |result - estimate| measured for the kinds a character
