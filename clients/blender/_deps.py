@@ -8,6 +8,7 @@ if importlib.util.find_spec(__package__ + ".pfnn_locomotion") is not None:  # th
     from .pfnn_locomotion.client import (
         axes,
         contract,
+        crowd_report,
         errors,
         quality,
         request_build,
@@ -22,6 +23,7 @@ else:  # the source tree
     from pfnn_locomotion.client import (
         axes,
         contract,
+        crowd_report,
         errors,
         quality,
         request_build,
@@ -36,6 +38,7 @@ __all__ = [
     "SkeletonDef",
     "axes",
     "contract",
+    "crowd_report",
     "errors",
     "pb2",
     "quality",

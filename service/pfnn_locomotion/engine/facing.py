@@ -11,8 +11,12 @@ Ground-plane points and directions are complex `x + i*z`, as in `controller.py`.
 from __future__ import annotations
 
 import dataclasses
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from .controller import Controller
 
 PATH, FIXED, BACKWARD, TARGET = 0, 1, 2, 3
 KINDS = {"path": PATH, "fixed": FIXED, "backward": BACKWARD, "target": TARGET}
@@ -27,6 +31,81 @@ BLEND_FRAMES = 20
 TURN_BASE_FRAMES = 30.0
 TURN_FRAMES_PER_RAD = 60.0 / np.pi  # 90 frames for 180 deg, 45 for 45 deg
 TURN_SETTLE_FRAMES = 30
+
+
+# Strafing, the network's root trails the shown trajectory in its own facing direction (measured on `strafe`,
+# walk facing 90 deg off a straight path: 6 cm behind the path on average, path deviation mean 4.9 cm / max
+# 10.0 against 3 / 10): a steady offset the controller's proportional pull (CROSS_TRACK) leaves. Rows whose
+# shown facing is off the path integrate their offset from it in the path's frame (x along the tangent, so it
+# follows a curve), weighted by |sin| of that angle (0 facing along or against the path: those rows are
+# untouched), and the shown future positions aim that much further the other way.
+# The offset grows with the speed (a stand has none): the integral is taken, and shown, in proportion to
+# the planned speed up to CROSS_FULL_SPEED (cm/frame), so it fades as a character stops at an end.
+CROSS_INTEGRAL_GAIN = 0.05
+CROSS_INTEGRAL_CM = 15.0  # the integral's magnitude is clamped to this (network cm)
+CROSS_FULL_SPEED = 1.0
+CROSS_EXTRA_PULL = 1.0  # ...and the proportional pull of those rows is this much stronger (x |sin|)
+
+
+def cross_integral(
+    total: np.ndarray, cross: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray
+) -> np.ndarray:
+    """The strafe offset integral `[B]` (complex, network cm, in the path's frame: real along the tangent) after
+    a frame: `total` before, the root's offset from the path `cross` (world), the direction shown at the first
+    future sample `shown`, the path's `tangent` there (complex units) and the planned speed (cm/frame)."""
+    side = np.abs((shown * np.conj(tangent)).imag) * np.minimum(speed / CROSS_FULL_SPEED, 1.0)
+    total = total + CROSS_INTEGRAL_GAIN * side * (cross * np.conj(tangent))
+    n = np.abs(total)
+    return total * np.minimum(1.0, CROSS_INTEGRAL_CM / np.maximum(n, 1e-9))
+
+
+def cross_lead(total: np.ndarray, cross: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray):
+    """How much further `[B]` (complex, world) the future samples aim: the integral (`total`, path frame) at
+    the planned `speed`, plus the stronger pull on the root's offset `cross`, for rows shown a facing off the
+    path (`shown` vs `tangent`, the first future sample's)."""
+    side = np.abs((shown * np.conj(tangent)).imag)
+    return total * tangent * np.minimum(speed / CROSS_FULL_SPEED, 1.0) + CROSS_EXTRA_PULL * side * cross
+
+
+# Facing off the path, the root's yaw is also pulled toward the direction of motion: 3-5 deg strafing 90 deg
+# off, 5-8 deg facing a target 140 deg off (face_target_pass). The same rows integrate the root's facing error
+# against the facing asked now, and the shown future directions are turned by it, in proportion to the planned
+# speed as the offset's lead (so a turn on the spot after arriving is shown as asked).
+YAW_INTEGRAL_GAIN = 0.06
+YAW_INTEGRAL_RAD = np.radians(15.0)
+
+
+def yaw_integral(
+    total: np.ndarray, asked: np.ndarray, actual: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray
+) -> np.ndarray:
+    """The facing error integral `[B]` (rad, a turn of the complex directions) after a frame: `total` before,
+    the facing asked now `asked` and the root's `actual` (complex units), and as in `cross_integral` the
+    first future sample's shown direction, tangent and the planned speed (which weight it)."""
+    side = np.abs((shown * np.conj(tangent)).imag) * np.minimum(speed / CROSS_FULL_SPEED, 1.0)
+    return np.clip(total + YAW_INTEGRAL_GAIN * side * np.angle(asked / actual), -YAW_INTEGRAL_RAD, YAW_INTEGRAL_RAD)
+
+
+def yaw_lead(total: np.ndarray, speed: np.ndarray) -> np.ndarray:
+    """The turn `[B]` (complex unit) applied to the shown directions: the integral `total` at the planned speed."""
+    return np.exp(1j * total * np.minimum(speed / CROSS_FULL_SPEED, 1.0))
+
+
+def steer(c: Controller, fut_xz: np.ndarray, tangent: np.ndarray, plan_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The future samples' positions and directions `[B,5]` (complex) a controller `c` shows: its planned
+    facings (`Controller._facing_dirs`) on the path positions `fut_xz` with tangents `tangent`; rows facing off
+    the path also get the leads of their integrals (`c.steer [B,2]`: offset, yaw), updated here from the last
+    frame's offset `c.cross` and the root's yaw. `plan_d [B,7]` the plan's distances (now, the samples, next)."""
+    dirs = c._facing_dirs(tangent, fut_xz)
+    if c.facing_flat is None:
+        return fut_xz, dirs
+    t0, shown, speed = tangent[:, 0], dirs[:, 0], (plan_d[:, 1] - plan_d[:, 0]) * 0.1
+    c.steer[:, 0] = cross_integral(c.steer[:, 0], c.cross, shown, t0, speed)
+    tan_now = c.path_dir_flat.take(c.path_idx + c.path_base[:, 0])[:, None]
+    now = c._facing_dirs(tan_now, c.root[:, None], slice(0, 1))[:, 0]
+    yaw = yaw_integral(c.steer[:, 1].real, now, np.sin(c.yaw) + 1j * np.cos(c.yaw), shown, t0, speed)
+    c.steer[:, 1] = yaw
+    fut_xz = fut_xz - cross_lead(c.steer[:, 0], c.cross, shown, t0, speed)[:, None]
+    return fut_xz, dirs * yaw_lead(yaw, speed)[:, None]
 
 
 def yaw_dir(yaw: float) -> complex:
@@ -51,6 +130,37 @@ class Directing:
     def default(self) -> bool:
         """True when nothing differs from facing along the path (the plan then stores no facing)."""
         return all(s[0] == PATH for s in self.specs) and not self.turn_start_frames and self.end is None
+
+
+# Jogging with the facing off the path (sideways, backwards) the network is weak: a probe measured strafe and
+# backward jogs at 1.35-1.39 m/s, about 85% of the forward jog (1.72 m/s). A jog or jump segment whose asked
+# facing is more than this far off the path somewhere gets a warning in the result (FACING_BACKWARD is refused).
+JOG_OFF_PATH_WARN_DEG = 45.0
+FAST_GAITS = ("jog", "jump")
+
+
+def jog_off_path_warnings(specs, segments, xz: np.ndarray, tangent: np.ndarray, s: np.ndarray, field: str) -> list[str]:
+    """What to say about jog/jump segments facing off the path: `specs` and `segments` (plan.Segment, eased
+    distances) per segment, the eased path's points `xz [M,2]`, unit tangents `[M,2]` and distances `s [M]`
+    (network cm), `field` the character's request field."""
+    out = []
+    for spec, sg in zip(specs, segments):
+        if sg.gait not in FAST_GAITS or spec[0] not in (FIXED, TARGET):
+            continue
+        m = (s >= sg.start_cm - 1e-6) & (s <= sg.end_cm + 1e-6)
+        if not m.any():
+            continue
+        tan, pos = tangent[m] @ np.array([1.0, 1j]), xz[m] @ np.array([1.0, 1j])
+        off = np.degrees(np.abs(np.angle(directions(np.array(spec[0]), np.array(spec[1]), tan, pos) / tan))).max()
+        if off > JOG_OFF_PATH_WARN_DEG:
+            kind = "FACING_FIXED" if spec[0] == FIXED else "FACING_TARGET"
+            out.append(
+                f"{field}.segments[{sg.index}]: GAIT_{sg.gait.upper()} with {kind} faces up to {off:.0f} deg off the "
+                "path: the network jogs sideways or backwards at only about 85% of its forward speed, so this "
+                "stretch runs slower than planned (and arrival frames may be missed); use GAIT_WALK for strafing, "
+                "or expect slower motion"
+            )
+    return out
 
 
 def turn_frames(angle_rad: float) -> tuple[int, int]:
