@@ -15,10 +15,10 @@ the frames held. Where they are held, measured on the benchmark scenes and on st
   controller holds it (more than `LAG_HOLD_CM` behind; a stop not reached: up to `ARRIVE_HOLD_FRAMES`);
   -4 on the backward scene (tolerance 6: 0.01 cm/frame of speed moves it by about 4 frames);
 - facing a fixed direction or a target 45 degrees or more off the path, the stop takes longer, most at
-  90 degrees (`OFF_PATH_HOLD_60` by the angle at the stop, measured on 4-15 m strafes: 1-5 at 45-70, 17-28
-  at 80-100, 2-11 at 110-135; face_target 34, 14 over the table): tolerance 16; beyond 135 degrees the
-  network may stop short and the clock wait its full `ARRIVE_HOLD_FRAMES` (measured 10 and 120): tolerance
-  120 (shown approximate);
+  90 degrees (`OFF_PATH_HOLD_60` by the angle at the stop, measured on 4-15 m strafes: 0-7 at 45-70, 13-28
+  at 80-100; face_target 32, 12 over the table): tolerance 16 up to 105 degrees; from there on the network
+  may stop short and the clock wait up to its full `ARRIVE_HOLD_FRAMES` (measured 7-51 at 110-126, 120 at
+  143): tolerance 120 (shown approximate);
 - arrival frames (the corrected second run, +7 more on the benchmark scene) and slopes (+6 at 30 degrees)
   are not modelled: their tolerance says so.
 `frame_tolerance` (output frames) is the largest |result - estimate| measured for the kinds a character
@@ -47,6 +47,7 @@ OFF_PATH_HOLD_60 = (3.0, 3.0, 18.0, 22.0, 15.0, 10.0, 7.0, 10.0, 10.0)
 BACKWARD_SPEED_CM = 1.0  # the network's walk backwards, cm per 60 fps frame at network size (measured: 1.0)
 MOVING_CM = 0.05  # planned cm/frame above which a character counts as moving along the path
 SIDEWAYS_RAD, BACKWARD_RAD = np.radians(45.0), np.radians(135.0)  # facing this far off the path
+AWAY_RAD = np.radians(105.0)  # ...and from this far off, the stop hold is unpredictable (tolerance "away")
 # |result - estimate| bounds (60 fps frames) per kind, the largest measured (module docstring)
 TOLERANCE_60 = {"flat": 2, "jump": 4, "terrain": 6, "arrival": 8, "sideways": 16, "away": 120, "backward": 6}
 REACHED_CM = 1.0  # a distance along the path counts as reached this close
@@ -163,9 +164,9 @@ def frame_tolerance(p: Prepared, flat_ground: bool, off_path: np.ndarray | None 
     backward = walks_backward(p, off)
     if backward.any():
         kinds.append("backward")
-    if ((off > SIDEWAYS_RAD) & (off <= BACKWARD_RAD)).any():
+    if ((off > SIDEWAYS_RAD) & (off <= AWAY_RAD)).any():
         kinds.append("sideways")
-    if ((off > BACKWARD_RAD) & ~backward).any():
+    if ((off > AWAY_RAD) & ~backward).any():
         kinds.append("away")
     if any(s.arrival_frame_60 is not None for s in p.segments):
         kinds.append("arrival")
