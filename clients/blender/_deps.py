@@ -13,13 +13,24 @@ if importlib.util.find_spec(__package__ + ".pfnn_locomotion") is not None:  # th
         quality,
         request_build,
         retarget,
+        retarget_batch,
         rotations,
     )
     from .pfnn_locomotion.client.skeleton import SkeletonDef
     from .pfnn_locomotion.proto import locomotion_pb2 as pb2
 else:  # the source tree
     from pfnn_locomotion import client as remote
-    from pfnn_locomotion.client import axes, contract, crowd_report, errors, quality, request_build, retarget, rotations
+    from pfnn_locomotion.client import (
+        axes,
+        contract,
+        crowd_report,
+        errors,
+        quality,
+        request_build,
+        retarget,
+        retarget_batch,
+        rotations,
+    )
     from pfnn_locomotion.client.skeleton import SkeletonDef
     from pfnn_locomotion.proto import locomotion_pb2 as pb2
 
@@ -34,5 +45,6 @@ __all__ = [
     "remote",
     "request_build",
     "retarget",
+    "retarget_batch",
     "rotations",
 ]
