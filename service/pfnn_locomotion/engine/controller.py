@@ -58,6 +58,11 @@ TWO_PI = 2.0 * np.pi
 # Plan look-up columns: now, the 5 future samples, and next frame.
 LOOKUP_INT = np.r_[0, FUTURE_OFFSETS, 1].astype(np.int64)
 LOOKUP_NOW, LOOKUP_FUTURE, LOOKUP_NEXT = 0, slice(1, 6), 6
+# The lag's share of each future sample, made up over CATCH_UP_FRAMES.
+CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
+# Ring columns of the 6 past samples and the current frame, per ring head (the current frame's column holds
+# the root, its facing, gait and progress: the step stores them there when it ends).
+PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
 
 
 def heading(yaw: np.ndarray) -> np.ndarray:
@@ -173,7 +178,11 @@ class Controller:
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
         # The stop per plan frame (a path sample index): the path's last sample where the plan has no stand pause.
         stops = batch.plan_stop if batch.plan_stop is not None else np.repeat((batch.path_n - 1)[:, None], P, 1)
-        self.plan_stop_flat = np.asarray(stops, np.int64).reshape(-1)
+        si = np.asarray(stops, np.int64)
+        # ...as tables per plan frame: the stop's point and tangent on the path and its distance along it
+        self.plan_stop_xz_flat = self.path_xz_flat.take(si + self.path_base).reshape(-1)
+        self.plan_stop_dir_flat = self.path_dir_flat.take(si + self.path_base).reshape(-1)
+        self.plan_stop_cm_flat = (si * self.spacing[:, None]).reshape(-1)
         # Jump obstacles per row, `[B,K]` (K = 0 when nobody jumps; rows without jumps have height 0).
         jumps = batch.jumps
         zeros = np.zeros((B, 0))
@@ -263,25 +272,25 @@ class Controller:
         B, x = self.B, self.x
         e = heading(self.yaw)
         # --- trajectory: past from history, now = root, future from the path at the planned distances
-        past = (self.head + PAST_RING) % HISTORY
+        cols = PAST_NOW_COLS[self.head]
         plan_d, plan_g, gain = self._plan_lookup()
         lag = np.minimum(np.maximum(plan_d[:, LOOKUP_NOW] - self.progress, -LAG_HOLD_CM), LAG_HOLD_CM)
         self.lag_sum = np.minimum(np.maximum(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM), LAG_HOLD_CM)
         fut_d = (
             self.progress[:, None]
             + (plan_d[:, LOOKUP_FUTURE] - plan_d[:, :1]) * gain[:, None]
-            + (lag + self.lag_sum)[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
+            + (lag + self.lag_sum)[:, None] * CATCH_UP
         )
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
         fut_dir = self._facing_dirs(fut_dir, fut_xz)
-        traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
-        traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
+        traj_xz = np.concatenate([self.hist_xz[:, cols], fut_xz], 1)  # [B,12]
+        traj_dir = np.concatenate([self.hist_dir[:, cols], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
         hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
         if self.jump_rows.any():  # a jump's box across the path, under all three rows of samples
-            along = np.concatenate([self.hist_d[:, past], self.progress[:, None], fut_d], 1)
+            along = np.concatenate([self.hist_d[:, cols], fut_d], 1)
             box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
             hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
         n = layout.N_SAMPLES
@@ -295,8 +304,7 @@ class Controller:
         x[:, layout.X_TRAJ_DIR_X] = ld.real
         x[:, layout.X_TRAJ_DIR_Z] = ld.imag
         gait = x[:, layout.X_GAITS].reshape(B, layout.N_GAITS, layout.N_SAMPLES)
-        gait[:, :, layout.PAST] = self.hist_gait[:, past].transpose(0, 2, 1)
-        gait[:, :, layout.NOW] = self.gait_now
+        gait[:, :, : layout.NOW + 1] = self.hist_gait[:, cols].transpose(0, 2, 1)
         gait[:, :, layout.FUTURE] = plan_g[:, LOOKUP_FUTURE].transpose(0, 2, 1)
         # --- joints relative to the previous frame's root
         prev = (self.head - 1) % HISTORY
@@ -363,19 +371,19 @@ class Controller:
         # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
         # stand after a walk, the plan braking in time but the network stopping late). Rows without stand
         # pauses have the path's last sample as their stop all along (the end clamp as before).
-        si = self.plan_stop_flat.take(self.lookup_idx[:, 0])
-        stop_xz = self.path_xz_flat.take(si + self.path_base[:, 0])
-        stop_dir = self.path_dir_flat.take(si + self.path_base[:, 0])
-        stop_cm = si * self.spacing
-        past = ((self.root - stop_xz) * np.conj(stop_dir)).real  # along the stop's tangent
-        near = (past > 0.0) & (np.abs(self.path_idx * self.spacing - stop_cm) < END_ZONE_CM)
-        if near.any():  # applied to every row of a lane with a row near its stop (as when the lane runs alone)
-            was = np.maximum(((old_root - stop_xz) * np.conj(stop_dir)).real, 0.0)
-            ahead = np.maximum(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
-            limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
-            fix = self._lane_any(near)
-            self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * stop_dir, self.root)
         self.progress = self.path_idx * self.spacing
+        q = self.lookup_idx[:, 0]
+        zone = np.abs(self.progress - self.plan_stop_cm_flat.take(q)) < END_ZONE_CM
+        if zone.any():
+            stop_xz, stop_dir = self.plan_stop_xz_flat.take(q), self.plan_stop_dir_flat.take(q)
+            past = ((self.root - stop_xz) * np.conj(stop_dir)).real  # along the stop's tangent
+            near = (past > 0.0) & zone
+            if near.any():  # applied to every row of a lane with a row near its stop (as when the lane runs alone)
+                was = np.maximum(((old_root - stop_xz) * np.conj(stop_dir)).real, 0.0)
+                ahead = np.maximum(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
+                limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
+                fix = self._lane_any(near)
+                self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * stop_dir, self.root)
         self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan
         hold = (plan_d[:, LOOKUP_NEXT] - self.progress) > LAG_HOLD_CM

@@ -63,7 +63,14 @@ ROW_FIELDS = [
     "plan_last",
 ]
 PATH_FLAT = ("path_xz_flat", "path_dir_flat")
-PLAN_FLAT = ("plan_dist_flat", "plan_gait_flat", "plan_gain_flat", "plan_stop_flat")
+PLAN_FLAT = (
+    "plan_dist_flat",
+    "plan_gait_flat",
+    "plan_gain_flat",
+    "plan_stop_xz_flat",
+    "plan_stop_dir_flat",
+    "plan_stop_cm_flat",
+)
 JUMP_FIELDS = ("jump_centre", "jump_half", "jump_height")  # [B,K] per row, padded to the widest K on merge
 
 

@@ -108,6 +108,7 @@ class ModeRun:
         self.end = np.array([p.path.length for p in grp])  # [B] path length (cm)
         # [B] bool: a turn in place after arriving may step off the end a little: done when the plan is.
         self.turns_at_end = np.array([p.directing is not None and p.directing.end is not None for p in grp])
+        self.first_limit, self.plan_last = int(self.limit.min()), self.plan_len - 1
         self.done_at = np.full(len(grp), -1)  # [B] int, frames run, -1 while running
         self.finished = np.zeros(len(grp), bool)  # [B] bool, arrived (not timed out)
         self.frame = 0
@@ -120,6 +121,9 @@ class ModeRun:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record, mark who is done."""
         b = a + len(self.idx)
         self.records.append(rec, a)
+        if self.frame + 1 < self.first_limit and not (ctrl.tau[a:b] >= self.plan_last).any():
+            self.frame += 1  # nobody's plan has ended and nobody times out: nobody is done yet
+            return
         # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
         # standing root cannot move any more: the clock waited for it before the stand came in).
         standing = ctrl.gait_now[a:b, 0] >= 0.999
