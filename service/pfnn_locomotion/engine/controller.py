@@ -65,6 +65,12 @@ CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
 PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
 
 
+def _root_height(hs: np.ndarray) -> np.ndarray:
+    """The root height `[B]`: the mean of the centre row of the 36 sample heights `hs [B,36]`."""
+    n = layout.N_SAMPLES
+    return hs[:, n : 2 * n].sum(1) * (1.0 / n)
+
+
 def heading(yaw: np.ndarray) -> np.ndarray:
     """`exp(i*yaw)`: multiply a world vector by it to get it in the frame of a root with that yaw."""
     return np.exp(1j * yaw)
@@ -166,6 +172,9 @@ class Controller:
         self.path_base = self.rows[:, None] * M
         self.path_xz_flat = np.append(batch.path_xz.reshape(-1), batch.path_xz[-1, -1])
         self.path_dir_flat = np.append(batch.path_dir.reshape(-1), batch.path_dir[-1, -1])
+        # Per path sample: it, the step to the next, its direction and that direction's step (the last repeats).
+        nx, nd = np.append(self.path_xz_flat[1:], self.path_xz_flat[-1]), np.append(self.path_dir_flat[1:], self.path_dir_flat[-1])
+        self.path_seg_flat = np.stack([self.path_xz_flat, nx - self.path_xz_flat, self.path_dir_flat, nd - self.path_dir_flat], 1)
         self.spacing = np.asarray(batch.path_spacing, np.float64)
         self.inv_spacing = 1.0 / batch.path_spacing[:, None]
         self.last_seg = np.maximum(batch.path_n - 2, 0)[:, None]
@@ -173,6 +182,15 @@ class Controller:
         self.plan_last = (batch.plan_len - 1)[:, None]
         self.plan_dist_flat = batch.plan_dist.reshape(-1)
         self.plan_gait_flat = batch.plan_gait.reshape(-1, layout.N_GAITS)
+        self.gait_q = self.plan_base[:, 0].copy()  # [B] the plan frame (flat index) gait_now was read from
+        # ...and per plan frame: the reference's stand factor `(1 - stand)^0.25`, the phase's speed
+        # `(0.9 stand factor + 0.1) 2 pi`, and whether a stand comes in at the next frame.
+        self.plan_stand_flat = np.sqrt(np.sqrt(np.maximum(1.0 - self.plan_gait_flat[:, gaits.STAND], 0.0)))
+        self.plan_phase_gain_flat = (self.plan_stand_flat * 0.9 + 0.1) * TWO_PI
+        t = np.arange(P)
+        nxt = (np.minimum(t[None, :] + 1, self.plan_last) + self.plan_base).reshape(-1)
+        stand = self.plan_gait_flat[:, gaits.STAND]
+        self.plan_stand_in_flat = stand.take(nxt) > stand
         self.plan_gain_flat = batch.plan_gain.reshape(-1)
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
@@ -190,6 +208,16 @@ class Controller:
         self.jump_half = zeros if jumps is None else jumps.half
         self.jump_height = zeros if jumps is None else jumps.height
         self.jump_rows: np.ndarray = np.asarray((self.jump_height > 0.0).any(1))
+        # Flat ground: the heights of the 36 samples, their mean centre (the root height) and the heights input
+        # never change, so they are made once (None on other ground).
+        self.flat_heights = self._flat_heights(batch.terrain.constant_heights((B, 3 * layout.N_SAMPLES)))
+
+    @staticmethod
+    def _flat_heights(hs: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        if hs is None:
+            return None
+        root_h = _root_height(hs)
+        return hs, root_h, (hs - root_h[:, None]).astype(np.float32)
 
     @classmethod
     def merge(cls, parts: list[Controller]) -> Controller:
@@ -233,11 +261,11 @@ class Controller:
         return np.repeat(np.logical_or.reduceat(mask, starts), [b - a for a, b in self.bounds])
 
     def _plan_lookup(self):
-        """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_INT (tau is a whole
+        """Plan distance `[B,7]` and the future samples' gait `[B,5,6]` at plan frames tau + LOOKUP_INT (tau is a whole
         frame), and the speed-up of the shown trajectory `[B]` now."""
         i = np.minimum(self.tau.astype(np.int64)[:, None] + LOOKUP_INT, self.plan_last) + self.plan_base
         self.lookup_idx = i
-        return self.plan_dist_flat.take(i), self.plan_gait_flat[i], self.plan_gain_flat.take(i[:, 0])
+        return self.plan_dist_flat.take(i), self.plan_gait_flat[i[:, LOOKUP_FUTURE]], self.plan_gain_flat.take(i[:, 0])
 
     def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
@@ -259,10 +287,9 @@ class Controller:
         i0 = np.minimum(gi.astype(np.int64), self.last_seg)
         f = gi - i0
         i0 = i0 + self.path_base
-        a, b = self.path_xz_flat.take(i0), self.path_xz_flat.take(i0 + 1)
-        da, db = self.path_dir_flat.take(i0), self.path_dir_flat.take(i0 + 1)
-        dv = da + (db - da) * f
-        return a + (b - a) * f, dv / np.abs(dv)
+        seg = self.path_seg_flat[i0]  # [B,K,4]: point, step to the next, direction, its step to the next
+        dv = seg[..., 2] + seg[..., 3] * f
+        return seg[..., 0] + seg[..., 1] * f, dv / np.abs(dv)
 
     def step(self) -> dict[str, np.ndarray]:
         """Advance every character one frame. Returns the record of this frame, `[B,...]` arrays at network
@@ -287,14 +314,18 @@ class Controller:
         traj_xz = np.concatenate([self.hist_xz[:, cols], fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir[:, cols], fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
-        side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
-        hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
-        if self.jump_rows.any():  # a jump's box across the path, under all three rows of samples
-            along = np.concatenate([self.hist_d[:, cols], fut_d], 1)
-            box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
-            hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
-        n = layout.N_SAMPLES
-        root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block
+        jumps = self.jump_rows.any()
+        if self.flat_heights is not None and not jumps:
+            hs, root_h, h_input = self.flat_heights
+        else:
+            side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
+            hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
+            if jumps:  # a jump's box across the path, under all three rows of samples
+                along = np.concatenate([self.hist_d[:, cols], fut_d], 1)
+                box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
+                hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
+            root_h = _root_height(hs)
+            h_input = hs - root_h[:, None]
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec
@@ -305,7 +336,7 @@ class Controller:
         x[:, layout.X_TRAJ_DIR_Z] = ld.imag
         gait = x[:, layout.X_GAITS].reshape(B, layout.N_GAITS, layout.N_SAMPLES)
         gait[:, :, : layout.NOW + 1] = self.hist_gait[:, cols].transpose(0, 2, 1)
-        gait[:, :, layout.FUTURE] = plan_g[:, LOOKUP_FUTURE].transpose(0, 2, 1)
+        gait[:, :, layout.FUTURE] = plan_g.transpose(0, 2, 1)
         # --- joints relative to the previous frame's root
         prev = (self.head - 1) % HISTORY
         pe = 1j / self.hist_dir[:, prev : prev + 1]  # exp(i*yaw_prev) = 1j / facing
@@ -317,7 +348,7 @@ class Controller:
         x[:, layout.X_JOINT_VEL_X] = vl.real
         x[:, layout.X_JOINT_VEL_Y] = self.v_y
         x[:, layout.X_JOINT_VEL_Z] = vl.imag
-        x[:, layout.X_HEIGHTS] = hs - root_h[:, None]
+        x[:, layout.X_HEIGHTS] = h_input
         # --- network
         y = self._evaluate(x)
         # --- pose in the current root frame, blended with the previous pose moved by the velocities
@@ -354,7 +385,7 @@ class Controller:
             "gait": self.gait_now,
         }
         # --- root: moved by the network's own velocity (reference post_render), kept near the path
-        stand_amount = np.sqrt(np.sqrt(np.maximum(1.0 - self.gait_now[:, gaits.STAND], 0.0)))
+        stand_amount = self.plan_stand_flat.take(self.gait_q)
         new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount
         self.yaw = self.yaw - stand_amount * y[:, layout.Y_TURN]
         old_root = self.root
@@ -384,18 +415,20 @@ class Controller:
                 limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
                 fix = self._lane_any(near)
                 self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * stop_dir, self.root)
-        self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
+        self.phase = np.mod(self.phase + self.plan_phase_gain_flat.take(self.gait_q) * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan
         hold = (plan_d[:, LOOKUP_NEXT] - self.progress) > LAG_HOLD_CM
         # ...or when a stand is coming in while it has not reached the stop yet: a standing root cannot move,
         # so it would stand short of the stop (measured: 6 cm strafing, 22 cm walking backwards).
-        stand_in = plan_g[:, LOOKUP_NEXT, gaits.STAND] > plan_g[:, LOOKUP_NOW, gaits.STAND]
-        short = (plan_d[:, LOOKUP_NOW] - self.progress > ARRIVE_HOLD_CM) & (self.waited < ARRIVE_HOLD_FRAMES)
-        wait = stand_in & short & ~hold
-        self.waited += wait
-        hold |= wait
+        stand_in = self.plan_stand_in_flat.take(q)
+        if stand_in.any():
+            short = (plan_d[:, LOOKUP_NOW] - self.progress > ARRIVE_HOLD_CM) & (self.waited < ARRIVE_HOLD_FRAMES)
+            wait = stand_in & short & ~hold
+            self.waited += wait
+            hold |= wait
         self.tau = np.where(hold, self.tau, self.tau + 1)
-        self.gait_now = np.where(hold[:, None], plan_g[:, LOOKUP_NOW], plan_g[:, LOOKUP_NEXT])
+        self.gait_q = np.where(hold, q, self.lookup_idx[:, LOOKUP_NEXT])
+        self.gait_now = self.plan_gait_flat[self.gait_q]
         # --- history
         self.head = (self.head + 1) % HISTORY
         self.hist_xz[:, self.head] = self.root

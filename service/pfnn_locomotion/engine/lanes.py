@@ -12,6 +12,7 @@ import dataclasses
 
 import numpy as np
 
+from . import layout
 from .units import ScaledGridTerrain
 
 
@@ -62,10 +63,13 @@ ROW_FIELDS = [
     "last_seg",
     "plan_last",
 ]
-PATH_FLAT = ("path_xz_flat", "path_dir_flat")
+PATH_FLAT = ("path_xz_flat", "path_dir_flat", "path_seg_flat")
 PLAN_FLAT = (
     "plan_dist_flat",
     "plan_gait_flat",
+    "plan_stand_flat",
+    "plan_phase_gain_flat",
+    "plan_stand_in_flat",
     "plan_gain_flat",
     "plan_stop_xz_flat",
     "plan_stop_dir_flat",
@@ -95,17 +99,18 @@ def merge(parts: list):
     c.rows = np.arange(c.B)
     c.lanes, c.bounds, c.flat_ranges = [], [], []
     path_off = plan_off = row_off = 0
-    bases: dict[str, list] = {"path_base": [], "plan_base": []}
+    bases: dict[str, list] = {"path_base": [], "plan_base": [], "gait_q": []}
     for p in parts:
         c.lanes += p.lanes
         c.bounds += [(a + row_off, b + row_off) for a, b in p.bounds]
         c.flat_ranges += [(a + path_off, b + path_off, e + plan_off, f + plan_off) for a, b, e, f in p.flat_ranges]
         bases["path_base"].append(p.path_base + path_off)
         bases["plan_base"].append(p.plan_base + plan_off)
+        bases["gait_q"].append(p.gait_q + plan_off)
         path_off += len(p.path_xz_flat)
         plan_off += len(p.plan_dist_flat)
         row_off += p.B
-    c.path_base, c.plan_base = (np.concatenate(v) for v in bases.values())
+    c.path_base, c.plan_base, c.gait_q = (np.concatenate(v) for v in bases.values())
     for name in PATH_FLAT + PLAN_FLAT:
         setattr(c, name, np.concatenate([getattr(p, name) for p in parts]))
     if all(p.facing_flat is None for p in parts):
@@ -121,6 +126,8 @@ def merge(parts: list):
             for k, first_dtype in enumerate((np.int8, complex, np.int8, complex, np.float64))
         )
     c.project_window = first.project_window
+    flats = [p.flat_heights for p in parts]
+    c.flat_heights = None if any(f is None for f in flats) else tuple(np.concatenate(v) for v in zip(*flats))
     return c
 
 
@@ -136,11 +143,16 @@ def split(self) -> list:
             setattr(c, name, getattr(self, name)[a:b].copy())
         c.B, c.rows = b - a, np.arange(b - a)
         c.lanes, c.bounds, c.flat_ranges = [ln], [(0, b - a)], [(0, pb - pa, 0, qb - qa)]
-        c.path_base, c.plan_base = self.path_base[a:b] - pa, self.plan_base[a:b] - qa
+        c.path_base, c.plan_base, c.gait_q = self.path_base[a:b] - pa, self.plan_base[a:b] - qa, self.gait_q[a:b] - qa
         for name in PATH_FLAT:
             setattr(c, name, getattr(self, name)[pa:pb].copy())
         for name in PLAN_FLAT:
             setattr(c, name, getattr(self, name)[qa:qb].copy())
         c.facing_flat = None if not ln.facing else tuple(f[qa:qb].copy() for f in self.facing_flat)
+        c.flat_heights = (
+            c._flat_heights(ln.terrain.constant_heights((b - a, 3 * layout.N_SAMPLES)))
+            if self.flat_heights is None
+            else tuple(v[a:b].copy() for v in self.flat_heights)
+        )
         out.append(c)
     return out

@@ -78,3 +78,9 @@ class ScaledGridTerrain(ScaledTerrain):
         sc = self.scale.reshape((-1,) + (1,) * (xz.ndim - 1))
         w = xz * sc
         return self.grid.heights_xz(w.real, w.imag) / sc
+
+    def constant_heights(self, shape: tuple[int, ...]) -> np.ndarray | None:
+        """On flat ground, `heights_complex` of any points of `shape` (they do not depend on where); else None."""
+        if getattr(self.grid, "kind", None) != "flat":
+            return None
+        return self.heights_complex(np.zeros(shape, complex))
