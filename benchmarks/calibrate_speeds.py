@@ -41,8 +41,9 @@ def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="const
         plan_len=np.full(B, len(t)),
         terrain=ScaledGridTerrain(FlatTerrain(0), np.ones(B)),
     )
-    saved = C.LAG_HOLD_CM, C.CATCH_UP_FRAMES
+    saved = C.LAG_HOLD_CM, C.CATCH_UP_FRAMES, C.CATCH_UP
     C.LAG_HOLD_CM, C.CATCH_UP_FRAMES = 1e9, 1e9
+    C.CATCH_UP = np.minimum(C.FUTURE_OFFSETS / C.CATCH_UP_FRAMES, 1.0)  # the lag's share, made once per import
     try:
         ctrl = C.Controller(
             engine.network,
@@ -55,7 +56,7 @@ def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="const
         )
         recs = [ctrl.step() for _ in range(frames)]
     finally:
-        C.LAG_HOLD_CM, C.CATCH_UP_FRAMES = saved
+        C.LAG_HOLD_CM, C.CATCH_UP_FRAMES, C.CATCH_UP = saved
     root = np.stack([r["root"] for r in recs])[steady_from:]
     speed = np.abs(np.diff(root, axis=0)).mean(0)
     phase = np.unwrap(np.stack([r["phase"] for r in recs])[steady_from:], axis=0)

@@ -1,5 +1,6 @@
 """Continuous batching (issue 14): requests stepped in the scheduler's shared batches, side by side with
-others joining and leaving at other frames, give byte-identical results to the same requests run alone."""
+others joining and leaving at other frames, give byte-identical results to the same requests run alone; at
+int8 (the default) their lanes share network calls, with the default threads and with one thread."""
 
 from __future__ import annotations
 
@@ -10,6 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from pfnn_locomotion.codec import Locomotion
+from pfnn_locomotion.engine.engine import Engine
+from pfnn_locomotion.engine.network import Network
 from pfnn_locomotion.engine.scheduler import Scheduler
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import character
@@ -68,7 +72,7 @@ def alone(engine, requests):
     return [_strip(engine.animate(r)) for r in requests]
 
 
-def test_batched_equals_alone(engine, requests, alone):
+def _batched(engine, requests) -> tuple[dict[int, bytes], Scheduler]:
     sched = Scheduler()
     out: dict[int, bytes] = {}
     errors: list[BaseException] = []
@@ -87,9 +91,29 @@ def test_batched_equals_alone(engine, requests, alone):
     for t in threads:
         t.join(300)
     assert not errors
+    return out, sched
+
+
+def test_batched_equals_alone(engine, requests, alone):
+    out, sched = _batched(engine, requests)
     assert sched.widest >= 3  # lanes of several requests really shared a batch
+    assert engine.engine.network.rows_independent == (engine.engine.network.precision == "int8")
+    if engine.engine.network.rows_independent:
+        assert sched.shared_steps > 0  # ...and their network calls
     for i, expected in enumerate(alone):
         assert out[i] == expected, f"request {i} differs when batched"
+
+
+def test_shared_calls_with_one_thread(weights_dir, engine, requests):
+    """The same with one onnxruntime thread (the crowd Job's setting): int8 lanes share calls, bytes equal."""
+    one = Locomotion(Engine(network=Network(weights_dir, threads=1, precision="int8")))
+    # the directed request and the crowds (1 to 20 characters), and small linear ones sharing a batch
+    subset = requests[-5:] + [_crowd(7, 2, ("linear",)), _crowd(8, 3, ("linear", "cubic"))]
+    alone = [_strip(one.animate(r)) for r in subset]
+    out, sched = _batched(one, subset)
+    assert sched.shared_steps > 0
+    for i, expected in enumerate(alone):
+        assert out[i] == expected, f"request {i} differs when batched (one thread)"
 
 
 def test_cancel_leaves_others_identical(engine, requests, alone):

@@ -62,19 +62,29 @@ def test_rows_do_not_depend_on_the_rest_of_the_batch(weights_dir, inputs, precis
         np.testing.assert_array_equal(together, alone)
 
 
-@pytest.mark.parametrize("precision", onnx_export.PRECISIONS)
-def test_a_rows_bits_never_depend_on_which_rows_share_its_batch(weights_dir, inputs, precision):
+@pytest.mark.parametrize(
+    ("precision", "threads"), [(p, 1) for p in onnx_export.PRECISIONS] + [(p, 2) for p in network.ROWS_INDEPENDENT]
+)
+def test_a_rows_bits_never_depend_on_which_rows_share_its_batch(weights_dir, inputs, precision, threads):
     """What sharding a crowd and continuous batching rely on (one onnxruntime thread, as the crowd Job and
-    `bench_crowd` run): 64 rows over spread phases, evaluated together, in uneven slices and alone, agree to
-    the bit in every mode (no path is chosen by the batch's size or spread)."""
+    `bench_crowd` run; for the precisions whose rows lanes of different requests share calls at, `int8`, also
+    with two): 64 rows over spread phases, evaluated together, in uneven slices and alone, agree to the bit in
+    every mode (no path is chosen by the batch's size or spread), and so do rows sharing one bin's session call
+    (constant, linear) beside other rows and alone."""
     x, phase = inputs
-    net = network.Network(weights_dir, precision=precision, threads=1)
+    net = network.Network(weights_dir, precision=precision, threads=threads)
+    assert net.rows_independent == (precision in network.ROWS_INDEPENDENT)
     for mode in network.MODES:
         together = net.evaluate(x, phase, mode)
         sliced = np.concatenate([net.evaluate(x[a:b], phase[a:b], mode) for a, b in ((0, 5), (5, 21), (21, 64))])
         alone = np.concatenate([net.evaluate(x[r : r + 1], phase[r : r + 1], mode) for r in range(0, 64, 9)])
         np.testing.assert_array_equal(together, sliced, err_msg=mode)
         np.testing.assert_array_equal(together[::9], alone, err_msg=mode)
+        if precision in network.ROWS_INDEPENDENT:  # one call of many rows in one bin (pair), as lanes share it
+            same = np.full(len(x), phase[0])
+            one_call = net.evaluate(x, same, mode)
+            for a, b in ((0, 1), (1, 9), (9, 40), (40, 64)):
+                np.testing.assert_array_equal(one_call[a:b], net.evaluate(x[a:b], same[a:b], mode), err_msg=mode)
 
 
 @pytest.mark.parametrize("precision", REDUCED)

@@ -13,16 +13,15 @@ Vector layouts are `layout.py`'s: 12 trajectory samples at frame offsets -60..+5
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
 
 from . import facing as facing_mod
-from . import gaits, lanes, layout
+from . import lanes, layout, tables
 from .jump import Obstacles
 from .lanes import Lane
-from .units import ScaledGridTerrain
+from .tables import Batch
 
 HISTORY = 64  # ring buffer of past frames (needs 61: the oldest sample is 60 frames back)
 FUTURE_OFFSETS = layout.SAMPLE_OFFSETS[layout.FUTURE]  # +10..+50 frames
@@ -65,12 +64,6 @@ CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
 PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
 
 
-def _root_height(hs: np.ndarray) -> np.ndarray:
-    """The root height `[B]`: the mean of the centre row of the 36 sample heights `hs [B,36]`."""
-    n = layout.N_SAMPLES
-    return hs[:, n : 2 * n].sum(1) * (1.0 / n)
-
-
 def heading(yaw: np.ndarray) -> np.ndarray:
     """`exp(i*yaw)`: multiply a world vector by it to get it in the frame of a root with that yaw."""
     return np.exp(1j * yaw)
@@ -81,35 +74,25 @@ def facing(yaw: np.ndarray) -> np.ndarray:
     return np.sin(yaw) + 1j * np.cos(yaw)
 
 
-@dataclasses.dataclass
-class Batch:
-    """Everything the frame loop needs, padded to the batch. Distances are along each eased path, whose
-    samples are `path_spacing` apart."""
-
-    path_xz: np.ndarray  # [B,M] complex
-    path_dir: np.ndarray  # [B,M] complex unit tangents
-    path_spacing: np.ndarray  # [B]
-    path_n: np.ndarray  # [B] valid samples
-    plan_dist: np.ndarray  # [B,P] padded with the last value
-    plan_gait: np.ndarray  # [B,P,6]
-    plan_gain: np.ndarray  # [B,P] future trajectory speed-up (plan.Plan.show_gain)
-    plan_len: np.ndarray  # [B]
-    terrain: ScaledGridTerrain  # heights under network-size points, per character's scale
-    # Facing per plan frame (facing.FacingPlan's five arrays, each [B,P]); None: every character faces
-    # along its path (the directions shown are then the path tangents, as before facings existed).
-    facing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-    # Path sample of the stop in force per plan frame [B,P] (plan.Plan.stop_idx); None: the path end.
-    plan_stop: np.ndarray | None = None
-    # Virtual obstacles of jump segments, shown to the network only (jump.py); None: nobody jumps.
-    jumps: Obstacles | None = None
-
-
 class Controller:
     """State of B characters in lanes; `step()` advances all of them by one 60 fps frame, returns its record.
 
     Lanes join (`merge`) and leave (`split`) at frame boundaries; every operation is per row or per lane
-    (terrain look-ups, network calls, the start blend, the end clamp), so a lane's results are byte-identical
-    whatever else shares the batch."""
+    (terrain look-ups, the start blend, the end clamp; network calls unless rows are call-independent), so a
+    lane's results are byte-identical whatever else shares the batch."""
+
+    path_xz_flat: np.ndarray  # these from tables.flat_tables: per path sample `[B*M+1]`, per plan frame `[B*P]`
+    path_dir_flat: np.ndarray
+    path_seg_flat: np.ndarray
+    plan_dist_flat: np.ndarray
+    plan_gait_flat: np.ndarray
+    plan_gain_flat: np.ndarray
+    plan_stand_flat: np.ndarray
+    plan_phase_gain_flat: np.ndarray
+    plan_stand_in_flat: np.ndarray
+    plan_stop_xz_flat: np.ndarray
+    plan_stop_dir_flat: np.ndarray
+    plan_stop_cm_flat: np.ndarray
 
     def __init__(
         self,
@@ -167,40 +150,19 @@ class Controller:
         self.last_idx = (batch.path_n - 1)[:, None]
         self.end_xz = batch.path_xz[self.rows, batch.path_n - 1]
         self.end_dir = batch.path_dir[self.rows, batch.path_n - 1]
-        # Flat views for 1-D `take` (much cheaper than 2-D fancy indexing on small arrays).
-        M, P = batch.path_xz.shape[1], batch.plan_dist.shape[1]
-        self.path_base = self.rows[:, None] * M
-        self.path_xz_flat = np.append(batch.path_xz.reshape(-1), batch.path_xz[-1, -1])
-        self.path_dir_flat = np.append(batch.path_dir.reshape(-1), batch.path_dir[-1, -1])
-        # Per path sample: it, the step to the next, its direction and that direction's step (the last repeats).
-        nx, nd = np.append(self.path_xz_flat[1:], self.path_xz_flat[-1]), np.append(self.path_dir_flat[1:], self.path_dir_flat[-1])
-        self.path_seg_flat = np.stack([self.path_xz_flat, nx - self.path_xz_flat, self.path_dir_flat, nd - self.path_dir_flat], 1)
+        # Flat tables for 1-D `take` (much cheaper than 2-D fancy indexing on small arrays), per path sample and
+        # per plan frame (tables.flat_tables)
+        for name, table in tables.flat_tables(batch).items():
+            setattr(self, name, table)
+        self.path_base = self.rows[:, None] * batch.path_xz.shape[1]
+        self.plan_base = self.rows[:, None] * batch.plan_dist.shape[1]
         self.spacing = np.asarray(batch.path_spacing, np.float64)
         self.inv_spacing = 1.0 / batch.path_spacing[:, None]
         self.last_seg = np.maximum(batch.path_n - 2, 0)[:, None]
-        self.plan_base = self.rows[:, None] * P
         self.plan_last = (batch.plan_len - 1)[:, None]
-        self.plan_dist_flat = batch.plan_dist.reshape(-1)
-        self.plan_gait_flat = batch.plan_gait.reshape(-1, layout.N_GAITS)
         self.gait_q = self.plan_base[:, 0].copy()  # [B] the plan frame (flat index) gait_now was read from
-        # ...and per plan frame: the reference's stand factor `(1 - stand)^0.25`, the phase's speed
-        # `(0.9 stand factor + 0.1) 2 pi`, and whether a stand comes in at the next frame.
-        self.plan_stand_flat = np.sqrt(np.sqrt(np.maximum(1.0 - self.plan_gait_flat[:, gaits.STAND], 0.0)))
-        self.plan_phase_gain_flat = (self.plan_stand_flat * 0.9 + 0.1) * TWO_PI
-        t = np.arange(P)
-        nxt = (np.minimum(t[None, :] + 1, self.plan_last) + self.plan_base).reshape(-1)
-        stand = self.plan_gait_flat[:, gaits.STAND]
-        self.plan_stand_in_flat = stand.take(nxt) > stand
-        self.plan_gain_flat = batch.plan_gain.reshape(-1)
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
-        # The stop per plan frame (a path sample index): the path's last sample where the plan has no stand pause.
-        stops = batch.plan_stop if batch.plan_stop is not None else np.repeat((batch.path_n - 1)[:, None], P, 1)
-        si = np.asarray(stops, np.int64)
-        # ...as tables per plan frame: the stop's point and tangent on the path and its distance along it
-        self.plan_stop_xz_flat = self.path_xz_flat.take(si + self.path_base).reshape(-1)
-        self.plan_stop_dir_flat = self.path_dir_flat.take(si + self.path_base).reshape(-1)
-        self.plan_stop_cm_flat = (si * self.spacing[:, None]).reshape(-1)
         # Jump obstacles per row, `[B,K]` (K = 0 when nobody jumps; rows without jumps have height 0).
         jumps = batch.jumps
         zeros = np.zeros((B, 0))
@@ -208,16 +170,8 @@ class Controller:
         self.jump_half = zeros if jumps is None else jumps.half
         self.jump_height = zeros if jumps is None else jumps.height
         self.jump_rows: np.ndarray = np.asarray((self.jump_height > 0.0).any(1))
-        # Flat ground: the heights of the 36 samples, their mean centre (the root height) and the heights input
-        # never change, so they are made once (None on other ground).
-        self.flat_heights = self._flat_heights(batch.terrain.constant_heights((B, 3 * layout.N_SAMPLES)))
-
-    @staticmethod
-    def _flat_heights(hs: np.ndarray | None) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        if hs is None:
-            return None
-        root_h = _root_height(hs)
-        return hs, root_h, (hs - root_h[:, None]).astype(np.float32)
+        # Flat ground: the 36 heights, the root height and the heights input never change (else None).
+        self.flat_heights = tables.flat_heights(batch.terrain, B)
 
     @classmethod
     def merge(cls, parts: list[Controller]) -> Controller:
@@ -240,11 +194,19 @@ class Controller:
         return np.concatenate([ln.terrain.heights_complex(xz[a:b]) for ln, (a, b) in zip(self.lanes, self.bounds)])
 
     def _evaluate(self, x: np.ndarray) -> np.ndarray:
-        """The network's `y [B,311]` float32: one `Network.evaluate` per lane (the calls a lane alone makes)."""
-        if len(self.lanes) == 1:
+        """The network's `y [B,311]` float32. Where the network's rows never depend on the rest of a call
+        (`Network.rows_independent`: int8), one `Network.evaluate` for all lanes: lanes needing the same model
+        (constant bin, linear pair, cubic) share its session calls; the time is shared out by rows. Otherwise
+        one `Network.evaluate` per lane (the calls a lane alone makes)."""
+        if len(self.lanes) == 1 or getattr(self.net, "rows_independent", False):
             t0 = time.perf_counter()
             y = self.net.evaluate(x, self.phase, self.mode)
-            self.lanes[0].network_seconds += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            if len(self.lanes) == 1:
+                self.lanes[0].network_seconds += dt
+            else:
+                for ln, (a, b) in zip(self.lanes, self.bounds):
+                    ln.network_seconds += dt * (b - a) / self.B
             return y
         y = np.empty((self.B, layout.Y_DIM), np.float32)
         for ln, (a, b) in zip(self.lanes, self.bounds):
@@ -324,7 +286,7 @@ class Controller:
                 along = np.concatenate([self.hist_d[:, cols], fut_d], 1)
                 box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
                 hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
-            root_h = _root_height(hs)
+            root_h = tables.root_height(hs)
             h_input = hs - root_h[:, None]
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]

@@ -2,8 +2,9 @@
 
 A lane is one request's characters of one phase mode, stepping together from their first frame. The
 controller does every per-frame operation per row, or per lane where a lane alone would decide for all its
-rows (its terrain look-ups, its network calls, the start-pose blend, the end clamp), so merging lanes into one
-batch and splitting them again never changes a lane's numbers.
+rows (its terrain look-ups, the start-pose blend, the end clamp; its network calls unless the network's rows
+never depend on the rest of a call, `Network.rows_independent`), so merging lanes into one batch and
+splitting them again never changes a lane's numbers.
 """
 
 from __future__ import annotations
@@ -12,14 +13,15 @@ import dataclasses
 
 import numpy as np
 
-from . import layout
+from . import tables
 from .units import ScaledGridTerrain
 
 
 @dataclasses.dataclass(eq=False)
 class Lane:
     """One group of rows that stepped together from its first frame (one request's characters of one mode):
-    its own terrain and network calls, so each row's result never depends on rows of other lanes."""
+    its own terrain (and network calls where rows are not call-independent), so each row's result never
+    depends on rows of other lanes."""
 
     terrain: ScaledGridTerrain
     given: bool  # some character of the lane has a given start pose (the start blend runs on its rows)
@@ -150,7 +152,7 @@ def split(self) -> list:
             setattr(c, name, getattr(self, name)[qa:qb].copy())
         c.facing_flat = None if not ln.facing else tuple(f[qa:qb].copy() for f in self.facing_flat)
         c.flat_heights = (
-            c._flat_heights(ln.terrain.constant_heights((b - a, 3 * layout.N_SAMPLES)))
+            tables.flat_heights(ln.terrain, b - a)
             if self.flat_heights is None
             else tuple(v[a:b].copy() for v in self.flat_heights)
         )

@@ -12,12 +12,13 @@ import numpy as np
 
 from ..client.contract import INTERNAL_FPS
 from . import metrics
-from .controller import Batch, Controller
+from .controller import Controller
 from .errors import Cancelled, RequestError
 from .jump import obstacles, segment_obstacles
 from .plan import build_plan
 from .prepare import Prepared
 from .specs import GridTerrain, Progress
+from .tables import Batch
 from .units import ScaledGridTerrain
 
 # A character that has not arrived after 1.5x its planned frames (+2 s) is stopped and reported: the
@@ -61,8 +62,9 @@ class Recorder:
             if t == 0:
                 chunks.append({k: np.empty((RECORD_CHUNK, b - a) + v.shape[1:], v.dtype) for k, v in rec.items()})
             ch = chunks[-1]
+            whole = offset == a == 0 and b == len(rec["root"])  # the record is this block's rows exactly
             for k, v in rec.items():
-                ch[k][t] = v[offset + a : offset + b]
+                ch[k][t] = v if whole else v[offset + a : offset + b]
         self.frames += 1
 
     def take(self, j: int, lengths: np.ndarray) -> list[Raw]:
@@ -110,12 +112,13 @@ class ModeRun:
         self.turns_at_end = np.array([p.directing is not None and p.directing.end is not None for p in grp])
         self.first_limit, self.plan_last = int(self.limit.min()), self.plan_len - 1
         self.done_at = np.full(len(grp), -1)  # [B] int, frames run, -1 while running
+        self.left = len(grp)  # characters still running
         self.finished = np.zeros(len(grp), bool)  # [B] bool, arrived (not timed out)
         self.frame = 0
 
     @property
     def running(self) -> bool:
-        return bool((self.done_at < 0).any())
+        return self.left > 0
 
     def observe(self, ctrl: Controller, a: int, rec: dict[str, np.ndarray]) -> None:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record, mark who is done."""
@@ -132,6 +135,7 @@ class ModeRun:
         newly = (self.done_at < 0) & (finished | (self.frame + 1 >= self.limit))
         self.finished |= newly & finished
         self.done_at[newly] = self.frame + 1
+        self.left = int((self.done_at < 0).sum())
         self.frame += 1
 
 

@@ -27,6 +27,11 @@ DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/
 # alone, never by the batch's size or spread. Measured, and given up for it: running spread constant/linear
 # batches through the wide cubic product (about 2x faster at batch 64, but its bits differ from the per-bin
 # models'), and float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
+# Which precisions' rows are also independent of the rest of *one call* (whatever rows share the session run,
+# with 1 or 2 onnxruntime threads): int8's MatMulNBits quantizes activations per row (tests/test_precision.py).
+# float32 cubic rows with 2 threads differ in the last bits with the batch (about 1 row in 2,400), so lanes of
+# different requests share a call only at int8 (`controller.Controller._evaluate`).
+ROWS_INDEPENDENT = frozenset({"int8"})
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -117,6 +122,8 @@ class Network:
             raise ValueError(f"mode: unknown {unknown[0]!r}; use one of {MODES}")
         self.precision = onnx_export.check_precision(precision or default_precision())
         self.threads = max(1, int(threads or threads_mod.default_threads()))
+        # a row's bits never depend on which rows share its session call (ROWS_INDEPENDENT)
+        self.rows_independent = self.precision in ROWS_INDEPENDENT
         loaded = tuple(modes)
         # each model read once and checked against the sha256 recorded at export, then loaded from those bytes
         models = onnx_export.verified_models(self.weights, loaded, progress, self.precision)

@@ -7,8 +7,10 @@ are done; the caller's thread waits, forwards progress, checks its own `cancel()
 cancelled job's lanes at the next boundary) and then post-processes its own results while the scheduler
 goes on stepping the others (the network calls and the post-processing overlap on two cores).
 
-Identical results: every controller operation is per row or per lane (`lanes.py`), including one network
-call per lane, so a job's numbers are byte-identical to the same job run alone (`loop.run`).
+Identical results: every controller operation is per row or per lane (`lanes.py`), and the network calls
+are shared by lanes only where a row's bits never depend on the rest of the call (int8: lanes needing the same
+model share one session call; float32: one call per lane), so a job's numbers are byte-identical to the same
+job run alone (`loop.run`).
 
 Fairness: jobs of at most `SMALL_JOB_CHARACTERS` characters share one batch per mode (their Python work per
 frame is paid once for all of them); a larger job gets a batch of its own. The scheduler always steps the
@@ -82,6 +84,7 @@ class Scheduler:
         self._batches: list[_Batch] = []
         self._thread: threading.Thread | None = None
         self.widest = 0  # most lanes a batch has held (for tests and metrics)
+        self.shared_steps = 0  # steps whose network calls served several lanes at once (for tests and metrics)
 
     def run(
         self,
@@ -153,6 +156,8 @@ class Scheduler:
 
     def _step(self, batch: _Batch) -> None:
         t0 = time.perf_counter()
+        if len(batch.ctrl.lanes) > 1 and getattr(batch.ctrl.net, "rows_independent", False):
+            self.shared_steps += 1
         rec = batch.ctrl.step()
         for (_job, run), a in zip(batch.members, batch.offsets()):
             run.observe(batch.ctrl, a, rec)
