@@ -16,7 +16,7 @@ import json
 import numpy as np
 
 from pfnn_locomotion.engine import controller as C
-from pfnn_locomotion.engine import gaits
+from pfnn_locomotion.engine import gaits, record
 from pfnn_locomotion.engine.engine import Engine
 from pfnn_locomotion.engine.geometry import path as path_mod
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
@@ -54,7 +54,7 @@ def measure(engine, gait_names, speeds, frames=600, steady_from=300, mode="const
             np.repeat(engine.neutral_pos[None], B, 0),
             np.zeros((B, 31, 3)),
         )
-        recs = [ctrl.step() for _ in range(frames)]
+        recs = [record.unpack(*ctrl.step()) for _ in range(frames)]
     finally:
         C.LAG_HOLD_CM, C.CATCH_UP_FRAMES, C.CATCH_UP = saved
     root = np.stack([r["root"] for r in recs])[steady_from:]

@@ -19,6 +19,7 @@ import numpy as np
 
 from . import facing as facing_mod
 from . import lanes, layout, tables
+from . import record as frame_record
 from .jump import Obstacles
 from .lanes import Lane
 from .tables import Batch
@@ -253,11 +254,11 @@ class Controller:
         dv = seg[..., 2] + seg[..., 3] * f
         return seg[..., 0] + seg[..., 1] * f, dv / np.abs(dv)
 
-    def step(self) -> dict[str, np.ndarray]:
-        """Advance every character one frame. Returns the record of this frame, `[B,...]` arrays at network
-        scale: root (complex x+iz, cm), root_h (cm), yaw (rad), j_xz (complex [B,31]) and j_y ([B,31]) joint
-        world positions (cm), rot (the network's rotations [B,93]), contacts [B,4], phase (rad), progress
-        (cm along the eased path), gait [B,6]."""
+    def step(self) -> tuple[np.ndarray, np.ndarray]:
+        """Advance every character one frame. Returns the record of this frame packed (`record.pack`: rows
+        `[B, ...]` at network scale; `record.unpack` names them): root (complex x+iz, cm), root_h (cm), yaw
+        (rad), j_xz (complex [B,31]) and j_y ([B,31]) joint world positions (cm), rot (the network's rotations
+        [B,93]), contacts [B,4], phase (rad), progress (cm along the eased path), gait [B,6]."""
         B, x = self.B, self.x
         e = heading(self.yaw)
         # --- trajectory: past from history, now = root, future from the path at the planned distances
@@ -334,18 +335,9 @@ class Controller:
                 rec_y[a:b] = w * self.j_y[a:b] + (1.0 - w) * self.pose_y[a:b]
         for ln in self.lanes:
             ln.age += 1
-        record = {
-            "root": self.root,
-            "root_h": root_h,
-            "yaw": self.yaw,
-            "j_xz": rec_xz,
-            "j_y": rec_y,
-            "rot": y[:, layout.Y_JOINT_ROT],
-            "contacts": y[:, layout.Y_CONTACTS],
-            "phase": self.phase,
-            "progress": self.progress,
-            "gait": self.gait_now,
-        }
+        record = frame_record.pack(
+            self.root, root_h, self.yaw, rec_xz, rec_y, self.phase, self.progress, self.gait_now, y
+        )
         # --- root: moved by the network's own velocity (reference post_render), kept near the path
         stand_amount = self.plan_stand_flat.take(self.gait_q)
         new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount

@@ -12,6 +12,7 @@ import numpy as np
 
 from ..client.contract import INTERNAL_FPS
 from . import metrics
+from . import record as frame_record
 from .controller import Controller
 from .errors import Cancelled, RequestError
 from .jump import obstacles, segment_obstacles
@@ -47,24 +48,31 @@ RECORD_BLOCK, RECORD_CHUNK = 16, 64
 
 
 class Recorder:
-    """Frame records of `n` characters, compact: `[RECORD_CHUNK, block, ...]` arrays per character block, in
-    the dtypes the controller gives (float32 network outputs are copied out of `y`, which is then freed)."""
+    """Frame records of `n` characters, compact: per character block, `[RECORD_CHUNK, block, width]` chunks of
+    the two packed record arrays (`record.pack`: float64 fields, the float32 network outputs)."""
 
     def __init__(self, n: int):
         self.bounds = [(a, min(a + RECORD_BLOCK, n)) for a in range(0, n, RECORD_BLOCK)]
-        self.chunks: list[list[dict[str, np.ndarray]]] = [[] for _ in self.bounds]
+        self.chunks: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in self.bounds]
         self.frames = 0
 
-    def append(self, rec: dict[str, np.ndarray], offset: int = 0) -> None:
-        """Store one frame: rows `offset .. offset + n` of the record's `[B, ...]` arrays."""
+    def append(self, rec: tuple[np.ndarray, np.ndarray], offset: int = 0) -> None:
+        """Store one frame: rows `offset .. offset + n` of the packed record's `[B, width]` arrays."""
         t = self.frames % RECORD_CHUNK
+        f64, f32 = rec
         for (a, b), chunks in zip(self.bounds, self.chunks):
             if t == 0:
-                chunks.append({k: np.empty((RECORD_CHUNK, b - a) + v.shape[1:], v.dtype) for k, v in rec.items()})
-            ch = chunks[-1]
-            whole = offset == a == 0 and b == len(rec["root"])  # the record is this block's rows exactly
-            for k, v in rec.items():
-                ch[k][t] = v if whole else v[offset + a : offset + b]
+                chunks.append(
+                    (
+                        np.empty((RECORD_CHUNK, b - a, f64.shape[1])),
+                        np.empty((RECORD_CHUNK, b - a, f32.shape[1]), f32.dtype),
+                    )
+                )
+            c64, c32 = chunks[-1]
+            if offset == a == 0 and b == len(f64):  # the record is this block's rows exactly
+                c64[t], c32[t] = f64, f32
+            else:
+                c64[t], c32[t] = f64[offset + a : offset + b], f32[offset + a : offset + b]
         self.frames += 1
 
     def take(self, j: int, lengths: np.ndarray) -> list[Raw]:
@@ -75,14 +83,11 @@ class Recorder:
         for k in range(b - a):
             T = int(lengths[a + k])
             nc = -(-T // RECORD_CHUNK)
-            out.append(
-                {
-                    key: np.concatenate(
-                        [chunks[i][key][: min(RECORD_CHUNK, T - i * RECORD_CHUNK), k] for i in range(nc)]
-                    )
-                    for key in chunks[0]
-                }
-            )
+            parts = [
+                np.concatenate([chunks[i][p][: min(RECORD_CHUNK, T - i * RECORD_CHUNK), k] for i in range(nc)])
+                for p in (0, 1)
+            ]
+            out.append(frame_record.unpack(*parts))
         return out
 
 
@@ -120,7 +125,7 @@ class ModeRun:
     def running(self) -> bool:
         return self.left > 0
 
-    def observe(self, ctrl: Controller, a: int, rec: dict[str, np.ndarray]) -> None:
+    def observe(self, ctrl: Controller, a: int, rec: tuple[np.ndarray, np.ndarray]) -> None:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record, mark who is done."""
         b = a + len(self.idx)
         self.records.append(rec, a)
