@@ -9,7 +9,8 @@ Rows: 1 character x 1000 frames per mode (frames per second), and 16/64/256 char
 "share_network_only"}, ...]}` (share = char_frames_per_s / network_only of the same run), then the rows
 {"case": "latency_600", "latency_600_ms", "network_600_ms"} (one 600-frame character, median of 10),
 {"case": "loaded", "loaded_ratio"} (64 characters beside two busy-loop processes over quiet, interleaved) and
-{"case": "memory", "rss_kb_per_char_frame"} (256 x 600 in a fresh process, peak RSS over the warm engine).
+{"case": "memory", "rss_kb_per_char_frame"} (256 x 600 in a fresh process, peak RSS over the warm engine; see
+`memory_child`).
 `network_only` is the time spent inside `Network.evaluate` during the same run (same batch, same phases);
 `loop` adds the rest of the frame loop; the remainder of `char_frames_per_s` is validation, planning and
 post-processing (rotation fitting, foot IK, FK, message building). Each configuration runs once to warm
@@ -19,6 +20,7 @@ up (onnxruntime plans every new batch shape on its first call), then is timed.
 from __future__ import annotations
 
 import argparse
+import ctypes
 import json
 import multiprocessing
 import os
@@ -121,17 +123,30 @@ def _peak_rss_kb() -> int:
     return 0
 
 
-def memory_child(n: int, frames: int) -> None:
-    """In a fresh process: peak RSS over the loaded, warm engine while animating n x frames (unary response)."""
-    engine = Locomotion()
-    engine.animate(request(2, 200, "constant"))
+def _reset_peak() -> None:
     with open("/proc/self/clear_refs", "w") as f:
         f.write("5")  # reset the peak (VmHWM) to the current RSS
+
+
+def memory_child(n: int, frames: int) -> None:
+    """In a fresh process: peak RSS over the loaded, warm engine while animating n x frames (unary response).
+
+    Warm: a 2-character request, then (`loaded`) one of n short characters, so onnxruntime's arenas and the
+    I/O bindings already hold the batch shapes a crowd of n steps through (a one-time cost of the process,
+    not of its character-frames), then `malloc_trim` so memory the allocator kept from those is not counted
+    in the base. `peak` is read before anything else touches the response; `serialized` after
+    `ByteSize()`, which (upb) serializes the whole message once, as the server's transport does."""
+    engine = Locomotion()
+    engine.animate(request(2, 200, "constant"))
+    engine.animate(request(n, 250, "constant"))
+    ctypes.CDLL("libc.so.6").malloc_trim(0)
+    _reset_peak()
     base = _peak_rss_kb()
     resp = engine.animate(request(n, frames, "constant"))
+    peak = _peak_rss_kb()
     cf = resp.stats.character_frames
     size = resp.ByteSize()
-    peak = _peak_rss_kb()
+    serialized = _peak_rss_kb()
     print(
         json.dumps(
             {
@@ -142,6 +157,7 @@ def memory_child(n: int, frames: int) -> None:
                 "peak_rss_mb": round(peak / 1024, 1),
                 "response_mb": round(size / 2**20, 1),
                 "rss_kb_per_char_frame": round((peak - base) / cf, 3),
+                "rss_kb_per_char_frame_serialized": round((serialized - base) / cf, 3),
             }
         )
     )

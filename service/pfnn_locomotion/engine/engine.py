@@ -24,8 +24,9 @@ from .specs import AnimateResult, AnimateSpec, CharacterMotion, Limits, Progress
 
 # Post-processing runs over this many characters at a time, each block's frame records freed once its motions
 # are made: working memory is one block's, not the request's (results are the same whatever the block: every
-# step is per frame or per character).
-FINISH_BLOCK = 16
+# step is per frame or per character). Measured, 256 x 600 frames: peak 2.2 KB per character-frame with 8, 2.6
+# with 16 (one block's working memory is about 6 KB per character-frame of the block).
+FINISH_BLOCK = 8
 Runner = Callable[..., loop.LoopResult]  # loop.run's signature: (network, prepared, terrain, progress, cancel)
 
 
