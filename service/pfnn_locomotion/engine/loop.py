@@ -238,7 +238,7 @@ def run(
         step_t += time.perf_counter() - t0
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:
-            done = sum(int((r.done_at >= 0).sum()) for r in runs)
+            done = sum(len(r.idx) - r.left for r in runs)
             progress(Progress(frame, max(estimate, frame), done, n_total))
     if progress is not None:
         progress(Progress(frame, frame, n_total, n_total))

@@ -167,7 +167,7 @@ class Scheduler:
         for job in {id(j): j for j, _ in batch.members}.values():
             job.step_seconds += elapsed
             frames = max(r.frame for r in job.runs)
-            done = sum(int((r.done_at >= 0).sum()) for r in job.runs)
+            done = sum(len(r.idx) - r.left for r in job.runs)
             job.progress = Progress(frames, max(job.estimate, frames), done, job.n_total)
         if any(not run.running for _, run in batch.members):
             self._regroup(batch, lambda job, run: run.running)
