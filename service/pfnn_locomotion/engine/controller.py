@@ -228,7 +228,11 @@ class Controller:
         frame), and the speed-up of the shown trajectory `[B]` now."""
         i = np.minimum(self.tau.astype(np.int64)[:, None] + LOOKUP_INT, self.plan_last) + self.plan_base
         self.lookup_idx = i
-        return self.plan_dist_flat.take(i), self.plan_gait_flat[i[:, LOOKUP_FUTURE]], self.plan_gain_flat.take(i[:, 0])
+        return (
+            self.plan_dist_flat.take(i),
+            self.plan_gait_flat.take(i[:, LOOKUP_FUTURE], 0),
+            self.plan_gain_flat.take(i[:, 0]),
+        )
 
     def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
@@ -250,7 +254,7 @@ class Controller:
         i0 = np.minimum(gi.astype(np.int64), self.last_seg)
         f = gi - i0
         i0 = i0 + self.path_base
-        seg = self.path_seg_flat[i0]  # [B,K,4]: point, step to the next, direction, its step to the next
+        seg = self.path_seg_flat.take(i0, 0)  # [B,K,4]: point, step to the next, direction, its step to the next
         dv = seg[..., 2] + seg[..., 3] * f
         return seg[..., 0] + seg[..., 1] * f, dv / np.abs(dv)
 
@@ -274,8 +278,8 @@ class Controller:
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
         fut_dir = self._facing_dirs(fut_dir, fut_xz)
-        traj_xz = np.concatenate([self.hist_xz[:, cols], fut_xz], 1)  # [B,12]
-        traj_dir = np.concatenate([self.hist_dir[:, cols], fut_dir], 1)
+        traj_xz = np.concatenate([self.hist_xz.take(cols, 1), fut_xz], 1)  # [B,12]
+        traj_dir = np.concatenate([self.hist_dir.take(cols, 1), fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         jumps = self.jump_rows.any()
         if self.flat_heights is not None and not jumps:
@@ -284,7 +288,7 @@ class Controller:
             side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
             hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
             if jumps:  # a jump's box across the path, under all three rows of samples
-                along = np.concatenate([self.hist_d[:, cols], fut_d], 1)
+                along = np.concatenate([self.hist_d.take(cols, 1), fut_d], 1)
                 box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
                 hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
             root_h = tables.root_height(hs)
@@ -298,7 +302,7 @@ class Controller:
         x[:, layout.X_TRAJ_DIR_X] = ld.real
         x[:, layout.X_TRAJ_DIR_Z] = ld.imag
         gait = x[:, layout.X_GAITS].reshape(B, layout.N_GAITS, layout.N_SAMPLES)
-        gait[:, :, : layout.NOW + 1] = self.hist_gait[:, cols].transpose(0, 2, 1)
+        gait[:, :, : layout.NOW + 1] = self.hist_gait.take(cols, 1).transpose(0, 2, 1)
         gait[:, :, layout.FUTURE] = plan_g.transpose(0, 2, 1)
         # --- joints relative to the previous frame's root
         prev = (self.head - 1) % HISTORY
@@ -347,8 +351,9 @@ class Controller:
         cand = self.path_xz_flat.take(idx + self.path_base)
         diff = new_root[:, None] - cand
         best = np.argmin(diff.real**2 + diff.imag**2, axis=1)
-        self.path_idx = idx[self.rows, best]
-        off = diff[self.rows, best]
+        k = best + self.rows * len(self.project_window)  # each row's best candidate, flat
+        self.path_idx = idx.take(k)
+        off = diff.take(k)
         dist = np.abs(off)
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
@@ -382,7 +387,7 @@ class Controller:
             hold |= wait
         self.tau = np.where(hold, self.tau, self.tau + 1)
         self.gait_q = np.where(hold, q, self.lookup_idx[:, LOOKUP_NEXT])
-        self.gait_now = self.plan_gait_flat[self.gait_q]
+        self.gait_now = self.plan_gait_flat.take(self.gait_q, 0)
         # --- history
         self.head = (self.head + 1) % HISTORY
         self.hist_xz[:, self.head] = self.root
