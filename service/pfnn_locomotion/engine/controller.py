@@ -171,6 +171,7 @@ class Controller:
         self.jump_half = zeros if jumps is None else jumps.half
         self.jump_height = zeros if jumps is None else jumps.height
         self.jump_rows: np.ndarray = np.asarray((self.jump_height > 0.0).any(1))
+        self.any_jumps = bool(self.jump_rows.any())
         # Flat ground: the 36 heights, the root height and the heights input never change (else None).
         self.flat_heights = tables.flat_heights(batch.terrain, B)
 
@@ -281,7 +282,7 @@ class Controller:
         traj_xz = np.concatenate([self.hist_xz.take(cols, 1), fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir.take(cols, 1), fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
-        jumps = self.jump_rows.any()
+        jumps = self.any_jumps
         if self.flat_heights is not None and not jumps:
             hs, root_h, h_input = self.flat_heights
         else:

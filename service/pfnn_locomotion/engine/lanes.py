@@ -128,6 +128,7 @@ def merge(parts: list):
             for k, first_dtype in enumerate((np.int8, complex, np.int8, complex, np.float64))
         )
     c.project_window = first.project_window
+    c.any_jumps = bool(c.jump_rows.any())
     flats = [p.flat_heights for p in parts]
     c.flat_heights = None if any(f is None for f in flats) else tuple(np.concatenate(v) for v in zip(*flats))
     return c
@@ -144,6 +145,7 @@ def split(self) -> list:
         for name in ROW_FIELDS + list(JUMP_FIELDS):
             setattr(c, name, getattr(self, name)[a:b].copy())
         c.B, c.rows = b - a, np.arange(b - a)
+        c.any_jumps = bool(c.jump_rows.any())
         c.lanes, c.bounds, c.flat_ranges = [ln], [(0, b - a)], [(0, pb - pa, 0, qb - qa)]
         c.path_base, c.plan_base, c.gait_q = self.path_base[a:b] - pa, self.plan_base[a:b] - qa, self.gait_q[a:b] - qa
         for name in PATH_FLAT:

@@ -115,7 +115,8 @@ class ModeRun:
         self.end = np.array([p.path.length for p in grp])  # [B] path length (cm)
         # [B] bool: a turn in place after arriving may step off the end a little: done when the plan is.
         self.turns_at_end = np.array([p.directing is not None and p.directing.end is not None for p in grp])
-        self.first_limit, self.plan_last = int(self.limit.min()), self.plan_len - 1
+        # the first frame at which someone's plan may have ended (its clock at its last frame) or times out
+        self.first_event = int(min(self.limit.min(), (self.plan_len - 1).min()))
         self.done_at = np.full(len(grp), -1)  # [B] int, frames run, -1 while running
         self.left = len(grp)  # characters still running
         self.finished = np.zeros(len(grp), bool)  # [B] bool, arrived (not timed out)
@@ -129,8 +130,9 @@ class ModeRun:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record, mark who is done."""
         b = a + len(self.idx)
         self.records.append(rec, a)
-        if self.frame + 1 < self.first_limit and not (ctrl.tau[a:b] >= self.plan_last).any():
-            self.frame += 1  # nobody's plan has ended and nobody times out: nobody is done yet
+        if self.frame + 1 < self.first_event:
+            # the plan clock advances at most a frame per frame: nobody's plan has ended, nobody times out
+            self.frame += 1
             return
         # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
         # standing root cannot move any more: the clock waited for it before the stand came in).
