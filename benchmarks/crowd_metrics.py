@@ -4,7 +4,10 @@
 
 `crowd_fields(request, response)` adds to a scene row: `min_separation_cm` (the closest two roots ever get,
 over the scene; a character that has finished stands at its end), `collisions` (pairs of characters whose
-roots come closer than the sum of their body radii, on any frame), `collision_frames` (pair-frames), and
+roots come closer than the sum of their body radii, on any frame), `collisions_at_ends` (those of them whose
+paths start or end closer than the sum of radii, or whose ends each lie on the other's path: whoever stands
+there first is in the other's way for good, so no yield along their paths can part them; the target judges
+the others), `collision_frames` (pair-frames), and
 `yield_delay_s_max` (the most any character arrives later than its plan without avoidance, seconds: the
 network's own lag of a frame or two included), `avoid_warnings` (what avoidance could not do, said in the
 characters' warnings). `main` runs the crowd scenes with avoidance on and off (IK on): with it off the
@@ -24,6 +27,8 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "service"))
 
 from pfnn_locomotion.codec.request import decode_avoidance, validate_request  # noqa: E402
+from pfnn_locomotion.engine import avoid as avoid_mod  # noqa: E402
+from pfnn_locomotion.engine import metrics  # noqa: E402
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain  # noqa: E402
 from pfnn_locomotion.engine.prepare import prepare_character  # noqa: E402
 from pfnn_locomotion.engine.specs import Limits  # noqa: E402
@@ -37,9 +42,56 @@ CROWD_TARGETS = [
     (
         "collide",
         "no two roots closer than their radii with avoidance on",
-        lambda r: None if r.get("collisions") is None or not r.get("avoidance", True) else r["collisions"] == 0,
+        lambda r: (
+            None
+            if r.get("collisions") is None or not r.get("avoidance", True)
+            else r["collisions"] - r["collisions_at_ends"] == 0
+        ),
     ),
 ]
+
+
+def _stand_in_the_way(a, b, apart: float) -> bool:
+    """Whether two characters' paths make them meet whatever either waits: their ends (or starts) closer than
+    `apart`, or each one's end on the other's path (closer than `apart` to it): whoever arrives first stands
+    in the other's way for good."""
+    pa, pb = a.path_xz_cm, b.path_xz_cm
+    if min(float(np.linalg.norm(x - y)) for x in (pa[0], pa[-1]) for y in (pb[0], pb[-1])) < apart:
+        return True
+    return (
+        metrics.path_deviation(pa[-1:], pb)["max_cm"] < apart and metrics.path_deviation(pb[-1:], pa)["max_cm"] < apart
+    )
+
+
+YIELD_SPEED_CM = 0.1  # a plan frame whose speed differs from the unavoided plan's by this (cm/frame) yields
+
+
+def planned_paths(request: pb.AnimateRequest) -> tuple[list, list]:
+    """Per character, what avoidance planned (the engine's own prepare and `avoid.apply`; flat ground places
+    nothing but a start height): the path it was planned along when that is not its drawn path (world cm
+    `[N,2]`, the eased path given sideways within `avoid_corridor_cm` at a head-on meeting) else None, and the
+    stretches `[(from_cm, to_cm)]` along its path where it yields (moves slower or stops: its planned speed is
+    not the speed it would have without avoidance)."""
+    n = len(request.characters)
+    avoid = decode_avoidance(request)
+    if n < 2 or not avoid.enabled:
+        return [None] * n, [[] for _ in range(n)]
+    specs = validate_request(request, Limits(max_characters=n))
+    prepared = [prepare_character(s, FlatTerrain(0.0), Limits(), np.zeros((31, 3))) for s in specs]
+    out, _ = avoid_mod.apply(prepared, avoid)
+    paths = [None if o.path is p.path else o.path.xz * o.spec.scale for o, p in zip(out, prepared)]
+    return paths, [_yield_stretches(p, o) for p, o in zip(prepared, out)]
+
+
+def _yield_stretches(before, after) -> list:
+    if after.plan is before.plan or after.path is not before.path:
+        return []
+    d0, d1 = before.plan.distance_cm, after.plan.distance_cm
+    v0 = np.interp(d1, d0, np.gradient(d0))  # the unavoided speed where the yielder is
+    busy = np.abs(np.gradient(d1) - v0) > YIELD_SPEED_CM
+    edges = np.flatnonzero(np.diff(np.r_[0, busy.astype(np.int8), 0]))
+    sc = after.spec.scale
+    return [(float(d1[a]) * sc, float(d1[b - 1]) * sc) for a, b in zip(edges[::2], edges[1::2])]
 
 
 def _roots(response: pb.AnimateResponse, frames: int) -> np.ndarray:
@@ -53,7 +105,9 @@ def _roots(response: pb.AnimateResponse, frames: int) -> np.ndarray:
 
 def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> dict:
     """The crowd fields of a row (all None for a single character)."""
-    none = dict.fromkeys(("min_separation_cm", "collisions", "collision_frames", "yield_delay_s_max"))
+    none = dict.fromkeys(
+        ("min_separation_cm", "collisions", "collisions_at_ends", "collision_frames", "yield_delay_s_max")
+    )
     if len(request.characters) < 2:
         return {**none, "avoid_warnings": 0}
     specs = validate_request(request, Limits(max_characters=len(request.characters)))
@@ -62,12 +116,14 @@ def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> di
     fps = {r.fps for r in response.characters}
     frames = max(r.frame_count for r in response.characters)
     xz = _roots(response, frames)
-    best, pairs, pair_frames = np.inf, 0, 0
+    best, pairs, pair_frames, fixed_pairs = np.inf, 0, 0, 0
     for i in range(len(xz) - 1):
         d = np.linalg.norm(xz[i + 1 :] - xz[i][None], axis=-1)  # [C-i-1, F]
         best = min(best, float(d.min()))
         close = d < (radius[i] + radius[i + 1 :])[:, None]
         pairs += int(close.any(1).sum())
+        for k in np.flatnonzero(close.any(1)):
+            fixed_pairs += int(_stand_in_the_way(specs[i], specs[i + 1 + k], float(radius[i] + radius[i + 1 + k])))
         pair_frames += int(close.sum())
     delays = []
     for s, r in zip(specs, response.characters):
@@ -80,6 +136,7 @@ def crowd_fields(request: pb.AnimateRequest, response: pb.AnimateResponse) -> di
         "avoidance": avoid.enabled,
         "min_separation_cm": round(best, 1),
         "collisions": pairs,
+        "collisions_at_ends": fixed_pairs,
         "collision_frames": pair_frames if len(fps) == 1 else None,
         "yield_delay_s_max": round(max(0.0, max(delays)), 2),
         "avoid_warnings": sum(1 for r in response.characters for w in r.warnings if w.startswith("avoidance")),

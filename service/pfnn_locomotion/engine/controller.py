@@ -138,6 +138,7 @@ class Controller:
         self.path_idx = np.zeros(B, np.int64)
         self.lag_sum = np.zeros(B)
         self.cross = np.zeros(B, complex)  # root minus its nearest path point
+        self.steer = np.zeros((B, 2), complex)  # rows facing off the path: offset and yaw integrals (facing.steer)
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
         self.hist_xz = np.repeat(self.root[:, None], HISTORY, 1)
@@ -235,12 +236,12 @@ class Controller:
             self.plan_gain_flat.take(i[:, 0]),
         )
 
-    def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray) -> np.ndarray:
+    def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray, cols: slice = LOOKUP_FUTURE) -> np.ndarray:
         """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
-        facing at those plan frames, evaluated at the samples' positions `pos` on tangents `tangent`."""
+        facing at those plan frames (`cols` of the look-up), evaluated at positions `pos` on tangents `tangent`."""
         if self.facing_flat is None:
             return tangent
-        ka, pa, kb, pb, w = (a.take(self.lookup_idx[:, LOOKUP_FUTURE]) for a in self.facing_flat)
+        ka, pa, kb, pb, w = (a.take(self.lookup_idx[:, cols]) for a in self.facing_flat)
         da = facing_mod.directions(ka, pa, tangent, pos)
         db = facing_mod.directions(kb, pb, tangent, pos)
         out = facing_mod.blend(da, db, w)
@@ -278,7 +279,7 @@ class Controller:
         )
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
-        fut_dir = self._facing_dirs(fut_dir, fut_xz)
+        fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
         traj_xz = np.concatenate([self.hist_xz.take(cols, 1), fut_xz], 1)  # [B,12]
         traj_dir = np.concatenate([self.hist_dir.take(cols, 1), fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
@@ -288,11 +289,12 @@ class Controller:
         else:
             side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
             hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
-            if jumps:  # a jump's box across the path, under all three rows of samples
+            root_h = tables.root_height(hs)  # the mean of the centre block (real terrain only)
+            if jumps:  # a jump's box across the path, under all three rows of samples (jump.py)
                 along = np.concatenate([self.hist_d.take(cols, 1), fut_d], 1)
-                box = Obstacles(self.jump_centre, self.jump_half, self.jump_height).heights(along)
-                hs = np.where(self.jump_rows[:, None], hs + np.tile(box, 3), hs)
-            root_h = tables.root_height(hs)
+                obstacles = Obstacles(self.jump_centre, self.jump_half, self.jump_height)
+                hs = np.where(self.jump_rows[:, None], hs + np.tile(obstacles.heights(along), 3), hs)
+                root_h = np.where(self.jump_rows, root_h + obstacles.lift(self.progress), root_h)  # over it, smoothly
             h_input = hs - root_h[:, None]
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]

@@ -48,6 +48,7 @@ ROW_FIELDS = [
     "path_idx",
     "lag_sum",
     "cross",
+    "steer",
     "gait_now",
     "hist_xz",
     "hist_dir",
