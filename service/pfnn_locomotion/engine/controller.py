@@ -13,16 +13,16 @@ Vector layouts are `layout.py`'s: 12 trajectory samples at frame offsets -60..+5
 
 from __future__ import annotations
 
-import dataclasses
 import time
 
 import numpy as np
 
 from . import facing as facing_mod
-from . import gaits, lanes, layout
+from . import lanes, layout, tables
+from . import record as frame_record
 from .jump import Obstacles
 from .lanes import Lane
-from .units import ScaledGridTerrain
+from .tables import Batch
 
 HISTORY = 64  # ring buffer of past frames (needs 61: the oldest sample is 60 frames back)
 FUTURE_OFFSETS = layout.SAMPLE_OFFSETS[layout.FUTURE]  # +10..+50 frames
@@ -58,6 +58,11 @@ TWO_PI = 2.0 * np.pi
 # Plan look-up columns: now, the 5 future samples, and next frame.
 LOOKUP_INT = np.r_[0, FUTURE_OFFSETS, 1].astype(np.int64)
 LOOKUP_NOW, LOOKUP_FUTURE, LOOKUP_NEXT = 0, slice(1, 6), 6
+# The lag's share of each future sample, made up over CATCH_UP_FRAMES.
+CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
+# Ring columns of the 6 past samples and the current frame, per ring head (the current frame's column holds
+# the root, its facing, gait and progress: the step stores them there when it ends).
+PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
 
 
 def heading(yaw: np.ndarray) -> np.ndarray:
@@ -70,35 +75,25 @@ def facing(yaw: np.ndarray) -> np.ndarray:
     return np.sin(yaw) + 1j * np.cos(yaw)
 
 
-@dataclasses.dataclass
-class Batch:
-    """Everything the frame loop needs, padded to the batch. Distances are along each eased path, whose
-    samples are `path_spacing` apart."""
-
-    path_xz: np.ndarray  # [B,M] complex
-    path_dir: np.ndarray  # [B,M] complex unit tangents
-    path_spacing: np.ndarray  # [B]
-    path_n: np.ndarray  # [B] valid samples
-    plan_dist: np.ndarray  # [B,P] padded with the last value
-    plan_gait: np.ndarray  # [B,P,6]
-    plan_gain: np.ndarray  # [B,P] future trajectory speed-up (plan.Plan.show_gain)
-    plan_len: np.ndarray  # [B]
-    terrain: ScaledGridTerrain  # heights under network-size points, per character's scale
-    # Facing per plan frame (facing.FacingPlan's five arrays, each [B,P]); None: every character faces
-    # along its path (the directions shown are then the path tangents, as before facings existed).
-    facing: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
-    # Path sample of the stop in force per plan frame [B,P] (plan.Plan.stop_idx); None: the path end.
-    plan_stop: np.ndarray | None = None
-    # Virtual obstacles of jump segments, shown to the network only (jump.py); None: nobody jumps.
-    jumps: Obstacles | None = None
-
-
 class Controller:
     """State of B characters in lanes; `step()` advances all of them by one 60 fps frame, returns its record.
 
     Lanes join (`merge`) and leave (`split`) at frame boundaries; every operation is per row or per lane
-    (terrain look-ups, network calls, the start blend, the end clamp), so a lane's results are byte-identical
-    whatever else shares the batch."""
+    (terrain look-ups, the start blend, the end clamp; network calls unless rows are call-independent), so a
+    lane's results are byte-identical whatever else shares the batch."""
+
+    path_xz_flat: np.ndarray  # these from tables.flat_tables: per path sample `[B*M+1]`, per plan frame `[B*P]`
+    path_dir_flat: np.ndarray
+    path_seg_flat: np.ndarray
+    plan_dist_flat: np.ndarray
+    plan_gait_flat: np.ndarray
+    plan_gain_flat: np.ndarray
+    plan_stand_flat: np.ndarray
+    plan_phase_gain_flat: np.ndarray
+    plan_stand_in_flat: np.ndarray
+    plan_stop_xz_flat: np.ndarray
+    plan_stop_dir_flat: np.ndarray
+    plan_stop_cm_flat: np.ndarray
 
     def __init__(
         self,
@@ -157,24 +152,19 @@ class Controller:
         self.last_idx = (batch.path_n - 1)[:, None]
         self.end_xz = batch.path_xz[self.rows, batch.path_n - 1]
         self.end_dir = batch.path_dir[self.rows, batch.path_n - 1]
-        # Flat views for 1-D `take` (much cheaper than 2-D fancy indexing on small arrays).
-        M, P = batch.path_xz.shape[1], batch.plan_dist.shape[1]
-        self.path_base = self.rows[:, None] * M
-        self.path_xz_flat = np.append(batch.path_xz.reshape(-1), batch.path_xz[-1, -1])
-        self.path_dir_flat = np.append(batch.path_dir.reshape(-1), batch.path_dir[-1, -1])
+        # Flat tables for 1-D `take` (much cheaper than 2-D fancy indexing on small arrays), per path sample and
+        # per plan frame (tables.flat_tables)
+        for name, table in tables.flat_tables(batch).items():
+            setattr(self, name, table)
+        self.path_base = self.rows[:, None] * batch.path_xz.shape[1]
+        self.plan_base = self.rows[:, None] * batch.plan_dist.shape[1]
         self.spacing = np.asarray(batch.path_spacing, np.float64)
         self.inv_spacing = 1.0 / batch.path_spacing[:, None]
         self.last_seg = np.maximum(batch.path_n - 2, 0)[:, None]
-        self.plan_base = self.rows[:, None] * P
         self.plan_last = (batch.plan_len - 1)[:, None]
-        self.plan_dist_flat = batch.plan_dist.reshape(-1)
-        self.plan_gait_flat = batch.plan_gait.reshape(-1, layout.N_GAITS)
-        self.plan_gain_flat = batch.plan_gain.reshape(-1)
+        self.gait_q = self.plan_base[:, 0].copy()  # [B] the plan frame (flat index) gait_now was read from
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
-        # The stop per plan frame (a path sample index): the path's last sample where the plan has no stand pause.
-        stops = batch.plan_stop if batch.plan_stop is not None else np.repeat((batch.path_n - 1)[:, None], P, 1)
-        self.plan_stop_flat = np.asarray(stops, np.int64).reshape(-1)
         # Jump obstacles per row, `[B,K]` (K = 0 when nobody jumps; rows without jumps have height 0).
         jumps = batch.jumps
         zeros = np.zeros((B, 0))
@@ -182,6 +172,9 @@ class Controller:
         self.jump_half = zeros if jumps is None else jumps.half
         self.jump_height = zeros if jumps is None else jumps.height
         self.jump_rows: np.ndarray = np.asarray((self.jump_height > 0.0).any(1))
+        self.any_jumps = bool(self.jump_rows.any())
+        # Flat ground: the 36 heights, the root height and the heights input never change (else None).
+        self.flat_heights = tables.flat_heights(batch.terrain, B)
 
     @classmethod
     def merge(cls, parts: list[Controller]) -> Controller:
@@ -204,11 +197,19 @@ class Controller:
         return np.concatenate([ln.terrain.heights_complex(xz[a:b]) for ln, (a, b) in zip(self.lanes, self.bounds)])
 
     def _evaluate(self, x: np.ndarray) -> np.ndarray:
-        """The network's `y [B,311]` float32: one `Network.evaluate` per lane (the calls a lane alone makes)."""
-        if len(self.lanes) == 1:
+        """The network's `y [B,311]` float32. Where the network's rows never depend on the rest of a call
+        (`Network.rows_independent`: int8), one `Network.evaluate` for all lanes: lanes needing the same model
+        (constant bin, linear pair, cubic) share its session calls; the time is shared out by rows. Otherwise
+        one `Network.evaluate` per lane (the calls a lane alone makes)."""
+        if len(self.lanes) == 1 or getattr(self.net, "rows_independent", False):
             t0 = time.perf_counter()
             y = self.net.evaluate(x, self.phase, self.mode)
-            self.lanes[0].network_seconds += time.perf_counter() - t0
+            dt = time.perf_counter() - t0
+            if len(self.lanes) == 1:
+                self.lanes[0].network_seconds += dt
+            else:
+                for ln, (a, b) in zip(self.lanes, self.bounds):
+                    ln.network_seconds += dt * (b - a) / self.B
             return y
         y = np.empty((self.B, layout.Y_DIM), np.float32)
         for ln, (a, b) in zip(self.lanes, self.bounds):
@@ -225,11 +226,15 @@ class Controller:
         return np.repeat(np.logical_or.reduceat(mask, starts), [b - a for a, b in self.bounds])
 
     def _plan_lookup(self):
-        """Plan distance `[B,7]` and gait `[B,7,6]` at plan frames tau + LOOKUP_INT (tau is a whole
+        """Plan distance `[B,7]` and the future samples' gait `[B,5,6]` at plan frames tau + LOOKUP_INT (tau is a whole
         frame), and the speed-up of the shown trajectory `[B]` now."""
         i = np.minimum(self.tau.astype(np.int64)[:, None] + LOOKUP_INT, self.plan_last) + self.plan_base
         self.lookup_idx = i
-        return self.plan_dist_flat.take(i), self.plan_gait_flat[i], self.plan_gain_flat.take(i[:, 0])
+        return (
+            self.plan_dist_flat.take(i),
+            self.plan_gait_flat.take(i[:, LOOKUP_FUTURE], 0),
+            self.plan_gain_flat.take(i[:, 0]),
+        )
 
     def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray, cols: slice = LOOKUP_FUTURE) -> np.ndarray:
         """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
@@ -251,43 +256,46 @@ class Controller:
         i0 = np.minimum(gi.astype(np.int64), self.last_seg)
         f = gi - i0
         i0 = i0 + self.path_base
-        a, b = self.path_xz_flat.take(i0), self.path_xz_flat.take(i0 + 1)
-        da, db = self.path_dir_flat.take(i0), self.path_dir_flat.take(i0 + 1)
-        dv = da + (db - da) * f
-        return a + (b - a) * f, dv / np.abs(dv)
+        seg = self.path_seg_flat.take(i0, 0)  # [B,K,4]: point, step to the next, direction, its step to the next
+        dv = seg[..., 2] + seg[..., 3] * f
+        return seg[..., 0] + seg[..., 1] * f, dv / np.abs(dv)
 
-    def step(self) -> dict[str, np.ndarray]:
-        """Advance every character one frame. Returns the record of this frame, `[B,...]` arrays at network
-        scale: root (complex x+iz, cm), root_h (cm), yaw (rad), j_xz (complex [B,31]) and j_y ([B,31]) joint
-        world positions (cm), rot (the network's rotations [B,93]), contacts [B,4], phase (rad), progress
-        (cm along the eased path), gait [B,6]."""
+    def step(self) -> tuple[np.ndarray, np.ndarray]:
+        """Advance every character one frame. Returns the record of this frame packed (`record.pack`: rows
+        `[B, ...]` at network scale; `record.unpack` names them): root (complex x+iz, cm), root_h (cm), yaw
+        (rad), j_xz (complex [B,31]) and j_y ([B,31]) joint world positions (cm), rot (the network's rotations
+        [B,93]), contacts [B,4], phase (rad), progress (cm along the eased path), gait [B,6]."""
         B, x = self.B, self.x
         e = heading(self.yaw)
         # --- trajectory: past from history, now = root, future from the path at the planned distances
-        past = (self.head + PAST_RING) % HISTORY
+        cols = PAST_NOW_COLS[self.head]
         plan_d, plan_g, gain = self._plan_lookup()
         lag = np.minimum(np.maximum(plan_d[:, LOOKUP_NOW] - self.progress, -LAG_HOLD_CM), LAG_HOLD_CM)
         self.lag_sum = np.minimum(np.maximum(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM), LAG_HOLD_CM)
         fut_d = (
             self.progress[:, None]
             + (plan_d[:, LOOKUP_FUTURE] - plan_d[:, :1]) * gain[:, None]
-            + (lag + self.lag_sum)[:, None] * np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
+            + (lag + self.lag_sum)[:, None] * CATCH_UP
         )
         fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
         fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
         fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
-        traj_xz = np.concatenate([self.hist_xz[:, past], self.root[:, None], fut_xz], 1)  # [B,12]
-        traj_dir = np.concatenate([self.hist_dir[:, past], facing(self.yaw)[:, None], fut_dir], 1)
+        traj_xz = np.concatenate([self.hist_xz.take(cols, 1), fut_xz], 1)  # [B,12]
+        traj_dir = np.concatenate([self.hist_dir.take(cols, 1), fut_dir], 1)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
-        side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
-        hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
-        n = layout.N_SAMPLES
-        root_h = hs[:, n : 2 * n].sum(1) * (1.0 / n)  # the mean of the centre block (real terrain only)
-        if self.jump_rows.any():  # a jump's box across the path, under all three rows of samples (jump.py)
-            along = np.concatenate([self.hist_d[:, past], self.progress[:, None], fut_d], 1)
-            obstacles = Obstacles(self.jump_centre, self.jump_half, self.jump_height)
-            hs = np.where(self.jump_rows[:, None], hs + np.tile(obstacles.heights(along), 3), hs)
-            root_h = np.where(self.jump_rows, root_h + obstacles.lift(self.progress), root_h)  # over it, smoothly
+        jumps = self.any_jumps
+        if self.flat_heights is not None and not jumps:
+            hs, root_h, h_input = self.flat_heights
+        else:
+            side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
+            hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
+            root_h = tables.root_height(hs)  # the mean of the centre block (real terrain only)
+            if jumps:  # a jump's box across the path, under all three rows of samples (jump.py)
+                along = np.concatenate([self.hist_d.take(cols, 1), fut_d], 1)
+                obstacles = Obstacles(self.jump_centre, self.jump_half, self.jump_height)
+                hs = np.where(self.jump_rows[:, None], hs + np.tile(obstacles.heights(along), 3), hs)
+                root_h = np.where(self.jump_rows, root_h + obstacles.lift(self.progress), root_h)  # over it, smoothly
+            h_input = hs - root_h[:, None]
         self.hist_h[:, self.head] = root_h
         ec = e[:, None]
         lp = (traj_xz - self.root[:, None]) * ec
@@ -297,9 +305,8 @@ class Controller:
         x[:, layout.X_TRAJ_DIR_X] = ld.real
         x[:, layout.X_TRAJ_DIR_Z] = ld.imag
         gait = x[:, layout.X_GAITS].reshape(B, layout.N_GAITS, layout.N_SAMPLES)
-        gait[:, :, layout.PAST] = self.hist_gait[:, past].transpose(0, 2, 1)
-        gait[:, :, layout.NOW] = self.gait_now
-        gait[:, :, layout.FUTURE] = plan_g[:, LOOKUP_FUTURE].transpose(0, 2, 1)
+        gait[:, :, : layout.NOW + 1] = self.hist_gait.take(cols, 1).transpose(0, 2, 1)
+        gait[:, :, layout.FUTURE] = plan_g.transpose(0, 2, 1)
         # --- joints relative to the previous frame's root
         prev = (self.head - 1) % HISTORY
         pe = 1j / self.hist_dir[:, prev : prev + 1]  # exp(i*yaw_prev) = 1j / facing
@@ -311,7 +318,7 @@ class Controller:
         x[:, layout.X_JOINT_VEL_X] = vl.real
         x[:, layout.X_JOINT_VEL_Y] = self.v_y
         x[:, layout.X_JOINT_VEL_Z] = vl.imag
-        x[:, layout.X_HEIGHTS] = hs - root_h[:, None]
+        x[:, layout.X_HEIGHTS] = h_input
         # --- network
         y = self._evaluate(x)
         # --- pose in the current root frame, blended with the previous pose moved by the velocities
@@ -335,20 +342,11 @@ class Controller:
                 rec_y[a:b] = w * self.j_y[a:b] + (1.0 - w) * self.pose_y[a:b]
         for ln in self.lanes:
             ln.age += 1
-        record = {
-            "root": self.root,
-            "root_h": root_h,
-            "yaw": self.yaw,
-            "j_xz": rec_xz,
-            "j_y": rec_y,
-            "rot": y[:, layout.Y_JOINT_ROT],
-            "contacts": y[:, layout.Y_CONTACTS],
-            "phase": self.phase,
-            "progress": self.progress,
-            "gait": self.gait_now,
-        }
+        record = frame_record.pack(
+            self.root, root_h, self.yaw, rec_xz, rec_y, self.phase, self.progress, self.gait_now, y
+        )
         # --- root: moved by the network's own velocity (reference post_render), kept near the path
-        stand_amount = np.sqrt(np.sqrt(np.maximum(1.0 - self.gait_now[:, gaits.STAND], 0.0)))
+        stand_amount = self.plan_stand_flat.take(self.gait_q)
         new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount
         self.yaw = self.yaw - stand_amount * y[:, layout.Y_TURN]
         old_root = self.root
@@ -356,8 +354,9 @@ class Controller:
         cand = self.path_xz_flat.take(idx + self.path_base)
         diff = new_root[:, None] - cand
         best = np.argmin(diff.real**2 + diff.imag**2, axis=1)
-        self.path_idx = idx[self.rows, best]
-        off = diff[self.rows, best]
+        k = best + self.rows * len(self.project_window)  # each row's best candidate, flat
+        self.path_idx = idx.take(k)
+        off = diff.take(k)
         dist = np.abs(off)
         pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
         self.root = new_root - off * pull
@@ -365,31 +364,33 @@ class Controller:
         # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
         # stand after a walk, the plan braking in time but the network stopping late). Rows without stand
         # pauses have the path's last sample as their stop all along (the end clamp as before).
-        si = self.plan_stop_flat.take(self.lookup_idx[:, 0])
-        stop_xz = self.path_xz_flat.take(si + self.path_base[:, 0])
-        stop_dir = self.path_dir_flat.take(si + self.path_base[:, 0])
-        stop_cm = si * self.spacing
-        past = ((self.root - stop_xz) * np.conj(stop_dir)).real  # along the stop's tangent
-        near = (past > 0.0) & (np.abs(self.path_idx * self.spacing - stop_cm) < END_ZONE_CM)
-        if near.any():  # applied to every row of a lane with a row near its stop (as when the lane runs alone)
-            was = np.maximum(((old_root - stop_xz) * np.conj(stop_dir)).real, 0.0)
-            ahead = np.maximum(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
-            limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
-            fix = self._lane_any(near)
-            self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * stop_dir, self.root)
         self.progress = self.path_idx * self.spacing
-        self.phase = np.mod(self.phase + (stand_amount * 0.9 + 0.1) * TWO_PI * y[:, layout.Y_DPHASE], TWO_PI)
+        q = self.lookup_idx[:, 0]
+        zone = np.abs(self.progress - self.plan_stop_cm_flat.take(q)) < END_ZONE_CM
+        if zone.any():
+            stop_xz, stop_dir = self.plan_stop_xz_flat.take(q), self.plan_stop_dir_flat.take(q)
+            past = ((self.root - stop_xz) * np.conj(stop_dir)).real  # along the stop's tangent
+            near = (past > 0.0) & zone
+            if near.any():  # applied to every row of a lane with a row near its stop (as when the lane runs alone)
+                was = np.maximum(((old_root - stop_xz) * np.conj(stop_dir)).real, 0.0)
+                ahead = np.maximum(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
+                limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
+                fix = self._lane_any(near)
+                self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * stop_dir, self.root)
+        self.phase = np.mod(self.phase + self.plan_phase_gain_flat.take(self.gait_q) * y[:, layout.Y_DPHASE], TWO_PI)
         # --- plan time: advance unless the character lags far behind the plan
         hold = (plan_d[:, LOOKUP_NEXT] - self.progress) > LAG_HOLD_CM
         # ...or when a stand is coming in while it has not reached the stop yet: a standing root cannot move,
         # so it would stand short of the stop (measured: 6 cm strafing, 22 cm walking backwards).
-        stand_in = plan_g[:, LOOKUP_NEXT, gaits.STAND] > plan_g[:, LOOKUP_NOW, gaits.STAND]
-        short = (plan_d[:, LOOKUP_NOW] - self.progress > ARRIVE_HOLD_CM) & (self.waited < ARRIVE_HOLD_FRAMES)
-        wait = stand_in & short & ~hold
-        self.waited += wait
-        hold |= wait
+        stand_in = self.plan_stand_in_flat.take(q)
+        if stand_in.any():
+            short = (plan_d[:, LOOKUP_NOW] - self.progress > ARRIVE_HOLD_CM) & (self.waited < ARRIVE_HOLD_FRAMES)
+            wait = stand_in & short & ~hold
+            self.waited += wait
+            hold |= wait
         self.tau = np.where(hold, self.tau, self.tau + 1)
-        self.gait_now = np.where(hold[:, None], plan_g[:, LOOKUP_NOW], plan_g[:, LOOKUP_NEXT])
+        self.gait_q = np.where(hold, q, self.lookup_idx[:, LOOKUP_NEXT])
+        self.gait_now = self.plan_gait_flat.take(self.gait_q, 0)
         # --- history
         self.head = (self.head + 1) % HISTORY
         self.hist_xz[:, self.head] = self.root

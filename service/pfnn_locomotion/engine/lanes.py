@@ -2,8 +2,9 @@
 
 A lane is one request's characters of one phase mode, stepping together from their first frame. The
 controller does every per-frame operation per row, or per lane where a lane alone would decide for all its
-rows (its terrain look-ups, its network calls, the start-pose blend, the end clamp), so merging lanes into one
-batch and splitting them again never changes a lane's numbers.
+rows (its terrain look-ups, the start-pose blend, the end clamp; its network calls unless the network's rows
+never depend on the rest of a call, `Network.rows_independent`), so merging lanes into one batch and
+splitting them again never changes a lane's numbers.
 """
 
 from __future__ import annotations
@@ -12,13 +13,15 @@ import dataclasses
 
 import numpy as np
 
+from . import tables
 from .units import ScaledGridTerrain
 
 
 @dataclasses.dataclass(eq=False)
 class Lane:
     """One group of rows that stepped together from its first frame (one request's characters of one mode):
-    its own terrain and network calls, so each row's result never depends on rows of other lanes."""
+    its own terrain (and network calls where rows are not call-independent), so each row's result never
+    depends on rows of other lanes."""
 
     terrain: ScaledGridTerrain
     given: bool  # some character of the lane has a given start pose (the start blend runs on its rows)
@@ -63,8 +66,18 @@ ROW_FIELDS = [
     "last_seg",
     "plan_last",
 ]
-PATH_FLAT = ("path_xz_flat", "path_dir_flat")
-PLAN_FLAT = ("plan_dist_flat", "plan_gait_flat", "plan_gain_flat", "plan_stop_flat")
+PATH_FLAT = ("path_xz_flat", "path_dir_flat", "path_seg_flat")
+PLAN_FLAT = (
+    "plan_dist_flat",
+    "plan_gait_flat",
+    "plan_stand_flat",
+    "plan_phase_gain_flat",
+    "plan_stand_in_flat",
+    "plan_gain_flat",
+    "plan_stop_xz_flat",
+    "plan_stop_dir_flat",
+    "plan_stop_cm_flat",
+)
 JUMP_FIELDS = ("jump_centre", "jump_half", "jump_height")  # [B,K] per row, padded to the widest K on merge
 
 
@@ -89,17 +102,18 @@ def merge(parts: list):
     c.rows = np.arange(c.B)
     c.lanes, c.bounds, c.flat_ranges = [], [], []
     path_off = plan_off = row_off = 0
-    bases: dict[str, list] = {"path_base": [], "plan_base": []}
+    bases: dict[str, list] = {"path_base": [], "plan_base": [], "gait_q": []}
     for p in parts:
         c.lanes += p.lanes
         c.bounds += [(a + row_off, b + row_off) for a, b in p.bounds]
         c.flat_ranges += [(a + path_off, b + path_off, e + plan_off, f + plan_off) for a, b, e, f in p.flat_ranges]
         bases["path_base"].append(p.path_base + path_off)
         bases["plan_base"].append(p.plan_base + plan_off)
+        bases["gait_q"].append(p.gait_q + plan_off)
         path_off += len(p.path_xz_flat)
         plan_off += len(p.plan_dist_flat)
         row_off += p.B
-    c.path_base, c.plan_base = (np.concatenate(v) for v in bases.values())
+    c.path_base, c.plan_base, c.gait_q = (np.concatenate(v) for v in bases.values())
     for name in PATH_FLAT + PLAN_FLAT:
         setattr(c, name, np.concatenate([getattr(p, name) for p in parts]))
     if all(p.facing_flat is None for p in parts):
@@ -115,6 +129,9 @@ def merge(parts: list):
             for k, first_dtype in enumerate((np.int8, complex, np.int8, complex, np.float64))
         )
     c.project_window = first.project_window
+    c.any_jumps = bool(c.jump_rows.any())
+    flats = [p.flat_heights for p in parts]
+    c.flat_heights = None if any(f is None for f in flats) else tuple(np.concatenate(v) for v in zip(*flats))
     return c
 
 
@@ -129,12 +146,18 @@ def split(self) -> list:
         for name in ROW_FIELDS + list(JUMP_FIELDS):
             setattr(c, name, getattr(self, name)[a:b].copy())
         c.B, c.rows = b - a, np.arange(b - a)
+        c.any_jumps = bool(c.jump_rows.any())
         c.lanes, c.bounds, c.flat_ranges = [ln], [(0, b - a)], [(0, pb - pa, 0, qb - qa)]
-        c.path_base, c.plan_base = self.path_base[a:b] - pa, self.plan_base[a:b] - qa
+        c.path_base, c.plan_base, c.gait_q = self.path_base[a:b] - pa, self.plan_base[a:b] - qa, self.gait_q[a:b] - qa
         for name in PATH_FLAT:
             setattr(c, name, getattr(self, name)[pa:pb].copy())
         for name in PLAN_FLAT:
             setattr(c, name, getattr(self, name)[qa:qb].copy())
         c.facing_flat = None if not ln.facing else tuple(f[qa:qb].copy() for f in self.facing_flat)
+        c.flat_heights = (
+            tables.flat_heights(ln.terrain, b - a)
+            if self.flat_heights is None
+            else tuple(v[a:b].copy() for v in self.flat_heights)
+        )
         out.append(c)
     return out

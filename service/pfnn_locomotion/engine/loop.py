@@ -12,12 +12,14 @@ import numpy as np
 
 from ..client.contract import INTERNAL_FPS
 from . import metrics
-from .controller import Batch, Controller
+from . import record as frame_record
+from .controller import Controller
 from .errors import Cancelled, RequestError
 from .jump import obstacles, segment_obstacles
 from .plan import build_plan
 from .prepare import Prepared
 from .specs import GridTerrain, Progress
+from .tables import Batch
 from .units import ScaledGridTerrain
 
 # A character that has not arrived after 1.5x its planned frames (+2 s) is stopped and reported: the
@@ -46,23 +48,31 @@ RECORD_BLOCK, RECORD_CHUNK = 16, 64
 
 
 class Recorder:
-    """Frame records of `n` characters, compact: `[RECORD_CHUNK, block, ...]` arrays per character block, in
-    the dtypes the controller gives (float32 network outputs are copied out of `y`, which is then freed)."""
+    """Frame records of `n` characters, compact: per character block, `[RECORD_CHUNK, block, width]` chunks of
+    the two packed record arrays (`record.pack`: float64 fields, the float32 network outputs)."""
 
     def __init__(self, n: int):
         self.bounds = [(a, min(a + RECORD_BLOCK, n)) for a in range(0, n, RECORD_BLOCK)]
-        self.chunks: list[list[dict[str, np.ndarray]]] = [[] for _ in self.bounds]
+        self.chunks: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in self.bounds]
         self.frames = 0
 
-    def append(self, rec: dict[str, np.ndarray], offset: int = 0) -> None:
-        """Store one frame: rows `offset .. offset + n` of the record's `[B, ...]` arrays."""
+    def append(self, rec: tuple[np.ndarray, np.ndarray], offset: int = 0) -> None:
+        """Store one frame: rows `offset .. offset + n` of the packed record's `[B, width]` arrays."""
         t = self.frames % RECORD_CHUNK
+        f64, f32 = rec
         for (a, b), chunks in zip(self.bounds, self.chunks):
             if t == 0:
-                chunks.append({k: np.empty((RECORD_CHUNK, b - a) + v.shape[1:], v.dtype) for k, v in rec.items()})
-            ch = chunks[-1]
-            for k, v in rec.items():
-                ch[k][t] = v[offset + a : offset + b]
+                chunks.append(
+                    (
+                        np.empty((RECORD_CHUNK, b - a, f64.shape[1])),
+                        np.empty((RECORD_CHUNK, b - a, f32.shape[1]), f32.dtype),
+                    )
+                )
+            c64, c32 = chunks[-1]
+            if offset == a == 0 and b == len(f64):  # the record is this block's rows exactly
+                c64[t], c32[t] = f64, f32
+            else:
+                c64[t], c32[t] = f64[offset + a : offset + b], f32[offset + a : offset + b]
         self.frames += 1
 
     def take(self, j: int, lengths: np.ndarray) -> list[Raw]:
@@ -73,14 +83,11 @@ class Recorder:
         for k in range(b - a):
             T = int(lengths[a + k])
             nc = -(-T // RECORD_CHUNK)
-            out.append(
-                {
-                    key: np.concatenate(
-                        [chunks[i][key][: min(RECORD_CHUNK, T - i * RECORD_CHUNK), k] for i in range(nc)]
-                    )
-                    for key in chunks[0]
-                }
-            )
+            parts = [
+                np.concatenate([chunks[i][p][: min(RECORD_CHUNK, T - i * RECORD_CHUNK), k] for i in range(nc)])
+                for p in (0, 1)
+            ]
+            out.append(frame_record.unpack(*parts))
         return out
 
 
@@ -108,18 +115,25 @@ class ModeRun:
         self.end = np.array([p.path.length for p in grp])  # [B] path length (cm)
         # [B] bool: a turn in place after arriving may step off the end a little: done when the plan is.
         self.turns_at_end = np.array([p.directing is not None and p.directing.end is not None for p in grp])
+        # the first frame at which someone's plan may have ended (its clock at its last frame) or times out
+        self.first_event = int(min(self.limit.min(), (self.plan_len - 1).min()))
         self.done_at = np.full(len(grp), -1)  # [B] int, frames run, -1 while running
+        self.left = len(grp)  # characters still running
         self.finished = np.zeros(len(grp), bool)  # [B] bool, arrived (not timed out)
         self.frame = 0
 
     @property
     def running(self) -> bool:
-        return bool((self.done_at < 0).any())
+        return self.left > 0
 
-    def observe(self, ctrl: Controller, a: int, rec: dict[str, np.ndarray]) -> None:
+    def observe(self, ctrl: Controller, a: int, rec: tuple[np.ndarray, np.ndarray]) -> None:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record, mark who is done."""
         b = a + len(self.idx)
         self.records.append(rec, a)
+        if self.frame + 1 < self.first_event:
+            # the plan clock advances at most a frame per frame: nobody's plan has ended, nobody times out
+            self.frame += 1
+            return
         # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
         # standing root cannot move any more: the clock waited for it before the stand came in).
         standing = ctrl.gait_now[a:b, 0] >= 0.999
@@ -128,6 +142,7 @@ class ModeRun:
         newly = (self.done_at < 0) & (finished | (self.frame + 1 >= self.limit))
         self.finished |= newly & finished
         self.done_at[newly] = self.frame + 1
+        self.left = int((self.done_at < 0).sum())
         self.frame += 1
 
 
@@ -225,7 +240,7 @@ def run(
         step_t += time.perf_counter() - t0
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:
-            done = sum(int((r.done_at >= 0).sum()) for r in runs)
+            done = sum(len(r.idx) - r.left for r in runs)
             progress(Progress(frame, max(estimate, frame), done, n_total))
     if progress is not None:
         progress(Progress(frame, frame, n_total, n_total))
