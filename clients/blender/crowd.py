@@ -26,11 +26,7 @@ from bpy.props import (
 
 from . import character, key_plan, keys, scene_read, session, workflow
 from ._deps import crowd_report, pb2, retarget
-from .settings import END_FACING_ITEMS, PFNN_GaitSegment
-
-
-def _is_curve(_self, obj):
-    return obj.type == "CURVE"
+from .settings import END_FACING_ITEMS, PFNN_GaitSegment, _is_curve
 
 
 class PFNN_CharacterSettings(bpy.types.PropertyGroup):

@@ -8,7 +8,7 @@ import bpy
 
 from . import crowd, session, ui
 from .operators import PFNN_OT_animate_along_path
-from .settings import current_connection
+from .settings import add_segment, current_connection, remove_segment
 
 SEGMENT_FIELDS = (
     "gait",
@@ -95,12 +95,7 @@ class PFNN_OT_crowd_segment_add(bpy.types.Operator):
         return _active_character(context) is not None
 
     def execute(self, context):
-        own = _active_character(context).pfnn_char
-        seg = own.segments.add()
-        if len(own.segments) > 1:
-            prev = own.segments[-2]
-            seg.start_unit, seg.start_m, seg.start_percent = prev.start_unit, prev.start_m, prev.start_percent
-        own.segment_index = len(own.segments) - 1
+        add_segment(_active_character(context).pfnn_char)
         return {"FINISHED"}
 
 
@@ -117,9 +112,7 @@ class PFNN_OT_crowd_segment_remove(bpy.types.Operator):
         return arm is not None and len(arm.pfnn_char.segments) > 0
 
     def execute(self, context):
-        own = _active_character(context).pfnn_char
-        own.segments.remove(own.segment_index)
-        own.segment_index = max(0, min(own.segment_index, len(own.segments) - 1))
+        remove_segment(_active_character(context).pfnn_char)
         return {"FINISHED"}
 
 

@@ -11,7 +11,7 @@ from bpy.props import BoolProperty
 
 from . import character, demo_mesh, keys, session, ui, workflow
 from ._deps import SkeletonDef
-from .settings import current_connection, load_map_rows, mesh_dir
+from .settings import add_segment, current_connection, load_map_rows, mesh_dir, remove_segment
 
 
 def store_estimate(settings, request, plan) -> None:
@@ -100,12 +100,7 @@ class PFNN_OT_segment_add(bpy.types.Operator):
     bl_options = {"REGISTER", "UNDO"}
 
     def execute(self, context):
-        s = context.scene.pfnn
-        seg = s.segments.add()
-        if len(s.segments) > 1:
-            prev = s.segments[-2]
-            seg.start_unit, seg.start_m, seg.start_percent = prev.start_unit, prev.start_m, prev.start_percent
-        s.segment_index = len(s.segments) - 1
+        add_segment(context.scene.pfnn)
         return {"FINISHED"}
 
 
@@ -121,9 +116,7 @@ class PFNN_OT_segment_remove(bpy.types.Operator):
         return len(context.scene.pfnn.segments) > 0
 
     def execute(self, context):
-        s = context.scene.pfnn
-        s.segments.remove(s.segment_index)
-        s.segment_index = max(0, min(s.segment_index, len(s.segments) - 1))
+        remove_segment(context.scene.pfnn)
         return {"FINISHED"}
 
 

@@ -220,6 +220,22 @@ def _is_mesh(_self, obj):
     return obj.type == "MESH"
 
 
+def add_segment(owner) -> None:
+    """Append a gait segment to `owner` (the panel's settings or a character's own), starting where the last
+    one starts, and select it."""
+    seg = owner.segments.add()
+    if len(owner.segments) > 1:
+        prev = owner.segments[-2]
+        seg.start_unit, seg.start_m, seg.start_percent = prev.start_unit, prev.start_m, prev.start_percent
+    owner.segment_index = len(owner.segments) - 1
+
+
+def remove_segment(owner) -> None:
+    """Remove `owner`'s selected gait segment and keep the selection in range."""
+    owner.segments.remove(owner.segment_index)
+    owner.segment_index = max(0, min(owner.segment_index, len(owner.segments) - 1))
+
+
 class PFNN_Settings(bpy.types.PropertyGroup):
     armature: PointerProperty(
         name="Character",
