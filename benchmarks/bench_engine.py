@@ -31,7 +31,7 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion.codec import Locomotion
+from pfnn_locomotion.codec import Locomotion, response
 from pfnn_locomotion.engine.threads import default_threads
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import character
@@ -78,9 +78,10 @@ def latency_row(engine: Locomotion, repeats: int = 10) -> dict:
     total, net = [], []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        engine.animate(req)
+        result = engine.animate_result(req)
+        response.animate_response(result)
         total.append(time.perf_counter() - t0)
-        net.append(engine.engine.last_timing["network_seconds"])
+        net.append(result.network_seconds)
     lat, nw = statistics.median(total), statistics.median(net)
     return {
         "case": "latency_600",
@@ -199,7 +200,8 @@ def main():
         req = request(n, frames, mode)
         engine.animate(req)  # warm: onnxruntime plans each new batch shape on its first call
         t0 = time.perf_counter()
-        resp = engine.animate(req)
+        result = engine.animate_result(req)
+        resp = response.animate_response(result)
         el = time.perf_counter() - t0
         cf = resp.stats.character_frames
         steps = max(c.frame_count for c in resp.characters)
@@ -209,10 +211,10 @@ def main():
                 "characters": n,
                 "frames": steps,
                 "char_frames_per_s": round(cf / el, 1),
-                "loop_char_frames_per_s": round(cf / engine.engine.last_timing["loop_seconds"], 1),
-                "network_only_char_frames_per_s": round(cf / engine.engine.last_timing["network_seconds"], 1),
+                "loop_char_frames_per_s": round(cf / result.loop_seconds, 1),
+                "network_only_char_frames_per_s": round(cf / result.network_seconds, 1),
                 "threads": threads,
-                "share_network_only": round(engine.engine.last_timing["network_seconds"] / el, 3),
+                "share_network_only": round(result.network_seconds / el, 3),
             }
         )
     print(

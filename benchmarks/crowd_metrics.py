@@ -26,6 +26,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent / "service"))
 
+from pfnn_locomotion.codec import response as codec_response  # noqa: E402
 from pfnn_locomotion.codec.request import decode_avoidance, validate_request  # noqa: E402
 from pfnn_locomotion.engine import avoid as avoid_mod  # noqa: E402
 from pfnn_locomotion.engine import metrics  # noqa: E402
@@ -160,9 +161,10 @@ def main(argv=None) -> int:
             req = pb.AnimateRequest()
             req.CopyFrom(request)
             req.avoidance.enabled = on
-            response = engine.animate(req)
+            result = engine.animate_result(req)
+            response = codec_response.animate_response(result)
             row = {"name": name, **crowd_fields(req, response), "seconds": round(response.stats.seconds, 1)}
-            row["avoid_seconds"] = round(engine.engine.last_avoidance.seconds, 3)
+            row["avoid_seconds"] = round(result.avoidance.seconds, 3) if result.avoidance else 0.0
             row["checks"] = {key: check(row) for key, _, check in CROWD_TARGETS}
             rows.append(row)
             print(json.dumps(row), flush=True)

@@ -15,6 +15,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks" / "scenes"))
 
 import crowd_scenes
+from pfnn_locomotion.codec import response
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import result_arrays
 
@@ -44,10 +45,11 @@ def closest(response: pb.AnimateResponse) -> float:
 
 @pytest.mark.parametrize("scene", [near_opposite, plaza_edge])
 def test_hard_meetings_keep_the_real_roots_apart(engine, scene):
-    on = engine.animate(scene())
+    result = engine.animate_result(scene())
+    on = response.animate_response(result)
     assert closest(on) >= RADII_CM
     assert not [w for r in on.characters for w in r.warnings]  # nothing left unresolved
-    assert engine.engine.last_avoidance.yielded >= 1
+    assert result.avoidance is not None and result.avoidance.yielded >= 1
     off_req = scene()
     off_req.avoidance.enabled = False
     assert closest(engine.animate(off_req)) < RADII_CM

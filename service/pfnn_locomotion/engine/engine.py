@@ -41,8 +41,6 @@ class Engine:
         self.neutral_pos = y[layout.Y_JOINT_POS].reshape(
             layout.N_JOINTS, 3
         )  # the mean pose, root-local, as the first frame's input
-        self.last_timing: dict[str, float] = {}
-        self.last_avoidance = avoid.Report()  # what avoidance did in the last prepare()
 
     @property
     def weights_sha256(self) -> str:
@@ -61,10 +59,11 @@ class Engine:
         }
 
     def prepare(self, spec: AnimateSpec, cancel: Callable[[], bool] | None = None):
-        """Every character's eased path, start state and plan, and the frame loop's terrain sampler."""
+        """Every character's eased path, start state and plan (after avoidance), the frame loop's terrain
+        sampler, and what avoidance did (`avoid.Report`)."""
         loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check_cancel(cancel))
         prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
-        prepared, self.last_avoidance = avoid.apply(prepared, spec.avoidance)
+        prepared, report = avoid.apply(prepared, spec.avoidance)
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
             raise RequestError(
@@ -72,7 +71,7 @@ class Engine:
                 f"needs about {total} character-frames, the limit is "
                 f"{self.limits.max_character_frames} per request; split the request",
             )
-        return prepared, loop_terrain
+        return prepared, loop_terrain, report
 
     def animate(
         self,
@@ -85,20 +84,21 @@ class Engine:
         returning True stops the work (raises `Cancelled`). `runner` steps the frame loop (default
         `loop.run`, in this thread; a `scheduler.Scheduler.run` shares its batch with other jobs)."""
         t0 = time.perf_counter()
-        prepared, loop_terrain = self.prepare(spec, cancel)
+        prepared, loop_terrain, avoidance = self.prepare(spec, cancel)
         run = runner or loop.run
         first = run(self.network, prepared, loop_terrain, progress, cancel)
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)
         del first
         frames = int(sum(len(r["yaw"]) for r in done.raws))
         motions = self.finish(prepared, done, spec)
-        self.last_timing = {"loop_seconds": done.loop_seconds, "network_seconds": done.network_seconds}
         return AnimateResult(
             characters=motions,
             character_frames=frames,
             seconds=time.perf_counter() - t0,
             network_seconds=done.network_seconds,
             weights_sha256=self.weights_sha256,
+            loop_seconds=done.loop_seconds,
+            avoidance=avoidance,
         )
 
     def finish(self, prepared: list, done: loop.LoopResult, spec: AnimateSpec) -> list[CharacterMotion]:

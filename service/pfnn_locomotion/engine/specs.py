@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Protocol
 import numpy as np
 
 if TYPE_CHECKING:
+    from .avoid import Report as AvoidanceReport
     from .report import QualityReport
 
 
@@ -151,3 +152,5 @@ class AnimateResult:
     seconds: float
     network_seconds: float
     weights_sha256: str
+    loop_seconds: float = 0.0  # the frame loop (network calls included), both passes
+    avoidance: AvoidanceReport | None = None  # what avoidance did to this job (None: not planned)
