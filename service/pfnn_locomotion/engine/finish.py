@@ -23,6 +23,11 @@ from .units import ScaledTerrain, to_world
 # frames with contacts of 0.5-0.9, which unlocked left a foot 2-9 cm from where it stood.
 STAND_FOOT_SPEED_CM = 0.3
 STAND_FULL = 0.999  # stand weight of a frame "fully standing" (gait transitions ramp over 20 frames)
+# Holding the root in a stand: while the stand gait ramps in, each frame's root move is scaled by (1 - stand)
+# (on top of the network's own (1 - stand)^0.25), the body moved with it; the offset this leaves is held
+# while it stands and fades out over this many frames once it leaves (or a ramp-in ends short of standing).
+# Measured on jump_flat before: the root swayed 3.7 cm sideways over the 20-frame ramp after the jog.
+ROOT_RELEASE_FRAMES = 20
 
 TIMED_OUT_WARNING = (
     "did not reach the end of the path in time; check the path for spots the character "
@@ -41,6 +46,9 @@ def finish_all(
         k: np.concatenate([r[k] for r in raws])
         for k in ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress", "gait")
     }
+    hold = hold_standing_root(cat["root"], cat["gait"][:, 0], ends)
+    cat["root"] = cat["root"] + hold
+    cat["j_xz"] = cat["j_xz"] + hold[:, None]
     cat["contacts"] = plant_standing_feet(cat["contacts"], cat["j_xz"], cat["j_y"], cat["gait"][:, 0], ends)
     N = len(cat["yaw"])
     scale = np.repeat([p.spec.scale for p in prepared], lengths)
@@ -118,6 +126,49 @@ def finish_all(
         _motion(sk, p, s, joints[e - n : e], rotations[e - n : e], bool(t))
         for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)
     ]
+
+
+def hold_standing_root(root: np.ndarray, stand: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Offsets `[N]` (complex x + iz, network cm) that hold the ground position of a root `root [N]`
+    (complex) coming to a stand: on frames where the stand weight `stand [N]` rises, the root's move is
+    scaled by (1 - stand); the offset is held while the character stands (>= STAND_FULL) and fades out
+    linearly over ROOT_RELEASE_FRAMES once the stand weight falls below that. `ends` are the characters'
+    frame ends: nothing carries across them."""
+    N = len(root)
+    off = np.zeros(N, complex)
+    first = np.zeros(N, bool)
+    first[np.r_[0, ends[:-1]]] = True
+    move = np.zeros(N, complex)
+    move[1:] = np.diff(root)
+    rising = np.zeros(N, bool)
+    rising[1:] = stand[1:] > stand[:-1] + 1e-9
+    rising &= ~first
+    move[~rising] = 0.0
+    starts = np.flatnonzero(rising & ~np.r_[False, rising[:-1]])
+    if not len(starts):
+        return off
+    char_end = ends[np.searchsorted(ends, starts, side="right")]
+    nxt = np.r_[starts[1:], N]
+    prev_end, held, leave = -1, 0j, 0
+    for a, e, n in zip(starts.tolist(), char_end.tolist(), nxt.tolist()):
+        # A fade of the previous stand's offset still running at this ramp-in is carried into it.
+        carry = held * max(0.0, 1.0 - (a - leave) / ROOT_RELEASE_FRAMES) if e == prev_end else 0j
+        done = np.flatnonzero(~rising[a:e])
+        b = a + int(done[0]) if len(done) else e  # the ramp-in's end (exclusive)
+        off[a:b] = carry - np.cumsum(stand[a:b] * move[a:b])
+        held = off[b - 1]
+        left = np.flatnonzero(stand[b:e] < STAND_FULL)
+        leave = b + int(left[0]) if len(left) else e
+        off[b:leave] = held
+        stop = min(e, n, leave + ROOT_RELEASE_FRAMES)
+        off[leave:stop] = _fade(held, stop - leave)
+        prev_end = e
+    return off
+
+
+def _fade(value: complex, n: int) -> np.ndarray:
+    """`value` fading linearly to zero over ROOT_RELEASE_FRAMES, its first `n` frames."""
+    return value * np.maximum(0.0, 1.0 - np.arange(1, n + 1) / ROOT_RELEASE_FRAMES)
 
 
 def plant_standing_feet(
