@@ -28,6 +28,13 @@ STAND_FULL = 0.999  # stand weight of a frame "fully standing" (gait transitions
 # while it stands and fades out over this many frames once it leaves (or a ramp-in ends short of standing).
 # Measured on jump_flat before: the root swayed 3.7 cm sideways over the 20-frame ramp after the jog.
 ROOT_RELEASE_FRAMES = 20
+# Holding a settled foot in a stand: once the network's foot (heel and toe) has moved less than this over the
+# last SETTLE_WINDOW frames in a full stand, foot IK holds the whole foot (position and orientation) until
+# the stand ends; the squaring-up step comes before. Measured on rough before: the network's standing feet
+# sway 2-5 cm per 10 frames, contacts flicker 0.5-1 and each re-lock let the heel swing about the held toe
+# (1.03 cm); on flat ground a squaring-up step moves 6-9 cm per 10 frames.
+SETTLE_CM = 3.0
+SETTLE_WINDOW = 10
 
 TIMED_OUT_WARNING = (
     "did not reach the end of the path in time; check the path for spots the character "
@@ -50,6 +57,9 @@ def finish_all(
     cat["root"] = cat["root"] + hold
     cat["j_xz"] = cat["j_xz"] + hold[:, None]
     cat["contacts"] = plant_standing_feet(cat["contacts"], cat["j_xz"], cat["j_y"], cat["gait"][:, 0], ends)
+    held = settled_feet(cat["j_xz"], cat["j_y"], cat["gait"][:, 0], ends)
+    for leg, cols in enumerate(zip(layout.CONTACT_HEELS, layout.CONTACT_TOES)):
+        cat["contacts"][:, list(cols)] = np.where(held[:, leg, None], 1.0, cat["contacts"][:, list(cols)])
     N = len(cat["yaw"])
     scale = np.repeat([p.spec.scale for p in prepared], lengths)
     hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
@@ -82,6 +92,7 @@ def finish_all(
             ScaledTerrain(terrain, scale[rows]).heights,
             list(zip(sub_ends - lengths[use_ik], sub_ends)),
             ground_ref=cat["root_h"][rows],
+            hold=held[rows],
         )
         if every:
             local = np.asarray(ik_local).T
@@ -169,6 +180,27 @@ def hold_standing_root(root: np.ndarray, stand: np.ndarray, ends: np.ndarray) ->
 def _fade(value: complex, n: int) -> np.ndarray:
     """`value` fading linearly to zero over ROOT_RELEASE_FRAMES, its first `n` frames."""
     return value * np.maximum(0.0, 1.0 - np.arange(1, n + 1) / ROOT_RELEASE_FRAMES)
+
+
+def settled_feet(j_xz: np.ndarray, j_y: np.ndarray, stand: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """Frames `[N,2]` (bool, left and right foot) on which a foot has settled in a stand: in a run of fully
+    standing frames (`stand [N]` weight), from the first frame its heel and toe joints (from `j_xz`
+    complex `[N,31]`, `j_y [N,31]`, network cm) moved less than SETTLE_CM over the last SETTLE_WINDOW
+    frames, to the run's end. `ends` are the characters' frame ends (runs and windows never cross them)."""
+    N = len(stand)
+    feet = list(layout.FOOT_JOINTS)
+    p = np.stack([j_xz[:, feet].real, j_y[:, feet], j_xz[:, feet].imag], -1)  # [N,4,3]
+    starts = np.r_[0, ends[:-1]]
+    char_start = np.repeat(starts, np.diff(np.r_[0, ends]))
+    back = np.maximum(np.arange(N) - SETTLE_WINDOW, char_start)
+    moved = np.linalg.norm(p - p[back], axis=-1).reshape(N, 2, 2).max(-1)  # [N,2]
+    full = stand >= STAND_FULL
+    run_start = full & ~np.r_[False, full[:-1]]
+    run_start[starts] = full[starts]
+    first = np.maximum.accumulate(np.where(run_start, np.arange(N), 0))  # each frame's run start
+    idx = np.where(full[:, None] & (moved < SETTLE_CM), np.arange(N)[:, None], -1)
+    since = np.maximum.accumulate(idx, axis=0)  # the latest settled frame so far
+    return full[:, None] & (since >= first[:, None])
 
 
 def plant_standing_feet(

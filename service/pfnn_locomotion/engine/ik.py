@@ -188,17 +188,25 @@ def solve(
     heights_fn,
     bounds: list[tuple[int, int]] | None = None,
     ground_ref: np.ndarray | None = None,
+    hold: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Foot IK over whole animations. `hips [N,3]` (cm), `local [N,31,4]`, `contacts [N,4]`,
     `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`,
     `ground_ref [N]` the ground height the network posed the feet against (its root height: the mean
-    terrain height under the trajectory). Returns new (local rotations, hips)."""
+    terrain height under the trajectory), `hold [N,2]` (bool) frames on which a whole foot stays as it is on
+    the first frame of each held run (heel, toe and orientation: a settled foot in a stand, blended in and
+    out over `FADE_FRAMES`). Returns new (local rotations, hips)."""
     local = np.array(local, np.float64)
     hips = np.array(hips, np.float64)
     bounds = bounds or [(0, len(hips))]
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
     heel = g_pos[:, [S.HEEL_L, S.HEEL_R]]
-    v = g_pos[:, [S.TOE_L, S.TOE_R]] - heel  # heel -> toe, [N,2,3]
+    foot_rot = g_rot[:, [S.HEEL_L, S.HEEL_R]]
+    if hold is not None and np.any(hold):
+        heel, foot_rot = hold_feet(heel, foot_rot, np.asarray(hold, bool), bounds)
+        v = quat.rotate(foot_rot, np.stack([sk.rest_translation_cm[S.TOE_L], sk.rest_translation_cm[S.TOE_R]]))
+    else:
+        v = g_pos[:, [S.TOE_L, S.TOE_R]] - heel  # heel -> toe, [N,2,3]
     pitch = np.zeros(v.shape[:-1] + (4,))
     pitch[..., 0] = 1.0
     v_p = v
@@ -254,7 +262,7 @@ def solve(
         lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0), bounds
     )[:, 0]
     # The feet's world orientations: animated, pitched to the ground while planted.
-    feet_global = [quat.mul(pitch[:, leg], g_rot[:, heel_j]) for leg, (_, _, heel_j, *_) in enumerate(LEGS)]
+    feet_global = [quat.mul(pitch[:, leg], foot_rot[:, leg]) for leg in range(len(LEGS))]
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
@@ -303,6 +311,37 @@ def solve(
         new_foot = quat.mul(quat.from_axis_angle(axis, angle), foot)
         local[:, heel_j] = quat.normalize(quat.mul(quat.conj(g_rot[:, knee]), new_foot))
     return local, hips
+
+
+def hold_feet(
+    heel: np.ndarray, rot: np.ndarray, hold: np.ndarray, bounds: list[tuple[int, int]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Heel positions `[N,2,3]` and foot global rotations `[N,2,4]` held, on the frames of `hold [N,2]`, as
+    on the first frame of each held run (runs never cross `bounds`); blended in before a run and out after
+    it over FADE_FRAMES (the contact fade)."""
+    N = len(heel)
+    first = np.zeros(N, bool)
+    first[[a for a, b in bounds if b > a]] = True
+    f = np.arange(N)
+    heel, rot = heel.copy(), rot.copy()
+    for leg in range(2):
+        h = hold[:, leg]
+        if not h.any():
+            continue
+        start = h & ~(np.r_[False, h[:-1]] & ~first)
+        end = h & ~(np.r_[h[1:], False] & ~np.r_[first[1:], True])  # a run's last frame
+        prev_start = np.maximum.accumulate(np.where(start, f, -1))
+        prev_end = np.maximum.accumulate(np.where(end, f, -1))
+        next_start = np.minimum.accumulate(np.where(start, f, N)[::-1])[::-1]
+        w = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), h.astype(np.float64), bounds)
+        # A frame takes the run it is in, or fades out of the last one, or into the next.
+        after = (prev_start >= 0) & ((prev_end < prev_start) | (f - prev_end < FADE_FRAMES))
+        ref = np.where(after, prev_start, next_start)
+        w = np.where(ref < N, w, 0.0)
+        ref = np.clip(ref, 0, N - 1)
+        heel[:, leg] += w[:, None] * (heel[ref, leg] - heel[:, leg])
+        rot[:, leg] = quat.slerp_cmajor(rot[:, leg].T, rot[ref, leg].T, w).T
+    return heel, rot
 
 
 def _per_animation(fn, values, bounds):
