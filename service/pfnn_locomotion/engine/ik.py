@@ -334,10 +334,13 @@ def hold_feet(
         prev_end = np.maximum.accumulate(np.where(end, f, -1))
         next_start = np.minimum.accumulate(np.where(start, f, N)[::-1])[::-1]
         w = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), h.astype(np.float64), bounds)
-        # A frame takes the run it is in, or fades out of the last one, or into the next.
-        after = (prev_start >= 0) & ((prev_end < prev_start) | (f - prev_end < FADE_FRAMES))
-        ref = np.where(after, prev_start, next_start)
-        w = np.where(ref < N, w, 0.0)
+        # A frame takes the run it is in, or fades out of the last one, or into the next (whichever is
+        # nearer; the spread reaches FADE_FRAMES either side of a run).
+        inside = (prev_start >= 0) & (prev_end < prev_start)
+        gap_prev = np.where(prev_start >= 0, f - prev_end, N)
+        gap_next = next_start - f
+        ref = np.where(inside | (gap_prev <= gap_next), prev_start, next_start)
+        w = np.where(inside | (np.minimum(gap_prev, gap_next) <= FADE_FRAMES), w, 0.0)
         ref = np.clip(ref, 0, N - 1)
         heel[:, leg] += w[:, None] * (heel[ref, leg] - heel[:, leg])
         rot[:, leg] = quat.slerp_cmajor(rot[:, leg].T, rot[ref, leg].T, w).T
