@@ -186,7 +186,8 @@ def settled_feet(j_xz: np.ndarray, j_y: np.ndarray, stand: np.ndarray, ends: np.
     """Frames `[N,2]` (bool, left and right foot) on which a foot has settled in a stand: in a run of fully
     standing frames (`stand [N]` weight), from the first frame its heel and toe joints (from `j_xz`
     complex `[N,31]`, `j_y [N,31]`, network cm) moved less than SETTLE_CM over the last SETTLE_WINDOW
-    frames, to the run's end. `ends` are the characters' frame ends (runs and windows never cross them)."""
+    frames, to the run's end; not in the stand a character starts in. `ends` are the characters' frame ends
+    (runs and windows never cross them)."""
     N = len(stand)
     feet = list(layout.FOOT_JOINTS)
     p = np.stack([j_xz[:, feet].real, j_y[:, feet], j_xz[:, feet].imag], -1)  # [N,4,3]
@@ -200,7 +201,9 @@ def settled_feet(j_xz: np.ndarray, j_y: np.ndarray, stand: np.ndarray, ends: np.
     first = np.maximum.accumulate(np.where(run_start, np.arange(N), 0))  # each frame's run start
     idx = np.where(full[:, None] & (moved < SETTLE_CM), np.arange(N)[:, None], -1)
     since = np.maximum.accumulate(idx, axis=0)  # the latest settled frame so far
-    return full[:, None] & (since >= first[:, None])
+    # The stand a character starts in is left out: its pose blends from the given one into the network's
+    # (held there, a raised foot of a mid-stride pose popped 4.1 cm in a frame on release).
+    return full[:, None] & (since >= first[:, None]) & (first != char_start)[:, None]
 
 
 def plant_standing_feet(
