@@ -58,3 +58,27 @@ def test_hold_standing_root_scales_the_ramp_in_and_fades_out():
     assert np.allclose(off[29:60], off[29]) and abs(off[29]) > 5.0  # held while it stands
     assert np.allclose(off[79:n], 0.0) and np.all(np.abs(np.diff(off[59:80])) <= abs(off[29]) / 19)
     assert np.allclose(off[n:], off[:n])  # nothing carried into the next character
+
+
+def test_held_feet_never_reach_into_a_neighbouring_animation():
+    """Animations concatenated in one block give each the same held feet as alone: the block a character lands
+    in (finish works in blocks; a crowd shard makes other blocks) never changes its result. Before, a frame
+    fading into a hold could take the previous animation's held heel (sharded crowds differed by that)."""
+    from pfnn_locomotion.engine import ik, quat
+
+    rng = np.random.default_rng(3)
+    lengths = [40, 30, 50]
+    n = sum(lengths)
+    heel = rng.normal(0, 50, (n, 2, 3))
+    rot = quat.normalize(rng.normal(0, 1, (n, 2, 4)))
+    hold = np.zeros((n, 2), bool)
+    hold[30:40, 0] = True  # the first animation ends holding its left foot
+    hold[43:50, 0] = True  # the second holds it 3 frames after it starts
+    hold[75:90, 1] = True
+    ends = np.cumsum(lengths)
+    bounds = list(zip(ends - lengths, ends))
+    h_all, r_all = ik.hold_feet(heel, rot, hold, bounds)
+    for a, b in bounds:
+        h_one, r_one = ik.hold_feet(heel[a:b], rot[a:b], hold[a:b], [(0, b - a)])
+        np.testing.assert_array_equal(h_all[a:b], h_one)
+        np.testing.assert_array_equal(r_all[a:b], r_one)

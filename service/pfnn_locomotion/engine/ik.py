@@ -317,13 +317,22 @@ def hold_feet(
     heel: np.ndarray, rot: np.ndarray, hold: np.ndarray, bounds: list[tuple[int, int]]
 ) -> tuple[np.ndarray, np.ndarray]:
     """Heel positions `[N,2,3]` and foot global rotations `[N,2,4]` held, on the frames of `hold [N,2]`, as
-    on the first frame of each held run (runs never cross `bounds`); blended in before a run and out after
-    it over FADE_FRAMES (the contact fade)."""
+    on the first frame of each held run; blended in before a run and out after it over FADE_FRAMES (the
+    contact fade). Each animation of `bounds` on its own: nothing reaches across them, so a character's
+    result never depends on which characters share its block."""
+    heel, rot = heel.copy(), rot.copy()
+    for a, b in bounds:
+        if b > a and hold[a:b].any():
+            heel[a:b], rot[a:b] = _hold_feet_one(heel[a:b], rot[a:b], hold[a:b])
+    return heel, rot
+
+
+def _hold_feet_one(heel: np.ndarray, rot: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`hold_feet` for one animation (arrays copied by the caller)."""
     N = len(heel)
     first = np.zeros(N, bool)
-    first[[a for a, b in bounds if b > a]] = True
+    first[0] = True
     f = np.arange(N)
-    heel, rot = heel.copy(), rot.copy()
     for leg in range(2):
         h = hold[:, leg]
         if not h.any():
@@ -333,7 +342,7 @@ def hold_feet(
         prev_start = np.maximum.accumulate(np.where(start, f, -1))
         prev_end = np.maximum.accumulate(np.where(end, f, -1))
         next_start = np.minimum.accumulate(np.where(start, f, N)[::-1])[::-1]
-        w = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), h.astype(np.float64), bounds)
+        w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
         # A frame takes the run it is in, or fades out of the last one, or into the next (whichever is
         # nearer; the spread reaches FADE_FRAMES either side of a run).
         inside = (prev_start >= 0) & (prev_end < prev_start)
