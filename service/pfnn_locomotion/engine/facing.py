@@ -47,24 +47,21 @@ CROSS_FULL_SPEED = 1.0
 CROSS_EXTRA_PULL = 1.0  # ...and the proportional pull of those rows is this much stronger (x |sin|)
 
 
-def cross_integral(
-    total: np.ndarray, cross: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray
-) -> np.ndarray:
+def cross_integral(total: np.ndarray, cross: np.ndarray, side: np.ndarray, tangent: np.ndarray) -> np.ndarray:
     """The strafe offset integral `[B]` (complex, network cm, in the path's frame: real along the tangent) after
-    a frame: `total` before, the root's offset from the path `cross` (world), the direction shown at the first
-    future sample `shown`, the path's `tangent` there (complex units) and the planned speed (cm/frame)."""
-    side = np.abs((shown * np.conj(tangent)).imag) * np.minimum(speed / CROSS_FULL_SPEED, 1.0)
+    a frame: `total` before, the root's offset from the path `cross` (world), the path's `tangent` at the first
+    future sample (complex units) and `side`, the row's weight (`steer`: |sin| of the shown facing off the
+    path x the speed ramp)."""
     total = total + CROSS_INTEGRAL_GAIN * side * (cross * np.conj(tangent))
     n = np.abs(total)
     return total * np.minimum(1.0, CROSS_INTEGRAL_CM / np.maximum(n, 1e-9))
 
 
-def cross_lead(total: np.ndarray, cross: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray):
+def cross_lead(total: np.ndarray, cross: np.ndarray, off: np.ndarray, tangent: np.ndarray, ramp: np.ndarray):
     """How much further `[B]` (complex, world) the future samples aim: the integral (`total`, path frame) at
-    the planned `speed`, plus the stronger pull on the root's offset `cross`, for rows shown a facing off the
-    path (`shown` vs `tangent`, the first future sample's)."""
-    side = np.abs((shown * np.conj(tangent)).imag)
-    return total * tangent * np.minimum(speed / CROSS_FULL_SPEED, 1.0) + CROSS_EXTRA_PULL * side * cross
+    the speed ramp `ramp`, plus the stronger pull on the root's offset `cross` by `off` (|sin| of the shown
+    facing off the path, the first future sample's `tangent`)."""
+    return total * tangent * ramp + CROSS_EXTRA_PULL * off * cross
 
 
 # Facing off the path, the root's yaw is also pulled toward the direction of motion: 3-5 deg strafing 90 deg
@@ -75,37 +72,39 @@ YAW_INTEGRAL_GAIN = 0.06
 YAW_INTEGRAL_RAD = np.radians(15.0)
 
 
-def yaw_integral(
-    total: np.ndarray, asked: np.ndarray, actual: np.ndarray, shown: np.ndarray, tangent: np.ndarray, speed: np.ndarray
-) -> np.ndarray:
+def yaw_integral(total: np.ndarray, asked: np.ndarray, actual: np.ndarray, side: np.ndarray) -> np.ndarray:
     """The facing error integral `[B]` (rad, a turn of the complex directions) after a frame: `total` before,
-    the facing asked now `asked` and the root's `actual` (complex units), and as in `cross_integral` the
-    first future sample's shown direction, tangent and the planned speed (which weight it)."""
-    side = np.abs((shown * np.conj(tangent)).imag) * np.minimum(speed / CROSS_FULL_SPEED, 1.0)
+    the facing asked now `asked` and the root's `actual` (complex units), weighted by `side` as in
+    `cross_integral`."""
     return np.clip(total + YAW_INTEGRAL_GAIN * side * np.angle(asked / actual), -YAW_INTEGRAL_RAD, YAW_INTEGRAL_RAD)
 
 
-def yaw_lead(total: np.ndarray, speed: np.ndarray) -> np.ndarray:
-    """The turn `[B]` (complex unit) applied to the shown directions: the integral `total` at the planned speed."""
-    return np.exp(1j * total * np.minimum(speed / CROSS_FULL_SPEED, 1.0))
+def yaw_lead(total: np.ndarray, ramp: np.ndarray) -> np.ndarray:
+    """The turn `[B]` (complex unit) applied to the shown directions: the integral `total` at the speed ramp."""
+    return np.exp(1j * total * ramp)
 
 
 def steer(c: Controller, fut_xz: np.ndarray, tangent: np.ndarray, plan_d: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The future samples' positions and directions `[B,5]` (complex) a controller `c` shows: its planned
     facings (`Controller._facing_dirs`) on the path positions `fut_xz` with tangents `tangent`; rows facing off
     the path also get the leads of their integrals (`c.steer [B,2]`: offset, yaw), updated here from the last
-    frame's offset `c.cross` and the root's yaw. `plan_d [B,7]` the plan's distances (now, the samples, next)."""
+    frame's offset `c.cross` and the root's yaw. `plan_d [B,7]` the plan's distances (now, the samples, next).
+    The rows' weights are computed once a frame: `off` (|sin| of the shown facing off the path) and `ramp` (the
+    planned speed up to CROSS_FULL_SPEED: the leads fade as a character stops)."""
     dirs = c._facing_dirs(tangent, fut_xz)
     if c.facing_flat is None:
         return fut_xz, dirs
     t0, shown, speed = tangent[:, 0], dirs[:, 0], (plan_d[:, 1] - plan_d[:, 0]) * 0.1
-    c.steer[:, 0] = cross_integral(c.steer[:, 0], c.cross, shown, t0, speed)
+    off = np.abs((shown * np.conj(t0)).imag)
+    ramp = np.minimum(speed / CROSS_FULL_SPEED, 1.0)
+    side = off * ramp
+    c.steer[:, 0] = cross_integral(c.steer[:, 0], c.cross, side, t0)
     tan_now = c.path_dir_flat.take(c.path_idx + c.path_base[:, 0])[:, None]
     now = c._facing_dirs(tan_now, c.root[:, None], slice(0, 1))[:, 0]
-    yaw = yaw_integral(c.steer[:, 1].real, now, np.sin(c.yaw) + 1j * np.cos(c.yaw), shown, t0, speed)
+    yaw = yaw_integral(c.steer[:, 1].real, now, np.sin(c.yaw) + 1j * np.cos(c.yaw), side)
     c.steer[:, 1] = yaw
-    fut_xz = fut_xz - cross_lead(c.steer[:, 0], c.cross, shown, t0, speed)[:, None]
-    return fut_xz, dirs * yaw_lead(yaw, speed)[:, None]
+    fut_xz = fut_xz - cross_lead(c.steer[:, 0], c.cross, off, t0, ramp)[:, None]
+    return fut_xz, dirs * yaw_lead(yaw, ramp)[:, None]
 
 
 def yaw_dir(yaw: float) -> complex:
