@@ -44,7 +44,10 @@ LONG_STRETCH_CM = 600.0
 # ...facing a fixed direction or a target off the path, by the angle off it at the stop (degrees; measured)
 OFF_PATH_DEG = (45.0, 69.0, 80.0, 90.0, 100.0, 112.0, 126.0, 135.0, 180.0)
 OFF_PATH_HOLD_60 = (3.0, 3.0, 18.0, 22.0, 15.0, 10.0, 7.0, 10.0, 10.0)
-BACKWARD_SPEED_CM = 1.0  # the network's walk backwards, cm per 60 fps frame at network size (measured: 1.0)
+# The network walking backwards: at most this fast (cm per 60 fps frame, network size; the plan's walk is
+# 1.76), reached with this time constant (frames). Fitted to the clock's lag holds on 3, 4, 6 and 8 m walks
+# (measured 31, 36, 47, 60; modelled 30, 36, 47, 59; the first hold at plan frame 60, modelled 57).
+BACKWARD_SPEED_CM, BACKWARD_RESPONSE_FRAMES = 1.6, 45.0
 MOVING_CM = 0.05  # planned cm/frame above which a character counts as moving along the path
 SIDEWAYS_RAD, BACKWARD_RAD = np.radians(45.0), np.radians(135.0)  # facing this far off the path
 AWAY_RAD = np.radians(105.0)  # ...and from this far off, the stop hold is unpredictable (tolerance "away")
@@ -104,20 +107,18 @@ def facing_off_path(p: Prepared) -> np.ndarray:
     return np.where(moving, np.abs(np.angle(facing.blend(a, b, f.w) / tangent)), 0.0)
 
 
-def _held_frames(p: Prepared, speed_cap: np.ndarray) -> int:
+def _lag_held_frames(p: Prepared, speed_cap: np.ndarray, response_frames: float) -> int:
     """Frames the plan clock holds for a root that follows the plan but moves at most `speed_cap [T]`
-    cm/frame (by plan frame), by the controller's rules: held while more than LAG_HOLD_CM behind, and
-    before a stand while short of it (at most ARRIVE_HOLD_FRAMES)."""
+    cm/frame (by plan frame), its speed following what it is asked with a time constant of
+    `response_frames`, by the controller's rule: held while more than LAG_HOLD_CM behind (the wait
+    at the stop is counted by the caller)."""
     d, T = p.plan.distance_cm, p.plan.frames
-    stand = p.plan.gait[:, gaits.STAND]
     planned = np.diff(d, append=d[-1])
-    tau, root, waited, held = 0, 0.0, 0, 0
+    tau, root, speed, held = 0, 0.0, 0.0, 0
     while tau < T - 1 and held < 3 * T:
-        nxt = tau + 1
-        root = min(root + min(max(planned[tau] + (d[tau] - root), 0.0), speed_cap[tau]), d[-1])
-        hold = d[nxt] - root > LAG_HOLD_CM
-        if not hold and stand[nxt] > stand[tau] and d[tau] - root > ARRIVE_HOLD_CM and waited < ARRIVE_HOLD_FRAMES:
-            waited, hold = waited + 1, True
+        speed += (min(max(planned[tau] + (d[tau] - root), 0.0), speed_cap[tau]) - speed) / response_frames
+        root = min(root + speed, d[-1])
+        hold = d[tau + 1] - root > LAG_HOLD_CM
         held += hold
         tau += 0 if hold else 1
     return held
@@ -146,13 +147,15 @@ def estimated_frames_60(p: Prepared, off_path: np.ndarray) -> int:
         stands = [sg.start_cm for sg in p.segments if sg.gait == "stand" and sg.stand_frames > 0]
         stretch = p.path.length - max([0.0] + [c for c in stands if c < p.path.length - ARRIVED_CM])
         if backward[at_end]:
-            pass  # the simulated clock below holds at the stop
+            # walking backwards the network stops short of the end (more than ARRIVE_HOLD_CM): the clock
+            # waits its full ARRIVE_HOLD_FRAMES (measured 120 on 3, 4, 6 and 8 m)
+            held += ARRIVE_HOLD_FRAMES
         elif off_path[at_end] <= SIDEWAYS_RAD:
             held += STOP_HOLD_60[last.gait][int(stretch >= LONG_STRETCH_CM)]
         else:
             held += int(round(np.interp(np.degrees(off_path[at_end]), OFF_PATH_DEG, OFF_PATH_HOLD_60)))
     if backward.any():
-        held += _held_frames(p, np.where(backward, BACKWARD_SPEED_CM, np.inf))
+        held += _lag_held_frames(p, np.where(backward, BACKWARD_SPEED_CM, np.inf), BACKWARD_RESPONSE_FRAMES)
     return p.plan.frames - 1 + held
 
 
@@ -163,7 +166,10 @@ def frame_tolerance(p: Prepared, flat_ground: bool, off_path: np.ndarray | None 
     off = np.zeros(p.plan.frames) if off_path is None else off_path
     backward = walks_backward(p, off)
     if backward.any():
-        kinds.append("backward")
+        # the backward speed is the walk's; other gaits walked backwards are not measured but once (a 4 m
+        # crouch: 55 frames over the walk's model)
+        other = (p.plan.gait[:, gaits.WALK] < 0.5) & backward
+        kinds.append("away" if other.any() else "backward")
     if ((off > SIDEWAYS_RAD) & (off <= AWAY_RAD)).any():
         kinds.append("sideways")
     if ((off > AWAY_RAD) & ~backward).any():
