@@ -121,7 +121,7 @@ class Locomotion:
         limits, neutral = self.engine.limits, self.engine.neutral_pos
         prepared = [prepare_character(c, spec.terrain, limits, neutral) for c in spec.characters]
         flat = isinstance(spec.terrain, FlatTerrain)
-        return response.plan_response([estimate_character(p, flat) for p in prepared])
+        return response.plan_response([estimate_character(p, flat, spec.terrain) for p in prepared])
 
     def demo_mesh(self) -> pb.DemoMesh:
         """The release's demo character mesh; WeightsError when the release files are not there."""

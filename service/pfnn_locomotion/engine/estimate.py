@@ -10,17 +10,19 @@ the frames held. Where they are held, measured on the benchmark scenes and on st
   1 under 6 m, 2-5 over (4), crouch 0-3 (1), jog 0; none
   when the character turns in place after arriving (its loop ends with the plan) and none at stands on the
   way (the clock waits there inside the stand's own frames);
-- walking backwards the network is slower than planned, about 1.0 cm/frame at network size
-  (`BACKWARD_SPEED_CM`): the clock is simulated with the root at that speed (`_held_frames`), as the
-  controller holds it (more than `LAG_HOLD_CM` behind; a stop not reached: up to `ARRIVE_HOLD_FRAMES`);
-  -4 on the backward scene (tolerance 6: 0.01 cm/frame of speed moves it by about 4 frames);
+- walking backwards the network is slower than planned: the clock is simulated with the root at the
+  network's backward walk (`BACKWARD_SPEED_CM`, reached over `BACKWARD_RESPONSE_FRAMES`), held while more
+  than `LAG_HOLD_CM` behind (`_lag_held_frames`), and at the end it waits its full `ARRIVE_HOLD_FRAMES`
+  (the network stops short): 0-2 frames on 3-10 m walks;
 - facing a fixed direction or a target 45 degrees or more off the path, the stop takes longer, most at
   90 degrees (`OFF_PATH_HOLD_60` by the angle at the stop, measured on 4-15 m strafes: 0-7 at 45-70, 13-28
   at 80-100; face_target 32, 12 over the table): tolerance 16 up to 105 degrees; from there on the network
   may stop short and the clock wait up to its full `ARRIVE_HOLD_FRAMES` (measured 7-51 at 110-126, 120 at
   143): tolerance 120 (shown approximate);
-- arrival frames (the corrected second run, +7 more on the benchmark scene) and slopes (+6 at 30 degrees)
-  are not modelled: their tolerance says so.
+- arrival frames (the corrected second run) and slopes are not modelled: the hold there is the lag the
+  root has when the stand comes in, the phase of the clock's catch-up oscillation after the network's
+  transients (docs/engine.md, "What it cannot know"); their tolerances say so (ramps steeper than
+  `STEEP_DEG` more).
 `frame_tolerance` (output frames) is the largest |result - estimate| measured for the kinds a character
 has; `tests/test_estimate.py` checks the scenes in-process.
 """
@@ -32,7 +34,7 @@ import dataclasses
 import numpy as np
 
 from . import facing, gaits, layout
-from .controller import ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES, LAG_HOLD_CM
+from .controller import ARRIVE_HOLD_FRAMES, LAG_HOLD_CM
 from .loop import ARRIVED_CM
 from .plan import solve_speed_scales
 from .prepare import Prepared
@@ -52,7 +54,20 @@ MOVING_CM = 0.05  # planned cm/frame above which a character counts as moving al
 SIDEWAYS_RAD, BACKWARD_RAD = np.radians(45.0), np.radians(135.0)  # facing this far off the path
 AWAY_RAD = np.radians(105.0)  # ...and from this far off, the stop hold is unpredictable (tolerance "away")
 # |result - estimate| bounds (60 fps frames) per kind, the largest measured (module docstring)
-TOLERANCE_60 = {"flat": 2, "jump": 4, "terrain": 6, "arrival": 8, "sideways": 16, "away": 120, "backward": 6}
+TOLERANCE_60 = {
+    "flat": 2,
+    "jump": 4,
+    "terrain": 6,
+    "steep": 16,
+    "arrival": 16,
+    "sideways": 16,
+    "away": 120,
+    "backward": 3,
+}
+# Ramps steeper than this (degrees, over SLOPE_WINDOW_CM along the path) are "steep": the network slows on
+# them and the clock's catch-up overshoots after, so the stop's lag is the network's (measured on ramps up
+# to a plateau: 10-25 degrees 0-1 frames, 30: 4-5, 35: 11)
+STEEP_DEG, SLOPE_WINDOW_CM = 32.0, 50.0
 REACHED_CM = 1.0  # a distance along the path counts as reached this close
 
 
@@ -159,7 +174,19 @@ def estimated_frames_60(p: Prepared, off_path: np.ndarray) -> int:
     return p.plan.frames - 1 + held
 
 
-def frame_tolerance(p: Prepared, flat_ground: bool, off_path: np.ndarray | None = None) -> int:
+def steepest_deg(p: Prepared, terrain) -> float:
+    """The steepest slope (degrees) along the character's eased path on `terrain` (world heights), over
+    SLOPE_WINDOW_CM of path (world cm)."""
+    step = max(1, int(round(SLOPE_WINDOW_CM / p.spec.scale / p.path.spacing)))
+    xz = p.path.xz[::step] * p.spec.scale
+    if len(xz) < 2:
+        return 0.0
+    h = np.asarray(terrain.heights(xz), np.float64)
+    run = np.maximum(np.linalg.norm(np.diff(xz, axis=0), axis=1), 1e-6)
+    return float(np.degrees(np.arctan(np.abs(np.diff(h)) / run)).max())
+
+
+def frame_tolerance(p: Prepared, flat_ground: bool, off_path: np.ndarray | None = None, steepest: float = 0.0) -> int:
     """How far (output frames) the result's frame count may be from the estimate, by what the measurements
     found harder to predict: arrival frames, uneven ground, jumps, facing off the path."""
     kinds = ["flat"]
@@ -177,15 +204,16 @@ def frame_tolerance(p: Prepared, flat_ground: bool, off_path: np.ndarray | None 
     if any(s.arrival_frame_60 is not None for s in p.segments):
         kinds.append("arrival")
     if not flat_ground:
-        kinds.append("terrain")
+        kinds.append("steep" if steepest > STEEP_DEG else "terrain")
     if any(s.gait == "jump" for s in p.segments):
         kinds.append("jump")
     worst = max(TOLERANCE_60[k] for k in kinds)
     return max(2, int(np.ceil(worst * p.spec.output_fps / layout.INTERNAL_FPS)))
 
 
-def estimate_character(p: Prepared, flat_ground: bool = True) -> CharacterEstimate:
-    """One prepared character's estimate (its plan, no frame loop); `flat_ground`: the terrain is flat."""
+def estimate_character(p: Prepared, flat_ground: bool = True, terrain=None) -> CharacterEstimate:
+    """One prepared character's estimate (its plan, no frame loop); `flat_ground`: the terrain is flat;
+    `terrain` (world heights), when not flat, for its slopes along the path."""
     fps = p.spec.output_fps
     k = fps / float(layout.INTERNAL_FPS)
     settle = int(round(p.spec.settle_seconds * layout.INTERNAL_FPS))
@@ -200,4 +228,5 @@ def estimate_character(p: Prepared, flat_ground: bool = True) -> CharacterEstima
         out.append(SegmentEstimate(seg.index, start * k, end * k, lo * k, hi * k))
     off_path = facing_off_path(p)
     frames = output_frames(estimated_frames_60(p, off_path), fps)
-    return CharacterEstimate(p.spec.id, fps, frames, frame_tolerance(p, flat_ground, off_path), out)
+    steepest = 0.0 if flat_ground or terrain is None else steepest_deg(p, terrain)
+    return CharacterEstimate(p.spec.id, fps, frames, frame_tolerance(p, flat_ground, off_path, steepest), out)
