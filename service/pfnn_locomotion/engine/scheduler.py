@@ -21,6 +21,7 @@ the stepping time instead of waiting for the large one to end, and the large one
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import threading
 import time
@@ -41,6 +42,20 @@ SMALL_JOB_CHARACTERS = 16
 # 128-character one, the large one's post-processing competing for the cores as well.
 SMALL_WEIGHT = 4.0
 POLL_SECONDS = 0.02  # the caller checks cancel() and forwards progress this often
+# A batch of small jobs that has not stepped yet waits this long at most for jobs announced as arriving
+# (`Scheduler.arriving`: validated, being decoded and prepared): jobs arriving together then start on the
+# same frame with the same phases and share each network call, instead of one call per phase bin
+# (measured: 8 concurrent single-character walks made 2.4 session calls a frame when each joined at its own
+# frame, 1.0 when started together).
+GATHER_SECONDS = 0.05
+LINGER_SECONDS = 0.008
+
+
+@dataclasses.dataclass(eq=False)
+class Arrival:
+    """A job announced before its `Scheduler.run` (`Scheduler.arriving`)."""
+
+    since: float  # time.monotonic() when announced
 
 
 @dataclasses.dataclass(eq=False)
@@ -83,6 +98,9 @@ class Scheduler:
         self._incoming: list[_Job] = []
         self._batches: list[_Batch] = []
         self._thread: threading.Thread | None = None
+        self._arrivals: set[Arrival] = set()
+        self._waiting: list[_Job] = []  # small jobs held at the door until those arriving with them came (_held)
+        self._waiting_since = self._last_came = 0.0
         self.widest = 0  # most lanes a batch has held (for tests and metrics)
         self.shared_steps = 0  # steps whose network calls served several lanes at once (for tests and metrics)
 
@@ -93,10 +111,13 @@ class Scheduler:
         loop_terrain: GridTerrain,
         progress: Callable[[Progress], None] | None = None,
         cancel: Callable[[], bool] | None = None,
+        arrival: Arrival | None = None,
     ) -> loop.LoopResult:
-        """`loop.run`, stepped in the shared batches; blocks until the job's characters are all done."""
+        """`loop.run`, stepped in the shared batches; blocks until the job's characters are all done.
+        `arrival`: the job's announcement (`arriving`), withdrawn now that the job is here."""
         job = _Job(loop.mode_runs(network, prepared, loop_terrain), len(prepared), max(p.plan.frames for p in prepared))
         with self._cond:
+            self._arrivals.discard(arrival)  # type: ignore[arg-type]
             self._incoming.append(job)
             if self._thread is None:
                 self._thread = threading.Thread(target=self._loop, name="pfnn-scheduler", daemon=True)
@@ -117,15 +138,57 @@ class Scheduler:
             progress(Progress(frames, frames, job.n_total, job.n_total))
         return loop.collect(job.runs, job.n_total, job.step_seconds)
 
+    @contextlib.contextmanager
+    def arriving(self):
+        """Announce a job for the block's duration (its decoding and preparation): yields `run` with the
+        announcement bound, to pass as the job's runner. Until the job reaches `run` (or the block ends, at
+        most `GATHER_SECONDS`), a small batch that has not stepped yet waits for it."""
+        token = Arrival(time.monotonic())
+        with self._cond:
+            self._arrivals.add(token)
+        try:
+            yield lambda *args, **kwargs: self.run(*args, arrival=token, **kwargs)
+        finally:
+            with self._cond:
+                self._arrivals.discard(token)
+                self._cond.notify()
+
+    def _held(self) -> float:
+        """Seconds the small jobs that came hold their admission for (0: admit them now). Jobs announced
+        (`arriving`) but not here yet hold it, up to `GATHER_SECONDS` after the first came; once two or more
+        came, so does `LINGER_SECONDS` after the last (the next caller may not have announced its job yet).
+        Called holding `_cond`."""
+        if not self._waiting:
+            return 0.0
+        now = time.monotonic()
+        held = min(self._waiting_since + GATHER_SECONDS, max((a.since + GATHER_SECONDS for a in self._arrivals), default=0.0))
+        if len(self._waiting) > 1:
+            held = max(held, min(self._last_came + LINGER_SECONDS, self._waiting_since + GATHER_SECONDS))
+        return max(0.0, held - now)
+
     # --- the scheduler's thread ---------------------------------------------------------------------------
     def _loop(self) -> None:
         while True:
             with self._cond:
-                while not self._incoming and not self._batches:
+                while not self._incoming and not self._batches and not self._waiting:
                     self._cond.wait()
                 incoming, self._incoming = self._incoming, []
-            for job in incoming:
-                self._admit(job)
+                now = time.monotonic()
+                for job in incoming:
+                    if job.small:
+                        self._waiting_since = self._waiting_since if self._waiting else now
+                        self._waiting.append(job)
+                        self._last_came = now
+                admit = [job for job in incoming if not job.small]
+                if not self._held():  # small jobs that came together join at one frame boundary (same phases)
+                    admit += self._waiting
+                    self._waiting = []
+                elif not self._batches and not admit:
+                    self._cond.wait(self._held())
+                    continue
+            for job in admit:
+                if not job.cancelled:
+                    self._admit(job)
             self._drop_cancelled()
             if not self._batches:
                 continue

@@ -157,7 +157,9 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         self.limits = limits
         # Continuous batching: every running job's characters step in the scheduler's shared batches
         # (results byte-identical to a job alone); job slots and the memory budget stay the admission control.
-        self.runner = Scheduler().run if continuous_batching else None
+        # A job is announced to the scheduler from its admission on (`Scheduler.arriving`): small jobs arriving
+        # together then start on one frame and share their network calls.
+        self.scheduler = Scheduler() if continuous_batching else None
         self.jobs = JobSlots(limits.max_concurrent_jobs, max_queue)
         self.metrics = Metrics(self.jobs)
         self.terrains = TerrainCache(limits.max_cached_terrains, limits.max_terrain_cache_bytes)
@@ -220,17 +222,18 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         self.memory.check(cost, self.limits, unary)
         return engine, characters, cost
 
+    @contextlib.contextmanager
     def _job(self, context, cost):
-        """A job slot (queued FIFO) and then the job's memory reservation, for a `with` block."""
+        """A job slot (queued FIFO), then the job's memory reservation, for a `with` block; gives the job's
+        runner: the scheduler's, the job announced to it (`Scheduler.arriving`), or None (its own loop)."""
         cancel = self._cancel_of(context)
-        stack = contextlib.ExitStack()
-        stack.enter_context(self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)))
-        try:
-            stack.enter_context(self.memory.reserve(cost, self.jobs.retry_after_ms()))
-        except BaseException:
-            stack.close()
-            raise
-        return stack
+        with self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)):
+            with self.memory.reserve(cost, self.jobs.retry_after_ms()):
+                if self.scheduler is None:
+                    yield None
+                else:
+                    with self.scheduler.arriving() as runner:
+                        yield runner
 
     # --- RPCs -------------------------------------------------------------------------------------------
     def _answer(self, method: str, context, work, empty):
@@ -312,13 +315,13 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     def _animate(self, request, context, call: _Call) -> pb.AnimateResponse:
         engine, characters, cost = self._admit(request, call, unary=True)
-        with self._job(context, cost):
+        with self._job(context, cost) as runner:
             reply = engine.animate(
                 request,
                 cancel=self._cancel_of(context),
                 terrain_resolver=self._resolve_terrain,
                 characters=characters,
-                runner=self.runner,
+                runner=runner,
             )
         call.fields["character_frames"] = reply.stats.character_frames
         size = reply.ByteSize()
@@ -355,14 +358,14 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             engine, characters, cost = self._admit(request, call, unary=False)
 
             def run(progress):
-                with self._job(context, cost):
+                with self._job(context, cost) as runner:
                     return engine.animate_result(
                         request,
                         progress=progress,
                         cancel=self._cancel_of(context),
                         terrain_resolver=self._resolve_terrain,
                         characters=characters,
-                        runner=self.runner,
+                        runner=runner,
                     )
 
             result = None
