@@ -90,7 +90,8 @@ class Engine:
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)
         del first
         frames = int(sum(len(r["yaw"]) for r in done.raws))
-        motions = self.finish(prepared, done, spec)
+        finish = getattr(run, "finish", None)  # a scheduler.JobRunner finishes jobs ending together in one block
+        motions = self.finish(prepared, done, spec) if finish is None else finish(self, prepared, done, spec)
         return AnimateResult(
             characters=motions,
             character_frames=frames,

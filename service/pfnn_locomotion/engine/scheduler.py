@@ -27,9 +27,12 @@ import threading
 import time
 from collections.abc import Callable
 
+import numpy as np
+
 from . import loop
 from .controller import Controller
 from .errors import Cancelled
+from .geometry.terrain import FlatTerrain
 from .prepare import Prepared
 from .specs import GridTerrain, Progress
 
@@ -51,11 +54,56 @@ GATHER_SECONDS = 0.05
 LINGER_SECONDS = 0.008
 
 
+# Finishing together: a job's post-processing (`Engine.finish`, about 30 ms for one 600-frame character, 100 ms
+# for eight in one block) waits up to this long for other announced small jobs on the same terrain that end
+# within `FINISH_AHEAD_FRAMES` planned frames, and then runs once for all of them (in the first one's thread;
+# results are the same whatever the block, `engine.FINISH_BLOCK`). At most `FINISH_CHARACTERS` together.
+FINISH_GATHER_SECONDS = 0.08
+FINISH_AHEAD_FRAMES = 30
+FINISH_CHARACTERS = 8
+
+
 @dataclasses.dataclass(eq=False)
 class Arrival:
-    """A job announced before its `Scheduler.run` (`Scheduler.arriving`)."""
+    """A job announced to the scheduler (`Scheduler.arriving`) from its admission to its end."""
 
     since: float  # time.monotonic() when announced
+    here: bool = False  # its frame loop reached `Scheduler.run`
+    job: _Job | None = None  # its latest frame loop in the scheduler
+    finishing: bool = False  # it reached its post-processing
+
+
+@dataclasses.dataclass(eq=False)
+class _FinishGroup:
+    """Jobs post-processed together: `members[k] = (arrival, prepared, done, spec)`; `motions[k]` their results."""
+
+    key: tuple
+    members: list = dataclasses.field(default_factory=list)
+    characters: int = 0
+    closed: bool = False
+    motions: list | None = None
+    ready: threading.Event = dataclasses.field(default_factory=threading.Event)
+
+
+class JobRunner:
+    """A job's runner from `Scheduler.arriving`: `Scheduler.run` with the job's announcement, and
+    `finish(engine, prepared, done, spec)`, `engine.finish` together with other jobs ending about now."""
+
+    def __init__(self, scheduler: Scheduler, arrival: Arrival):
+        self.scheduler, self.arrival = scheduler, arrival
+
+    def __call__(self, *args, **kwargs) -> loop.LoopResult:
+        return self.scheduler.run(*args, arrival=self.arrival, **kwargs)
+
+    def finish(self, engine, prepared: list[Prepared], done: loop.LoopResult, spec) -> list:
+        return self.scheduler.finish(self.arrival, engine, prepared, done, spec)
+
+
+def _terrain_key(terrain) -> tuple:
+    """Jobs finish together only over the same terrain: flat ground by its height, others by identity."""
+    if isinstance(terrain, FlatTerrain):
+        return ("flat", terrain.height_cm)
+    return ("same", id(terrain))
 
 
 @dataclasses.dataclass(eq=False)
@@ -98,7 +146,8 @@ class Scheduler:
         self._incoming: list[_Job] = []
         self._batches: list[_Batch] = []
         self._thread: threading.Thread | None = None
-        self._arrivals: set[Arrival] = set()
+        self._arrivals: set[Arrival] = set()  # announced jobs (`arriving`) not ended yet
+        self._finishing: dict[tuple, _FinishGroup] = {}  # open finish groups by (engine, terrain)
         self._waiting: list[_Job] = []  # small jobs held at the door until those arriving with them came (_held)
         self._waiting_since = self._last_came = 0.0
         self.widest = 0  # most lanes a batch has held (for tests and metrics)
@@ -117,7 +166,8 @@ class Scheduler:
         `arrival`: the job's announcement (`arriving`), withdrawn now that the job is here."""
         job = _Job(loop.mode_runs(network, prepared, loop_terrain), len(prepared), max(p.plan.frames for p in prepared))
         with self._cond:
-            self._arrivals.discard(arrival)  # type: ignore[arg-type]
+            if arrival is not None:
+                arrival.here, arrival.job = True, job
             self._incoming.append(job)
             if self._thread is None:
                 self._thread = threading.Thread(target=self._loop, name="pfnn-scheduler", daemon=True)
@@ -140,14 +190,14 @@ class Scheduler:
 
     @contextlib.contextmanager
     def arriving(self):
-        """Announce a job for the block's duration (its decoding and preparation): yields `run` with the
-        announcement bound, to pass as the job's runner. Until the job reaches `run` (or the block ends, at
-        most `GATHER_SECONDS`), a small batch that has not stepped yet waits for it."""
+        """Announce a job for the block's duration (a whole `Engine.animate`): yields its `JobRunner`. Small jobs
+        that reach `run` wait for announced ones still being prepared (`_held`), and a job's post-processing
+        waits for others ending about now (`finish`)."""
         token = Arrival(time.monotonic())
         with self._cond:
             self._arrivals.add(token)
         try:
-            yield lambda *args, **kwargs: self.run(*args, arrival=token, **kwargs)
+            yield JobRunner(self, token)
         finally:
             with self._cond:
                 self._arrivals.discard(token)
@@ -161,10 +211,63 @@ class Scheduler:
         if not self._waiting:
             return 0.0
         now = time.monotonic()
-        held = min(self._waiting_since + GATHER_SECONDS, max((a.since + GATHER_SECONDS for a in self._arrivals), default=0.0))
+        coming = (a.since + GATHER_SECONDS for a in self._arrivals if not a.here)
+        held = min(self._waiting_since + GATHER_SECONDS, max(coming, default=0.0))
         if len(self._waiting) > 1:
             held = max(held, min(self._last_came + LINGER_SECONDS, self._waiting_since + GATHER_SECONDS))
         return max(0.0, held - now)
+
+    def finish(self, arrival: Arrival, engine, prepared: list[Prepared], done: loop.LoopResult, spec) -> list:
+        """`engine.finish(prepared, done, spec)`, run once for this job and the small jobs on the same terrain
+        that come within `FINISH_GATHER_SECONDS` while announced ones are ending (`_ending_soon`)."""
+        n = len(prepared)
+        key = (id(engine), _terrain_key(spec.terrain))
+        with self._cond:
+            arrival.finishing = True
+            group = self._finishing.get(key)
+            if n > FINISH_CHARACTERS:
+                group = None
+            elif group is not None and group.characters + n <= FINISH_CHARACTERS:
+                k = len(group.members)
+                group.members.append((arrival, prepared, done, spec))
+                group.characters += n
+                self._cond.notify_all()
+            else:
+                k, group = 0, _FinishGroup(key, [(arrival, prepared, done, spec)], n)
+                self._finishing[key] = group
+        if group is None:
+            return engine.finish(prepared, done, spec)
+        if k:  # the first one's thread finishes the group
+            group.ready.wait()
+            return engine.finish(prepared, done, spec) if group.motions is None else group.motions[k]
+        deadline = time.monotonic() + FINISH_GATHER_SECONDS
+        with self._cond:
+            while group.characters < FINISH_CHARACTERS and self._ending_soon():
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    break
+                self._cond.wait(min(left, 0.005))
+            group.closed = True
+            if self._finishing.get(key) is group:
+                del self._finishing[key]
+        try:
+            group.motions = _finish_together(engine, group.members)
+        except Exception:  # noqa: BLE001  (then each job finishes alone: its own error, never another's)
+            group.motions = None
+        finally:
+            group.ready.set()
+        return engine.finish(prepared, done, spec) if group.motions is None else group.motions[0]
+
+    def _ending_soon(self) -> bool:
+        """Some announced small job, not post-processing yet, has ended its frame loop or will within
+        `FINISH_AHEAD_FRAMES` planned frames. Called holding `_cond`."""
+        for a in self._arrivals:
+            job = a.job
+            if a.finishing or job is None or not job.small or job.cancelled:
+                continue
+            if job.done.is_set() or max(r.frame for r in job.runs) >= job.estimate - FINISH_AHEAD_FRAMES:
+                return True
+        return False
 
     # --- the scheduler's thread ---------------------------------------------------------------------------
     def _loop(self) -> None:
@@ -254,3 +357,18 @@ class Scheduler:
         batch.ctrl = Controller.merge([c for _, c in kept])
         for _, run in batch.members:
             run.ctrl = batch.ctrl
+
+
+def _finish_together(engine, members: list) -> list[list]:
+    """One `engine.finish` over the members' characters side by side; each member's motions."""
+    prepared = [p for _, ps, _, _ in members for p in ps]
+    raws = [r for _, _, d, _ in members for r in d.raws]
+    timed_out = np.concatenate([d.timed_out for _, _, d, _ in members])
+    spec = dataclasses.replace(members[0][3], characters=tuple(c for _, _, _, sp in members for c in sp.characters))
+    motions = engine.finish(prepared, loop.LoopResult(raws, timed_out, 0.0, 0.0), spec)
+    out, a = [], 0
+    for _, ps, d, _ in members:
+        out.append(motions[a : a + len(ps)])
+        d.raws[:] = [{} for _ in d.raws]
+        a += len(ps)
+    return out
