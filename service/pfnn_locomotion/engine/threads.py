@@ -94,3 +94,34 @@ def session_options(threads: int):
     so.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
     so.log_severity_level = 3
     return so
+
+
+def limit_blas_threads(n: int = 1) -> int | None:
+    """numpy's OpenBLAS to `n` threads, unless `OPENBLAS_NUM_THREADS` is set; returns its count before (None:
+    no OpenBLAS found, or the variable set). Its idle workers busy-wait, and the engine's matrices are small:
+    measured in a server process on this 2-core machine, a lone 600-frame walk took 0.25-0.39 s of CPU with
+    one thread against 0.40-0.47 s with two (faster too), and 8 concurrent walks 0.7-0.86 s against 1.1-1.4 s;
+    results are bit-identical (the golden hashes). Finds the library among those mapped (Linux)."""
+    import ctypes
+
+    import numpy  # noqa: F401  (loads its OpenBLAS)
+
+    if os.environ.get("OPENBLAS_NUM_THREADS"):
+        return None
+    try:
+        maps = Path("/proc/self/maps").read_text().splitlines()
+    except OSError:
+        return None
+    paths = sorted({line.split()[-1] for line in maps if "openblas" in line.rsplit("/", 1)[-1].lower()})
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in ("scipy_openblas_{}_num_threads64_", "openblas_{}_num_threads64_", "openblas_{}_num_threads"):
+            get_fn, set_fn = getattr(lib, name.format("get"), None), getattr(lib, name.format("set"), None)
+            if get_fn is not None and set_fn is not None:
+                before = int(get_fn())
+                set_fn(max(1, int(n)))
+                return before
+    return None

@@ -23,6 +23,7 @@ from ..codec.response import STREAM_CHUNK_FRAMES, character_result, result_event
 from ..engine.errors import Cancelled, RequestError, check_cancel
 from ..engine.scheduler import Scheduler
 from ..engine.specs import Limits
+from ..engine.threads import limit_blas_threads
 from ..engine.weights import WeightsError
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
@@ -174,6 +175,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
     # --- engine lifecycle -------------------------------------------------------------------------------
     def load_engine(self, weights=None) -> None:
         started = time.monotonic()
+        limit_blas_threads()  # numpy's idle BLAS workers busy-wait against the jobs' threads (threads.py)
         engine = Locomotion(weights=weights, limits=self.limits)
         engine.animate(warmup_request())
         self.engine = engine
