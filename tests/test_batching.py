@@ -104,6 +104,40 @@ def test_batched_equals_alone(engine, requests, alone):
         assert out[i] == expected, f"request {i} differs when batched"
 
 
+def test_announced_jobs_start_and_finish_together(engine, requests, alone):
+    """The server's path: jobs announced to the scheduler (`Scheduler.arriving`) and sent together start on one
+    frame boundary and post-process in shared blocks (the three twin walks end together), and each result
+    is still byte-identical to the job alone."""
+    twins = [
+        pb.AnimateRequest(characters=[character([[x, 0], [x, 300]], [("walk", 0, 300)], id=f"twin{x}")])
+        for x in (0, 90, 180)
+    ]
+    jobs = requests + twins
+    expected = alone + [_strip(engine.animate(r)) for r in twins]
+    sched = Scheduler()
+    out: dict[int, bytes] = {}
+    errors: list[BaseException] = []
+    start = threading.Barrier(len(jobs))
+
+    def work(k: int) -> None:
+        try:
+            start.wait()
+            with sched.arriving() as runner:
+                out[k] = _strip(engine.animate(jobs[k], runner=runner))
+        except BaseException as exc:  # noqa: BLE001
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(k,)) for k in range(len(jobs))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(300)
+    assert not errors
+    assert sched.gathered >= 2 and sched.finished_together >= 2
+    for k, want in enumerate(expected):
+        assert out[k] == want, f"job {k} differs when announced and finished together"
+
+
 def test_shared_calls_with_one_thread(weights_dir, engine, requests):
     """The same with one onnxruntime thread (the crowd Job's setting): int8 lanes share calls, bytes equal."""
     one = Locomotion(Engine(network=Network(weights_dir, threads=1, precision="int8")))

@@ -27,14 +27,23 @@ import threading
 import time
 from collections.abc import Callable
 
-import numpy as np
-
 from . import loop
 from .controller import Controller
 from .errors import Cancelled
-from .geometry.terrain import FlatTerrain
 from .prepare import Prepared
 from .specs import GridTerrain, Progress
+from .together import (
+    FINISH_AHEAD_FRAMES,
+    FINISH_CHARACTERS,
+    FINISH_GATHER_SECONDS,
+    GATHER_SECONDS,
+    LINGER_SECONDS,
+    Arrival,
+    FinishGroup,
+    JobRunner,
+    finish_together,
+    terrain_key,
+)
 
 # Jobs up to this many characters share a batch (per mode); chosen: a batch of 8 single characters is what
 # the concurrency benchmark sends, and above a few dozen characters a job's own batch is already wide.
@@ -45,65 +54,6 @@ SMALL_JOB_CHARACTERS = 16
 # 128-character one, the large one's post-processing competing for the cores as well.
 SMALL_WEIGHT = 4.0
 POLL_SECONDS = 0.02  # the caller checks cancel() and forwards progress this often
-# A batch of small jobs that has not stepped yet waits this long at most for jobs announced as arriving
-# (`Scheduler.arriving`: validated, being decoded and prepared): jobs arriving together then start on the
-# same frame with the same phases and share each network call, instead of one call per phase bin
-# (measured: 8 concurrent single-character walks made 2.4 session calls a frame when each joined at its own
-# frame, 1.0 when started together).
-GATHER_SECONDS = 0.05
-LINGER_SECONDS = 0.008
-
-
-# Finishing together: a job's post-processing (`Engine.finish`, about 30 ms for one 600-frame character, 100 ms
-# for eight in one block) waits up to this long for other announced small jobs on the same terrain that end
-# within `FINISH_AHEAD_FRAMES` planned frames, and then runs once for all of them (in the first one's thread;
-# results are the same whatever the block, `engine.FINISH_BLOCK`). At most `FINISH_CHARACTERS` together.
-FINISH_GATHER_SECONDS = 0.08
-FINISH_AHEAD_FRAMES = 30
-FINISH_CHARACTERS = 8
-
-
-@dataclasses.dataclass(eq=False)
-class Arrival:
-    """A job announced to the scheduler (`Scheduler.arriving`) from its admission to its end."""
-
-    since: float  # time.monotonic() when announced
-    here: bool = False  # its frame loop reached `Scheduler.run`
-    job: _Job | None = None  # its latest frame loop in the scheduler
-    finishing: bool = False  # it reached its post-processing
-
-
-@dataclasses.dataclass(eq=False)
-class _FinishGroup:
-    """Jobs post-processed together: `members[k] = (arrival, prepared, done, spec)`; `motions[k]` their results."""
-
-    key: tuple
-    members: list = dataclasses.field(default_factory=list)
-    characters: int = 0
-    closed: bool = False
-    motions: list | None = None
-    ready: threading.Event = dataclasses.field(default_factory=threading.Event)
-
-
-class JobRunner:
-    """A job's runner from `Scheduler.arriving`: `Scheduler.run` with the job's announcement, and
-    `finish(engine, prepared, done, spec)`, `engine.finish` together with other jobs ending about now."""
-
-    def __init__(self, scheduler: Scheduler, arrival: Arrival):
-        self.scheduler, self.arrival = scheduler, arrival
-
-    def __call__(self, *args, **kwargs) -> loop.LoopResult:
-        return self.scheduler.run(*args, arrival=self.arrival, **kwargs)
-
-    def finish(self, engine, prepared: list[Prepared], done: loop.LoopResult, spec) -> list:
-        return self.scheduler.finish(self.arrival, engine, prepared, done, spec)
-
-
-def _terrain_key(terrain) -> tuple:
-    """Jobs finish together only over the same terrain: flat ground by its height, others by identity."""
-    if isinstance(terrain, FlatTerrain):
-        return ("flat", terrain.height_cm)
-    return ("same", id(terrain))
 
 
 @dataclasses.dataclass(eq=False)
@@ -147,11 +97,13 @@ class Scheduler:
         self._batches: list[_Batch] = []
         self._thread: threading.Thread | None = None
         self._arrivals: set[Arrival] = set()  # announced jobs (`arriving`) not ended yet
-        self._finishing: dict[tuple, _FinishGroup] = {}  # open finish groups by (engine, terrain)
+        self._finishing: dict[tuple, FinishGroup] = {}  # open finish groups by (engine, terrain)
         self._waiting: list[_Job] = []  # small jobs held at the door until those arriving with them came (_held)
         self._waiting_since = self._last_came = 0.0
         self.widest = 0  # most lanes a batch has held (for tests and metrics)
         self.shared_steps = 0  # steps whose network calls served several lanes at once (for tests and metrics)
+        self.gathered = 0  # most small jobs admitted at one frame boundary (for tests and metrics)
+        self.finished_together = 0  # most jobs post-processed in one block (for tests and metrics)
 
     def run(
         self,
@@ -221,7 +173,7 @@ class Scheduler:
         """`engine.finish(prepared, done, spec)`, run once for this job and the small jobs on the same terrain
         that come within `FINISH_GATHER_SECONDS` while announced ones are ending (`_ending_soon`)."""
         n = len(prepared)
-        key = (id(engine), _terrain_key(spec.terrain))
+        key = (id(engine), terrain_key(spec.terrain))
         with self._cond:
             arrival.finishing = True
             group = self._finishing.get(key)
@@ -233,7 +185,7 @@ class Scheduler:
                 group.characters += n
                 self._cond.notify_all()
             else:
-                k, group = 0, _FinishGroup(key, [(arrival, prepared, done, spec)], n)
+                k, group = 0, FinishGroup(key, [(arrival, prepared, done, spec)], n)
                 self._finishing[key] = group
         if group is None:
             return engine.finish(prepared, done, spec)
@@ -247,11 +199,11 @@ class Scheduler:
                 if left <= 0.0:
                     break
                 self._cond.wait(min(left, 0.005))
-            group.closed = True
+            self.finished_together = max(self.finished_together, len(group.members))
             if self._finishing.get(key) is group:
                 del self._finishing[key]
         try:
-            group.motions = _finish_together(engine, group.members)
+            group.motions = finish_together(engine, group.members)
         except Exception:  # noqa: BLE001  (then each job finishes alone: its own error, never another's)
             group.motions = None
         finally:
@@ -284,6 +236,7 @@ class Scheduler:
                         self._last_came = now
                 admit = [job for job in incoming if not job.small]
                 if not self._held():  # small jobs that came together join at one frame boundary (same phases)
+                    self.gathered = max(self.gathered, len(self._waiting))
                     admit += self._waiting
                     self._waiting = []
                 elif not self._batches and not admit:
@@ -357,18 +310,3 @@ class Scheduler:
         batch.ctrl = Controller.merge([c for _, c in kept])
         for _, run in batch.members:
             run.ctrl = batch.ctrl
-
-
-def _finish_together(engine, members: list) -> list[list]:
-    """One `engine.finish` over the members' characters side by side; each member's motions."""
-    prepared = [p for _, ps, _, _ in members for p in ps]
-    raws = [r for _, _, d, _ in members for r in d.raws]
-    timed_out = np.concatenate([d.timed_out for _, _, d, _ in members])
-    spec = dataclasses.replace(members[0][3], characters=tuple(c for _, _, _, sp in members for c in sp.characters))
-    motions = engine.finish(prepared, loop.LoopResult(raws, timed_out, 0.0, 0.0), spec)
-    out, a = [], 0
-    for _, ps, d, _ in members:
-        out.append(motions[a : a + len(ps)])
-        d.raws[:] = [{} for _ in d.raws]
-        a += len(ps)
-    return out

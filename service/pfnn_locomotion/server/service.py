@@ -229,13 +229,15 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         """A job slot (queued FIFO), then the job's memory reservation, for a `with` block; gives the job's
         runner: the scheduler's, the job announced to it (`Scheduler.arriving`), or None (its own loop)."""
         cancel = self._cancel_of(context)
-        with self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)):
-            with self.memory.reserve(cost, self.jobs.retry_after_ms()):
-                if self.scheduler is None:
-                    yield None
-                else:
-                    with self.scheduler.arriving() as runner:
-                        yield runner
+        with (
+            self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)),
+            self.memory.reserve(cost, self.jobs.retry_after_ms()),
+        ):
+            if self.scheduler is None:
+                yield None
+            else:
+                with self.scheduler.arriving() as runner:
+                    yield runner
 
     # --- RPCs -------------------------------------------------------------------------------------------
     def _answer(self, method: str, context, work, empty):
