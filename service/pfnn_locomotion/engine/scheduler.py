@@ -124,7 +124,7 @@ class Scheduler:
             if self._thread is None:
                 self._thread = threading.Thread(target=self._loop, name="pfnn-scheduler", daemon=True)
                 self._thread.start()
-            self._cond.notify()
+            self._cond.notify_all()
         sent = None
         while not job.done.wait(POLL_SECONDS):
             if cancel is not None and cancel():
@@ -153,7 +153,7 @@ class Scheduler:
         finally:
             with self._cond:
                 self._arrivals.discard(token)
-                self._cond.notify()
+                self._cond.notify_all()
 
     def _held(self) -> float:
         """Seconds the small jobs that came hold their admission for (0: admit them now). Jobs announced
