@@ -1,11 +1,12 @@
 """Concurrent artists against one real server: continuous batching (issue 14).
 
-    python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 5]
+    python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 5] [--rounds 3]
 
 Two servers run side by side: the default (continuous batching) and `--no-batching` (each job steps its own
 frame loop in its thread, the old way). Cases, each measured in this run:
 - `sequential`: the `--clients` single-character 600-frame requests one at a time (batching server);
-- `concurrent`: the same requests all at once from one thread each (batching server);
+- `concurrent`: the same requests all at once from one thread each (batching server); both `--rounds` times,
+  interleaved, the median round of each reported (the 2-core machines are shared: one round is noise);
 - `lone` / `lone_no_batching`: one such request alone, `--repeats` times, on each server;
 - `large_128`: a 128-character request alone; `small_during_large`: a 1-character request sent while the
   128-character one runs.
@@ -82,6 +83,7 @@ def main() -> None:
     ap.add_argument("--clients", type=int, default=8)
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--large", type=int, default=128)
+    ap.add_argument("--rounds", type=int, default=3, help="sequential / concurrent rounds (the median is reported)")
     args = ap.parse_args()
     requests = [walk_request(WALK_600_CM + 7.0 * i) for i in range(args.clients)]
     lone_req = walk_request(WALK_600_CM)
@@ -98,9 +100,13 @@ def main() -> None:
             cf_lone = timed(bc, lone_req)[1]
             rows.append(row("lone", sum(lone), cf_lone * len(lone), lone))
             rows.append(row("lone_no_batching", sum(lone_plain), cf_lone * len(lone_plain), lone_plain))
-            seq = [timed(bc, r) for r in requests]
+            seqs, concs = [], []
+            for _ in range(args.rounds):  # interleaved; the median round of each is reported (noise)
+                seqs.append([timed(bc, r) for r in requests])
+                concs.append(concurrent(batched, requests))
+            seq = sorted(seqs, key=lambda q: sum(s for s, _ in q))[len(seqs) // 2]
             rows.append(row("sequential", sum(s for s, _ in seq), sum(cf for _, cf in seq), [s for s, _ in seq]))
-            wall, cf, lat = concurrent(batched, requests)
+            wall, cf, lat = sorted(concs, key=lambda c: c[0])[len(concs) // 2]
             rows.append(row("concurrent", wall, cf, lat))
             wall_p, cf_p, lat_p = concurrent(plain, requests)
             rows.append(row("concurrent_no_batching", wall_p, cf_p, lat_p))
