@@ -26,7 +26,7 @@ from .prepare import Prepared
 # (measured: 8 concurrent single-character walks made 2.4 session calls a frame when each joined at its own
 # frame, 1.0 when started together).
 GATHER_SECONDS = 0.05
-LINGER_SECONDS = 0.008
+LINGER_SECONDS = 0.02
 
 
 # Finishing together: a job's post-processing (`Engine.finish`, about 30 ms for one 600-frame character, 100 ms

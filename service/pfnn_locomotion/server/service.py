@@ -226,18 +226,17 @@ class LocomotionService(pb_grpc.LocomotionServicer):
 
     @contextlib.contextmanager
     def _job(self, context, cost):
-        """A job slot (queued FIFO), then the job's memory reservation, for a `with` block; gives the job's
-        runner: the scheduler's, the job announced to it (`Scheduler.arriving`), or None (its own loop)."""
+        """A job slot (queued FIFO) and then the job's memory reservation, for a `with` block."""
         cancel = self._cancel_of(context)
         with (
             self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)),
             self.memory.reserve(cost, self.jobs.retry_after_ms()),
         ):
-            if self.scheduler is None:
-                yield None
-            else:
-                with self.scheduler.arriving() as runner:
-                    yield runner
+            yield
+
+    def _announced(self):
+        """Announces a job to the scheduler from its first check on (`Scheduler.arriving`); gives its runner."""
+        return contextlib.nullcontext(None) if self.scheduler is None else self.scheduler.arriving()
 
     # --- RPCs -------------------------------------------------------------------------------------------
     def _answer(self, method: str, context, work, empty):
@@ -318,15 +317,16 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         )
 
     def _animate(self, request, context, call: _Call) -> pb.AnimateResponse:
-        engine, characters, cost = self._admit(request, call, unary=True)
-        with self._job(context, cost) as runner:
-            reply = engine.animate(
-                request,
-                cancel=self._cancel_of(context),
-                terrain_resolver=self._resolve_terrain,
-                characters=characters,
-                runner=runner,
-            )
+        with self._announced() as runner:
+            engine, characters, cost = self._admit(request, call, unary=True)
+            with self._job(context, cost):
+                reply = engine.animate(
+                    request,
+                    cancel=self._cancel_of(context),
+                    terrain_resolver=self._resolve_terrain,
+                    characters=characters,
+                    runner=runner,
+                )
         call.fields["character_frames"] = reply.stats.character_frames
         size = reply.ByteSize()
         if size > self.limits.max_message_bytes:
@@ -362,7 +362,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             engine, characters, cost = self._admit(request, call, unary=False)
 
             def run(progress):
-                with self._job(context, cost) as runner:
+                with self._announced() as runner, self._job(context, cost):
                     return engine.animate_result(
                         request,
                         progress=progress,
