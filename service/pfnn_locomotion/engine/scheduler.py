@@ -21,6 +21,7 @@ the stepping time instead of waiting for the large one to end, and the large one
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import threading
 import time
@@ -31,6 +32,18 @@ from .controller import Controller
 from .errors import Cancelled
 from .prepare import Prepared
 from .specs import GridTerrain, Progress
+from .together import (
+    FINISH_AHEAD_FRAMES,
+    FINISH_CHARACTERS,
+    FINISH_GATHER_SECONDS,
+    GATHER_SECONDS,
+    LINGER_SECONDS,
+    Arrival,
+    FinishGroup,
+    JobRunner,
+    finish_together,
+    terrain_key,
+)
 
 # Jobs up to this many characters share a batch (per mode); chosen: a batch of 8 single characters is what
 # the concurrency benchmark sends, and above a few dozen characters a job's own batch is already wide.
@@ -83,8 +96,14 @@ class Scheduler:
         self._incoming: list[_Job] = []
         self._batches: list[_Batch] = []
         self._thread: threading.Thread | None = None
+        self._arrivals: set[Arrival] = set()  # announced jobs (`arriving`) not ended yet
+        self._finishing: dict[tuple, FinishGroup] = {}  # open finish groups by (engine, terrain)
+        self._waiting: list[_Job] = []  # small jobs held at the door until those arriving with them came (_held)
+        self._waiting_since = self._last_came = 0.0
         self.widest = 0  # most lanes a batch has held (for tests and metrics)
         self.shared_steps = 0  # steps whose network calls served several lanes at once (for tests and metrics)
+        self.gathered = 0  # most small jobs admitted at one frame boundary (for tests and metrics)
+        self.finished_together = 0  # most jobs post-processed in one block (for tests and metrics)
 
     def run(
         self,
@@ -93,15 +112,19 @@ class Scheduler:
         loop_terrain: GridTerrain,
         progress: Callable[[Progress], None] | None = None,
         cancel: Callable[[], bool] | None = None,
+        arrival: Arrival | None = None,
     ) -> loop.LoopResult:
-        """`loop.run`, stepped in the shared batches; blocks until the job's characters are all done."""
+        """`loop.run`, stepped in the shared batches; blocks until the job's characters are all done.
+        `arrival`: the job's announcement (`arriving`), withdrawn now that the job is here."""
         job = _Job(loop.mode_runs(network, prepared, loop_terrain), len(prepared), max(p.plan.frames for p in prepared))
         with self._cond:
+            if arrival is not None:
+                arrival.here, arrival.job = True, job
             self._incoming.append(job)
             if self._thread is None:
                 self._thread = threading.Thread(target=self._loop, name="pfnn-scheduler", daemon=True)
                 self._thread.start()
-            self._cond.notify()
+            self._cond.notify_all()
         sent = None
         while not job.done.wait(POLL_SECONDS):
             if cancel is not None and cancel():
@@ -117,15 +140,111 @@ class Scheduler:
             progress(Progress(frames, frames, job.n_total, job.n_total))
         return loop.collect(job.runs, job.n_total, job.step_seconds)
 
+    @contextlib.contextmanager
+    def arriving(self):
+        """Announce a job for the block's duration (a whole `Engine.animate`): yields its `JobRunner`. Small jobs
+        that reach `run` wait for announced ones still being prepared (`_held`), and a job's post-processing
+        waits for others ending about now (`finish`)."""
+        token = Arrival(time.monotonic())
+        with self._cond:
+            self._arrivals.add(token)
+        try:
+            yield JobRunner(self, token)
+        finally:
+            with self._cond:
+                self._arrivals.discard(token)
+                self._cond.notify_all()
+
+    def _held(self) -> float:
+        """Seconds the small jobs that came hold their admission for (0: admit them now). Jobs announced
+        (`arriving`) but not here yet hold it, up to `GATHER_SECONDS` after the first came; once two or more
+        came, so does `LINGER_SECONDS` after the last (the next caller may not have announced its job yet).
+        Called holding `_cond`."""
+        if not self._waiting:
+            return 0.0
+        now = time.monotonic()
+        coming = (a.since + GATHER_SECONDS for a in self._arrivals if not a.here)
+        held = min(self._waiting_since + GATHER_SECONDS, max(coming, default=0.0))
+        if len(self._waiting) > 1:
+            held = max(held, min(self._last_came + LINGER_SECONDS, self._waiting_since + GATHER_SECONDS))
+        return max(0.0, held - now)
+
+    def finish(self, arrival: Arrival, engine, prepared: list[Prepared], done: loop.LoopResult, spec) -> list:
+        """`engine.finish(prepared, done, spec)`, run once for this job and the small jobs on the same terrain
+        that come within `FINISH_GATHER_SECONDS` while announced ones are ending (`_ending_soon`)."""
+        n = len(prepared)
+        key = (id(engine), terrain_key(spec.terrain))
+        with self._cond:
+            arrival.finishing = True
+            group = self._finishing.get(key)
+            if n > FINISH_CHARACTERS:
+                group = None
+            elif group is not None and group.characters + n <= FINISH_CHARACTERS:
+                k = len(group.members)
+                group.members.append((arrival, prepared, done, spec))
+                group.characters += n
+                self._cond.notify_all()
+            else:
+                k, group = 0, FinishGroup(key, [(arrival, prepared, done, spec)], n)
+                self._finishing[key] = group
+        if group is None:
+            return engine.finish(prepared, done, spec)
+        if k:  # the first one's thread finishes the group
+            group.ready.wait()
+            return engine.finish(prepared, done, spec) if group.motions is None else group.motions[k]
+        deadline = time.monotonic() + FINISH_GATHER_SECONDS
+        with self._cond:
+            while group.characters < FINISH_CHARACTERS and self._ending_soon():
+                left = deadline - time.monotonic()
+                if left <= 0.0:
+                    break
+                self._cond.wait(min(left, 0.005))
+            self.finished_together = max(self.finished_together, len(group.members))
+            if self._finishing.get(key) is group:
+                del self._finishing[key]
+        try:
+            group.motions = finish_together(engine, group.members)
+        except Exception:  # noqa: BLE001  (then each job finishes alone: its own error, never another's)
+            group.motions = None
+        finally:
+            group.ready.set()
+        return engine.finish(prepared, done, spec) if group.motions is None else group.motions[0]
+
+    def _ending_soon(self) -> bool:
+        """Some announced small job, not post-processing yet, has ended its frame loop or will within
+        `FINISH_AHEAD_FRAMES` planned frames. Called holding `_cond`."""
+        for a in self._arrivals:
+            job = a.job
+            if a.finishing or job is None or not job.small or job.cancelled:
+                continue
+            if job.done.is_set() or max(r.frame for r in job.runs) >= job.estimate - FINISH_AHEAD_FRAMES:
+                return True
+        return False
+
     # --- the scheduler's thread ---------------------------------------------------------------------------
     def _loop(self) -> None:
         while True:
             with self._cond:
-                while not self._incoming and not self._batches:
+                while not self._incoming and not self._batches and not self._waiting:
                     self._cond.wait()
                 incoming, self._incoming = self._incoming, []
-            for job in incoming:
-                self._admit(job)
+                now = time.monotonic()
+                for job in incoming:
+                    if job.small:
+                        self._waiting_since = self._waiting_since if self._waiting else now
+                        self._waiting.append(job)
+                        self._last_came = now
+                admit = [job for job in incoming if not job.small]
+                if not self._held():  # small jobs that came together join at one frame boundary (same phases)
+                    self.gathered = max(self.gathered, len(self._waiting))
+                    admit += self._waiting
+                    self._waiting = []
+                elif not self._batches and not admit:
+                    self._cond.wait(self._held())
+                    continue
+            for job in admit:
+                if not job.cancelled:
+                    self._admit(job)
             self._drop_cancelled()
             if not self._batches:
                 continue

@@ -23,6 +23,7 @@ from ..codec.response import STREAM_CHUNK_FRAMES, character_result, result_event
 from ..engine.errors import Cancelled, RequestError, check_cancel
 from ..engine.scheduler import Scheduler
 from ..engine.specs import Limits
+from ..engine.threads import limit_blas_threads
 from ..engine.weights import WeightsError
 from ..proto import locomotion_pb2 as pb
 from ..proto import locomotion_pb2_grpc as pb_grpc
@@ -157,7 +158,9 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         self.limits = limits
         # Continuous batching: every running job's characters step in the scheduler's shared batches
         # (results byte-identical to a job alone); job slots and the memory budget stay the admission control.
-        self.runner = Scheduler().run if continuous_batching else None
+        # A job is announced to the scheduler from its admission on (`Scheduler.arriving`): small jobs arriving
+        # together then start on one frame and share their network calls.
+        self.scheduler = Scheduler() if continuous_batching else None
         self.jobs = JobSlots(limits.max_concurrent_jobs, max_queue)
         self.metrics = Metrics(self.jobs)
         self.terrains = TerrainCache(limits.max_cached_terrains, limits.max_terrain_cache_bytes)
@@ -172,6 +175,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
     # --- engine lifecycle -------------------------------------------------------------------------------
     def load_engine(self, weights=None) -> None:
         started = time.monotonic()
+        limit_blas_threads()  # numpy's idle BLAS workers busy-wait against the jobs' threads (threads.py)
         engine = Locomotion(weights=weights, limits=self.limits)
         engine.animate(warmup_request())
         self.engine = engine
@@ -220,17 +224,19 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         self.memory.check(cost, self.limits, unary)
         return engine, characters, cost
 
+    @contextlib.contextmanager
     def _job(self, context, cost):
         """A job slot (queued FIFO) and then the job's memory reservation, for a `with` block."""
         cancel = self._cancel_of(context)
-        stack = contextlib.ExitStack()
-        stack.enter_context(self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)))
-        try:
-            stack.enter_context(self.memory.reserve(cost, self.jobs.retry_after_ms()))
-        except BaseException:
-            stack.close()
-            raise
-        return stack
+        with (
+            self.jobs.slot(lambda: not cancel(), _deadline_seconds(context)),
+            self.memory.reserve(cost, self.jobs.retry_after_ms()),
+        ):
+            yield
+
+    def _announced(self):
+        """Announces a job to the scheduler from its first check on (`Scheduler.arriving`); gives its runner."""
+        return contextlib.nullcontext(None) if self.scheduler is None else self.scheduler.arriving()
 
     # --- RPCs -------------------------------------------------------------------------------------------
     def _answer(self, method: str, context, work, empty):
@@ -311,15 +317,16 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         )
 
     def _animate(self, request, context, call: _Call) -> pb.AnimateResponse:
-        engine, characters, cost = self._admit(request, call, unary=True)
-        with self._job(context, cost):
-            reply = engine.animate(
-                request,
-                cancel=self._cancel_of(context),
-                terrain_resolver=self._resolve_terrain,
-                characters=characters,
-                runner=self.runner,
-            )
+        with self._announced() as runner:
+            engine, characters, cost = self._admit(request, call, unary=True)
+            with self._job(context, cost):
+                reply = engine.animate(
+                    request,
+                    cancel=self._cancel_of(context),
+                    terrain_resolver=self._resolve_terrain,
+                    characters=characters,
+                    runner=runner,
+                )
         call.fields["character_frames"] = reply.stats.character_frames
         size = reply.ByteSize()
         if size > self.limits.max_message_bytes:
@@ -355,14 +362,14 @@ class LocomotionService(pb_grpc.LocomotionServicer):
             engine, characters, cost = self._admit(request, call, unary=False)
 
             def run(progress):
-                with self._job(context, cost):
+                with self._announced() as runner, self._job(context, cost):
                     return engine.animate_result(
                         request,
                         progress=progress,
                         cancel=self._cancel_of(context),
                         terrain_resolver=self._resolve_terrain,
                         characters=characters,
-                        runner=self.runner,
+                        runner=runner,
                     )
 
             result = None
