@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from . import facing as facing_mod
-from . import lanes, layout, tables
+from . import kernels, lanes, layout, tables
 from . import record as frame_record
 from .jump import Obstacles
 from .lanes import Lane
@@ -63,6 +63,7 @@ CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
 # Ring columns of the 6 past samples and the current frame, per ring head (the current frame's column holds
 # the root, its facing, gait and progress: the step stores them there when it ends).
 PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
+ADVANCE_CONSTS = (MAX_LATERAL_CM, END_ZONE_CM, OVERSHOOT_CM, LAG_HOLD_CM, ARRIVE_HOLD_CM, float(ARRIVE_HOLD_FRAMES))
 
 
 def heading(yaw: np.ndarray) -> np.ndarray:
@@ -218,24 +219,6 @@ class Controller:
             ln.network_seconds += time.perf_counter() - t0
         return y
 
-    def _lane_any(self, mask: np.ndarray) -> np.ndarray:
-        """`[B]` bool: True on every row of a lane where `mask` is True on some row of it."""
-        if len(self.lanes) == 1:
-            return np.full(self.B, bool(mask.any()))
-        starts = np.array([a for a, _ in self.bounds])
-        return np.repeat(np.logical_or.reduceat(mask, starts), [b - a for a, b in self.bounds])
-
-    def _plan_lookup(self):
-        """Plan distance `[B,7]` and the future samples' gait `[B,5,6]` at plan frames tau + LOOKUP_INT (tau is a whole
-        frame), and the speed-up of the shown trajectory `[B]` now."""
-        i = np.minimum(self.tau.astype(np.int64)[:, None] + LOOKUP_INT, self.plan_last) + self.plan_base
-        self.lookup_idx = i
-        return (
-            self.plan_dist_flat.take(i),
-            self.plan_gait_flat.take(i[:, LOOKUP_FUTURE], 0),
-            self.plan_gain_flat.take(i[:, 0]),
-        )
-
     def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray, cols: slice = LOOKUP_FUTURE) -> np.ndarray:
         """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
         facing at those plan frames (`cols` of the look-up), evaluated at positions `pos` on tangents `tangent`."""
@@ -250,38 +233,32 @@ class Controller:
             out = np.where(rows[:, None], out, tangent)
         return out
 
-    def _path_at(self, d):
-        """Eased path positions and unit directions (complex) at distances `d[B,K]`."""
-        gi = np.minimum(np.maximum(d * self.inv_spacing, 0.0), self.last_idx)
-        i0 = np.minimum(gi.astype(np.int64), self.last_seg)
-        f = gi - i0
-        i0 = i0 + self.path_base
-        seg = self.path_seg_flat.take(i0, 0)  # [B,K,4]: point, step to the next, direction, its step to the next
-        dv = seg[..., 2] + seg[..., 3] * f
-        return seg[..., 0] + seg[..., 1] * f, dv / np.abs(dv)
-
     def step(self) -> tuple[np.ndarray, np.ndarray]:
         """Advance every character one frame. Returns the record of this frame packed (`record.pack`: rows
         `[B, ...]` at network scale; `record.unpack` names them): root (complex x+iz, cm), root_h (cm), yaw
         (rad), j_xz (complex [B,31]) and j_y ([B,31]) joint world positions (cm), rot (the network's rotations
-        [B,93]), contacts [B,4], phase (rad), progress (cm along the eased path), gait [B,6]."""
+        [B,93]), contacts [B,4], phase (rad), progress (cm along the eased path), gait [B,6].
+        The per-row maths runs in `kernels.py` (one compiled loop over the rows per stage)."""
         B, x = self.B, self.x
-        e = heading(self.yaw)
         # --- trajectory: past from history, now = root, future from the path at the planned distances
         cols = PAST_NOW_COLS[self.head]
-        plan_d, plan_g, gain = self._plan_lookup()
-        lag = np.minimum(np.maximum(plan_d[:, LOOKUP_NOW] - self.progress, -LAG_HOLD_CM), LAG_HOLD_CM)
-        self.lag_sum = np.minimum(np.maximum(self.lag_sum + LAG_INTEGRAL_GAIN * lag, -LAG_HOLD_CM), LAG_HOLD_CM)
-        fut_d = (
-            self.progress[:, None]
-            + (plan_d[:, LOOKUP_FUTURE] - plan_d[:, :1]) * gain[:, None]
-            + (lag + self.lag_sum)[:, None] * CATCH_UP
-        )
-        fut_xz, fut_dir = self._path_at(np.minimum(fut_d, self.end_cm[:, None]))
-        fut_xz = fut_xz - CROSS_TRACK * self.cross[:, None]
-        fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
-        traj_xz = np.concatenate([self.hist_xz.take(cols, 1), fut_xz], 1)  # [B,12]
-        traj_dir = np.concatenate([self.hist_dir.take(cols, 1), fut_dir], 1)
+        self.lookup_idx = np.empty((B, 7), np.int64)
+        plan_d, fut_d = np.empty((B, 7)), np.empty((B, 5))
+        fut_xz, fut_dir = np.empty((B, 5), complex), np.empty((B, 5), complex)
+        kernels.inputs(
+            self.tau, self.plan_last, self.plan_base, self.plan_dist_flat, self.plan_gain_flat, self.progress,
+            self.lag_sum, self.end_cm, self.inv_spacing, self.last_idx, self.last_seg, self.path_base,
+            self.path_seg_flat, self.cross, CATCH_UP, LAG_HOLD_CM, LAG_INTEGRAL_GAIN, CROSS_TRACK,
+            self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir,
+        )  # fmt: skip
+        if self.facing_flat is not None:
+            fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
+        traj_xz, traj_dir, e = np.empty((B, 12), complex), np.empty((B, 12), complex), np.empty(B, complex)
+        kernels.assemble(
+            x, self.head, cols, fut_xz, fut_dir, self.hist_xz, self.hist_dir, self.hist_gait, self.hist_h,
+            self.root, self.yaw, self.lookup_idx, self.plan_gait_flat, self.j_xz, self.j_y, self.v_xz, self.v_y,
+            traj_xz, traj_dir, e,
+        )  # fmt: skip
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         jumps = self.any_jumps
         if self.flat_heights is not None and not jumps:
@@ -296,105 +273,42 @@ class Controller:
                 hs = np.where(self.jump_rows[:, None], hs + np.tile(obstacles.heights(along), 3), hs)
                 root_h = np.where(self.jump_rows, root_h + obstacles.lift(self.progress), root_h)  # over it, smoothly
             h_input = hs - root_h[:, None]
-        self.hist_h[:, self.head] = root_h
-        ec = e[:, None]
-        lp = (traj_xz - self.root[:, None]) * ec
-        ld = traj_dir * ec
-        x[:, layout.X_TRAJ_X] = lp.real
-        x[:, layout.X_TRAJ_Z] = lp.imag
-        x[:, layout.X_TRAJ_DIR_X] = ld.real
-        x[:, layout.X_TRAJ_DIR_Z] = ld.imag
-        gait = x[:, layout.X_GAITS].reshape(B, layout.N_GAITS, layout.N_SAMPLES)
-        gait[:, :, : layout.NOW + 1] = self.hist_gait.take(cols, 1).transpose(0, 2, 1)
-        gait[:, :, layout.FUTURE] = plan_g.transpose(0, 2, 1)
-        # --- joints relative to the previous frame's root
-        prev = (self.head - 1) % HISTORY
-        pe = 1j / self.hist_dir[:, prev : prev + 1]  # exp(i*yaw_prev) = 1j / facing
-        jl = (self.j_xz - self.hist_xz[:, prev : prev + 1]) * pe
-        vl = self.v_xz * pe
-        x[:, layout.X_JOINT_POS_X] = jl.real
-        x[:, layout.X_JOINT_POS_Y] = self.j_y - self.hist_h[:, prev : prev + 1]
-        x[:, layout.X_JOINT_POS_Z] = jl.imag
-        x[:, layout.X_JOINT_VEL_X] = vl.real
-        x[:, layout.X_JOINT_VEL_Y] = self.v_y
-        x[:, layout.X_JOINT_VEL_Z] = vl.imag
         x[:, layout.X_HEIGHTS] = h_input
         # --- network
         y = self._evaluate(x)
         # --- pose in the current root frame, blended with the previous pose moved by the velocities
-        inv = 1.0 / ec
-        w_xz = (y[:, layout.Y_JOINT_POS_X] + 1j * y[:, layout.Y_JOINT_POS_Z]) * inv + self.root[:, None]
-        w_y = y[:, layout.Y_JOINT_POS_Y] + root_h[:, None]
-        v_xz = (y[:, layout.Y_JOINT_VEL_X] + 1j * y[:, layout.Y_JOINT_VEL_Z]) * inv
-        v_y = y[:, layout.Y_JOINT_VEL_Y]
-        self.j_xz = (1 - JOINT_BLEND) * (self.j_xz + v_xz) + JOINT_BLEND * w_xz
-        self.j_y = (1 - JOINT_BLEND) * (self.j_y + v_y) + JOINT_BLEND * w_y
-        self.v_xz, self.v_y = v_xz, v_y
-        rec_xz, rec_y = self.j_xz, self.j_y
+        rec = np.empty((B, frame_record.F64_WIDTH))
+        kernels.pose(
+            y, e, self.root, root_h, self.yaw, self.phase, self.progress, self.gait_now, self.j_xz, self.j_y,
+            self.v_xz, self.v_y, JOINT_BLEND, self.hist_h, self.head, rec,
+        )  # fmt: skip
+        self._start_blend(rec, e)
+        record = rec, frame_record.pack_network(y)
+        # --- root: moved by the network's own velocity (reference post_render), kept near the path; the
+        # stop in force (the path end, or a stand pause until it is over: measured before, 9.2 cm past a stand
+        # after a walk, the plan braking in time but the network stopping late) is not passed; phase, plan clock
+        self.head = (self.head + 1) % HISTORY
+        kernels.advance(
+            y, e, self.root, self.yaw, self.phase, self.tau, self.waited, self.progress, self.path_idx, self.cross,
+            self.gait_q, self.gait_now, self.lookup_idx, plan_d, self.project_window, self.last_idx,
+            self.path_base, self.path_xz_flat, self.spacing, self.plan_stand_flat, self.plan_phase_gain_flat,
+            self.plan_stand_in_flat, self.plan_gait_flat, self.plan_stop_cm_flat, self.plan_stop_xz_flat,
+            self.plan_stop_dir_flat, self.hist_xz, self.hist_dir, self.hist_gait, self.hist_d, self.head,
+            ADVANCE_CONSTS,
+        )  # fmt: skip
+        return record
+
+    def _start_blend(self, rec: np.ndarray, e: np.ndarray) -> None:
+        """Lanes younger than START_BLEND_FRAMES with given start poses: their rows' recorded joints (`rec`,
+        `record.F64_COLUMNS`) blend from the start pose carried by the root (heading `e`) into the network's."""
         for ln, (a, b) in zip(self.lanes, self.bounds):
             if ln.age < START_BLEND_FRAMES and ln.given:
-                if rec_xz is self.j_xz:
-                    rec_xz, rec_y = self.j_xz.copy(), self.j_y.copy()
                 u = ln.age / START_BLEND_FRAMES
                 w = np.where(self.given[a:b], u * u * (3.0 - 2.0 * u), 1.0)[:, None]  # the network's share
-                placed = self.pose_local[a:b] * inv[a:b] + self.root[a:b, None]  # the start pose carried by the root
-                rec_xz[a:b] = w * self.j_xz[a:b] + (1.0 - w) * placed
-                rec_y[a:b] = w * self.j_y[a:b] + (1.0 - w) * self.pose_y[a:b]
-        for ln in self.lanes:
+                placed = self.pose_local[a:b] * (1.0 / e[a:b, None]) + self.root[a:b, None]
+                xz = w * self.j_xz[a:b] + (1.0 - w) * placed
+                c0, c1 = frame_record.F64_COLUMNS["j_xz"][:2]
+                rec[a:b, c0:c1] = xz.view(np.float64)
+                c0, c1 = frame_record.F64_COLUMNS["j_y"][:2]
+                rec[a:b, c0:c1] = w * self.j_y[a:b] + (1.0 - w) * self.pose_y[a:b]
             ln.age += 1
-        record = frame_record.pack(
-            self.root, root_h, self.yaw, rec_xz, rec_y, self.phase, self.progress, self.gait_now, y
-        )
-        # --- root: moved by the network's own velocity (reference post_render), kept near the path
-        stand_amount = self.plan_stand_flat.take(self.gait_q)
-        new_root = self.root + (y[:, layout.Y_ROOT_VEL_X] + 1j * y[:, layout.Y_ROOT_VEL_Z]) * inv[:, 0] * stand_amount
-        self.yaw = self.yaw - stand_amount * y[:, layout.Y_TURN]
-        old_root = self.root
-        idx = np.minimum(np.maximum(self.path_idx[:, None] + self.project_window, 0), self.last_idx)
-        cand = self.path_xz_flat.take(idx + self.path_base)
-        diff = new_root[:, None] - cand
-        best = np.argmin(diff.real**2 + diff.imag**2, axis=1)
-        k = best + self.rows * len(self.project_window)  # each row's best candidate, flat
-        self.path_idx = idx.take(k)
-        off = diff.take(k)
-        dist = np.abs(off)
-        pull = np.maximum(dist - MAX_LATERAL_CM, 0.0) / np.maximum(dist, 1e-9)
-        self.root = new_root - off * pull
-        self.cross = off * (1.0 - pull)
-        # The stop in force: the path end, or a stand pause until it is over (measured before: 9.2 cm past a
-        # stand after a walk, the plan braking in time but the network stopping late). Rows without stand
-        # pauses have the path's last sample as their stop all along (the end clamp as before).
-        self.progress = self.path_idx * self.spacing
-        q = self.lookup_idx[:, 0]
-        zone = np.abs(self.progress - self.plan_stop_cm_flat.take(q)) < END_ZONE_CM
-        if zone.any():
-            stop_xz, stop_dir = self.plan_stop_xz_flat.take(q), self.plan_stop_dir_flat.take(q)
-            past = ((self.root - stop_xz) * np.conj(stop_dir)).real  # along the stop's tangent
-            near = (past > 0.0) & zone
-            if near.any():  # applied to every row of a lane with a row near its stop (as when the lane runs alone)
-                was = np.maximum(((old_root - stop_xz) * np.conj(stop_dir)).real, 0.0)
-                ahead = np.maximum(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
-                limited = np.maximum(was + ahead * np.maximum(1.0 - was / OVERSHOOT_CM, 0.0), np.minimum(past, was))
-                fix = self._lane_any(near)
-                self.root = np.where(fix, self.root - np.where(near, past - limited, 0.0) * stop_dir, self.root)
-        self.phase = np.mod(self.phase + self.plan_phase_gain_flat.take(self.gait_q) * y[:, layout.Y_DPHASE], TWO_PI)
-        # --- plan time: advance unless the character lags far behind the plan
-        hold = (plan_d[:, LOOKUP_NEXT] - self.progress) > LAG_HOLD_CM
-        # ...or when a stand is coming in while it has not reached the stop yet: a standing root cannot move,
-        # so it would stand short of the stop (measured: 6 cm strafing, 22 cm walking backwards).
-        stand_in = self.plan_stand_in_flat.take(q)
-        if stand_in.any():
-            short = (plan_d[:, LOOKUP_NOW] - self.progress > ARRIVE_HOLD_CM) & (self.waited < ARRIVE_HOLD_FRAMES)
-            wait = stand_in & short & ~hold
-            self.waited += wait
-            hold |= wait
-        self.tau = np.where(hold, self.tau, self.tau + 1)
-        self.gait_q = np.where(hold, q, self.lookup_idx[:, LOOKUP_NEXT])
-        self.gait_now = self.plan_gait_flat.take(self.gait_q, 0)
-        # --- history
-        self.head = (self.head + 1) % HISTORY
-        self.hist_xz[:, self.head] = self.root
-        self.hist_dir[:, self.head] = facing(self.yaw)
-        self.hist_gait[:, self.head] = self.gait_now
-        self.hist_d[:, self.head] = self.progress
-        return record

@@ -55,7 +55,12 @@ def pack(root, root_h, yaw, j_xz, j_y, phase, progress, gait, y: np.ndarray) -> 
         ],
         1,
     )
-    return f64, np.concatenate([y[:, s] for _, s in F32_FIELDS], 1)
+    return f64, pack_network(y)
+
+
+def pack_network(y: np.ndarray) -> np.ndarray:
+    """The float32 part of a record: the network outputs the finish needs, `[B,F32_WIDTH]` from `y [B,311]`."""
+    return np.concatenate([y[:, s] for _, s in F32_FIELDS], 1)
 
 
 def unpack(f64: np.ndarray, f32: np.ndarray) -> dict[str, np.ndarray]:
