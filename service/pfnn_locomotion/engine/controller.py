@@ -63,7 +63,12 @@ CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
 # Ring columns of the 6 past samples and the current frame, per ring head (the current frame's column holds
 # the root, its facing, gait and progress: the step stores them there when it ends).
 PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
-ADVANCE_CONSTS = (MAX_LATERAL_CM, END_ZONE_CM, OVERSHOOT_CM, LAG_HOLD_CM, ARRIVE_HOLD_CM, float(ARRIVE_HOLD_FRAMES))
+# The constants the kernels read, in `kernels.K_*` order.
+KERNEL_CONSTS = np.r_[
+    LAG_HOLD_CM, LAG_INTEGRAL_GAIN, CROSS_TRACK, JOINT_BLEND, MAX_LATERAL_CM, END_ZONE_CM, OVERSHOOT_CM,
+    ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES, PROJECT_BACK, PROJECT_AHEAD, CATCH_UP,
+].astype(np.float64)  # fmt: skip
+assert len(KERNEL_CONSTS) == kernels.N_CONSTS and HISTORY == kernels.HISTORY
 
 
 def heading(yaw: np.ndarray) -> np.ndarray:
@@ -80,7 +85,7 @@ class Controller:
     """State of B characters in lanes; `step()` advances all of them by one 60 fps frame, returns its record.
 
     Lanes join (`merge`) and leave (`split`) at frame boundaries; every operation is per row or per lane
-    (terrain look-ups, the start blend, the end clamp; network calls unless rows are call-independent), so a
+    (terrain look-ups, the start blend; network calls unless rows are call-independent), so a
     lane's results are byte-identical whatever else shares the batch."""
 
     path_xz_flat: np.ndarray  # these from tables.flat_tables: per path sample `[B*M+1]`, per plan frame `[B*P]`
@@ -240,25 +245,27 @@ class Controller:
         [B,93]), contacts [B,4], phase (rad), progress (cm along the eased path), gait [B,6].
         The per-row maths runs in `kernels.py` (one compiled loop over the rows per stage)."""
         B, x = self.B, self.x
+        row_i, row_f, plan_f, plan_c = self._packed()
         # --- trajectory: past from history, now = root, future from the path at the planned distances
-        cols = PAST_NOW_COLS[self.head]
         self.lookup_idx = np.empty((B, 7), np.int64)
         plan_d, fut_d = np.empty((B, 7)), np.empty((B, 5))
         fut_xz, fut_dir = np.empty((B, 5), complex), np.empty((B, 5), complex)
-        kernels.inputs(
-            self.tau, self.plan_last, self.plan_base, self.plan_dist_flat, self.plan_gain_flat, self.progress,
-            self.lag_sum, self.end_cm, self.inv_spacing, self.last_idx, self.last_seg, self.path_base,
-            self.path_seg_flat, self.cross, CATCH_UP, LAG_HOLD_CM, LAG_INTEGRAL_GAIN, CROSS_TRACK,
-            self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir,
-        )  # fmt: skip
-        if self.facing_flat is not None:
-            fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
         traj_xz, traj_dir, e = np.empty((B, 12), complex), np.empty((B, 12), complex), np.empty(B, complex)
-        kernels.assemble(
-            x, self.head, cols, fut_xz, fut_dir, self.hist_xz, self.hist_dir, self.hist_gait, self.hist_h,
-            self.root, self.yaw, self.lookup_idx, self.plan_gait_flat, self.j_xz, self.j_y, self.v_xz, self.v_y,
-            traj_xz, traj_dir, e,
-        )  # fmt: skip
+        state = self.tau, self.progress, self.lag_sum, self.cross, row_i, row_f, plan_f, self.path_seg_flat
+        if self.facing_flat is None:
+            kernels.front(
+                *state, KERNEL_CONSTS, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir, x, self.head, self.hist_xz,
+                self.hist_dir, self.hist_gait, self.hist_h, self.root, self.yaw, self.plan_gait_flat, self.j_xz,
+                self.j_y, self.v_xz, self.v_y, traj_xz, traj_dir, e,
+            )  # fmt: skip
+        else:
+            kernels.inputs(*state, KERNEL_CONSTS, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir)
+            fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
+            kernels.assemble(
+                x, self.head, fut_xz, fut_dir, self.hist_xz, self.hist_dir, self.hist_gait, self.hist_h, self.root,
+                self.yaw, self.lookup_idx, self.plan_gait_flat, self.j_xz, self.j_y, self.v_xz, self.v_y, traj_xz,
+                traj_dir, e,
+            )  # fmt: skip
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         jumps = self.any_jumps
         if self.flat_heights is not None and not jumps:
@@ -268,7 +275,7 @@ class Controller:
             hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
             root_h = tables.root_height(hs)  # the mean of the centre block (real terrain only)
             if jumps:  # a jump's box across the path, under all three rows of samples (jump.py)
-                along = np.concatenate([self.hist_d.take(cols, 1), fut_d], 1)
+                along = np.concatenate([self.hist_d.take(PAST_NOW_COLS[self.head], 1), fut_d], 1)
                 obstacles = Obstacles(self.jump_centre, self.jump_half, self.jump_height)
                 hs = np.where(self.jump_rows[:, None], hs + np.tile(obstacles.heights(along), 3), hs)
                 root_h = np.where(self.jump_rows, root_h + obstacles.lift(self.progress), root_h)  # over it, smoothly
@@ -276,39 +283,52 @@ class Controller:
         x[:, layout.X_HEIGHTS] = h_input
         # --- network
         y = self._evaluate(x)
-        # --- pose in the current root frame, blended with the previous pose moved by the velocities
+        # --- pose in the current root frame, blended with the previous pose moved by the velocities; the
+        # record; the root moved by the network's own velocity (reference post_render), kept near the path, not
+        # past the stop in force (the path end, or a stand pause until it is over: measured before, 9.2 cm past
+        # a stand after a walk, the plan braking in time but the network stopping late); phase, plan clock
         rec = np.empty((B, frame_record.F64_WIDTH))
-        kernels.pose(
-            y, e, self.root, root_h, self.yaw, self.phase, self.progress, self.gait_now, self.j_xz, self.j_y,
-            self.v_xz, self.v_y, JOINT_BLEND, self.hist_h, self.head, rec,
+        blending = any(ln.age < START_BLEND_FRAMES and ln.given for ln in self.lanes)
+        old_root = self.root.copy() if blending else self.root
+        kernels.back(
+            y, e, np.ascontiguousarray(root_h, np.float64), self.root, self.yaw, self.phase, self.tau, self.waited,
+            self.progress, self.path_idx, self.cross, self.gait_q, self.gait_now, self.j_xz, self.j_y, self.v_xz,
+            self.v_y, self.lookup_idx, plan_d, row_i, row_f, self.path_seg_flat, plan_f, plan_c, self.plan_gait_flat,
+            self.hist_xz, self.hist_dir, self.hist_gait, self.hist_d, self.hist_h, self.head, KERNEL_CONSTS, rec,
         )  # fmt: skip
-        self._start_blend(rec, e)
-        record = rec, frame_record.pack_network(y)
-        # --- root: moved by the network's own velocity (reference post_render), kept near the path; the
-        # stop in force (the path end, or a stand pause until it is over: measured before, 9.2 cm past a stand
-        # after a walk, the plan braking in time but the network stopping late) is not passed; phase, plan clock
         self.head = (self.head + 1) % HISTORY
-        kernels.advance(
-            y, e, self.root, self.yaw, self.phase, self.tau, self.waited, self.progress, self.path_idx, self.cross,
-            self.gait_q, self.gait_now, self.lookup_idx, plan_d, self.project_window, self.last_idx,
-            self.path_base, self.path_xz_flat, self.spacing, self.plan_stand_flat, self.plan_phase_gain_flat,
-            self.plan_stand_in_flat, self.plan_gait_flat, self.plan_stop_cm_flat, self.plan_stop_xz_flat,
-            self.plan_stop_dir_flat, self.hist_xz, self.hist_dir, self.hist_gait, self.hist_d, self.head,
-            ADVANCE_CONSTS,
-        )  # fmt: skip
-        return record
+        if blending:
+            self._start_blend(rec, e, old_root)
+        for ln in self.lanes:
+            ln.age += 1
+        return rec, frame_record.pack_network(y)
 
-    def _start_blend(self, rec: np.ndarray, e: np.ndarray) -> None:
+    def _packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The kernels' packed tables (`kernels.I_*`, `F_*`, `P_*`, `C_*` columns): per row ints `[B,5]` and floats
+        `[B,3]`, per plan frame floats `[B*P,6]` and complex `[B*P,2]`; made on a controller's first step
+        (merge and split make new controllers, with new flat tables)."""
+        p = getattr(self, "_packed_tables", None)
+        if p is not None and p[0] is self.plan_dist_flat and p[1] is self.path_seg_flat and len(p[2]) == self.B:
+            return p[2:]
+        row_i = np.stack([self.plan_last[:, 0], self.plan_base[:, 0], self.last_idx[:, 0], self.last_seg[:, 0],
+                          self.path_base[:, 0]], 1).astype(np.int64)  # fmt: skip
+        row_f = np.stack([self.end_cm, self.inv_spacing[:, 0], self.spacing], 1).astype(np.float64)
+        plan_f = np.stack([self.plan_dist_flat, self.plan_gain_flat, self.plan_stand_flat, self.plan_phase_gain_flat,
+                           self.plan_stop_cm_flat, self.plan_stand_in_flat.astype(np.float64)], 1)  # fmt: skip
+        plan_c = np.stack([self.plan_stop_xz_flat, self.plan_stop_dir_flat], 1).astype(complex)
+        self._packed_tables = (self.plan_dist_flat, self.path_seg_flat, row_i, row_f, plan_f, plan_c)
+        return row_i, row_f, plan_f, plan_c
+
+    def _start_blend(self, rec: np.ndarray, e: np.ndarray, root: np.ndarray) -> None:
         """Lanes younger than START_BLEND_FRAMES with given start poses: their rows' recorded joints (`rec`,
-        `record.F64_COLUMNS`) blend from the start pose carried by the root (heading `e`) into the network's."""
+        `record.F64_COLUMNS`) blend from the start pose carried by the frame's root (`root`, heading `e`) into the
+        network's."""
         for ln, (a, b) in zip(self.lanes, self.bounds):
             if ln.age < START_BLEND_FRAMES and ln.given:
                 u = ln.age / START_BLEND_FRAMES
                 w = np.where(self.given[a:b], u * u * (3.0 - 2.0 * u), 1.0)[:, None]  # the network's share
-                placed = self.pose_local[a:b] * (1.0 / e[a:b, None]) + self.root[a:b, None]
-                xz = w * self.j_xz[a:b] + (1.0 - w) * placed
+                placed = self.pose_local[a:b] * (1.0 / e[a:b, None]) + root[a:b, None]
                 c0, c1 = frame_record.F64_COLUMNS["j_xz"][:2]
-                rec[a:b, c0:c1] = xz.view(np.float64)
+                rec[a:b, c0:c1] = (w * self.j_xz[a:b] + (1.0 - w) * placed).view(np.float64)
                 c0, c1 = frame_record.F64_COLUMNS["j_y"][:2]
                 rec[a:b, c0:c1] = w * self.j_y[a:b] + (1.0 - w) * self.pose_y[a:b]
-            ln.age += 1

@@ -25,75 +25,106 @@ from numba import njit
 from . import layout
 from . import record as frame_record
 
-HISTORY = 64
+# Compiled kernels keep the values of globals as they were when compiled, and numba's cache follows this file
+# alone: so the layout is written out here and checked against `layout.py` and `record.py` at import.
+HISTORY = 64  # controller.HISTORY
 TWO_PI = 2.0 * math.pi
-# Plan look-up columns: now, the 5 future samples (+10..+50 frames), next frame.
-LOOKUP_INT = np.r_[0, layout.SAMPLE_OFFSETS[layout.FUTURE], 1].astype(np.int64)
-N_LOOKUP = 7
-N_FUT = 5
-N_PAST_NOW = 7  # samples -60..-10 and now
-N_SAMPLES = layout.N_SAMPLES
-N_GAITS = layout.N_GAITS
-N_JOINTS = layout.N_JOINTS
-X_TRAJ_X, X_TRAJ_Z = layout.X_TRAJ_X.start, layout.X_TRAJ_Z.start
-X_DIR_X, X_DIR_Z = layout.X_TRAJ_DIR_X.start, layout.X_TRAJ_DIR_Z.start
-X_GAITS = layout.X_GAITS.start
-X_JPOS, X_JVEL = layout.X_JOINT_POS.start, layout.X_JOINT_VEL.start
-Y_JPOS, Y_JVEL = layout.Y_JOINT_POS.start, layout.Y_JOINT_VEL.start
-Y_VX, Y_VZ, Y_TURN, Y_DPHASE = layout.Y_ROOT_VEL_X, layout.Y_ROOT_VEL_Z, layout.Y_TURN, layout.Y_DPHASE
-_C = frame_record.F64_COLUMNS
-R_ROOT, R_ROOT_H, R_YAW = _C["root"][0], _C["root_h"][0], _C["yaw"][0]
-R_JXZ, R_JY, R_PHASE = _C["j_xz"][0], _C["j_y"][0], _C["phase"][0]
-R_PROGRESS, R_GAIT = _C["progress"][0], _C["gait"][0]
+SAMPLE_STEP, N_SAMPLES, NOW = 10, 12, 6  # trajectory samples: every 10 frames, -60..+50, sample 6 is now
+LOOKUP_INT = np.array([0, 10, 20, 30, 40, 50, 1], np.int64)  # plan look-up: now, the 5 future samples, next
+N_LOOKUP, N_FUT, N_PAST_NOW = 7, 5, 7
+N_GAITS, N_JOINTS = 6, 31
+X_TRAJ_X, X_TRAJ_Z, X_DIR_X, X_DIR_Z, X_GAITS, X_JPOS, X_JVEL = 0, 12, 24, 36, 48, 120, 213
+Y_VX, Y_VZ, Y_TURN, Y_DPHASE, Y_JPOS, Y_JVEL = 0, 1, 2, 3, 32, 125
+R_ROOT, R_ROOT_H, R_YAW, R_JXZ, R_JY, R_PHASE, R_PROGRESS, R_GAIT, R_WIDTH = 0, 2, 3, 4, 66, 97, 98, 99, 105
+# Columns of the packed tables (`Controller._packed`): per row ints and floats, per plan frame floats and
+# complex values, and the controller's constants.
+I_PLAN_LAST, I_PLAN_BASE, I_LAST_IDX, I_LAST_SEG, I_PATH_BASE = range(5)
+F_END_CM, F_INV_SPACING, F_SPACING = range(3)
+P_DIST, P_GAIN, P_STAND, P_PHASE_GAIN, P_STOP_CM, P_STAND_IN = range(6)
+C_STOP_XZ, C_STOP_DIR = range(2)
+(
+    K_LAG_CM, K_LAG_GAIN, K_CROSS_TRACK, K_BLEND, K_MAX_LATERAL, K_END_ZONE, K_OVERSHOOT, K_ARRIVE_CM,
+    K_ARRIVE_FRAMES, K_BACK, K_AHEAD, K_CATCH_UP,
+) = range(12)  # fmt: skip
+N_CONSTS = K_CATCH_UP + N_FUT
+
+
+def _check_layout() -> None:
+    c = frame_record.F64_COLUMNS
+    got = (
+        (layout.SAMPLE_STEP_FRAMES, layout.N_SAMPLES, layout.NOW, layout.N_GAITS, layout.N_JOINTS),
+        tuple(np.r_[0, layout.SAMPLE_OFFSETS[layout.FUTURE], 1]),
+        tuple(s.start for s in (layout.X_TRAJ_X, layout.X_TRAJ_Z, layout.X_TRAJ_DIR_X, layout.X_TRAJ_DIR_Z)),
+        (layout.X_GAITS.start, layout.X_JOINT_POS.start, layout.X_JOINT_VEL.start, layout.X_JOINT_POS_X.step),
+        (layout.Y_ROOT_VEL_X, layout.Y_ROOT_VEL_Z, layout.Y_TURN, layout.Y_DPHASE),
+        (layout.Y_JOINT_POS.start, layout.Y_JOINT_VEL.start),
+        tuple(c[k][0] for k in ("root", "root_h", "yaw", "j_xz", "j_y", "phase", "progress", "gait")),
+        (frame_record.F64_WIDTH,),
+    )
+    want = (
+        (SAMPLE_STEP, N_SAMPLES, NOW, N_GAITS, N_JOINTS),
+        tuple(LOOKUP_INT),
+        (X_TRAJ_X, X_TRAJ_Z, X_DIR_X, X_DIR_Z),
+        (X_GAITS, X_JPOS, X_JVEL, 3),
+        (Y_VX, Y_VZ, Y_TURN, Y_DPHASE),
+        (Y_JPOS, Y_JVEL),
+        (R_ROOT, R_ROOT_H, R_YAW, R_JXZ, R_JY, R_PHASE, R_PROGRESS, R_GAIT),
+        (R_WIDTH,),
+    )
+    if got != want:
+        raise RuntimeError(f"engine/kernels.py is out of date with layout.py/record.py: {got} != {want}")
+
+
+_check_layout()
 
 
 @njit(cache=True)
 def inputs(
-    tau, plan_last, plan_base, plan_dist, plan_gain, progress, lag_sum, end_cm, inv_spacing, last_idx, last_seg,
-    path_base, path_seg, cross, catch_up, lag_cm, lag_gain, cross_track, lookup_idx, plan_d, fut_d, fut_xz, fut_dir,
-):  # fmt: skip
+    tau, progress, lag_sum, cross, row_i, row_f, plan_f, path_seg, k, lookup_idx, plan_d, fut_d, fut_xz, fut_dir
+):
     """Per row: the plan look-up (`lookup_idx`, `plan_d [B,7]`), the lag and its integral (`lag_sum`, in place),
     the future samples' distances `fut_d [B,5]` and their eased-path points and unit tangents (complex), the
-    points moved by `cross_track` of the root's offset from the path."""
+    points moved by CROSS_TRACK of the root's offset from the path `cross`."""
+    lag_cm = k[K_LAG_CM]
     for b in range(tau.shape[0]):
         t = np.int64(tau[b])
-        for k in range(N_LOOKUP):
-            i = min(t + LOOKUP_INT[k], plan_last[b, 0]) + plan_base[b, 0]
-            lookup_idx[b, k] = i
-            plan_d[b, k] = plan_dist[i]
-        gain = plan_gain[lookup_idx[b, 0]]
+        for c in range(N_LOOKUP):
+            i = min(t + LOOKUP_INT[c], row_i[b, I_PLAN_LAST]) + row_i[b, I_PLAN_BASE]
+            lookup_idx[b, c] = i
+            plan_d[b, c] = plan_f[i, P_DIST]
+        gain = plan_f[lookup_idx[b, 0], P_GAIN]
         lag = min(max(plan_d[b, 0] - progress[b], -lag_cm), lag_cm)
-        lag_sum[b] = min(max(lag_sum[b] + lag_gain * lag, -lag_cm), lag_cm)
+        lag_sum[b] = min(max(lag_sum[b] + k[K_LAG_GAIN] * lag, -lag_cm), lag_cm)
         lead = lag + lag_sum[b]
-        for k in range(N_FUT):
-            d = progress[b] + (plan_d[b, 1 + k] - plan_d[b, 0]) * gain + lead * catch_up[k]
-            fut_d[b, k] = d
-            gi = min(max(min(d, end_cm[b]) * inv_spacing[b, 0], 0.0), np.float64(last_idx[b, 0]))
-            i0 = min(np.int64(gi), last_seg[b, 0])
+        for c in range(N_FUT):
+            d = progress[b] + (plan_d[b, 1 + c] - plan_d[b, 0]) * gain + lead * k[K_CATCH_UP + c]
+            fut_d[b, c] = d
+            gi = min(max(min(d, row_f[b, F_END_CM]) * row_f[b, F_INV_SPACING], 0.0), np.float64(row_i[b, I_LAST_IDX]))
+            i0 = min(np.int64(gi), row_i[b, I_LAST_SEG])
             f = gi - i0
-            j = i0 + path_base[b, 0]
+            j = i0 + row_i[b, I_PATH_BASE]
             dv = path_seg[j, 2] + path_seg[j, 3] * f
-            fut_xz[b, k] = path_seg[j, 0] + path_seg[j, 1] * f - cross_track * cross[b]
-            fut_dir[b, k] = dv / abs(dv)
+            fut_xz[b, c] = path_seg[j, 0] + path_seg[j, 1] * f - k[K_CROSS_TRACK] * cross[b]
+            fut_dir[b, c] = dv / abs(dv)
 
 
 @njit(cache=True)
 def assemble(
-    x, head, cols, fut_xz, fut_dir, hist_xz, hist_dir, hist_gait, hist_h, root, yaw, lookup_idx, plan_gait, j_xz, j_y,
+    x, head, fut_xz, fut_dir, hist_xz, hist_dir, hist_gait, hist_h, root, yaw, lookup_idx, plan_gait, j_xz, j_y,
     v_xz, v_y, traj_xz, traj_dir, e_out,
 ):  # fmt: skip
-    """Per row: the trajectory `traj_xz`, `traj_dir [B,12]` (past and now from the history ring columns
-    `cols`, the future samples given), the heading `e_out = exp(i yaw)`, and the network's input `x` but
-    its heights: the trajectory in the root's frame, the gaits, the joints relative to the previous frame's
-    root."""
+    """Per row: the trajectory `traj_xz`, `traj_dir [B,12]` (past and now from the history rings at frame
+    `head`, the future samples given), the heading `e_out = exp(i yaw)`, and the network's input `x` but its
+    heights: the trajectory in the root's frame, the gaits, the joints relative to the previous frame's root."""
     prev = (head - 1) % HISTORY
     for b in range(x.shape[0]):
         e = complex(math.cos(yaw[b]), math.sin(yaw[b]))
         e_out[b] = e
         r = root[b]
         for s in range(N_SAMPLES):
+            col = (head + (s - NOW) * SAMPLE_STEP) % HISTORY
             if s < N_PAST_NOW:
-                p, d = hist_xz[b, cols[s]], hist_dir[b, cols[s]]
+                p, d = hist_xz[b, col], hist_dir[b, col]
             else:
                 p, d = fut_xz[b, s - N_PAST_NOW], fut_dir[b, s - N_PAST_NOW]
             traj_xz[b, s], traj_dir[b, s] = p, d
@@ -102,33 +133,60 @@ def assemble(
             x[b, X_DIR_X + s], x[b, X_DIR_Z + s] = ld.real, ld.imag
             for g in range(N_GAITS):
                 if s < N_PAST_NOW:
-                    x[b, X_GAITS + g * N_SAMPLES + s] = hist_gait[b, cols[s], g]
+                    x[b, X_GAITS + g * N_SAMPLES + s] = hist_gait[b, col, g]
                 else:
                     x[b, X_GAITS + g * N_SAMPLES + s] = plan_gait[lookup_idx[b, 1 + s - N_PAST_NOW], g]
         pe = 1j / hist_dir[b, prev]  # exp(i*yaw_prev) = 1j / facing
         hx, hh = hist_xz[b, prev], hist_h[b, prev]
         for jt in range(N_JOINTS):
             jl, vl = (j_xz[b, jt] - hx) * pe, v_xz[b, jt] * pe
-            x[b, X_JPOS + 3 * jt], x[b, X_JPOS + 3 * jt + 1], x[b, X_JPOS + 3 * jt + 2] = jl.real, j_y[b, jt] - hh, jl.imag
-            x[b, X_JVEL + 3 * jt], x[b, X_JVEL + 3 * jt + 1], x[b, X_JVEL + 3 * jt + 2] = vl.real, v_y[b, jt], vl.imag
+            c, v = X_JPOS + 3 * jt, X_JVEL + 3 * jt
+            x[b, c], x[b, c + 1], x[b, c + 2] = jl.real, j_y[b, jt] - hh, jl.imag
+            x[b, v], x[b, v + 1], x[b, v + 2] = vl.real, v_y[b, jt], vl.imag
 
 
 @njit(cache=True)
-def pose(y, e, root, root_h, yaw, phase, progress, gait_now, j_xz, j_y, v_xz, v_y, blend, hist_h, head, rec):
-    """Per row: joints from the network's output `y` in the current root frame, blended (`blend`: the
-    previous pose's share) with the previous pose moved by its velocities (`j_*`, `v_*` in place); the
-    frame's float64 record `rec` (`record.F64_COLUMNS`); the root height into the history ring."""
+def front(
+    tau, progress, lag_sum, cross, row_i, row_f, plan_f, path_seg, k, lookup_idx, plan_d, fut_d, fut_xz, fut_dir,
+    x, head, hist_xz, hist_dir, hist_gait, hist_h, root, yaw, plan_gait, j_xz, j_y, v_xz, v_y, traj_xz, traj_dir,
+    e_out,
+):  # fmt: skip
+    """`inputs` then `assemble` in one call (rows without facing plans: nothing runs between them)."""
+    inputs(tau, progress, lag_sum, cross, row_i, row_f, plan_f, path_seg, k, lookup_idx, plan_d, fut_d, fut_xz, fut_dir)
+    assemble(
+        x, head, fut_xz, fut_dir, hist_xz, hist_dir, hist_gait, hist_h, root, yaw, lookup_idx, plan_gait, j_xz, j_y,
+        v_xz, v_y, traj_xz, traj_dir, e_out,
+    )  # fmt: skip
+
+
+@njit(cache=True)
+def back(
+    y, e, root_h, root, yaw, phase, tau, waited, progress, path_idx, cross, gait_q, gait_now, j_xz, j_y, v_xz, v_y,
+    lookup_idx, plan_d, row_i, row_f, path_seg, plan_f, plan_c, plan_gait, hist_xz, hist_dir, hist_gait, hist_d,
+    hist_h, head, k, rec,
+):  # fmt: skip
+    """Per row, after the network (`y`; `e` the heading, `root_h` the root height of the frame):
+    - joints from `y` in the current root frame, blended (K_BLEND: the previous pose's share) with the previous
+      pose moved by its velocities (`j_*`, `v_*` in place); the frame's float64 record `rec` (`record.pack`'s
+      columns) and the root height into the history ring at `head`;
+    - the root moved by the network's velocity and turned (scaled by the stand factor), projected on the path
+      (samples K_BACK before to K_AHEAD after the last projection) and kept within K_MAX_LATERAL of it, its
+      advance past the stop in force limited within K_END_ZONE of it, the phase, the plan clock (held for a lag
+      or for an arrival before a stand), the gait now, and the next frame of the history rings."""
+    blend, max_lateral, overshoot, lag_hold = k[K_BLEND], k[K_MAX_LATERAL], k[K_OVERSHOOT], k[K_LAG_CM]
+    new_head = (head + 1) % HISTORY
+    back_n, ahead_n = np.int64(k[K_BACK]), np.int64(k[K_AHEAD])
     for b in range(y.shape[0]):
         inv = 1.0 / e[b]
-        r, rh = root[b], root_h[b]
+        old, rh = root[b], root_h[b]
         hist_h[b, head] = rh
-        rec[b, R_ROOT], rec[b, R_ROOT + 1], rec[b, R_ROOT_H], rec[b, R_YAW] = r.real, r.imag, rh, yaw[b]
+        rec[b, R_ROOT], rec[b, R_ROOT + 1], rec[b, R_ROOT_H], rec[b, R_YAW] = old.real, old.imag, rh, yaw[b]
         rec[b, R_PHASE], rec[b, R_PROGRESS] = phase[b], progress[b]
         for g in range(N_GAITS):
             rec[b, R_GAIT + g] = gait_now[b, g]
         for jt in range(N_JOINTS):
             a, c = Y_JPOS + 3 * jt, Y_JVEL + 3 * jt
-            w_xz = complex(np.float64(y[b, a]), np.float64(y[b, a + 2])) * inv + r
+            w_xz = complex(np.float64(y[b, a]), np.float64(y[b, a + 2])) * inv + old
             w_y = np.float64(y[b, a + 1]) + rh
             vxz = complex(np.float64(y[b, c]), np.float64(y[b, c + 2])) * inv
             vy = np.float64(y[b, c + 1])
@@ -136,42 +194,28 @@ def pose(y, e, root, root_h, yaw, phase, progress, gait_now, j_xz, j_y, v_xz, v_
             jy = (1.0 - blend) * (j_y[b, jt] + vy) + blend * w_y
             j_xz[b, jt], j_y[b, jt], v_xz[b, jt], v_y[b, jt] = jxz, jy, vxz, vy
             rec[b, R_JXZ + 2 * jt], rec[b, R_JXZ + 2 * jt + 1], rec[b, R_JY + jt] = jxz.real, jxz.imag, jy
-
-
-@njit(cache=True)
-def advance(
-    y, e, root, yaw, phase, tau, waited, progress, path_idx, cross, gait_q, gait_now, lookup_idx, plan_d,
-    window, last_idx, path_base, path_xz, spacing, plan_stand, plan_phase_gain, plan_stand_in, plan_gait,
-    plan_stop_cm, plan_stop_xz, plan_stop_dir, hist_xz, hist_dir, hist_gait, hist_d, head, consts,
-):  # fmt: skip
-    """Per row, after the record: the root moved by the network's velocity and turned (scaled by the stand
-    factor), projected on the path within the search `window` and kept within `MAX_LATERAL_CM` of it, its
-    advance past the stop in force limited, the phase, the plan clock (held for a lag or an arrival), the gait
-    now, and the new frame `head` of the history rings. `consts`: MAX_LATERAL_CM, END_ZONE_CM, OVERSHOOT_CM,
-    LAG_HOLD_CM, ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES (controller.py)."""
-    max_lateral, end_zone, overshoot, lag_hold, arrive_hold, arrive_frames = consts
-    for b in range(y.shape[0]):
-        stand = plan_stand[gait_q[b]]
-        inv = 1.0 / e[b]
-        old = root[b]
+        # --- the root
+        gq = gait_q[b]
+        stand = plan_f[gq, P_STAND]
         new = old + complex(np.float64(y[b, Y_VX]), np.float64(y[b, Y_VZ])) * inv * stand
         yaw[b] = yaw[b] - stand * np.float64(y[b, Y_TURN])
+        base, last = row_i[b, I_PATH_BASE], row_i[b, I_LAST_IDX]
         best_i, best_d2, best_off = np.int64(0), np.inf, 0j
-        for k in range(window.shape[0]):
-            i = min(max(path_idx[b] + window[k], 0), last_idx[b, 0])
-            off = new - path_xz[i + path_base[b, 0]]
+        for w in range(-back_n, ahead_n + 1):
+            i = min(max(path_idx[b] + w, 0), last)
+            off = new - path_seg[i + base, 0]
             d2 = off.real**2 + off.imag**2
-            if k == 0 or d2 < best_d2:
+            if w == -back_n or d2 < best_d2:  # the first nearest, as argmin
                 best_i, best_d2, best_off = i, d2, off
         path_idx[b] = best_i
         dist = abs(best_off)
         pull = max(dist - max_lateral, 0.0) / max(dist, 1e-9)
         r = new - best_off * pull
         cross[b] = best_off * (1.0 - pull)
-        prog = best_i * spacing[b]
+        prog = best_i * row_f[b, F_SPACING]
         q = lookup_idx[b, 0]
-        if abs(prog - plan_stop_cm[q]) < end_zone:  # near the stop in force: no advance past it
-            sxz, sdir = plan_stop_xz[q], plan_stop_dir[q]
+        if abs(prog - plan_f[q, P_STOP_CM]) < k[K_END_ZONE]:  # near the stop in force: no advance past it
+            sxz, sdir = plan_c[q, C_STOP_XZ], plan_c[q, C_STOP_DIR]
             past = ((r - sxz) * sdir.conjugate()).real  # along the stop's tangent
             if past > 0.0:
                 was = max(((old - sxz) * sdir.conjugate()).real, 0.0)
@@ -179,17 +223,19 @@ def advance(
                 limited = max(was + ahead * max(1.0 - was / overshoot, 0.0), min(past, was))
                 r = r - (past - limited) * sdir
         root[b], progress[b] = r, prog
-        phase[b] = (phase[b] + plan_phase_gain[gait_q[b]] * np.float64(y[b, Y_DPHASE])) % TWO_PI
+        phase[b] = (phase[b] + plan_f[gq, P_PHASE_GAIN] * np.float64(y[b, Y_DPHASE])) % TWO_PI
+        # --- the plan clock
         hold = (plan_d[b, N_LOOKUP - 1] - prog) > lag_hold
-        if plan_stand_in[q] and not hold and plan_d[b, 0] - prog > arrive_hold and waited[b] < arrive_frames:
-            waited[b] += 1  # a stand comes in short of the stop: the clock waits
+        short = plan_d[b, 0] - prog > k[K_ARRIVE_CM] and waited[b] < k[K_ARRIVE_FRAMES]
+        if plan_f[q, P_STAND_IN] > 0.0 and short and not hold:  # a stand comes in short of the stop: the clock waits
+            waited[b] += 1
             hold = True
         if not hold:
             tau[b] += 1.0
         gq = q if hold else lookup_idx[b, N_LOOKUP - 1]
         gait_q[b] = gq
-        hist_xz[b, head], hist_d[b, head] = r, prog
-        hist_dir[b, head] = complex(math.sin(yaw[b]), math.cos(yaw[b]))
+        hist_xz[b, new_head], hist_d[b, new_head] = r, prog
+        hist_dir[b, new_head] = complex(math.sin(yaw[b]), math.cos(yaw[b]))
         for g in range(N_GAITS):
             gait_now[b, g] = plan_gait[gq, g]
-            hist_gait[b, head, g] = plan_gait[gq, g]
+            hist_gait[b, new_head, g] = plan_gait[gq, g]
