@@ -52,7 +52,6 @@ ENV PATH=/opt/pfnn/bin:$PATH \
     PYTHONDONTWRITEBYTECODE=1 \
     PFNN_WEIGHTS=/weights \
     PFNN_CACHE=/cache \
-    NUMBA_CACHE_DIR=/cache/numba \
     HOME=/home/pfnn
 VOLUME ["/cache"]
 USER 10001:10001

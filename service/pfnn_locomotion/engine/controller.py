@@ -63,12 +63,23 @@ CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
 # Ring columns of the 6 past samples and the current frame, per ring head (the current frame's column holds
 # the root, its facing, gait and progress: the step stores them there when it ends).
 PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
-# The constants the kernels read, in `kernels.K_*` order.
-KERNEL_CONSTS = np.r_[
-    LAG_HOLD_CM, LAG_INTEGRAL_GAIN, CROSS_TRACK, JOINT_BLEND, MAX_LATERAL_CM, END_ZONE_CM, OVERSHOOT_CM,
-    ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES, PROJECT_BACK, PROJECT_AHEAD, CATCH_UP,
-].astype(np.float64)  # fmt: skip
-assert len(KERNEL_CONSTS) == kernels.N_CONSTS and HISTORY == kernels.HISTORY
+_CONSTS: dict[tuple, np.ndarray] = {}
+
+
+def kernel_consts() -> np.ndarray:
+    """The constants the kernels read, in `kernels.K_*` order: this module's, as they are now (a benchmark
+    may set them, as `benchmarks/calibrate_speeds.py` does)."""
+    key = (
+        LAG_HOLD_CM, LAG_INTEGRAL_GAIN, CROSS_TRACK, JOINT_BLEND, MAX_LATERAL_CM, END_ZONE_CM, OVERSHOOT_CM,
+        ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES, PROJECT_BACK, PROJECT_AHEAD, id(CATCH_UP),
+    )  # fmt: skip
+    k = _CONSTS.get(key)
+    if k is None:
+        k = _CONSTS[key] = np.r_[key[:-1], CATCH_UP].astype(np.float64)
+    return k
+
+
+assert len(kernel_consts()) == kernels.N_CONSTS and HISTORY == kernels.HISTORY
 
 
 def heading(yaw: np.ndarray) -> np.ndarray:
@@ -246,6 +257,7 @@ class Controller:
         The per-row maths runs in `kernels.py` (one compiled loop over the rows per stage)."""
         B, x = self.B, self.x
         row_i, row_f, plan_f, plan_c = self._packed()
+        k = kernel_consts()
         # --- trajectory: past from history, now = root, future from the path at the planned distances
         self.lookup_idx = np.empty((B, 7), np.int64)
         plan_d, fut_d = np.empty((B, 7)), np.empty((B, 5))
@@ -254,12 +266,12 @@ class Controller:
         state = self.tau, self.progress, self.lag_sum, self.cross, row_i, row_f, plan_f, self.path_seg_flat
         if self.facing_flat is None:
             kernels.front(
-                *state, KERNEL_CONSTS, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir, x, self.head, self.hist_xz,
+                *state, k, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir, x, self.head, self.hist_xz,
                 self.hist_dir, self.hist_gait, self.hist_h, self.root, self.yaw, self.plan_gait_flat, self.j_xz,
                 self.j_y, self.v_xz, self.v_y, traj_xz, traj_dir, e,
             )  # fmt: skip
         else:
-            kernels.inputs(*state, KERNEL_CONSTS, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir)
+            kernels.inputs(*state, k, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir)
             fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
             kernels.assemble(
                 x, self.head, fut_xz, fut_dir, self.hist_xz, self.hist_dir, self.hist_gait, self.hist_h, self.root,
@@ -294,7 +306,7 @@ class Controller:
             y, e, np.ascontiguousarray(root_h, np.float64), self.root, self.yaw, self.phase, self.tau, self.waited,
             self.progress, self.path_idx, self.cross, self.gait_q, self.gait_now, self.j_xz, self.j_y, self.v_xz,
             self.v_y, self.lookup_idx, plan_d, row_i, row_f, self.path_seg_flat, plan_f, plan_c, self.plan_gait_flat,
-            self.hist_xz, self.hist_dir, self.hist_gait, self.hist_d, self.hist_h, self.head, KERNEL_CONSTS, rec,
+            self.hist_xz, self.hist_dir, self.hist_gait, self.hist_d, self.hist_h, self.head, k, rec,
         )  # fmt: skip
         self.head = (self.head + 1) % HISTORY
         if blending:
