@@ -53,3 +53,38 @@ def test_hard_meetings_keep_the_real_roots_apart(engine, scene):
     off_req = scene()
     off_req.avoidance.enabled = False
     assert closest(engine.animate(off_req)) < RADII_CM
+
+
+def two_head_on() -> pb.AnimateRequest:
+    """`c` walks 18 m along one line and meets `a` (at about 3 m) and then `b` (at about 8.5 m) head-on, each
+    25 cm off its line, for metres on end: no wait parts them (each walks through `c`'s path), only a
+    sideways give at each meeting does. `a` and `b` have the higher priority and never meet each other."""
+    req = pb.AnimateRequest(
+        characters=[
+            crowd_scenes._walk([[25, 600], [25, -400]], id="a"),
+            crowd_scenes._walk([[-25, 1700], [-25, 600]], id="b"),
+            crowd_scenes._walk([[0, 0], [0, 1800]], id="c"),
+        ]
+    )
+    req.characters[0].avoid_priority = req.characters[1].avoid_priority = 1
+    req.avoidance.avoid_corridor_cm = crowd_scenes.CORRIDOR_CM
+    return req
+
+
+def test_gives_sideways_at_every_head_on_meeting(engine):
+    """The lower-priority `c` gives way to both: it steps aside at each meeting (not only its first), the
+    higher-priority `a` and `b` keep their motion exactly, and no two roots come closer than their radii."""
+    on = engine.animate(two_head_on())
+    off_req = two_head_on()
+    off_req.avoidance.enabled = False
+    off = engine.animate(off_req)
+    assert closest(off) < RADII_CM
+    assert closest(on) >= RADII_CM
+    assert not [w for r in on.characters for w in r.warnings]
+    for k in (0, 1):  # the higher-priority ones are untouched
+        assert on.characters[k].root_position_cm == off.characters[k].root_position_cm
+    root = result_arrays(on.characters[2])["root"][:, [0, 2]]
+    for z in (300.0, 850.0):  # aside at both meetings (away from the one it meets), back on its line between
+        near = np.abs(root[:, 1] - z) < 30
+        assert np.abs(root[near, 0]).min() > 45.0
+    assert np.abs(root[-1, 0]) < 5.0

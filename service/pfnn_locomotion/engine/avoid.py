@@ -10,9 +10,9 @@ realised as a slower stretch (small delays) or a stand segment, and the plan is 
 `plan.build_plan` (`avoid_yield`), so the same acceleration limits, gait transitions and arrival bisection
 apply; an arrival frame that can no longer be met is dropped and said in the character's warnings. The
 rebuilt track is checked against all fixed tracks again, to a bounded number of rounds. One that cannot
-give way to an earlier one is planned before it instead (bounded). A head-on meeting gives sideways
-instead, within `corridor_cm`, when the request allows one. Characters with no conflict keep their plans
-untouched (the same objects: results are byte-identical).
+give way to an earlier one is planned before it instead (bounded). When the request allows a corridor, a
+head-on meeting gives sideways instead (`avoid_give`), at each such meeting. Characters with no conflict
+keep their plans untouched (the same objects: results are byte-identical).
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import time
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
+from . import avoid_give as ag
 from . import avoid_yield as ay
 from .avoid_graph import MARGIN_CM, Track, components, interaction_pairs, plan_xz, slack_frames
 from .plan import Plan
@@ -56,6 +57,7 @@ HEAD_ON_COS = -0.7  # directions closer to opposite than ~135 degrees meet head-
 # before that one instead (at most once per pair), and the part is resumed from there.
 RESTARTS_PER_CHARACTER = 1
 MAX_REORDERS = 8  # and at most this many per part (each replans the part from the moved one on)
+MAX_GIVES = 8  # sideways gives per character (one per character met head-on)
 
 
 @dataclasses.dataclass
@@ -113,6 +115,8 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report) -> dict:
     order = sorted(part, key=lambda i: (-prepared[i].spec.avoid_priority, i))
     done: dict[int, tuple] = {}
     swapped: set[tuple[int, int]] = set()
+    memo: dict[int, tuple] = {}  # character -> (the tracks it kept clear of, what it came to): a resumed part
+    # replans only those whose fixed tracks changed (the same inputs give the same plan)
     budget = min(RESTARTS_PER_CHARACTER * len(part), MAX_REORDERS)
     pos = 0
     while pos < len(order):
@@ -123,7 +127,13 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report) -> dict:
             done[k] = (prepared[k], tracks[k], None)
             pos += 1
             continue
-        p, delay, blockers = _resolve(prepared[k], tracks[k], others, prepared, avoid)
+        seen = memo.get(k)
+        if seen is not None and _same_tracks(seen[0], others):
+            p, delay, blockers, track = seen[1]
+        else:
+            p, delay, blockers = _resolve(prepared[k], tracks[k], others, prepared, avoid)
+            track = tracks[k] if delay is None else track_of(p, avoid)
+            memo[k] = (others, (p, delay, blockers, track))
         swap = next((j for j in blockers if (k, j) not in swapped and (j, k) not in swapped), None)
         if swap is not None and budget > 0:
             budget -= 1
@@ -133,9 +143,16 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report) -> dict:
             order = order[:pj] + [k] + [i for i in order[pj:] if i != k]
             pos = pj
             continue
-        done[k] = (p, tracks[k] if delay is None else track_of(p, avoid), delay)
+        done[k] = (p, track, delay)
         pos += 1
     return done
+
+
+def _same_tracks(a: list, b: list) -> bool:
+    """Whether two lists of `(j, Track)` hold the same characters on the same tracks."""
+    return len(a) == len(b) and all(
+        j == k and (s is t or (s.xz.shape == t.xz.shape and np.array_equal(s.xz, t.xz))) for (j, s), (k, t) in zip(a, b)
+    )
 
 
 def crowd_parts(specs, avoid: AvoidanceSpec | None, limits) -> tuple[list[list[int]], list[int]]:
@@ -270,10 +287,12 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
     fixed.bind(p.path, p.spec.scale)
     segs, directing, path, plan = list(p.segments), p.directing, p.path, p.plan
     xz = track.xz
-    orig_dist = p.plan.distance_cm
+    given = ag.Given(p.path)
+    drawn_dist = p.plan.distance_cm  # the unavoided plan, along the drawn path
     warnings: list[str] = []
     skip: set[int] = set()
-    changed = bumped = False
+    gave: set[int] = set()  # those given way to sideways (once each)
+    changed = False
     for _ in range(MAX_YIELDS):
         c = fixed.first_conflict(xz, skip)
         if c is None:
@@ -281,19 +300,18 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
         t_c, j = c
         other = fixed.tracks[j]
         thr = r + other.radius + MARGIN_CM
+        orig_dist = given.from_drawn(drawn_dist)
         head_on = float(ay.direction(xz, t_c) @ ay.direction(other.xz, t_c)) < HEAD_ON_COS
-        if head_on and avoid.corridor_cm > 0 and not bumped:
-            t_m = int(np.argmin(_sq(other.at(len(xz)) - xz)))
-            s_m = float(plan.distance_cm[min(t_m, plan.frames - 1)])
-            path2, remap = ay.corridor_path(p, avoid, s_m, (thr + 40.0) / p.spec.scale, 1.0)
-            segs = [dataclasses.replace(sg, start_cm=remap(sg.start_cm), end_cm=remap(sg.end_cm)) for sg in segs]
-            orig_dist = np.array([remap(d) for d in orig_dist])
-            plan, notes = ay.replan(p, segs, path2, directing)
-            path, bumped, changed = path2, True, True
-            fixed.bind(path, p.spec.scale)
-            warnings += ay.arrival_notes(notes, prepared[j].spec.id)
-            xz = plan_xz(path.xz, path.s, plan.distance_cm, p.spec.scale)
-            continue
+        if head_on and avoid.corridor_cm > 0 and j not in gave and len(given.gives) < MAX_GIVES:
+            gave.add(j)
+            state = (segs, directing, plan, xz, given)
+            sideways = ag.give_sideways(p, avoid.corridor_cm, fixed, state, t_c, j, thr)
+            if sideways is not None:
+                segs, plan, xz, given, notes = sideways
+                path, changed = given.path, True
+                fixed.bind(path, p.spec.scale)
+                warnings += ay.arrival_notes(notes, prepared[j].spec.id)
+                continue
         best = _give_way(p, fixed, j, t_c, thr, (segs, directing, path, plan, xz), orig_dist, skip, limit)
         if best is None:
             skip.add(j)  # cannot give way to this one: keep the plan (the caller may reorder) and say so
@@ -309,7 +327,7 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
         return (p if not warnings else dataclasses.replace(p, warnings=p.warnings + warnings)), None, blockers
     done = dataclasses.replace(p, path=path, plan=plan, segments=segs, directing=directing)
     done.warnings = p.warnings + warnings
-    return done, ay.delay_frames(orig_dist, plan.distance_cm), blockers
+    return done, ay.delay_frames(given.from_drawn(drawn_dist), plan.distance_cm), blockers
 
 
 def _give_way(p: Prepared, fixed: _Others, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int):

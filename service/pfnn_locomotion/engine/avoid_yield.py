@@ -1,5 +1,5 @@
 """How a yield is written into a character's plan (engine/avoid.py decides where and how long): a stand or a
-slower stretch inserted into its gait segments, a sideways give of its eased path, the replan through
+slower stretch inserted into its gait segments (the sideways give is `avoid_give`), the replan through
 `plan.build_plan` (arrival frames it makes impossible dropped and said), and the delay it costs."""
 
 from __future__ import annotations
@@ -11,14 +11,10 @@ import numpy as np
 from ..client.contract import INTERNAL_FPS
 from .errors import RequestError
 from .facing import ALONG_PATH, Directing
-from .geometry import path as path_mod
 from .plan import Plan, Segment, build_plan
 from .prepare import Prepared
-from .specs import AvoidanceSpec
 
 SLOW_SCALE = 0.6  # speed of a slower stretch, x the segment's; within the gaits' response curves (>= 0.6 walk)
-# A sideways give ramps in and out over this much path (world cm) around the stretch where two pass.
-CORRIDOR_RAMP_CM = 150.0
 
 
 def replan(p: Prepared, segments: list[Segment], path, directing) -> tuple[Plan, list[str]]:
@@ -83,29 +79,6 @@ def with_yield(
             if segs[k].gait != "stand":
                 segs[k] = dataclasses.replace(segs[k], speed_scale=segs[k].speed_scale * SLOW_SCALE)
     return segs, dataclasses.replace(d, specs=tuple(specs))
-
-
-def corridor_path(p: Prepared, avoid: AvoidanceSpec, s_meet: float, half: float, side: float):
-    """The eased path given sideways by up to `corridor_cm` (world) around eased distance `s_meet` (network
-    cm), a plateau `half` wide each side and smooth ramps; returns `(path, map old distance -> new)`."""
-    sc = p.spec.scale
-    path = p.path
-    s = path.s
-    ramp = CORRIDOR_RAMP_CM / sc
-    rise = np.clip((s - (s_meet - half - ramp)) / ramp, 0, 1)
-    fall = np.clip(((s_meet + half + ramp) - s) / ramp, 0, 1)
-    ends = np.clip(np.minimum(s, path.length - s) / ramp, 0, 1)  # the drawn start and end stay put
-    w = np.minimum(rise, fall) * ends
-    w = w * w * (3 - 2 * w)  # smoothstep
-    right = np.stack([-path.tangent[:, 1], path.tangent[:, 0]], -1)
-    moved = path.xz + side * (avoid.corridor_cm / sc) * w[:, None] * right
-    cum = path_mod.polyline_length(moved)
-    pts, s_new = path_mod.resample(moved)
-    tan = np.gradient(pts, axis=0)
-    tan = tan / np.maximum(np.linalg.norm(tan, axis=-1, keepdims=True), 1e-12)
-    orig_at = np.interp(s_new, cum, path.original_at)
-    new = path_mod.EasedPath(xz=pts, s=s_new, tangent=tan, radius_cm=path.radius_cm, original_at=orig_at)
-    return new, (lambda d: float(np.interp(d, s, cum)))
 
 
 def direction(xz: np.ndarray, t: int) -> np.ndarray:
