@@ -1,7 +1,7 @@
 """Avoidance on hard meetings, measured on the output roots (issue 18): a near-opposite crossing whose paths
 run within the radii for about 4 m (the yielder waits outside the other's swept corridor until it has passed
-the whole shared stretch) and the crowded start edge of `plaza_64` (five characters 1.25 m apart whose paths
-cut across each other's starts). With avoidance on no two roots come closer than their radii; with it off
+the whole shared stretch), a crowded start edge (five characters 1.25 m apart whose paths cut across each
+other's starts) and a character meeting two others head-on in turn (a sideways give at each). With avoidance on no two roots come closer than their radii; with it off
 they do (the scenes test something)."""
 
 from __future__ import annotations
@@ -32,7 +32,16 @@ def near_opposite() -> pb.AnimateRequest:
 
 
 def plaza_edge() -> pb.AnimateRequest:
-    return pb.AnimateRequest(characters=list(crowd_scenes.plaza_64().characters[:5]))
+    """Five starts 1.25 m apart on one edge (the first draw of `plaza_64`, whose paths could run along their
+    side): three leave it at 3-17 degrees, through the others' starts."""
+    paths = [
+        [[-937.5, -1000.0], [1100.0, -378.1]],
+        [[-812.5, -1000.0], [-309.4, 1100.0]],
+        [[-687.5, -1000.0], [-1100.0, 653.1]],
+        [[-562.5, -1000.0], [1100.0, -653.1]],
+        [[-437.5, -1000.0], [1100.0, -928.1]],
+    ]
+    return pb.AnimateRequest(characters=[crowd_scenes._walk(p, id=f"p{i:02d}") for i, p in enumerate(paths)])
 
 
 def closest(response: pb.AnimateResponse) -> float:

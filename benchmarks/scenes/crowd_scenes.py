@@ -3,9 +3,10 @@
 - `crossing_8`: eight characters through one crossing at the same time: two per direction (one 1.5 m behind
   the other) along four lanes, each beside its street's centre line (two crossing streets): every lane crosses
   two others.
-- `plaza_64`: 64 characters on random straight paths across a 20 m square: each starts on the square's edge
-  and ends 1 m outside another side (starts 1.25 m apart, ends 1.37 m apart: nobody starts or stands inside
-  another's radius).
+- `plaza_64`: 64 characters on random straight paths across a 20 m square: each starts on the square's edge,
+  leaves it at 40 degrees or more and ends 1 m outside another side (starts 1.25 m apart, ends 1.37 m apart:
+  nobody starts or stands inside another's radius, and no path runs along a side through the starts on it),
+  with corridor_2's 90 cm corridor (many pairs cross nearly head-on for metres).
 - `corridor_2`: two characters head-on along one 12 m path, with a 90 cm sideways corridor.
 """
 
@@ -21,6 +22,9 @@ HALF_STREET_CM = 600.0  # each lane runs from 6 m before the crossing to 6 m aft
 FOLLOW_CM = 150.0  # the second character of a lane starts this far behind the first
 PLAZA_CM = 2000.0  # the plaza's side
 CORRIDOR_CM = 90.0  # corridor_2's sideways give: more than the sum of radii + the planning margin (75 cm)
+# A plaza path leaves its side of the square at this angle or more: at 40 degrees it passes the next start
+# along its side (1.25 m on) 80 cm off, clear of the sum of radii + the planning margin (75 cm).
+MIN_EDGE_DEG = 40.0
 
 
 def _walk(path, **kw) -> pb.CharacterRequest:
@@ -54,17 +58,31 @@ def plaza_64() -> pb.AnimateRequest:
 
     starts, s_side = ring(64, h, 0.5)
     ends, e_side = ring(64, h + 100.0, 0.25)
+    edge = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], np.float64)  # along each side
+
+    def crosses(i: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """Whether start `i` to end `e` crosses the square: it ends on another side and leaves its own side
+        at MIN_EDGE_DEG or more (a path along its side runs through the starts lined up on it)."""
+        d = ends[e] - starts[i]
+        along = np.abs(np.einsum("ij,ij->i", d, edge[s_side[i]])) / np.linalg.norm(d, axis=-1)
+        return (s_side[i] != e_side[e]) & (along <= np.cos(np.radians(MIN_EDGE_DEG)))
+
     order = rng.permutation(64)
-    for _ in range(200):  # re-draw until no one ends on the side it starts from
-        bad = np.flatnonzero(s_side == e_side[order])
+    idx = np.arange(64)
+    for _ in range(2000):  # re-draw: swap a path's end with another's while that makes both cross
+        bad = np.flatnonzero(~crosses(idx, order))
         if not len(bad):
             break
-        order[bad] = order[rng.permutation(bad)] if len(bad) > 1 else order[bad]
-        if len(bad) == 1:
-            j = int(rng.integers(64))
-            order[[bad[0], j]] = order[[j, bad[0]]]
+        i, j = int(bad[0]), int(rng.integers(64))
+        swapped = order.copy()
+        swapped[[i, j]] = swapped[[j, i]]
+        if crosses(np.array([i, j]), swapped[[i, j]]).all() or (not crosses(np.array([j]), order[[j]]).all()):
+            order = swapped
+    assert crosses(idx, order).all()
     chars = [_walk([starts[i], ends[order[i]]], id=f"p{i:02d}") for i in range(64)]
-    return pb.AnimateRequest(characters=chars)
+    req = pb.AnimateRequest(characters=chars)
+    req.avoidance.avoid_corridor_cm = CORRIDOR_CM  # many cross nearly head-on for metres: they step aside
+    return req
 
 
 def corridor_2() -> pb.AnimateRequest:
