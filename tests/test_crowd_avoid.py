@@ -1,8 +1,8 @@
 """Avoidance on hard meetings, measured on the output roots (issue 18): a near-opposite crossing whose paths
 run within the radii for about 4 m (the yielder waits outside the other's swept corridor until it has passed
 the whole shared stretch), a crowded start edge (five characters 1.25 m apart whose paths cut across each
-other's starts) and a character meeting two others head-on in turn (a sideways give at each). With avoidance on no two roots come closer than their radii; with it off
-they do (the scenes test something)."""
+other's starts) and a character meeting two others head-on in turn (a sideways give at each). With avoidance
+on no two roots come closer than their radii; with it off they do (the scenes test something)."""
 
 from __future__ import annotations
 

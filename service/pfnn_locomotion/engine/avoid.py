@@ -287,7 +287,7 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
     fixed.bind(p.path, p.spec.scale)
     segs, directing, path, plan = list(p.segments), p.directing, p.path, p.plan
     xz = track.xz
-    given = ag.Given(p.path)
+    given = ag.Given(p.path, p.path)
     drawn_dist = p.plan.distance_cm  # the unavoided plan, along the drawn path
     warnings: list[str] = []
     skip: set[int] = set()

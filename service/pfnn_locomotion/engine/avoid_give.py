@@ -31,13 +31,9 @@ class Given:
     drawn eased path (None while there is none: the drawn path itself)."""
 
     drawn: path_mod.EasedPath
+    path: path_mod.EasedPath
     gives: tuple[tuple[float, float, float], ...] = ()  # (s on the drawn path, side +-1, half)
-    path: path_mod.EasedPath | None = None
     cum: np.ndarray | None = None
-
-    def __post_init__(self):
-        if self.path is None:
-            self.path = self.drawn
 
     def to_drawn(self, d):
         """Current-path distances -> drawn-path ones."""
@@ -72,7 +68,7 @@ def with_give(g: Given, corridor_cm: float, scale: float, s_meet: float, side: f
     tan = tan / np.maximum(np.linalg.norm(tan, axis=-1, keepdims=True), 1e-12)
     orig_at = np.interp(s_new, cum, drawn.original_at)
     new = path_mod.EasedPath(xz=pts, s=s_new, tangent=tan, radius_cm=drawn.radius_cm, original_at=orig_at)
-    return Given(drawn=drawn, gives=gives, path=new, cum=cum)
+    return Given(drawn=drawn, path=new, gives=gives, cum=cum)
 
 
 def remap(old: Given, new: Given, d):
