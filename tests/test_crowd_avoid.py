@@ -59,9 +59,16 @@ def test_hard_meetings_keep_the_real_roots_apart(engine, scene):
     assert closest(on) >= RADII_CM
     assert not [w for r in on.characters for w in r.warnings]  # nothing left unresolved
     assert result.avoidance is not None and result.avoidance.yielded >= 1
+    delays = [r.quality.yield_delay_seconds for r in on.characters]  # what avoidance cost each, in its report
+    assert all(r.quality.HasField("yield_delay_seconds") for r in on.characters) and max(delays) > 0
+    assert delays == pytest.approx(
+        [result.avoidance.delay_frames.get(k, 0.0) / 60 for k in range(len(delays))], abs=1e-3
+    )
     off_req = scene()
     off_req.avoidance.enabled = False
-    assert closest(engine.animate(off_req)) < RADII_CM
+    off = engine.animate(off_req)
+    assert closest(off) < RADII_CM
+    assert not any(r.quality.HasField("yield_delay_seconds") for r in off.characters)  # said only when it ran
 
 
 def two_head_on() -> pb.AnimateRequest:

@@ -121,3 +121,19 @@ def test_a_server_error_names_the_character_and_the_field():
     assert "No PFNN server answers at 127.0.0.1:50051" in crowd_report.explain_crowd_error(
         other, "127.0.0.1:50051", "x", []
     )
+
+
+def test_delay_from_the_results_quality_reports_without_a_plan():
+    """A server that says each character's yield delay in its quality report needs no `PlanAnimate`: the
+    report takes it from there (and prefers it to a plan's arrival)."""
+    a = [(-300.0 + 5 * f, 0.0) for f in range(120)]
+    b = [(0.0, -300.0)] * 30 + [(0.0, -300.0 + 5 * f) for f in range(96)]
+    request = pb.AnimateRequest(characters=[pb.CharacterRequest(id="c0"), pb.CharacterRequest(id="c1")])
+    response = _response([a, b])
+    response.characters[0].quality.yield_delay_seconds = 0.0
+    response.characters[1].quality.yield_delay_seconds = 1.5
+    c0, c1 = crowd_report.avoidance_report(request, response).characters
+    assert not c0.yielded and c0.delay_s == 0.0
+    assert c1.yielded and c1.delay_s == pytest.approx(1.5)
+    plan = pb.PlanResponse(characters=[pb.CharacterPlan(id="c1", fps=24, frame_count=10, frame_tolerance=2)])
+    assert crowd_report.avoidance_report(request, response, plan).characters[1].delay_s == pytest.approx(1.5)

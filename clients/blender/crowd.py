@@ -153,7 +153,7 @@ def explain(err: BaseException, target: str, crowd: CrowdPrepared) -> str:
     return crowd_report.explain_crowd_error(err, target, session.SETTINGS_HINT, crowd.names)
 
 
-def apply_crowd(context, crowd: CrowdPrepared, response, plan=None) -> str:
+def apply_crowd(context, crowd: CrowdPrepared, response) -> str:
     """Key every character of the response (all computed first: an error keys nothing) and keep the
     avoidance report for the panel. Returns what to report; ValueError naming the character."""
     by_id = {r.id: r for r in response.characters}
@@ -177,7 +177,7 @@ def apply_crowd(context, crowd: CrowdPrepared, response, plan=None) -> str:
             arm[retarget.MAP_PROPERTY] = retarget.map_to_json(
                 {rig.sk.names[j]: rig.rig.names[b] for j, b in rig.joint_bone.items()}, p.preset
             )
-    report = crowd_report.avoidance_report(crowd.request, response, plan)
+    report = crowd_report.avoidance_report(crowd.request, response)  # delays: each result's quality report
     lines = crowd_report.report_lines(report)
     context.scene.pfnn_crowd.report_text = "\n".join(lines)
     longest = max(pk.frame_count for *_, pk in work)

@@ -58,7 +58,7 @@ class PFNN_OT_animate_crowd(bpy.types.Operator):
         except ValueError as err:  # SceneError, MapError: the character named
             self.report({"ERROR"}, session.explain(err, conn.target))
             return False
-        self._job = session.AnimateJob(conn, self._crowd.request, self._crowd.terrain)
+        self._job = session.AnimateJob(conn, self._crowd.request, self._crowd.terrain, ask_plan=False)
         return True
 
     def _finish(self, context):
@@ -70,7 +70,7 @@ class PFNN_OT_animate_crowd(bpy.types.Operator):
             self.report({"WARNING"} if cancelled else {"ERROR"}, crowd.explain(job.error, job.conn.target, prepared))
             return {"CANCELLED"}
         try:
-            text = crowd.apply_crowd(context, prepared, job.response, job.plan)
+            text = crowd.apply_crowd(context, prepared, job.response)
         except (ValueError, KeyError) as err:
             self.report({"ERROR"}, f"Could not key the crowd (nothing was keyed): {err}")
             return {"CANCELLED"}

@@ -114,9 +114,10 @@ class AnimateJob:
     asked first for the panel's estimate and the progress stream (one cancellable unary call), the quickest
     way from an edit to keys."""
 
-    def __init__(self, conn: Connection, request, terrain=None, live: bool = False):
+    def __init__(self, conn: Connection, request, terrain=None, live: bool = False, ask_plan: bool = True):
         self.conn = conn
         self.live = live
+        self.ask_plan = ask_plan and not live  # a crowd's delays come in its results' quality reports
         self.request = request
         self.terrain = terrain
         self.frames_done = 0
@@ -151,7 +152,7 @@ class AnimateJob:
                 self.request.terrain.CopyFrom(self.conn.terrain_reference(self.terrain))
             if self._cancel.is_set():
                 raise remote.RemoteError("CANCELLED", "cancelled by the artist")
-            if not self.live:
+            if self.ask_plan:
                 self.plan = self.conn.plan(self.request)
             progress = None if self.live else self._progress
             self.response = self.conn.client.animate(self.request, progress=progress, cancel=self._cancel.is_set)

@@ -200,7 +200,6 @@ def generate_crowd(settings: Settings, roots=None, options: CrowdOptions | None 
             try:
                 if request.terrain.WhichOneof("kind") == "mesh":
                     request.terrain.CopyFrom(client.terrain_reference(request.terrain))
-                plan = client.plan(request, timeout=workflow.CALL_TIMEOUT_S)
                 response = client.animate(
                     request, progress=on_progress, cancel=progress.cancelled, timeout=workflow.ANIMATE_TIMEOUT_S
                 )
@@ -208,12 +207,12 @@ def generate_crowd(settings: Settings, roots=None, options: CrowdOptions | None 
                 raise UserError(
                     crowd_report.explain_crowd_error(err, settings.server, workflow.SETTINGS_HINT, names)
                 ) from None
-        return _apply(prepared, request, response, plan, progress)
+        return _apply(prepared, request, response, progress)
     finally:
         progress.close()
 
 
-def _apply(prepared, request, response, plan, progress) -> CrowdOutcome:
+def _apply(prepared, request, response, progress) -> CrowdOutcome:
     work = _plans(prepared, response)
     units = scene_read.read_units()
     done = []
@@ -230,6 +229,6 @@ def _apply(prepared, request, response, plan, progress) -> CrowdOutcome:
             f"characters' translate/rotate attributes and run again"
         ) from None
     keys.set_playback_to_cover(min(d[2] for d in done), max(d[3] for d in done))
-    report = crowd_report.avoidance_report(request, response, plan)
+    report = crowd_report.avoidance_report(request, response)  # delays: each result's quality report
     per_char = {p.root: quality.report_lines(r.quality if r.HasField("quality") else None) for p, r, _ in work}
     return CrowdOutcome(done, report, crowd_report.report_lines(report), per_char)

@@ -4,7 +4,7 @@ Maya client, as `quality` is.
 
 `combine_requests` joins one-character requests (`request_build.build_animate_request`) into one, with the
 avoidance options and each character's priority; `avoidance_report` measures the result: per character the
-delay avoidance cost (its arrival against the server's plan without avoidance, `PlanAnimate`), the closest
+delay avoidance cost (the engine's, `QualityReport.yield_delay_seconds`: no `PlanAnimate` needed), the closest
 other character, and the avoidance warnings (an arrival frame it made impossible); over the crowd the
 minimum separation of the roots and the pairs that came closer than the sum of their radii (collisions, the
 quality table's `collisions`). `report_lines` puts it in lines, a one-line verdict first.
@@ -65,7 +65,7 @@ def explain_crowd_error(err: BaseException, target: str, settings_hint: str, nam
 @dataclasses.dataclass
 class CharacterAvoidance:
     id: str
-    delay_s: float  # arrival later than the plan without avoidance (seconds; 0 within the plan's tolerance)
+    delay_s: float  # how far behind its plan without avoidance (seconds; the engine's yield_delay_seconds)
     yielded: bool  # it gave way (delayed past the plan's tolerance, or avoidance said something about it)
     closest_id: str  # the other character it came closest to
     closest_cm: float
@@ -97,7 +97,9 @@ def _radius(request, i: int) -> float:
 
 def avoidance_report(request, response, plan=None) -> AvoidanceReport:
     """What avoidance did in `response` to the characters of `request` (every character starts on the same
-    frame, as a DCC crowd does); `plan`: the server's `PlanResponse` of the request (the delays), or None."""
+    frame, as a DCC crowd does). Delays are each result's `quality.yield_delay_seconds` (the engine's: how far
+    behind its plan without avoidance it is); from a server that does not send it, the arrival against `plan`
+    (the server's `PlanResponse` of the request), or 0 without one."""
     n = len(response.characters)
     enabled = request.avoidance.enabled if request.avoidance.HasField("enabled") else n >= 2
     roots = [_ground_roots(r) for r in response.characters]
@@ -140,8 +142,11 @@ def avoidance_report(request, response, plan=None) -> AvoidanceReport:
     chars = []
     for k, r in enumerate(response.characters):
         p = planned.get(r.id)
-        late = (r.frame_count - p.frame_count) if p is not None else 0
-        delay = late / r.fps if p is not None and late > p.frame_tolerance and r.fps else 0.0
+        if r.HasField("quality") and r.quality.HasField("yield_delay_seconds"):  # the engine's own
+            delay = float(r.quality.yield_delay_seconds)
+        else:  # a server that does not say: arrival against the plan
+            late = (r.frame_count - p.frame_count) if p is not None else 0
+            delay = late / r.fps if p is not None and late > p.frame_tolerance and r.fps else 0.0
         notes = [w for w in r.warnings if w.startswith(AVOID_PREFIX)]
         verdict = r.quality.verdict if r.HasField("quality") else ""
         chars.append(

@@ -63,6 +63,8 @@ def quality_message(q: QualityReport) -> pb.QualityReport:
     )
     if q.facing_error_mean_deg is not None and q.facing_error_max_deg is not None:
         msg.facing_error_mean_deg, msg.facing_error_max_deg = q.facing_error_mean_deg, q.facing_error_max_deg
+    if q.yield_delay_seconds is not None:
+        msg.yield_delay_seconds = q.yield_delay_seconds
     return msg
 
 

@@ -13,6 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..client.contract import INTERNAL_FPS
 from . import avoid, gaits, layout, loop
 from . import skeleton as sk_mod
 from .errors import RequestError, check_cancel
@@ -90,7 +91,7 @@ class Engine:
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)
         del first
         frames = int(sum(len(r["yaw"]) for r in done.raws))
-        motions = self.finish(prepared, done, spec)
+        motions = self.finish(prepared, done, spec, avoidance)
         return AnimateResult(
             characters=motions,
             character_frames=frames,
@@ -101,8 +102,12 @@ class Engine:
             avoidance=avoidance,
         )
 
-    def finish(self, prepared: list, done: loop.LoopResult, spec: AnimateSpec) -> list[CharacterMotion]:
-        """Post-processing in blocks of `FINISH_BLOCK` characters; `done.raws` entries are emptied as used."""
+    def finish(
+        self, prepared: list, done: loop.LoopResult, spec: AnimateSpec, avoidance: avoid.Report | None = None
+    ) -> list[CharacterMotion]:
+        """Post-processing in blocks of `FINISH_BLOCK` characters; `done.raws` entries are emptied as used.
+        `avoidance`: what it did (each report's `yield_delay_seconds` when it ran)."""
+        ran = avoidance is not None and spec.avoidance is not None and spec.avoidance.enabled and len(prepared) > 1
         motions: list[CharacterMotion] = []
         for a in range(0, len(prepared), FINISH_BLOCK):
             b = min(a + FINISH_BLOCK, len(prepared))
@@ -110,8 +115,11 @@ class Engine:
             done.raws[a:b] = [{} for _ in raws]
             block = finish_all(self.skeleton, prepared[a:b], raws, spec.terrain, done.timed_out[a:b])
             del raws
-            for character, motion, p in zip(spec.characters[a:b], block, prepared[a:b]):
+            for k, (character, motion, p) in enumerate(zip(spec.characters[a:b], block, prepared[a:b]), a):
                 motion.warnings.extend(p.warnings)  # avoidance's, before the report copies them
                 motion.quality = quality_report(character, motion, spec.terrain)
+                if ran and avoidance is not None:
+                    delay = avoidance.delay_frames.get(k, 0.0) / INTERNAL_FPS
+                    motion.quality.yield_delay_seconds = round(delay, 3)
             motions += block
         return motions

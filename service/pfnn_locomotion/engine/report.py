@@ -49,6 +49,7 @@ class QualityReport:
     facing_error_max_deg: float | None
     warnings: list[str]
     verdict: str
+    yield_delay_seconds: float | None = None  # avoidance ran: the most it is behind its unavoided plan
 
 
 def _penetration(joints: np.ndarray, terrain: Terrain, scale: float) -> float:

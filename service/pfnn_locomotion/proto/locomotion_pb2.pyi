@@ -327,7 +327,7 @@ class ArrivalReport(_message.Message):
     def __init__(self, segment: _Optional[int] = ..., wanted_frame: _Optional[int] = ..., reached_frame: _Optional[float] = ..., error_frames: _Optional[float] = ...) -> None: ...
 
 class QualityReport(_message.Message):
-    __slots__ = ("path_deviation_mean_cm", "path_deviation_max_cm", "skate_heel_cm", "skate_toe_cm", "penetration_max_cm", "arrivals", "facing_error_mean_deg", "facing_error_max_deg", "warnings", "verdict")
+    __slots__ = ("path_deviation_mean_cm", "path_deviation_max_cm", "skate_heel_cm", "skate_toe_cm", "penetration_max_cm", "arrivals", "facing_error_mean_deg", "facing_error_max_deg", "warnings", "verdict", "yield_delay_seconds")
     PATH_DEVIATION_MEAN_CM_FIELD_NUMBER: _ClassVar[int]
     PATH_DEVIATION_MAX_CM_FIELD_NUMBER: _ClassVar[int]
     SKATE_HEEL_CM_FIELD_NUMBER: _ClassVar[int]
@@ -338,6 +338,7 @@ class QualityReport(_message.Message):
     FACING_ERROR_MAX_DEG_FIELD_NUMBER: _ClassVar[int]
     WARNINGS_FIELD_NUMBER: _ClassVar[int]
     VERDICT_FIELD_NUMBER: _ClassVar[int]
+    YIELD_DELAY_SECONDS_FIELD_NUMBER: _ClassVar[int]
     path_deviation_mean_cm: float
     path_deviation_max_cm: float
     skate_heel_cm: float
@@ -348,7 +349,8 @@ class QualityReport(_message.Message):
     facing_error_max_deg: float
     warnings: _containers.RepeatedScalarFieldContainer[str]
     verdict: str
-    def __init__(self, path_deviation_mean_cm: _Optional[float] = ..., path_deviation_max_cm: _Optional[float] = ..., skate_heel_cm: _Optional[float] = ..., skate_toe_cm: _Optional[float] = ..., penetration_max_cm: _Optional[float] = ..., arrivals: _Optional[_Iterable[_Union[ArrivalReport, _Mapping]]] = ..., facing_error_mean_deg: _Optional[float] = ..., facing_error_max_deg: _Optional[float] = ..., warnings: _Optional[_Iterable[str]] = ..., verdict: _Optional[str] = ...) -> None: ...
+    yield_delay_seconds: float
+    def __init__(self, path_deviation_mean_cm: _Optional[float] = ..., path_deviation_max_cm: _Optional[float] = ..., skate_heel_cm: _Optional[float] = ..., skate_toe_cm: _Optional[float] = ..., penetration_max_cm: _Optional[float] = ..., arrivals: _Optional[_Iterable[_Union[ArrivalReport, _Mapping]]] = ..., facing_error_mean_deg: _Optional[float] = ..., facing_error_max_deg: _Optional[float] = ..., warnings: _Optional[_Iterable[str]] = ..., verdict: _Optional[str] = ..., yield_delay_seconds: _Optional[float] = ...) -> None: ...
 
 class SegmentPlan(_message.Message):
     __slots__ = ("segment", "start_frame", "end_frame", "earliest_end_frame", "latest_end_frame")
