@@ -107,7 +107,7 @@ class Engine:
     ) -> list[CharacterMotion]:
         """Post-processing in blocks of `FINISH_BLOCK` characters; `done.raws` entries are emptied as used.
         `avoidance`: what it did (each report's `yield_delay_seconds` when it ran)."""
-        ran = avoidance is not None and spec.avoidance is not None and spec.avoidance.enabled and len(prepared) > 1
+        ran = avoidance is not None and spec.avoidance is not None and spec.avoidance.enabled  # (a shard's too)
         motions: list[CharacterMotion] = []
         for a in range(0, len(prepared), FINISH_BLOCK):
             b = min(a + FINISH_BLOCK, len(prepared))
