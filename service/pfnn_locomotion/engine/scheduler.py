@@ -169,15 +169,18 @@ class Scheduler:
             held = max(held, min(self._last_came + LINGER_SECONDS, self._waiting_since + GATHER_SECONDS))
         return max(0.0, held - now)
 
-    def finish(self, arrival: Arrival, engine, prepared: list[Prepared], done: loop.LoopResult, spec) -> list:
-        """`engine.finish(prepared, done, spec)`, run once for this job and the small jobs on the same terrain
-        that come within `FINISH_GATHER_SECONDS` while announced ones are ending (`_ending_soon`)."""
+    def finish(
+        self, arrival: Arrival, engine, prepared: list[Prepared], done: loop.LoopResult, spec, avoidance=None
+    ) -> list:
+        """`engine.finish(prepared, done, spec, avoidance)`, run once for this job and the small jobs on the same
+        terrain that come within `FINISH_GATHER_SECONDS` while announced ones are ending (`_ending_soon`). A job
+        avoidance ran for finishes alone: its report's yield delays are by its own character indices."""
         n = len(prepared)
         key = (id(engine), terrain_key(spec.terrain))
         with self._cond:
             arrival.finishing = True
             group = self._finishing.get(key)
-            if n > FINISH_CHARACTERS:
+            if n > FINISH_CHARACTERS or avoidance is not None:
                 group = None
             elif group is not None and group.characters + n <= FINISH_CHARACTERS:
                 k = len(group.members)
@@ -188,7 +191,7 @@ class Scheduler:
                 k, group = 0, FinishGroup(key, [(arrival, prepared, done, spec)], n)
                 self._finishing[key] = group
         if group is None:
-            return engine.finish(prepared, done, spec)
+            return engine.finish(prepared, done, spec, avoidance)
         if k:  # the first one's thread finishes the group
             group.ready.wait()
             return engine.finish(prepared, done, spec) if group.motions is None else group.motions[k]

@@ -61,7 +61,7 @@ class FinishGroup:
 
 class JobRunner:
     """A job's runner from `Scheduler.arriving`: `Scheduler.run` with the job's announcement, and
-    `finish(engine, prepared, done, spec)`, `engine.finish` together with other jobs ending about now."""
+    `finish(engine, prepared, done, spec, avoidance)`, `engine.finish` together with other jobs ending about now."""
 
     def __init__(self, scheduler, arrival: Arrival):
         self.scheduler, self.arrival = scheduler, arrival
@@ -69,8 +69,8 @@ class JobRunner:
     def __call__(self, *args, **kwargs) -> loop.LoopResult:
         return self.scheduler.run(*args, arrival=self.arrival, **kwargs)
 
-    def finish(self, engine, prepared: list[Prepared], done: loop.LoopResult, spec) -> list:
-        return self.scheduler.finish(self.arrival, engine, prepared, done, spec)
+    def finish(self, engine, prepared: list[Prepared], done: loop.LoopResult, spec, avoidance=None) -> list:
+        return self.scheduler.finish(self.arrival, engine, prepared, done, spec, avoidance)
 
 
 def terrain_key(terrain) -> tuple:
