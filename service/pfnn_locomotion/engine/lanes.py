@@ -2,7 +2,7 @@
 
 A lane is one request's characters of one phase mode, stepping together from their first frame. The
 controller does every per-frame operation per row, or per lane where a lane alone would decide for all its
-rows (its terrain look-ups, the start-pose blend, the end clamp; its network calls unless the network's rows
+rows (its terrain look-ups and the start-pose blend; its network calls unless the network's rows
 never depend on the rest of a call, `Network.rows_independent`), so merging lanes into one batch and
 splitting them again never changes a lane's numbers.
 """
