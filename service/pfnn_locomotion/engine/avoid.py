@@ -25,6 +25,7 @@ import numpy as np
 from ..client.contract import INTERNAL_FPS
 from . import avoid_give as ag
 from . import avoid_yield as ay
+from .avoid_fixed import LAG_FRAMES, Fixed, _sq
 from .avoid_graph import MARGIN_CM, Track, components, interaction_pairs, plan_xz, slack_frames
 from .plan import Plan
 from .prepare import Prepared
@@ -41,14 +42,6 @@ BACKOFFS_CM = (10.0, 40.0, 90.0)
 # Frames added to a realised wait when the rebuilt plan still meets someone (braking and setting off are not
 # a pure time shift).
 RETRY_FRAMES = (0, 12, 30, 55)
-SHIFT_STEP = 4  # frames between the time shifts tried
-PATH_STRIDE = 4  # path samples (2 cm apart) per cell of the near-stretch table (`_Others.bind`)
-CHECK_STEP = 2  # frames between the positions compared when looking for a shift (2 cm apart at a walk)
-# World cm added to the radii where the yielder stands still (waiting, or at its ends): a standing root stays
-# put, so only the passer's wander from its plan needs room. Moving, MARGIN_CM (avoid_graph.py).
-STAND_MARGIN_CM = 6.0
-BOTH_STILL_MARGIN_CM = 1.0  # where both stand still (at their ends, say): neither wanders
-STILL_CM2 = 0.05**2  # a track moving less than this (squared cm per frame) stands still
 # A stop nearer the path start than this is made at the start itself: the plan needs room between two
 # points of zero speed (it takes a stop a few grid samples of 2 cm long at least).
 MIN_STOP_CM = 10.0
@@ -172,118 +165,12 @@ def crowd_parts(specs, avoid: AvoidanceSpec | None, limits) -> tuple[list[list[i
     return components(len(prepared), pairs), frames
 
 
-class _Others:
-    """The fixed tracks one character keeps clear of, padded to a common horizon: `xz [J,H,2]`, thresholds
-    `thr [J]` (sum of radii + `margin`), ids `ids [J]`."""
-
-    def __init__(self, others, radius: float, horizon: int, margin: float = MARGIN_CM):
-        self.ids = [j for j, _ in others]
-        self.tracks = dict(others)
-        self.h = max(horizon, max(len(tr.xz) for _, tr in others)) + 1
-        self.xz = np.stack([tr.at(self.h) for _, tr in others])
-        self.thr = np.array([radius + tr.radius + margin for _, tr in others])
-        self.lo, self.hi = self.xz.min(1), self.xz.max(1)  # [J,2] bounding boxes
-        self.still = np.concatenate([_sq(np.diff(self.xz, axis=1)) < STILL_CM2, np.ones((len(self.ids), 1), bool)], 1)
-
-    def still_at(self, rows, n: int) -> np.ndarray:
-        """`[len(rows), n]`: where those fixed tracks stand still (after the horizon they stand at their ends)."""
-        s = self.still[rows]
-        return s[:, :n] if n <= self.h else np.concatenate([s, np.ones((len(rows), n - self.h), bool)], 1)
-
-    def bind(self, path, scale: float) -> None:
-        """Which stretches of the yielder's (eased, network cm) path come near each fixed track at all:
-        `near [J, M / PATH_STRIDE]`, path samples every PATH_STRIDE within threshold + their spacing."""
-        self.path_s = path.s
-        pts = path.xz[::PATH_STRIDE] * scale
-        pad = float(np.max(np.linalg.norm(np.diff(pts, axis=0), axis=-1))) if len(pts) > 1 else 0.0
-        self.near = np.zeros((len(self.ids), len(pts)), bool)
-        for n in range(len(self.ids)):
-            lim = self.thr[n] + pad + 8.0  # + the track's own sampling (every 4 frames)
-            box = ((pts >= self.lo[n] - lim) & (pts <= self.hi[n] + lim)).all(1)
-            idx = np.flatnonzero(box)
-            if len(idx):
-                theirs = self.xz[n, ::4]
-                d2 = _sq(pts[idx, None] - theirs[None]).min(1)
-                self.near[n, idx] = d2 < lim * lim
-
-    def first_conflict(self, xz: np.ndarray, skip: set[int], margin_cut: float = 0.0):
-        """The earliest `(frame, j)` at which track `xz [T,2]` (standing at its end after) comes within a
-        threshold (less `margin_cut`) of another's, or None; those in `skip` are ignored. Where the track
-        stands still the margin is STAND_MARGIN_CM: a standing root does not wander."""
-        live = [n for n, j in enumerate(self.ids) if j not in skip]
-        if not live:
-            return None
-        n = max(len(xz), self.h)
-        mine = Track(xz, 0.0).at(n)
-        theirs = self.xz[live] if n <= self.h else np.stack([Track(self.xz[i], 0.0).at(n) for i in live])
-        d2 = _sq(theirs[:, :n] - mine[None])
-        still = np.r_[_sq(np.diff(mine, axis=0)) < STILL_CM2, True]
-        both = still[None] & self.still_at(live, n)
-        cut = np.where(both, MARGIN_CM - BOTH_STILL_MARGIN_CM, np.where(still, MARGIN_CM - STAND_MARGIN_CM, 0.0)[None])
-        thr = (self.thr[live] - margin_cut)[:, None] - cut
-        hit = d2 < np.maximum(thr, 0.0) ** 2
-        frames = np.flatnonzero(hit.any(0))
-        if not len(frames):
-            return None
-        t = int(frames[0])
-        return t, self.ids[live[int(np.argmax(hit[:, t]))]]
-
-    def needed_wait(self, xz, dist, t_w: int, limit: int, stand: bool = True, only=None) -> int | None:
-        """Frames to hold track `xz [T,2]` at its frame-`t_w` point (a pure time shift of the rest, SHIFT_STEP
-        steps) so that it keeps clear of every fixed track (or of `only`'s) from then on, standing there
-        meanwhile (`stand`; else the hold is spent moving slower before it); None if no wait up to `limit`.
-        `dist [T]`: the track's plan distances. Checked every CHECK_STEP frames, where the path comes near the
-        track at all."""
-        rest = xz[t_w:]
-        end = self.h - 1  # compare up to the horizon (the finished stand at their ends)
-        rows = [n for n, j in enumerate(self.ids) if only is None or j == only]
-        if stand:
-            still = self.thr[rows] - MARGIN_CM + STAND_MARGIN_CM
-            close = (_sq(self.xz[rows, t_w:] - xz[t_w]) < (still**2)[:, None]).any(0)
-            clear_until = t_w + (int(np.argmax(close)) if close.any() else end)
-        else:
-            clear_until = end
-        # The (track, rest frame) pairs that can meet at all: where the rest is on a stretch of the path near
-        # that track (`bind`).
-        u = np.r_[np.arange(0, len(rest), CHECK_STEP), len(rest) - 1]
-        grid = np.minimum(np.searchsorted(self.path_s, dist[np.minimum(t_w + u, len(dist) - 1)]), len(self.path_s) - 1)
-        near = self.near[rows][:, grid // PATH_STRIDE]  # [rows, u]
-        r_idx, u_idx = np.nonzero(near)
-        jj, uu = np.array(rows, np.int64)[r_idx], u[u_idx]
-        thr2 = self.thr[jj] ** 2
-        last = len(rest) - 1
-        tail_rows = np.array(rows)
-        tail_thr2 = ((self.thr[tail_rows] - MARGIN_CM + STAND_MARGIN_CM) ** 2)[:, None]  # it stands at its end
-        for w0 in range(0, limit + 1, SHIFT_STEP * 16):
-            ws = np.arange(w0, min(limit, w0 + SHIFT_STEP * 15) + 1, SHIFT_STEP)
-            ws = ws[t_w + ws + last < end] if len(ws) else ws
-            if not len(ws):
-                return None
-            ok = np.ones(len(ws), bool)
-            if len(jj):
-                at = t_w + ws[:, None] + uu[None]
-                ok &= (_sq(self.xz[jj[None], at] - rest[uu][None]) >= thr2[None]).all(1)
-            if stand:
-                ok &= t_w + ws <= clear_until
-            for k in np.flatnonzero(ok):  # after its end it stands there
-                tail = self.xz[tail_rows, t_w + ws[k] + last :: CHECK_STEP]
-                if (_sq(tail - rest[-1]) >= tail_thr2).all():
-                    return int(ws[k])
-            if stand and t_w + ws[-1] > clear_until:
-                return None
-        return None
-
-
-def _sq(v: np.ndarray) -> np.ndarray:
-    return np.einsum("...i,...i->...", v, v)
-
-
 def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid: AvoidanceSpec):
     """Plan `p` clear of the fixed tracks `others` ((j, Track)): returns the new Prepared (the same object when
     nothing had to change), its largest delay (plan frames) and the characters it could not give way to."""
     r = track.radius
     limit = int(round(avoid.max_yield_seconds * INTERNAL_FPS))
-    fixed = _Others(others, r, len(track.xz) + limit + 60)
+    fixed = Fixed(others, r, len(track.xz) + limit + 60 + LAG_FRAMES)
     fixed.bind(p.path, p.spec.scale)
     segs, directing, path, plan = list(p.segments), p.directing, p.path, p.plan
     xz = track.xz
@@ -330,7 +217,7 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
     return done, ay.delay_frames(given.from_drawn(drawn_dist), plan.distance_cm), blockers
 
 
-def _give_way(p: Prepared, fixed: _Others, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int):
+def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int):
     """A yield that moves the first conflict (with `j`, at frame `t_c`) further along the path: a slower
     stretch for a small delay, else a wait at a point before the meeting, the wait found as a pure time shift
     of the rest of the track that keeps clear of the fixed tracks, then realised, rebuilt and checked.
@@ -352,11 +239,10 @@ def _give_way(p: Prepared, fixed: _Others, j: int, t_c: int, thr: float, state, 
             tries.append(("slow", s_c - BACKOFFS_CM[0], shift, length))
     for at in _wait_points(path, plan, sc, s_c, fixed.tracks[j], thr):
         t_w = int(np.searchsorted(plan.distance_cm, at)) if at > 0 else 0
-        w = fixed.needed_wait(xz, plan.distance_cm, t_w, limit)
-        if w is None:
-            w = fixed.needed_wait(
-                xz, plan.distance_cm, t_w, limit, only=j
-            )  # clear of this one at least; the rest come next
+        lag = LAG_FRAMES if t_w > 0 else 0  # the network falls behind after a stop inside the path
+        w = fixed.needed_wait(xz, plan.distance_cm, t_w, limit, lag=lag)
+        if w is None:  # clear of this one at least; the rest come next
+            w = fixed.needed_wait(xz, plan.distance_cm, t_w, limit, only=j, lag=lag)
         if w is not None:
             tries.append(("stand", at, max(w - (0.5 * stop_cost if at > 0 else 0.0), 4.0), 0.0))
     best, best_at = None, s_c + 1.0

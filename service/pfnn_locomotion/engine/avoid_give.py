@@ -93,7 +93,7 @@ def meeting(xz: np.ndarray, other_xz: np.ndarray, t_c: int) -> tuple[int, float]
 def give_sideways(p, corridor_cm: float, fixed, state, t_c: int, j: int, thr: float):
     """A sideways give for a head-on conflict with `j` that begins at frame `t_c`: the path given aside around
     where the two pass closest (a plateau of the threshold + 40 cm each side), the plan rebuilt along it, kept
-    when it moves the first conflict with `j`'s track (in `fixed`, an `avoid._Others`) further along the path
+    when it moves the first conflict with `j`'s track (in `fixed`, an `avoid_fixed.Fixed`) further along the path
     (one it makes with another is resolved in the next round, as a wait's is).
     `state`: `(segments, directing, plan, xz, Given)`. Returns `(segments, plan, xz, Given, notes)` or None."""
     segs, directing, plan, xz, given = state
