@@ -24,6 +24,7 @@ import numpy as np
 
 from ..client.contract import INTERNAL_FPS
 from . import avoid_give as ag
+from . import avoid_st as st
 from . import avoid_yield as ay
 from .avoid_fixed import LAG_FRAMES, Fixed, _sq
 from .avoid_graph import MARGIN_CM, Track, components, interaction_pairs, plan_xz, slack_frames
@@ -49,7 +50,7 @@ HEAD_ON_COS = -0.7  # directions closer to opposite than ~135 degrees meet head-
 # Reorderings per part, x its size: a character that cannot give way to one planned before it is planned
 # before that one instead (at most once per pair), and the part is resumed from there.
 RESTARTS_PER_CHARACTER = 1
-MAX_REORDERS = 8  # and at most this many per part (each replans the part from the moved one on)
+MAX_REORDERS = 24  # and at most this many per part (each replans the part from the moved one on; plaza_64 planned 19 pairs closer than their radii at 8, 5 at 24, 12 at 40)
 MAX_GIVES = 8  # sideways gives per character (one per character met head-on)
 
 
@@ -206,7 +207,16 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
         segs, directing, plan, xz, notes = best
         changed = True
         warnings += ay.arrival_notes(notes, prepared[j].spec.id)
-    blockers = [j for j in fixed.ids if j in skip and fixed.first_conflict(xz, set(fixed.ids) - {j}) is not None]
+    met = _met(fixed, xz)
+    if met:  # one conflict at a time left some: the whole profile against time (`avoid_st`)
+        found = st.plan_waits(p, fixed, limit - st.AFTER_FRAMES, p.path, p.segments, p.directing)
+        if found is not None and ay.delay_frames(drawn_dist, found[2].distance_cm) <= limit:
+            met2 = _met(fixed, found[3])
+            if len(met2) < len(met):
+                segs, directing, plan, xz, notes = found
+                path, given, changed, met, skip = p.path, ag.Given(p.path, p.path), True, met2, set(met2)
+                warnings = ay.arrival_notes(notes, "the crowd")
+    blockers = [j for j in met if j in skip]
     for j in blockers:
         if fixed.first_conflict(xz, set(fixed.ids) - {j}, margin_cut=MARGIN_CM) is not None:
             warnings.append(f"avoidance: cannot give way to {prepared[j].spec.id} (they come closer than their radii)")
@@ -215,6 +225,13 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
     done = dataclasses.replace(p, path=path, plan=plan, segments=segs, directing=directing)
     done.warnings = p.warnings + warnings
     return done, ay.delay_frames(given.from_drawn(drawn_dist), plan.distance_cm), blockers
+
+
+def _met(fixed: Fixed, xz: np.ndarray) -> list[int]:
+    """The fixed characters track `xz` still comes within a threshold of."""
+    if fixed.first_conflict(xz, set()) is None:
+        return []
+    return [j for j in fixed.ids if fixed.first_conflict(xz, set(fixed.ids) - {j}) is not None]
 
 
 def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int):

@@ -1,0 +1,69 @@
+"""Avoidance's planning pieces on synthetic tracks (issue 18): the network's lag after a stop inside a path
+(`avoid_fixed.lagged`) and the space-time search of a yielder's whole progress against the fixed tracks
+(`avoid_st.search`)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pfnn_locomotion.engine import avoid_st
+from pfnn_locomotion.engine.avoid_fixed import LAG_FRAMES, LAG_RAMP_FRAMES, Fixed, lagged
+from pfnn_locomotion.engine.avoid_graph import Track
+
+SPEED = 1.76  # cm per plan frame, a walk
+
+
+def walk(start, direction, frames: int, stand_at: int | None = None, stand_frames: int = 0, lead: int = 12):
+    """A straight track: `lead` frames standing, then walking (with a stop of `stand_frames` at frame
+    `stand_at` of the walk)."""
+    steps = np.full(frames, SPEED)
+    steps[:lead] = 0.0
+    if stand_at is not None:
+        steps = np.r_[steps[: lead + stand_at], np.zeros(stand_frames), steps[lead + stand_at :]]
+    s = np.cumsum(steps) - steps[0]
+    return np.asarray(start, float) + s[:, None] * np.asarray(direction, float)
+
+
+def test_the_lag_follows_a_stop_inside_the_path_only():
+    assert lagged(walk([0, 0], [1, 0], 300)) is None  # a start and an end: no stop inside
+    assert lagged(walk([0, 0], [1, 0], 300, lead=200)) is None  # a long wait at the start: none either
+    xz = walk([0, 0], [1, 0], 300, stand_at=100, stand_frames=60)
+    lg, src = lagged(xz)
+    resume = 12 + 100 + 60
+    assert len(lg) == len(xz) + LAG_FRAMES
+    assert np.allclose(lg[:resume], xz[:resume])  # up to setting off again it is where it is planned
+    t = resume + LAG_RAMP_FRAMES + 20
+    assert src[t] == t - LAG_FRAMES  # then a full lag behind
+    assert np.allclose(lg[t], xz[t - LAG_FRAMES])
+    assert np.allclose(lg[-1], xz[-1])  # and it still arrives, that much later
+
+
+def clear(xz: np.ndarray, other: np.ndarray, apart: float) -> bool:
+    n = max(len(xz), len(other))
+    a, b = Track(xz, 0.0).at(n), Track(other, 0.0).at(n)
+    return bool(np.linalg.norm(a - b, axis=-1).min() >= apart)
+
+
+def held(xz: np.ndarray, frame: int, frames: int) -> np.ndarray:
+    """Track `xz` holding `frames` at its frame `frame`."""
+    return np.concatenate([xz[:frame], np.repeat(xz[frame : frame + 1], frames, 0), xz[frame:]])
+
+
+def test_space_time_search_waits_for_both_crossers():
+    """The yielder walks along x; two others cross its path at x = 300 one after the other (the second 1.5 s
+    after the first). A wait for the first alone meets the second; the search waits for both."""
+    yielder = walk([0, 0], [1, 0], 420)
+    first = walk([300, -200], [0, 1], 400, lead=60)  # at the crossing at frame 174, the yielder at 182
+    second = walk([300, -200], [0, 1], 400, lead=130)  # 70 frames later: in the way of a wait for the first
+    radius = 30.0
+    fixed = Fixed([(1, Track(first, radius)), (2, Track(second, radius))], radius, len(yielder) + 700)
+    apart = 2 * radius + 15.0
+    assert not clear(yielder, first, apart)  # the scene tests something
+    waits = avoid_st.search(fixed, yielder, 600)
+    assert waits
+    assert len(waits) == 1  # one wait (it keeps on as it was where it can)
+    assert clear(held(yielder, *waits[0]), first, apart) and clear(held(yielder, *waits[0]), second, apart)
+    alone = avoid_st.search(Fixed([(1, Track(first, radius))], radius, len(yielder) + 700), yielder, 600)
+    assert alone and alone[0][1] < waits[0][1]  # longer than a wait for the first alone, which...
+    assert clear(held(yielder, *alone[0]), first, apart) and not clear(held(yielder, *alone[0]), second, apart)
+    assert avoid_st.search(fixed, yielder, 40) is None  # not within 40 frames of delay
