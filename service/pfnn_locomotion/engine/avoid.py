@@ -50,7 +50,9 @@ HEAD_ON_COS = -0.7  # directions closer to opposite than ~135 degrees meet head-
 # Reorderings per part, x its size: a character that cannot give way to one planned before it is planned
 # before that one instead (at most once per pair), and the part is resumed from there.
 RESTARTS_PER_CHARACTER = 1
-MAX_REORDERS = 24  # and at most this many per part (each replans the part from the moved one on; plaza_64 planned 19 pairs closer than their radii at 8, 5 at 24, 12 at 40)
+# And at most this many per part (each replans the part from the moved one on): plaza_64 plans 19 pairs closer
+# than their radii at 8, 5 at 24, 12 at 40 (which pairs are left is sensitive to the order; chosen).
+MAX_REORDERS = 24
 MAX_GIVES = 8  # sideways gives per character (one per character met head-on)
 
 
