@@ -63,7 +63,7 @@ CATCH_UP = np.minimum(FUTURE_OFFSETS / CATCH_UP_FRAMES, 1.0)
 # Ring columns of the 6 past samples and the current frame, per ring head (the current frame's column holds
 # the root, its facing, gait and progress: the step stores them there when it ends).
 PAST_NOW_COLS = [(h + np.r_[PAST_RING, 0]) % HISTORY for h in range(HISTORY)]
-_CONSTS: dict[tuple, np.ndarray] = {}
+_CONSTS: dict[str, tuple[tuple, np.ndarray]] = {}
 
 
 def kernel_consts() -> np.ndarray:
@@ -73,13 +73,16 @@ def kernel_consts() -> np.ndarray:
         LAG_HOLD_CM, LAG_INTEGRAL_GAIN, CROSS_TRACK, JOINT_BLEND, MAX_LATERAL_CM, END_ZONE_CM, OVERSHOOT_CM,
         ARRIVE_HOLD_CM, ARRIVE_HOLD_FRAMES, PROJECT_BACK, PROJECT_AHEAD, id(CATCH_UP),
     )  # fmt: skip
-    k = _CONSTS.get(key)
-    if k is None:
-        k = _CONSTS[key] = np.r_[key[:-1], CATCH_UP].astype(np.float64)
+    last = _CONSTS.get("last")
+    if last is not None and last[0] == key:  # a tuple compare: cheaper than hashing it every frame
+        return last[1]
+    k = np.r_[key[:-1], CATCH_UP].astype(np.float64)
+    _CONSTS["last"] = (key, k)
     return k
 
 
 assert len(kernel_consts()) == kernels.N_CONSTS and HISTORY == kernels.HISTORY
+assert lanes.PACKED["state_f"].index("phase") == kernels.S_PHASE and lanes.PACKED["state_i"][-1] == "gait_q"
 
 
 def heading(yaw: np.ndarray) -> np.ndarray:
@@ -111,6 +114,28 @@ class Controller:
     plan_stop_xz_flat: np.ndarray
     plan_stop_dir_flat: np.ndarray
     plan_stop_cm_flat: np.ndarray
+    # views of the packed per-row state (lanes.PACKED, kernels.S_* ...): [B] plan time (frames), distance along the
+    # eased path, lag integral, yaw, phase; [B] complex root and cross (root minus its nearest path point); [B] int
+    # waited (frames the plan clock waited for an arrival), path_idx, gait_q (the flat plan frame gait_now is from);
+    # [B,31] joint positions and velocities (complex x+iz, y); [B,HISTORY] rings of root, facing, height, progress
+    tau: np.ndarray
+    progress: np.ndarray
+    lag_sum: np.ndarray
+    yaw: np.ndarray
+    phase: np.ndarray
+    root: np.ndarray
+    cross: np.ndarray
+    waited: np.ndarray
+    path_idx: np.ndarray
+    gait_q: np.ndarray
+    j_xz: np.ndarray
+    v_xz: np.ndarray
+    j_y: np.ndarray
+    v_y: np.ndarray
+    hist_xz: np.ndarray
+    hist_dir: np.ndarray
+    hist_h: np.ndarray
+    hist_d: np.ndarray
 
     def __init__(
         self,
@@ -135,34 +160,34 @@ class Controller:
         self.lanes = [Lane(batch.terrain, bool(np.any(given_pose)), batch.facing is not None)]
         self.bounds = [(0, B)]  # rows of each lane
         self.flat_ranges = [(0, B * batch.path_xz.shape[1] + 1, 0, B * batch.plan_dist.shape[1])]
-        self.root = np.asarray(root_xz, np.float64) @ np.array([1.0, 1j])
-        self.yaw = np.array(root_yaw, np.float64)
+        self.state_f, self.state_c = np.zeros((5, B)), np.zeros((2, B), complex)  # packed (kernels.S_*, SC_*)
+        self.state_i = np.zeros((3, B), np.int64)  # kernels.SI_*
+        self.joints_c, self.joints_f = np.zeros((2, B, layout.N_JOINTS), complex), np.zeros((2, B, layout.N_JOINTS))
+        self.hist_c, self.hist_f = np.zeros((2, B, HISTORY), complex), np.zeros((2, B, HISTORY))
+        lanes.state_views(self)
+        self.root[:] = np.asarray(root_xz, np.float64) @ np.array([1.0, 1j])
+        self.yaw[:] = np.array(root_yaw, np.float64)
         h0 = self.heights(self.root)
         lp = np.asarray(joints_local_pos, np.float64)
         lv = np.asarray(joints_local_vel, np.float64)
         inv = 1.0 / heading(self.yaw)[:, None]
-        self.j_xz: np.ndarray = (lp[..., 0] + 1j * lp[..., 2]) * inv + self.root[:, None]
-        self.j_y = lp[..., 1] + h0[:, None]
-        self.v_xz: np.ndarray = (lv[..., 0] + 1j * lv[..., 2]) * inv
-        self.v_y = lv[..., 1].copy()
+        self.j_xz[:] = (lp[..., 0] + 1j * lp[..., 2]) * inv + self.root[:, None]
+        self.j_y[:] = lp[..., 1] + h0[:, None]
+        self.v_xz[:] = (lv[..., 0] + 1j * lv[..., 2]) * inv
+        self.v_y[:] = lv[..., 1]
         self.given = np.zeros(B, bool) if given_pose is None else np.asarray(given_pose, bool)
         self.pose_local = lp[..., 0] + 1j * lp[..., 2]  # [B,31] the start pose in its root's frame
         self.pose_y = self.j_y.copy()
-        self.phase = np.zeros(B)
-        self.tau = np.zeros(B)  # plan time (frames)
-        self.waited = np.zeros(B, np.int64)  # frames the plan clock waited for an arrival
-        self.progress = np.zeros(B)  # distance along the eased path
-        self.path_idx = np.zeros(B, np.int64)
-        self.lag_sum = np.zeros(B)
-        self.cross = np.zeros(B, complex)  # root minus its nearest path point
+        # phase, tau (plan time, frames), waited (frames the plan clock waited for an arrival), progress (distance
+        # along the eased path), path_idx, lag_sum, cross (root minus its nearest path point): zeros
         self.steer = np.zeros((B, 2), complex)  # rows facing off the path: offset and yaw integrals (facing.steer)
         self.gait_now = batch.plan_gait[:, 0].copy()
         # Past trajectory: standing still at the start for a full window.
-        self.hist_xz = np.repeat(self.root[:, None], HISTORY, 1)
-        self.hist_dir = np.repeat(facing(self.yaw)[:, None], HISTORY, 1)
-        self.hist_h = np.repeat(h0[:, None], HISTORY, 1)
+        self.hist_xz[:] = self.root[:, None]
+        self.hist_dir[:] = facing(self.yaw)[:, None]
+        self.hist_h[:] = h0[:, None]
         self.hist_gait = np.repeat(self.gait_now[:, None], HISTORY, 1)
-        self.hist_d = np.zeros((B, HISTORY))  # progress along the path (the jumps' obstacles are placed by it)
+        # hist_d: progress along the path (the jumps' obstacles are placed by it), zeros
         self.head = 0  # ring index of the current frame
         self.x = np.zeros((B, layout.X_DIM), np.float32)
         self.end_cm = (batch.path_n - 1) * batch.path_spacing
@@ -179,7 +204,7 @@ class Controller:
         self.inv_spacing = 1.0 / batch.path_spacing[:, None]
         self.last_seg = np.maximum(batch.path_n - 2, 0)[:, None]
         self.plan_last = (batch.plan_len - 1)[:, None]
-        self.gait_q = self.plan_base[:, 0].copy()  # [B] the plan frame (flat index) gait_now was read from
+        self.gait_q[:] = self.plan_base[:, 0]  # [B] the plan frame (flat index) gait_now was read from
         self.project_window = np.arange(-PROJECT_BACK, PROJECT_AHEAD + 1)
         self.facing_flat = None if batch.facing is None else tuple(a.reshape(-1) for a in batch.facing)
         # Jump obstacles per row, `[B,K]` (K = 0 when nobody jumps; rows without jumps have height 0).
@@ -213,27 +238,33 @@ class Controller:
             return self.lanes[0].terrain.heights_complex(xz)
         return np.concatenate([ln.terrain.heights_complex(xz[a:b]) for ln, (a, b) in zip(self.lanes, self.bounds)])
 
-    def _evaluate(self, x: np.ndarray) -> np.ndarray:
-        """The network's `y [B,311]` float32. Where the network's rows never depend on the rest of a call
-        (`Network.rows_independent`: int8), one `Network.evaluate` for all lanes: lanes needing the same model
-        (constant bin, linear pair, cubic) share its session calls; the time is shared out by rows. Otherwise
-        one `Network.evaluate` per lane (the calls a lane alone makes)."""
-        if len(self.lanes) == 1 or getattr(self.net, "rows_independent", False):
+    def _evaluate(self, x: np.ndarray, y: np.ndarray) -> None:
+        """The network's `y [B,311]` float32, into `y`. Where the network's rows never depend on the rest of a
+        call (`Network.rows_independent`: int8), one `Network.evaluate` for all lanes: lanes needing the same
+        model (constant bin, linear pair, cubic) share its session calls; the time is shared out by rows.
+        Otherwise one `Network.evaluate` per lane (the calls a lane alone makes)."""
+        net = self.net
+        into = getattr(net, "evaluate_into", None)
+        if len(self.lanes) == 1 or getattr(net, "rows_independent", False):
             t0 = time.perf_counter()
-            y = self.net.evaluate(x, self.phase, self.mode)
+            if into is not None:
+                into(x, self.phase, self.mode, y)
+            else:
+                y[:] = net.evaluate(x, self.phase, self.mode)
             dt = time.perf_counter() - t0
             if len(self.lanes) == 1:
                 self.lanes[0].network_seconds += dt
             else:
                 for ln, (a, b) in zip(self.lanes, self.bounds):
                     ln.network_seconds += dt * (b - a) / self.B
-            return y
-        y = np.empty((self.B, layout.Y_DIM), np.float32)
+            return
         for ln, (a, b) in zip(self.lanes, self.bounds):
             t0 = time.perf_counter()
-            y[a:b] = self.net.evaluate(x[a:b], self.phase[a:b], self.mode)
+            if into is not None:
+                into(x[a:b], self.phase[a:b], self.mode, y[a:b])
+            else:
+                y[a:b] = net.evaluate(x[a:b], self.phase[a:b], self.mode)
             ln.network_seconds += time.perf_counter() - t0
-        return y
 
     def _facing_dirs(self, tangent: np.ndarray, pos: np.ndarray, cols: slice = LOOKUP_FUTURE) -> np.ndarray:
         """The directions shown at the future samples `[B,5]` (complex unit): each character's planned
@@ -249,71 +280,103 @@ class Controller:
             out = np.where(rows[:, None], out, tangent)
         return out
 
-    def step(self) -> tuple[np.ndarray, np.ndarray]:
+    def step(self, out: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Advance every character one frame. Returns the record of this frame packed (`record.pack`: rows
         `[B, ...]` at network scale; `record.unpack` names them): root (complex x+iz, cm), root_h (cm), yaw
         (rad), j_xz (complex [B,31]) and j_y ([B,31]) joint world positions (cm), rot (the network's rotations
-        [B,93]), contacts [B,4], phase (rad), progress (cm along the eased path), gait [B,6].
+        [B,93]), contacts [B,4], phase (rad), progress (cm along the eased path), gait [B,6]; written into `out`
+        (`[B,F64_WIDTH]` float64 and `[B,F32_WIDTH]` float32 arrays, e.g. a recorder's slot or
+        `record_buffers()`) when given, else into new arrays.
         The per-row maths runs in `kernels.py` (one compiled loop over the rows per stage)."""
-        B, x = self.B, self.x
+        x = self.x
         row_i, row_f, plan_f, plan_c = self._packed()
         k = kernel_consts()
+        scr = self._scratch()
+        lookup, scr_f, scr_c, y = scr
+        self.lookup_idx = lookup
+        sf, sc, hc, hf, jc, jf = self.state_f, self.state_c, self.hist_c, self.hist_f, self.joints_c, self.joints_f
         # --- trajectory: past from history, now = root, future from the path at the planned distances
-        self.lookup_idx = np.empty((B, 7), np.int64)
-        plan_d, fut_d = np.empty((B, 7)), np.empty((B, 5))
-        fut_xz, fut_dir = np.empty((B, 5), complex), np.empty((B, 5), complex)
-        traj_xz, traj_dir, e = np.empty((B, 12), complex), np.empty((B, 12), complex), np.empty(B, complex)
-        state = self.tau, self.progress, self.lag_sum, self.cross, row_i, row_f, plan_f, self.path_seg_flat
         if self.facing_flat is None:
             kernels.front(
-                *state, k, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir, x, self.head, self.hist_xz,
-                self.hist_dir, self.hist_gait, self.hist_h, self.root, self.yaw, self.plan_gait_flat, self.j_xz,
-                self.j_y, self.v_xz, self.v_y, traj_xz, traj_dir, e,
+                sf, sc, row_i, row_f, plan_f, self.path_seg_flat, k, lookup, scr_f, scr_c, x, self.head, hc, hf,
+                self.hist_gait, self.plan_gait_flat, jc, jf,
             )  # fmt: skip
         else:
-            kernels.inputs(*state, k, self.lookup_idx, plan_d, fut_d, fut_xz, fut_dir)
-            fut_xz, fut_dir = facing_mod.steer(self, fut_xz, fut_dir, plan_d)  # the facings shown (facing.py)
-            kernels.assemble(
-                x, self.head, fut_xz, fut_dir, self.hist_xz, self.hist_dir, self.hist_gait, self.hist_h, self.root,
-                self.yaw, self.lookup_idx, self.plan_gait_flat, self.j_xz, self.j_y, self.v_xz, self.v_y, traj_xz,
-                traj_dir, e,
-            )  # fmt: skip
+            kernels.inputs(sf, sc, row_i, row_f, plan_f, self.path_seg_flat, k, lookup, scr_f, scr_c)
+            plan_d = scr_f[:, kernels.W_PLAN_D : kernels.W_PLAN_D + 7]
+            fut = slice(kernels.W_FUT_XZ, kernels.W_FUT_XZ + 5), slice(kernels.W_FUT_DIR, kernels.W_FUT_DIR + 5)
+            # the facings shown (facing.py)
+            scr_c[:, fut[0]], scr_c[:, fut[1]] = facing_mod.steer(self, scr_c[:, fut[0]], scr_c[:, fut[1]], plan_d)
+            kernels.assemble(x, self.head, scr_c, hc, hf, self.hist_gait, sf, sc, lookup, self.plan_gait_flat, jc, jf)
         # --- heights: centre and +-25 cm along each sample's local +X, which is (d.z, -d.x) = -1j * d
         jumps = self.any_jumps
         if self.flat_heights is not None and not jumps:
             hs, root_h, h_input = self.flat_heights
+            if not getattr(self, "_heights_in_x", False):  # constant: into x once (x keeps it, merged and split)
+                x[:, layout.X_HEIGHTS] = h_input
+                self._heights_in_x = True
         else:
+            traj_xz = scr_c[:, kernels.W_TRAJ_XZ : kernels.W_TRAJ_XZ + 12]
+            traj_dir = scr_c[:, kernels.W_TRAJ_DIR : kernels.W_TRAJ_DIR + 12]
             side = -1j * layout.HEIGHT_SIDE_CM * traj_dir
             hs = self.heights(np.concatenate([traj_xz + side, traj_xz, traj_xz - side], 1))  # [B,36] as X_HEIGHTS
             root_h = tables.root_height(hs)  # the mean of the centre block (real terrain only)
             if jumps:  # a jump's box across the path, under all three rows of samples (jump.py)
+                fut_d = scr_f[:, kernels.W_FUT_D : kernels.W_FUT_D + 5]
                 along = np.concatenate([self.hist_d.take(PAST_NOW_COLS[self.head], 1), fut_d], 1)
                 obstacles = Obstacles(self.jump_centre, self.jump_half, self.jump_height)
                 hs = np.where(self.jump_rows[:, None], hs + np.tile(obstacles.heights(along), 3), hs)
                 root_h = np.where(self.jump_rows, root_h + obstacles.lift(self.progress), root_h)  # over it, smoothly
-            h_input = hs - root_h[:, None]
-        x[:, layout.X_HEIGHTS] = h_input
+            x[:, layout.X_HEIGHTS] = hs - root_h[:, None]
+            self._heights_in_x = False
         # --- network
-        y = self._evaluate(x)
+        self._evaluate(x, y)
         # --- pose in the current root frame, blended with the previous pose moved by the velocities; the
         # record; the root moved by the network's own velocity (reference post_render), kept near the path, not
         # past the stop in force (the path end, or a stand pause until it is over: measured before, 9.2 cm past
         # a stand after a walk, the plan braking in time but the network stopping late); phase, plan clock
-        rec = np.empty((B, frame_record.F64_WIDTH))
-        blending = any(ln.age < START_BLEND_FRAMES and ln.given for ln in self.lanes)
+        rec, rec32 = out if out is not None else self.record_buffers(new=True)
+        lns = self.lanes
+        if len(lns) == 1:
+            blending = lns[0].given and lns[0].age < START_BLEND_FRAMES
+        else:
+            blending = any(ln.age < START_BLEND_FRAMES and ln.given for ln in lns)
         old_root = self.root.copy() if blending else self.root
         kernels.back(
-            y, e, np.ascontiguousarray(root_h, np.float64), self.root, self.yaw, self.phase, self.tau, self.waited,
-            self.progress, self.path_idx, self.cross, self.gait_q, self.gait_now, self.j_xz, self.j_y, self.v_xz,
-            self.v_y, self.lookup_idx, plan_d, row_i, row_f, self.path_seg_flat, plan_f, plan_c, self.plan_gait_flat,
-            self.hist_xz, self.hist_dir, self.hist_gait, self.hist_d, self.hist_h, self.head, k, rec,
+            y, root_h, sf, sc, self.state_i, self.gait_now, jc, jf, lookup, scr_f, scr_c, row_i, row_f,
+            self.path_seg_flat, plan_f, plan_c, self.plan_gait_flat, hc, hf, self.hist_gait, self.head, k, rec, rec32,
         )  # fmt: skip
         self.head = (self.head + 1) % HISTORY
         if blending:
-            self._start_blend(rec, e, old_root)
-        for ln in self.lanes:
+            lanes.start_blend(self, rec, scr_c[:, kernels.W_E], old_root, START_BLEND_FRAMES)
+        for ln in lns:
             ln.age += 1
-        return rec, frame_record.pack_network(y)
+        return rec, rec32
+
+    def record_buffers(self, new: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """`([B,F64_WIDTH] float64, [B,F32_WIDTH] float32)` arrays a frame's record can be written into: new ones,
+        or (`new=False`) this controller's own, reused every frame (for a caller that copies the record out
+        before the next step)."""
+        if new:
+            return np.empty((self.B, frame_record.F64_WIDTH)), np.empty((self.B, frame_record.F32_WIDTH), np.float32)
+        bufs = getattr(self, "_record_bufs", None)
+        if bufs is None or len(bufs[0]) != self.B:
+            bufs = self._record_bufs = self.record_buffers(new=True)
+        return bufs
+
+    def _scratch(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """A frame's working arrays, made once per controller: the plan look-up `[B,7]` (flat plan indices),
+        floats `[B,12]` and complex `[B,35]` (`kernels.W_*` columns), the network's output `[B,311]` float32."""
+        scr = getattr(self, "_scratch_arrays", None)
+        if scr is None or len(scr[0]) != self.B:
+            B = self.B
+            scr = self._scratch_arrays = (
+                np.zeros((B, 7), np.int64),
+                np.zeros((B, kernels.W_FUT_D + 5)),
+                np.zeros((B, kernels.W_COMPLEX), complex),
+                np.zeros((B, layout.Y_DIM), np.float32),
+            )
+        return scr
 
     def _packed(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The kernels' packed tables (`kernels.I_*`, `F_*`, `P_*`, `C_*` columns): per row ints `[B,5]` and floats
@@ -330,17 +393,3 @@ class Controller:
         plan_c = np.stack([self.plan_stop_xz_flat, self.plan_stop_dir_flat], 1).astype(complex)
         self._packed_tables = (self.plan_dist_flat, self.path_seg_flat, row_i, row_f, plan_f, plan_c)
         return row_i, row_f, plan_f, plan_c
-
-    def _start_blend(self, rec: np.ndarray, e: np.ndarray, root: np.ndarray) -> None:
-        """Lanes younger than START_BLEND_FRAMES with given start poses: their rows' recorded joints (`rec`,
-        `record.F64_COLUMNS`) blend from the start pose carried by the frame's root (`root`, heading `e`) into the
-        network's."""
-        for ln, (a, b) in zip(self.lanes, self.bounds):
-            if ln.age < START_BLEND_FRAMES and ln.given:
-                u = ln.age / START_BLEND_FRAMES
-                w = np.where(self.given[a:b], u * u * (3.0 - 2.0 * u), 1.0)[:, None]  # the network's share
-                placed = self.pose_local[a:b] * (1.0 / e[a:b, None]) + root[a:b, None]
-                c0, c1 = frame_record.F64_COLUMNS["j_xz"][:2]
-                rec[a:b, c0:c1] = (w * self.j_xz[a:b] + (1.0 - w) * placed).view(np.float64)
-                c0, c1 = frame_record.F64_COLUMNS["j_y"][:2]
-                rec[a:b, c0:c1] = w * self.j_y[a:b] + (1.0 - w) * self.pose_y[a:b]

@@ -54,6 +54,21 @@ C_STOP_XZ, C_STOP_DIR = range(2)
     K_ARRIVE_FRAMES, K_BACK, K_AHEAD, K_CATCH_UP,
 ) = range(12)  # fmt: skip
 N_CONSTS = K_CATCH_UP + N_FUT
+# The controller's per-row state packed by kind, so a kernel call unboxes a few arrays (numba's dispatch costs
+# about 0.15 us an argument, more than the maths at batch 1): `Controller`'s named fields are views of these.
+# float64 [5,B], complex [2,B], int64 [3,B]; joints complex and float [2,B,31]; history rings [2,B,64].
+S_TAU, S_PROGRESS, S_LAG_SUM, S_YAW, S_PHASE = range(5)
+SC_ROOT, SC_CROSS = range(2)
+SI_WAITED, SI_PATH_IDX, SI_GAIT_Q = range(3)
+J_POS, J_VEL = range(2)  # jc: j_xz, v_xz; jf: j_y, v_y
+H_XZ, H_DIR = range(2)  # hc: hist_xz, hist_dir
+H_H, H_D = range(2)  # hf: hist_h, hist_d
+# A frame's scratch (`Controller._scratch`): floats [B,12] the plan's distances (now, the 5 samples, next) and the
+# future samples' distances; complex [B,35] the future samples' points and directions, the trajectory's 12
+# points and directions, the heading.
+W_PLAN_D, W_FUT_D = 0, 7
+W_FUT_XZ, W_FUT_DIR, W_TRAJ_XZ, W_TRAJ_DIR, W_E, W_COMPLEX = 0, 5, 10, 22, 34, 35
+Y_CONTACTS, N_CONTACTS, Y_ROT, N_ROT = 4, 4, 218, 93  # the record's float32 part: y's contacts, then rotations
 
 
 def _check_layout() -> None:
@@ -67,6 +82,7 @@ def _check_layout() -> None:
         (layout.Y_JOINT_POS.start, layout.Y_JOINT_VEL.start),
         tuple(c[k][0] for k in ("root", "root_h", "yaw", "j_xz", "j_y", "phase", "progress", "gait")),
         (frame_record.F64_WIDTH,),
+        tuple((s.start, s.stop - s.start) for _, s in frame_record.F32_FIELDS),
     )
     want = (
         (SAMPLE_STEP, N_SAMPLES, NOW, N_GAITS, N_JOINTS),
@@ -77,6 +93,7 @@ def _check_layout() -> None:
         (Y_JPOS, Y_JVEL),
         (R_ROOT, R_ROOT_H, R_YAW, R_JXZ, R_JY, R_PHASE, R_PROGRESS, R_GAIT),
         (R_WIDTH,),
+        ((Y_CONTACTS, N_CONTACTS), (Y_ROT, N_ROT)),
     )
     if got != want:
         raise RuntimeError(f"engine/kernels.py is out of date with layout.py/record.py: {got} != {want}")
@@ -86,55 +103,55 @@ _check_layout()
 
 
 @njit(cache=True)
-def inputs(
-    tau, progress, lag_sum, cross, row_i, row_f, plan_f, path_seg, k, lookup_idx, plan_d, fut_d, fut_xz, fut_dir
-):
-    """Per row: the plan look-up (`lookup_idx`, `plan_d [B,7]`), the lag and its integral (`lag_sum`, in place),
-    the future samples' distances `fut_d [B,5]` and their eased-path points and unit tangents (complex), the
-    points moved by CROSS_TRACK of the root's offset from the path `cross`."""
+def inputs(sf, sc, row_i, row_f, plan_f, path_seg, k, lookup_idx, scr_f, scr_c):
+    """Per row: the plan look-up (`lookup_idx`, the plan's distances in `scr_f`), the lag and its integral (in
+    `sf`, in place), the future samples' distances and their eased-path points and unit tangents (complex, in
+    `scr_c`), the points moved by CROSS_TRACK of the root's offset from the path."""
     lag_cm = k[K_LAG_CM]
-    for b in range(tau.shape[0]):
-        t = np.int64(tau[b])
+    for b in range(sf.shape[1]):
+        t = np.int64(sf[S_TAU, b])
         for c in range(N_LOOKUP):
             i = min(t + LOOKUP_INT[c], row_i[b, I_PLAN_LAST]) + row_i[b, I_PLAN_BASE]
             lookup_idx[b, c] = i
-            plan_d[b, c] = plan_f[i, P_DIST]
+            scr_f[b, W_PLAN_D + c] = plan_f[i, P_DIST]
         gain = plan_f[lookup_idx[b, 0], P_GAIN]
-        lag = min(max(plan_d[b, 0] - progress[b], -lag_cm), lag_cm)
-        lag_sum[b] = min(max(lag_sum[b] + k[K_LAG_GAIN] * lag, -lag_cm), lag_cm)
-        lead = lag + lag_sum[b]
+        progress = sf[S_PROGRESS, b]
+        d0 = scr_f[b, W_PLAN_D]
+        lag = min(max(d0 - progress, -lag_cm), lag_cm)
+        lag_sum = min(max(sf[S_LAG_SUM, b] + k[K_LAG_GAIN] * lag, -lag_cm), lag_cm)
+        sf[S_LAG_SUM, b] = lag_sum
+        lead = lag + lag_sum
+        cross = sc[SC_CROSS, b]
         for c in range(N_FUT):
-            d = progress[b] + (plan_d[b, 1 + c] - plan_d[b, 0]) * gain + lead * k[K_CATCH_UP + c]
-            fut_d[b, c] = d
+            d = progress + (scr_f[b, W_PLAN_D + 1 + c] - d0) * gain + lead * k[K_CATCH_UP + c]
+            scr_f[b, W_FUT_D + c] = d
             gi = min(max(min(d, row_f[b, F_END_CM]) * row_f[b, F_INV_SPACING], 0.0), np.float64(row_i[b, I_LAST_IDX]))
             i0 = min(np.int64(gi), row_i[b, I_LAST_SEG])
             f = gi - i0
             j = i0 + row_i[b, I_PATH_BASE]
             dv = path_seg[j, 2] + path_seg[j, 3] * f
-            fut_xz[b, c] = path_seg[j, 0] + path_seg[j, 1] * f - k[K_CROSS_TRACK] * cross[b]
-            fut_dir[b, c] = dv / abs(dv)
+            scr_c[b, W_FUT_XZ + c] = path_seg[j, 0] + path_seg[j, 1] * f - k[K_CROSS_TRACK] * cross
+            scr_c[b, W_FUT_DIR + c] = dv / abs(dv)
 
 
 @njit(cache=True)
-def assemble(
-    x, head, fut_xz, fut_dir, hist_xz, hist_dir, hist_gait, hist_h, root, yaw, lookup_idx, plan_gait, j_xz, j_y,
-    v_xz, v_y, traj_xz, traj_dir, e_out,
-):  # fmt: skip
-    """Per row: the trajectory `traj_xz`, `traj_dir [B,12]` (past and now from the history rings at frame
-    `head`, the future samples given), the heading `e_out = exp(i yaw)`, and the network's input `x` but its
-    heights: the trajectory in the root's frame, the gaits, the joints relative to the previous frame's root."""
+def assemble(x, head, scr_c, hc, hf, hist_gait, sf, sc, lookup_idx, plan_gait, jc, jf):
+    """Per row: the trajectory (past and now from the history rings at frame `head`, the future samples given,
+    in `scr_c`), the heading `exp(i yaw)` (`scr_c`), and the network's input `x` but its heights: the
+    trajectory in the root's frame, the gaits, the joints relative to the previous frame's root."""
     prev = (head - 1) % HISTORY
     for b in range(x.shape[0]):
-        e = complex(math.cos(yaw[b]), math.sin(yaw[b]))
-        e_out[b] = e
-        r = root[b]
+        yaw = sf[S_YAW, b]
+        e = complex(math.cos(yaw), math.sin(yaw))
+        scr_c[b, W_E] = e
+        r = sc[SC_ROOT, b]
         for s in range(N_SAMPLES):
             col = (head + (s - NOW) * SAMPLE_STEP) % HISTORY
             if s < N_PAST_NOW:
-                p, d = hist_xz[b, col], hist_dir[b, col]
+                p, d = hc[H_XZ, b, col], hc[H_DIR, b, col]
             else:
-                p, d = fut_xz[b, s - N_PAST_NOW], fut_dir[b, s - N_PAST_NOW]
-            traj_xz[b, s], traj_dir[b, s] = p, d
+                p, d = scr_c[b, W_FUT_XZ + s - N_PAST_NOW], scr_c[b, W_FUT_DIR + s - N_PAST_NOW]
+            scr_c[b, W_TRAJ_XZ + s], scr_c[b, W_TRAJ_DIR + s] = p, d
             lp, ld = (p - r) * e, d * e
             x[b, X_TRAJ_X + s], x[b, X_TRAJ_Z + s] = lp.real, lp.imag
             x[b, X_DIR_X + s], x[b, X_DIR_Z + s] = ld.real, ld.imag
@@ -143,39 +160,34 @@ def assemble(
                     x[b, X_GAITS + g * N_SAMPLES + s] = hist_gait[b, col, g]
                 else:
                     x[b, X_GAITS + g * N_SAMPLES + s] = plan_gait[lookup_idx[b, 1 + s - N_PAST_NOW], g]
-        pe = 1j / hist_dir[b, prev]  # exp(i*yaw_prev) = 1j / facing
-        hx, hh = hist_xz[b, prev], hist_h[b, prev]
+        pe = 1j / hc[H_DIR, b, prev]  # exp(i*yaw_prev) = 1j / facing
+        hx, hh = hc[H_XZ, b, prev], hf[H_H, b, prev]
         for jt in range(N_JOINTS):
-            jl, vl = (j_xz[b, jt] - hx) * pe, v_xz[b, jt] * pe
+            jl, vl = (jc[J_POS, b, jt] - hx) * pe, jc[J_VEL, b, jt] * pe
             c, v = X_JPOS + 3 * jt, X_JVEL + 3 * jt
-            x[b, c], x[b, c + 1], x[b, c + 2] = jl.real, j_y[b, jt] - hh, jl.imag
-            x[b, v], x[b, v + 1], x[b, v + 2] = vl.real, v_y[b, jt], vl.imag
+            x[b, c], x[b, c + 1], x[b, c + 2] = jl.real, jf[J_POS, b, jt] - hh, jl.imag
+            x[b, v], x[b, v + 1], x[b, v + 2] = vl.real, jf[J_VEL, b, jt], vl.imag
 
 
 @njit(cache=True)
 def front(
-    tau, progress, lag_sum, cross, row_i, row_f, plan_f, path_seg, k, lookup_idx, plan_d, fut_d, fut_xz, fut_dir,
-    x, head, hist_xz, hist_dir, hist_gait, hist_h, root, yaw, plan_gait, j_xz, j_y, v_xz, v_y, traj_xz, traj_dir,
-    e_out,
-):  # fmt: skip
+    sf, sc, row_i, row_f, plan_f, path_seg, k, lookup_idx, scr_f, scr_c, x, head, hc, hf, hist_gait, plan_gait, jc, jf
+):
     """`inputs` then `assemble` in one call (rows without facing plans: nothing runs between them)."""
-    inputs(tau, progress, lag_sum, cross, row_i, row_f, plan_f, path_seg, k, lookup_idx, plan_d, fut_d, fut_xz, fut_dir)
-    assemble(
-        x, head, fut_xz, fut_dir, hist_xz, hist_dir, hist_gait, hist_h, root, yaw, lookup_idx, plan_gait, j_xz, j_y,
-        v_xz, v_y, traj_xz, traj_dir, e_out,
-    )  # fmt: skip
+    inputs(sf, sc, row_i, row_f, plan_f, path_seg, k, lookup_idx, scr_f, scr_c)
+    assemble(x, head, scr_c, hc, hf, hist_gait, sf, sc, lookup_idx, plan_gait, jc, jf)
 
 
 @njit(cache=True)
 def back(
-    y, e, root_h, root, yaw, phase, tau, waited, progress, path_idx, cross, gait_q, gait_now, j_xz, j_y, v_xz, v_y,
-    lookup_idx, plan_d, row_i, row_f, path_seg, plan_f, plan_c, plan_gait, hist_xz, hist_dir, hist_gait, hist_d,
-    hist_h, head, k, rec,
+    y, root_h, sf, sc, si, gait_now, jc, jf, lookup_idx, scr_f, scr_c, row_i, row_f, path_seg, plan_f, plan_c,
+    plan_gait, hc, hf, hist_gait, head, k, rec, rec32,
 ):  # fmt: skip
-    """Per row, after the network (`y`; `e` the heading, `root_h` the root height of the frame):
+    """Per row, after the network (`y`; `root_h` the root height of the frame, the heading in `scr_c`):
     - joints from `y` in the current root frame, blended (K_BLEND: the previous pose's share) with the previous
-      pose moved by its velocities (`j_*`, `v_*` in place); the frame's float64 record `rec` (`record.pack`'s
-      columns) and the root height into the history ring at `head`;
+      pose moved by its velocities (`jc`, `jf` in place); the frame's record `rec` (float64, `record.pack`'s
+      columns) and `rec32` (float32, `record.pack_network`'s) and the root height into the history ring at
+      `head`;
     - the root moved by the network's velocity and turned (scaled by the stand factor), projected on the path
       (samples K_BACK before to K_AHEAD after the last projection) and kept within K_MAX_LATERAL of it, its
       advance past the stop in force limited within K_END_ZONE of it, the phase, the plan clock (held for a lag
@@ -184,11 +196,16 @@ def back(
     new_head = (head + 1) % HISTORY
     back_n, ahead_n = np.int64(k[K_BACK]), np.int64(k[K_AHEAD])
     for b in range(y.shape[0]):
-        inv = 1.0 / e[b]
-        old, rh = root[b], root_h[b]
-        hist_h[b, head] = rh
-        rec[b, R_ROOT], rec[b, R_ROOT + 1], rec[b, R_ROOT_H], rec[b, R_YAW] = old.real, old.imag, rh, yaw[b]
-        rec[b, R_PHASE], rec[b, R_PROGRESS] = phase[b], progress[b]
+        for c in range(N_CONTACTS):
+            rec32[b, c] = y[b, Y_CONTACTS + c]
+        for c in range(N_ROT):
+            rec32[b, N_CONTACTS + c] = y[b, Y_ROT + c]
+        inv = 1.0 / scr_c[b, W_E]
+        old, rh = sc[SC_ROOT, b], root_h[b]
+        yaw = sf[S_YAW, b]
+        hf[H_H, b, head] = rh
+        rec[b, R_ROOT], rec[b, R_ROOT + 1], rec[b, R_ROOT_H], rec[b, R_YAW] = old.real, old.imag, rh, yaw
+        rec[b, R_PHASE], rec[b, R_PROGRESS] = sf[S_PHASE, b], sf[S_PROGRESS, b]
         for g in range(N_GAITS):
             rec[b, R_GAIT + g] = gait_now[b, g]
         for jt in range(N_JOINTS):
@@ -197,28 +214,30 @@ def back(
             w_y = np.float64(y[b, a + 1]) + rh
             vxz = complex(np.float64(y[b, c]), np.float64(y[b, c + 2])) * inv
             vy = np.float64(y[b, c + 1])
-            jxz = (1.0 - blend) * (j_xz[b, jt] + vxz) + blend * w_xz
-            jy = (1.0 - blend) * (j_y[b, jt] + vy) + blend * w_y
-            j_xz[b, jt], j_y[b, jt], v_xz[b, jt], v_y[b, jt] = jxz, jy, vxz, vy
+            jxz = (1.0 - blend) * (jc[J_POS, b, jt] + vxz) + blend * w_xz
+            jy = (1.0 - blend) * (jf[J_POS, b, jt] + vy) + blend * w_y
+            jc[J_POS, b, jt], jf[J_POS, b, jt], jc[J_VEL, b, jt], jf[J_VEL, b, jt] = jxz, jy, vxz, vy
             rec[b, R_JXZ + 2 * jt], rec[b, R_JXZ + 2 * jt + 1], rec[b, R_JY + jt] = jxz.real, jxz.imag, jy
         # --- the root
-        gq = gait_q[b]
+        gq = si[SI_GAIT_Q, b]
         stand = plan_f[gq, P_STAND]
         new = old + complex(np.float64(y[b, Y_VX]), np.float64(y[b, Y_VZ])) * inv * stand
-        yaw[b] = yaw[b] - stand * np.float64(y[b, Y_TURN])
+        yaw = yaw - stand * np.float64(y[b, Y_TURN])
+        sf[S_YAW, b] = yaw
         base, last = row_i[b, I_PATH_BASE], row_i[b, I_LAST_IDX]
         best_i, best_d2, best_off = np.int64(0), np.inf, 0j
+        path_idx = si[SI_PATH_IDX, b]
         for w in range(-back_n, ahead_n + 1):
-            i = min(max(path_idx[b] + w, 0), last)
+            i = min(max(path_idx + w, 0), last)
             off = new - path_seg[i + base, 0]
             d2 = off.real**2 + off.imag**2
             if w == -back_n or d2 < best_d2:  # the first nearest, as argmin
                 best_i, best_d2, best_off = i, d2, off
-        path_idx[b] = best_i
+        si[SI_PATH_IDX, b] = best_i
         dist = abs(best_off)
         pull = max(dist - max_lateral, 0.0) / max(dist, 1e-9)
         r = new - best_off * pull
-        cross[b] = best_off * (1.0 - pull)
+        sc[SC_CROSS, b] = best_off * (1.0 - pull)
         prog = best_i * row_f[b, F_SPACING]
         q = lookup_idx[b, 0]
         if abs(prog - plan_f[q, P_STOP_CM]) < k[K_END_ZONE]:  # near the stop in force: no advance past it
@@ -229,20 +248,21 @@ def back(
                 ahead = max(past - was, 0.0)  # this frame's advance past the stop: shrinks to 0 at the limit
                 limited = max(was + ahead * max(1.0 - was / overshoot, 0.0), min(past, was))
                 r = r - (past - limited) * sdir
-        root[b], progress[b] = r, prog
-        phase[b] = (phase[b] + plan_f[gq, P_PHASE_GAIN] * np.float64(y[b, Y_DPHASE])) % TWO_PI
+        sc[SC_ROOT, b], sf[S_PROGRESS, b] = r, prog
+        sf[S_PHASE, b] = (sf[S_PHASE, b] + plan_f[gq, P_PHASE_GAIN] * np.float64(y[b, Y_DPHASE])) % TWO_PI
         # --- the plan clock
-        hold = (plan_d[b, N_LOOKUP - 1] - prog) > lag_hold
-        short = plan_d[b, 0] - prog > k[K_ARRIVE_CM] and waited[b] < k[K_ARRIVE_FRAMES]
+        hold = (scr_f[b, W_PLAN_D + N_LOOKUP - 1] - prog) > lag_hold
+        waited = si[SI_WAITED, b]
+        short = scr_f[b, W_PLAN_D] - prog > k[K_ARRIVE_CM] and waited < k[K_ARRIVE_FRAMES]
         if plan_f[q, P_STAND_IN] > 0.0 and short and not hold:  # a stand comes in short of the stop: the clock waits
-            waited[b] += 1
+            si[SI_WAITED, b] = waited + 1
             hold = True
         if not hold:
-            tau[b] += 1.0
+            sf[S_TAU, b] += 1.0
         gq = q if hold else lookup_idx[b, N_LOOKUP - 1]
-        gait_q[b] = gq
-        hist_xz[b, new_head], hist_d[b, new_head] = r, prog
-        hist_dir[b, new_head] = complex(math.sin(yaw[b]), math.cos(yaw[b]))
+        si[SI_GAIT_Q, b] = gq
+        hc[H_XZ, b, new_head], hf[H_D, b, new_head] = r, prog
+        hc[H_DIR, b, new_head] = complex(math.sin(yaw), math.cos(yaw))
         for g in range(N_GAITS):
             gait_now[b, g] = plan_gait[gq, g]
             hist_gait[b, new_head, g] = plan_gait[gq, g]

@@ -13,6 +13,7 @@ import dataclasses
 
 import numpy as np
 
+from . import record as frame_record
 from . import tables
 from .units import ScaledGridTerrain
 
@@ -30,31 +31,25 @@ class Lane:
     network_seconds: float = 0.0  # time inside Network.evaluate for this lane
 
 
-# Per-row state (axis 0 = rows) that `Controller.merge` concatenates and `split` slices; `hist_*` are rings.
+# Per-row state packed by kind (axis 1 = rows; kernels.py's S_*, SC_*, SI_*, J_*, H_* order): the controller's
+# fields of these names are views of them (`state_views`); `hist_*` are rings (last axis).
+PACKED = {
+    "state_f": ("tau", "progress", "lag_sum", "yaw", "phase"),
+    "state_c": ("root", "cross"),
+    "state_i": ("waited", "path_idx", "gait_q"),
+    "joints_c": ("j_xz", "v_xz"),
+    "joints_f": ("j_y", "v_y"),
+    "hist_c": ("hist_xz", "hist_dir"),
+    "hist_f": ("hist_h", "hist_d"),
+}
+# Other per-row state (axis 0 = rows) that `Controller.merge` concatenates and `split` slices; `hist_*` are rings.
 ROW_FIELDS = [
-    "root",
-    "yaw",
-    "j_xz",
-    "j_y",
-    "v_xz",
-    "v_y",
     "given",
     "pose_local",
     "pose_y",
-    "phase",
-    "tau",
-    "waited",
-    "progress",
-    "path_idx",
-    "lag_sum",
-    "cross",
     "steer",
     "gait_now",
-    "hist_xz",
-    "hist_dir",
-    "hist_h",
     "hist_gait",
-    "hist_d",
     "jump_rows",
     "x",
     "end_cm",
@@ -81,6 +76,14 @@ PLAN_FLAT = (
 JUMP_FIELDS = ("jump_centre", "jump_half", "jump_height")  # [B,K] per row, padded to the widest K on merge
 
 
+def state_views(c) -> None:
+    """Set the controller's named per-row fields as views of its packed arrays (`PACKED`)."""
+    for name, fields in PACKED.items():
+        packed = getattr(c, name)
+        for i, field in enumerate(fields):
+            setattr(c, field, packed[i])
+
+
 def merge(parts: list):
     """One controller stepping the lanes of `parts` (same network and mode) side by side, in order.
     The history rings are turned to the first part's head; flat path/plan tables are concatenated."""
@@ -94,11 +97,17 @@ def merge(parts: list):
         if name.startswith("hist_"):
             arrs = [np.roll(a, c.head - p.head, axis=1) for a, p in zip(arrs, parts)]
         setattr(c, name, np.concatenate(arrs))
+    for name in PACKED:
+        arrs = [getattr(p, name) for p in parts]
+        if name.startswith("hist_"):
+            arrs = [np.roll(a, c.head - p.head, axis=-1) for a, p in zip(arrs, parts)]
+        setattr(c, name, np.concatenate(arrs, axis=1))
+    state_views(c)
     K = max(getattr(p, JUMP_FIELDS[0]).shape[1] for p in parts)
     for name in JUMP_FIELDS:
         arrs = [getattr(p, name) for p in parts]
         setattr(c, name, np.concatenate([np.pad(a, ((0, 0), (0, K - a.shape[1]))) for a in arrs]))
-    c.B = len(c.root)
+    c.B = c.state_f.shape[1]
     c.rows = np.arange(c.B)
     c.lanes, c.bounds, c.flat_ranges = [], [], []
     path_off = plan_off = row_off = 0
@@ -113,7 +122,8 @@ def merge(parts: list):
         path_off += len(p.path_xz_flat)
         plan_off += len(p.plan_dist_flat)
         row_off += p.B
-    c.path_base, c.plan_base, c.gait_q = (np.concatenate(v) for v in bases.values())
+    c.path_base, c.plan_base = np.concatenate(bases["path_base"]), np.concatenate(bases["plan_base"])
+    c.gait_q[:] = np.concatenate(bases["gait_q"])
     for name in PATH_FLAT + PLAN_FLAT:
         setattr(c, name, np.concatenate([getattr(p, name) for p in parts]))
     if all(p.facing_flat is None for p in parts):
@@ -145,10 +155,14 @@ def split(self) -> list:
         c.net, c.mode, c.head, c.project_window = self.net, self.mode, self.head, self.project_window
         for name in ROW_FIELDS + list(JUMP_FIELDS):
             setattr(c, name, getattr(self, name)[a:b].copy())
+        for name in PACKED:
+            setattr(c, name, getattr(self, name)[:, a:b].copy())
+        state_views(c)
         c.B, c.rows = b - a, np.arange(b - a)
         c.any_jumps = bool(c.jump_rows.any())
         c.lanes, c.bounds, c.flat_ranges = [ln], [(0, b - a)], [(0, pb - pa, 0, qb - qa)]
-        c.path_base, c.plan_base, c.gait_q = self.path_base[a:b] - pa, self.plan_base[a:b] - qa, self.gait_q[a:b] - qa
+        c.path_base, c.plan_base = self.path_base[a:b] - pa, self.plan_base[a:b] - qa
+        c.gait_q -= qa
         for name in PATH_FLAT:
             setattr(c, name, getattr(self, name)[pa:pb].copy())
         for name in PLAN_FLAT:
@@ -161,3 +175,18 @@ def split(self) -> list:
         )
         out.append(c)
     return out
+
+
+def start_blend(c, rec: np.ndarray, e: np.ndarray, root: np.ndarray, frames: int) -> None:
+    """Lanes of controller `c` younger than `frames` with given start poses: their rows' recorded joints (`rec`,
+    `record.F64_COLUMNS`) blend from the start pose carried by the frame's root (`root`, heading `e`) into the
+    network's (smoothstep weights)."""
+    for ln, (a, b) in zip(c.lanes, c.bounds):
+        if ln.age < frames and ln.given:
+            u = ln.age / frames
+            w = np.where(c.given[a:b], u * u * (3.0 - 2.0 * u), 1.0)[:, None]  # the network's share
+            placed = c.pose_local[a:b] * (1.0 / e[a:b, None]) + root[a:b, None]
+            c0, c1 = frame_record.F64_COLUMNS["j_xz"][:2]
+            rec[a:b, c0:c1] = (w * c.j_xz[a:b] + (1.0 - w) * placed).view(np.float64)
+            c0, c1 = frame_record.F64_COLUMNS["j_y"][:2]
+            rec[a:b, c0:c1] = w * c.j_y[a:b] + (1.0 - w) * c.pose_y[a:b]

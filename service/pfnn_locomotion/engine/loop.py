@@ -56,19 +56,34 @@ class Recorder:
         self.chunks: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in self.bounds]
         self.frames = 0
 
+    def _chunks(self, t: int) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Each block's current chunk (new ones at a chunk's first frame `t == 0`)."""
+        if t == 0:
+            for (a, b), chunks in zip(self.bounds, self.chunks):
+                chunks.append(
+                    (np.empty((RECORD_CHUNK, b - a, frame_record.F64_WIDTH)),
+                     np.empty((RECORD_CHUNK, b - a, frame_record.F32_WIDTH), np.float32))
+                )  # fmt: skip
+        return [chunks[-1] for chunks in self.chunks]
+
+    def slot(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """With one block, the next frame's place in it (`Controller.step(out=...)` writes the record there;
+        `commit` keeps it): no copy. None with several blocks (`append` copies each block's rows)."""
+        if len(self.bounds) != 1:
+            return None
+        t = self.frames % RECORD_CHUNK
+        c64, c32 = self._chunks(t)[0]
+        return c64[t], c32[t]
+
+    def commit(self) -> None:
+        """The frame written into `slot()` is kept."""
+        self.frames += 1
+
     def append(self, rec: tuple[np.ndarray, np.ndarray], offset: int = 0) -> None:
         """Store one frame: rows `offset .. offset + n` of the packed record's `[B, width]` arrays."""
         t = self.frames % RECORD_CHUNK
         f64, f32 = rec
-        for (a, b), chunks in zip(self.bounds, self.chunks):
-            if t == 0:
-                chunks.append(
-                    (
-                        np.empty((RECORD_CHUNK, b - a, f64.shape[1])),
-                        np.empty((RECORD_CHUNK, b - a, f32.shape[1]), f32.dtype),
-                    )
-                )
-            c64, c32 = chunks[-1]
+        for (a, b), (c64, c32) in zip(self.bounds, self._chunks(t)):
             if offset == a == 0 and b == len(f64):  # the record is this block's rows exactly
                 c64[t], c32[t] = f64, f32
             else:
@@ -126,10 +141,14 @@ class ModeRun:
     def running(self) -> bool:
         return self.left > 0
 
-    def observe(self, ctrl: Controller, a: int, rec: tuple[np.ndarray, np.ndarray]) -> None:
-        """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record, mark who is done."""
+    def observe(self, ctrl: Controller, a: int, rec: tuple[np.ndarray, np.ndarray] | None) -> None:
+        """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record (None: the step wrote it
+        into `records.slot()`), mark who is done."""
+        if rec is None:
+            self.records.commit()
+        else:
+            self.records.append(rec, a)
         b = a + len(self.idx)
-        self.records.append(rec, a)
         if self.frame + 1 < self.first_event:
             # the plan clock advances at most a frame per frame: nobody's plan has ended, nobody times out
             self.frame += 1
@@ -236,7 +255,9 @@ def run(
         t0 = time.perf_counter()
         for r in runs:
             if r.running:
-                r.observe(r.ctrl, 0, r.ctrl.step())
+                slot = r.records.slot()  # the record written in place where one block holds the lane
+                rec = r.ctrl.step(slot)
+                r.observe(r.ctrl, 0, None if slot is not None else rec)
         step_t += time.perf_counter() - t0
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:

@@ -9,6 +9,7 @@ the float64 numpy definition every mode is tested against.
 
 from __future__ import annotations
 
+import functools
 import math
 import os
 import threading
@@ -32,6 +33,8 @@ DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/
 # float32 cubic rows with 2 threads differ in the last bits with the batch (about 1 row in 2,400), so lanes of
 # different requests share a call only at int8 (`controller.Controller._evaluate`).
 ROWS_INDEPENDENT = frozenset({"int8"})
+# I/O bindings kept per thread (`Network._bound`): one per session and row count; buffers of at most this many rows
+MAX_BINDINGS, MAX_BUFFER_ROWS = 4096, 4096
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -142,36 +145,55 @@ class Network:
         """sha256 of the loaded weights' values (`weights.PFNNWeights.sha256`)."""
         return self.weights.sha256
 
-    def _run(self, sess, feeds: dict[str, np.ndarray]) -> np.ndarray:
-        """One session call through I/O binding (half the cost of `run`): `feeds` maps input names to
-        float32 `[rows, ...]` arrays; returns `y[rows, 311]` float32 (a copy). Bindings with their input and
-        output buffers are kept per thread, session and batch size, so a call only copies the inputs in.
+    def _bound(self, sess, rows: int, second: str | None):
+        """`(run, x, second, y)` for a call of `sess` on `rows` rows: `run()` runs it through its I/O binding,
+        bound once, and the buffers it reads and writes. Buffers are per thread and row count, shared by every
+        session's binding of that size (a call copies its rows in and its result out before the next), so a batch
+        spread over many bins keeps its bindings: none is made again while the cache holds (at most
+        `MAX_BINDINGS` bindings and `MAX_BUFFER_ROWS` rows of buffers per thread; over either, all are dropped).
 
-        Only the public API (`io_binding`, `bind_cpu_input`, `bind_output`, `run_with_iobinding`): calling
-        the private `sess._sess.run_with_iobinding(binding._iobinding)` directly skips a few Python checks
-        but measured no faster (onnxruntime 1.32, batch 1, constant mode, phase advancing, 12 interleaved
-        runs of 2000 frames: public/private median 0.95-1.04 with 2 threads, 0.98-1.04 with 1, noise)."""
-        rows = len(next(iter(feeds.values())))
-        cache = getattr(self._local, "bindings", None)
+        `run` is onnxruntime's own call under `InferenceSession.run_with_iobinding` (`sess._sess.run_with_iobinding(
+        binding._iobinding, None)`), which that method makes for a CPU session after its checks (the binding's
+        session, WebGPU graph capture: a pybind call of its own); they cost about 4 us a call (onnxruntime 1.32,
+        measured in the frame loop, docs/engine.md), more than the rest of the call's Python. Where those
+        attributes are missing (another onnxruntime), the public method.
+        """
+        local = self._local
+        cache = getattr(local, "bindings", None)
         if cache is None:
-            cache = self._local.bindings = {}
+            cache = local.bindings = {}
+            local.buffers, local.keep = {}, {}
         key = (id(sess), rows)
         bound = cache.get(key)
-        if bound is None:
-            if len(cache) > 256:
-                cache.clear()
-            buffers = {name: np.empty(arr.shape, np.float32) for name, arr in feeds.items()}
-            out = np.empty((rows, layout.Y_DIM), np.float32)
-            binding = sess.io_binding()
-            for name, buf in buffers.items():
-                binding.bind_cpu_input(name, buf)
-            binding.bind_output("y", "cpu", 0, np.float32, out.shape, out.ctypes.data)
-            bound = cache[key] = (binding, buffers, out)
-        binding, buffers, out = bound
-        for name, arr in feeds.items():
-            np.copyto(buffers[name], arr)
-        sess.run_with_iobinding(binding)
-        return out.copy()
+        if bound is not None:
+            return bound
+        buffers = local.buffers
+        if len(cache) >= MAX_BINDINGS or sum(buffers) + rows > MAX_BUFFER_ROWS:
+            cache.clear()  # the bindings keep their own buffers alive until they go
+            buffers.clear()
+            local.keep.clear()
+        bufs = buffers.get(rows)
+        if bufs is None:
+            bufs = buffers[rows] = {
+                "x": np.zeros((rows, layout.X_DIM), np.float32),
+                "mix2": np.zeros((rows, 2), np.float32),
+                "coef": np.zeros((rows, 4), np.float32),
+                "y": np.zeros((rows, layout.Y_DIM), np.float32),
+            }
+        binding = sess.io_binding()
+        binding.bind_cpu_input("x", bufs["x"])
+        if second is not None:
+            binding.bind_cpu_input(second, bufs[second])
+        out = bufs["y"]
+        binding.bind_output("y", "cpu", 0, np.float32, out.shape, out.ctypes.data)
+        inner, ib = getattr(sess, "_sess", None), getattr(binding, "_iobinding", None)
+        if inner is not None and ib is not None and hasattr(inner, "run_with_iobinding"):
+            run = functools.partial(inner.run_with_iobinding, ib, None)
+        else:
+            run = functools.partial(sess.run_with_iobinding, binding)
+        local.keep[key] = binding  # holds its buffers (and its C binding) while `run` may be called
+        bound = cache[key] = (run, bufs["x"], None if second is None else bufs[second], out)
+        return bound
 
     def evaluate(self, x: np.ndarray, phase_rad: np.ndarray, mode: str = "constant") -> np.ndarray:
         """`x[B,342]` float, `phase_rad[B]` (radians) -> `y[B,311]` float32.
@@ -184,42 +206,55 @@ class Network:
         phase_rad = np.asarray(phase_rad, np.float64).reshape(-1)
         if x.ndim != 2 or x.shape[1] != layout.X_DIM or len(phase_rad) != len(x):
             raise ValueError(f"x must be [B,{layout.X_DIM}] with one phase per row; got {x.shape}, {phase_rad.shape}")
+        return self.evaluate_into(x, phase_rad, mode, np.empty((len(x), layout.Y_DIM), np.float32))
+
+    def evaluate_into(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
+        """`evaluate` into `out [B,311]` float32, unchecked (the frame loop's own buffers): `x [B,342]` float32
+        C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`."""
         sessions = self.sessions[mode]
-        if len(x) == 1 and mode != "cubic":
-            return self._evaluate_one(x, float(phase_rad[0]), mode)
+        B = len(x)
+        if B == 1 and mode != "cubic":
+            # the bin (pair) in Python floats (`phase_bin` / `linear_mix` to the bit: Python's float `%` and
+            # numpy's `mod` both take the divisor's sign)
+            p = float(phase_rad[0]) % TWO_PI
+            if mode == "constant":
+                sess = sessions[int(p / TWO_PI * weights_mod.N_BINS) % weights_mod.N_BINS]
+                run, xb, _, yb = self._bound(sess, 1, None)
+            else:
+                s = p / TWO_PI * len(onnx_export.LINEAR_BINS)
+                m = s - math.floor(s)
+                sess = sessions[int(math.floor(s)) % len(onnx_export.LINEAR_BINS)]
+                run, xb, mb, yb = self._bound(sess, 1, "mix2")
+                mb[0, 0], mb[0, 1] = 1.0 - m, m  # as np.array([[1 - m, m]], np.float32)
+            np.copyto(xb, x)
+            run()
+            np.copyto(out, yb)
+            return out
         if mode == "cubic":
-            coef = weights_mod.catmull_rom_coefficients(phase_rad).astype(np.float32)
-            return self._run(sessions[0], {"x": x, "coef": coef})
+            run, xb, cb, yb = self._bound(sessions[0], B, "coef")
+            np.copyto(xb, x)
+            np.copyto(cb, weights_mod.catmull_rom_coefficients(phase_rad), casting="same_kind")
+            run()
+            np.copyto(out, yb)
+            return out
         if mode == "constant":
             groups = phase_bin(phase_rad, weights_mod.N_BINS)
-            mix = None
+            mix, second = None, None
         else:
-            groups, mix = linear_mix(phase_rad)
-            mix = mix.astype(np.float32)
+            groups, mix64 = linear_mix(phase_rad)
+            mix, second = mix64.astype(np.float32), "mix2"
         order = np.argsort(groups, kind="stable")
-        sorted_groups = groups[order]
-        starts = np.flatnonzero(np.r_[True, sorted_groups[1:] != sorted_groups[:-1]])
-        y = np.empty((len(x), layout.Y_DIM), np.float32)
-        ends = np.r_[starts[1:], len(order)]
-        for s, e in zip(starts, ends):
+        sorted_groups = groups[order].tolist()
+        starts = np.flatnonzero(np.r_[True, np.not_equal(sorted_groups[1:], sorted_groups[:-1])]).tolist()
+        for s, e in zip(starts, starts[1:] + [B]):
             rows = order[s:e]
-            feeds = {"x": np.ascontiguousarray(x[rows])}
+            run, xb, mb, yb = self._bound(sessions[sorted_groups[s]], e - s, second)
+            x.take(rows, 0, out=xb)
             if mix is not None:
-                feeds["mix2"] = np.ascontiguousarray(mix[rows])
-            y[rows] = self._run(sessions[int(sorted_groups[s])], feeds)
-        return y
-
-    def _evaluate_one(self, x: np.ndarray, phase: float, mode: str) -> np.ndarray:
-        """Batch 1, constant or linear: the bin (pair) in Python floats (`phase_bin` / `linear_mix` to the
-        bit: Python's float `%` and numpy's `mod` both take the divisor's sign), one call."""
-        p = phase % TWO_PI
-        if mode == "constant":
-            n = weights_mod.N_BINS
-            return self._run(self.sessions[mode][int(p / TWO_PI * n) % n], {"x": x})
-        s = p / TWO_PI * len(onnx_export.LINEAR_BINS)
-        m = s - math.floor(s)
-        mix = np.array([[1.0 - m, m]], np.float32)
-        return self._run(self.sessions[mode][int(math.floor(s)) % len(onnx_export.LINEAR_BINS)], {"x": x, "mix2": mix})
+                mix.take(rows, 0, out=mb)
+            run()
+            out[rows] = yb
+        return out
 
 
 _SHARED: dict[tuple, Network] = {}

@@ -280,7 +280,7 @@ class Scheduler:
         t0 = time.perf_counter()
         if len(batch.ctrl.lanes) > 1 and getattr(batch.ctrl.net, "rows_independent", False):
             self.shared_steps += 1
-        rec = batch.ctrl.step()
+        rec = batch.ctrl.step(batch.ctrl.record_buffers())  # reused: each lane's observe copies its rows
         for (_job, run), a in zip(batch.members, batch.offsets()):
             run.observe(batch.ctrl, a, rec)
         del rec
