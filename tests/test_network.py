@@ -88,6 +88,26 @@ def test_models_are_cached_by_weights_hash(fp32, pfnn_weights):
     assert all(p.is_file() for ps in paths.values() for p in ps)
 
 
+@pytest.mark.parametrize("mode", ["constant", "linear"])
+def test_small_batches_find_the_same_bins_as_the_numpy_path(fp32, inputs, mode, monkeypatch):
+    """`Network._evaluate_small` (up to SMALL_BATCH rows: bins, pairs and mixes in Python floats) against the
+    numpy grouping path, to the bit, on phases at and next to every bin edge and past 2 pi."""
+    x, _ = inputs
+    edges = 2 * np.pi * np.arange(W.N_BINS) / W.N_BINS
+    phase = np.concatenate([edges, np.nextafter(edges, -1.0), np.nextafter(edges, 7.0), edges + 2 * np.pi])
+    phase[0] = -1e-9  # just below 0: the last bin
+    for a in range(0, len(phase), network.SMALL_BATCH):
+        rows = slice(a, a + network.SMALL_BATCH)
+        small = fp32.evaluate(x[: len(phase[rows])], phase[rows], mode)
+        monkeypatch.setattr(network, "SMALL_BATCH", 0)
+        grouped = fp32.evaluate(x[: len(phase[rows])], phase[rows], mode)
+        monkeypatch.undo()
+        np.testing.assert_array_equal(small, grouped)
+    alone = [fp32.evaluate(x[:1], phase[r : r + 1], mode) for r in (0, 1, 55)]  # the batch-1 path too
+    for r, y in zip((0, 1, 55), alone):
+        np.testing.assert_array_equal(y[0], fp32.evaluate(x[:1].repeat(2, 0), phase[[r, r]], mode)[0])
+
+
 def test_network_rejects_bad_shapes(fp32):
     with pytest.raises(ValueError, match="342"):
         fp32.evaluate(np.zeros((2, 100), np.float32), np.zeros(2), "constant")

@@ -54,17 +54,17 @@ class Recorder:
     def __init__(self, n: int):
         self.bounds = [(a, min(a + RECORD_BLOCK, n)) for a in range(0, n, RECORD_BLOCK)]
         self.chunks: list[list[tuple[np.ndarray, np.ndarray]]] = [[] for _ in self.bounds]
+        self.current: list[tuple[np.ndarray, np.ndarray]] = []  # each block's last chunk
         self.frames = 0
 
-    def _chunks(self, t: int) -> list[tuple[np.ndarray, np.ndarray]]:
-        """Each block's current chunk (new ones at a chunk's first frame `t == 0`)."""
-        if t == 0:
-            for (a, b), chunks in zip(self.bounds, self.chunks):
-                chunks.append(
-                    (np.empty((RECORD_CHUNK, b - a, frame_record.F64_WIDTH)),
-                     np.empty((RECORD_CHUNK, b - a, frame_record.F32_WIDTH), np.float32))
-                )  # fmt: skip
-        return [chunks[-1] for chunks in self.chunks]
+    def _new_chunks(self) -> None:
+        """A new chunk per block (at a chunk's first frame)."""
+        for (a, b), chunks in zip(self.bounds, self.chunks):
+            chunks.append(
+                (np.empty((RECORD_CHUNK, b - a, frame_record.F64_WIDTH)),
+                 np.empty((RECORD_CHUNK, b - a, frame_record.F32_WIDTH), np.float32))
+            )  # fmt: skip
+        self.current = [chunks[-1] for chunks in self.chunks]
 
     def slot(self) -> tuple[np.ndarray, np.ndarray] | None:
         """With one block, the next frame's place in it (`Controller.step(out=...)` writes the record there;
@@ -72,7 +72,9 @@ class Recorder:
         if len(self.bounds) != 1:
             return None
         t = self.frames % RECORD_CHUNK
-        c64, c32 = self._chunks(t)[0]
+        if t == 0:
+            self._new_chunks()
+        c64, c32 = self.current[0]
         return c64[t], c32[t]
 
     def commit(self) -> None:
@@ -82,8 +84,10 @@ class Recorder:
     def append(self, rec: tuple[np.ndarray, np.ndarray], offset: int = 0) -> None:
         """Store one frame: rows `offset .. offset + n` of the packed record's `[B, width]` arrays."""
         t = self.frames % RECORD_CHUNK
+        if t == 0:
+            self._new_chunks()
         f64, f32 = rec
-        for (a, b), (c64, c32) in zip(self.bounds, self._chunks(t)):
+        for (a, b), (c64, c32) in zip(self.bounds, self.current):
             if offset == a == 0 and b == len(f64):  # the record is this block's rows exactly
                 c64[t], c32[t] = f64, f32
             else:
@@ -93,6 +97,7 @@ class Recorder:
     def take(self, j: int, lengths: np.ndarray) -> list[Raw]:
         """Block `j`'s characters as `[T, ...]` arrays (`lengths[k]` frames of character k); frees the block."""
         chunks, self.chunks[j] = self.chunks[j], []
+        self.current = []  # no more frames come once blocks are taken (and the last chunks go with them)
         a, b = self.bounds[j]
         out = []
         for k in range(b - a):

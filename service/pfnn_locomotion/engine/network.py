@@ -35,6 +35,7 @@ DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/
 ROWS_INDEPENDENT = frozenset({"int8"})
 # I/O bindings kept per thread (`Network._bound`): one per session and row count; buffers of at most this many rows
 MAX_BINDINGS, MAX_BUFFER_ROWS = 4096, 4096
+SMALL_BATCH = 16  # up to this many rows, constant/linear bins are found and grouped in Python (`_evaluate_small`)
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -237,6 +238,8 @@ class Network:
             run()
             np.copyto(out, yb)
             return out
+        if B <= SMALL_BATCH:
+            return self._evaluate_small(x, phase_rad, mode, out)
         if mode == "constant":
             groups = phase_bin(phase_rad, weights_mod.N_BINS)
             mix, second = None, None
@@ -254,6 +257,40 @@ class Network:
                 mix.take(rows, 0, out=mb)
             run()
             out[rows] = yb
+        return out
+
+    def _evaluate_small(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
+        """`evaluate_into` for a few rows in constant or linear mode (the scheduler's batch of single characters):
+        bins (pairs) and mixes in Python floats (as `evaluate_into`'s batch-1 path: `phase_bin` / `linear_mix`
+        to the bit), rows grouped by them in a dict, a group holding every row copied in and out whole."""
+        sessions = self.sessions[mode]
+        groups: dict[int, list[int]] = {}
+        mixes = []
+        if mode == "constant":
+            n = weights_mod.N_BINS
+            for r, p in enumerate(phase_rad.tolist()):
+                groups.setdefault(int(p % TWO_PI / TWO_PI * n) % n, []).append(r)
+        else:
+            n = len(onnx_export.LINEAR_BINS)
+            for r, p in enumerate(phase_rad.tolist()):
+                s = p % TWO_PI / TWO_PI * n
+                mixes.append(s - math.floor(s))
+                groups.setdefault(int(math.floor(s)) % n, []).append(r)
+        second = None if mode == "constant" else "mix2"
+        for g, rows in groups.items():
+            run, xb, mb, yb = self._bound(sessions[g], len(rows), second)
+            if len(rows) == len(x):
+                np.copyto(xb, x)
+            else:
+                x.take(rows, 0, out=xb)
+            if mb is not None:
+                for i, r in enumerate(rows):
+                    mb[i, 0], mb[i, 1] = 1.0 - mixes[r], mixes[r]
+            run()
+            if len(rows) == len(x):
+                np.copyto(out, yb)
+            else:
+                out[rows] = yb
         return out
 
 

@@ -286,12 +286,15 @@ class Scheduler:
         del rec
         elapsed = time.perf_counter() - t0
         batch.vtime += elapsed / (batch.jobs() * (SMALL_WEIGHT if batch.small else 1.0))
-        for job in {id(j): j for j, _ in batch.members}.values():
-            job.step_seconds += elapsed
-            frames = max(r.frame for r in job.runs)
-            done = sum(len(r.idx) - r.left for r in job.runs)
-            job.progress = Progress(frames, max(job.estimate, frames), done, job.n_total)
-        if any(not run.running for _, run in batch.members):
+        ended = False
+        for job, run in batch.members:
+            job.step_seconds += elapsed  # a job has one lane per mode, a batch is of one mode
+            ended = ended or not run.running
+            if run.frame % loop.PROGRESS_EVERY_FRAMES == 0 or not run.running:  # as often as loop.run tells it
+                frames = max(r.frame for r in job.runs)
+                done = sum(len(r.idx) - r.left for r in job.runs)
+                job.progress = Progress(frames, max(job.estimate, frames), done, job.n_total)
+        if ended:
             self._regroup(batch, lambda job, run: run.running)
 
     def _drop_cancelled(self) -> None:
