@@ -52,6 +52,25 @@ def linear_mix(phase_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return idx, np.stack([1.0 - m, m], axis=-1)
 
 
+def spline_coefficients_into(coef: np.ndarray, phases: list[float]) -> None:
+    """`weights.catmull_rom_coefficients(phases)` into `coef [len(phases), 4]` (float32), in Python floats: the
+    same operations in the same order (each column is one basis value: the four offsets reach four columns),
+    without numpy's per-call cost at a few rows."""
+    for r, p in enumerate(phases):
+        s = p % (2 * np.pi) / (2 * np.pi) * 4.0
+        fs = math.floor(s)
+        k1, mu = int(fs) % 4, s - fs
+        mu2, mu3 = mu * mu, mu * mu * mu
+        basis = (
+            -0.5 * mu3 + mu2 - 0.5 * mu,
+            1.5 * mu3 - 2.5 * mu2 + 1.0,
+            -1.5 * mu3 + 2.0 * mu2 + 0.5 * mu,
+            0.5 * mu3 - 0.5 * mu2,
+        )
+        for j, off in enumerate((-1, 0, 1, 2)):
+            coef[r, (k1 + off) % 4] = 0.0 + basis[j]  # numpy's sum starts from zeros (-0.0 becomes 0.0)
+
+
 def _elu(v):
     return np.where(v > 0, v, np.expm1(np.minimum(v, 0)))
 
@@ -234,7 +253,10 @@ class Network:
         if mode == "cubic":
             run, xb, cb, yb = self._bound(sessions[0], B, "coef")
             np.copyto(xb, x)
-            np.copyto(cb, weights_mod.catmull_rom_coefficients(phase_rad), casting="same_kind")
+            if B <= SMALL_BATCH:
+                spline_coefficients_into(cb, phase_rad.tolist())
+            else:
+                np.copyto(cb, weights_mod.catmull_rom_coefficients(phase_rad), casting="same_kind")
             run()
             np.copyto(out, yb)
             return out
