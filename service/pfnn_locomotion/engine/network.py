@@ -269,14 +269,14 @@ class Network:
             groups, mix64 = linear_mix(phase_rad)
             mix, second = mix64.astype(np.float32), "mix2"
         order = np.argsort(groups, kind="stable")
-        sorted_groups = groups[order].tolist()
-        starts = np.flatnonzero(np.r_[True, np.not_equal(sorted_groups[1:], sorted_groups[:-1])]).tolist()
+        sg = groups[order].tolist()
+        starts = [0] + [i for i in range(1, B) if sg[i] != sg[i - 1]]  # Python: np.r_ & co cost ~20 us here
         for s, e in zip(starts, starts[1:] + [B]):
             rows = order[s:e]
-            run, xb, mb, yb = self._bound(sessions[sorted_groups[s]], e - s, second)
-            x.take(rows, 0, out=xb)
+            run, xb, mb, yb = self._bound(sessions[sg[s]], e - s, second)
+            x.take(rows, 0, out=xb, mode="clip")  # rows are valid: "raise" would buffer `out`
             if mix is not None:
-                mix.take(rows, 0, out=mb)
+                mix.take(rows, 0, out=mb, mode="clip")
             run()
             out[rows] = yb
         return out
