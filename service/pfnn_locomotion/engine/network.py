@@ -1,8 +1,8 @@
 """The PFNN forward pass on onnxruntime (CPU), in three phase modes, for a batch of characters.
 
-`Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]`. Constant and linear mode group the batch by
-phase bin (one call per distinct bin) or, for batches spread over many bins, run the cubic model with each
-row's bin as spline coefficients; cubic mode is one call whatever the phases. Models are float32 or int8
+`Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]` (`evaluate_into`: the frame loop's unchecked form
+into its own buffer). Constant and linear mode group the batch by phase bin (one call per distinct bin or pair);
+cubic mode is one call whatever the phases. Models are float32 or int8
 (`precision`, `onnx_int8`); thread pools never spin (`threads`). `evaluate_reference` is
 the float64 numpy definition every mode is tested against.
 """
