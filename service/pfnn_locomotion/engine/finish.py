@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
+from . import finish_kernels as fk
 from . import ik, layout, quat
 from . import skeleton as sk_mod
 from .loop import Raw
@@ -63,20 +64,15 @@ def finish_all(
     N = len(cat["yaw"])
     scale = np.repeat([p.spec.scale for p in prepared], lengths)
     hips = np.stack([cat["j_xz"][:, 0].real, cat["j_y"][:, 0], cat["j_xz"][:, 0].imag], -1)  # [N,3]
+    # The network's rotations are relative to the root's facing (global = yaw rotation * quat(v)). Fitting
+    # commutes with turning everything about +Y, so it runs in that facing frame, on the joint positions turned
+    # by -yaw; only the root's local rotation then needs the yaw back (every other local rotation is relative to
+    # a parent that carries the same yaw). One compiled pass per frame (finish_kernels.fit_local). [4, 31, N]
     local = np.empty((4, 31, N))
-    for f in sk_mod.frame_blocks(N):
-        # The network's rotations are relative to the root's facing (global = yaw rotation * quat(v)).
-        # Fitting commutes with turning everything about +Y, so it runs in that facing frame, on the
-        # joint positions turned by -yaw; only the root's local rotation then needs the yaw back (every
-        # other local rotation is relative to a parent that carries the same yaw). [4|3, 31, n]
-        v = np.empty((3, 31, f.stop - f.start))
-        v[...] = cat["rot"][f].reshape(-1, 31, 3).T
-        g_rot = quat.from_network_expmap_cmajor(v)
-        xz = cat["j_xz"][f] * np.exp(1j * cat["yaw"][f])[:, None]  # x + iz turned by -yaw about +Y
-        target = v  # reuse the buffer: network size positions
-        target[0], target[1], target[2] = xz.real.T, cat["j_y"][f].T, xz.imag.T
-        lf = sk_mod.global_to_local_cmajor(sk, sk_mod.fit_rotations_cmajor(sk, g_rot, target), out=local[..., f])
-        quat.yaw_mul_cmajor(cat["yaw"][f], lf[:, 0], out=lf[:, 0])
+    kid_start, kids = fk.children_table(sk)
+    fk.fit_local(
+        cat["rot"], cat["j_xz"], cat["j_y"], cat["yaw"], sk.parents, sk.rest_translation_cm, kid_start, kids, local
+    )
     use_ik = [i for i, p in enumerate(prepared) if p.spec.foot_ik]
     if use_ik:
         every = len(use_ik) == len(prepared)
@@ -125,14 +121,15 @@ def finish_all(
     else:
         out_local = np.concatenate([s["local"] for s in series], -1)
     del local
-    # Continuous quaternions per character, then one FK for everyone (network size, scaled after).
-    quat.make_continuous_cmajor(out_local, out_end - out_len)
+    # One FK for everyone (network size, scaled after) with continuous quaternions per character, written as
+    # float32 [N, 31, 3|4] (finish_kernels.fk_out).
+    first = np.zeros(len(out_local[0, 0]), bool)
+    first[(out_end - out_len)[out_end - out_len < len(first)]] = True
     out_scale = np.repeat([p.spec.scale for p in prepared], out_len)
-    _, rel = sk_mod.forward_kinematics_cmajor(sk, np.zeros((3, 1)), out_local, rotations=False)
-    rel *= out_scale  # to world size, in place (to_world would copy [3, 31, N])
-    rel += np.concatenate([s["hips"] for s in series]).T[:, None]
-    # One transposing copy each to float32 [N, 31, 3|4], then cheap slices.
-    joints, rotations = _frames_major(rel), _frames_major(out_local)
+    joints = np.empty((len(first), 31, 3), np.float32)
+    rotations = np.empty((len(first), 31, 4), np.float32)
+    out_hips = np.concatenate([s["hips"] for s in series])
+    fk.fk_out(out_local.T, first, sk.parents, sk.rest_translation_cm, out_scale, out_hips, joints, rotations)
     return [
         _motion(sk, p, s, joints[e - n : e], rotations[e - n : e], bool(t))
         for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)
@@ -237,15 +234,6 @@ def _motion(
         bone_offsets_cm=to_world(sk.rest_translation_cm, p.spec.scale),
         warnings=[TIMED_OUT_WARNING] if timed_out else [],
     )
-
-
-def _frames_major(a: np.ndarray) -> np.ndarray:
-    """Component-major `[C, 31, N]` to contiguous float32 `[N, 31, C]` (one 2-D transpose per component:
-    about twice as fast as numpy's 3-D one)."""
-    out = np.empty(a.shape[::-1], np.float32)
-    for c in range(a.shape[0]):
-        out[..., c] = a[c].T
-    return out
 
 
 def resample(series: dict, fps: int) -> dict:
