@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import layout, quat, shins
+from . import finish_kernels, layout, quat, shins
 from . import skeleton as S
 
 CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
@@ -49,10 +49,6 @@ def _unit(v):
     return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
 
 
-def _angle(u, v):
-    return np.arccos(np.clip(np.sum(_unit(u) * _unit(v), -1), -1.0, 1.0))
-
-
 def two_joint(
     a: np.ndarray,
     b: np.ndarray,
@@ -68,22 +64,12 @@ def two_joint(
     plane. Positions `[...,3]` (cm), `a_gr`, `b_gr` global and `a_lr`, `b_lr` local rotations `[...,4]`.
     The hip-target distance is kept `eps` cm (chosen) inside the reachable range, so the triangle never
     degenerates."""
-    lab = np.linalg.norm(b - a, axis=-1)
-    lcb = np.linalg.norm(b - c, axis=-1)
-    lat = np.clip(np.linalg.norm(t - a, axis=-1), eps, lab + lcb - eps)
-    ac_ab_0 = _angle(c - a, b - a)
-    ba_bc_0 = _angle(a - b, c - b)
-    ac_at_0 = _angle(c - a, t - a)
-    ac_ab_1 = np.arccos(np.clip((lcb * lcb - lab * lab - lat * lat) / (-2 * lab * lat), -1, 1))
-    ba_bc_1 = np.arccos(np.clip((lat * lat - lab * lab - lcb * lcb) / (-2 * lab * lcb), -1, 1))
-    axis0 = _unit(np.cross(c - a, b - a))
-    axis1 = np.cross(c - a, t - a)
-    n1 = np.linalg.norm(axis1, axis=-1, keepdims=True)
-    axis1 = np.where(n1 > 1e-9, axis1 / np.maximum(n1, 1e-12), axis0)
-    r0 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis0), ac_ab_1 - ac_ab_0)
-    r1 = quat.from_axis_angle(quat.rotate(quat.conj(b_gr), axis0), ba_bc_1 - ba_bc_0)
-    r2 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis1), ac_at_0)
-    return quat.normalize(quat.mul(quat.mul(a_lr, r0), r2)), quat.normalize(quat.mul(b_lr, r1))
+    args = [np.asarray(x, np.float64) for x in (a, b, c, t, a_gr, b_gr, a_lr, b_lr)]
+    shape = np.broadcast_shapes(*(x.shape[:-1] for x in args))
+    rows = [np.ascontiguousarray(np.broadcast_to(x, shape + x.shape[-1:])).reshape(-1, x.shape[-1]) for x in args]
+    hip, knee = np.empty((len(rows[0]), 4)), np.empty((len(rows[0]), 4))
+    finish_kernels.two_joint(*rows, float(eps), hip, knee)  # one compiled pass over the frames
+    return hip.reshape(shape + (4,)), knee.reshape(shape + (4,))
 
 
 def _leg_offsets(heel, toe, hc, tc, first):

@@ -14,7 +14,7 @@ from importlib import resources
 
 import numpy as np
 
-from . import quat
+from . import finish_kernels, quat
 
 # The joint indices are layout.py's; imported here too because callers know them as the skeleton's.
 from .layout import (  # noqa: F401
@@ -93,6 +93,12 @@ def forward_kinematics(
     (the legs are joints 0-10), the rest of the output is left undefined."""
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
+    if offsets_cm is None and len(lead) == 1:  # frames `[N,31,4]`: one compiled pass (finish_kernels.fk)
+        n = lead[0]
+        g_rot, g_pos = np.empty((n, N_JOINTS, 4)), np.empty((n, N_JOINTS, 3))
+        root = np.broadcast_to(np.asarray(root_position, np.float64), (n, 3))
+        finish_kernels.fk(root, local_rotation, sk.parents, sk.rest_translation_cm, upto, g_rot, g_pos)
+        return g_rot, g_pos
     # Component- and joint-major ([4, 31, ...], frames contiguous): the quaternion maths runs on whole rows.
     # (An array that is a transposed view of component-major memory already is one: no copy.)
     loc = np.moveaxis(local_rotation[..., :upto, :], (-1, -2), (0, 1))
