@@ -273,6 +273,70 @@ def two_joint(a, b, c, t, a_gr, b_gr, a_lr, b_lr, eps, hip_out, knee_out):
             knee_out[n, i] = k[i]
 
 
+@njit(cache=True, nogil=True)
+def _slerp_into(aw, ax, ay, az, bw, bx, by, bz, t, out, n):
+    """`quat.slerp_cmajor` of one pair by `t` into `out[n]` (normalised, as it does, even at t = 0)."""
+    d = aw * bw + ax * bx + ay * by + az * bz
+    if d < 0:
+        bw, bx, by, bz = -bw, -bx, -by, -bz
+    d = abs(d)
+    theta = math.acos(min(max(d, -1.0), 1.0))
+    s = math.sin(theta)
+    if s < 1e-6:
+        wa, wb = 1.0 - t, t
+    else:
+        wa, wb = math.sin((1.0 - t) * theta) / s, math.sin(t * theta) / s
+    q = _qnorm_mul(wa * aw + wb * bw, wa * ax + wb * bx, wa * ay + wb * by, wa * az + wb * bz)
+    for c in range(4):
+        out[n, c] = q[c]
+
+
+@njit(cache=True, nogil=True)
+def hold_leg(heel, rot, hold, w, fade, heel_out, rot_out):
+    """`ik.hold_feet` for one leg of one animation: heel positions `heel [N,3]` and foot rotations `rot [N,4]`
+    held as on the first frame of each run of `hold [N]`, blended in and out by `w [N]` (the spread hold) within
+    `fade` frames of a run, into `heel_out`, `rot_out` (the frame a blend refers to is the run it is in, else
+    the nearer of the last run's start and the next's)."""
+    N = hold.shape[0]
+    next_start = np.empty(N, np.int64)
+    ns = N
+    for f in range(N - 1, -1, -1):
+        if hold[f] and not (f > 0 and hold[f - 1]):
+            ns = f
+        next_start[f] = ns
+    ps, pe = -1, -1
+    for f in range(N):
+        if hold[f] and not (f > 0 and hold[f - 1]):
+            ps = f
+        if hold[f] and not (f < N - 1 and hold[f + 1]):
+            pe = f
+        inside = ps >= 0 and pe < ps
+        gap_prev = f - pe if ps >= 0 else N
+        gap_next = next_start[f] - f
+        ref = ps if (inside or gap_prev <= gap_next) else next_start[f]
+        t = w[f] if (inside or min(gap_prev, gap_next) <= fade) else 0.0
+        ref = min(max(ref, 0), N - 1)
+        for c in range(3):
+            heel_out[f, c] = heel[f, c] + t * (heel[ref, c] - heel[f, c])
+        _slerp_into(rot[f, 0], rot[f, 1], rot[f, 2], rot[f, 3], rot[ref, 0], rot[ref, 1], rot[ref, 2], rot[ref, 3], t, rot_out, f)
+
+
+@njit(cache=True, nogil=True)
+def path_distances(root_xz, path_xz, out):
+    """`metrics.path_deviation`'s distances: per frame `f`, the horizontal distance from `root_xz [F,2]` to the
+    nearest point of the polyline `path_xz [S,2]`, into `out [F]`."""
+    for f in range(root_xz.shape[0]):
+        rx, rz = root_xz[f, 0], root_xz[f, 1]
+        best = np.inf
+        for s in range(path_xz.shape[0] - 1):
+            ax, az = path_xz[s, 0], path_xz[s, 1]
+            abx, abz = path_xz[s + 1, 0] - ax, path_xz[s + 1, 1] - az
+            t = min(max(((rx - ax) * abx + (rz - az) * abz) / max(abx * abx + abz * abz, 1e-12), 0.0), 1.0)
+            dx, dz = rx - (ax + t * abx), rz - (az + t * abz)
+            best = min(best, math.sqrt(dx * dx + dz * dz))
+        out[f] = best
+
+
 _TABLES: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
 
 

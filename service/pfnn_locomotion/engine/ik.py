@@ -306,40 +306,14 @@ def hold_feet(
     on the first frame of each held run; blended in before a run and out after it over FADE_FRAMES (the
     contact fade). Each animation of `bounds` on its own: nothing reaches across them, so a character's
     result never depends on which characters share its block."""
-    heel, rot = heel.copy(), rot.copy()
+    out_heel, out_rot = heel.copy(), rot.copy()
     for a, b in bounds:
-        if b > a and hold[a:b].any():
-            heel[a:b], rot[a:b] = _hold_feet_one(heel[a:b], rot[a:b], hold[a:b])
-    return heel, rot
-
-
-def _hold_feet_one(heel: np.ndarray, rot: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`hold_feet` for one animation (arrays copied by the caller)."""
-    N = len(heel)
-    first = np.zeros(N, bool)
-    first[0] = True
-    f = np.arange(N)
-    for leg in range(2):
-        h = hold[:, leg]
-        if not h.any():
-            continue
-        start = h & ~(np.r_[False, h[:-1]] & ~first)
-        end = h & ~(np.r_[h[1:], False] & ~np.r_[first[1:], True])  # a run's last frame
-        prev_start = np.maximum.accumulate(np.where(start, f, -1))
-        prev_end = np.maximum.accumulate(np.where(end, f, -1))
-        next_start = np.minimum.accumulate(np.where(start, f, N)[::-1])[::-1]
-        w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
-        # A frame takes the run it is in, or fades out of the last one, or into the next (whichever is
-        # nearer; the spread reaches FADE_FRAMES either side of a run).
-        inside = (prev_start >= 0) & (prev_end < prev_start)
-        gap_prev = np.where(prev_start >= 0, f - prev_end, N)
-        gap_next = next_start - f
-        ref = np.where(inside | (gap_prev <= gap_next), prev_start, next_start)
-        w = np.where(inside | (np.minimum(gap_prev, gap_next) <= FADE_FRAMES), w, 0.0)
-        ref = np.clip(ref, 0, N - 1)
-        heel[:, leg] += w[:, None] * (heel[ref, leg] - heel[:, leg])
-        rot[:, leg] = quat.slerp_cmajor(rot[:, leg].T, rot[ref, leg].T, w).T
-    return heel, rot
+        for leg in range(2):
+            h = hold[a:b, leg]
+            if b > a and h.any():  # one compiled pass per leg (finish_kernels.hold_leg)
+                w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
+                finish_kernels.hold_leg(heel[a:b, leg], rot[a:b, leg], h, w, FADE_FRAMES, out_heel[a:b, leg], out_rot[a:b, leg])
+    return out_heel, out_rot
 
 
 def _per_animation(fn, values, bounds):

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import layout
+from . import finish_kernels, layout
 from .geometry.path import resample
 from .skeleton import FOOT_JOINTS, default_skeleton, forward_kinematics
 
@@ -70,15 +70,10 @@ def float_height(joints: np.ndarray, contacts: np.ndarray, heights_fn) -> dict:
 def path_deviation(root_xz: np.ndarray, path_xz: np.ndarray) -> dict:
     """Horizontal distance from the root `[F,2]` to the nearest point of the polyline `[N,2]` (cm): mean and
     max, `{"mean_cm", "max_cm"}`."""
-    a, b = path_xz[:-1], path_xz[1:]
-    ab = b - a
-    L2 = np.maximum(np.sum(ab * ab, -1), 1e-12)
-    best = np.full(len(root_xz), np.inf)
-    for start in range(0, len(a), 512):
-        sa, sab, sl = a[start : start + 512], ab[start : start + 512], L2[start : start + 512]
-        t = np.clip(np.einsum("fsk,sk->fs", root_xz[:, None] - sa[None], sab) / sl, 0, 1)
-        p = sa[None] + t[..., None] * sab[None]
-        best = np.minimum(best, np.linalg.norm(root_xz[:, None] - p, axis=-1).min(1))
+    best = np.empty(len(root_xz))
+    finish_kernels.path_distances(
+        np.ascontiguousarray(root_xz, np.float64), np.ascontiguousarray(path_xz, np.float64), best
+    )  # compiled: every frame against every segment
     return {"mean_cm": float(best.mean()), "max_cm": float(best.max())}
 
 

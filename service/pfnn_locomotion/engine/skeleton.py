@@ -95,7 +95,9 @@ def forward_kinematics(
     lead = local_rotation.shape[:-2]
     if offsets_cm is None and len(lead) == 1:  # frames `[N,31,4]`: one compiled pass (finish_kernels.fk)
         n = lead[0]
-        g_rot, g_pos = np.empty((n, N_JOINTS, 4)), np.empty((n, N_JOINTS, 3))
+        # Joint-major memory (returned as `[N,31,4|3]` views): the rows past `upto` are never touched, so their
+        # pages are never faulted in (fresh pages cost about as much as the FK itself).
+        g_rot, g_pos = np.empty((N_JOINTS, n, 4)).transpose(1, 0, 2), np.empty((N_JOINTS, n, 3)).transpose(1, 0, 2)
         root = np.broadcast_to(np.asarray(root_position, np.float64), (n, 3))
         finish_kernels.fk(root, local_rotation, sk.parents, sk.rest_translation_cm, upto, g_rot, g_pos)
         return g_rot, g_pos
