@@ -322,6 +322,48 @@ def hold_leg(heel, rot, hold, w, fade, heel_out, rot_out):
 
 
 @njit(cache=True, nogil=True)
+def feet_toes(pitch, foot_rot, toe_rest, heel, feet, toes):
+    """Per frame and leg (`[N,2,...]`): the foot's world rotation `feet = pitch * foot_rot` and its toe position
+    `toes = heel + feet (rest toe offset toe_rest [2,3])`."""
+    for n in range(pitch.shape[0]):
+        for leg in range(2):
+            q = _qmul(pitch[n, leg, 0], pitch[n, leg, 1], pitch[n, leg, 2], pitch[n, leg, 3],
+                      foot_rot[n, leg, 0], foot_rot[n, leg, 1], foot_rot[n, leg, 2], foot_rot[n, leg, 3])  # fmt: skip
+            v = _qrot(q[0], q[1], q[2], q[3], toe_rest[leg, 0], toe_rest[leg, 1], toe_rest[leg, 2])
+            for c in range(4):
+                feet[n, leg, c] = q[c]
+            for c in range(3):
+                toes[n, leg, c] = heel[n, leg, c] + v[c]
+
+
+@njit(cache=True, nogil=True)
+def toe_lift(feet, heel, toe_rest, ground_toe, knee_rot, clearance, max_sine, out):
+    """The IK's last step per frame and leg (`[N,2,...]`): the foot `feet` pitched up about the heel `heel` where
+    its toe would be less than `clearance` above `ground_toe` (at most to `max_sine` of its length), as local
+    rotations under the knee's global `knee_rot` into `out [N,2,4]` (`ik.solve`'s numpy, per frame)."""
+    for n in range(feet.shape[0]):
+        for leg in range(2):
+            fw, fx, fy, fz = feet[n, leg, 0], feet[n, leg, 1], feet[n, leg, 2], feet[n, leg, 3]
+            vx, vy, vz = _qrot(fw, fx, fy, fz, toe_rest[leg, 0], toe_rest[leg, 1], toe_rest[leg, 2])
+            hy = heel[n, leg, 1]
+            ty = hy + vy
+            want = max(ty, ground_toe[n, leg] + clearance)
+            L = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-6)
+            horiz = max(math.sqrt(vx * vx + vz * vz), 1e-6)
+            angle = 0.0
+            if want > ty + 1e-6:
+                new_y = min(want - hy, max_sine * L)
+                angle = math.atan2(new_y, math.sqrt(max(L * L - new_y * new_y, 1e-9))) - math.atan2(vy, horiz)
+            ax, ay, az = _unit3(vy * 0.0 - vz * 1.0, vz * 0.0 - vx * 0.0, vx * 1.0 - vy * 0.0)  # v x up
+            r = _axis_angle(ax, ay, az, angle)
+            nf = _qmul(r[0], r[1], r[2], r[3], fw, fx, fy, fz)
+            kw, kx, ky, kz = knee_rot[n, leg, 0], -knee_rot[n, leg, 1], -knee_rot[n, leg, 2], -knee_rot[n, leg, 3]
+            q = _qnorm_div(*_qmul(kw, kx, ky, kz, nf[0], nf[1], nf[2], nf[3]))
+            for c in range(4):
+                out[n, leg, c] = q[c]
+
+
+@njit(cache=True, nogil=True)
 def path_distances(root_xz, path_xz, out):
     """`metrics.path_deviation`'s distances: per frame `f`, the horizontal distance from `root_xz [F,2]` to the
     nearest point of the polyline `path_xz [S,2]`, into `out [F]`."""

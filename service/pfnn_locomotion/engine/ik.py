@@ -247,8 +247,6 @@ def solve(
     drop = _per_animation(
         lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0), bounds
     )[:, 0]
-    # The feet's world orientations: animated, pitched to the ground while planted.
-    feet_global = [quat.mul(pitch[:, leg], foot_rot[:, leg]) for leg in range(len(LEGS))]
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
@@ -277,25 +275,19 @@ def solve(
         target_heel = target_heel + moves
         solve_legs(target_heel)
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
-    for leg, (_, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
-        # The foot keeps that orientation, pitched up about the heel where the toe would still go through
-        # the ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD).
-        foot = feet_global[leg]
-        h = g_pos[:, heel_j]
-        v = quat.rotate(foot, sk.rest_translation_cm[toe_j])
-        t = h + v
-        want = np.maximum(t[:, 1], heights_fn(t[:, [0, 2]]) + TOE_CLEARANCE_CM)
-        L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
-        horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
-        need = want > t[:, 1] + 1e-6
-        new_y = np.minimum(want - h[:, 1], MAX_PITCH_SINE * L)
-        angle = np.where(
-            need, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9))) - np.arctan2(v[:, 1], horiz), 0.0
-        )
-        axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
-        # A positive rotation about (v x up) lifts v.
-        new_foot = quat.mul(quat.from_axis_angle(axis, angle), foot)
-        local[:, heel_j] = quat.normalize(quat.mul(quat.conj(g_rot[:, knee]), new_foot))
+    # The foot keeps that orientation, pitched up about the heel where the toe would still go through the
+    # ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD); compiled per frame.
+    heels, knees = [leg[2] for leg in LEGS], [leg[1] for leg in LEGS]
+    toe_rest = sk.rest_translation_cm[[leg[3] for leg in LEGS]]
+    heel_pos = np.ascontiguousarray(g_pos[:, heels])
+    feet, toes = np.empty(pitch.shape), np.empty(heel_pos.shape)
+    finish_kernels.feet_toes(np.ascontiguousarray(pitch), np.ascontiguousarray(foot_rot), toe_rest, heel_pos, feet, toes)
+    ground_toe = np.ascontiguousarray(heights_fn(toes[..., [0, 2]]), np.float64)
+    out = np.empty(feet.shape)
+    finish_kernels.toe_lift(
+        feet, heel_pos, toe_rest, ground_toe, np.ascontiguousarray(g_rot[:, knees]), TOE_CLEARANCE_CM, MAX_PITCH_SINE, out
+    )
+    local[:, heels] = out
     return local, hips
 
 
