@@ -364,6 +364,80 @@ def toe_lift(feet, heel, toe_rest, ground_toe, knee_rot, clearance, max_sine, ou
 
 
 @njit(cache=True, nogil=True)
+def leg_offsets(heel, toe, hc, tc, first, fade, off):
+    """`ik._leg_offsets` as two passes: the contact intervals (runs of heel or toe contact `hc`, `tc [N]`, split at
+    each animation's `first [N]` frame) with their heel-to-toe hand-over, offset at release and the carry of a
+    still fading hold into the next, then every frame's offset `off [N,3]` (from `heel`, `toe [N,3]`)."""
+    N = heel.shape[0]
+    S = np.empty(N, np.int64)
+    E = np.empty(N, np.int64)
+    H = np.empty(N, np.int64)
+    base = np.empty((N, 3))
+    carry = np.zeros((N, 3))
+    lock = np.empty((N, 3))
+    anim = np.empty(N, np.int64)
+    a = -1
+    for f in range(N):
+        if first[f]:
+            a += 1
+        anim[f] = a
+    m = 0
+    for f in range(N):
+        inc = hc[f] or tc[f]
+        if inc and (f == 0 or not (hc[f - 1] or tc[f - 1]) or first[f]):
+            S[m] = f
+            m += 1
+        if inc and (f == N - 1 or not (hc[f + 1] or tc[f + 1]) or first[f + 1]):
+            E[m - 1] = f + 1
+    for i in range(m):
+        s0, e0 = S[i], E[i]
+        lift = s0
+        while lift < N and hc[lift]:
+            lift += 1
+        h = min(lift, e0) if hc[s0] else s0
+        H[i] = h
+        hm1, hcl, e1 = max(h - 1, 0), min(h, N - 1), e0 - 1
+        w = 0.0
+        if i > 0:
+            gap = s0 - E[i - 1]
+            if anim[s0] == anim[S[i - 1]] and gap < fade:
+                w = max(0.0, 1.0 - (gap + 1) / fade)
+        for c in range(3):
+            if not s0 < h:
+                base[i, c] = toe[s0, c] - toe[e1, c]
+            elif e0 > h:
+                base[i, c] = toe[hcl, c] + heel[s0, c] - heel[hm1, c] - toe[e1, c]
+            else:
+                base[i, c] = heel[s0, c] - heel[e1, c]
+            if w > 0:
+                carry[i, c] = w * (base[i - 1, c] + carry[i - 1, c])
+            if s0 < h:
+                lock[i, c] = toe[hcl, c] + heel[s0, c] - heel[hm1, c] + carry[i, c]
+            else:
+                lock[i, c] = toe[s0, c] + carry[i, c]
+    k = -1
+    for f in range(N):
+        while k + 1 < m and S[k + 1] <= f:
+            k += 1
+        for c in range(3):
+            off[f, c] = 0.0
+        if k < 0 or anim[f] != anim[S[k]]:
+            continue
+        if hc[f] or tc[f]:
+            if f < H[k]:
+                for c in range(3):
+                    off[f, c] = heel[S[k], c] + carry[k, c] - heel[f, c]
+            else:
+                for c in range(3):
+                    off[f, c] = lock[k, c] - toe[f, c]
+        else:
+            d = f - E[k]
+            if 0 <= d < fade:
+                for c in range(3):
+                    off[f, c] = (base[k, c] + carry[k, c]) * (1.0 - (d + 1) / fade)
+
+
+@njit(cache=True, nogil=True)
 def path_distances(root_xz, path_xz, out):
     """`metrics.path_deviation`'s distances: per frame `f`, the horizontal distance from `root_xz [F,2]` to the
     nearest point of the polyline `path_xz [S,2]`, into `out [F]`."""

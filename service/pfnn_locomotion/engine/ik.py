@@ -136,8 +136,9 @@ def foot_anchor_offsets(
     off = np.zeros((N, 2, 3))
     hc = contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD
     tc = contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
-    for leg in range(2):
-        off[:, leg] = _leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first)
+    heel, toe = np.asarray(heel, np.float64), np.asarray(toe, np.float64)
+    for leg in range(2):  # compiled (finish_kernels.leg_offsets: `_leg_offsets`, interval by interval)
+        finish_kernels.leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first, FADE_FRAMES, off[:, leg])
     off[..., 1] = 0.0
     return off
 
