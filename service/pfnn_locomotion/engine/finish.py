@@ -89,6 +89,7 @@ def finish_all(
             list(zip(sub_ends - lengths[use_ik], sub_ends)),
             ground_ref=cat["root_h"][rows],
             hold=held[rows],
+            overwrite=True,  # `local[:, :, rows]` is a copy (rows given) or `local` itself, replaced below
         )
         if every:
             local = np.asarray(ik_local).T

@@ -176,14 +176,16 @@ def solve(
     bounds: list[tuple[int, int]] | None = None,
     ground_ref: np.ndarray | None = None,
     hold: np.ndarray | None = None,
+    overwrite: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Foot IK over whole animations. `hips [N,3]` (cm), `local [N,31,4]`, `contacts [N,4]`,
     `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`,
     `ground_ref [N]` the ground height the network posed the feet against (its root height: the mean
     terrain height under the trajectory), `hold [N,2]` (bool) frames on which a whole foot stays as it is on
     the first frame of each held run (heel, toe and orientation: a settled foot in a stand, blended in and
-    out over `FADE_FRAMES`). Returns new (local rotations, hips)."""
-    local = np.array(local, np.float64)
+    out over `FADE_FRAMES`). Returns new (local rotations, hips). With `overwrite` a float64 `local` is solved
+    in place and returned (no copy: a fresh array's pages cost about 1 us per 4 KB here)."""
+    local = local if overwrite and local.dtype == np.float64 else np.array(local, np.float64)
     hips = np.array(hips, np.float64)
     bounds = bounds or [(0, len(hips))]
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
