@@ -438,6 +438,21 @@ def leg_offsets(heel, toe, hc, tc, first, fade, off):
 
 
 @njit(cache=True, nogil=True)
+def pitch_to_ground(v, rise, weight, max_pitch, max_sine, out):
+    """`ik.pitch_to_ground` per row: foot vectors `v [M,3]`, `rise`, `weight [M]` -> rotations `out [M,4]`."""
+    for n in range(v.shape[0]):
+        vx, vy, vz = v[n, 0], v[n, 1], v[n, 2]
+        L = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-6)
+        old = math.asin(min(max(vy / L, -1.0), 1.0))
+        new = math.asin(min(max((vy + rise[n]) / L, -max_sine), max_sine))
+        angle = weight[n] * min(max(new - old, -max_pitch), max_pitch)
+        ax, ay, az = _unit3(vy * 0.0 - vz * 1.0, vz * 0.0 - vx * 0.0, vx * 1.0 - vy * 0.0)  # v x up
+        q = _axis_angle(ax, ay, az, angle)
+        for c in range(4):
+            out[n, c] = q[c]
+
+
+@njit(cache=True, nogil=True)
 def path_distances(root_xz, path_xz, out):
     """`metrics.path_deviation`'s distances: per frame `f`, the horizontal distance from `root_xz [F,2]` to the
     nearest point of the polyline `path_xz [S,2]`, into `out [F]`."""

@@ -45,10 +45,6 @@ LEGS = (
 )
 
 
-def _unit(v):
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
-
-
 def two_joint(
     a: np.ndarray,
     b: np.ndarray,
@@ -159,12 +155,12 @@ def pitch_to_ground(v: np.ndarray, rise: np.ndarray, weight: np.ndarray) -> np.n
     vertical plane, so the toe rises `rise [...]` cm more relative to the heel than in `v` (the terrain
     under the toe minus the terrain under the heel): the animated pitch is kept relative to the ground line.
     The change is limited to `MAX_PITCH_RAD` and scaled by `weight [...]` (1 while planted)."""
-    L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
-    old = np.arcsin(np.clip(v[..., 1] / L, -1.0, 1.0))
-    new = np.arcsin(np.clip((v[..., 1] + rise) / L, -MAX_PITCH_SINE, MAX_PITCH_SINE))
-    angle = weight * np.clip(new - old, -MAX_PITCH_RAD, MAX_PITCH_RAD)
-    # A positive rotation about (v x up) lifts v.
-    return quat.from_axis_angle(_unit(np.cross(v, [0.0, 1.0, 0.0])), angle)
+    shape = v.shape[:-1]
+    rows = [np.ascontiguousarray(np.broadcast_to(x, shape), np.float64).reshape(-1) for x in (rise, weight)]
+    out = np.empty((rows[0].size, 4))
+    v3 = np.ascontiguousarray(v, np.float64).reshape(-1, 3)
+    finish_kernels.pitch_to_ground(v3, rows[0], rows[1], MAX_PITCH_RAD, MAX_PITCH_SINE, out)  # compiled, per row
+    return out.reshape(shape + (4,))  # a positive rotation about (v x up) lifts v
 
 
 def solve(
