@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import finish_kernels, layout, quat, shins
+from . import ik_kernels, layout, quat, shins
 from . import skeleton as S
 
 CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
@@ -64,7 +64,7 @@ def two_joint(
     shape = np.broadcast_shapes(*(x.shape[:-1] for x in args))
     rows = [np.ascontiguousarray(np.broadcast_to(x, shape + x.shape[-1:])).reshape(-1, x.shape[-1]) for x in args]
     hip, knee = np.empty((len(rows[0]), 4)), np.empty((len(rows[0]), 4))
-    finish_kernels.two_joint(*rows, float(eps), hip, knee)  # one compiled pass over the frames
+    ik_kernels.two_joint(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7], float(eps), hip, knee)
     return hip.reshape(shape + (4,)), knee.reshape(shape + (4,))
 
 
@@ -133,8 +133,8 @@ def foot_anchor_offsets(
     hc = contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD
     tc = contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
     heel, toe = np.asarray(heel, np.float64), np.asarray(toe, np.float64)
-    for leg in range(2):  # compiled (finish_kernels.leg_offsets: `_leg_offsets`, interval by interval)
-        finish_kernels.leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first, FADE_FRAMES, off[:, leg])
+    for leg in range(2):  # compiled (ik_kernels.leg_offsets: `_leg_offsets`, interval by interval)
+        ik_kernels.leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first, FADE_FRAMES, off[:, leg])
     off[..., 1] = 0.0
     return off
 
@@ -159,7 +159,7 @@ def pitch_to_ground(v: np.ndarray, rise: np.ndarray, weight: np.ndarray) -> np.n
     rows = [np.ascontiguousarray(np.broadcast_to(x, shape), np.float64).reshape(-1) for x in (rise, weight)]
     out = np.empty((rows[0].size, 4))
     v3 = np.ascontiguousarray(v, np.float64).reshape(-1, 3)
-    finish_kernels.pitch_to_ground(v3, rows[0], rows[1], MAX_PITCH_RAD, MAX_PITCH_SINE, out)  # compiled, per row
+    ik_kernels.pitch_to_ground(v3, rows[0], rows[1], MAX_PITCH_RAD, MAX_PITCH_SINE, out)  # compiled, per row
     return out.reshape(shape + (4,))  # a positive rotation about (v x up) lifts v
 
 
@@ -280,11 +280,18 @@ def solve(
     toe_rest = sk.rest_translation_cm[[leg[3] for leg in LEGS]]
     heel_pos = np.ascontiguousarray(g_pos[:, heels])
     feet, toes = np.empty(pitch.shape), np.empty(heel_pos.shape)
-    finish_kernels.feet_toes(np.ascontiguousarray(pitch), np.ascontiguousarray(foot_rot), toe_rest, heel_pos, feet, toes)
+    ik_kernels.feet_toes(np.ascontiguousarray(pitch), np.ascontiguousarray(foot_rot), toe_rest, heel_pos, feet, toes)
     ground_toe = np.ascontiguousarray(heights_fn(toes[..., [0, 2]]), np.float64)
     out = np.empty(feet.shape)
-    finish_kernels.toe_lift(
-        feet, heel_pos, toe_rest, ground_toe, np.ascontiguousarray(g_rot[:, knees]), TOE_CLEARANCE_CM, MAX_PITCH_SINE, out
+    ik_kernels.toe_lift(
+        feet,
+        heel_pos,
+        toe_rest,
+        ground_toe,
+        np.ascontiguousarray(g_rot[:, knees]),
+        TOE_CLEARANCE_CM,
+        MAX_PITCH_SINE,
+        out,
     )
     local[:, heels] = out
     return local, hips
@@ -301,9 +308,11 @@ def hold_feet(
     for a, b in bounds:
         for leg in range(2):
             h = hold[a:b, leg]
-            if b > a and h.any():  # one compiled pass per leg (finish_kernels.hold_leg)
+            if b > a and h.any():  # one compiled pass per leg (ik_kernels.hold_leg)
                 w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
-                finish_kernels.hold_leg(heel[a:b, leg], rot[a:b, leg], h, w, FADE_FRAMES, out_heel[a:b, leg], out_rot[a:b, leg])
+                ik_kernels.hold_leg(
+                    heel[a:b, leg], rot[a:b, leg], h, w, FADE_FRAMES, out_heel[a:b, leg], out_rot[a:b, leg]
+                )
     return out_heel, out_rot
 
 

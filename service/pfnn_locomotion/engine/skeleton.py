@@ -97,10 +97,11 @@ def forward_kinematics(
         n = lead[0]
         # Joint-major memory (returned as `[N,31,4|3]` views): the rows past `upto` are never touched, so their
         # pages are never faulted in (fresh pages cost about as much as the FK itself).
-        g_rot, g_pos = np.empty((N_JOINTS, n, 4)).transpose(1, 0, 2), np.empty((N_JOINTS, n, 3)).transpose(1, 0, 2)
-        root = np.broadcast_to(np.asarray(root_position, np.float64), (n, 3))
-        finish_kernels.fk(root, local_rotation, sk.parents, sk.rest_translation_cm, upto, g_rot, g_pos)
-        return g_rot, g_pos
+        rot_out, pos_out = np.empty((N_JOINTS, n, 4)), np.empty((N_JOINTS, n, 3))
+        root_rows = np.broadcast_to(np.asarray(root_position, np.float64), (n, 3))
+        rot_nj, pos_nj = rot_out.transpose(1, 0, 2), pos_out.transpose(1, 0, 2)
+        finish_kernels.fk(root_rows, local_rotation, sk.parents, sk.rest_translation_cm, upto, rot_nj, pos_nj)
+        return rot_nj, pos_nj
     # Component- and joint-major ([4, 31, ...], frames contiguous): the quaternion maths runs on whole rows.
     # (An array that is a transposed view of component-major memory already is one: no copy.)
     loc = np.moveaxis(local_rotation[..., :upto, :], (-1, -2), (0, 1))
