@@ -1,0 +1,154 @@
+"""The post-processing's compiled kernels (engine/finish_kernels.py, engine/ik_kernels.py) against the numpy maths
+they replace (still in skeleton.py and ik.py), on random poses and contacts: the same numbers up to the last bits
+(or exactly, for the foot lock offsets), and each frame's from its own frame alone."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from pfnn_locomotion.engine import finish_kernels as fk
+from pfnn_locomotion.engine import ik, ik_kernels, quat
+from pfnn_locomotion.engine import skeleton as S
+
+SK = S.default_skeleton()
+
+
+def _rotations(rng, n: int) -> np.ndarray:
+    return quat.normalize(rng.standard_normal((n, S.N_JOINTS, 4)))
+
+
+def test_fk_matches_numpy_and_rows_are_independent():
+    rng = np.random.default_rng(1)
+    local, root = _rotations(rng, 40), rng.standard_normal((40, 3)) * 50
+    cmajor = np.ascontiguousarray(np.moveaxis(local, (-1, -2), (0, 1)))
+    want_rot, want_pos = S.forward_kinematics_cmajor(SK, root.T, cmajor)  # numpy
+    got_rot, got_pos = S.forward_kinematics(SK, root, local)
+    np.testing.assert_allclose(got_rot, np.moveaxis(want_rot, (0, 1), (-1, -2)), atol=1e-12)
+    np.testing.assert_allclose(got_pos, np.moveaxis(want_pos, (0, 1), (-1, -2)), atol=1e-9)
+    legs_rot, legs_pos = S.forward_kinematics(SK, root[5:9], local[5:9], upto=S.LEG_JOINTS_END)
+    assert np.array_equal(legs_pos[:, : S.LEG_JOINTS_END], got_pos[5:9, : S.LEG_JOINTS_END])
+    assert np.array_equal(legs_rot[:, : S.LEG_JOINTS_END], got_rot[5:9, : S.LEG_JOINTS_END])
+
+
+def _fit_numpy(rot, j_xz, j_y, yaw):
+    """finish.py's numpy fitting before the kernel: expmap, turned targets, fit, local, the root's yaw back."""
+    v = np.ascontiguousarray(rot.reshape(-1, 31, 3).T, np.float64)
+    g = quat.from_network_expmap_cmajor(v)
+    xz = j_xz * np.exp(1j * yaw)[:, None]
+    target = np.stack([xz.real.T, j_y.T, xz.imag.T])
+    local = S.global_to_local_cmajor(SK, S.fit_rotations_cmajor(SK, g, target))
+    quat.yaw_mul_cmajor(yaw, local[:, 0], out=local[:, 0])
+    return local
+
+
+def test_fit_local_matches_numpy():
+    rng = np.random.default_rng(2)
+    n = 60
+    _, pos = S.forward_kinematics(SK, np.zeros((n, 3)), _rotations(rng, n))
+    pos = pos + rng.standard_normal(pos.shape)  # the network's joints disagree with its rotations by a few cm
+    rot = (rng.standard_normal((n, 93)) * 0.8).astype(np.float32)
+    rot[::7, :6] = 0.001  # the small-angle branch
+    yaw = rng.uniform(-3, 3, n)
+    j_xz = (pos[..., 0] + 1j * pos[..., 2]) * np.exp(-1j * yaw)[:, None]
+    want = _fit_numpy(rot, j_xz, pos[..., 1], yaw)
+    got = np.empty((4, 31, n))
+    kid_start, kids = fk.children_table(SK)
+    fk.fit_local(rot, j_xz, pos[..., 1], yaw, SK.parents, SK.rest_translation_cm, kid_start, kids, got)
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    one = np.empty((4, 31, 1))
+    fk.fit_local(
+        rot[9:10], j_xz[9:10], pos[9:10, :, 1], yaw[9:10], SK.parents, SK.rest_translation_cm, kid_start, kids, one
+    )
+    assert np.array_equal(one[..., 0], got[..., 9])
+
+
+def test_fk_out_positions_and_continuous_rotations():
+    rng = np.random.default_rng(3)
+    n = 30
+    local = _rotations(rng, n)
+    local[1::2] *= -1  # every other frame flipped: the output must undo it, within each animation
+    first = np.zeros(n, bool)
+    first[[0, 12]] = True
+    scale, hips = rng.uniform(0.8, 1.2, n), rng.standard_normal((n, 3)) * 100
+    joints, rotations = np.empty((n, 31, 3), np.float32), np.empty((n, 31, 4), np.float32)
+    fk.fk_out(local, first, SK.parents, SK.rest_translation_cm, scale, hips, joints, rotations)
+    _, pos = S.forward_kinematics(SK, np.zeros((n, 3)), local)
+    np.testing.assert_allclose(joints, pos * scale[:, None, None] + hips[:, None], atol=1e-3)
+    want = quat.make_continuous_cmajor(np.ascontiguousarray(np.moveaxis(local, (-1, -2), (0, 1))), [0, 12])
+    np.testing.assert_array_equal(rotations, np.moveaxis(want, (0, 1), (-1, -2)).astype(np.float32))
+    assert rotations[12, 0] @ local[12, 0] > 0  # an animation's first frame keeps its sign
+
+
+def _unit(v):
+    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
+
+
+def _angle(u, v):
+    return np.arccos(np.clip(np.sum(_unit(u) * _unit(v), -1), -1.0, 1.0))
+
+
+def _two_joint_numpy(a, b, c, t, a_gr, b_gr, a_lr, b_lr, eps=0.01):
+    """ik.two_joint as it was in numpy (Holden's two-joint IK)."""
+    lab, lcb = np.linalg.norm(b - a, axis=-1), np.linalg.norm(b - c, axis=-1)
+    lat = np.clip(np.linalg.norm(t - a, axis=-1), eps, lab + lcb - eps)
+    ac_ab_0, ba_bc_0, ac_at_0 = _angle(c - a, b - a), _angle(a - b, c - b), _angle(c - a, t - a)
+    ac_ab_1 = np.arccos(np.clip((lcb * lcb - lab * lab - lat * lat) / (-2 * lab * lat), -1, 1))
+    ba_bc_1 = np.arccos(np.clip((lat * lat - lab * lab - lcb * lcb) / (-2 * lab * lcb), -1, 1))
+    axis0 = _unit(np.cross(c - a, b - a))
+    axis1 = np.cross(c - a, t - a)
+    n1 = np.linalg.norm(axis1, axis=-1, keepdims=True)
+    axis1 = np.where(n1 > 1e-9, axis1 / np.maximum(n1, 1e-12), axis0)
+    r0 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis0), ac_ab_1 - ac_ab_0)
+    r1 = quat.from_axis_angle(quat.rotate(quat.conj(b_gr), axis0), ba_bc_1 - ba_bc_0)
+    r2 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis1), ac_at_0)
+    return quat.normalize(quat.mul(quat.mul(a_lr, r0), r2)), quat.normalize(quat.mul(b_lr, r1))
+
+
+def test_two_joint_matches_numpy_and_reaches_targets_in_the_leg_plane():
+    rng = np.random.default_rng(4)
+    n = 50
+    local = quat.normalize(_rotations(rng, n) * 0.2 + np.array([1.0, 0, 0, 0]))
+    g_rot, g_pos = S.forward_kinematics(SK, rng.standard_normal((n, 3)), local, upto=S.LEG_JOINTS_END)
+    hip, knee, heel = S.HIP_L, S.KNEE_L, S.HEEL_L
+    a, b, c = g_pos[:, hip], g_pos[:, knee], g_pos[:, heel]
+    target = a + (c - a) * rng.uniform(0.7, 1.0, (n, 1)) + (b - a) * rng.uniform(-0.2, 0.2, (n, 1))  # in the plane
+    args = (a, b, c, target, g_rot[:, hip], g_rot[:, knee], local[:, hip], local[:, knee])
+    got = ik.two_joint(*args)
+    for g, w in zip(got, _two_joint_numpy(*args)):
+        np.testing.assert_allclose(g, w, atol=1e-12)
+    local[:, hip], local[:, knee] = got
+    _, solved = S.forward_kinematics(SK, g_pos[:, 0], local, upto=S.LEG_JOINTS_END)
+    reach = np.linalg.norm(b - a, axis=-1) + np.linalg.norm(c - b, axis=-1)
+    inside = np.linalg.norm(target - a, axis=-1) < 0.98 * reach
+    assert inside.sum() > n // 2
+    assert np.abs(solved[inside, heel] - target[inside]).max() < 1e-6
+
+
+def test_leg_offsets_equal_the_vectorised_numpy():
+    rng = np.random.default_rng(5)
+    for trial in range(200):
+        n = int(rng.integers(1, 150))
+        heel, toe = rng.standard_normal((n, 3)) * 10, rng.standard_normal((n, 3)) * 10
+        p = rng.uniform(0.3, 0.9)
+        if trial % 2:  # contact runs, as a walk has
+            hc = np.repeat(rng.random(n // 5 + 1) < p, 5)[:n]
+            tc = np.repeat(rng.random(n // 7 + 1) < p, 7)[:n]
+        else:
+            hc, tc = rng.random(n) < p, rng.random(n) < p
+        first = np.zeros(n, bool)
+        first[0] = True
+        first[rng.integers(0, n, size=int(rng.integers(0, 4)))] = True  # several animations back to back
+        got = np.empty((n, 3))
+        ik_kernels.leg_offsets(heel, toe, hc, tc, first, ik.FADE_FRAMES, got)
+        assert np.array_equal(got, ik._leg_offsets(heel, toe, hc, tc, first))
+
+
+def test_path_deviation_matches_brute_force():
+    rng = np.random.default_rng(6)
+    root, path = rng.standard_normal((80, 2)) * 100, np.cumsum(rng.standard_normal((12, 2)) * 50, 0)
+    a, ab = path[:-1], np.diff(path, axis=0)
+    t = np.clip(np.einsum("fsk,sk->fs", root[:, None] - a, ab) / np.sum(ab * ab, -1), 0, 1)
+    dist = np.linalg.norm(root[:, None] - (a + t[..., None] * ab), axis=-1).min(1)
+    got = np.empty(80)
+    fk.path_distances(root, path, got)
+    np.testing.assert_allclose(got, dist, rtol=1e-12)
