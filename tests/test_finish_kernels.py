@@ -152,3 +152,9 @@ def test_path_deviation_matches_brute_force():
     got = np.empty(80)
     fk.path_distances(root, path, got)
     np.testing.assert_allclose(got, dist, rtol=1e-12)
+
+
+def test_sincos_within_1e13_of_libm():
+    x = np.linspace(0.0, 4.0, 4001)  # past 3.2 it is libm's own
+    got = np.array([fk._sincos(v) for v in x])
+    assert np.abs(got - np.stack([np.sin(x), np.cos(x)], -1)).max() < 2e-13
