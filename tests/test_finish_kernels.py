@@ -51,13 +51,13 @@ def test_fit_local_matches_numpy():
     yaw = rng.uniform(-3, 3, n)
     j_xz = (pos[..., 0] + 1j * pos[..., 2]) * np.exp(-1j * yaw)[:, None]
     want = _fit_numpy(rot, j_xz, pos[..., 1], yaw)
-    got = np.empty((4, 31, n))
+    got = np.empty((n, 31, 4)).T
     kid_start, kids = fk.children_table(SK)
-    fk.fit_local(rot, j_xz, pos[..., 1], yaw, SK.parents, SK.rest_translation_cm, kid_start, kids, got)
+    fk.fit_local(rot, j_xz, pos[..., 1], yaw, SK.parents, SK.rest_translation_cm, kid_start, kids, got.T)
     np.testing.assert_allclose(got, want, atol=1e-12)
-    one = np.empty((4, 31, 1))
+    one = np.empty((1, 31, 4)).T
     fk.fit_local(
-        rot[9:10], j_xz[9:10], pos[9:10, :, 1], yaw[9:10], SK.parents, SK.rest_translation_cm, kid_start, kids, one
+        rot[9:10], j_xz[9:10], pos[9:10, :, 1], yaw[9:10], SK.parents, SK.rest_translation_cm, kid_start, kids, one.T
     )
     assert np.array_equal(one[..., 0], got[..., 9])
 

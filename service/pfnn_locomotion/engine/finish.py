@@ -68,10 +68,10 @@ def finish_all(
     # commutes with turning everything about +Y, so it runs in that facing frame, on the joint positions turned
     # by -yaw; only the root's local rotation then needs the yaw back (every other local rotation is relative to
     # a parent that carries the same yaw). One compiled pass per frame (finish_kernels.fit_local). [4, 31, N]
-    local = np.empty((4, 31, N))
+    local = np.empty((N, 31, 4)).T  # frames-major memory, seen component-major (the kernels read it per frame)
     kid_start, kids = fk.children_table(sk)
     fk.fit_local(
-        cat["rot"], cat["j_xz"], cat["j_y"], cat["yaw"], sk.parents, sk.rest_translation_cm, kid_start, kids, local
+        cat["rot"], cat["j_xz"], cat["j_y"], cat["yaw"], sk.parents, sk.rest_translation_cm, kid_start, kids, local.T
     )
     use_ik = [i for i, p in enumerate(prepared) if p.spec.foot_ik]
     if use_ik:

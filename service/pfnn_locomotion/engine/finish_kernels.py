@@ -75,7 +75,7 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
     """Per frame `n`: the network's rotations `rot [N, 31*3]` (float32 exponential maps, relative to the root's
     facing) as quaternions, fitted to the joints (`j_xz [N,31]` complex, `j_y [N,31]`, turned by -yaw into the
     facing frame) as `skeleton.fit_rotations_cmajor` does, made local (`skeleton.global_to_local_cmajor`), the
-    root's turned back by `yaw [N]`; written to `out [4, 31, N]`. `kids[kid_start[j]:kid_start[j+1]]` are joint
+    root's turned back by `yaw [N]`; written to `out [N, 31, 4]`. `kids[kid_start[j]:kid_start[j+1]]` are joint
     j's children with a bone longer than 1e-3 cm."""
     J = parents.shape[0]
     g = np.empty((J, 4))
@@ -144,7 +144,7 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
         # local = conj(parent global) * global, normalised; the root keeps its global rotation, turned by yaw
         c, s = math.cos(0.5 * yaw[n]), math.sin(0.5 * yaw[n])
         w, x, y, z = g[0, 0], g[0, 1], g[0, 2], g[0, 3]
-        out[0, 0, n], out[1, 0, n], out[2, 0, n], out[3, 0, n] = (
+        out[n, 0, 0], out[n, 0, 1], out[n, 0, 2], out[n, 0, 3] = (
             c * w - s * y,
             c * x + s * z,
             c * y + s * w,
@@ -160,7 +160,7 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
                 aw * by + ax * bz - ay * bw - az * bx,
                 aw * bz - ax * by + ay * bx - az * bw,
             )
-            out[0, j, n], out[1, j, n], out[2, j, n], out[3, j, n] = lw, lx, ly, lz
+            out[n, j, 0], out[n, j, 1], out[n, j, 2], out[n, j, 3] = lw, lx, ly, lz
 
 
 @njit(cache=True, nogil=True)
