@@ -1,8 +1,10 @@
 """After the frame loop: rotations fitted to the predicted pose, foot IK, output frame rate, continuous
 quaternions and FK, for all characters at once (their frames side by side), then back to world size.
 
-Rotations and positions stay component-major (`[4|3, 31, N]`, frames last and contiguous) from the
-network outputs to the final FK; only the foot IK and the results see `[N, 31, 4]`.
+The per-frame maths is compiled (`finish_kernels.py`, `ik_kernels.py`: one loop over the frames per step, each
+frame from its own inputs). The local rotations are indexed component-major (`[4, 31, N]`, as the resampling
+reads them) over frames-major memory (`[N, 31, 4]`, as the kernels read them); the last FK writes the float32
+results directly.
 """
 
 from __future__ import annotations
