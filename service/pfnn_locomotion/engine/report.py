@@ -12,7 +12,7 @@ import dataclasses
 
 import numpy as np
 
-from . import metrics
+from . import layout, metrics
 from .facing import BLEND_FRAMES
 from .geometry.path import polyline_length
 from .prepare import LEAD_IN_MIN_CM
@@ -138,7 +138,9 @@ def _verdict(r: QualityReport, scale: float, foot_ik: bool) -> str:
 
 def quality_report(spec: CharacterSpec, motion: CharacterMotion, terrain: Terrain) -> QualityReport:
     """The report of one character's result (`motion`, world units) for what `spec` asked, on `terrain`."""
-    joints = np.asarray(motion.joint_positions_cm, np.float64)
+    # The feet's metrics read only the foot joints, which are among the legs' (the first 11 of 31): the rest
+    # is not converted.
+    joints = np.asarray(motion.joint_positions_cm[:, : layout.LEG_JOINTS_END], np.float64)
     root_xz = np.asarray(motion.root_position_cm, np.float64)[:, [0, 2]]
     contacts = np.asarray(motion.contacts, np.float64)
     skate = metrics.foot_skate(joints, contacts)
