@@ -14,7 +14,7 @@ from importlib import resources
 
 import numpy as np
 
-from . import finish_kernels, quat
+from . import quat
 
 # The joint indices are layout.py's; imported here too because callers know them as the skeleton's.
 from .layout import (  # noqa: F401
@@ -94,6 +94,8 @@ def forward_kinematics(
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
     if offsets_cm is None and len(lead) == 1:  # frames `[N,31,4]`: one compiled pass (finish_kernels.fk)
+        from . import finish_kernels  # late: the exporters and previews import this module without numba
+
         n = lead[0]
         # Joint-major memory (returned as `[N,31,4|3]` views): the rows past `upto` are never touched, so their
         # pages are never faulted in (fresh pages cost about as much as the FK itself).
