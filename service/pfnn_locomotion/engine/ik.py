@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import layout, quat, shins
+from . import ik_kernels, layout, quat, shins
 from . import skeleton as S
 
 CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
@@ -45,14 +45,6 @@ LEGS = (
 )
 
 
-def _unit(v):
-    return v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
-
-
-def _angle(u, v):
-    return np.arccos(np.clip(np.sum(_unit(u) * _unit(v), -1), -1.0, 1.0))
-
-
 def two_joint(
     a: np.ndarray,
     b: np.ndarray,
@@ -68,22 +60,12 @@ def two_joint(
     plane. Positions `[...,3]` (cm), `a_gr`, `b_gr` global and `a_lr`, `b_lr` local rotations `[...,4]`.
     The hip-target distance is kept `eps` cm (chosen) inside the reachable range, so the triangle never
     degenerates."""
-    lab = np.linalg.norm(b - a, axis=-1)
-    lcb = np.linalg.norm(b - c, axis=-1)
-    lat = np.clip(np.linalg.norm(t - a, axis=-1), eps, lab + lcb - eps)
-    ac_ab_0 = _angle(c - a, b - a)
-    ba_bc_0 = _angle(a - b, c - b)
-    ac_at_0 = _angle(c - a, t - a)
-    ac_ab_1 = np.arccos(np.clip((lcb * lcb - lab * lab - lat * lat) / (-2 * lab * lat), -1, 1))
-    ba_bc_1 = np.arccos(np.clip((lat * lat - lab * lab - lcb * lcb) / (-2 * lab * lcb), -1, 1))
-    axis0 = _unit(np.cross(c - a, b - a))
-    axis1 = np.cross(c - a, t - a)
-    n1 = np.linalg.norm(axis1, axis=-1, keepdims=True)
-    axis1 = np.where(n1 > 1e-9, axis1 / np.maximum(n1, 1e-12), axis0)
-    r0 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis0), ac_ab_1 - ac_ab_0)
-    r1 = quat.from_axis_angle(quat.rotate(quat.conj(b_gr), axis0), ba_bc_1 - ba_bc_0)
-    r2 = quat.from_axis_angle(quat.rotate(quat.conj(a_gr), axis1), ac_at_0)
-    return quat.normalize(quat.mul(quat.mul(a_lr, r0), r2)), quat.normalize(quat.mul(b_lr, r1))
+    args = [np.asarray(x, np.float64) for x in (a, b, c, t, a_gr, b_gr, a_lr, b_lr)]
+    shape = np.broadcast_shapes(*(x.shape[:-1] for x in args))
+    rows = [np.ascontiguousarray(np.broadcast_to(x, shape + x.shape[-1:])).reshape(-1, x.shape[-1]) for x in args]
+    hip, knee = np.empty((len(rows[0]), 4)), np.empty((len(rows[0]), 4))
+    ik_kernels.two_joint(rows[0], rows[1], rows[2], rows[3], rows[4], rows[5], rows[6], rows[7], float(eps), hip, knee)
+    return hip.reshape(shape + (4,)), knee.reshape(shape + (4,))
 
 
 def _leg_offsets(heel, toe, hc, tc, first):
@@ -150,8 +132,9 @@ def foot_anchor_offsets(
     off = np.zeros((N, 2, 3))
     hc = contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD
     tc = contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
-    for leg in range(2):
-        off[:, leg] = _leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first)
+    heel, toe = np.asarray(heel, np.float64), np.asarray(toe, np.float64)
+    for leg in range(2):  # compiled (ik_kernels.leg_offsets: `_leg_offsets`, interval by interval)
+        ik_kernels.leg_offsets(heel[:, leg], toe[:, leg], hc[:, leg], tc[:, leg], first, FADE_FRAMES, off[:, leg])
     off[..., 1] = 0.0
     return off
 
@@ -172,12 +155,12 @@ def pitch_to_ground(v: np.ndarray, rise: np.ndarray, weight: np.ndarray) -> np.n
     vertical plane, so the toe rises `rise [...]` cm more relative to the heel than in `v` (the terrain
     under the toe minus the terrain under the heel): the animated pitch is kept relative to the ground line.
     The change is limited to `MAX_PITCH_RAD` and scaled by `weight [...]` (1 while planted)."""
-    L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
-    old = np.arcsin(np.clip(v[..., 1] / L, -1.0, 1.0))
-    new = np.arcsin(np.clip((v[..., 1] + rise) / L, -MAX_PITCH_SINE, MAX_PITCH_SINE))
-    angle = weight * np.clip(new - old, -MAX_PITCH_RAD, MAX_PITCH_RAD)
-    # A positive rotation about (v x up) lifts v.
-    return quat.from_axis_angle(_unit(np.cross(v, [0.0, 1.0, 0.0])), angle)
+    shape = v.shape[:-1]
+    rows = [np.ascontiguousarray(np.broadcast_to(x, shape), np.float64).reshape(-1) for x in (rise, weight)]
+    out = np.empty((rows[0].size, 4))
+    v3 = np.ascontiguousarray(v, np.float64).reshape(-1, 3)
+    ik_kernels.pitch_to_ground(v3, rows[0], rows[1], MAX_PITCH_RAD, MAX_PITCH_SINE, out)  # compiled, per row
+    return out.reshape(shape + (4,))  # a positive rotation about (v x up) lifts v
 
 
 def solve(
@@ -189,14 +172,16 @@ def solve(
     bounds: list[tuple[int, int]] | None = None,
     ground_ref: np.ndarray | None = None,
     hold: np.ndarray | None = None,
+    overwrite: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Foot IK over whole animations. `hips [N,3]` (cm), `local [N,31,4]`, `contacts [N,4]`,
     `heights_fn(xz[N,...,2]) -> [N,...]` (network scale), `bounds` as in `foot_anchor_offsets`,
     `ground_ref [N]` the ground height the network posed the feet against (its root height: the mean
     terrain height under the trajectory), `hold [N,2]` (bool) frames on which a whole foot stays as it is on
     the first frame of each held run (heel, toe and orientation: a settled foot in a stand, blended in and
-    out over `FADE_FRAMES`). Returns new (local rotations, hips)."""
-    local = np.array(local, np.float64)
+    out over `FADE_FRAMES`). Returns new (local rotations, hips). With `overwrite` a float64 `local` is solved
+    in place and returned (no copy: a fresh array's pages cost about 1 us per 4 KB here)."""
+    local = local if overwrite and local.dtype == np.float64 else np.array(local, np.float64)
     hips = np.array(hips, np.float64)
     bounds = bounds or [(0, len(hips))]
     g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
@@ -261,8 +246,6 @@ def solve(
     drop = _per_animation(
         lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0), bounds
     )[:, 0]
-    # The feet's world orientations: animated, pitched to the ground while planted.
-    feet_global = [quat.mul(pitch[:, leg], foot_rot[:, leg]) for leg in range(len(LEGS))]
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
@@ -291,25 +274,26 @@ def solve(
         target_heel = target_heel + moves
         solve_legs(target_heel)
         g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
-    for leg, (_, knee, heel_j, toe_j, _, _) in enumerate(LEGS):
-        # The foot keeps that orientation, pitched up about the heel where the toe would still go through
-        # the ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD).
-        foot = feet_global[leg]
-        h = g_pos[:, heel_j]
-        v = quat.rotate(foot, sk.rest_translation_cm[toe_j])
-        t = h + v
-        want = np.maximum(t[:, 1], heights_fn(t[:, [0, 2]]) + TOE_CLEARANCE_CM)
-        L = np.maximum(np.linalg.norm(v, axis=-1), 1e-6)
-        horiz = np.maximum(np.linalg.norm(v[:, [0, 2]], axis=-1), 1e-6)
-        need = want > t[:, 1] + 1e-6
-        new_y = np.minimum(want - h[:, 1], MAX_PITCH_SINE * L)
-        angle = np.where(
-            need, np.arctan2(new_y, np.sqrt(np.maximum(L * L - new_y * new_y, 1e-9))) - np.arctan2(v[:, 1], horiz), 0.0
-        )
-        axis = _unit(np.cross(v, [0.0, 1.0, 0.0]))
-        # A positive rotation about (v x up) lifts v.
-        new_foot = quat.mul(quat.from_axis_angle(axis, angle), foot)
-        local[:, heel_j] = quat.normalize(quat.mul(quat.conj(g_rot[:, knee]), new_foot))
+    # The foot keeps that orientation, pitched up about the heel where the toe would still go through the
+    # ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD); compiled per frame.
+    heels, knees = [leg[2] for leg in LEGS], [leg[1] for leg in LEGS]
+    toe_rest = sk.rest_translation_cm[[leg[3] for leg in LEGS]]
+    heel_pos = np.ascontiguousarray(g_pos[:, heels])
+    feet, toes = np.empty(pitch.shape), np.empty(heel_pos.shape)
+    ik_kernels.feet_toes(np.ascontiguousarray(pitch), np.ascontiguousarray(foot_rot), toe_rest, heel_pos, feet, toes)
+    ground_toe = np.ascontiguousarray(heights_fn(toes[..., [0, 2]]), np.float64)
+    out = np.empty(feet.shape)
+    ik_kernels.toe_lift(
+        feet,
+        heel_pos,
+        toe_rest,
+        ground_toe,
+        np.ascontiguousarray(g_rot[:, knees]),
+        TOE_CLEARANCE_CM,
+        MAX_PITCH_SINE,
+        out,
+    )
+    local[:, heels] = out
     return local, hips
 
 
@@ -320,40 +304,16 @@ def hold_feet(
     on the first frame of each held run; blended in before a run and out after it over FADE_FRAMES (the
     contact fade). Each animation of `bounds` on its own: nothing reaches across them, so a character's
     result never depends on which characters share its block."""
-    heel, rot = heel.copy(), rot.copy()
+    out_heel, out_rot = heel.copy(), rot.copy()
     for a, b in bounds:
-        if b > a and hold[a:b].any():
-            heel[a:b], rot[a:b] = _hold_feet_one(heel[a:b], rot[a:b], hold[a:b])
-    return heel, rot
-
-
-def _hold_feet_one(heel: np.ndarray, rot: np.ndarray, hold: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """`hold_feet` for one animation (arrays copied by the caller)."""
-    N = len(heel)
-    first = np.zeros(N, bool)
-    first[0] = True
-    f = np.arange(N)
-    for leg in range(2):
-        h = hold[:, leg]
-        if not h.any():
-            continue
-        start = h & ~(np.r_[False, h[:-1]] & ~first)
-        end = h & ~(np.r_[h[1:], False] & ~np.r_[first[1:], True])  # a run's last frame
-        prev_start = np.maximum.accumulate(np.where(start, f, -1))
-        prev_end = np.maximum.accumulate(np.where(end, f, -1))
-        next_start = np.minimum.accumulate(np.where(start, f, N)[::-1])[::-1]
-        w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
-        # A frame takes the run it is in, or fades out of the last one, or into the next (whichever is
-        # nearer; the spread reaches FADE_FRAMES either side of a run).
-        inside = (prev_start >= 0) & (prev_end < prev_start)
-        gap_prev = np.where(prev_start >= 0, f - prev_end, N)
-        gap_next = next_start - f
-        ref = np.where(inside | (gap_prev <= gap_next), prev_start, next_start)
-        w = np.where(inside | (np.minimum(gap_prev, gap_next) <= FADE_FRAMES), w, 0.0)
-        ref = np.clip(ref, 0, N - 1)
-        heel[:, leg] += w[:, None] * (heel[ref, leg] - heel[:, leg])
-        rot[:, leg] = quat.slerp_cmajor(rot[:, leg].T, rot[ref, leg].T, w).T
-    return heel, rot
+        for leg in range(2):
+            h = hold[a:b, leg]
+            if b > a and h.any():  # one compiled pass per leg (ik_kernels.hold_leg)
+                w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
+                ik_kernels.hold_leg(
+                    heel[a:b, leg], rot[a:b, leg], h, w, FADE_FRAMES, out_heel[a:b, leg], out_rot[a:b, leg]
+                )
+    return out_heel, out_rot
 
 
 def _per_animation(fn, values, bounds):

@@ -93,6 +93,17 @@ def forward_kinematics(
     (the legs are joints 0-10), the rest of the output is left undefined."""
     local_rotation = np.asarray(local_rotation, np.float64)
     lead = local_rotation.shape[:-2]
+    if offsets_cm is None and len(lead) == 1:  # frames `[N,31,4]`: one compiled pass (finish_kernels.fk)
+        from . import finish_kernels  # late: the exporters and previews import this module without numba
+
+        n = lead[0]
+        # Joint-major memory (returned as `[N,31,4|3]` views): the rows past `upto` are never touched, so their
+        # pages are never faulted in (fresh pages cost about as much as the FK itself).
+        rot_out, pos_out = np.empty((N_JOINTS, n, 4)), np.empty((N_JOINTS, n, 3))
+        root_rows = np.broadcast_to(np.asarray(root_position, np.float64), (n, 3))
+        rot_nj, pos_nj = rot_out.transpose(1, 0, 2), pos_out.transpose(1, 0, 2)
+        finish_kernels.fk(root_rows, local_rotation, sk.parents, sk.rest_translation_cm, upto, rot_nj, pos_nj)
+        return rot_nj, pos_nj
     # Component- and joint-major ([4, 31, ...], frames contiguous): the quaternion maths runs on whole rows.
     # (An array that is a transposed view of component-major memory already is one: no copy.)
     loc = np.moveaxis(local_rotation[..., :upto, :], (-1, -2), (0, 1))

@@ -1,0 +1,267 @@
+"""Post-processing's per-frame maths as compiled kernels (numba): rotation fitting, forward kinematics (the IK's
+and the last one, written straight into the float32 results) and the path deviation of the quality report; the
+foot IK's are in `ik_kernels.py`. One loop over the frames each, every frame's numbers from that frame's inputs
+alone, so a character's result never depends on which characters share its finish block.
+
+The numpy versions (`skeleton.py`, `quat.py`) made about forty passes over `[4, 31, N]` arrays per step, each
+with fresh temporaries (a fresh page costs about 1 us per 4 KB on these machines); these make one, in
+registers. The arithmetic is the numpy code's, operation for operation, with no fast-math (IEEE, in the written
+order, no fused multiply-adds), so results differ from it only in the last bits (numpy's reductions may sum in
+another order). Cached like `kernels.py` (`NUMBA_CACHE_DIR`, by default `numba/` in the engine's cache).
+Skeleton data (parents, offsets, children) are arguments, not globals: the cache never holds a stale skeleton.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from . import weights as _weights
+
+if not os.environ.get("NUMBA_CACHE_DIR"):  # read by numba when it is first imported
+    os.environ["NUMBA_CACHE_DIR"] = str(_weights.cache_dir() / "numba")
+
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _qmul(aw, ax, ay, az, bw, bx, by, bz):
+    """`quat.mul_cmajor` on scalars."""
+    return (
+        aw * bw - ax * bx - ay * by - az * bz,
+        aw * bx + ax * bw + ay * bz - az * by,
+        aw * by - ax * bz + ay * bw + az * bx,
+        aw * bz + ax * by - ay * bx + az * bw,
+    )
+
+
+@njit(cache=True, nogil=True)
+def _qrot(w, x, y, z, vx, vy, vz):
+    """`quat.rotate_cmajor` on scalars: `v + w t + u x t`, `t = 2 u x v`."""
+    tx = 2.0 * (y * vz - z * vy)
+    ty = 2.0 * (z * vx - x * vz)
+    tz = 2.0 * (x * vy - y * vx)
+    return vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx)
+
+
+@njit(cache=True, nogil=True)
+def _qnorm_mul(w, x, y, z):
+    """`quat.normalize_cmajor`: times the inverse norm."""
+    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return w * inv, x * inv, y * inv, z * inv
+
+
+@njit(cache=True, nogil=True)
+def _sincos(x):
+    """`(sin x, cos x)` for `0 <= x <= 3.2` from the Taylor series of the half angle (remainder below 5e-14)
+    and the double-angle formulas, within 1e-13 of libm's; about five times faster than its two scalar calls,
+    which were two fifths of the rotation fitting. Larger angles go to libm."""
+    if x > 3.2:
+        return math.sin(x), math.cos(x)
+    h = 0.5 * x
+    z = h * h  # Horner in h^2: sin h up to h^17, cos h up to h^18
+    s = 1 / 6227020800 + z * (-1 / 1307674368000 + z * (1 / 355687428096000))
+    s = 1.0 + z * (-1 / 6 + z * (1 / 120 + z * (-1 / 5040 + z * (1 / 362880 + z * (-1 / 39916800 + z * s)))))
+    c = 1 / 479001600 + z * (-1 / 87178291200 + z * (1 / 20922789888000 + z * (-1 / 6402373705728000)))
+    c = 1.0 + z * (-1 / 2 + z * (1 / 24 + z * (-1 / 720 + z * (1 / 40320 + z * (-1 / 3628800 + z * c)))))
+    s = s * h
+    return 2.0 * s * c, c * c - s * s
+
+
+@njit(cache=True, nogil=True)
+def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
+    """Per frame `n`: the network's rotations `rot [N, 31*3]` (float32 exponential maps, relative to the root's
+    facing) as quaternions, fitted to the joints (`j_xz [N,31]` complex, `j_y [N,31]`, turned by -yaw into the
+    facing frame) as `skeleton.fit_rotations_cmajor` does, made local (`skeleton.global_to_local_cmajor`), the
+    root's turned back by `yaw [N]`; written to `out [N, 31, 4]`. `kids[kid_start[j]:kid_start[j+1]]` are joint
+    j's children with a bone longer than 1e-3 cm."""
+    J = parents.shape[0]
+    g = np.empty((J, 4))
+    tgt = np.empty((J, 3))
+    fitted = np.empty((J, 3))
+    has = np.zeros(J, np.bool_)
+    sw = np.empty(4)
+    for n in range(rot.shape[0]):
+        e = complex(math.cos(yaw[n]), math.sin(yaw[n]))
+        for j in range(J):
+            v0, v1, v2 = np.float64(rot[n, 3 * j]), np.float64(rot[n, 3 * j + 1]), np.float64(rot[n, 3 * j + 2])
+            nn = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+            if nn < 0.01:
+                g[j, 0], g[j, 1], g[j, 2], g[j, 3] = 1.0, v0 * 0.0, v1 * 0.0, v2 * 0.0
+            else:
+                sn, cs = _sincos(nn)
+                k = sn / nn
+                g[j, 0], g[j, 1], g[j, 2], g[j, 3] = cs, v0 * k, v1 * k, v2 * k
+            xz = j_xz[n, j] * e
+            tgt[j, 0], tgt[j, 1], tgt[j, 2] = xz.real, j_y[n, j], xz.imag
+            has[j] = False
+        for j in range(J):
+            k0, k1 = kid_start[j], kid_start[j + 1]
+            if k1 == k0:
+                continue
+            p = parents[j]
+            if p >= 0:
+                ox, oy, oz = rest_t[j, 0], rest_t[j, 1], rest_t[j, 2]
+                if has[p]:
+                    px, py, pz = fitted[p, 0], fitted[p, 1], fitted[p, 2]
+                else:
+                    px, py, pz = tgt[p, 0], tgt[p, 1], tgt[p, 2]
+                if ox != 0.0 or oy != 0.0 or oz != 0.0:
+                    rx, ry, rz = _qrot(g[p, 0], g[p, 1], g[p, 2], g[p, 3], ox, oy, oz)
+                    px, py, pz = px + rx, py + ry, pz + rz
+                fitted[j, 0], fitted[j, 1], fitted[j, 2] = px, py, pz
+                has[j] = True
+            if has[j]:
+                hx, hy, hz = fitted[j, 0], fitted[j, 1], fitted[j, 2]
+            else:
+                hx, hy, hz = tgt[j, 0], tgt[j, 1], tgt[j, 2]
+            gw, gx, gy, gz = g[j, 0], g[j, 1], g[j, 2], g[j, 3]
+            s0w = s0x = s0y = s0z = 0.0
+            for m in range(k0, k1):
+                c = kids[m]
+                ux, uy, uz = _qrot(gw, gx, gy, gz, rest_t[c, 0], rest_t[c, 1], rest_t[c, 2])
+                vx, vy, vz = tgt[c, 0] - hx, tgt[c, 1] - hy, tgt[c, 2] - hz
+                uu = ux * ux + uy * uy + uz * uz
+                vv = vx * vx + vy * vy + vz * vz
+                qw = math.sqrt(uu * vv)
+                qw += ux * vx + uy * vy + uz * vz
+                qw, qx, qy, qz = _qnorm_mul(qw, uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+                if m == k0:
+                    s0w, s0x, s0y, s0z = qw, qx, qy, qz
+                    sw[0], sw[1], sw[2], sw[3] = qw, qx, qy, qz
+                else:
+                    if qw * s0w + qx * s0x + qy * s0y + qz * s0z < 0:
+                        qw, qx, qy, qz = -qw, -qx, -qy, -qz
+                    sw[0], sw[1], sw[2], sw[3] = sw[0] + qw, sw[1] + qx, sw[2] + qy, sw[3] + qz
+            cnt = k1 - k0
+            if cnt == 1:
+                aw, ax, ay, az = sw[0], sw[1], sw[2], sw[3]
+            else:
+                aw, ax, ay, az = _qnorm_mul(sw[0] / cnt, sw[1] / cnt, sw[2] / cnt, sw[3] / cnt)
+            g[j, 0], g[j, 1], g[j, 2], g[j, 3] = _qnorm_mul(*_qmul(aw, ax, ay, az, gw, gx, gy, gz))
+        # local = conj(parent global) * global, normalised; the root keeps its global rotation, turned by yaw
+        c, s = math.cos(0.5 * yaw[n]), math.sin(0.5 * yaw[n])
+        w, x, y, z = g[0, 0], g[0, 1], g[0, 2], g[0, 3]
+        out[n, 0, 0], out[n, 0, 1], out[n, 0, 2], out[n, 0, 3] = (
+            c * w - s * y,
+            c * x + s * z,
+            c * y + s * w,
+            c * z - s * x,
+        )
+        for j in range(1, J):
+            p = parents[j]
+            aw, ax, ay, az = g[p, 0], g[p, 1], g[p, 2], g[p, 3]
+            bw, bx, by, bz = g[j, 0], g[j, 1], g[j, 2], g[j, 3]
+            lw, lx, ly, lz = _qnorm_mul(
+                aw * bw + ax * bx + ay * by + az * bz,
+                aw * bx - ax * bw - ay * bz + az * by,
+                aw * by + ax * bz - ay * bw - az * bx,
+                aw * bz - ax * by + ay * bx - az * bw,
+            )
+            out[n, j, 0], out[n, j, 1], out[n, j, 2], out[n, j, 3] = lw, lx, ly, lz
+
+
+@njit(cache=True, nogil=True)
+def fk(root, local, parents, rest_t, upto, g_rot, g_pos):
+    """Forward kinematics per frame `n` (`skeleton.forward_kinematics_cmajor`): root positions `root [N,3]`,
+    local rotations `local [N,>=upto,4]` -> global rotations `g_rot [N,31,4]` and positions `g_pos [N,31,3]`
+    of joints `0..upto-1` (any strides: component-major arrays come as transposed views)."""
+    for n in range(local.shape[0]):
+        for c in range(4):
+            g_rot[n, 0, c] = local[n, 0, c]
+        for c in range(3):
+            g_pos[n, 0, c] = root[n, c]
+        for j in range(1, upto):
+            p = parents[j]
+            pw, px, py, pz = g_rot[n, p, 0], g_rot[n, p, 1], g_rot[n, p, 2], g_rot[n, p, 3]
+            g_rot[n, j, 0], g_rot[n, j, 1], g_rot[n, j, 2], g_rot[n, j, 3] = _qmul(
+                pw, px, py, pz, local[n, j, 0], local[n, j, 1], local[n, j, 2], local[n, j, 3]
+            )
+            ox, oy, oz = rest_t[j, 0], rest_t[j, 1], rest_t[j, 2]
+            if ox == 0.0 and oy == 0.0 and oz == 0.0:
+                g_pos[n, j, 0], g_pos[n, j, 1], g_pos[n, j, 2] = g_pos[n, p, 0], g_pos[n, p, 1], g_pos[n, p, 2]
+            else:
+                rx, ry, rz = _qrot(pw, px, py, pz, ox, oy, oz)
+                g_pos[n, j, 0], g_pos[n, j, 1], g_pos[n, j, 2] = (
+                    rx + g_pos[n, p, 0],
+                    ry + g_pos[n, p, 1],
+                    rz + g_pos[n, p, 2],
+                )
+
+
+@njit(cache=True, nogil=True)
+def fk_out(local, first, parents, rest_t, scale, hips, joints, rotations):
+    """The finish's last FK: per frame `n`, joint positions from local rotations `local [N,31,4]` (any strides)
+    about a root at 0, times `scale [N]`, plus `hips [N,3]`, into float32 `joints [N,31,3]`; the local rotations
+    made continuous along time (`quat.make_continuous_cmajor`: a joint's sign flips where its quaternion and the
+    previous frame's have a negative dot product; `first [N]` frames, each animation's first, keep theirs) into
+    float32 `rotations [N,31,4]`. (A quaternion's sign changes no FK position, not even in the last bit.)"""
+    J = parents.shape[0]
+    g = np.empty((J, 4))
+    pos = np.empty((J, 3))
+    sign = np.ones(J)
+    for n in range(local.shape[0]):
+        for j in range(J):
+            if first[n]:
+                sign[j] = 1.0
+            else:
+                d = local[n, j, 0] * local[n - 1, j, 0]
+                for c in range(1, 4):
+                    d += local[n, j, c] * local[n - 1, j, c]
+                if d < 0.0:
+                    sign[j] = -sign[j]
+        for c in range(4):
+            g[0, c] = local[n, 0, c]
+        pos[0, 0] = pos[0, 1] = pos[0, 2] = 0.0
+        for j in range(1, J):
+            p = parents[j]
+            pw, px, py, pz = g[p, 0], g[p, 1], g[p, 2], g[p, 3]
+            g[j, 0], g[j, 1], g[j, 2], g[j, 3] = _qmul(
+                pw, px, py, pz, local[n, j, 0], local[n, j, 1], local[n, j, 2], local[n, j, 3]
+            )
+            ox, oy, oz = rest_t[j, 0], rest_t[j, 1], rest_t[j, 2]
+            if ox == 0.0 and oy == 0.0 and oz == 0.0:
+                pos[j, 0], pos[j, 1], pos[j, 2] = pos[p, 0], pos[p, 1], pos[p, 2]
+            else:
+                rx, ry, rz = _qrot(pw, px, py, pz, ox, oy, oz)
+                pos[j, 0], pos[j, 1], pos[j, 2] = rx + pos[p, 0], ry + pos[p, 1], rz + pos[p, 2]
+        sc = scale[n]
+        for j in range(J):
+            for c in range(3):
+                joints[n, j, c] = np.float32(pos[j, c] * sc + hips[n, c])
+            for c in range(4):
+                rotations[n, j, c] = np.float32(sign[j] * local[n, j, c])
+
+
+@njit(cache=True, nogil=True)
+def path_distances(root_xz, path_xz, out):
+    """`metrics.path_deviation`'s distances: per frame `f`, the horizontal distance from `root_xz [F,2]` to the
+    nearest point of the polyline `path_xz [S,2]`, into `out [F]`."""
+    for f in range(root_xz.shape[0]):
+        rx, rz = root_xz[f, 0], root_xz[f, 1]
+        best = np.inf
+        for s in range(path_xz.shape[0] - 1):
+            ax, az = path_xz[s, 0], path_xz[s, 1]
+            abx, abz = path_xz[s + 1, 0] - ax, path_xz[s + 1, 1] - az
+            t = min(max(((rx - ax) * abx + (rz - az) * abz) / max(abx * abx + abz * abz, 1e-12), 0.0), 1.0)
+            dx, dz = rx - (ax + t * abx), rz - (az + t * abz)
+            best = min(best, math.sqrt(dx * dx + dz * dz))
+        out[f] = best
+
+
+_TABLES: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
+
+
+def children_table(sk) -> tuple[np.ndarray, np.ndarray]:
+    """`(kid_start [J+1], kids)` for `fit_local`: each joint's children with a bone longer than 1e-3 cm (as
+    `skeleton.fit_rotations_cmajor` picks them), computed once per skeleton."""
+    got = _TABLES.get(id(sk))
+    if got is None or got[0] is not sk:
+        parents, long_bone = sk.parents.tolist(), (sk.bone_lengths_cm > 1e-3).tolist()
+        J = len(parents)
+        lists = [[c for c in range(J) if parents[c] == j and long_bone[c]] for j in range(J)]
+        start = np.r_[0, np.cumsum([len(k) for k in lists])].astype(np.int64)
+        got = _TABLES[id(sk)] = (sk, start, np.array([c for k in lists for c in k], np.int64))
+    return got[1], got[2]
