@@ -104,3 +104,26 @@ def test_gives_sideways_at_every_head_on_meeting(engine):
         near = np.abs(root[:, 1] - z) < 30
         assert np.abs(root[near, 0]).min() > 45.0
     assert np.abs(root[-1, 0]) < 5.0
+
+
+def test_a_cancelled_call_stops_avoidance_planning(engine, monkeypatch):
+    """A dense crowd plans for seconds before its first frame: a cancelled call (the client gone, the deadline
+    passed) stops the planning before the next character, not after the whole crowd."""
+    from pfnn_locomotion.engine import avoid
+    from pfnn_locomotion.engine.errors import Cancelled
+
+    resolved: list[int] = []
+    resolve = avoid._resolve
+
+    def counted(*args, **kwargs):
+        resolved.append(1)
+        return resolve(*args, **kwargs)
+
+    monkeypatch.setattr(avoid, "_resolve", counted)
+    engine.animate_result(plaza_edge())
+    planned = len(resolved)
+    assert planned >= 3  # the crowd has several yielders to plan
+    resolved.clear()
+    with pytest.raises(Cancelled):
+        engine.animate_result(plaza_edge(), cancel=lambda: len(resolved) >= 1)
+    assert len(resolved) == 1

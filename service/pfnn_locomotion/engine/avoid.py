@@ -18,6 +18,7 @@ keep their plans untouched (the same objects: results are byte-identical).
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 import time
 
 import numpy as np
@@ -78,8 +79,12 @@ def track_of(p: Prepared, avoid: AvoidanceSpec, plan: Plan | None = None, path=N
     return Track(plan_xz(path.xz, path.s, plan.distance_cm, p.spec.scale), radius_of(p, avoid), avoid.corridor_cm)
 
 
-def apply(prepared: list[Prepared], avoid: AvoidanceSpec | None) -> tuple[list[Prepared], Report]:
-    """The prepared characters with yields planned in (unchanged objects where there is nothing to avoid)."""
+def apply(
+    prepared: list[Prepared], avoid: AvoidanceSpec | None, check: Callable[[], None] | None = None
+) -> tuple[list[Prepared], Report]:
+    """The prepared characters with yields planned in (unchanged objects where there is nothing to avoid).
+    `check()` (`errors.check_cancel`) runs before each character is planned: a dense crowd's planning takes
+    seconds, and a cancelled call or a passed deadline stops it there."""
     t0 = time.perf_counter()
     report = Report()
     if avoid is None or not avoid.enabled or len(prepared) < 2:
@@ -95,7 +100,7 @@ def apply(prepared: list[Prepared], avoid: AvoidanceSpec | None) -> tuple[list[P
         if len(part) < 2:
             continue
         report.parts += 1
-        for k, (p, _, delay) in _plan_part(part, prepared, tracks, nbrs, avoid, report).items():
+        for k, (p, _, delay) in _plan_part(part, prepared, tracks, nbrs, avoid, report, check).items():
             out[k] = p
             if delay is not None:
                 report.yielded += 1
@@ -104,7 +109,7 @@ def apply(prepared: list[Prepared], avoid: AvoidanceSpec | None) -> tuple[list[P
     return out, report
 
 
-def _plan_part(part, prepared, tracks, nbrs, avoid, report) -> dict:
+def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None) -> dict:
     """Plan one connected part in priority order (ties: request order), each character clear of those before
     it; one that cannot give way to an earlier one is moved before it and the part resumed from there
     (bounded). Returns character -> (Prepared, Track, delay frames or None when unchanged)."""
@@ -116,6 +121,8 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report) -> dict:
     budget = min(RESTARTS_PER_CHARACTER * len(part), MAX_REORDERS)
     pos = 0
     while pos < len(order):
+        if check is not None:
+            check()
         k = order[pos]
         before = set(order[:pos])
         others = [(j, done[j][1]) for j in sorted(nbrs.get(k, ())) if j in before]

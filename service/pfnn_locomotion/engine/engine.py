@@ -62,9 +62,10 @@ class Engine:
     def prepare(self, spec: AnimateSpec, cancel: Callable[[], bool] | None = None):
         """Every character's eased path, start state and plan (after avoidance), the frame loop's terrain
         sampler, and what avoidance did (`avoid.Report`)."""
-        loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check_cancel(cancel))
+        check = check_cancel(cancel)
+        loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check)
         prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
-        prepared, report = avoid.apply(prepared, spec.avoidance)
+        prepared, report = avoid.apply(prepared, spec.avoidance, check)
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
             raise RequestError(
