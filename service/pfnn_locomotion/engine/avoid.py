@@ -18,8 +18,8 @@ keep their plans untouched (the same objects: results are byte-identical).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 import time
+from collections.abc import Callable
 
 import numpy as np
 
