@@ -280,10 +280,15 @@ class Scheduler:
         t0 = time.perf_counter()
         if len(batch.ctrl.lanes) > 1 and getattr(batch.ctrl.net, "rows_independent", False):
             self.shared_steps += 1
-        rec = batch.ctrl.step(batch.ctrl.record_buffers())  # reused: each lane's observe copies its rows
-        for (_job, run), a in zip(batch.members, batch.offsets()):
-            run.observe(batch.ctrl, a, rec)
-        del rec
+        slot = batch.members[0][1].records.slot() if len(batch.members) == 1 else None
+        if slot is not None:  # a lone lane: the record written in place, as `loop.run` does
+            batch.ctrl.step(slot)
+            batch.members[0][1].observe(batch.ctrl, 0, None)
+        else:
+            rec = batch.ctrl.step(batch.ctrl.record_buffers())  # reused: each lane's observe copies its rows
+            for (_job, run), a in zip(batch.members, batch.offsets()):
+                run.observe(batch.ctrl, a, rec)
+            del rec
         elapsed = time.perf_counter() - t0
         batch.vtime += elapsed / (batch.jobs() * (SMALL_WEIGHT if batch.small else 1.0))
         ended = False
