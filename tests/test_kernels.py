@@ -81,3 +81,22 @@ def test_constants_are_read_when_stepping(monkeypatch):
     monkeypatch.setattr(C, "CATCH_UP", np.zeros(5))
     k = C.kernel_consts()
     assert k[kernels.K_LAG_CM] == 1e9 and not k[kernels.K_CATCH_UP :].any()
+
+
+def test_the_kernel_cache_is_keyed_by_every_kernel_source(monkeypatch):
+    """numba caches a function by its own file alone; `jit.py` keys the cache directory by all the kernel files,
+    so an edit to a shared helper (`quat_scalar.py`) recompiles the kernels that inlined it."""
+    from pathlib import Path
+
+    from pfnn_locomotion.engine import jit
+
+    key = jit.sources_key()
+    assert key == jit.sources_key()
+    read = Path.read_bytes
+
+    def edited(self):
+        data = read(self)
+        return data + b"\n# edited\n" if self.name == "quat_scalar.py" else data
+
+    monkeypatch.setattr(Path, "read_bytes", edited)
+    assert jit.sources_key() != key

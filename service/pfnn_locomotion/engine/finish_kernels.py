@@ -7,50 +7,18 @@ The numpy versions (`skeleton.py`, `quat.py`) made about forty passes over `[4, 
 with fresh temporaries (a fresh page costs about 1 us per 4 KB on these machines); these make one, in
 registers. The arithmetic is the numpy code's, operation for operation, with no fast-math (IEEE, in the written
 order, no fused multiply-adds), so results differ from it only in the last bits (numpy's reductions may sum in
-another order). Cached like `kernels.py` (`NUMBA_CACHE_DIR`, by default `numba/` in the engine's cache).
+another order). Compiled and cached through `jit.py` (by default `numba/<sources hash>` in the engine's cache).
 Skeleton data (parents, offsets, children) are arguments, not globals: the cache never holds a stale skeleton.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-from . import weights as _weights
-
-if not os.environ.get("NUMBA_CACHE_DIR"):  # read by numba when it is first imported
-    os.environ["NUMBA_CACHE_DIR"] = str(_weights.cache_dir() / "numba")
-
-from numba import njit
-
-
-@njit(cache=True, nogil=True)
-def _qmul(aw, ax, ay, az, bw, bx, by, bz):
-    """`quat.mul_cmajor` on scalars."""
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-@njit(cache=True, nogil=True)
-def _qrot(w, x, y, z, vx, vy, vz):
-    """`quat.rotate_cmajor` on scalars: `v + w t + u x t`, `t = 2 u x v`."""
-    tx = 2.0 * (y * vz - z * vy)
-    ty = 2.0 * (z * vx - x * vz)
-    tz = 2.0 * (x * vy - y * vx)
-    return vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx)
-
-
-@njit(cache=True, nogil=True)
-def _qnorm_mul(w, x, y, z):
-    """`quat.normalize_cmajor`: times the inverse norm."""
-    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-    return w * inv, x * inv, y * inv, z * inv
+from .jit import njit
+from .quat_scalar import qmul, qnorm_mul, qrot
 
 
 @njit(cache=True, nogil=True)
@@ -109,7 +77,7 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
                 else:
                     px, py, pz = tgt[p, 0], tgt[p, 1], tgt[p, 2]
                 if ox != 0.0 or oy != 0.0 or oz != 0.0:
-                    rx, ry, rz = _qrot(g[p, 0], g[p, 1], g[p, 2], g[p, 3], ox, oy, oz)
+                    rx, ry, rz = qrot(g[p, 0], g[p, 1], g[p, 2], g[p, 3], ox, oy, oz)
                     px, py, pz = px + rx, py + ry, pz + rz
                 fitted[j, 0], fitted[j, 1], fitted[j, 2] = px, py, pz
                 has[j] = True
@@ -121,13 +89,13 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
             s0w = s0x = s0y = s0z = 0.0
             for m in range(k0, k1):
                 c = kids[m]
-                ux, uy, uz = _qrot(gw, gx, gy, gz, rest_t[c, 0], rest_t[c, 1], rest_t[c, 2])
+                ux, uy, uz = qrot(gw, gx, gy, gz, rest_t[c, 0], rest_t[c, 1], rest_t[c, 2])
                 vx, vy, vz = tgt[c, 0] - hx, tgt[c, 1] - hy, tgt[c, 2] - hz
                 uu = ux * ux + uy * uy + uz * uz
                 vv = vx * vx + vy * vy + vz * vz
                 qw = math.sqrt(uu * vv)
                 qw += ux * vx + uy * vy + uz * vz
-                qw, qx, qy, qz = _qnorm_mul(qw, uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+                qw, qx, qy, qz = qnorm_mul(qw, uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
                 if m == k0:
                     s0w, s0x, s0y, s0z = qw, qx, qy, qz
                     sw[0], sw[1], sw[2], sw[3] = qw, qx, qy, qz
@@ -139,8 +107,8 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
             if cnt == 1:
                 aw, ax, ay, az = sw[0], sw[1], sw[2], sw[3]
             else:
-                aw, ax, ay, az = _qnorm_mul(sw[0] / cnt, sw[1] / cnt, sw[2] / cnt, sw[3] / cnt)
-            g[j, 0], g[j, 1], g[j, 2], g[j, 3] = _qnorm_mul(*_qmul(aw, ax, ay, az, gw, gx, gy, gz))
+                aw, ax, ay, az = qnorm_mul(sw[0] / cnt, sw[1] / cnt, sw[2] / cnt, sw[3] / cnt)
+            g[j, 0], g[j, 1], g[j, 2], g[j, 3] = qnorm_mul(*qmul(aw, ax, ay, az, gw, gx, gy, gz))
         # local = conj(parent global) * global, normalised; the root keeps its global rotation, turned by yaw
         c, s = math.cos(0.5 * yaw[n]), math.sin(0.5 * yaw[n])
         w, x, y, z = g[0, 0], g[0, 1], g[0, 2], g[0, 3]
@@ -154,7 +122,7 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
             p = parents[j]
             aw, ax, ay, az = g[p, 0], g[p, 1], g[p, 2], g[p, 3]
             bw, bx, by, bz = g[j, 0], g[j, 1], g[j, 2], g[j, 3]
-            lw, lx, ly, lz = _qnorm_mul(
+            lw, lx, ly, lz = qnorm_mul(
                 aw * bw + ax * bx + ay * by + az * bz,
                 aw * bx - ax * bw - ay * bz + az * by,
                 aw * by + ax * bz - ay * bw - az * bx,
@@ -176,14 +144,14 @@ def fk(root, local, parents, rest_t, upto, g_rot, g_pos):
         for j in range(1, upto):
             p = parents[j]
             pw, px, py, pz = g_rot[n, p, 0], g_rot[n, p, 1], g_rot[n, p, 2], g_rot[n, p, 3]
-            g_rot[n, j, 0], g_rot[n, j, 1], g_rot[n, j, 2], g_rot[n, j, 3] = _qmul(
+            g_rot[n, j, 0], g_rot[n, j, 1], g_rot[n, j, 2], g_rot[n, j, 3] = qmul(
                 pw, px, py, pz, local[n, j, 0], local[n, j, 1], local[n, j, 2], local[n, j, 3]
             )
             ox, oy, oz = rest_t[j, 0], rest_t[j, 1], rest_t[j, 2]
             if ox == 0.0 and oy == 0.0 and oz == 0.0:
                 g_pos[n, j, 0], g_pos[n, j, 1], g_pos[n, j, 2] = g_pos[n, p, 0], g_pos[n, p, 1], g_pos[n, p, 2]
             else:
-                rx, ry, rz = _qrot(pw, px, py, pz, ox, oy, oz)
+                rx, ry, rz = qrot(pw, px, py, pz, ox, oy, oz)
                 g_pos[n, j, 0], g_pos[n, j, 1], g_pos[n, j, 2] = (
                     rx + g_pos[n, p, 0],
                     ry + g_pos[n, p, 1],
@@ -218,14 +186,14 @@ def fk_out(local, first, parents, rest_t, scale, hips, joints, rotations):
         for j in range(1, J):
             p = parents[j]
             pw, px, py, pz = g[p, 0], g[p, 1], g[p, 2], g[p, 3]
-            g[j, 0], g[j, 1], g[j, 2], g[j, 3] = _qmul(
+            g[j, 0], g[j, 1], g[j, 2], g[j, 3] = qmul(
                 pw, px, py, pz, local[n, j, 0], local[n, j, 1], local[n, j, 2], local[n, j, 3]
             )
             ox, oy, oz = rest_t[j, 0], rest_t[j, 1], rest_t[j, 2]
             if ox == 0.0 and oy == 0.0 and oz == 0.0:
                 pos[j, 0], pos[j, 1], pos[j, 2] = pos[p, 0], pos[p, 1], pos[p, 2]
             else:
-                rx, ry, rz = _qrot(pw, px, py, pz, ox, oy, oz)
+                rx, ry, rz = qrot(pw, px, py, pz, ox, oy, oz)
                 pos[j, 0], pos[j, 1], pos[j, 2] = rx + pos[p, 0], ry + pos[p, 1], rz + pos[p, 2]
         sc = scale[n]
         for j in range(J):

@@ -2,59 +2,18 @@
 FK: the two-joint leg solve, the foot locks' offsets, the held feet of a stand, the pitch to the ground and the
 last toe lift. Each a loop over frames (or over an animation's frames, in order), every frame's numbers from its
 own animation alone; the arithmetic is `ik.py`'s numpy, operation for operation, no fast-math, so results differ
-from it only in the last bits (`leg_offsets` not at all). Cached like `kernels.py`.
-
-The scalar quaternion helpers are copies of `finish_kernels.py`'s: numba's cache follows each file alone (a
-kernel compiled with another file's helper would keep that helper's old code after an edit).
+from it only in the last bits (`leg_offsets` not at all). Compiled and cached through `jit.py` (the cache is keyed
+by every kernel file's source, so the quaternion helpers shared from `quat_scalar.py` never go stale).
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
-from . import weights as _weights
-
-if not os.environ.get("NUMBA_CACHE_DIR"):  # read by numba when it is first imported
-    os.environ["NUMBA_CACHE_DIR"] = str(_weights.cache_dir() / "numba")
-
-from numba import njit
-
-
-@njit(cache=True, nogil=True)
-def _qmul(aw, ax, ay, az, bw, bx, by, bz):
-    """`quat.mul_cmajor` on scalars."""
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
-@njit(cache=True, nogil=True)
-def _qrot(w, x, y, z, vx, vy, vz):
-    """`quat.rotate_cmajor` on scalars: `v + w t + u x t`, `t = 2 u x v`."""
-    tx = 2.0 * (y * vz - z * vy)
-    ty = 2.0 * (z * vx - x * vz)
-    tz = 2.0 * (x * vy - y * vx)
-    return vx + w * tx + (y * tz - z * ty), vy + w * ty + (z * tx - x * tz), vz + w * tz + (x * ty - y * tx)
-
-
-@njit(cache=True, nogil=True)
-def _qnorm_mul(w, x, y, z):
-    """`quat.normalize_cmajor`: times the inverse norm."""
-    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
-    return w * inv, x * inv, y * inv, z * inv
-
-
-@njit(cache=True, nogil=True)
-def _qnorm_div(w, x, y, z):
-    """`quat.normalize`: over the norm."""
-    n = math.sqrt(w * w + x * x + y * y + z * z)
-    return w / n, x / n, y / n, z / n
+from .jit import njit
+from .quat_scalar import qmul, qnorm_div, qnorm_mul, qrot
 
 
 @njit(cache=True, nogil=True)
@@ -105,15 +64,15 @@ def two_joint(a, b, c, t, a_gr, b_gr, a_lr, b_lr, eps, hip_out, knee_out):
             x1, y1, z1 = x0, y0, z0
         aw, aqx, aqy, aqz = a_gr[n, 0], -a_gr[n, 1], -a_gr[n, 2], -a_gr[n, 3]  # conj
         bw, bqx, bqy, bqz = b_gr[n, 0], -b_gr[n, 1], -b_gr[n, 2], -b_gr[n, 3]
-        p0, p1, p2 = _qrot(aw, aqx, aqy, aqz, x0, y0, z0)
+        p0, p1, p2 = qrot(aw, aqx, aqy, aqz, x0, y0, z0)
         r0 = _axis_angle(p0, p1, p2, ac_ab_1 - ac_ab_0)
-        p0, p1, p2 = _qrot(bw, bqx, bqy, bqz, x0, y0, z0)
+        p0, p1, p2 = qrot(bw, bqx, bqy, bqz, x0, y0, z0)
         r1 = _axis_angle(p0, p1, p2, ba_bc_1 - ba_bc_0)
-        p0, p1, p2 = _qrot(aw, aqx, aqy, aqz, x1, y1, z1)
+        p0, p1, p2 = qrot(aw, aqx, aqy, aqz, x1, y1, z1)
         r2 = _axis_angle(p0, p1, p2, ac_at_0)
-        m = _qmul(a_lr[n, 0], a_lr[n, 1], a_lr[n, 2], a_lr[n, 3], r0[0], r0[1], r0[2], r0[3])
-        h = _qnorm_div(*_qmul(m[0], m[1], m[2], m[3], r2[0], r2[1], r2[2], r2[3]))
-        k = _qnorm_div(*_qmul(b_lr[n, 0], b_lr[n, 1], b_lr[n, 2], b_lr[n, 3], r1[0], r1[1], r1[2], r1[3]))
+        m = qmul(a_lr[n, 0], a_lr[n, 1], a_lr[n, 2], a_lr[n, 3], r0[0], r0[1], r0[2], r0[3])
+        h = qnorm_div(*qmul(m[0], m[1], m[2], m[3], r2[0], r2[1], r2[2], r2[3]))
+        k = qnorm_div(*qmul(b_lr[n, 0], b_lr[n, 1], b_lr[n, 2], b_lr[n, 3], r1[0], r1[1], r1[2], r1[3]))
         for i in range(4):
             hip_out[n, i] = h[i]
             knee_out[n, i] = k[i]
@@ -132,7 +91,7 @@ def _slerp_into(aw, ax, ay, az, bw, bx, by, bz, t, out, n):
         wa, wb = 1.0 - t, t
     else:
         wa, wb = math.sin((1.0 - t) * theta) / s, math.sin(t * theta) / s
-    q = _qnorm_mul(wa * aw + wb * bw, wa * ax + wb * bx, wa * ay + wb * by, wa * az + wb * bz)
+    q = qnorm_mul(wa * aw + wb * bw, wa * ax + wb * bx, wa * ay + wb * by, wa * az + wb * bz)
     for c in range(4):
         out[n, c] = q[c]
 
@@ -185,9 +144,9 @@ def feet_toes(pitch, foot_rot, toe_rest, heel, feet, toes):
     `toes = heel + feet (rest toe offset toe_rest [2,3])`."""
     for n in range(pitch.shape[0]):
         for leg in range(2):
-            q = _qmul(pitch[n, leg, 0], pitch[n, leg, 1], pitch[n, leg, 2], pitch[n, leg, 3],
+            q = qmul(pitch[n, leg, 0], pitch[n, leg, 1], pitch[n, leg, 2], pitch[n, leg, 3],
                       foot_rot[n, leg, 0], foot_rot[n, leg, 1], foot_rot[n, leg, 2], foot_rot[n, leg, 3])  # fmt: skip
-            v = _qrot(q[0], q[1], q[2], q[3], toe_rest[leg, 0], toe_rest[leg, 1], toe_rest[leg, 2])
+            v = qrot(q[0], q[1], q[2], q[3], toe_rest[leg, 0], toe_rest[leg, 1], toe_rest[leg, 2])
             for c in range(4):
                 feet[n, leg, c] = q[c]
             for c in range(3):
@@ -202,7 +161,7 @@ def toe_lift(feet, heel, toe_rest, ground_toe, knee_rot, clearance, max_sine, ou
     for n in range(feet.shape[0]):
         for leg in range(2):
             fw, fx, fy, fz = feet[n, leg, 0], feet[n, leg, 1], feet[n, leg, 2], feet[n, leg, 3]
-            vx, vy, vz = _qrot(fw, fx, fy, fz, toe_rest[leg, 0], toe_rest[leg, 1], toe_rest[leg, 2])
+            vx, vy, vz = qrot(fw, fx, fy, fz, toe_rest[leg, 0], toe_rest[leg, 1], toe_rest[leg, 2])
             hy = heel[n, leg, 1]
             ty = hy + vy
             want = max(ty, ground_toe[n, leg] + clearance)
@@ -214,9 +173,9 @@ def toe_lift(feet, heel, toe_rest, ground_toe, knee_rot, clearance, max_sine, ou
                 angle = math.atan2(new_y, math.sqrt(max(L * L - new_y * new_y, 1e-9))) - math.atan2(vy, horiz)
             ax, ay, az = _unit3(vy * 0.0 - vz * 1.0, vz * 0.0 - vx * 0.0, vx * 1.0 - vy * 0.0)  # v x up
             r = _axis_angle(ax, ay, az, angle)
-            nf = _qmul(r[0], r[1], r[2], r[3], fw, fx, fy, fz)
+            nf = qmul(r[0], r[1], r[2], r[3], fw, fx, fy, fz)
             kw, kx, ky, kz = knee_rot[n, leg, 0], -knee_rot[n, leg, 1], -knee_rot[n, leg, 2], -knee_rot[n, leg, 3]
-            q = _qnorm_div(*_qmul(kw, kx, ky, kz, nf[0], nf[1], nf[2], nf[3]))
+            q = qnorm_div(*qmul(kw, kx, ky, kz, nf[0], nf[1], nf[2], nf[3]))
             for c in range(4):
                 out[n, leg, c] = q[c]
 

@@ -11,26 +11,20 @@ start-pose blend stay in numpy (`facing.py`, `jump.py`): they run on some rows o
 No fast-math: every operation is IEEE and in the written order (LLVM contracts nothing into fused
 multiply-adds without it), so a row's bits do not depend on whether its loop iteration was vectorised.
 Results differ from the numpy loop only in the last bits (numpy's complex multiply uses FMA here).
-Compiled once and cached (`cache=True`) in `NUMBA_CACHE_DIR`, by default `numba/` in the engine's cache
-(`weights.cache_dir`: `PFNN_CACHE`, in the image the /cache volume; the install may be read-only); the server's
-warm-up request loads them before it serves.
+Compiled once and cached (`cache=True`) through `jit.py`: by default in `numba/<hash of the kernel sources>` of the
+engine's cache (`weights.cache_dir`: `PFNN_CACHE`, in the image the /cache volume; the install may be read-only);
+the server's warm-up request loads them before it serves.
 """
 
 from __future__ import annotations
 
 import math
-import os
 
 import numpy as np
 
 from . import layout
 from . import record as frame_record
-from . import weights as _weights
-
-if not os.environ.get("NUMBA_CACHE_DIR"):  # read by numba when it is first imported
-    os.environ["NUMBA_CACHE_DIR"] = str(_weights.cache_dir() / "numba")
-
-from numba import njit
+from .jit import njit
 
 # Compiled kernels keep the values of globals as they were when compiled, and numba's cache follows this file
 # alone: so the layout is written out here and checked against `layout.py` and `record.py` at import.
