@@ -146,6 +146,13 @@ class ModeRun:
     def running(self) -> bool:
         return self.left > 0
 
+    def step_alone(self) -> None:
+        """Step this lane's own controller (no other lane's rows in it) and keep the frame: the record written in
+        place where one block holds the lane (`Recorder.slot`), else copied."""
+        slot = self.records.slot()
+        rec = self.ctrl.step(slot)
+        self.observe(self.ctrl, 0, None if slot is not None else rec)
+
     def observe(self, ctrl: Controller, a: int, rec: tuple[np.ndarray, np.ndarray] | None) -> None:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record (None: the step wrote it
         into `records.slot()`), mark who is done."""
@@ -260,9 +267,7 @@ def run(
         t0 = time.perf_counter()
         for r in runs:
             if r.running:
-                slot = r.records.slot()  # the record written in place where one block holds the lane
-                rec = r.ctrl.step(slot)
-                r.observe(r.ctrl, 0, None if slot is not None else rec)
+                r.step_alone()
         step_t += time.perf_counter() - t0
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:

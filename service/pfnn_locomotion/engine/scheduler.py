@@ -280,10 +280,8 @@ class Scheduler:
         t0 = time.perf_counter()
         if len(batch.ctrl.lanes) > 1 and getattr(batch.ctrl.net, "rows_independent", False):
             self.shared_steps += 1
-        slot = batch.members[0][1].records.slot() if len(batch.members) == 1 else None
-        if slot is not None:  # a lone lane: the record written in place, as `loop.run` does
-            batch.ctrl.step(slot)
-            batch.members[0][1].observe(batch.ctrl, 0, None)
+        if len(batch.members) == 1:  # a lone lane steps as in `loop.run` (its controller is the batch's)
+            batch.members[0][1].step_alone()
         else:
             rec = batch.ctrl.step(batch.ctrl.record_buffers())  # reused: each lane's observe copies its rows
             for (_job, run), a in zip(batch.members, batch.offsets()):
