@@ -34,7 +34,7 @@ from . import layout, onnx_int8
 from . import weights as weights_mod
 
 OPSET = 17
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: int8 linear and cubic models are MatMulInteger layers (onnx_int8._int_layer)
 LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
 MODES = ("constant", "linear", "cubic")
 PRECISIONS = ("fp32", "int8")  # float32 (the release's own numbers) and onnx_int8's blocked int8

@@ -110,18 +110,98 @@ def constant_model(layers: list, Xmean, Xstd, name: str) -> onnx.ModelProto:
     return _model(nodes, [x], inits, name)
 
 
+def quantize_columns(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`W [N, K]` float -> (`q [N, K]` float64 integers, `|q| <= 127`, `scale [N]` float64), symmetric per output:
+    `W ~= q * scale[:, None]` (the `MatMulInteger` layers' weights)."""
+    W = np.asarray(W, np.float64)
+    scale = np.abs(W).max(1) / 127.0
+    scale[scale == 0] = 1.0
+    return np.clip(np.round(W / scale[:, None]), -127, 127), scale
+
+
+def _row_constants() -> list:
+    """Scalars the per-row activation quantization of `_int_layer` shares."""
+    return [
+        _f32(np.array(255.0), "q255"),
+        _f32(np.array(1.0 / 255.0), "inv255"),
+        _f32(np.array(1e-30), "tiny"),
+        _f32(np.array(1.0), "one"),
+        _f32(np.array(-1.0 + 2.0**-23), "elu_floor"),  # hi + 1 >= 2^-23 > 0
+    ]
+
+
+def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tuple[list, list]:
+    """One `y = W h + b` layer, `W [N, K]`, with per-row dynamic activation quantization written in the graph and
+    exact integer products: (nodes, initializers).
+
+    Each row's activations are mapped onto 0..255 between its own `lo` and `hi` (`ReduceMin`/`ReduceMax` over
+    the row; layers 1 and 2 read ELU outputs, `>= -1`, so `lo = -1` there and its term is folded into the bias),
+    `q = Round((h - lo) * 255 / (hi - lo))` cast to uint8; weights are uint8 with zero point 128, one scale per
+    output (`quantize_columns`). `MatMulIntegerToFloat` gives `(q . (Wq - 128)) * scale` (the int32 sum is
+    exact; uint8 x uint8 so AVX2's `vpmaddubsw` int16 saturation of uint8 x int8 cannot occur), then `* row
+    step + lo * colsum + b`. Every float operation is elementwise or a max/min over one row: a row's bits never
+    depend on the other rows nor their number."""
+    q, scale = quantize_columns(W)
+    colsum = scale * q.sum(1)  # sum_k W~[n, k]: the product of a row of `lo`s
+    p = f"l{k}_"
+    inits = [
+        numpy_helper.from_array((q.T + 128).astype(np.uint8), f"Wq{k}"),
+        numpy_helper.from_array(np.array(128, np.uint8), f"Wz{k}"),
+        _f32(scale, f"Ws{k}"),
+    ]
+    if k == 0:
+        inits += [_f32(colsum, f"Wc{k}"), _f32(b, f"b{k}")]
+        nodes = [
+            helper.make_node("ReduceMin", [prev], [p + "lo"], axes=[1], keepdims=1),
+            helper.make_node("ReduceMax", [prev], [p + "hi"], axes=[1], keepdims=1),
+            helper.make_node("Sub", [p + "hi", p + "lo"], [p + "span0"]),
+            helper.make_node("Max", [p + "span0", "tiny"], [p + "span"]),
+            helper.make_node("Sub", [prev, p + "lo"], [p + "shifted"]),
+        ]
+    else:
+        inits.append(_f32(np.asarray(b, np.float64) - colsum, f"b{k}"))  # lo = -1
+        nodes = [
+            helper.make_node("ReduceMax", [prev], [p + "hi0"], axes=[1], keepdims=1),
+            helper.make_node("Max", [p + "hi0", "elu_floor"], [p + "hi"]),
+            helper.make_node("Add", [p + "hi", "one"], [p + "span"]),
+            helper.make_node("Add", [prev, "one"], [p + "shifted"]),
+        ]
+    nodes += [
+        helper.make_node("Div", ["q255", p + "span"], [p + "inv"]),
+        helper.make_node("Mul", [p + "span", "inv255"], [p + "step"]),
+        helper.make_node("Mul", [p + "shifted", p + "inv"], [p + "scaled"]),
+        helper.make_node("Round", [p + "scaled"], [p + "rounded"]),
+        helper.make_node("Cast", [p + "rounded"], [p + "q"], to=TensorProto.UINT8),
+        helper.make_node(
+            "MatMulIntegerToFloat",
+            [p + "q", f"Wq{k}", "one", f"Ws{k}", "", f"Wz{k}"],
+            [p + "prod"],
+            domain=MS_DOMAIN,
+        ),
+        helper.make_node("Mul", [p + "prod", p + "step"], [p + "stepped" if k == 0 else p + "z"]),
+    ]
+    if k == 0:
+        nodes += [
+            helper.make_node("Mul", [p + "lo", f"Wc{k}"], [p + "offset"]),
+            helper.make_node("Add", [p + "stepped", p + "offset"], [p + "z"]),
+        ]
+    nodes.append(helper.make_node("Add", [p + "z", f"b{k}"], [out]))
+    return nodes, inits
+
+
 def mixed_model(layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: str) -> onnx.ModelProto:
     """`n_points` weight sets side by side (`[n*out, in]`, block-major rows), mixed per row by
     `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded."""
     coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
     nodes, inits = _normalise(Xmean, Xstd)
+    inits += _row_constants()
     nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
     inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
     inits += [numpy_helper.from_array(np.array([1], np.int64), "axis1")]
     prev = "xn"
     for k, (W, b) in enumerate(layers):
         n, out_dim, in_dim = W.shape
-        qn, qi = _qlayer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
+        qn, qi = _int_layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
         nodes, inits = nodes + qn, inits + qi
         inits.append(numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}"))
         out = "y" if k == 2 else f"z{k}"
