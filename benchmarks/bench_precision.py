@@ -1,11 +1,12 @@
 """What a reduced precision costs in motion: every scene of the quality table (`quality.load_scenes`, foot IK
 as the scene asks) animated at float32 and at each reduced precision, joint positions compared frame by frame.
 
-    python benchmarks/bench_precision.py [--json FILE] [--scenes a,b] [--weights DIR]
+    python benchmarks/bench_precision.py [--json FILE] [--scenes a,b] [--mode constant|linear|cubic] [--weights DIR]
 
 Prints per scene and precision the mean and max distance (world cm) over every joint and frame of every
-character, and the share of network time against float32 in the same run. JSON `{"rows": [{"scene",
-"precision", "mean_cm", "max_cm", "frames", "network_seconds", "fp32_network_seconds"}], "summary": {precision:
+character (`--mode`: every character in that phase mode instead of the scene's own, to compare the
+linear and cubic models, which the scenes themselves use only in crowd_64), and the share of network time against float32 in the same run. JSON `{"rows": [{"scene",
+"precision", "mode", "mean_cm", "max_cm", "frames", "network_seconds", "fp32_network_seconds"}], "summary": {precision:
 {"mean_cm", "max_cm"}}}`. Characters that end at different frames are compared over their common frames.
 """
 
@@ -19,6 +20,7 @@ import numpy as np
 from pfnn_locomotion.codec import Locomotion
 from pfnn_locomotion.engine import network, onnx_export
 from pfnn_locomotion.engine.engine import Engine
+from pfnn_locomotion.scenes import MODE_ENUM
 from quality import load_scenes  # also puts service/ on sys.path
 
 
@@ -27,6 +29,7 @@ def main():
     ap.add_argument("--json")
     ap.add_argument("--scenes")
     ap.add_argument("--weights")
+    ap.add_argument("--mode", choices=sorted(MODE_ENUM))
     args = ap.parse_args()
     locos = {
         p: Locomotion(engine=Engine(weights=args.weights, network=network.shared_network(args.weights, precision=p)))
@@ -35,6 +38,9 @@ def main():
     scenes = load_scenes(locos["fp32"], args.scenes.split(",") if args.scenes else None, args.weights)
     rows = []
     for name, request in scenes.items():
+        if args.mode:
+            for ch in request.characters:
+                ch.options.mode = MODE_ENUM[args.mode]  # type: ignore[assignment]
         results = {p: loco.animate(request) for p, loco in locos.items()}
         ref = results["fp32"]
         for p in onnx_export.PRECISIONS[1:]:
@@ -51,6 +57,7 @@ def main():
                 {
                     "scene": name,
                     "precision": p,
+                    "mode": args.mode or "scene",
                     "mean_cm": round(float(d.mean()), 3),
                     "max_cm": round(float(d.max()), 2),
                     "frames": int(len(d) // 31),

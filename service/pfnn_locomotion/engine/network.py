@@ -29,7 +29,7 @@ DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/
 # batches through the wide cubic product (about 2x faster at batch 64, but its bits differ from the per-bin
 # models'), and float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
 # Which precisions' rows are also independent of the rest of *one call* (whatever rows share the session run,
-# with 1 or 2 onnxruntime threads): int8's MatMulNBits quantizes activations per row (tests/test_precision.py).
+# with 1 or 2 onnxruntime threads): int8 quantizes activations per row (`onnx_int8`; tests/test_precision.py).
 # float32 cubic rows with 2 threads differ in the last bits with the batch (about 1 row in 2,400), so lanes of
 # different requests share a call only at int8 (`controller.Controller._evaluate`).
 ROWS_INDEPENDENT = frozenset({"int8"})

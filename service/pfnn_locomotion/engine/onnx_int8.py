@@ -1,10 +1,21 @@
-"""int8 versions of the ONNX models (`onnx_export`): weights in blocks of 8-bit integers, int8 arithmetic.
+"""int8 versions of the ONNX models (`onnx_export`): 8-bit weights, int8 arithmetic, rows never sharing a scale.
 
-Each layer is one `com.microsoft.MatMulNBits` node (bits 8, `accuracy_level` 4: onnxruntime quantizes each
-row's activations per block of `BLOCK` to int8 and multiplies with VNNI), so a character's row never depends
-on the other rows of the batch (a plain `quantize_dynamic` model shares one activation scale over the whole
-batch: measured 4.5 cm between a row alone and in a batch of 64). Weights are symmetric per block of `BLOCK`
-along the input axis, one float32 scale per block and output, stored with the default zero point 128.
+Two layer forms, both quantizing each row's activations on its own, so a character's row never depends on the
+other rows of the batch nor on their number (a plain `quantize_dynamic` model shares one activation scale over
+the whole batch: measured 4.5 cm between a row alone and in a batch of 64):
+
+* constant models (one bin): one `com.microsoft.MatMulNBits` node per layer (bits 8, `accuracy_level` 4:
+  onnxruntime quantizes each row's activations per block of `BLOCK` to int8), weights symmetric per block of
+  `BLOCK` along the input axis, one float32 scale per block and output, default zero point 128. The cheapest
+  form at batch 1 (one node per layer), but its M > 1 path costs about 25 us per extra row.
+* linear and cubic models (2 and 4 weight sets side by side): `_int_layer`, per-row dynamic quantization
+  written in the graph (each row mapped onto 0..255 between its own min and max) feeding
+  `MatMulIntegerToFloat` with uint8 weights (zero point 128, one scale per output, `quantize_columns`), then a
+  float32 `Mul` by the row's step and `Add` of the row offset's product and the bias. The integer sums are
+  exact and every float operation is elementwise or a min/max over one row, so M = 1 equals M = 64 by
+  construction; uint8 x uint8 avoids AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`; measured with
+  8-bit weights: 0.354 cm mean instead of 0.304). Its dozen small nodes per layer cost about 15 us at batch 1,
+  which the wide models earn back and one bin does not.
 
 The input normalisation is *not* folded into layer 0 here: the raw inputs mix centimetres (hundreds) with
 gait weights (0-1), and quantizing them per block lost the gaits (measured with the normalisation folded:
@@ -12,9 +23,26 @@ joint positions off by 5 cm max against float32 on random inputs, 1e6 with int8 
 normalises `x` in float32 first (`Sub`, `Mul`), then the three quantized layers; the output scale `Ystd`
 is folded into layer 2's weights and `Ymean` into its bias.
 
-Measured on one bin (onnxruntime 1.32, 1 thread, batch 1, inputs Xmean + 0.5 Xstd noise): 0.69 MB instead
-of 2.39, 26 us instead of 88; joint positions against float32 mean 0.14 cm, max 1.8 cm (block 16: 0.11 /
-1.3 cm at 32 us; weights only, `accuracy_level` 0: 0.08 / 1.1 cm but 770 us, the un-vectorised path).
+Measured on one session (onnxruntime 1.32, AVX2 without VNNI, 1 thread, inputs Xmean + 0.5 Xstd noise, us per
+call at M = 1 / 8 / 64 rows, joint positions against float32 mean / max cm):
+
+| model | form | M = 1 | M = 8 | M = 64 | mean / max |
+| --- | --- | --- | --- | --- | --- |
+| one bin | float32 | 67 | 174 | 1128 | - |
+| one bin | MatMulNBits (used) | 50 | 228 | 1732 | 0.135 / 1.08 |
+| one bin | MatMulInteger | 69 | 165 | 994 | 0.191 / 1.53 |
+| linear (2 sets) | float32 | 120 | 313 | 2793 | - |
+| linear | MatMulNBits (before) | 96 | 432 | 3772 | 0.124 / 0.97 |
+| linear | MatMulInteger (used) | 102 | 272 | 1718 | 0.187 / 1.47 |
+| cubic (4 sets) | float32 | 226 | 650 | 4214 | - |
+| cubic | MatMulNBits (before) | 145 | 760 | 6185 | 0.151 / 1.28 |
+| cubic | MatMulInteger (used) | 139 | 451 | 3610 | 0.201 / 1.78 |
+
+Other forms measured (one bin): MatMulNBits block 128 1599 us at M = 64 (0.199 / 2.4 cm); bits 4 1287 us but
+1.24 / 11 cm and rows not independent; `accuracy_level` 1 979 us at M = 1; MatMulInteger uint8 x int8 with
+8-bit weights 811 us at M = 64 but saturating (0.354 / 4.4 cm), 7-bit weights 0.398 / 3.6 cm; int8 x int8
+934 us at M = 1 (no AVX2 kernel). Per-output weight scales cost more than the per-row activations (numpy,
+one bin: weights alone 0.160 cm mean, activations alone 0.112).
 """
 
 from __future__ import annotations
@@ -73,9 +101,22 @@ def _qlayer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tuple[
     return [node], inits
 
 
-def _normalise(Xmean: np.ndarray, Xstd: np.ndarray) -> tuple[list, list]:
+def _normalise(Xmean: np.ndarray, Xstd: np.ndarray, gain: np.ndarray | None = None) -> tuple[list, list]:
+    """`xn = (x - Xmean) / Xstd * gain` (`gain` per input, default 1: `input_gain`)."""
     nodes = [helper.make_node("Sub", ["x", "xmean"], ["xc"]), helper.make_node("Mul", ["xc", "xinv"], ["xn"])]
-    return nodes, [_f32(Xmean, "xmean"), _f32(1.0 / np.asarray(Xstd, np.float64), "xinv")]
+    inv = 1.0 / np.asarray(Xstd, np.float64) * (1.0 if gain is None else gain)
+    return nodes, [_f32(Xmean, "xmean"), _f32(inv, "xinv")]
+
+
+def input_gain(W0: np.ndarray) -> np.ndarray:
+    """Per-input gains `g [K]` of layer 0 `W0 [N, K]` for per-row activation quantization: each input is
+    scaled by its column's largest |weight| and the column divided by it (`W0 x = (W0 / g) (g x)`), so the
+    inputs the layer weighs most get the finest steps of a row's range. Measured on one bin over recorded
+    walking inputs (numpy): layer 0's quantization error 0.143 cm mean joint position without, 0.03 with
+    (gain = colmax^0.5: 0.05)."""
+    g = np.abs(np.asarray(W0, np.float64)).max(0)
+    g[g == 0] = 1.0
+    return g
 
 
 def _model(nodes, inputs, inits, name) -> onnx.ModelProto:
@@ -193,7 +234,10 @@ def mixed_model(layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: 
     """`n_points` weight sets side by side (`[n*out, in]`, block-major rows), mixed per row by
     `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded."""
     coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
-    nodes, inits = _normalise(Xmean, Xstd)
+    W0, b0 = layers[0]
+    gain = input_gain(W0.reshape(-1, W0.shape[-1]))
+    layers = [(W0 / gain, b0)] + list(layers[1:])
+    nodes, inits = _normalise(Xmean, Xstd, gain)
     inits += _row_constants()
     nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
     inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
