@@ -37,6 +37,42 @@ def test_block_quantization_round_trips_within_half_a_step():
     assert (err <= 0.5 * step + 1e-7).all()
 
 
+def test_column_quantization_round_trips_within_half_a_step():
+    rng = np.random.default_rng(1)
+    W = rng.standard_normal((9, 40)) * np.linspace(0.1, 3, 9)[:, None]
+    q, scale = onnx_int8.quantize_columns(W)
+    assert scale.shape == (9,) and np.abs(q).max() == 127 and (q == np.round(q)).all()
+    assert (np.abs(q * scale[:, None] - W) <= 0.5 * scale[:, None] + 1e-12).all()
+
+
+def test_input_gain_keeps_layer_0s_product():
+    rng = np.random.default_rng(2)
+    W0, x = rng.standard_normal((6, 11)), rng.standard_normal(11)
+    W0[:, 3] = 0.0  # an input no output reads keeps gain 1
+    g = onnx_int8.input_gain(W0)
+    assert g[3] == 1.0 and np.allclose(np.abs(W0 / g).max(0)[[0, 1, 2, 4]], 1.0)
+    np.testing.assert_allclose((W0 / g) @ (g * x), W0 @ x, rtol=1e-12)
+
+
+def test_int8_forms_per_mode(pfnn_weights):
+    """constant: MatMulNBits (the cheapest at batch 1); linear and cubic: per-row quantized integer products,
+    cheaper per row at batch 8 and 64, layer 0 uint8 x uint8 and the hidden layers 7-bit activations x int8 (no
+    int16 saturation on AVX2); see onnx_int8's docstring."""
+    import onnx
+    from onnx import numpy_helper
+
+    models = onnx_export.verified_models(pfnn_weights, network.MODES, precision="int8")
+    for mode, ops in (("constant", {"MatMulNBits"}), ("linear", {"MatMulIntegerToFloat"}), ("cubic", {"MatMulIntegerToFloat"})):
+        graph = onnx.load_from_string(models[mode][0]).graph
+        found = {n.op_type for n in graph.node} & {"MatMulNBits", "MatMulIntegerToFloat", "MatMulInteger", "Gemm"}
+        assert found == ops, mode
+        if mode != "constant":
+            types = {t.name: t.data_type for t in graph.initializer if t.name.startswith("Wq")}
+            assert types == {"Wq0": onnx.TensorProto.UINT8, "Wq1": onnx.TensorProto.INT8, "Wq2": onnx.TensorProto.INT8}
+            levels = {t.name: numpy_helper.to_array(t) for t in graph.initializer if t.name in ("q255", "qhidden")}
+            assert levels["q255"] == 255 and 2 * levels["qhidden"] * 127 <= 32767  # vpmaddubsw's int16
+
+
 @pytest.mark.parametrize("precision", REDUCED)
 @pytest.mark.parametrize("mode", network.MODES)
 def test_one_step_against_float32(weights_dir, inputs, precision, mode):

@@ -57,6 +57,7 @@ BITS = 8
 BLOCK = 32  # weights per scale along the input axis (see the module docstring for 16)
 ACCURACY_LEVEL = 4  # onnxruntime: int8 activations per block, integer dot products (VNNI / AMX)
 MS_DOMAIN = "com.microsoft"
+HIDDEN_LEVELS = 127  # `_int_layer`'s layers 1, 2: activations on 0..127 (7 bits) x int8 weights: no saturation
 
 
 def quantize_blocks(W: np.ndarray, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray]:
@@ -165,6 +166,8 @@ def _row_constants() -> list:
     return [
         _f32(np.array(255.0), "q255"),
         _f32(np.array(1.0 / 255.0), "inv255"),
+        _f32(np.array(float(HIDDEN_LEVELS)), "qhidden"),
+        _f32(np.array(1.0 / HIDDEN_LEVELS), "invhidden"),
         _f32(np.array(1e-30), "tiny"),
         _f32(np.array(1.0), "one"),
         _f32(np.array(-1.0 + 2.0**-23), "elu_floor"),  # hi + 1 >= 2^-23 > 0
@@ -175,23 +178,27 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tup
     """One `y = W h + b` layer, `W [N, K]`, with per-row dynamic activation quantization written in the graph and
     exact integer products: (nodes, initializers).
 
-    Each row's activations are mapped onto 0..255 between its own `lo` and `hi` (`ReduceMin`/`ReduceMax` over
-    the row; layers 1 and 2 read ELU outputs, `>= -1`, so `lo = -1` there and its term is folded into the bias),
-    `q = Round((h - lo) * 255 / (hi - lo))` cast to uint8; weights are uint8 with zero point 128, one scale per
-    output (`quantize_columns`). `MatMulIntegerToFloat` gives `(q . (Wq - 128)) * scale` (the int32 sum is
-    exact; uint8 x uint8 so AVX2's `vpmaddubsw` int16 saturation of uint8 x int8 cannot occur), then `* row
-    step + lo * colsum + b`. Every float operation is elementwise or a max/min over one row: a row's bits never
-    depend on the other rows nor their number."""
+    Layer 0 maps each row's activations onto 0..255 between its own `lo` and `hi` (`ReduceMin`/`ReduceMax` over
+    the row), `q = Round((h - lo) * 255 / (hi - lo))` as uint8, against uint8 weights with zero point 128.
+    Layers 1 and 2 read ELU outputs (`>= -1`): `lo = -1` (its term folded into the bias), 0..127 (`HIDDEN_LEVELS`)
+    against int8 weights, so neither product can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`:
+    2 x 127 x 127 < 32767; 255 x 127 pairs saturate). Weights have one scale per output (`quantize_columns`).
+    `MatMulIntegerToFloat` gives `(q . Wq) * scale` (the int32 sum is exact), then `* row step + lo * colsum + b`.
+    Every float operation is elementwise or a max/min over one row: a row's bits never depend on the other rows
+    nor on their number."""
     q, scale = quantize_columns(W)
     colsum = scale * q.sum(1)  # sum_k W~[n, k]: the product of a row of `lo`s
     p = f"l{k}_"
-    inits = [
-        numpy_helper.from_array((q.T + 128).astype(np.uint8), f"Wq{k}"),
-        numpy_helper.from_array(np.array(128, np.uint8), f"Wz{k}"),
-        _f32(scale, f"Ws{k}"),
-    ]
+    inits = [_f32(scale, f"Ws{k}")]
     if k == 0:
-        inits += [_f32(colsum, f"Wc{k}"), _f32(b, f"b{k}")]
+        weights = [f"Wq{k}", "one", f"Ws{k}", "", f"Wz{k}"]
+        inits += [
+            numpy_helper.from_array((q.T + 128).astype(np.uint8), f"Wq{k}"),
+            numpy_helper.from_array(np.array(128, np.uint8), f"Wz{k}"),
+            _f32(colsum, f"Wc{k}"),
+            _f32(b, f"b{k}"),
+        ]
+        levels, inv_levels = "q255", "inv255"
         nodes = [
             helper.make_node("ReduceMin", [prev], [p + "lo"], axes=[1], keepdims=1),
             helper.make_node("ReduceMax", [prev], [p + "hi"], axes=[1], keepdims=1),
@@ -200,7 +207,12 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tup
             helper.make_node("Sub", [prev, p + "lo"], [p + "shifted"]),
         ]
     else:
-        inits.append(_f32(np.asarray(b, np.float64) - colsum, f"b{k}"))  # lo = -1
+        weights = [f"Wq{k}", "one", f"Ws{k}"]
+        inits += [
+            numpy_helper.from_array(q.T.astype(np.int8), f"Wq{k}"),
+            _f32(np.asarray(b, np.float64) - colsum, f"b{k}"),  # + lo * colsum, lo = -1
+        ]
+        levels, inv_levels = "qhidden", "invhidden"
         nodes = [
             helper.make_node("ReduceMax", [prev], [p + "hi0"], axes=[1], keepdims=1),
             helper.make_node("Max", [p + "hi0", "elu_floor"], [p + "hi"]),
@@ -208,17 +220,12 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tup
             helper.make_node("Add", [prev, "one"], [p + "shifted"]),
         ]
     nodes += [
-        helper.make_node("Div", ["q255", p + "span"], [p + "inv"]),
-        helper.make_node("Mul", [p + "span", "inv255"], [p + "step"]),
+        helper.make_node("Div", [levels, p + "span"], [p + "inv"]),
+        helper.make_node("Mul", [p + "span", inv_levels], [p + "step"]),
         helper.make_node("Mul", [p + "shifted", p + "inv"], [p + "scaled"]),
         helper.make_node("Round", [p + "scaled"], [p + "rounded"]),
         helper.make_node("Cast", [p + "rounded"], [p + "q"], to=TensorProto.UINT8),
-        helper.make_node(
-            "MatMulIntegerToFloat",
-            [p + "q", f"Wq{k}", "one", f"Ws{k}", "", f"Wz{k}"],
-            [p + "prod"],
-            domain=MS_DOMAIN,
-        ),
+        helper.make_node("MatMulIntegerToFloat", [p + "q", *weights], [p + "prod"], domain=MS_DOMAIN),
         helper.make_node("Mul", [p + "prod", p + "step"], [p + "stepped" if k == 0 else p + "z"]),
     ]
     if k == 0:
