@@ -4,10 +4,11 @@ as the scene asks) animated at float32 and at each reduced precision, joint posi
     python benchmarks/bench_precision.py [--json FILE] [--scenes a,b] [--mode constant|linear|cubic] [--weights DIR]
 
 Prints per scene and precision the mean and max distance (world cm) over every joint and frame of every
-character (`--mode`: every character in that phase mode instead of the scene's own, to compare the
-linear and cubic models, which the scenes themselves use only in crowd_64), and the share of network time against float32 in the same run. JSON `{"rows": [{"scene",
-"precision", "mode", "mean_cm", "max_cm", "frames", "network_seconds", "fp32_network_seconds"}], "summary": {precision:
-{"mean_cm", "max_cm"}}}`. Characters that end at different frames are compared over their common frames.
+character (`--mode`: every character in that phase mode instead of the scene's own, to compare the linear and
+cubic models, which the scenes themselves use only in crowd_64), and the share of network time against float32
+in the same run. JSON `{"rows": [{"scene", "precision", "mode", "mean_cm", "max_cm", "frames",
+"network_seconds", "fp32_network_seconds"}], "summary": {precision: {"mean_cm", "max_cm"}}}`. Characters that
+end at different frames are compared over their common frames.
 """
 
 from __future__ import annotations

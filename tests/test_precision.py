@@ -62,7 +62,11 @@ def test_int8_forms_per_mode(pfnn_weights):
     from onnx import numpy_helper
 
     models = onnx_export.verified_models(pfnn_weights, network.MODES, precision="int8")
-    for mode, ops in (("constant", {"MatMulNBits"}), ("linear", {"MatMulIntegerToFloat"}), ("cubic", {"MatMulIntegerToFloat"})):
+    for mode, ops in (
+        ("constant", {"MatMulNBits"}),
+        ("linear", {"MatMulIntegerToFloat"}),
+        ("cubic", {"MatMulIntegerToFloat"}),
+    ):
         graph = onnx.load_from_string(models[mode][0]).graph
         found = {n.op_type for n in graph.node} & {"MatMulNBits", "MatMulIntegerToFloat", "MatMulInteger", "Gemm"}
         assert found == ops, mode

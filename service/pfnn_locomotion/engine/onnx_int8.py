@@ -57,6 +57,7 @@ BITS = 8
 BLOCK = 32  # weights per scale along the input axis (see the module docstring for 16)
 ACCURACY_LEVEL = 4  # onnxruntime: int8 activations per block, integer dot products (VNNI / AMX)
 MS_DOMAIN = "com.microsoft"
+FORMS = ("blocks", "integer")  # MatMulNBits layers (`_qlayer`), per-row quantized MatMulInteger layers (`_int_layer`)
 HIDDEN_LEVELS = 127  # `_int_layer`'s layers 1, 2: activations on 0..127 (7 bits) x int8 weights: no saturation
 
 
@@ -137,13 +138,28 @@ def fold_output(layers: list, Ystd: np.ndarray, Ymean: np.ndarray) -> list:
     return [(W0, b0), (W1, b1), (W2 * ys[:, None], b2 * ys + np.asarray(Ymean, np.float64))]
 
 
-def constant_model(layers: list, Xmean, Xstd, name: str) -> onnx.ModelProto:
-    """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded."""
-    nodes, inits = _normalise(Xmean, Xstd)
+def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list]:
+    """(layers, nodes, initializers) before the first layer: the normalisation, and for the "integer" form
+    layer 0's `input_gain` folded into it and the shared constants."""
+    if form not in FORMS:
+        raise ValueError(f"form: unknown {form!r}; use one of {FORMS}")
+    if form == "blocks":
+        return layers, *_normalise(Xmean, Xstd)
+    W0, b0 = layers[0]
+    gain = input_gain(W0.reshape(-1, W0.shape[-1]))
+    nodes, inits = _normalise(Xmean, Xstd, gain)
+    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants()
+
+
+def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -> onnx.ModelProto:
+    """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded;
+    `form` one of FORMS (the models use "blocks")."""
+    layers, nodes, inits = _prologue(layers, Xmean, Xstd, form)
+    layer = _qlayer if form == "blocks" else _int_layer
     prev = "xn"
     for k, (W, b) in enumerate(layers):
         out = "y" if k == 2 else f"z{k}"
-        n, i = _qlayer(prev, W, b, k, out)
+        n, i = layer(prev, W, b, k, out)
         nodes, inits = nodes + n, inits + i
         if k < 2:
             nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
@@ -237,22 +253,22 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tup
     return nodes, inits
 
 
-def mixed_model(layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: str) -> onnx.ModelProto:
+def mixed_model(
+    layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: str, form: str = "integer"
+) -> onnx.ModelProto:
     """`n_points` weight sets side by side (`[n*out, in]`, block-major rows), mixed per row by
-    `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded."""
+    `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded; `form` one
+    of FORMS (the models use "integer")."""
     coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
-    W0, b0 = layers[0]
-    gain = input_gain(W0.reshape(-1, W0.shape[-1]))
-    layers = [(W0 / gain, b0)] + list(layers[1:])
-    nodes, inits = _normalise(Xmean, Xstd, gain)
-    inits += _row_constants()
+    layers, nodes, inits = _prologue(layers, Xmean, Xstd, form)
+    layer = _qlayer if form == "blocks" else _int_layer
     nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
     inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
     inits += [numpy_helper.from_array(np.array([1], np.int64), "axis1")]
     prev = "xn"
     for k, (W, b) in enumerate(layers):
         n, out_dim, in_dim = W.shape
-        qn, qi = _int_layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
+        qn, qi = layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
         nodes, inits = nodes + qn, inits + qi
         inits.append(numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}"))
         out = "y" if k == 2 else f"z{k}"
