@@ -1,48 +1,52 @@
 """int8 versions of the ONNX models (`onnx_export`): 8-bit weights, int8 arithmetic, rows never sharing a scale.
 
-Two layer forms, both quantizing each row's activations on its own, so a character's row never depends on the
-other rows of the batch nor on their number (a plain `quantize_dynamic` model shares one activation scale over
-the whole batch: measured 4.5 cm between a row alone and in a batch of 64):
+Two layer forms (`FORMS`), both quantizing each row's activations on its own, so a character's row never
+depends on the other rows of the batch nor on their number (a plain `quantize_dynamic` model shares one
+activation scale over the whole batch: measured 4.5 cm between a row alone and in a batch of 64):
 
-* constant models (one bin): one `com.microsoft.MatMulNBits` node per layer (bits 8, `accuracy_level` 4:
-  onnxruntime quantizes each row's activations per block of `BLOCK` to int8), weights symmetric per block of
-  `BLOCK` along the input axis, one float32 scale per block and output, default zero point 128. The cheapest
-  form at batch 1 (one node per layer), but its M > 1 path costs about 25 us per extra row.
-* linear and cubic models (2 and 4 weight sets side by side): `_int_layer`, per-row dynamic quantization
-  written in the graph (each row mapped onto 0..255 between its own min and max) feeding
-  `MatMulIntegerToFloat` with uint8 weights (zero point 128, one scale per output, `quantize_columns`), then a
-  float32 `Mul` by the row's step and `Add` of the row offset's product and the bias. The integer sums are
-  exact and every float operation is elementwise or a min/max over one row, so M = 1 equals M = 64 by
-  construction; uint8 x uint8 avoids AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`; measured with
-  8-bit weights: 0.354 cm mean instead of 0.304). Its dozen small nodes per layer cost about 15 us at batch 1,
-  which the wide models earn back and one bin does not.
+* "blocks", constant models (one bin): one `com.microsoft.MatMulNBits` node per layer (bits 8,
+  `accuracy_level` 4: onnxruntime quantizes each row's activations per block of `BLOCK` to int8), weights
+  symmetric per block of `BLOCK` along the input axis, one float32 scale per block and output, default zero
+  point 128. The cheapest form at batch 1 (one node per layer), but its M > 1 path costs about 25 us per
+  extra row of one bin (8 rows 5x one row).
+* "integer", linear and cubic models (2 and 4 weight sets side by side): `_int_layer`, per-row dynamic
+  quantization written in the graph feeding `MatMulIntegerToFloat` with one weight scale per output
+  (`quantize_columns`), then float32 `Mul` by the row's step and `Add` of the row offset's product and the
+  bias. The integer sums are exact and every float operation is elementwise or a min/max over one row, so
+  M = 1 equals M = 64 by construction. Layer 0: 0..255 between the row's min and max, uint8 x uint8, inputs
+  scaled by `input_gain` first (folded into the normalisation); layers 1, 2: ELU outputs on 0..127 from -1
+  x int8: neither can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`). Its dozen small nodes
+  per layer cost about 11 us at one bin's batch 1, which the wide models earn back and one bin does not.
 
-The input normalisation is *not* folded into layer 0 here: the raw inputs mix centimetres (hundreds) with
-gait weights (0-1), and quantizing them per block lost the gaits (measured with the normalisation folded:
-joint positions off by 5 cm max against float32 on random inputs, 1e6 with int8 activations). The graph
-normalises `x` in float32 first (`Sub`, `Mul`), then the three quantized layers; the output scale `Ystd`
-is folded into layer 2's weights and `Ymean` into its bias.
+The input normalisation is *not* folded into layer 0's weights: the raw inputs mix centimetres (hundreds)
+with gait weights (0-1), and quantizing them per block lost the gaits (measured with the normalisation
+folded: joint positions off by 5 cm max against float32 on random inputs, 1e6 with int8 activations). The
+graph normalises `x` in float32 first (`Sub`, `Mul`), then the three quantized layers; the output scale
+`Ystd` is folded into layer 2's weights and `Ymean` into its bias.
 
-Measured on one session (onnxruntime 1.32, AVX2 without VNNI, 1 thread, inputs Xmean + 0.5 Xstd noise, us per
-call at M = 1 / 8 / 64 rows, joint positions against float32 mean / max cm):
+Measured (`benchmarks/bench_int8_forms.py`: onnxruntime 1.32, AVX2 without VNNI, 1 thread, best of
+interleaved calls, load 4.5 on 2 cores; inputs Xmean + 0.5 Xstd noise), us per call at M = 1 / 8 / 64 rows,
+joint positions against float32 mean / max cm:
 
-| model | form | M = 1 | M = 8 | M = 64 | mean / max |
+| mode | form | M = 1 | M = 8 | M = 64 | mean / max |
 | --- | --- | --- | --- | --- | --- |
-| one bin | float32 | 67 | 174 | 1128 | - |
-| one bin | MatMulNBits (used) | 50 | 228 | 1732 | 0.135 / 1.08 |
-| one bin | MatMulInteger | 69 | 165 | 994 | 0.191 / 1.53 |
-| linear (2 sets) | float32 | 120 | 313 | 2793 | - |
-| linear | MatMulNBits (before) | 96 | 432 | 3772 | 0.124 / 0.97 |
-| linear | MatMulInteger (used) | 102 | 272 | 1718 | 0.187 / 1.47 |
-| cubic (4 sets) | float32 | 226 | 650 | 4214 | - |
-| cubic | MatMulNBits (before) | 145 | 760 | 6185 | 0.151 / 1.28 |
-| cubic | MatMulInteger (used) | 139 | 451 | 3610 | 0.201 / 1.78 |
+| constant | float32 | 58 | 163 | 1168 | - |
+| constant | blocks (used) | 44 | 221 | 1761 | 0.135 / 1.08 |
+| constant | integer | 55 | 140 | 930 | 0.218 / 2.00 |
+| linear | float32 | 123 | 439 | 2437 | - |
+| linear | blocks (before) | 87 | 470 | 3456 | 0.118 / 1.00 |
+| linear | integer (used) | 89 | 279 | 1768 | 0.209 / 1.91 |
+| cubic | float32 | 453 | 979 | 5197 | - |
+| cubic | blocks (before) | 253 | 940 | 8137 | 0.068 / 0.67 |
+| cubic | integer (used) | 249 | 534 | 3092 | 0.108 / 0.80 |
 
-Other forms measured (one bin): MatMulNBits block 128 1599 us at M = 64 (0.199 / 2.4 cm); bits 4 1287 us but
-1.24 / 11 cm and rows not independent; `accuracy_level` 1 979 us at M = 1; MatMulInteger uint8 x int8 with
-8-bit weights 811 us at M = 64 but saturating (0.354 / 4.4 cm), 7-bit weights 0.398 / 3.6 cm; int8 x int8
-934 us at M = 1 (no AVX2 kernel). Per-output weight scales cost more than the per-row activations (numpy,
-one bin: weights alone 0.160 cm mean, activations alone 0.112).
+On inputs recorded from walking scenes (cubic, one step): integer 0.039 cm mean, 0.64 max; blocks 0.022 /
+0.75; integer without `input_gain` 0.204 / 3.1 (layer 0's per-row range is set by a few inputs), with 8-bit
+hidden activations x uint8 weights 0.034 / 0.33 (cubic 64 rows about 15% slower). Other forms measured (one
+bin): `MatMulNBits` block 128 1599 us at M = 64 (0.199 / 2.4 cm); bits 4 1287 us but 1.24 / 11 cm and rows
+not independent; `accuracy_level` 1 979 us at M = 1; `MatMulInteger` uint8 x int8 with 8-bit activations
+and weights 811 us at M = 64 but saturating (0.354 / 4.4 cm instead of 0.304); int8 x int8 934 us at M = 1
+(no AVX2 kernel).
 """
 
 from __future__ import annotations
