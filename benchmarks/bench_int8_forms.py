@@ -59,8 +59,9 @@ def session(data: bytes, n_threads: int):
 
 def feeds(mode: str, x: np.ndarray) -> dict:
     f = {"x": np.ascontiguousarray(x)}
-    if SECOND[mode]:
-        f[SECOND[mode]] = np.full((len(x), WIDTH[mode]), 1.0 / WIDTH[mode], np.float32)
+    second = SECOND[mode]
+    if second:
+        f[second] = np.full((len(x), WIDTH[mode]), 1.0 / WIDTH[mode], np.float32)
     return f
 
 

@@ -41,7 +41,7 @@ def main():
     for name, request in scenes.items():
         if args.mode:
             for ch in request.characters:
-                ch.options.mode = MODE_ENUM[args.mode]  # type: ignore[assignment]
+                ch.options.mode = MODE_ENUM[args.mode]
         results = {p: loco.animate(request) for p, loco in locos.items()}
         ref = results["fp32"]
         for p in onnx_export.PRECISIONS[1:]:
