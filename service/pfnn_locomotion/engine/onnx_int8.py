@@ -1,20 +1,52 @@
-"""int8 versions of the ONNX models (`onnx_export`): weights in blocks of 8-bit integers, int8 arithmetic.
+"""int8 versions of the ONNX models (`onnx_export`): 8-bit weights, int8 arithmetic, rows never sharing a scale.
 
-Each layer is one `com.microsoft.MatMulNBits` node (bits 8, `accuracy_level` 4: onnxruntime quantizes each
-row's activations per block of `BLOCK` to int8 and multiplies with VNNI), so a character's row never depends
-on the other rows of the batch (a plain `quantize_dynamic` model shares one activation scale over the whole
-batch: measured 4.5 cm between a row alone and in a batch of 64). Weights are symmetric per block of `BLOCK`
-along the input axis, one float32 scale per block and output, stored with the default zero point 128.
+Two layer forms (`FORMS`), both quantizing each row's activations on its own, so a character's row never
+depends on the other rows of the batch nor on their number (a plain `quantize_dynamic` model shares one
+activation scale over the whole batch: measured 4.5 cm between a row alone and in a batch of 64):
 
-The input normalisation is *not* folded into layer 0 here: the raw inputs mix centimetres (hundreds) with
-gait weights (0-1), and quantizing them per block lost the gaits (measured with the normalisation folded:
-joint positions off by 5 cm max against float32 on random inputs, 1e6 with int8 activations). The graph
-normalises `x` in float32 first (`Sub`, `Mul`), then the three quantized layers; the output scale `Ystd`
-is folded into layer 2's weights and `Ymean` into its bias.
+* "blocks", constant models (one bin): one `com.microsoft.MatMulNBits` node per layer (bits 8,
+  `accuracy_level` 4: onnxruntime quantizes each row's activations per block of `BLOCK` to int8), weights
+  symmetric per block of `BLOCK` along the input axis, one float32 scale per block and output, default zero
+  point 128. The cheapest form at batch 1 (one node per layer), but its M > 1 path costs about 25 us per
+  extra row of one bin (8 rows 5x one row).
+* "integer", linear and cubic models (2 and 4 weight sets side by side): `_int_layer`, per-row dynamic
+  quantization written in the graph feeding `MatMulIntegerToFloat` with one weight scale per output
+  (`quantize_columns`), then float32 `Mul` by the row's step and `Add` of the row offset's product and the
+  bias. The integer sums are exact and every float operation is elementwise or a min/max over one row, so
+  M = 1 equals M = 64 by construction. Layer 0: 0..255 between the row's min and max, uint8 x uint8, inputs
+  scaled by `input_gain` first (folded into the normalisation); layers 1, 2: ELU outputs on 0..127 from -1
+  x int8: neither can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`). Its dozen small nodes
+  per layer cost about 11 us at one bin's batch 1, which the wide models earn back and one bin does not.
 
-Measured on one bin (onnxruntime 1.32, 1 thread, batch 1, inputs Xmean + 0.5 Xstd noise): 0.69 MB instead
-of 2.39, 26 us instead of 88; joint positions against float32 mean 0.14 cm, max 1.8 cm (block 16: 0.11 /
-1.3 cm at 32 us; weights only, `accuracy_level` 0: 0.08 / 1.1 cm but 770 us, the un-vectorised path).
+The input normalisation is *not* folded into layer 0's weights: the raw inputs mix centimetres (hundreds)
+with gait weights (0-1), and quantizing them per block lost the gaits (measured with the normalisation
+folded: joint positions off by 5 cm max against float32 on random inputs, 1e6 with int8 activations). The
+graph normalises `x` in float32 first (`Sub`, `Mul`), then the three quantized layers; the output scale
+`Ystd` is folded into layer 2's weights and `Ymean` into its bias.
+
+Measured (`benchmarks/bench_int8_forms.py`: onnxruntime 1.32, AVX2 without VNNI, 1 thread, best of
+interleaved calls, load 4.5 on 2 cores; inputs Xmean + 0.5 Xstd noise), us per call at M = 1 / 8 / 64 rows,
+joint positions against float32 mean / max cm:
+
+| mode | form | M = 1 | M = 8 | M = 64 | mean / max |
+| --- | --- | --- | --- | --- | --- |
+| constant | float32 | 58 | 163 | 1168 | - |
+| constant | blocks (used) | 44 | 221 | 1761 | 0.135 / 1.08 |
+| constant | integer | 55 | 140 | 930 | 0.218 / 2.00 |
+| linear | float32 | 123 | 439 | 2437 | - |
+| linear | blocks (before) | 87 | 470 | 3456 | 0.118 / 1.00 |
+| linear | integer (used) | 89 | 279 | 1768 | 0.209 / 1.91 |
+| cubic | float32 | 453 | 979 | 5197 | - |
+| cubic | blocks (before) | 253 | 940 | 8137 | 0.068 / 0.67 |
+| cubic | integer (used) | 249 | 534 | 3092 | 0.108 / 0.80 |
+
+On inputs recorded from walking scenes (cubic, one step): integer 0.039 cm mean, 0.64 max; blocks 0.022 /
+0.75; integer without `input_gain` 0.204 / 3.1 (layer 0's per-row range is set by a few inputs), with 8-bit
+hidden activations x uint8 weights 0.034 / 0.33 (cubic 64 rows about 15% slower). Other forms measured (one
+bin): `MatMulNBits` block 128 1599 us at M = 64 (0.199 / 2.4 cm); bits 4 1287 us but 1.24 / 11 cm and rows
+not independent; `accuracy_level` 1 979 us at M = 1; `MatMulInteger` uint8 x int8 with 8-bit activations
+and weights 811 us at M = 64 but saturating (0.354 / 4.4 cm instead of 0.304); int8 x int8 934 us at M = 1
+(no AVX2 kernel).
 """
 
 from __future__ import annotations
@@ -29,6 +61,8 @@ BITS = 8
 BLOCK = 32  # weights per scale along the input axis (see the module docstring for 16)
 ACCURACY_LEVEL = 4  # onnxruntime: int8 activations per block, integer dot products (VNNI / AMX)
 MS_DOMAIN = "com.microsoft"
+FORMS = ("blocks", "integer")  # MatMulNBits layers (`_qlayer`), per-row quantized MatMulInteger layers (`_int_layer`)
+HIDDEN_LEVELS = 127  # `_int_layer`'s layers 1, 2: activations on 0..127 (7 bits) x int8 weights: no saturation
 
 
 def quantize_blocks(W: np.ndarray, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray]:
@@ -73,9 +107,22 @@ def _qlayer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tuple[
     return [node], inits
 
 
-def _normalise(Xmean: np.ndarray, Xstd: np.ndarray) -> tuple[list, list]:
+def _normalise(Xmean: np.ndarray, Xstd: np.ndarray, gain: np.ndarray | None = None) -> tuple[list, list]:
+    """`xn = (x - Xmean) / Xstd * gain` (`gain` per input, default 1: `input_gain`)."""
     nodes = [helper.make_node("Sub", ["x", "xmean"], ["xc"]), helper.make_node("Mul", ["xc", "xinv"], ["xn"])]
-    return nodes, [_f32(Xmean, "xmean"), _f32(1.0 / np.asarray(Xstd, np.float64), "xinv")]
+    inv = 1.0 / np.asarray(Xstd, np.float64) * (1.0 if gain is None else gain)
+    return nodes, [_f32(Xmean, "xmean"), _f32(inv, "xinv")]
+
+
+def input_gain(W0: np.ndarray) -> np.ndarray:
+    """Per-input gains `g [K]` of layer 0 `W0 [N, K]` for per-row activation quantization: each input is
+    scaled by its column's largest |weight| and the column divided by it (`W0 x = (W0 / g) (g x)`), so the
+    inputs the layer weighs most get the finest steps of a row's range. Measured on one bin over recorded
+    walking inputs (numpy): layer 0's quantization error 0.143 cm mean joint position without, 0.03 with
+    (gain = colmax^0.5: 0.05)."""
+    g = np.abs(np.asarray(W0, np.float64)).max(0)
+    g[g == 0] = 1.0
+    return g
 
 
 def _model(nodes, inputs, inits, name) -> onnx.ModelProto:
@@ -95,13 +142,28 @@ def fold_output(layers: list, Ystd: np.ndarray, Ymean: np.ndarray) -> list:
     return [(W0, b0), (W1, b1), (W2 * ys[:, None], b2 * ys + np.asarray(Ymean, np.float64))]
 
 
-def constant_model(layers: list, Xmean, Xstd, name: str) -> onnx.ModelProto:
-    """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded."""
-    nodes, inits = _normalise(Xmean, Xstd)
+def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list]:
+    """(layers, nodes, initializers) before the first layer: the normalisation, and for the "integer" form
+    layer 0's `input_gain` folded into it and the shared constants."""
+    if form not in FORMS:
+        raise ValueError(f"form: unknown {form!r}; use one of {FORMS}")
+    if form == "blocks":
+        return layers, *_normalise(Xmean, Xstd)
+    W0, b0 = layers[0]
+    gain = input_gain(W0.reshape(-1, W0.shape[-1]))
+    nodes, inits = _normalise(Xmean, Xstd, gain)
+    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants()
+
+
+def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -> onnx.ModelProto:
+    """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded;
+    `form` one of FORMS (the models use "blocks")."""
+    layers, nodes, inits = _prologue(layers, Xmean, Xstd, form)
+    layer = _qlayer if form == "blocks" else _int_layer
     prev = "xn"
     for k, (W, b) in enumerate(layers):
         out = "y" if k == 2 else f"z{k}"
-        n, i = _qlayer(prev, W, b, k, out)
+        n, i = layer(prev, W, b, k, out)
         nodes, inits = nodes + n, inits + i
         if k < 2:
             nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
@@ -110,18 +172,107 @@ def constant_model(layers: list, Xmean, Xstd, name: str) -> onnx.ModelProto:
     return _model(nodes, [x], inits, name)
 
 
-def mixed_model(layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: str) -> onnx.ModelProto:
+def quantize_columns(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`W [N, K]` float -> (`q [N, K]` float64 integers, `|q| <= 127`, `scale [N]` float64), symmetric per output:
+    `W ~= q * scale[:, None]` (the `MatMulInteger` layers' weights)."""
+    W = np.asarray(W, np.float64)
+    scale = np.abs(W).max(1) / 127.0
+    scale[scale == 0] = 1.0
+    return np.clip(np.round(W / scale[:, None]), -127, 127), scale
+
+
+def _row_constants() -> list:
+    """Scalars the per-row activation quantization of `_int_layer` shares."""
+    return [
+        _f32(np.array(255.0), "q255"),
+        _f32(np.array(1.0 / 255.0), "inv255"),
+        _f32(np.array(float(HIDDEN_LEVELS)), "qhidden"),
+        _f32(np.array(1.0 / HIDDEN_LEVELS), "invhidden"),
+        _f32(np.array(1e-30), "tiny"),
+        _f32(np.array(1.0), "one"),
+        _f32(np.array(-1.0 + 2.0**-23), "elu_floor"),  # hi + 1 >= 2^-23 > 0
+    ]
+
+
+def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tuple[list, list]:
+    """One `y = W h + b` layer, `W [N, K]`, with per-row dynamic activation quantization written in the graph and
+    exact integer products: (nodes, initializers).
+
+    Layer 0 maps each row's activations onto 0..255 between its own `lo` and `hi` (`ReduceMin`/`ReduceMax` over
+    the row), `q = Round((h - lo) * 255 / (hi - lo))` as uint8, against uint8 weights with zero point 128.
+    Layers 1 and 2 read ELU outputs (`>= -1`): `lo = -1` (its term folded into the bias), 0..127 (`HIDDEN_LEVELS`)
+    against int8 weights, so neither product can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`:
+    2 x 127 x 127 < 32767; 255 x 127 pairs saturate). Weights have one scale per output (`quantize_columns`).
+    `MatMulIntegerToFloat` gives `(q . Wq) * scale` (the int32 sum is exact), then `* row step + lo * colsum + b`.
+    Every float operation is elementwise or a max/min over one row: a row's bits never depend on the other rows
+    nor on their number."""
+    q, scale = quantize_columns(W)
+    colsum = scale * q.sum(1)  # sum_k W~[n, k]: the product of a row of `lo`s
+    p = f"l{k}_"
+    inits = [_f32(scale, f"Ws{k}")]
+    if k == 0:
+        weights = [f"Wq{k}", "one", f"Ws{k}", "", f"Wz{k}"]
+        inits += [
+            numpy_helper.from_array((q.T + 128).astype(np.uint8), f"Wq{k}"),
+            numpy_helper.from_array(np.array(128, np.uint8), f"Wz{k}"),
+            _f32(colsum, f"Wc{k}"),
+            _f32(b, f"b{k}"),
+        ]
+        levels, inv_levels = "q255", "inv255"
+        nodes = [
+            helper.make_node("ReduceMin", [prev], [p + "lo"], axes=[1], keepdims=1),
+            helper.make_node("ReduceMax", [prev], [p + "hi"], axes=[1], keepdims=1),
+            helper.make_node("Sub", [p + "hi", p + "lo"], [p + "span0"]),
+            helper.make_node("Max", [p + "span0", "tiny"], [p + "span"]),
+            helper.make_node("Sub", [prev, p + "lo"], [p + "shifted"]),
+        ]
+    else:
+        weights = [f"Wq{k}", "one", f"Ws{k}"]
+        inits += [
+            numpy_helper.from_array(q.T.astype(np.int8), f"Wq{k}"),
+            _f32(np.asarray(b, np.float64) - colsum, f"b{k}"),  # + lo * colsum, lo = -1
+        ]
+        levels, inv_levels = "qhidden", "invhidden"
+        nodes = [
+            helper.make_node("ReduceMax", [prev], [p + "hi0"], axes=[1], keepdims=1),
+            helper.make_node("Max", [p + "hi0", "elu_floor"], [p + "hi"]),
+            helper.make_node("Add", [p + "hi", "one"], [p + "span"]),
+            helper.make_node("Add", [prev, "one"], [p + "shifted"]),
+        ]
+    nodes += [
+        helper.make_node("Div", [levels, p + "span"], [p + "inv"]),
+        helper.make_node("Mul", [p + "span", inv_levels], [p + "step"]),
+        helper.make_node("Mul", [p + "shifted", p + "inv"], [p + "scaled"]),
+        helper.make_node("Round", [p + "scaled"], [p + "rounded"]),
+        helper.make_node("Cast", [p + "rounded"], [p + "q"], to=TensorProto.UINT8),
+        helper.make_node("MatMulIntegerToFloat", [p + "q", *weights], [p + "prod"], domain=MS_DOMAIN),
+        helper.make_node("Mul", [p + "prod", p + "step"], [p + "stepped" if k == 0 else p + "z"]),
+    ]
+    if k == 0:
+        nodes += [
+            helper.make_node("Mul", [p + "lo", f"Wc{k}"], [p + "offset"]),
+            helper.make_node("Add", [p + "stepped", p + "offset"], [p + "z"]),
+        ]
+    nodes.append(helper.make_node("Add", [p + "z", f"b{k}"], [out]))
+    return nodes, inits
+
+
+def mixed_model(
+    layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: str, form: str = "integer"
+) -> onnx.ModelProto:
     """`n_points` weight sets side by side (`[n*out, in]`, block-major rows), mixed per row by
-    `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded."""
+    `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded; `form` one
+    of FORMS (the models use "integer")."""
     coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
-    nodes, inits = _normalise(Xmean, Xstd)
+    layers, nodes, inits = _prologue(layers, Xmean, Xstd, form)
+    layer = _qlayer if form == "blocks" else _int_layer
     nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
     inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
     inits += [numpy_helper.from_array(np.array([1], np.int64), "axis1")]
     prev = "xn"
     for k, (W, b) in enumerate(layers):
         n, out_dim, in_dim = W.shape
-        qn, qi = _qlayer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
+        qn, qi = layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
         nodes, inits = nodes + qn, inits + qi
         inits.append(numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}"))
         out = "y" if k == 2 else f"z{k}"
