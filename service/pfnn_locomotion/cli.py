@@ -24,6 +24,8 @@ def _progress_bar(label: str):
     last = {"t": 0.0, "decile": -1}
 
     def show(p):
+        if p.planning_total and not p.frames_done:
+            return plan(p)
         total = max(p.frames_total, 1)
         final = p.frames_done >= total and p.characters_done >= p.characters_total
         now = time.perf_counter()
@@ -40,6 +42,23 @@ def _progress_bar(label: str):
             f"frames ({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)"
         )
         if final or not tty:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+    def plan(p):  # avoidance planning before the first frame: characters planned
+        done = p.planned >= p.planning_total
+        now = time.perf_counter()
+        decile = int(10 * p.planned / p.planning_total) - 20  # planning's deciles apart from the frames'
+        if (tty and now - last["t"] < 0.1 and not done) or (not tty and decile == last["decile"]):
+            return
+        last["t"], last["decile"] = now, decile
+        filled = int(30 * p.planned / p.planning_total)
+        cr = "\r" if tty else ""
+        sys.stderr.write(
+            f"{cr}planning avoidance [{'#' * filled}{'.' * (30 - filled)}] {p.planned}/{p.planning_total} "
+            f"characters ({now - start:.0f} s)"
+        )
+        if done or not tty:
             sys.stderr.write("\n")
         sys.stderr.flush()
 

@@ -140,6 +140,8 @@ class _Progress:
                     frames_total=q.frames_total,
                     characters_done=q.characters_total,
                     characters_total=q.characters_total,
+                    planned=q.planning_total,
+                    planning_total=q.planning_total,
                 )
             self.latest[shard.index] = p
             if self.callback is not None:
@@ -150,6 +152,8 @@ class _Progress:
                         frames_total=sum(v.frames_total for v in vals),
                         characters_done=sum(v.characters_done for v in vals),
                         characters_total=sum(v.characters_total for v in vals),
+                        planned=sum(v.planned for v in vals),
+                        planning_total=sum(v.planning_total for v in vals),
                     )
                 )
 

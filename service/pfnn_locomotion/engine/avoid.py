@@ -27,7 +27,7 @@ from ..client.contract import INTERNAL_FPS
 from . import avoid_give as ag
 from . import avoid_st as st
 from . import avoid_yield as ay
-from .avoid_fixed import LAG_FRAMES, Fixed, _sq
+from .avoid_fixed import LAG_FRAMES, Fixed, sq
 from .avoid_graph import MARGIN_CM, Track, components, interaction_pairs, plan_xz, slack_frames
 from .plan import Plan
 from .prepare import Prepared
@@ -80,11 +80,16 @@ def track_of(p: Prepared, avoid: AvoidanceSpec, plan: Plan | None = None, path=N
 
 
 def apply(
-    prepared: list[Prepared], avoid: AvoidanceSpec | None, check: Callable[[], None] | None = None
+    prepared: list[Prepared],
+    avoid: AvoidanceSpec | None,
+    check: Callable[[], None] | None = None,
+    progress: Callable[[int, int], None] | None = None,
 ) -> tuple[list[Prepared], Report]:
     """The prepared characters with yields planned in (unchanged objects where there is nothing to avoid).
     `check()` (`errors.check_cancel`) runs before each character is planned: a dense crowd's planning takes
-    seconds, and a cancelled call or a passed deadline stops it there."""
+    seconds, and a cancelled call or a passed deadline stops it there. `progress(planned, total)` is told
+    how many characters of the parts that can meet (`total`) are planned: once when the parts are known,
+    after each character, and at the end (never less than before: a reordering resumes a part earlier)."""
     t0 = time.perf_counter()
     report = Report()
     if avoid is None or not avoid.enabled or len(prepared) < 2:
@@ -96,31 +101,39 @@ def apply(
         nbrs.setdefault(a, set()).add(b)
         nbrs.setdefault(b, set()).add(a)
     out = list(prepared)
-    for part in components(len(prepared), pairs):
-        if len(part) < 2:
-            continue
+    parts = [part for part in components(len(prepared), pairs) if len(part) >= 2]
+    total, base = sum(len(part) for part in parts), 0
+    if progress is not None and total:
+        progress(0, total)
+    for part in parts:
         report.parts += 1
-        for k, (p, _, delay) in _plan_part(part, prepared, tracks, nbrs, avoid, report, check).items():
+        step = None if progress is None else (lambda n, b=base: progress(b + n, total))
+        for k, (p, _, delay) in _plan_part(part, prepared, tracks, nbrs, avoid, report, check, step).items():
             out[k] = p
             if delay is not None:
                 report.yielded += 1
                 report.delay_frames[k] = delay
+        base += len(part)
     report.seconds = time.perf_counter() - t0
     return out, report
 
 
-def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None) -> dict:
+def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=None) -> dict:
     """Plan one connected part in priority order (ties: request order), each character clear of those before
     it; one that cannot give way to an earlier one is moved before it and the part resumed from there
-    (bounded). Returns character -> (Prepared, Track, delay frames or None when unchanged)."""
+    (bounded). Returns character -> (Prepared, Track, delay frames or None when unchanged). `step(n)`: the
+    most characters of the part planned so far."""
     order = sorted(part, key=lambda i: (-prepared[i].spec.avoid_priority, i))
     done: dict[int, tuple] = {}
     swapped: set[tuple[int, int]] = set()
     memo: dict[int, tuple] = {}  # character -> (the tracks it kept clear of, what it came to): a resumed part
     # replans only those whose fixed tracks changed (the same inputs give the same plan)
     budget = min(RESTARTS_PER_CHARACTER * len(part), MAX_REORDERS)
-    pos = 0
+    pos = reached = 0
     while pos < len(order):
+        if step is not None and pos > reached:
+            reached = pos
+            step(reached)
         if check is not None:
             check()
         k = order[pos]
@@ -148,6 +161,8 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None) -> dict:
             continue
         done[k] = (p, track, delay)
         pos += 1
+    if step is not None:
+        step(len(order))
     return done
 
 
@@ -303,7 +318,7 @@ def _wait_points(path, plan: Plan, scale: float, s_c: float, other: Track, thr: 
         clear = np.ones(len(before), bool)
         for chunk in np.array_split(inside, max(1, len(inside) // 256)):
             if len(chunk):
-                d2 = _sq(pts[chunk, None] - theirs[None]).min(1)
+                d2 = sq(pts[chunk, None] - theirs[None]).min(1)
                 clear[chunk] = d2 >= thr * thr
         if clear.any():
             out.append(float(s[before[np.flatnonzero(clear)[-1]]]) - 2.0)

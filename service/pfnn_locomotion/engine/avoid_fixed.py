@@ -31,7 +31,8 @@ LAG_RAMP_FRAMES = 60
 MIN_STOP_FRAMES = 4  # a still stretch this long inside a track is a stop
 
 
-def _sq(v: np.ndarray) -> np.ndarray:
+def sq(v: np.ndarray) -> np.ndarray:
+    """Squared lengths of the vectors along the last axis."""
     return np.einsum("...i,...i->...", v, v)
 
 
@@ -41,7 +42,7 @@ def lagged(xz: np.ndarray, lag: int = LAG_FRAMES) -> tuple[np.ndarray, np.ndarra
     the track has no stop inside it."""
     if lag <= 0 or len(xz) < 3:
         return None
-    moving = _sq(np.diff(xz, axis=0)) >= STILL_CM2
+    moving = sq(np.diff(xz, axis=0)) >= STILL_CM2
     idx = np.flatnonzero(moving)
     if not len(idx):
         return None
@@ -78,7 +79,7 @@ class Fixed:
         self.xz = np.stack([Track(x, 0.0).at(self.h) for _, x, _ in rows])
         self.thr = np.array([radius + r + margin for _, _, r in rows])
         self.lo, self.hi = self.xz.min(1), self.xz.max(1)  # [R,2] bounding boxes
-        self.still = np.concatenate([_sq(np.diff(self.xz, axis=1)) < STILL_CM2, np.ones((len(rows), 1), bool)], 1)
+        self.still = np.concatenate([sq(np.diff(self.xz, axis=1)) < STILL_CM2, np.ones((len(rows), 1), bool)], 1)
 
     def still_at(self, rows, n: int) -> np.ndarray:
         """`[len(rows), n]`: where those rows stand still (after the horizon they stand at their ends)."""
@@ -98,7 +99,7 @@ class Fixed:
             idx = np.flatnonzero(box)
             if len(idx):
                 theirs = self.xz[n, ::4]
-                d2 = _sq(pts[idx, None] - theirs[None]).min(1)
+                d2 = sq(pts[idx, None] - theirs[None]).min(1)
                 self.near[n, idx] = d2 < lim * lim
 
     def first_conflict(self, xz: np.ndarray, skip: set[int], margin_cut: float = 0.0):
@@ -119,8 +120,8 @@ class Fixed:
         n = max(len(xz), self.h)
         mine = Track(xz, 0.0).at(n)
         theirs = self.xz[live] if n <= self.h else np.stack([Track(self.xz[i], 0.0).at(n) for i in live])
-        d2 = _sq(theirs[:, :n] - mine[None])
-        still = np.r_[_sq(np.diff(mine, axis=0)) < STILL_CM2, True]
+        d2 = sq(theirs[:, :n] - mine[None])
+        still = np.r_[sq(np.diff(mine, axis=0)) < STILL_CM2, True]
         both = still[None] & self.still_at(live, n)
         cut = np.where(both, MARGIN_CM - BOTH_STILL_MARGIN_CM, np.where(still, MARGIN_CM - STAND_MARGIN_CM, 0.0)[None])
         thr = (self.thr[live] - margin_cut)[:, None] - cut
@@ -143,7 +144,7 @@ class Fixed:
         rows = [n for n, j in enumerate(self.row_ids) if only is None or j == only]
         if stand:
             still = self.thr[rows] - MARGIN_CM + STAND_MARGIN_CM
-            close = (_sq(self.xz[rows, t_w:] - xz[t_w]) < (still**2)[:, None]).any(0)
+            close = (sq(self.xz[rows, t_w:] - xz[t_w]) < (still**2)[:, None]).any(0)
             clear_until = t_w + (int(np.argmax(close)) if close.any() else end)
         else:
             clear_until = end
@@ -168,12 +169,12 @@ class Fixed:
             ok = np.ones(len(ws), bool)
             if len(jj):
                 at = t_w + ws[:, None] + uu[None]
-                ok &= (_sq(self.xz[jj[None], at] - rest[uu][None]) >= thr2[None]).all(1)
+                ok &= (sq(self.xz[jj[None], at] - rest[uu][None]) >= thr2[None]).all(1)
             if stand:
                 ok &= t_w + ws <= clear_until
             for k in np.flatnonzero(ok).tolist():  # after its end it stands there
                 tail = self.xz[tail_rows, t_w + ws[k] + last :: CHECK_STEP]
-                ok[k] = bool((_sq(tail - rest[-1]) >= tail_thr2).all())
+                ok[k] = bool((sq(tail - rest[-1]) >= tail_thr2).all())
             oks.extend(ok.tolist())
             for k in range(max(0, len(oks) - len(ok) - run), len(oks) - run):
                 if k * SHIFT_STEP > limit:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import avoid_yield as ay
-from .avoid_fixed import STAND_MARGIN_CM, _sq
+from .avoid_fixed import STAND_MARGIN_CM, sq
 from .avoid_graph import MARGIN_CM, plan_xz
 
 STEP = 4  # plan frames per grid step, in progress and in time
@@ -38,7 +38,7 @@ def blocked(fixed, xz: np.ndarray, steps: int, cut: float = 0.0) -> np.ndarray:
         if ((fixed.hi[n] < lo - thr) | (fixed.lo[n] > hi + thr)).any():
             continue
         theirs = fixed.xz[n, frames]  # [steps, 2]
-        out |= _sq(xz[:, None] - theirs[None]) < thr * thr
+        out |= sq(xz[:, None] - theirs[None]) < thr * thr
     before, after = BEFORE_FRAMES // STEP, AFTER_FRAMES // STEP
     c = np.concatenate([np.zeros((len(xz), 1), np.int32), np.cumsum(out, 1, dtype=np.int32)], 1)
     t = np.arange(steps)

@@ -8,6 +8,7 @@ the server, the CLI and the in-process API all go through it.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 
@@ -59,13 +60,22 @@ class Engine:
             n: (gaits.NATURAL_SPEED[n], gaits.NATURAL_SPEED[n] * lo, gaits.NATURAL_SPEED[n] * hi) for n in gaits.NAMES
         }
 
-    def prepare(self, spec: AnimateSpec, cancel: Callable[[], bool] | None = None):
+    def prepare(
+        self,
+        spec: AnimateSpec,
+        cancel: Callable[[], bool] | None = None,
+        progress: Callable[[Progress], None] | None = None,
+    ):
         """Every character's eased path, start state and plan (after avoidance), the frame loop's terrain
-        sampler, and what avoidance did (`avoid.Report`)."""
+        sampler, and what avoidance did (`avoid.Report`). `progress` gets `Progress` with `planned` of
+        `planning_total` as avoidance plans (no frames yet; nothing when no characters can meet)."""
         check = check_cancel(cancel)
         loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check)
         prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
-        prepared, report = avoid.apply(prepared, spec.avoidance, check)
+        n = len(prepared)
+        estimate = max((p.plan.frames for p in prepared), default=0)
+        planning = None if progress is None else (lambda d, t: progress(Progress(0, estimate, 0, n, d, t)))
+        prepared, report = avoid.apply(prepared, spec.avoidance, check, planning)
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
             raise RequestError(
@@ -86,7 +96,15 @@ class Engine:
         returning True stops the work (raises `Cancelled`). `runner` steps the frame loop (default
         `loop.run`, in this thread; a `scheduler.Scheduler.run` shares its batch with other jobs)."""
         t0 = time.perf_counter()
-        prepared, loop_terrain, avoidance = self.prepare(spec, cancel)
+        planned = [0]  # planning's total, carried by every frame's progress after it
+
+        def on_planning(p: Progress) -> None:
+            planned[0] = p.planning_total
+            progress(p)  # type: ignore[misc]
+
+        prepared, loop_terrain, avoidance = self.prepare(spec, cancel, None if progress is None else on_planning)
+        if progress is not None and planned[0]:
+            progress = _with_planning(progress, planned[0])
         run = runner or loop.run
         first = run(self.network, prepared, loop_terrain, progress, cancel)
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)
@@ -126,3 +144,8 @@ class Engine:
                     motion.quality.yield_delay_seconds = round(delay, 3)
             motions += block
         return motions
+
+
+def _with_planning(progress: Callable[[Progress], None], total: int) -> Callable[[Progress], None]:
+    """`progress` with every frame's `Progress` saying planning is done (`planned == planning_total`)."""
+    return lambda p: progress(dataclasses.replace(p, planned=total, planning_total=total))

@@ -112,12 +112,15 @@ class AnimateSpec:
 
 @dataclasses.dataclass(frozen=True)
 class Progress:
-    """How far a job has come (frames at 60 fps)."""
+    """How far a job has come (frames at 60 fps), and its avoidance planning before the first frame: `planned`
+    of `planning_total` characters (0 of 0 when nothing is planned; equal once planning is done)."""
 
     frames_done: int
     frames_total: int
     characters_done: int
     characters_total: int
+    planned: int = 0
+    planning_total: int = 0
 
 
 @dataclasses.dataclass

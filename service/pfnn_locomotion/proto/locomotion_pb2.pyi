@@ -425,16 +425,20 @@ class AnimateStats(_message.Message):
     def __init__(self, character_frames: _Optional[int] = ..., seconds: _Optional[float] = ..., network_seconds: _Optional[float] = ..., weights_sha256: _Optional[str] = ...) -> None: ...
 
 class Progress(_message.Message):
-    __slots__ = ("frames_done", "frames_total", "characters_done", "characters_total")
+    __slots__ = ("frames_done", "frames_total", "characters_done", "characters_total", "planned", "planning_total")
     FRAMES_DONE_FIELD_NUMBER: _ClassVar[int]
     FRAMES_TOTAL_FIELD_NUMBER: _ClassVar[int]
     CHARACTERS_DONE_FIELD_NUMBER: _ClassVar[int]
     CHARACTERS_TOTAL_FIELD_NUMBER: _ClassVar[int]
+    PLANNED_FIELD_NUMBER: _ClassVar[int]
+    PLANNING_TOTAL_FIELD_NUMBER: _ClassVar[int]
     frames_done: int
     frames_total: int
     characters_done: int
     characters_total: int
-    def __init__(self, frames_done: _Optional[int] = ..., frames_total: _Optional[int] = ..., characters_done: _Optional[int] = ..., characters_total: _Optional[int] = ...) -> None: ...
+    planned: int
+    planning_total: int
+    def __init__(self, frames_done: _Optional[int] = ..., frames_total: _Optional[int] = ..., characters_done: _Optional[int] = ..., characters_total: _Optional[int] = ..., planned: _Optional[int] = ..., planning_total: _Optional[int] = ...) -> None: ...
 
 class FrameChunk(_message.Message):
     __slots__ = ("character_index", "first_frame", "frames")
