@@ -17,6 +17,7 @@ import numpy as np
 from .avoid_graph import MARGIN_CM, Track
 
 PATH_STRIDE = 4  # path samples (2 cm apart) per cell of the near-stretch table (`Fixed.bind`)
+BIND_CHUNK = 32  # cells compared at a time against the other's points in their box (`Fixed.bind`)
 CHECK_STEP = 2  # frames between the positions compared when looking for a shift (2 cm apart at a walk)
 SHIFT_STEP = 4  # frames between the time shifts tried
 # World cm added to the radii where the yielder stands still (waiting, or at its ends): a standing root stays
@@ -97,10 +98,13 @@ class Fixed:
             lim = self.thr[n] + pad + 8.0  # + the track's own sampling (every 4 frames)
             box = ((pts >= self.lo[n] - lim) & (pts <= self.hi[n] + lim)).all(1)
             idx = np.flatnonzero(box)
-            if len(idx):
-                theirs = self.xz[n, ::4]
-                d2 = sq(pts[idx, None] - theirs[None]).min(1)
-                self.near[n, idx] = d2 < lim * lim
+            theirs = self.xz[n, ::4]
+            for chunk in np.array_split(idx, -(-len(idx) // BIND_CHUNK)) if len(idx) else ():
+                mine = pts[chunk]  # consecutive path samples: a small box, and only their points in it
+                lo, hi = mine.min(0) - lim, mine.max(0) + lim
+                close = theirs[((theirs >= lo) & (theirs <= hi)).all(1)]
+                if len(close):
+                    self.near[n, chunk] = sq(mine[:, None] - close[None]).min(1) < lim * lim
 
     def first_conflict(self, xz: np.ndarray, skip: set[int], margin_cut: float = 0.0):
         """The earliest `(frame, j)` at which track `xz [T,2]` (standing at its end after), lagged after its
@@ -144,7 +148,10 @@ class Fixed:
         rows = [n for n, j in enumerate(self.row_ids) if only is None or j == only]
         if stand:
             still = self.thr[rows] - MARGIN_CM + STAND_MARGIN_CM
-            close = (sq(self.xz[rows, t_w:] - xz[t_w]) < (still**2)[:, None]).any(0)
+            at = np.array(rows, np.int64)
+            reach = ((self.lo[at] - still[:, None] <= xz[t_w]) & (self.hi[at] + still[:, None] >= xz[t_w])).all(1)
+            at, still = at[reach], still[reach]  # rows whose box (+ threshold) holds the wait point
+            close = (sq(self.xz[at, t_w:] - xz[t_w]) < (still**2)[:, None]).any(0)
             clear_until = t_w + (int(np.argmax(close)) if close.any() else end)
         else:
             clear_until = end
@@ -156,9 +163,24 @@ class Fixed:
         r_idx, u_idx = np.nonzero(near)
         jj, uu = np.array(rows, np.int64)[r_idx], u[u_idx]
         thr2 = self.thr[jj] ** 2
+        # Where in time each row is inside the box of the rest's points near it (+ its threshold): a pair can
+        # only meet at such a time, so a chunk of shifts compares only the pairs with one in their window.
+        inside = np.zeros((len(rows), self.h + 1), np.int32)
+        for r in np.unique(r_idx).tolist():
+            mine = rest[uu[r_idx == r]]
+            t = float(self.thr[rows[r]])
+            box = ((self.xz[rows[r]] >= mine.min(0) - t) & (self.xz[rows[r]] <= mine.max(0) + t)).all(1)
+            inside[r, 1:] = np.cumsum(box)
         last = len(rest) - 1
-        tail_rows = np.array(rows)
-        tail_thr2 = ((self.thr[tail_rows] - MARGIN_CM + STAND_MARGIN_CM) ** 2)[:, None]  # it stands at its end
+        tail_rows = np.array(rows, np.int64)
+        tail_thr = self.thr[tail_rows] - MARGIN_CM + STAND_MARGIN_CM  # it stands at its end
+        reach = (self.lo[tail_rows] - tail_thr[:, None] <= rest[-1]) & (
+            self.hi[tail_rows] + tail_thr[:, None] >= rest[-1]
+        )
+        tail_rows, tail_thr2 = (
+            tail_rows[reach.all(1)],
+            (tail_thr[reach.all(1)] ** 2)[:, None],
+        )  # those that come near it
         run = -(-lag // SHIFT_STEP)  # the shift the rest really has is `run` steps more
         oks: list[bool] = []
         for w0 in range(0, limit + run * SHIFT_STEP + 1, SHIFT_STEP * 16):
@@ -167,11 +189,15 @@ class Fixed:
             if not len(ws):
                 return None
             ok = np.ones(len(ws), bool)
-            if len(jj):
-                at = t_w + ws[:, None] + uu[None]
-                ok &= (sq(self.xz[jj[None], at] - rest[uu][None]) >= thr2[None]).all(1)
             if stand:
                 ok &= t_w + ws <= clear_until
+            if len(jj) and ok.any():
+                live = ws[ok]
+                a, b = t_w + live[0] + uu, t_w + live[-1] + uu
+                p = np.flatnonzero(inside[r_idx, b + 1] > inside[r_idx, a])  # pairs that can meet in the chunk
+                if len(p):
+                    at = t_w + live[:, None] + uu[p][None]
+                    ok[ok] = (sq(self.xz[jj[p][None], at] - rest[uu[p]][None]) >= thr2[p][None]).all(1)
             for k in np.flatnonzero(ok).tolist():  # after its end it stands there
                 tail = self.xz[tail_rows, t_w + ws[k] + last :: CHECK_STEP]
                 ok[k] = bool((sq(tail - rest[-1]) >= tail_thr2).all())

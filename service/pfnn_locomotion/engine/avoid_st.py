@@ -23,6 +23,7 @@ from .avoid_graph import MARGIN_CM, plan_xz
 STEP = 4  # plan frames per grid step, in progress and in time
 BEFORE_FRAMES = 8
 AFTER_FRAMES = 40  # braking and setting off (about 17 frames behind at a walk) + the network's lag (16)
+CHUNK = 32  # progress steps compared at a time (`blocked`)
 MIN_STOP_CM = 10.0  # a wait nearer the path start than this is made at the start (avoid.MIN_STOP_CM)
 
 
@@ -38,7 +39,11 @@ def blocked(fixed, xz: np.ndarray, steps: int, cut: float = 0.0) -> np.ndarray:
         if ((fixed.hi[n] < lo - thr) | (fixed.lo[n] > hi + thr)).any():
             continue
         theirs = fixed.xz[n, frames]  # [steps, 2]
-        out |= sq(xz[:, None] - theirs[None]) < thr * thr
+        for a in range(0, len(xz), CHUNK):  # consecutive progress steps: a small box, and their times in it
+            mine = xz[a : a + CHUNK]
+            cols = np.flatnonzero(((theirs >= mine.min(0) - thr) & (theirs <= mine.max(0) + thr)).all(1))
+            if len(cols):
+                out[a : a + CHUNK, cols] |= sq(mine[:, None] - theirs[cols][None]) < thr * thr
     before, after = BEFORE_FRAMES // STEP, AFTER_FRAMES // STEP
     c = np.concatenate([np.zeros((len(xz), 1), np.int32), np.cumsum(out, 1, dtype=np.int32)], 1)
     t = np.arange(steps)
