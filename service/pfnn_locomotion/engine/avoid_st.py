@@ -39,11 +39,11 @@ def blocked(fixed, xz: np.ndarray, steps: int, cut: float = 0.0) -> np.ndarray:
         if ((fixed.hi[n] < lo - thr) | (fixed.lo[n] > hi + thr)).any():
             continue
         theirs = fixed.xz[n, frames]  # [steps, 2]
-        for a in range(0, len(xz), CHUNK):  # consecutive progress steps: a small box, and their times in it
-            mine = xz[a : a + CHUNK]
+        for k in range(0, len(xz), CHUNK):  # consecutive progress steps: a small box, and their times in it
+            mine = xz[k : k + CHUNK]
             cols = np.flatnonzero(((theirs >= mine.min(0) - thr) & (theirs <= mine.max(0) + thr)).all(1))
             if len(cols):
-                out[a : a + CHUNK, cols] |= sq(mine[:, None] - theirs[cols][None]) < thr * thr
+                out[k : k + CHUNK, cols] |= sq(mine[:, None] - theirs[cols][None]) < thr * thr
     before, after = BEFORE_FRAMES // STEP, AFTER_FRAMES // STEP
     c = np.concatenate([np.zeros((len(xz), 1), np.int32), np.cumsum(out, 1, dtype=np.int32)], 1)
     t = np.arange(steps)
