@@ -29,6 +29,7 @@ from . import avoid_st as st
 from . import avoid_yield as ay
 from .avoid_fixed import LAG_FRAMES, Fixed, sq
 from .avoid_graph import MARGIN_CM, Track, components, interaction_pairs, plan_xz, slack_frames
+from .avoid_verify import verify
 from .plan import Plan
 from .prepare import Prepared
 from .specs import AvoidanceSpec
@@ -65,6 +66,7 @@ class Report:
     parts: int = 0
     yielded: int = 0  # characters whose plan changed
     reorders: int = 0  # characters planned before one of higher or equal rank that blocked them
+    verified: int = 0  # plans changed by the final check of each part's pairs (`avoid_verify`)
     delay_frames: dict[int, float] = dataclasses.field(default_factory=dict)  # character -> largest delay
 
 
@@ -161,6 +163,12 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=Non
             continue
         done[k] = (p, track, delay)
         pos += 1
+
+    def replan(k: int, others: list) -> tuple:
+        p, delay, _ = _resolve(prepared[k], tracks[k], others, prepared, avoid)
+        return p, (tracks[k] if delay is None else track_of(p, avoid)), delay
+
+    report.verified += verify(order, done, nbrs, replan, check)
     if step is not None:
         step(len(order))
     return done

@@ -1,0 +1,95 @@
+"""A final check of a planned part (issue 18): every pair of its planned tracks, the way the network will
+follow them (lagged after a stop, `avoid_fixed.lagged`), against the sum of their radii.
+
+Planning in priority order (engine/avoid.py) keeps each character clear of those planned before it; a pair it
+could not part either way (each one's way out meets someone else, or the reorderings a part allows are spent)
+is left as planned. Here such pairs are found, and one of the two is planned again clear of *all* its
+neighbours' final tracks (those planned after it too): the one planned earlier first (it kept its way, the
+other could not give it), then the other. A new plan is kept only when its character comes closer than the
+radii to fewer neighbours than before (and to none it was clear of): every pair not holding it is untouched,
+so the part's count only falls, and the pass ends after VERIFY_ROUNDS rounds at most. Everything depends on
+the part alone (its tracks, in its order), so sharded crowds plan as one server does, and a part with no such
+pair is left exactly as planned.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .avoid_fixed import lagged, sq
+from .avoid_graph import Track
+
+VERIFY_ROUNDS = 3  # passes over the part's pairs still closer than their radii
+VERIFY_TRIES = 12  # replans per round at most (each is one character's planning)
+
+
+def _as_followed(tr: Track, memo: dict) -> np.ndarray:
+    got = memo.get(id(tr))
+    if got is None or got[0] is not tr:
+        lg = lagged(tr.xz)
+        got = memo[id(tr)] = (tr, tr.xz if lg is None else lg[0])
+    return got[1]
+
+
+def apart(a: Track, b: Track, memo: dict | None = None) -> float:
+    """The closest two tracks come (world cm), as planned and as the network follows them after a stop, each
+    standing at its end after it."""
+    memo = {} if memo is None else memo
+    best = np.inf
+    for x, y in ((a.xz, b.xz), (_as_followed(a, memo), _as_followed(b, memo))):
+        n = max(len(x), len(y))
+        best = min(best, float(np.sqrt(sq(Track(x, 0.0).at(n) - Track(y, 0.0).at(n)).min())))
+    return best
+
+
+def _close(k: int, track: Track, tracks: dict, nbrs, memo: dict) -> set[int]:
+    """The neighbours of `k` whose tracks come closer to `track` than the sum of their radii."""
+    out = set()
+    for j in sorted(nbrs.get(k, ())):
+        if j in tracks and apart(track, tracks[j], memo) < track.radius + tracks[j].radius:
+            out.add(j)
+    return out
+
+
+def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
+    """Re-plan characters of a planned part (`done`: character -> (Prepared, Track, delay)) that come closer
+    than their radii to a neighbour, in place; `replan(k, others)` plans `k` clear of `[(j, Track)]` and
+    returns `(Prepared, Track, delay)`. Returns how many plans it changed."""
+    rank: dict[int, int] = {k: n for n, k in enumerate(order)}
+    changed = 0
+    memo: dict = {}  # each track as the network follows it (kept with the track itself)
+    tried: set[tuple] = set()
+    for _ in range(VERIFY_ROUNDS):
+        tracks = {k: v[1] for k, v in done.items()}
+        bad = sorted(
+            {(a, b) if rank[a] < rank[b] else (b, a) for a in order for b in _close(a, tracks[a], tracks, nbrs, memo)},
+            key=lambda ab: (rank[ab[0]], rank[ab[1]]),
+        )
+        if not bad:
+            break
+        improved, tries = False, 0
+        for first, second in bad:
+            for k in (first, second):
+                if tries >= VERIFY_TRIES:
+                    break
+                before = _close(k, tracks[k], tracks, nbrs, memo)
+                if not before:
+                    continue  # parted already this round
+                others = [(j, tracks[j]) for j in sorted(nbrs.get(k, ())) if j in tracks]
+                key = (k, tuple((j, id(t)) for j, t in others))
+                if key in tried:
+                    continue  # the same neighbours as a try before: the same plan
+                tried.add(key)
+                if check is not None:
+                    check()
+                tries += 1
+                got = replan(k, others)
+                after = _close(k, got[1], tracks, nbrs, memo)
+                if len(after) < len(before) and after <= before:
+                    done[k], tracks[k] = got, got[1]
+                    changed += 1
+                    improved = True
+                    break
+        if not improved:
+            break
+    return changed
