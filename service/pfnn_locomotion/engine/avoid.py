@@ -165,7 +165,7 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=Non
         pos += 1
 
     def replan(k: int, others: list) -> tuple:
-        p, delay, _ = _resolve(prepared[k], tracks[k], others, prepared, avoid)
+        p, delay, _ = _resolve(prepared[k], tracks[k], others, prepared, avoid, around_still=True)
         return p, (tracks[k] if delay is None else track_of(p, avoid)), delay
 
     report.verified += verify(order, done, nbrs, replan, check)
@@ -198,9 +198,11 @@ def crowd_parts(specs, avoid: AvoidanceSpec | None, limits) -> tuple[list[list[i
     return components(len(prepared), pairs), frames
 
 
-def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid: AvoidanceSpec):
+def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid: AvoidanceSpec, around_still=False):
     """Plan `p` clear of the fixed tracks `others` ((j, Track)): returns the new Prepared (the same object when
-    nothing had to change), its largest delay (plan frames) and the characters it could not give way to."""
+    nothing had to change), its largest delay (plan frames) and the characters it could not give way to.
+    `around_still`: a meeting with one standing still gives sideways too (with a corridor; the final check's
+    replans, `avoid_verify`: one standing for good cannot be waited out)."""
     r = track.radius
     limit = int(round(avoid.max_yield_seconds * INTERNAL_FPS))
     fixed = Fixed(others, r, len(track.xz) + limit + 60 + LAG_FRAMES)
@@ -221,8 +223,10 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
         other = fixed.tracks[j]
         thr = r + other.radius + MARGIN_CM
         orig_dist = given.from_drawn(drawn_dist)
-        head_on = float(ay.direction(xz, t_c) @ ay.direction(other.xz, t_c)) < HEAD_ON_COS
-        if head_on and avoid.corridor_cm > 0 and j not in gave and len(given.gives) < MAX_GIVES:
+        theirs = ay.direction(other.xz, t_c)
+        head_on = float(ay.direction(xz, t_c) @ theirs) < HEAD_ON_COS
+        standing = around_still and not theirs.any()  # one standing still: step around it
+        if (head_on or standing) and avoid.corridor_cm > 0 and j not in gave and len(given.gives) < MAX_GIVES:
             gave.add(j)
             state = (segs, directing, plan, xz, given)
             sideways = ag.give_sideways(p, avoid.corridor_cm, fixed, state, t_c, j, thr)

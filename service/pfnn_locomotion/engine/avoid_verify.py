@@ -51,10 +51,16 @@ def _close(k: int, track: Track, tracks: dict, nbrs, memo: dict) -> set[int]:
     return out
 
 
+def _pairs(group, tracks: dict, nbrs, memo: dict) -> set[tuple[int, int]]:
+    """The pairs closer than their radii that hold a character of `group`."""
+    return {(min(k, j), max(k, j)) for k in group for j in _close(k, tracks[k], tracks, nbrs, memo)}
+
+
 def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
     """Re-plan characters of a planned part (`done`: character -> (Prepared, Track, delay)) that come closer
     than their radii to a neighbour, in place; `replan(k, others)` plans `k` clear of `[(j, Track)]` and
-    returns `(Prepared, Track, delay)`. Returns how many plans it changed."""
+    returns `(Prepared, Track, delay)`. A replan that meets someone new has those replanned around it in
+    turn (once); the lot is kept when the part then has fewer such pairs. Returns how many plans changed."""
     rank: dict[int, int] = {k: n for n, k in enumerate(order)}
     changed = 0
     memo: dict = {}  # each track as the network follows it (kept with the track itself)
@@ -75,19 +81,25 @@ def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
                 before = _close(k, tracks[k], tracks, nbrs, memo)
                 if not before:
                     continue  # parted already this round
-                others = [(j, tracks[j]) for j in sorted(nbrs.get(k, ())) if j in tracks]
-                key = (k, tuple((j, id(t)) for j, t in others))
+                key = (k, tuple((j, id(tracks[j])) for j in sorted(nbrs.get(k, ())) if j in tracks))
                 if key in tried:
                     continue  # the same neighbours as a try before: the same plan
                 tried.add(key)
                 if check is not None:
                     check()
                 tries += 1
-                got = replan(k, others)
-                after = _close(k, got[1], tracks, nbrs, memo)
-                if len(after) < len(before) and after <= before:
-                    done[k], tracks[k] = got, got[1]
-                    changed += 1
+                trial, got = dict(tracks), {}
+                got[k] = replan(k, [(j, tracks[j]) for j in sorted(nbrs.get(k, ())) if j in tracks])
+                trial[k] = got[k][1]
+                for j in sorted(_close(k, trial[k], trial, nbrs, memo) - before):  # those it meets now
+                    if check is not None:
+                        check()
+                    got[j] = replan(j, [(i, trial[i]) for i in sorted(nbrs.get(j, ())) if i in trial])
+                    trial[j] = got[j][1]
+                if len(_pairs(got, trial, nbrs, memo)) < len(_pairs(got, tracks, nbrs, memo)):
+                    for i, g in got.items():
+                        done[i], tracks[i] = g, g[1]
+                    changed += len(got)
                     improved = True
                     break
         if not improved:
