@@ -67,3 +67,52 @@ def test_space_time_search_waits_for_both_crossers():
     assert alone and alone[0][1] < waits[0][1]  # longer than a wait for the first alone, which...
     assert clear(held(yielder, *alone[0]), first, apart) and not clear(held(yielder, *alone[0]), second, apart)
     assert avoid_st.search(fixed, yielder, 40) is None  # not within 40 frames of delay
+
+
+def _part(*tracks):
+    """A planned part of straight tracks, every one a neighbour of every other."""
+    done = {k: (None, Track(xz, 30.0), None) for k, xz in enumerate(tracks)}
+    nbrs = {k: set(done) - {k} for k in done}
+    return list(done), done, nbrs
+
+
+def test_the_final_check_replans_one_of_a_pair_closer_than_their_radii():
+    """Two crossers planned into each other (as a part whose planning could not part them leaves them): the
+    final check replans one of them clear of the other, and leaves a part with no such pair as it is."""
+    from pfnn_locomotion.engine.avoid_verify import apart, verify
+
+    a = walk([0, 0], [1, 0], 400)
+    b = walk([300, -300], [0, 1], 400)  # both at (300, 0) at the same frame
+    order, done, nbrs = _part(a, b)
+    calls: list[int] = []
+
+    def replan(k, others):  # hold at the start until clear of the others (a pure time shift)
+        calls.append(k)
+        xz = done[k][1].xz
+        for hold in range(0, 600, 10):
+            tr = Track(held(xz, 0, hold), 30.0)
+            if all(apart(tr, o) >= 60.0 for _, o in others):
+                return None, tr, float(hold)
+        return done[k]
+
+    assert apart(done[0][1], done[1][1]) < 60.0
+    assert verify(order, done, nbrs, replan) == 1
+    assert calls == [0]  # the one planned first is tried first
+    assert apart(done[0][1], done[1][1]) >= 60.0 and done[0][2] > 0
+    calls.clear()
+    assert verify(order, done, nbrs, replan) == 0 and calls == []  # nothing left: nothing replanned
+
+
+def test_the_final_check_keeps_plans_it_cannot_improve():
+    from pfnn_locomotion.engine.avoid_verify import VERIFY_ROUNDS, VERIFY_TRIES, verify
+
+    order, done, nbrs = _part(walk([0, 0], [1, 0], 400), walk([300, -300], [0, 1], 400))
+    before = dict(done)
+    calls: list[int] = []
+
+    def replan(k, others):  # no way out: the same plan again
+        calls.append(k)
+        return done[k]
+
+    assert verify(order, done, nbrs, replan) == 0
+    assert done == before and 0 < len(calls) <= VERIFY_ROUNDS * VERIFY_TRIES
