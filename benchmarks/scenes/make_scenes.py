@@ -275,11 +275,32 @@ def rough_request(heightmap_file) -> pb.AnimateRequest:
     return _request([character(path, ROUGH["segments"](_length(path)))], heightfield_proto(cut))
 
 
+# A scene whose numbers all lie within this of the file's is left as it is: `turn_in_place`'s start pose is the
+# network's own, and its last bits move with the platform and the compiled kernels (0.05 cm since it was drawn), not the scene: within 1 mm it is the same start pose.
+KEEP_WITHIN = 0.1
+
+
+def _same(a, b) -> bool:
+    """Whether two parsed scenes are the same but for numbers within KEEP_WITHIN."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b))
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        return abs(a - b) <= KEEP_WITHIN
+    return a == b
+
+
 def main():
     for name, build in SCENES.items():
         text = json_format.MessageToJson(build(), indent=1)
-        (HERE / f"{name}.json").write_text(text + "\n")
-        print(f"wrote {name}.json ({len(json.loads(text)['characters'])} characters)")
+        out = HERE / f"{name}.json"
+        n = len(json.loads(text)["characters"])
+        if out.exists() and _same(json.loads(out.read_text()), json.loads(text)):
+            print(f"kept {name}.json ({n} characters; the same within {KEEP_WITHIN})")
+            continue
+        out.write_text(text + "\n")
+        print(f"wrote {name}.json ({n} characters)")
 
 
 if __name__ == "__main__":
