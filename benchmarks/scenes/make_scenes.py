@@ -275,8 +275,9 @@ def rough_request(heightmap_file) -> pb.AnimateRequest:
     return _request([character(path, ROUGH["segments"](_length(path)))], heightfield_proto(cut))
 
 
-# A scene whose numbers all lie within this of the file's is left as it is: `turn_in_place`'s start pose is the
-# network's own, and its last bits move with the platform and the compiled kernels (0.05 cm since it was drawn), not the scene: within 1 mm it is the same start pose.
+# A scene whose numbers all lie within this (cm) of the file's is left as it is: `turn_in_place`'s start pose is
+# the network's own, and its last bits move with the platform and the compiled kernels (0.05 cm since it was
+# drawn), not the scene: within 1 mm it is the same start pose.
 KEEP_WITHIN = 0.1
 
 
