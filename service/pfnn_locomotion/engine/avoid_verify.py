@@ -64,7 +64,8 @@ def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
     rank: dict[int, int] = {k: n for n, k in enumerate(order)}
     changed = 0
     memo: dict = {}  # each track as the network follows it (kept with the track itself)
-    tried: set[tuple] = set()
+    tried: set[tuple] = set()  # (character, its neighbours' plan versions) tried: the same inputs, the same plan
+    version = dict.fromkeys(done, 0)  # how often the check changed each plan (ids of tracks could be reused)
     for _ in range(VERIFY_ROUNDS):
         tracks = {k: v[1] for k, v in done.items()}
         bad = sorted(
@@ -81,9 +82,9 @@ def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
                 before = _close(k, tracks[k], tracks, nbrs, memo)
                 if not before:
                     continue  # parted already this round
-                key = (k, tuple((j, id(tracks[j])) for j in sorted(nbrs.get(k, ())) if j in tracks))
+                key = (k, tuple((j, version[j]) for j in sorted(nbrs.get(k, ())) if j in tracks))
                 if key in tried:
-                    continue  # the same neighbours as a try before: the same plan
+                    continue
                 tried.add(key)
                 if check is not None:
                     check()
@@ -99,6 +100,7 @@ def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
                 if len(_pairs(got, trial, nbrs, memo)) < len(_pairs(got, tracks, nbrs, memo)):
                     for i, g in got.items():
                         done[i], tracks[i] = g, g[1]
+                        version[i] += 1
                     changed += len(got)
                     improved = True
                     break
