@@ -23,44 +23,33 @@ def _progress_bar(label: str):
     tty = sys.stderr.isatty()
     last = {"t": 0.0, "decile": -1}
 
-    def show(p):
-        if p.planning_total and not p.frames_done:
-            return plan(p)
-        total = max(p.frames_total, 1)
-        final = p.frames_done >= total and p.characters_done >= p.characters_total
+    def draw(name: str, done: float, final: bool, decile: int, detail: str) -> None:
+        """Redraw the bar at `done` (0-1): on a terminal at most every 0.1 s, in a log when `decile` changes."""
         now = time.perf_counter()
-        decile = int(10 * p.frames_done / total)
         if not final and ((tty and now - last["t"] < 0.1) or (not tty and decile == last["decile"])):
             return
         last["t"], last["decile"] = now, decile
-        width = 30
-        filled = int(width * min(p.frames_done / total, 1.0))
-        rate = p.frames_done / max(time.perf_counter() - start, 1e-9)
+        filled = int(30 * min(done, 1.0))
         cr = "\r" if tty else ""
-        sys.stderr.write(
-            f"{cr}{label} [{'#' * filled}{'.' * (width - filled)}] {p.frames_done}/{total} "
-            f"frames ({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)"
-        )
+        sys.stderr.write(f"{cr}{name} [{'#' * filled}{'.' * (30 - filled)}] {detail}")
         if final or not tty:
             sys.stderr.write("\n")
         sys.stderr.flush()
 
-    def plan(p):  # avoidance planning before the first frame: characters planned
-        done = p.planned >= p.planning_total
-        now = time.perf_counter()
-        decile = int(10 * p.planned / p.planning_total) - 20  # planning's deciles apart from the frames'
-        if (tty and now - last["t"] < 0.1 and not done) or (not tty and decile == last["decile"]):
-            return
-        last["t"], last["decile"] = now, decile
-        filled = int(30 * p.planned / p.planning_total)
-        cr = "\r" if tty else ""
-        sys.stderr.write(
-            f"{cr}planning avoidance [{'#' * filled}{'.' * (30 - filled)}] {p.planned}/{p.planning_total} "
-            f"characters ({now - start:.0f} s)"
+    def show(p):
+        elapsed = time.perf_counter() - start
+        if p.planning_total and not p.frames_done:  # avoidance planning before the first frame
+            done = p.planned / p.planning_total
+            detail = f"{p.planned}/{p.planning_total} characters ({elapsed:.0f} s)"
+            # planning's deciles apart from the frames'
+            return draw("planning avoidance", done, p.planned >= p.planning_total, int(10 * done) - 20, detail)
+        total = max(p.frames_total, 1)
+        final = p.frames_done >= total and p.characters_done >= p.characters_total
+        rate = p.frames_done / max(elapsed, 1e-9)
+        detail = (
+            f"{p.frames_done}/{total} frames ({p.characters_done}/{p.characters_total} characters, {rate:.0f} frames/s)"
         )
-        if done or not tty:
-            sys.stderr.write("\n")
-        sys.stderr.flush()
+        draw(label, p.frames_done / total, final, int(10 * p.frames_done / total), detail)
 
     return show
 
