@@ -8,6 +8,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from pfnn_locomotion.client import contract
 from pfnn_locomotion.client.crowd import _Progress
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from test_crowd_avoid import plaza_edge
@@ -48,6 +49,11 @@ def test_the_stream_carries_planning_progress(running_server):
     assert seen[0].planning_total == 5 and seen[0].frames_done == 0 and seen[0].planned < 5
     assert any(p.frames_done for p in seen)
     assert all(p.planned == p.planning_total == 5 for p in seen if p.frames_done)
+    # what the DCCs draw from the same stream: planning first, then frames, the fraction never past 1
+    lines = [contract.progress_line(p) for p in seen]
+    assert lines[0][1].startswith("planning avoidance ") and lines[0][1].endswith("/5 characters")
+    assert lines[-1] == (1.0, f"frame {seen[-1].frames_done}/{seen[-1].frames_total}")
+    assert all(0.0 <= f <= 1.0 for f, _ in lines)
 
 
 def test_without_meetings_there_is_no_planning_progress(engine):
@@ -56,6 +62,18 @@ def test_without_meetings_there_is_no_planning_progress(engine):
     seen: list[pb.Progress] = []
     engine.animate_result(request, progress=seen.append)
     assert seen and all(p.planning_total == 0 and p.planned == 0 for p in seen)
+
+
+def test_the_dcc_progress_line_reads_planning_then_frames():
+    assert contract.progress_line(pb.Progress(frames_total=600, planned=2, planning_total=8)) == (
+        0.25,
+        "planning avoidance 2/8 characters",
+    )
+    assert contract.progress_line(pb.Progress(frames_done=150, frames_total=600, planned=8, planning_total=8)) == (
+        0.25,
+        "frame 150/600",
+    )
+    assert contract.progress_line(pb.Progress()) == (0.0, "frame 0/?")
 
 
 def test_the_cli_bar_shows_planning(capsys):

@@ -248,9 +248,7 @@ class PFNN_OT_animate_along_path(bpy.types.Operator):
             return {"PASS_THROUGH"}
         context.window_manager.progress_update(job.fraction)
         if context.workspace is not None:
-            context.workspace.status_text_set(
-                f"PFNN: {job.frames_done}/{job.frames_total or '?'} frames (Esc to cancel)"
-            )
+            context.workspace.status_text_set(f"PFNN: {job.status} (Esc to cancel)")
         ui.redraw(context)
         if step == "wait":
             return {"RUNNING_MODAL"}

@@ -122,6 +122,8 @@ class AnimateJob:
         self.terrain = terrain
         self.frames_done = 0
         self.frames_total = 0
+        self.fraction = 0.0  # of the whole job, as the stream last said (planning avoidance, then frames)
+        self.status = "starting"  # what the stream last said, for the panel and the status bar
         self.response = None
         self.plan = None  # the server's PlanAnimate answer, asked before animating (the panel's estimate)
         self.skeleton = None
@@ -134,15 +136,12 @@ class AnimateJob:
     def done(self) -> bool:
         return self._done.is_set()
 
-    @property
-    def fraction(self) -> float:
-        return min(1.0, self.frames_done / self.frames_total) if self.frames_total else 0.0
-
     def cancel(self):
         self._cancel.set()
 
     def _progress(self, p):
         self.frames_done, self.frames_total = p.frames_done, p.frames_total
+        self.fraction, self.status = contract.progress_line(p)
 
     def run(self):
         try:

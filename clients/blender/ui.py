@@ -174,7 +174,7 @@ class PFNN_PT_locomotion(bpy.types.Panel):
             layout.progress(
                 factor=job.fraction,
                 type="BAR",
-                text=f"{job.frames_done}/{job.frames_total or '?'} frames (Esc to cancel)",
+                text=f"{job.status} (Esc to cancel)",
             )
         else:
             row = layout.row(align=True)

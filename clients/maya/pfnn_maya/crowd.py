@@ -16,7 +16,7 @@ import dataclasses
 
 from maya import cmds
 
-from pfnn_locomotion.client import RemoteError, crowd_report, quality
+from pfnn_locomotion.client import RemoteError, contract, crowd_report, quality
 from pfnn_locomotion.client.retarget import MAYA_MAP_ATTRIBUTE
 from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.proto import locomotion_pb2 as pb
@@ -194,8 +194,8 @@ def generate_crowd(settings: Settings, roots=None, options: CrowdOptions | None 
             progress.step(0.0, f"generating {len(roots)} characters (Esc cancels)")
 
             def on_progress(p):
-                total = max(p.frames_total, 1)
-                progress.update(0.8 * p.frames_done / total, f"generating frame {p.frames_done}/{total} (Esc cancels)")
+                fraction, text = contract.progress_line(p)
+                progress.update(0.8 * fraction, f"{text} (Esc cancels)")
 
             try:
                 if request.terrain.WhichOneof("kind") == "mesh":

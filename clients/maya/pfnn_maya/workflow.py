@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
-from pfnn_locomotion.client import LocomotionClient, RemoteError, quality, request_build, retarget
+from pfnn_locomotion.client import LocomotionClient, RemoteError, contract, quality, request_build, retarget
 from pfnn_locomotion.client.errors import explain_error
 from pfnn_locomotion.client.skeleton import SkeletonDef
 from pfnn_locomotion.client.transport import InsecureTokenError
@@ -343,8 +343,8 @@ def generate(settings: Settings) -> Outcome:
             progress.step(0.0, "generating motion (Esc cancels)")
 
             def on_progress(p):
-                total = max(p.frames_total, 1)
-                progress.update(0.8 * p.frames_done / total, f"generating frame {p.frames_done}/{total} (Esc cancels)")
+                fraction, text = contract.progress_line(p)
+                progress.update(0.8 * fraction, f"{text} (Esc cancels)")
 
             response = call_server(client, prepared, on_progress, progress.cancelled, settings.server)
         return apply_result(settings, prepared, response, progress)

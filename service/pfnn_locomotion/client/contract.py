@@ -107,3 +107,13 @@ def explain(
     if code is not None:
         return f"The server at {target} failed ({code}: {details}). The scene is unchanged; report it if it repeats"
     return f"{details}. The scene is unchanged"
+
+
+def progress_line(p) -> tuple[float, str]:
+    """A streamed `Progress` as the DCCs show it: (fraction 0-1, text). Before the first frame of a crowd the
+    server plans avoidance (`planned` of `planning_total` characters); after it, frames done of the total."""
+    planning = getattr(p, "planning_total", 0)
+    if planning and not p.frames_done:
+        return min(1.0, p.planned / planning), f"planning avoidance {p.planned}/{planning} characters"
+    total = p.frames_total
+    return (min(1.0, p.frames_done / total) if total else 0.0), f"frame {p.frames_done}/{total or '?'}"
