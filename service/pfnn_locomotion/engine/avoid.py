@@ -64,6 +64,7 @@ class Report:
 
     seconds: float = 0.0
     parts: int = 0
+    planned: int = 0  # characters in the parts that can meet (planning progress counts these)
     yielded: int = 0  # characters whose plan changed
     reorders: int = 0  # characters planned before one of higher or equal rank that blocked them
     verified: int = 0  # plans changed by the final check of each part's pairs (`avoid_verify`)
@@ -105,6 +106,7 @@ def apply(
     out = list(prepared)
     parts = [part for part in components(len(prepared), pairs) if len(part) >= 2]
     total, base = sum(len(part) for part in parts), 0
+    report.planned = total
     if progress is not None and total:
         progress(0, total)
     for part in parts:

@@ -96,15 +96,9 @@ class Engine:
         returning True stops the work (raises `Cancelled`). `runner` steps the frame loop (default
         `loop.run`, in this thread; a `scheduler.Scheduler.run` shares its batch with other jobs)."""
         t0 = time.perf_counter()
-        planned = [0]  # planning's total, carried by every frame's progress after it
-
-        def on_planning(p: Progress) -> None:
-            planned[0] = p.planning_total
-            progress(p)  # type: ignore[misc]
-
-        prepared, loop_terrain, avoidance = self.prepare(spec, cancel, None if progress is None else on_planning)
-        if progress is not None and planned[0]:
-            progress = _with_planning(progress, planned[0])
+        prepared, loop_terrain, avoidance = self.prepare(spec, cancel, progress)
+        if progress is not None and avoidance.planned:  # every frame's progress says planning is done
+            progress = _with_planning(progress, avoidance.planned)
         run = runner or loop.run
         first = run(self.network, prepared, loop_terrain, progress, cancel)
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)

@@ -51,6 +51,8 @@ and weights 811 us at M = 64 but saturating (0.354 / 4.4 cm instead of 0.304); i
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import onnx
 from onnx import TensorProto, helper, numpy_helper
@@ -142,24 +144,23 @@ def fold_output(layers: list, Ystd: np.ndarray, Ymean: np.ndarray) -> list:
     return [(W0, b0), (W1, b1), (W2 * ys[:, None], b2 * ys + np.asarray(Ymean, np.float64))]
 
 
-def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list]:
-    """(layers, nodes, initializers) before the first layer: the normalisation, and for the "integer" form
-    layer 0's `input_gain` folded into it and the shared constants."""
+def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list, Callable]:
+    """(layers, nodes, initializers, the layer builder) before the first layer: the normalisation, and for the
+    "integer" form layer 0's `input_gain` folded into it and the shared constants."""
     if form not in FORMS:
         raise ValueError(f"form: unknown {form!r}; use one of {FORMS}")
     if form == "blocks":
-        return layers, *_normalise(Xmean, Xstd)
+        return layers, *_normalise(Xmean, Xstd), _qlayer
     W0, b0 = layers[0]
     gain = input_gain(W0.reshape(-1, W0.shape[-1]))
     nodes, inits = _normalise(Xmean, Xstd, gain)
-    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants()
+    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants(), _int_layer
 
 
 def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -> onnx.ModelProto:
     """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded;
     `form` one of FORMS (the models use "blocks")."""
-    layers, nodes, inits = _prologue(layers, Xmean, Xstd, form)
-    layer = _qlayer if form == "blocks" else _int_layer
+    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
     prev = "xn"
     for k, (W, b) in enumerate(layers):
         out = "y" if k == 2 else f"z{k}"
@@ -264,8 +265,7 @@ def mixed_model(
     `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded; `form` one
     of FORMS (the models use "integer")."""
     coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
-    layers, nodes, inits = _prologue(layers, Xmean, Xstd, form)
-    layer = _qlayer if form == "blocks" else _int_layer
+    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
     nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
     inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
     inits += [numpy_helper.from_array(np.array([1], np.int64), "axis1")]
