@@ -45,9 +45,6 @@ BACKOFFS_CM = (10.0, 40.0, 90.0)
 # Frames added to a realised wait when the rebuilt plan still meets someone (braking and setting off are not
 # a pure time shift).
 RETRY_FRAMES = (0, 12, 30, 55)
-# A stop nearer the path start than this is made at the start itself: the plan needs room between two
-# points of zero speed (it takes a stop a few grid samples of 2 cm long at least).
-MIN_STOP_CM = 10.0
 HEAD_ON_COS = -0.7  # directions closer to opposite than ~135 degrees meet head-on
 # Reorderings per part, x its size: a character that cannot give way to one planned before it is planned
 # before that one instead (at most once per pair), and the part is resumed from there.
@@ -283,8 +280,8 @@ def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, or
     sc = p.spec.scale
     s_c = float(plan.distance_cm[min(t_c, plan.frames - 1)])
     t = min(t_c, plan.frames - 1)
-    v = float(np.mean(np.diff(plan.distance_cm[max(t - 30, 0) : t + 1]))) if t > 1 else 0.0
-    stop_cost = v / 0.05 if v > 0 else 0.0  # braking and setting off again, frames (plan's acceleration)
+    v = ay.speed_before(plan.distance_cm, t)
+    stop_cost = ay.stop_frames(v)  # braking and setting off again
     tries: list[tuple[str, float, float, float]] = []  # (kind, at, frames, length), gentlest first
     t_before = int(np.searchsorted(plan.distance_cm, s_c - BACKOFFS_CM[0]))
     shift = fixed.needed_wait(xz, plan.distance_cm, t_before, limit, stand=False)
@@ -322,7 +319,7 @@ def _wait_points(path, plan: Plan, scale: float, s_c: float, other: Track, thr: 
     the last path point before it that is clear of the other's whole track (outside its swept corridor,
     so any wait there is safe from it), and the start."""
     s = path.s
-    before = np.flatnonzero((s < s_c - 2.0) & (s > MIN_STOP_CM))
+    before = np.flatnonzero((s < s_c - 2.0) & (s > ay.MIN_STOP_CM))
     pts = path.xz[before] * scale
     theirs = other.xz[::2]
     out = [s_c - b for b in BACKOFFS_CM]
@@ -336,4 +333,4 @@ def _wait_points(path, plan: Plan, scale: float, s_c: float, other: Track, thr: 
                 clear[chunk] = d2 >= thr * thr
         if clear.any():
             out.append(float(s[before[np.flatnonzero(clear)[-1]]]) - 2.0)
-    return sorted({round(a, 3) for a in out if a > MIN_STOP_CM}, reverse=True) + [0.0]
+    return sorted({round(a, 3) for a in out if a > ay.MIN_STOP_CM}, reverse=True) + [0.0]

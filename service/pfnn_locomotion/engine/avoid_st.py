@@ -24,7 +24,6 @@ STEP = 4  # plan frames per grid step, in progress and in time
 BEFORE_FRAMES = 8
 AFTER_FRAMES = 40  # braking and setting off (about 17 frames behind at a walk) + the network's lag (16)
 CHUNK = 32  # progress steps compared at a time (`blocked`)
-MIN_STOP_CM = 10.0  # a wait nearer the path start than this is made at the start (avoid.MIN_STOP_CM)
 
 
 def blocked(fixed, xz: np.ndarray, steps: int, cut: float = 0.0) -> np.ndarray:
@@ -99,11 +98,11 @@ def plan_waits(p, fixed, limit: int, path, segments, directing):
     segs, dirs = list(segments), directing
     for frame, frames in waits:
         at = float(base.distance_cm[frame])
-        if at < MIN_STOP_CM:
+        if at < ay.MIN_STOP_CM:  # made at the start
             at, cost = 0.0, 0.0
         else:
-            v = float(np.mean(np.diff(base.distance_cm[max(frame - 30, 0) : frame + 1]))) if frame > 1 else 0.0
-            cost = 0.5 * v / 0.05  # half of braking and setting off again (plan's acceleration)
+            # half of braking and setting off again
+            cost = 0.5 * ay.stop_frames(ay.speed_before(base.distance_cm, frame))
         segs, dirs = ay.with_yield(p, path, segs, dirs, "stand", at, max(frames - cost, 4.0), 0.0)
     plan, notes = ay.replan(p, segs, path, dirs)
     return segs, dirs, plan, plan_xz(path.xz, path.s, plan.distance_cm, sc), notes

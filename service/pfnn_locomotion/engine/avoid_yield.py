@@ -15,6 +15,21 @@ from .plan import Plan, Segment, build_plan
 from .prepare import Prepared
 
 SLOW_SCALE = 0.6  # speed of a slower stretch, x the segment's; within the gaits' response curves (>= 0.6 walk)
+# A stop nearer the path start than this is made at the start itself: the plan needs room between two
+# points of zero speed (it takes a stop a few grid samples of 2 cm long at least).
+MIN_STOP_CM = 10.0
+PLAN_ACCEL_CM = 0.05  # the plan's acceleration, cm per frame per frame
+
+
+def speed_before(distance_cm: np.ndarray, t: int) -> float:
+    """The plan's speed (cm per frame) over the 30 frames before frame `t`."""
+    return float(np.mean(np.diff(distance_cm[max(t - 30, 0) : t + 1]))) if t > 1 else 0.0
+
+
+def stop_frames(v: float) -> float:
+    """Frames that braking from speed `v` (cm per frame) to a stand and setting off again cost (the plan's
+    acceleration)."""
+    return v / PLAN_ACCEL_CM if v > 0 else 0.0
 
 
 def replan(p: Prepared, segments: list[Segment], path, directing) -> tuple[Plan, list[str]]:
