@@ -1,6 +1,7 @@
 """Concurrent artists against one real server: continuous batching (issue 14).
 
     python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 5] [--rounds 3]
+                                           [--mode constant|linear|cubic]
 
 Two servers run side by side: the default (continuous batching) and `--no-batching` (each job steps its own
 frame loop in its thread, the old way). Cases, each measured in this run:
@@ -10,10 +11,12 @@ frame loop in its thread, the old way). Cases, each measured in this run:
 - `lone` / `lone_no_batching`: one such request alone, `--repeats` times, on each server;
 - `large_128`: a 128-character request alone; `small_during_large`: a 1-character request sent while the
   128-character one runs.
-JSON `{"rows": [{"case", "seconds", "char_frames_per_s", "p50_ms", "p99_ms"}], "speedup", "lone_p50_ratio",
-"small_during_large_ratio"}`: `speedup` is concurrent over sequential throughput (target >= 3),
+JSON `{"mode", "rows": [{"case", "seconds", "char_frames_per_s", "p50_ms", "p99_ms"}], "speedup",
+"lone_p50_ratio", "small_during_large_ratio"}`: `speedup` is concurrent over sequential throughput (target >= 3),
 `lone_p50_ratio` the lone p50 with batching over without (<= 1.15), `small_during_large_ratio` the small
-request's latency during the large one over its lone p50 (<= 3).
+request's latency during the large one over its lone p50 (<= 3). `mode`: the requests' phase mode (default
+constant, the product's default). Batching pays per bin: constant mode's rows share a product only when their
+phases fall in one of its 50 bins (8 walkers: about 8 bins), linear and cubic rows always share theirs.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from tests.server_fixtures import ServerProcess, walk_request  # noqa: E402
 
 WALK_600_CM = 800.0  # a walk of about 600 frames at 60 fps (start, stop and 0.2 s settle included)
 SERVE_ARGS = ("--max-concurrent", "16", "--max-queue", "64")
+MODES = {"constant": 1, "linear": 2, "cubic": 3}  # pb.PhaseMode values
 
 
 def percentile(values: list[float], q: float) -> float:
@@ -84,9 +88,11 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--large", type=int, default=128)
     ap.add_argument("--rounds", type=int, default=3, help="sequential / concurrent rounds (the median is reported)")
+    ap.add_argument("--mode", choices=sorted(MODES), default="constant", help="the requests' phase mode")
     args = ap.parse_args()
-    requests = [walk_request(WALK_600_CM + 7.0 * i) for i in range(args.clients)]
-    lone_req = walk_request(WALK_600_CM)
+    mode = MODES[args.mode]
+    requests = [walk_request(WALK_600_CM + 7.0 * i, mode=mode) for i in range(args.clients)]
+    lone_req = walk_request(WALK_600_CM, mode=mode)
     rows = []
     with ServerProcess(*SERVE_ARGS) as batched, ServerProcess(*SERVE_ARGS, "--no-batching") as plain:  # noqa: SIM117
         with batched.client(timeout=600) as bc, plain.client(timeout=600) as pc:
@@ -110,7 +116,7 @@ def main() -> None:
             rows.append(row("concurrent", wall, cf, lat))
             wall_p, cf_p, lat_p = concurrent(plain, requests)
             rows.append(row("concurrent_no_batching", wall_p, cf_p, lat_p))
-            large_req = walk_request(WALK_600_CM, characters=args.large)
+            large_req = walk_request(WALK_600_CM, characters=args.large, mode=mode)
             timed(bc, large_req)  # warm the large batch shapes
             large_out: dict[str, tuple[float, int]] = {}
             t = threading.Thread(
@@ -125,6 +131,7 @@ def main() -> None:
             rows.append(row("small_during_large", small_s, small_cf, [small_s]))
     by = {r["case"]: r for r in rows}
     result = {
+        "mode": args.mode,
         "rows": rows,
         "speedup": round(by["concurrent"]["char_frames_per_s"] / by["sequential"]["char_frames_per_s"], 3),
         "lone_p50_ratio": round(by["lone"]["p50_ms"] / by["lone_no_batching"]["p50_ms"], 3),
