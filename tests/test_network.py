@@ -8,7 +8,7 @@ import re
 import numpy as np
 import pytest
 
-from pfnn_locomotion.engine import layout, network, onnx_export, quat
+from pfnn_locomotion.engine import kernels, layout, network, onnx_export, quat
 from pfnn_locomotion.engine import skeleton as S
 from pfnn_locomotion.engine import weights as W
 
@@ -115,6 +115,25 @@ def test_spline_coefficients_in_python_floats_equal_numpys():
     network.spline_coefficients_into(got, phase.tolist())
     want = W.catmull_rom_coefficients(phase).astype(np.float32)
     assert got.tobytes() == want.tobytes()
+
+
+def test_compiled_bins_and_coefficients_equal_numpys():
+    # the batch path's compiled phase look-ups (kernels.phase_groups, kernels.spline_coefficients) to the bit
+    rng = np.random.default_rng(6)
+    phase = np.concatenate(
+        [np.pi / 2 * np.arange(-4, 9), 2 * np.pi * np.arange(-50, 101) / 50, rng.uniform(-7, 14, 5000),
+         [-1e-12, 2 * np.pi - 1e-12, -0.0, 1e-300]]
+    )  # fmt: skip
+    coef = np.full((len(phase), 4), np.nan, np.float32)
+    kernels.spline_coefficients(phase, coef)
+    assert coef.tobytes() == W.catmull_rom_coefficients(phase).astype(np.float32).tobytes()
+    group, mix = np.full(len(phase), -1), np.full((len(phase), 2), np.nan, np.float32)
+    kernels.phase_groups(phase, W.N_BINS, False, group, mix)
+    np.testing.assert_array_equal(group, network.phase_bin(phase, W.N_BINS))
+    kernels.phase_groups(phase, len(onnx_export.LINEAR_BINS), True, group, mix)
+    idx, want = network.linear_mix(phase)
+    np.testing.assert_array_equal(group, idx)
+    assert mix.tobytes() == want.astype(np.float32).tobytes()
 
 
 def test_network_rejects_bad_shapes(fp32):

@@ -12,8 +12,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
+from . import finish_buffers, ik, layout, quat
 from . import finish_kernels as fk
-from . import ik, layout, quat
 from . import skeleton as sk_mod
 from .loop import Raw
 from .prepare import Prepared
@@ -57,8 +57,8 @@ def finish_all(
         for k in ("root", "root_h", "yaw", "j_xz", "j_y", "rot", "contacts", "phase", "progress", "gait")
     }
     hold = hold_standing_root(cat["root"], cat["gait"][:, 0], ends)
-    cat["root"] = cat["root"] + hold
-    cat["j_xz"] = cat["j_xz"] + hold[:, None]
+    cat["root"] += hold  # in place: `cat`'s arrays are this block's own concatenations
+    cat["j_xz"] += hold[:, None]
     cat["contacts"] = plant_standing_feet(cat["contacts"], cat["j_xz"], cat["j_y"], cat["gait"][:, 0], ends)
     held = settled_feet(cat["j_xz"], cat["j_y"], cat["gait"][:, 0], ends)
     for leg, cols in enumerate(zip(layout.CONTACT_HEELS, layout.CONTACT_TOES)):
@@ -70,7 +70,9 @@ def finish_all(
     # commutes with turning everything about +Y, so it runs in that facing frame, on the joint positions turned
     # by -yaw; only the root's local rotation then needs the yaw back (every other local rotation is relative to
     # a parent that carries the same yaw). One compiled pass per frame (finish_kernels.fit_local). [4, 31, N]
-    local = np.empty((N, 31, 4)).T  # frames-major memory, seen component-major (the kernels read it per frame)
+    # frames-major memory, seen component-major (the kernels read it per frame); pooled (finish_buffers)
+    local_nj = finish_buffers.take("local", N, (31, 4))
+    local = local_nj.T
     kid_start, kids = fk.children_table(sk)
     fk.fit_local(
         cat["rot"], cat["j_xz"], cat["j_y"], cat["yaw"], sk.parents, sk.rest_translation_cm, kid_start, kids, local.T
@@ -133,10 +135,13 @@ def finish_all(
     rotations = np.empty((len(first), 31, 4), np.float32)
     out_hips = np.concatenate([s["hips"] for s in series])
     fk.fk_out(out_local.T, first, sk.parents, sk.rest_translation_cm, out_scale, out_hips, joints, rotations)
-    return [
+    motions = [
         _motion(sk, p, s, joints[e - n : e], rotations[e - n : e], bool(t))
         for p, s, n, e, t in zip(prepared, series, out_len, out_end, timed_out)
     ]
+    del series, out_local
+    finish_buffers.give("local", local_nj)  # nothing reads it now (the motions hold copies)
+    return motions
 
 
 def hold_standing_root(root: np.ndarray, stand: np.ndarray, ends: np.ndarray) -> np.ndarray:

@@ -16,9 +16,11 @@ positions are always rebuilt by FK from the rotations.
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 
-from . import ik_kernels, layout, quat, shins
+from . import finish_buffers, ik_kernels, layout, quat, shins
 from . import skeleton as S
 
 CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
@@ -184,7 +186,7 @@ def solve(
     local = local if overwrite and local.dtype == np.float64 else np.array(local, np.float64)
     hips = np.array(hips, np.float64)
     bounds = bounds or [(0, len(hips))]
-    g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
+    g_rot, g_pos = _fk_legs(sk, hips, local, "ik_pre")
     heel = g_pos[:, [S.HEEL_L, S.HEEL_R]]
     foot_rot = g_rot[:, [S.HEEL_L, S.HEEL_R]]
     if hold is not None and np.any(hold):
@@ -248,7 +250,7 @@ def solve(
     )[:, 0]
     if np.any(drop > 0):
         hips[:, 1] -= drop
-        g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
+        g_rot, g_pos = _fk_legs(sk, hips, local, "ik_pre")  # the first FK's results are all copied out
     # Both legs at once: they are separate chains below the hips.
     pre_rot, pre_pos, pre_hip_knee = g_rot, g_pos, {j: local[:, j].copy() for leg in LEGS for j in leg[:2]}
 
@@ -266,14 +268,14 @@ def solve(
             )
 
     solve_legs(target_heel)
-    g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
+    g_rot, g_pos = _fk_legs(sk, hips, local, "ik_post")
     for _ in range(SHIN_PASSES):  # shins that pass through each other: open them (shins.py), re-solve
         moves = shins.heel_moves(g_pos, contacts, bounds)
         if moves is None:
             break
         target_heel = target_heel + moves
         solve_legs(target_heel)
-        g_rot, g_pos = S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)
+        g_rot, g_pos = _fk_legs(sk, hips, local, "ik_post")
     # The foot keeps that orientation, pitched up about the heel where the toe would still go through the
     # ground (a foot lifted off a steep upslope, a slope steeper than MAX_PITCH_RAD); compiled per frame.
     heels, knees = [leg[2] for leg in LEGS], [leg[1] for leg in LEGS]
@@ -294,7 +296,39 @@ def solve(
         out,
     )
     local[:, heels] = out
+    for name in ("ik_pre", "ik_post"):  # nothing reads the FKs' arrays now (pre_* go with this frame)
+        _give_fk(name)
     return local, hips
+
+
+_FK_BUFFERS = threading.local()  # per thread: the pooled arrays of the FK calls in flight (`_fk_legs`)
+
+
+def _fk_legs(sk: S.Skeleton, hips: np.ndarray, local: np.ndarray, name: str) -> tuple[np.ndarray, np.ndarray]:
+    """`S.forward_kinematics(sk, hips, local, upto=S.LEG_JOINTS_END)` (float64 `local [N,31,4]`) into joint-major
+    arrays from `finish_buffers` (the same compiled pass, the same numbers): `name` "ik_pre" (the leg FK before the
+    solve) or "ik_post" (each after it), each call of a name reusing its memory."""
+    from . import finish_kernels
+
+    held = getattr(_FK_BUFFERS, name, None)
+    n = len(local)
+    if held is None or held[0].shape[1] != n:
+        if held is not None:
+            _give_fk(name)
+        held = (finish_buffers.take(name + "_rot", n, (31, 4), 1), finish_buffers.take(name + "_pos", n, (31, 3), 1))
+        setattr(_FK_BUFFERS, name, held)
+    rot, pos = held[0].transpose(1, 0, 2), held[1].transpose(1, 0, 2)
+    root_rows = np.broadcast_to(np.asarray(hips, np.float64), (n, 3))
+    finish_kernels.fk(root_rows, local, sk.parents, sk.rest_translation_cm, S.LEG_JOINTS_END, rot, pos)
+    return rot, pos
+
+
+def _give_fk(name: str) -> None:
+    held = getattr(_FK_BUFFERS, name, None)
+    if held is not None:
+        setattr(_FK_BUFFERS, name, None)
+        finish_buffers.give(name + "_rot", held[0], 1)
+        finish_buffers.give(name + "_pos", held[1], 1)
 
 
 def hold_feet(

@@ -260,3 +260,36 @@ def back(
         for g in range(N_GAITS):
             gait_now[b, g] = plan_gait[gq, g]
             hist_gait[b, new_head, g] = plan_gait[gq, g]
+
+
+@njit(cache=True)
+def spline_coefficients(phase, coef):
+    """`weights.catmull_rom_coefficients(phase)` into `coef [B,4]` (float32), per row: the same arithmetic in the
+    same order (each column is one basis value, `0.0 + b` as numpy's sum from zeros), in one compiled call (the
+    numpy form costs about 180 us at 64 rows)."""
+    for b in range(phase.shape[0]):
+        s = phase[b] % TWO_PI / TWO_PI * 4.0
+        fs = math.floor(s)
+        k1, mu = np.int64(fs) % 4, s - fs
+        mu2, mu3 = mu * mu, mu * mu * mu
+        coef[b, (k1 + 3) % 4] = 0.0 + (-0.5 * mu3 + mu2 - 0.5 * mu)
+        coef[b, k1] = 0.0 + (1.5 * mu3 - 2.5 * mu2 + 1.0)
+        coef[b, (k1 + 1) % 4] = 0.0 + (-1.5 * mu3 + 2.0 * mu2 + 0.5 * mu)
+        coef[b, (k1 + 2) % 4] = 0.0 + (0.5 * mu3 - 0.5 * mu2)
+
+
+@njit(cache=True)
+def phase_groups(phase, n, linear, group, mix):
+    """Per row the constant mode's bin of `n` (`network.phase_bin`) or the linear mode's pair and mix
+    (`network.linear_mix`: `mix [B,2]` float32 `(1-m, m)`), into `group [B]`; the same arithmetic in the same
+    order, one compiled call."""
+    for b in range(phase.shape[0]):
+        p = phase[b] % TWO_PI
+        if linear:
+            s = p / TWO_PI * n
+            f = math.floor(s)
+            group[b] = np.int64(f) % n
+            m = s - f
+            mix[b, 0], mix[b, 1] = np.float32(1.0 - m), np.float32(m)
+        else:
+            group[b] = np.int64(math.floor(p / TWO_PI * n)) % n

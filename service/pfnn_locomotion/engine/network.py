@@ -16,7 +16,7 @@ import threading
 
 import numpy as np
 
-from . import layout, onnx_export
+from . import kernels, layout, onnx_export
 from . import threads as threads_mod
 from . import weights as weights_mod
 
@@ -256,18 +256,18 @@ class Network:
             if B <= SMALL_BATCH:
                 spline_coefficients_into(cb, phase_rad.tolist())
             else:
-                np.copyto(cb, weights_mod.catmull_rom_coefficients(phase_rad), casting="same_kind")
+                kernels.spline_coefficients(phase_rad, cb)  # compiled, the same bits
             run()
             np.copyto(out, yb)
             return out
         if B <= SMALL_BATCH:
             return self._evaluate_small(x, phase_rad, mode, out)
-        if mode == "constant":
-            groups = phase_bin(phase_rad, weights_mod.N_BINS)
-            mix, second = None, None
-        else:
-            groups, mix64 = linear_mix(phase_rad)
-            mix, second = mix64.astype(np.float32), "mix2"
+        # bins (pairs) and mixes compiled, `phase_bin` / `linear_mix` to the bit
+        linear = mode == "linear"
+        groups, mix64 = np.empty(B, np.int64), np.empty((B, 2), np.float32)
+        n_groups = len(onnx_export.LINEAR_BINS) if linear else weights_mod.N_BINS
+        kernels.phase_groups(phase_rad, n_groups, linear, groups, mix64)
+        mix, second = (mix64, "mix2") if linear else (None, None)
         order = np.argsort(groups, kind="stable")
         sg = groups[order].tolist()
         starts = [0] + [i for i in range(1, B) if sg[i] != sg[i - 1]]  # Python: np.r_ & co cost ~20 us here
