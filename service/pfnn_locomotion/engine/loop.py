@@ -150,8 +150,11 @@ class ModeRun:
         """Step this lane's own controller (no other lane's rows in it) and keep the frame: the record written in
         place where one block holds the lane (`Recorder.slot`), else copied."""
         slot = self.records.slot()
-        rec = self.ctrl.step(slot)
-        self.observe(self.ctrl, 0, None if slot is not None else rec)
+        if slot is not None:
+            self.ctrl.step(slot)
+            self.observe(self.ctrl, 0, None)
+        else:  # several record blocks: the controller's own buffers, copied out by `observe`
+            self.observe(self.ctrl, 0, self.ctrl.step(self.ctrl.record_buffers()))
 
     def observe(self, ctrl: Controller, a: int, rec: tuple[np.ndarray, np.ndarray] | None) -> None:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record (None: the step wrote it
@@ -261,14 +264,20 @@ def run(
     estimate = max(p.plan.frames for p in prepared)
     step_t = 0.0
     n_total = len(prepared)
-    while any(r.running for r in runs):
+    live = [r for r in runs if r.running]
+    perf = time.perf_counter
+    while live:
         if cancel is not None and cancel():
             raise Cancelled("cancelled")
-        t0 = time.perf_counter()
-        for r in runs:
-            if r.running:
-                r.step_alone()
-        step_t += time.perf_counter() - t0
+        t0 = perf()
+        for r in live:
+            r.step_alone()
+        step_t += perf() - t0
+        if len(live) == 1:
+            if not live[0].running:
+                live = []
+        else:
+            live = [r for r in live if r.running]
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:
             done = sum(len(r.idx) - r.left for r in runs)

@@ -64,17 +64,20 @@ def pack_network(y: np.ndarray) -> np.ndarray:
 
 
 def unpack(f64: np.ndarray, f32: np.ndarray) -> dict[str, np.ndarray]:
-    """`[T,F64_WIDTH]` and `[T,F32_WIDTH]` (one character's frames) -> name -> `[T]` or `[T,n]` arrays (the
-    packed values: complex128 for the complex fields, float64, float32 for the network's)."""
+    """`[T,F64_WIDTH]` and `[T,F32_WIDTH]` (one character's frames, C-contiguous) -> name -> `[T]` or `[T,n]` arrays
+    (the packed values: complex128 for the complex fields, float64, float32 for the network's): views of the two
+    arrays, no copy (the finish concatenates the fields of its block anyway; a copy per field cost about as much)."""
     out: dict[str, np.ndarray] = {}
+    f64 = np.ascontiguousarray(f64)
+    f32 = np.ascontiguousarray(f32)
     for name, (a, b, n, cplx) in F64_COLUMNS.items():
-        v = np.ascontiguousarray(f64[:, a:b])
+        v = f64[:, a:b]
         if cplx:
-            v = v.view(np.complex128)
+            v = v.view(np.complex128)  # the columns of a row are contiguous: a view of pairs
         out[name] = v[:, 0] if n == 1 else v
     c = 0
     for name, s in F32_FIELDS:
         w = s.stop - s.start
-        out[name] = np.ascontiguousarray(f32[:, c : c + w])
+        out[name] = f32[:, c : c + w]
         c += w
     return out
