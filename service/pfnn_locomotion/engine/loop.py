@@ -170,14 +170,21 @@ class ModeRun:
             return
         # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
         # standing root cannot move any more: the clock waited for it before the stand came in).
+        tau = ctrl.tau[a:b]
         standing = ctrl.gait_now[a:b, 0] >= 0.999
         arrived = (ctrl.progress[a:b] >= self.end - ARRIVED_CM) | self.turns_at_end | standing
-        finished = (ctrl.tau[a:b] >= self.plan_len - 1) & arrived
+        finished = (tau >= self.plan_len - 1) & arrived
         newly = (self.done_at < 0) & (finished | (self.frame + 1 >= self.limit))
         self.finished |= newly & finished
         self.done_at[newly] = self.frame + 1
-        self.left = int((self.done_at < 0).sum())
+        running = self.done_at < 0
+        self.left = int(running.sum())
         self.frame += 1
+        if self.left:
+            # the next frame at which someone still running may have reached its plan's last frame (its clock
+            # advances at most a frame per frame) or times out: no check is needed before it
+            reach = self.frame + np.maximum(self.plan_len - 1 - tau, 0.0)
+            self.first_event = int(np.minimum(reach, self.limit)[running].min())
 
 
 def mode_runs(network, prepared: list[Prepared], loop_terrain: GridTerrain) -> list[ModeRun]:
