@@ -158,3 +158,33 @@ def test_sincos_within_1e13_of_libm():
     x = np.linspace(0.0, 4.0, 4001)  # past 3.2 it is libm's own
     got = np.array([fk._sincos(v) for v in x])
     assert np.abs(got - np.stack([np.sin(x), np.cos(x)], -1)).max() < 2e-13
+
+
+def test_finish_buffers_reuse_memory_and_never_change_a_result(monkeypatch):
+    from pfnn_locomotion.engine import finish_buffers as fb
+
+    monkeypatch.setattr(fb, "_POOL", {})
+    a = fb.take("t", 100, (31, 4))
+    assert a.shape == (100, 31, 4)
+    fb.give("t", a)
+    b = fb.take("t", 60, (31, 4))  # shorter: the same memory, its first frames
+    assert b.shape == (60, 31, 4) and np.shares_memory(a, b)
+    c = fb.take("t", 60, (31, 4))  # taken already: a fresh one
+    assert not np.shares_memory(b, c)
+    fb.give("t", b)
+    fb.give("t", fb.take("t", fb.MAX_FRAMES + 1, (31, 3), 1), 1)  # too long to keep: the pool keeps the old one
+    assert np.shares_memory(fb.take("t", 10, (31, 4)), a)
+    # foot IK over two animations, with an empty pool and with pooled (dirty) memory: the same bytes
+    rng = np.random.default_rng(4)
+    n = 120
+    local = _rotations(rng, n)
+    hips = rng.standard_normal((n, 3)) * 5 + [0.0, 90.0, 0.0]
+    contacts = (rng.random((n, 4)) > 0.5).astype(np.float64)
+    heights = lambda xz: 2.0 * np.sin(xz[..., 0] / 50.0)  # noqa: E731
+    runs = []
+    for _ in range(3):
+        got_local, got_hips = ik.solve(SK, hips, local, contacts, heights, [(0, 70), (70, n)], hips[:, 1] - 90.0)
+        runs.append((got_local.tobytes(), got_hips.tobytes()))
+        for name in list(fb._POOL):
+            fb._POOL[name][...] = np.nan  # whatever a pooled array held before is never read
+    assert runs[0] == runs[1] == runs[2]

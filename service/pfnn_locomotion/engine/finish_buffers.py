@@ -23,9 +23,11 @@ def take(name: str, n: int, shape: tuple[int, ...], frames_axis: int = 0) -> np.
     """An uninitialised float64 array with `n` frames on axis `frames_axis` and the other axes `shape`: the first
     `n` frames of the pool's `name` array when it is free and long enough, else of a new one."""
     with _LOCK:
-        buf = _POOL.pop(name, None)
-    if buf is None or buf.shape[frames_axis] < n:
-        buf = np.empty(shape[:frames_axis] + (max(n, 1),) + shape[frames_axis:])
+        buf = _POOL.get(name)
+        if buf is not None and buf.shape[frames_axis] >= n:
+            del _POOL[name]
+        else:  # too short (it stays for later, shorter blocks) or taken: a new one
+            buf = np.empty(shape[:frames_axis] + (max(n, 1),) + shape[frames_axis:])
     return buf[(slice(None),) * frames_axis + (slice(0, n),)]
 
 

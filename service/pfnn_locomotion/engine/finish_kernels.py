@@ -18,16 +18,12 @@ import math
 import numpy as np
 
 from .jit import njit
-from .quat_scalar import qmul, qnorm_mul, qrot
+from .quat_scalar import qmul, qrot
 
 
 @njit(cache=True, nogil=True)
-def _sincos(x):
-    """`(sin x, cos x)` for `0 <= x <= 3.2` from the Taylor series of the half angle (remainder below 5e-14)
-    and the double-angle formulas, within 1e-13 of libm's; about five times faster than its two scalar calls,
-    which were two fifths of the rotation fitting. Larger angles go to libm."""
-    if x > 3.2:
-        return math.sin(x), math.cos(x)
+def _sincos_poly(x):
+    """`_sincos`'s series, for `0 <= x <= 3.2` (no branch: loops over frames calling it vectorise)."""
     h = 0.5 * x
     z = h * h  # Horner in h^2: sin h up to h^17, cos h up to h^18
     s = 1 / 6227020800 + z * (-1 / 1307674368000 + z * (1 / 355687428096000))
@@ -39,32 +35,87 @@ def _sincos(x):
 
 
 @njit(cache=True, nogil=True)
+def _sincos(x):
+    """`(sin x, cos x)` for `0 <= x <= 3.2` from the Taylor series of the half angle (remainder below 5e-14)
+    and the double-angle formulas, within 1e-13 of libm's; about five times faster than its two scalar calls,
+    which were two fifths of the rotation fitting. Larger angles go to libm."""
+    if x > 3.2:
+        return math.sin(x), math.cos(x)
+    return _sincos_poly(x)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
+def _qnorm_mul(w, x, y, z):
+    """`quat_scalar.qnorm_mul` (the same operations) without Python's zero-division check, which keeps a loop from
+    vectorising (`fit_local`'s divisors are norms of unit-scale quaternions, never zero)."""
+    inv = 1.0 / math.sqrt(w * w + x * x + y * y + z * z)
+    return w * inv, x * inv, y * inv, z * inv
+
+
+FIT_CHUNK = 64  # frames fitted together, joint by joint (the working arrays stay in L1/L2)
+
+
+@njit(cache=True, nogil=True, error_model="numpy")
 def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
     """Per frame `n`: the network's rotations `rot [N, 31*3]` (float32 exponential maps, relative to the root's
     facing) as quaternions, fitted to the joints (`j_xz [N,31]` complex, `j_y [N,31]`, turned by -yaw into the
     facing frame) as `skeleton.fit_rotations_cmajor` does, made local (`skeleton.global_to_local_cmajor`), the
     root's turned back by `yaw [N]`; written to `out [N, 31, 4]`. `kids[kid_start[j]:kid_start[j+1]]` are joint
-    j's children with a bone longer than 1e-3 cm."""
+    j's children with a bone longer than 1e-3 cm.
+
+    Frames go in chunks of FIT_CHUNK, each stage joint by joint over the chunk's frames (each frame's numbers its
+    own, in the same operations as one frame at a time: the same bits), so the loops over frames vectorise (AVX2,
+    no fast-math: every lane is the scalar IEEE arithmetic); branches are selects, the rare angle past 3.2 rad
+    goes to libm after the vector loop. About 0.6-0.75x the time of the frame-at-a-time loop."""
     J = parents.shape[0]
-    g = np.empty((J, 4))
-    tgt = np.empty((J, 3))
-    fitted = np.empty((J, 3))
+    N = rot.shape[0]
+    C = FIT_CHUNK
+    G = np.empty((J, 4, C))
+    TG = np.empty((J, 3, C))
+    FT = np.empty((J, 3, C))
+    SW = np.empty((4, C))
+    S0 = np.empty((4, C))
+    NN = np.empty(C)
+    ER = np.empty(C)
+    EI = np.empty(C)
     has = np.zeros(J, np.bool_)
-    sw = np.empty(4)
-    for n in range(rot.shape[0]):
-        e = complex(math.cos(yaw[n]), math.sin(yaw[n]))
+    for j in range(J):
+        has[j] = kid_start[j + 1] > kid_start[j] and parents[j] >= 0
+    for n0 in range(0, N, C):
+        c = min(C, N - n0)
+        for i in range(c):
+            ER[i] = math.cos(yaw[n0 + i])
+            EI[i] = math.sin(yaw[n0 + i])
         for j in range(J):
-            v0, v1, v2 = np.float64(rot[n, 3 * j]), np.float64(rot[n, 3 * j + 1]), np.float64(rot[n, 3 * j + 2])
-            nn = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
-            if nn < 0.01:
-                g[j, 0], g[j, 1], g[j, 2], g[j, 3] = 1.0, v0 * 0.0, v1 * 0.0, v2 * 0.0
-            else:
-                sn, cs = _sincos(nn)
+            for i in range(c):
+                n = n0 + i
+                v0, v1, v2 = np.float64(rot[n, 3 * j]), np.float64(rot[n, 3 * j + 1]), np.float64(rot[n, 3 * j + 2])
+                nn = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
+                NN[i] = nn
+                sn, cs = _sincos_poly(nn)
                 k = sn / nn
-                g[j, 0], g[j, 1], g[j, 2], g[j, 3] = cs, v0 * k, v1 * k, v2 * k
-            xz = j_xz[n, j] * e
-            tgt[j, 0], tgt[j, 1], tgt[j, 2] = xz.real, j_y[n, j], xz.imag
-            has[j] = False
+                small = nn < 0.01
+                G[j, 0, i] = 1.0 if small else cs
+                G[j, 1, i] = v0 * 0.0 if small else v0 * k
+                G[j, 2, i] = v1 * 0.0 if small else v1 * k
+                G[j, 3, i] = v2 * 0.0 if small else v2 * k
+                a = j_xz[n, j]
+                ar, ai = a.real, a.imag
+                TG[j, 0, i] = ar * ER[i] - ai * EI[i]
+                TG[j, 1, i] = j_y[n, j]
+                TG[j, 2, i] = ar * EI[i] + ai * ER[i]
+            for i in range(c):
+                nn = NN[i]
+                if nn > 3.2:
+                    n = n0 + i
+                    sn, cs = math.sin(nn), math.cos(nn)
+                    k = sn / nn
+                    G[j, 0, i], G[j, 1, i], G[j, 2, i], G[j, 3, i] = (
+                        cs,
+                        np.float64(rot[n, 3 * j]) * k,
+                        np.float64(rot[n, 3 * j + 1]) * k,
+                        np.float64(rot[n, 3 * j + 2]) * k,
+                    )
         for j in range(J):
             k0, k1 = kid_start[j], kid_start[j + 1]
             if k1 == k0:
@@ -72,63 +123,70 @@ def fit_local(rot, j_xz, j_y, yaw, parents, rest_t, kid_start, kids, out):
             p = parents[j]
             if p >= 0:
                 ox, oy, oz = rest_t[j, 0], rest_t[j, 1], rest_t[j, 2]
-                if has[p]:
-                    px, py, pz = fitted[p, 0], fitted[p, 1], fitted[p, 2]
-                else:
-                    px, py, pz = tgt[p, 0], tgt[p, 1], tgt[p, 2]
-                if ox != 0.0 or oy != 0.0 or oz != 0.0:
-                    rx, ry, rz = qrot(g[p, 0], g[p, 1], g[p, 2], g[p, 3], ox, oy, oz)
-                    px, py, pz = px + rx, py + ry, pz + rz
-                fitted[j, 0], fitted[j, 1], fitted[j, 2] = px, py, pz
-                has[j] = True
-            if has[j]:
-                hx, hy, hz = fitted[j, 0], fitted[j, 1], fitted[j, 2]
-            else:
-                hx, hy, hz = tgt[j, 0], tgt[j, 1], tgt[j, 2]
-            gw, gx, gy, gz = g[j, 0], g[j, 1], g[j, 2], g[j, 3]
-            s0w = s0x = s0y = s0z = 0.0
+                src = FT if has[p] and p < j else TG  # fitted already (parents come first in the skeleton)
+                moved = ox != 0.0 or oy != 0.0 or oz != 0.0
+                for i in range(c):
+                    px, py, pz = src[p, 0, i], src[p, 1, i], src[p, 2, i]
+                    if moved:
+                        rx, ry, rz = qrot(G[p, 0, i], G[p, 1, i], G[p, 2, i], G[p, 3, i], ox, oy, oz)
+                        px, py, pz = px + rx, py + ry, pz + rz
+                    FT[j, 0, i], FT[j, 1, i], FT[j, 2, i] = px, py, pz
+            hs = FT if has[j] else TG
             for m in range(k0, k1):
-                c = kids[m]
-                ux, uy, uz = qrot(gw, gx, gy, gz, rest_t[c, 0], rest_t[c, 1], rest_t[c, 2])
-                vx, vy, vz = tgt[c, 0] - hx, tgt[c, 1] - hy, tgt[c, 2] - hz
-                uu = ux * ux + uy * uy + uz * uz
-                vv = vx * vx + vy * vy + vz * vz
-                qw = math.sqrt(uu * vv)
-                qw += ux * vx + uy * vy + uz * vz
-                qw, qx, qy, qz = qnorm_mul(qw, uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
-                if m == k0:
-                    s0w, s0x, s0y, s0z = qw, qx, qy, qz
-                    sw[0], sw[1], sw[2], sw[3] = qw, qx, qy, qz
-                else:
-                    if qw * s0w + qx * s0x + qy * s0y + qz * s0z < 0:
-                        qw, qx, qy, qz = -qw, -qx, -qy, -qz
-                    sw[0], sw[1], sw[2], sw[3] = sw[0] + qw, sw[1] + qx, sw[2] + qy, sw[3] + qz
+                cc = kids[m]
+                cx, cy, cz = rest_t[cc, 0], rest_t[cc, 1], rest_t[cc, 2]
+                for i in range(c):
+                    gw, gx, gy, gz = G[j, 0, i], G[j, 1, i], G[j, 2, i], G[j, 3, i]
+                    ux, uy, uz = qrot(gw, gx, gy, gz, cx, cy, cz)
+                    vx, vy, vz = TG[cc, 0, i] - hs[j, 0, i], TG[cc, 1, i] - hs[j, 1, i], TG[cc, 2, i] - hs[j, 2, i]
+                    uu = ux * ux + uy * uy + uz * uz
+                    vv = vx * vx + vy * vy + vz * vz
+                    qw = math.sqrt(uu * vv)
+                    qw += ux * vx + uy * vy + uz * vz
+                    qw, qx, qy, qz = _qnorm_mul(qw, uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx)
+                    if m == k0:
+                        S0[0, i], S0[1, i], S0[2, i], S0[3, i] = qw, qx, qy, qz
+                        SW[0, i], SW[1, i], SW[2, i], SW[3, i] = qw, qx, qy, qz
+                    else:
+                        neg = qw * S0[0, i] + qx * S0[1, i] + qy * S0[2, i] + qz * S0[3, i] < 0
+                        qw, qx, qy, qz = (-qw, -qx, -qy, -qz) if neg else (qw, qx, qy, qz)
+                        SW[0, i], SW[1, i], SW[2, i], SW[3, i] = (
+                            SW[0, i] + qw,
+                            SW[1, i] + qx,
+                            SW[2, i] + qy,
+                            SW[3, i] + qz,
+                        )
             cnt = k1 - k0
-            if cnt == 1:
-                aw, ax, ay, az = sw[0], sw[1], sw[2], sw[3]
-            else:
-                aw, ax, ay, az = qnorm_mul(sw[0] / cnt, sw[1] / cnt, sw[2] / cnt, sw[3] / cnt)
-            g[j, 0], g[j, 1], g[j, 2], g[j, 3] = qnorm_mul(*qmul(aw, ax, ay, az, gw, gx, gy, gz))
-        # local = conj(parent global) * global, normalised; the root keeps its global rotation, turned by yaw
-        c, s = math.cos(0.5 * yaw[n]), math.sin(0.5 * yaw[n])
-        w, x, y, z = g[0, 0], g[0, 1], g[0, 2], g[0, 3]
-        out[n, 0, 0], out[n, 0, 1], out[n, 0, 2], out[n, 0, 3] = (
-            c * w - s * y,
-            c * x + s * z,
-            c * y + s * w,
-            c * z - s * x,
-        )
+            for i in range(c):
+                if cnt == 1:
+                    aw, ax, ay, az = SW[0, i], SW[1, i], SW[2, i], SW[3, i]
+                else:
+                    aw, ax, ay, az = _qnorm_mul(SW[0, i] / cnt, SW[1, i] / cnt, SW[2, i] / cnt, SW[3, i] / cnt)
+                gw, gx, gy, gz = G[j, 0, i], G[j, 1, i], G[j, 2, i], G[j, 3, i]
+                G[j, 0, i], G[j, 1, i], G[j, 2, i], G[j, 3, i] = _qnorm_mul(*qmul(aw, ax, ay, az, gw, gx, gy, gz))
+        for i in range(c):
+            n = n0 + i
+            cr, sr = math.cos(0.5 * yaw[n]), math.sin(0.5 * yaw[n])
+            w, x, y, z = G[0, 0, i], G[0, 1, i], G[0, 2, i], G[0, 3, i]
+            out[n, 0, 0], out[n, 0, 1], out[n, 0, 2], out[n, 0, 3] = (
+                cr * w - sr * y,
+                cr * x + sr * z,
+                cr * y + sr * w,
+                cr * z - sr * x,
+            )
         for j in range(1, J):
             p = parents[j]
-            aw, ax, ay, az = g[p, 0], g[p, 1], g[p, 2], g[p, 3]
-            bw, bx, by, bz = g[j, 0], g[j, 1], g[j, 2], g[j, 3]
-            lw, lx, ly, lz = qnorm_mul(
-                aw * bw + ax * bx + ay * by + az * bz,
-                aw * bx - ax * bw - ay * bz + az * by,
-                aw * by + ax * bz - ay * bw - az * bx,
-                aw * bz - ax * by + ay * bx - az * bw,
-            )
-            out[n, j, 0], out[n, j, 1], out[n, j, 2], out[n, j, 3] = lw, lx, ly, lz
+            for i in range(c):
+                aw, ax, ay, az = G[p, 0, i], G[p, 1, i], G[p, 2, i], G[p, 3, i]
+                bw, bx, by, bz = G[j, 0, i], G[j, 1, i], G[j, 2, i], G[j, 3, i]
+                lw, lx, ly, lz = _qnorm_mul(
+                    aw * bw + ax * bx + ay * by + az * bz,
+                    aw * bx - ax * bw - ay * bz + az * by,
+                    aw * by + ax * bz - ay * bw - az * bx,
+                    aw * bz - ax * by + ay * bx - az * bw,
+                )
+                n = n0 + i
+                out[n, j, 0], out[n, j, 1], out[n, j, 2], out[n, j, 3] = lw, lx, ly, lz
 
 
 @njit(cache=True, nogil=True)
