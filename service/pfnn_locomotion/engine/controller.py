@@ -245,21 +245,15 @@ class Controller:
         Otherwise one `Network.evaluate` per lane (the calls a lane alone makes)."""
         net = self.net
         into = getattr(net, "evaluate_into", None)
-        lns = self.lanes
-        if len(lns) == 1 and into is not None:  # the common case first: one lane, the frame loop's buffers
-            t0 = time.perf_counter()
-            into(x, self.phase, self.mode, y)
-            lns[0].network_seconds += time.perf_counter() - t0
-            return
-        if len(lns) == 1 or getattr(net, "rows_independent", False):
+        if len(self.lanes) == 1 or getattr(net, "rows_independent", False):
             t0 = time.perf_counter()
             if into is not None:
                 into(x, self.phase, self.mode, y)
             else:
                 y[:] = net.evaluate(x, self.phase, self.mode)
             dt = time.perf_counter() - t0
-            if len(lns) == 1:
-                lns[0].network_seconds += dt
+            if len(self.lanes) == 1:
+                self.lanes[0].network_seconds += dt
             else:
                 for ln, (a, b) in zip(self.lanes, self.bounds):
                     ln.network_seconds += dt * (b - a) / self.B
