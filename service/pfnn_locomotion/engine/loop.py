@@ -150,8 +150,11 @@ class ModeRun:
         """Step this lane's own controller (no other lane's rows in it) and keep the frame: the record written in
         place where one block holds the lane (`Recorder.slot`), else copied."""
         slot = self.records.slot()
-        rec = self.ctrl.step(slot)
-        self.observe(self.ctrl, 0, None if slot is not None else rec)
+        if slot is not None:
+            self.ctrl.step(slot)
+            self.observe(self.ctrl, 0, None)
+        else:  # several record blocks: the controller's own buffers, copied out by `observe`
+            self.observe(self.ctrl, 0, self.ctrl.step(self.ctrl.record_buffers()))
 
     def observe(self, ctrl: Controller, a: int, rec: tuple[np.ndarray, np.ndarray] | None) -> None:
         """After a step of `ctrl`, whose rows `a ..` are this lane's: keep the record (None: the step wrote it
@@ -167,14 +170,21 @@ class ModeRun:
             return
         # Done when the plan has ended and it arrived, or it turned after arriving, or it stands (a
         # standing root cannot move any more: the clock waited for it before the stand came in).
+        tau = ctrl.tau[a:b]
         standing = ctrl.gait_now[a:b, 0] >= 0.999
         arrived = (ctrl.progress[a:b] >= self.end - ARRIVED_CM) | self.turns_at_end | standing
-        finished = (ctrl.tau[a:b] >= self.plan_len - 1) & arrived
+        finished = (tau >= self.plan_len - 1) & arrived
         newly = (self.done_at < 0) & (finished | (self.frame + 1 >= self.limit))
         self.finished |= newly & finished
         self.done_at[newly] = self.frame + 1
-        self.left = int((self.done_at < 0).sum())
+        running = self.done_at < 0
+        self.left = int(running.sum())
         self.frame += 1
+        if self.left:
+            # the next frame at which someone still running may have reached its plan's last frame (its clock
+            # advances at most a frame per frame) or times out: no check is needed before it
+            reach = self.frame + np.maximum(self.plan_len - 1 - tau, 0.0)
+            self.first_event = int(np.minimum(reach, self.limit)[running].min())
 
 
 def mode_runs(network, prepared: list[Prepared], loop_terrain: GridTerrain) -> list[ModeRun]:
@@ -261,14 +271,20 @@ def run(
     estimate = max(p.plan.frames for p in prepared)
     step_t = 0.0
     n_total = len(prepared)
-    while any(r.running for r in runs):
+    live = [r for r in runs if r.running]
+    perf = time.perf_counter
+    while live:
         if cancel is not None and cancel():
             raise Cancelled("cancelled")
-        t0 = time.perf_counter()
-        for r in runs:
-            if r.running:
-                r.step_alone()
-        step_t += time.perf_counter() - t0
+        t0 = perf()
+        for r in live:
+            r.step_alone()
+        step_t += perf() - t0
+        if len(live) == 1:
+            if not live[0].running:
+                live = []
+        else:
+            live = [r for r in live if r.running]
         frame += 1
         if progress is not None and frame % PROGRESS_EVERY_FRAMES == 0:
             done = sum(len(r.idx) - r.left for r in runs)
