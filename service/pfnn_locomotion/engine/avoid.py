@@ -66,6 +66,15 @@ class Report:
     reorders: int = 0  # characters planned before one of higher or equal rank that blocked them
     verified: int = 0  # plans changed by the final check of each part's pairs (`avoid_verify`)
     delay_frames: dict[int, float] = dataclasses.field(default_factory=dict)  # character -> largest delay
+    # What the check of the animated roots (`avoid_animated`) needs: each part in its final planning order
+    # (rank), each planned character's neighbours in the interaction graph and radius (world cm).
+    orders: list[list[int]] = dataclasses.field(default_factory=list)
+    neighbours: dict[int, tuple[int, ...]] = dataclasses.field(default_factory=dict)
+    radii: dict[int, float] = dataclasses.field(default_factory=dict)
+    # That check's seconds (its replans and checks; the re-run's frames are the frame loop's) and how many
+    # characters it re-planned and kept.
+    animated_seconds: float = 0.0
+    replanned: int = 0
 
 
 def radius_of(p: Prepared, avoid: AvoidanceSpec) -> float:
@@ -115,6 +124,9 @@ def apply(
                 report.yielded += 1
                 report.delay_frames[k] = delay
         base += len(part)
+        for k in part:
+            report.neighbours[k] = tuple(sorted(nbrs.get(k, ())))
+            report.radii[k] = tracks[k].radius
     report.seconds = time.perf_counter() - t0
     return out, report
 
@@ -168,6 +180,7 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=Non
         return p, (tracks[k] if delay is None else track_of(p, avoid)), delay
 
     report.verified += verify(order, done, nbrs, replan, check)
+    report.orders.append(list(order))
     if step is not None:
         step(len(order))
     return done

@@ -71,7 +71,7 @@ class Fixed:
     def __init__(self, others, radius: float, horizon: int, margin: float = MARGIN_CM):
         rows = []
         for j, tr in others:
-            lg = lagged(tr.xz)
+            lg = None if tr.followed else lagged(tr.xz)
             rows.append((j, tr.xz if lg is None else lg[0], tr.radius))
         self.ids = [j for j, _ in others]
         self.row_ids = [j for j, _, _ in rows]

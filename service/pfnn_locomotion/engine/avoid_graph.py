@@ -44,6 +44,7 @@ class Track:
     xz: np.ndarray
     radius: float
     reach: float = 0.0
+    followed: bool = False  # `xz` is where a root really went (animated): not lagged again (`avoid_fixed`)
 
     def at(self, frames: int) -> np.ndarray:
         """`[frames, 2]`: the track padded with its last point (a finished character stands at its end)."""

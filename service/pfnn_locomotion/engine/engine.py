@@ -15,7 +15,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
-from . import avoid, gaits, layout, loop
+from . import avoid, avoid_animated, gaits, layout, loop
 from . import skeleton as sk_mod
 from .errors import RequestError, check_cancel
 from .finish import finish_all
@@ -67,15 +67,15 @@ class Engine:
         progress: Callable[[Progress], None] | None = None,
     ):
         """Every character's eased path, start state and plan (after avoidance), the frame loop's terrain
-        sampler, and what avoidance did (`avoid.Report`). `progress` gets `Progress` with `planned` of
-        `planning_total` as avoidance plans (no frames yet; nothing when no characters can meet)."""
+        sampler, what avoidance did (`avoid.Report`) and the characters before it. `progress` gets `Progress`
+        with `planned` of `planning_total` as avoidance plans (no frames yet; nothing when no characters can meet)."""
         check = check_cancel(cancel)
         loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check)
-        prepared = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
-        n = len(prepared)
-        estimate = max((p.plan.frames for p in prepared), default=0)
+        drawn = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
+        n = len(drawn)
+        estimate = max((p.plan.frames for p in drawn), default=0)
         planning = None if progress is None else (lambda d, t: progress(Progress(0, estimate, 0, n, d, t)))
-        prepared, report = avoid.apply(prepared, spec.avoidance, check, planning)
+        prepared, report = avoid.apply(drawn, spec.avoidance, check, planning)
         total = sum(p.plan.frames for p in prepared)
         if total > self.limits.max_character_frames:
             raise RequestError(
@@ -83,7 +83,7 @@ class Engine:
                 f"needs about {total} character-frames, the limit is "
                 f"{self.limits.max_character_frames} per request; split the request",
             )
-        return prepared, loop_terrain, report
+        return prepared, loop_terrain, report, drawn
 
     def animate(
         self,
@@ -96,11 +96,16 @@ class Engine:
         returning True stops the work (raises `Cancelled`). `runner` steps the frame loop (default
         `loop.run`, in this thread; a `scheduler.Scheduler.run` shares its batch with other jobs)."""
         t0 = time.perf_counter()
-        prepared, loop_terrain, avoidance = self.prepare(spec, cancel, progress)
+        prepared, loop_terrain, avoidance, drawn = self.prepare(spec, cancel, progress)
         if progress is not None and avoidance.planned:  # every frame's progress says planning is done
             progress = _with_planning(progress, avoidance.planned)
         run = runner or loop.run
         first = run(self.network, prepared, loop_terrain, progress, cancel)
+        rerun = avoid_animated.rerunner(run, self.network, loop_terrain, progress, cancel, first)
+        prepared, first = avoid_animated.refine(
+            prepared, drawn, first, spec.avoidance, avoidance, rerun, check_cancel(cancel)
+        )
+        del drawn
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)
         del first
         frames = int(sum(len(r["yaw"]) for r in done.raws))

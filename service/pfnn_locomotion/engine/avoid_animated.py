@@ -1,0 +1,193 @@
+"""Animate, check, re-plan (issue 18): avoidance plans against a model of how the network follows a plan
+(`avoid_fixed.lagged`), but after stops and starts the network falls behind, or runs ahead of, its planned
+speed by more than the model says, and two characters planned apart come closer than their radii.
+
+After the first frame loop, each part avoidance planned (`avoid.Report.orders`) is checked on the animated
+roots (network roots as `finish` holds them, at world size, one per plan frame; a finished character stands
+at its end). Of each pair closer than the sum of their radii the lower-ranked one (it yielded) is planned
+again from its drawn plan (`avoid._resolve`) clear of all its neighbours' *animated* tracks, each widened by
+the margin its own animation missed its plan by near the meeting, and the re-planned characters run again
+through the same runner (rows are independent: everyone else's bytes stay the same). A new plan is kept only
+if its character comes closer than the radii to fewer neighbours than before (their animated roots, in rank
+order, so a part's count only falls); at most ROUNDS rounds. Everything depends on the part alone, so sharded
+crowds give the bytes one server does. A pair still closer than its radii is said in both characters'
+warnings.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from . import avoid
+from .avoid_fixed import lagged
+from .avoid_graph import MARGIN_CM, Track
+from .finish import hold_standing_root
+from .loop import LoopResult
+from .prepare import Prepared
+from .specs import AvoidanceSpec, Progress
+
+ROUNDS = 2  # check-replan-rerun rounds at most
+MAX_REPLANS = 8  # characters re-planned per part and round at most (each is one character's planning)
+GAP_WINDOW_FRAMES = 60  # the plan-vs-animation gap is measured this many frames either side of the closest
+GAP_MARGIN_MAX_CM = 40.0  # the margin learned from that gap, at most (world cm, beyond MARGIN_CM)
+
+
+def rerunner(run, network, loop_terrain, progress, cancel, first: LoopResult) -> Callable[[list], LoopResult]:
+    """`rerun(characters)`: those through `run` (the job's runner) once more. Its progress counts frames on
+    from those already shown (each re-run's total added to the total), so the frame counter never goes back."""
+    shown = [max((len(r["yaw"]) for r in first.raws), default=0)]
+
+    def rerun(characters: list[Prepared]) -> LoopResult:
+        after = None
+        if progress is not None:
+            at = shown[0]
+
+            def after(p: Progress) -> None:
+                progress(dataclasses.replace(p, frames_done=at + p.frames_done, frames_total=at + p.frames_total))
+
+        got = run(network, characters, loop_terrain, after, cancel)
+        shown[0] += max((len(r["yaw"]) for r in got.raws), default=0)
+        return got
+
+    return rerun
+
+
+def animated_xz(raw: dict, scale: float) -> np.ndarray:
+    """`[T,2]` world cm: a character's animated root per frame, held where it stands as `finish` holds it."""
+    root = raw["root"]
+    held = root + hold_standing_root(root, raw["gait"][:, 0], np.array([len(root)]))
+    return np.stack([held.real, held.imag], -1) * scale
+
+
+def _apart(a: np.ndarray, b: np.ndarray) -> tuple[float, int]:
+    """The closest two tracks come (each standing at its end after it) and the frame."""
+    n = max(len(a), len(b))
+    d = np.linalg.norm(Track(a, 0.0).at(n) - Track(b, 0.0).at(n), axis=-1)
+    t = int(np.argmin(d))
+    return float(d[t]), t
+
+
+def close_to(k: int, xz: np.ndarray, tracks: dict, report: avoid.Report) -> dict[int, tuple[float, int]]:
+    """Neighbours of `k` whose animated roots come closer to `xz` than the sum of radii: j -> (cm, frame)."""
+    out = {}
+    for j in report.neighbours.get(k, ()):
+        d, t = _apart(xz, tracks[j])
+        if d < report.radii[k] + report.radii[j]:
+            out[j] = (d, t)
+    return out
+
+
+def gap_margin(p: Prepared, xz: np.ndarray, avoid_spec: AvoidanceSpec, frames: list[int]) -> float:
+    """World cm by which `p`'s animated root `xz` strayed from its plan as followed (lagged after its stops)
+    within GAP_WINDOW_FRAMES of `frames`, beyond the planning margin (0 .. GAP_MARGIN_MAX_CM)."""
+    plan = avoid.track_of(p, avoid_spec).xz
+    lg = lagged(plan)
+    followed = plan if lg is None else lg[0]
+    n = max(len(followed), len(xz))
+    gap = np.linalg.norm(Track(followed, 0.0).at(n) - Track(xz, 0.0).at(n), axis=-1)
+    near = np.zeros(n, bool)
+    for t in frames:
+        near[max(t - GAP_WINDOW_FRAMES, 0) : t + GAP_WINDOW_FRAMES + 1] = True
+    return float(np.clip(gap[near].max() - MARGIN_CM, 0.0, GAP_MARGIN_MAX_CM)) if near.any() else 0.0
+
+
+def _same_plan(a: Prepared, b: Prepared) -> bool:
+    return a.path is b.path and np.array_equal(a.plan.distance_cm, b.plan.distance_cm)
+
+
+def refine(
+    prepared: list[Prepared],
+    drawn: list[Prepared],
+    first: LoopResult,
+    avoid_spec: AvoidanceSpec | None,
+    report: avoid.Report,
+    rerun: Callable[[list[Prepared]], LoopResult],
+    check: Callable[[], None] | None = None,
+) -> tuple[list[Prepared], LoopResult]:
+    """The prepared characters and loop result after the animated check (the same objects when no part has a
+    pair closer than their radii). `drawn`: the characters before avoidance (what a replan starts from);
+    `rerun(characters)` runs those through the frame loop. Sets `report.animated_seconds` (this pass's own
+    time, not the re-run's frames) and `report.replanned`; updates `report.delay_frames` of those kept."""
+    if avoid_spec is None or not avoid_spec.enabled or not report.orders:
+        return prepared, first
+    t0 = time.perf_counter()
+    out, raws, timed_out = list(prepared), list(first.raws), np.array(first.timed_out)
+    network_s, loop_s = first.network_seconds, first.loop_seconds
+    tracks = {k: animated_xz(raws[k], prepared[k].spec.scale) for order in report.orders for k in order}
+    tried: set[tuple] = set()  # (character, its margin, its neighbours' versions): the same inputs, the same plan
+    version = dict.fromkeys(tracks, 0)  # how often each animated track changed
+    for _ in range(ROUNDS):
+        plans: dict[int, tuple[Prepared, float | None]] = {}
+        for order in report.orders:
+            plans.update(_replans(order, out, drawn, tracks, avoid_spec, report, (tried, version), check))
+        if not plans:
+            break
+        ks = sorted(plans)
+        report.animated_seconds += time.perf_counter() - t0
+        again = rerun([plans[k][0] for k in ks])
+        t0 = time.perf_counter()
+        network_s, loop_s = network_s + again.network_seconds, loop_s + again.loop_seconds
+        new = {k: (raw, bool(t)) for k, raw, t in zip(ks, again.raws, again.timed_out)}
+        for order in report.orders:
+            for k in (k for k in order if k in new):  # rank order: each judged against those kept before it
+                xz = animated_xz(new[k][0], out[k].spec.scale)
+                if len(close_to(k, xz, tracks, report)) < len(close_to(k, tracks[k], tracks, report)):
+                    out[k], (raws[k], timed_out[k]), tracks[k] = plans[k][0], new[k], xz
+                    delay = plans[k][1]
+                    report.replanned += 1
+                    version[k] += 1
+                    if delay is None:
+                        report.delay_frames.pop(k, None)
+                    else:
+                        report.delay_frames[k] = delay
+    for order in report.orders:
+        _say_left(order, out, tracks, report)
+    report.animated_seconds += time.perf_counter() - t0
+    return out, LoopResult(raws, timed_out, network_s, loop_s)
+
+
+def _replans(order, out, drawn, tracks, avoid_spec, report, seen, check) -> dict:
+    """New plans for the lower-ranked character of each pair of the part closer than their radii (at most
+    MAX_REPLANS, by the pairs' rank), each clear of its neighbours' animated tracks widened by its own gap."""
+    rank = {k: n for n, k in enumerate(order)}
+    close: dict[int, dict] = {}  # the yielder -> its close neighbours ranked before it
+    for k in order:
+        for j, hit in close_to(k, tracks[k], tracks, report).items():
+            if rank[j] < rank[k]:
+                close.setdefault(k, {})[j] = hit
+    tried, version = seen
+    plans = {}
+    for k in sorted(close, key=lambda k: rank[k])[:MAX_REPLANS]:
+        extra = gap_margin(out[k], tracks[k], avoid_spec, [t for _, t in close[k].values()])
+        key = (k, round(extra, 1), tuple(version[j] for j in report.neighbours[k]))
+        if key in tried:  # the same inputs give the same plan
+            continue
+        tried.add(key)
+        if check is not None:
+            check()
+        others = [
+            (j, Track(tracks[j], report.radii[j] + extra, avoid_spec.corridor_cm, followed=True))
+            for j in report.neighbours[k]
+        ]
+        p0 = drawn[k]
+        p, delay, _ = avoid._resolve(p0, avoid.track_of(p0, avoid_spec), others, drawn, avoid_spec, around_still=True)
+        if not _same_plan(p, out[k]):
+            plans[k] = (dataclasses.replace(p, warnings=list(p.warnings)), delay)
+    return plans
+
+
+def _say_left(order, out, tracks, report) -> None:
+    """Each pair of the part still closer than their radii, in both characters' warnings."""
+    for n, k in enumerate(order):
+        for j, (d, t) in sorted(close_to(k, tracks[k], tracks, report).items()):
+            if order.index(j) < n:
+                continue
+            for a, b in ((k, j), (j, k)):
+                note = (
+                    f"avoidance: comes within {d:.0f} cm of {out[b].spec.id} at {t / 60:.1f} s, closer than their radii"
+                )
+                out[a] = dataclasses.replace(out[a], warnings=out[a].warnings + [note])
