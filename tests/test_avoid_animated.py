@@ -92,7 +92,7 @@ def test_a_replan_that_does_not_part_them_is_not_kept_and_the_pair_is_said():
     loop = Loop(onto={"b": "a"})  # `b` walks beside `a` whatever its plan
     first = loop(prepared)
     out, done = avoid_animated.refine(prepared, drawn, first, spec, report, loop)
-    assert loop.calls == [["a", "b", "c"], ["b"]]  # tried once (the same inputs would give the same plan)
+    assert loop.calls == [["a", "b", "c"], ["b"]]  # once (no plan of `a` gets away from one walking beside it)
     assert done.raws[1] is first.raws[1] and out[1].plan is prepared[1].plan  # the first plan is kept
     assert report.replanned == 0
     said = [[w for w in p.warnings if "closer than their radii" in w] for p in out]

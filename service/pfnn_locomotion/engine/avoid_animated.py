@@ -22,9 +22,12 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..client.contract import INTERNAL_FPS
 from . import avoid
+from . import avoid_yield as ay
 from .avoid_fixed import lagged
 from .avoid_graph import MARGIN_CM, Track
+from .avoid_verify import apart
 from .finish import hold_standing_root
 from .loop import LoopResult
 from .prepare import Prepared
@@ -118,12 +121,19 @@ def refine(
     out, raws, timed_out = list(prepared), list(first.raws), np.array(first.timed_out)
     network_s, loop_s = first.network_seconds, first.loop_seconds
     tracks = {k: animated_xz(raws[k], prepared[k].spec.scale) for order in report.orders for k in order}
-    tried: set[tuple] = set()  # (character, its margin, its neighbours' versions): the same inputs, the same plan
-    version = dict.fromkeys(tracks, 0)  # how often each animated track changed
+    turns: dict[tuple[int, int], int] = {}  # a close pair -> how often one of it was planned again
+    tried: dict[int, list[Prepared]] = {}  # character -> the plans it was given here
+    for order in report.orders:  # pairs planned closer than their radii are the planner's (said, not tried)
+        rank = {k: n for n, k in enumerate(order)}
+        for k in order:
+            for j in close_to(k, tracks[k], tracks, report):
+                planned = apart(avoid.track_of(out[j], avoid_spec), avoid.track_of(out[k], avoid_spec))
+                if rank[j] < rank[k] and planned < report.radii[j] + report.radii[k]:
+                    turns[(j, k)] = 2
     for _ in range(ROUNDS):
         plans: dict[int, tuple[Prepared, float | None]] = {}
         for order in report.orders:
-            plans.update(_replans(order, out, drawn, tracks, avoid_spec, report, (tried, version), check))
+            plans.update(_replans(order, out, drawn, tracks, avoid_spec, report, (turns, tried), check))
         if not plans:
             break
         ks = sorted(plans)
@@ -139,7 +149,6 @@ def refine(
                     out[k], (raws[k], timed_out[k]), tracks[k] = plans[k][0], new[k], xz
                     delay = plans[k][1]
                     report.replanned += 1
-                    version[k] += 1
                     if delay is None:
                         report.delay_frames.pop(k, None)
                     else:
@@ -151,33 +160,69 @@ def refine(
 
 
 def _replans(order, out, drawn, tracks, avoid_spec, report, seen, check) -> dict:
-    """New plans for the lower-ranked character of each pair of the part closer than their radii (at most
-    MAX_REPLANS, by the pairs' rank), each clear of its neighbours' animated tracks widened by its own gap."""
+    """New plans for the pairs of the part closer than their radii (at most MAX_REPLANS, by the pairs' rank):
+    at a pair's first turn its lower-ranked one (it yielded), at its second the other (the one that drifted,
+    perhaps), each clear of its neighbours' animated tracks widened by its own gap. A plan it was given before
+    (kept or not) is not run again."""
     rank = {k: n for n, k in enumerate(order)}
-    close: dict[int, dict] = {}  # the yielder -> its close neighbours ranked before it
-    for k in order:
-        for j, hit in close_to(k, tracks[k], tracks, report).items():
-            if rank[j] < rank[k]:
-                close.setdefault(k, {})[j] = hit
-    tried, version = seen
-    plans = {}
-    for k in sorted(close, key=lambda k: rank[k])[:MAX_REPLANS]:
-        extra = gap_margin(out[k], tracks[k], avoid_spec, [t for _, t in close[k].values()])
-        key = (k, round(extra, 1), tuple(version[j] for j in report.neighbours[k]))
-        if key in tried:  # the same inputs give the same plan
+    turns, tried = seen
+    pairs = sorted(
+        {(j, k) for k in order for j in close_to(k, tracks[k], tracks, report) if rank[j] < rank[k]},
+        key=lambda jk: (rank[jk[1]], rank[jk[0]]),
+    )
+    pick: dict[int, list[int]] = {}  # who is planned again -> the frames of its meetings
+    for j, k in pairs:
+        turn = turns.get((j, k), 0)
+        if turn >= 2 or (len(pick) >= MAX_REPLANS and (k, j)[turn] not in pick):
             continue
-        tried.add(key)
+        turns[(j, k)] = turn + 1
+        who = (k, j)[turn]
+        pick.setdefault(who, []).append(_apart(tracks[j], tracks[k])[1])
+    plans = {}
+    for k, frames in pick.items():
         if check is not None:
             check()
-        others = [
-            (j, Track(tracks[j], report.radii[j] + extra, avoid_spec.corridor_cm, followed=True))
-            for j in report.neighbours[k]
-        ]
-        p0 = drawn[k]
-        p, delay, _ = avoid._resolve(p0, avoid.track_of(p0, avoid_spec), others, drawn, avoid_spec, around_still=True)
-        if not _same_plan(p, out[k]):
-            plans[k] = (dataclasses.replace(p, warnings=list(p.warnings)), delay)
+        extra = gap_margin(out[k], tracks[k], avoid_spec, frames)
+        got = _plan_again(k, out, drawn, tracks, avoid_spec, report, extra)
+        if got is None or any(_same_plan(got[0], q) for q in [out[k], *tried.get(k, ())]):
+            continue
+        tried.setdefault(k, []).append(got[0])
+        plans[k] = got
     return plans
+
+
+def _plan_again(k, out, drawn, tracks, avoid_spec, report, extra: float):
+    """`k` planned clear of its neighbours' animated tracks: a further yield on its current plan (within what
+    is left of its delay budget; the rest of it stays as it was, clear of the others as planned), else from
+    its drawn plan; each with the neighbours widened by `extra`, then by none. The first that can give way
+    to all of them, else the one blocked by the fewest (the first of those). Returns (Prepared, its delay
+    from the drawn plan or None) or None when nothing changes it."""
+    had = report.delay_frames.get(k, 0.0)
+    limit = avoid_spec.max_yield_seconds * INTERNAL_FPS
+    left = dataclasses.replace(avoid_spec, max_yield_seconds=(limit - had) / INTERNAL_FPS)
+    sources = ([(out[k], left)] if limit - had > 12 else []) + [(drawn[k], avoid_spec)]
+    best = None
+    for p0, spec in sources:
+        for margin in sorted({extra, 0.0}, reverse=True):
+            others = [
+                (j, Track(tracks[j], report.radii[j] + margin, avoid_spec.corridor_cm, followed=True))
+                for j in report.neighbours[k]
+            ]
+            p, delay, blockers = avoid._resolve(p0, avoid.track_of(p0, spec), others, drawn, spec, around_still=True)
+            if delay is None and p0 is out[k]:
+                continue  # nothing to yield to, or no way to
+            if p0 is out[k] and delay is not None:
+                if p.path is drawn[k].path:
+                    delay = ay.delay_frames(drawn[k].plan.distance_cm, p.plan.distance_cm)
+                else:  # given sideways: the delays add up at most
+                    delay += had
+            if delay is not None and delay > limit:
+                continue
+            if best is None or len(blockers) < best[0]:
+                best = (len(blockers), dataclasses.replace(p, warnings=list(p.warnings)), delay)
+            if not blockers:
+                return best[1:]
+    return None if best is None else best[1:]
 
 
 def _say_left(order, out, tracks, report) -> None:
