@@ -145,7 +145,8 @@ def refine(
         for order in report.orders:
             for k in (k for k in order if k in new):  # rank order: each judged against those kept before it
                 xz = animated_xz(new[k][0], out[k].spec.scale)
-                if len(close_to(k, xz, tracks, report)) < len(close_to(k, tracks[k], tracks, report)):
+                fewer = len(close_to(k, xz, tracks, report)) < len(close_to(k, tracks[k], tracks, report))
+                if fewer and (timed_out[k] or not new[k][1]):  # (a new plan that times out is not kept)
                     out[k], (raws[k], timed_out[k]), tracks[k] = plans[k][0], new[k], xz
                     delay = plans[k][1]
                     report.replanned += 1
