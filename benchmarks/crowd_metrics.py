@@ -165,6 +165,9 @@ def main(argv=None) -> int:
             response = codec_response.animate_response(result)
             row = {"name": name, **crowd_fields(req, response), "seconds": round(response.stats.seconds, 1)}
             row["avoid_seconds"] = round(result.avoidance.seconds, 3) if result.avoidance else 0.0
+            # the check of the animated roots after the first frame loop (`avoid_animated`): its own seconds
+            row["animated_check_seconds"] = round(result.avoidance.animated_seconds, 3) if result.avoidance else 0.0
+            row["animated_replanned"] = result.avoidance.replanned if result.avoidance else 0
             row["checks"] = {key: check(row) for key, _, check in CROWD_TARGETS}
             rows.append(row)
             print(json.dumps(row), flush=True)
