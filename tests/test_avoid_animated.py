@@ -123,7 +123,8 @@ def test_the_rerun_progress_counts_frames_on():
     frames = max(len(r["yaw"]) for r in first.raws)
     got = rerun([prepared[1]])
     rerun([prepared[1]])
-    assert [(p.frames_done, p.frames_total) for p in seen] == [
-        (frames + 10, frames + 100),
-        (frames + len(got.raws[0]["yaw"]) + 10, frames + len(got.raws[0]["yaw"]) + 100),
+    steps = [(p.frames_done, p.frames_total, p.characters_done, p.characters_total) for p in seen]
+    assert steps == [
+        (frames + 10, frames + 100, 2, 3),  # every character done but the one re-running
+        (frames + len(got.raws[0]["yaw"]) + 10, frames + len(got.raws[0]["yaw"]) + 100, 2, 3),
     ]

@@ -41,8 +41,10 @@ GAP_MARGIN_MAX_CM = 40.0  # the margin learned from that gap, at most (world cm,
 
 def rerunner(run, network, loop_terrain, progress, cancel, first: LoopResult) -> Callable[[list], LoopResult]:
     """`rerun(characters)`: those through `run` (the job's runner) once more. Its progress counts frames on
-    from those already shown (each re-run's total added to the total), so the frame counter never goes back."""
+    from those already shown (each re-run's total added to the total), so the frame counter never goes back;
+    every character counts as done but those re-running."""
     shown = [max((len(r["yaw"]) for r in first.raws), default=0)]
+    n = len(first.raws)
 
     def rerun(characters: list[Prepared]) -> LoopResult:
         after = None
@@ -50,7 +52,15 @@ def rerunner(run, network, loop_terrain, progress, cancel, first: LoopResult) ->
             at = shown[0]
 
             def after(p: Progress) -> None:
-                progress(dataclasses.replace(p, frames_done=at + p.frames_done, frames_total=at + p.frames_total))
+                progress(
+                    dataclasses.replace(
+                        p,
+                        frames_done=at + p.frames_done,
+                        frames_total=at + p.frames_total,
+                        characters_done=n - p.characters_total + p.characters_done,
+                        characters_total=n,
+                    )
+                )
 
         got = run(network, characters, loop_terrain, after, cancel)
         shown[0] += max((len(r["yaw"]) for r in got.raws), default=0)
