@@ -1,8 +1,9 @@
 """The engine entry: `Engine.animate(spec) -> AnimateResult`, plain arrays in and out.
 
 prepare (paths eased, plans, terrain sampler; `prepare.py`) -> batched frame loop, one network call per
-phase mode per frame (`loop.py`) -> arrival frames closed by one corrected re-run -> post-processing
-for all characters at once (`finish.py`). The codec turns requests into specs and results into messages;
+phase mode per frame (`loop.py`) -> avoidance checked on the animated roots, characters that drifted into
+someone re-planned and re-run (`avoid_animated.py`) -> arrival frames closed by one corrected re-run ->
+post-processing for all characters at once (`finish.py`). The codec turns requests into specs and results into messages;
 the server, the CLI and the in-process API all go through it.
 """
 
