@@ -21,6 +21,7 @@ from pfnn_locomotion.engine.loop import LoopResult
 from pfnn_locomotion.engine.prepare import prepare_character
 from pfnn_locomotion.engine.specs import Limits
 from pfnn_locomotion.proto import locomotion_pb2 as pb
+from pfnn_locomotion.scenes import result_arrays
 
 LATE_FRAMES = 45  # the drifting character stands this long at its start before following its plan
 
@@ -127,4 +128,34 @@ def test_the_rerun_progress_counts_frames_on():
     assert steps == [
         (frames + 10, frames + 100, 2, 3),  # every character done but the one re-running
         (frames + len(got.raws[0]["yaw"]) + 10, frames + len(got.raws[0]["yaw"]) + 100, 2, 3),
+    ]
+
+
+def test_on_the_real_network_only_the_replanned_run_again(engine, monkeypatch):
+    """A dense group of five (`crowd_groups`' 45th of the crowd test's crowd) whose animated roots come closer
+    than planned: the check replans and re-runs one of them; everyone else's bytes are those of a run without
+    the check, and the one replanned comes closer than the radii to fewer neighbours."""
+    from pfnn_locomotion.codec import response
+
+    crowd = crowd_scenes.crowd_groups(300, 150.0, group=5)
+    req = pb.AnimateRequest(characters=crowd.characters[220:225])
+    result = engine.animate_result(req)
+    on = response.animate_response(result)
+    monkeypatch.setattr(avoid_animated, "ROUNDS", 0)
+    off = response.animate_response(engine.animate_result(req))
+    assert result.avoidance is not None and result.avoidance.replanned >= 1
+
+    def motion(r: pb.CharacterResult) -> bytes:  # the motion (which pairs are left is said in warnings)
+        return b"".join(np.ascontiguousarray(v).tobytes() for v in result_arrays(r).values())
+
+    changed = [k for k, (a, b) in enumerate(zip(on.characters, off.characters)) if motion(a) != motion(b)]
+    assert 1 <= len(changed) <= result.avoidance.replanned  # the replanned ones only
+
+    def close(resp, k):
+        roots = [np.asarray(r.root_position_cm).reshape(-1, 3)[:, [0, 2]] for r in resp.characters]
+        return sum(avoid_animated._apart(roots[k], roots[j])[0] < 60.0 for j in range(len(roots)) if j != k)
+
+    assert all(close(on, k) < close(off, k) for k in changed)
+    assert [r.quality.yield_delay_seconds for k, r in enumerate(on.characters) if k not in changed] == [
+        r.quality.yield_delay_seconds for k, r in enumerate(off.characters) if k not in changed
     ]
