@@ -36,7 +36,11 @@ from .specs import AvoidanceSpec, Progress
 ROUNDS = 2  # check-replan-rerun rounds at most
 MAX_REPLANS = 8  # characters re-planned per part and round at most (each is one character's planning)
 GAP_WINDOW_FRAMES = 60  # the plan-vs-animation gap is measured this many frames either side of the closest
-GAP_MARGIN_MAX_CM = 40.0  # the margin learned from that gap, at most (world cm, beyond MARGIN_CM)
+GAP_MARGIN_MAX_CM = 40.0
+# A further yield is added to a current plan with at most this many stops inside its path: stops stacked a few
+# cm apart make `build_plan` crawl between them (bench_crowd's crowd: a 4-million-frame plan, 1.4 GB, from a
+# plan with 3 such stops, which `_give_way` then rejects; a planner matter, avoided here).
+MAX_INNER_STANDS = 1  # the margin learned from that gap, at most (world cm, beyond MARGIN_CM)
 
 
 def rerunner(run, network, loop_terrain, progress, cancel, first: LoopResult) -> Callable[[list], LoopResult]:
@@ -211,7 +215,9 @@ def _plan_again(k, out, drawn, tracks, avoid_spec, report, extra: float):
     had = report.delay_frames.get(k, 0.0)
     limit = avoid_spec.max_yield_seconds * INTERNAL_FPS
     left = dataclasses.replace(avoid_spec, max_yield_seconds=(limit - had) / INTERNAL_FPS)
-    sources = ([(out[k], left)] if limit - had > 12 else []) + [(drawn[k], avoid_spec)]
+    inner = sum(1 for sg in out[k].segments if sg.gait == "stand" and sg.start_cm > 0)
+    on_current = limit - had > 12 and inner <= MAX_INNER_STANDS
+    sources = ([(out[k], left)] if on_current else []) + [(drawn[k], avoid_spec)]
     best = None
     for p0, spec in sources:
         for margin in sorted({extra, 0.0}, reverse=True):
