@@ -25,6 +25,7 @@ import numpy as np
 
 from ..client.contract import INTERNAL_FPS
 from . import avoid_give as ag
+from . import avoid_nudge as an
 from . import avoid_st as st
 from . import avoid_yield as ay
 from .avoid_fixed import LAG_FRAMES, Fixed, sq
@@ -167,7 +168,14 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=Non
         p, delay, _ = _resolve(prepared[k], tracks[k], others, prepared, avoid, around_still=True)
         return p, (tracks[k] if delay is None else track_of(p, avoid)), delay
 
-    report.verified += verify(order, done, nbrs, replan, check)
+    def nudge(k: int, j: int, others: list) -> tuple | None:
+        p, _, delay = done[k]
+        limit = int(round(avoid.max_yield_seconds * INTERNAL_FPS))
+        return an.nudge(
+            p, done[k][1], j, others, limit, delay or 0.0, _wait_points, prepared[k].path, avoid.corridor_cm
+        )
+
+    report.verified += verify(order, done, nbrs, replan, check, nudge)
     if step is not None:
         step(len(order))
     return done

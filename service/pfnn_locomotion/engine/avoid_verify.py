@@ -21,6 +21,7 @@ from .avoid_graph import Track
 
 VERIFY_ROUNDS = 3  # passes over the part's pairs still closer than their radii
 VERIFY_TRIES = 12  # replans per round at most (each is one character's planning)
+NUDGE_TRIES = 12  # final plans given one wait more per round at most (`avoid_nudge`)
 
 
 def _as_followed(tr: Track, memo: dict) -> np.ndarray:
@@ -56,11 +57,13 @@ def _pairs(group, tracks: dict, nbrs, memo: dict) -> set[tuple[int, int]]:
     return {(min(k, j), max(k, j)) for k in group for j in _close(k, tracks[k], tracks, nbrs, memo)}
 
 
-def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
+def verify(order: list[int], done: dict, nbrs, replan, check=None, nudge=None) -> int:
     """Re-plan characters of a planned part (`done`: character -> (Prepared, Track, delay)) that come closer
     than their radii to a neighbour, in place; `replan(k, others)` plans `k` clear of `[(j, Track)]` and
     returns `(Prepared, Track, delay)`. A replan that meets someone new has those replanned around it in
-    turn (once); the lot is kept when the part then has fewer such pairs. Returns how many plans changed."""
+    turn (once); the lot is kept when the part then has fewer such pairs. A pair the replans do not part has
+    `nudge(k, j, others)` (the same result, or None) change one's final plan instead, then the other's
+    (`avoid_nudge`), kept by the same rule. Returns how many plans changed."""
     rank: dict[int, int] = {k: n for n, k in enumerate(order)}
     changed = 0
     memo: dict = {}  # each track as the network follows it (kept with the track itself)
@@ -74,8 +77,9 @@ def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
         )
         if not bad:
             break
-        improved, tries = False, 0
+        improved, tries, nudges = False, 0, 0
         for first, second in bad:
+            parted = False
             for k in (first, second):
                 if tries >= VERIFY_TRIES:
                     break
@@ -97,13 +101,33 @@ def verify(order: list[int], done: dict, nbrs, replan, check=None) -> int:
                         check()
                     got[j] = replan(j, [(i, trial[i]) for i in sorted(nbrs.get(j, ())) if i in trial])
                     trial[j] = got[j][1]
-                if len(_pairs(got, trial, nbrs, memo)) < len(_pairs(got, tracks, nbrs, memo)):
-                    for i, g in got.items():
-                        done[i], tracks[i] = g, g[1]
-                        version[i] += 1
+                if _keep(got, trial, tracks, done, version, nbrs, memo):
                     changed += len(got)
+                    improved = parted = True
+                    break
+            if parted or nudge is None:
+                continue
+            for k, j in ((first, second), (second, first)):  # its final plan, one wait more
+                if nudges >= NUDGE_TRIES or j not in _close(k, tracks[k], tracks, nbrs, memo):
+                    break
+                if check is not None:
+                    check()
+                nudges += 1
+                g = nudge(k, j, [(i, tracks[i]) for i in sorted(nbrs.get(k, ())) if i in tracks])
+                if g is not None and _keep({k: g}, {**tracks, k: g[1]}, tracks, done, version, nbrs, memo):
+                    changed += 1
                     improved = True
                     break
         if not improved:
             break
     return changed
+
+
+def _keep(got: dict, trial: dict, tracks: dict, done: dict, version: dict, nbrs, memo: dict) -> bool:
+    """Keep the new plans `got` (in `done` and `tracks`) when the pairs holding them are fewer in `trial`."""
+    if len(_pairs(got, trial, nbrs, memo)) >= len(_pairs(got, tracks, nbrs, memo)):
+        return False
+    for i, g in got.items():
+        done[i], tracks[i] = g, g[1]
+        version[i] += 1
+    return True
