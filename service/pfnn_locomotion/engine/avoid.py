@@ -30,7 +30,7 @@ from . import avoid_st as st
 from . import avoid_yield as ay
 from .avoid_fixed import LAG_FRAMES, Fixed, sq
 from .avoid_graph import MARGIN_CM, Track, components, interaction_pairs, plan_xz, slack_frames
-from .avoid_verify import verify
+from .avoid_verify import apart, verify
 from .plan import Plan
 from .prepare import Prepared
 from .specs import AvoidanceSpec
@@ -54,6 +54,7 @@ RESTARTS_PER_CHARACTER = 1
 # than their radii at 8, 5 at 24, 12 at 40 (which pairs are left is sensitive to the order; chosen).
 MAX_REORDERS = 24
 MAX_GIVES = 8  # sideways gives per character (one per character met head-on)
+CLOSE_NOTE = "avoidance: cannot give way to {} (they come closer than their radii)"
 
 
 @dataclasses.dataclass
@@ -145,11 +146,12 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=Non
             done[k] = (prepared[k], tracks[k], None)
             pos += 1
             continue
+        later = [tracks[j] for j in sorted(nbrs.get(k, ())) if j not in before]  # their unavoided tracks
         seen = memo.get(k)
-        if seen is not None and _same_tracks(seen[0], others):
+        if seen is not None and _same_tracks(seen[0], others):  # (then the same `later` too)
             p, delay, blockers, track = seen[1]
         else:
-            p, delay, blockers = _resolve(prepared[k], tracks[k], others, prepared, avoid)
+            p, delay, blockers = _resolve(prepared[k], tracks[k], others, prepared, avoid, later=later)
             track = tracks[k] if delay is None else track_of(p, avoid)
             memo[k] = (others, (p, delay, blockers, track))
         swap = next((j for j in blockers if (k, j) not in swapped and (j, k) not in swapped), None)
@@ -176,9 +178,23 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=Non
         )
 
     report.verified += verify(order, done, nbrs, replan, check, nudge)
+    _drop_parted(done, nbrs, prepared)
     if step is not None:
         step(len(order))
     return done
+
+
+def _drop_parted(done: dict, nbrs, prepared: list[Prepared]) -> None:
+    """Take back the CLOSE_NOTE warnings of pairs the final check has parted (their final tracks keep their
+    radii apart), in place."""
+    for k, (p, tr, delay) in list(done.items()):
+        parted = {
+            CLOSE_NOTE.format(prepared[j].spec.id)
+            for j in nbrs.get(k, ())
+            if j in done and apart(tr, done[j][1]) >= tr.radius + done[j][1].radius
+        }
+        if parted & set(p.warnings):
+            done[k] = (dataclasses.replace(p, warnings=[w for w in p.warnings if w not in parted]), tr, delay)
 
 
 def _same_tracks(a: list, b: list) -> bool:
@@ -205,11 +221,14 @@ def crowd_parts(specs, avoid: AvoidanceSpec | None, limits) -> tuple[list[list[i
     return components(len(prepared), pairs), frames
 
 
-def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid: AvoidanceSpec, around_still=False):
+def _resolve(
+    p: Prepared, track: Track, others, prepared: list[Prepared], avoid: AvoidanceSpec, around_still=False, later=()
+):
     """Plan `p` clear of the fixed tracks `others` ((j, Track)): returns the new Prepared (the same object when
     nothing had to change), its largest delay (plan frames) and the characters it could not give way to.
     `around_still`: a meeting with one standing still gives sideways too (with a corridor; the final check's
-    replans, `avoid_verify`: one standing for good cannot be waited out)."""
+    replans, `avoid_verify`: one standing for good cannot be waited out). `later`: the unavoided tracks of
+    the neighbours planned after it (a wait on their way is tried last, `_give_way`)."""
     r = track.radius
     limit = int(round(avoid.max_yield_seconds * INTERNAL_FPS))
     fixed = Fixed(others, r, len(track.xz) + limit + 60 + LAG_FRAMES)
@@ -243,7 +262,7 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
                 fixed.bind(path, p.spec.scale)
                 warnings += ay.arrival_notes(notes, prepared[j].spec.id)
                 continue
-        best = _give_way(p, fixed, j, t_c, thr, (segs, directing, path, plan, xz), orig_dist, skip, limit)
+        best = _give_way(p, fixed, j, t_c, thr, (segs, directing, path, plan, xz), orig_dist, skip, limit, later)
         if best is None:
             skip.add(j)  # cannot give way to this one: keep the plan (the caller may reorder) and say so
             continue
@@ -262,7 +281,7 @@ def _resolve(p: Prepared, track: Track, others, prepared: list[Prepared], avoid:
     blockers = [j for j in met if j in skip]
     for j in blockers:
         if fixed.first_conflict(xz, set(fixed.ids) - {j}, margin_cut=MARGIN_CM) is not None:
-            warnings.append(f"avoidance: cannot give way to {prepared[j].spec.id} (they come closer than their radii)")
+            warnings.append(CLOSE_NOTE.format(prepared[j].spec.id))
     if not changed:
         return (p if not warnings else dataclasses.replace(p, warnings=p.warnings + warnings)), None, blockers
     done = dataclasses.replace(p, path=path, plan=plan, segments=segs, directing=directing)
@@ -277,11 +296,13 @@ def _met(fixed: Fixed, xz: np.ndarray) -> list[int]:
     return [j for j in fixed.ids if fixed.first_conflict(xz, set(fixed.ids) - {j}) is not None]
 
 
-def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int):
+def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int, later=()):
     """A yield that moves the first conflict (with `j`, at frame `t_c`) further along the path: a slower
     stretch for a small delay, else a wait at a point before the meeting, the wait found as a pure time shift
     of the rest of the track that keeps clear of the fixed tracks, then realised, rebuilt and checked.
-    Returns `(segments, directing, plan, xz, notes)` or None."""
+    A wait on the way of one planned later (within the threshold of its unavoided track, `later`) is tried
+    after the others: standing there, it makes that one wait it out in turn (plaza_64: two stood at each
+    other's crossing). Returns `(segments, directing, plan, xz, notes)` or None."""
     segs, directing, path, plan, xz = state
     if t_c <= 0:
         return None
@@ -305,6 +326,8 @@ def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, or
             w = fixed.needed_wait(xz, plan.distance_cm, t_w, limit, only=j, lag=lag)
         if w is not None:
             tries.append(("stand", at, max(w - (0.5 * stop_cost if at > 0 else 0.0), 4.0), 0.0))
+    r = thr - fixed.tracks[j].radius - MARGIN_CM
+    tries.sort(key=lambda tr: tr[0] == "stand" and _in_way(path, sc, tr[1], r, later))
     best, best_at = None, s_c + 1.0
     for kind, at, frames, length in tries:
         for extra in RETRY_FRAMES:
@@ -320,6 +343,12 @@ def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, or
             if at_c2 > best_at - 1e-9 and (c2 is None or fixed.first_conflict(xz2, set(fixed.ids) - {j}) is None):
                 return best  # this one is cleared: take it (longer waits would not do better)
     return best
+
+
+def _in_way(path, scale: float, at: float, radius: float, later) -> bool:
+    """Whether a wait at eased distance `at` stands within the threshold of one of the tracks `later`."""
+    pt = np.array([np.interp(at, path.s, path.xz[:, 0]), np.interp(at, path.s, path.xz[:, 1])]) * scale
+    return any(float(sq(tr.xz[::2] - pt).min()) < (radius + tr.radius + MARGIN_CM) ** 2 for tr in later)
 
 
 def _wait_points(path, plan: Plan, scale: float, s_c: float, other: Track, thr: float) -> list[float]:
