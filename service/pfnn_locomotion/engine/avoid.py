@@ -174,7 +174,16 @@ def _plan_part(part, prepared, tracks, nbrs, avoid, report, check=None, step=Non
         p, _, delay = done[k]
         limit = int(round(avoid.max_yield_seconds * INTERNAL_FPS))
         return an.nudge(
-            p, done[k][1], j, others, limit, delay or 0.0, _wait_points, prepared[k].path, avoid.corridor_cm
+            p,
+            done[k][1],
+            j,
+            others,
+            limit,
+            delay or 0.0,
+            _wait_points,
+            prepared[k].path,
+            avoid.corridor_cm,
+            prepared[k].plan.distance_cm,
         )
 
     report.verified += verify(order, done, nbrs, replan, check, nudge)

@@ -37,6 +37,16 @@ RETRY_FRAMES = (0, 12, 30)  # frames added to a realised stop inside the path (b
 GIVE_PAD_CM = 40.0  # a give's plateau reaches this far (world cm, + the threshold) past the close stretch
 
 
+@dataclasses.dataclass(frozen=True)
+class _Budget:
+    """The delay a change may bring a character to (`limit`, plan frames), what it has (`delay`), and its
+    unavoided plan's distances when the change is measured against them (None: `delay` + what it adds)."""
+
+    limit: int
+    delay: float
+    unavoided: np.ndarray | None
+
+
 def _close_frames(a: np.ndarray, b: np.ndarray, thr: float) -> tuple[np.ndarray, np.ndarray]:
     """The frames two tracks (standing at their ends after) are within `thr`, and their distances."""
     n = max(len(a), len(b))
@@ -44,18 +54,23 @@ def _close_frames(a: np.ndarray, b: np.ndarray, thr: float) -> tuple[np.ndarray,
     return np.flatnonzero(d < thr), d
 
 
-def nudge(p, track: Track, j: int, others, limit: int, delay: float, wait_points, drawn=None, corridor=0.0):
+def nudge(
+    p, track: Track, j: int, others, limit: int, delay: float, wait_points, drawn=None, corridor=0.0, unavoided=None
+):
     """One change to `p`'s final plan (`track` its track) that parts it from `j` and keeps clear of all of
     `others` (`[(i, Track)]`, the neighbours' final tracks), within `limit` frames of delay in all (`delay`:
     what it has already). `wait_points(path, plan, scale, s_c, other, thr)`: the eased distances to try a
     stop at before a conflict beginning at `s_c` (engine/avoid.py); `drawn`: its eased path without gives
-    (a give is tried only when it still walks it) and `corridor` the request's `avoid_corridor_cm`. Returns
+    (a give is tried only when it still walks it) and `corridor` the request's `avoid_corridor_cm`;
+    `unavoided`: its plan's distances without avoidance (along `drawn`), which the delay is measured against
+    while it walks `drawn` (else the delay is `delay` + what the change adds, an upper bound). Returns
     `(Prepared, Track, delay)` or None."""
     left = int(limit - delay)
     if j not in dict(others):
         return None
     r, sc = track.radius, p.spec.scale
     fixed = Fixed(others, r, len(track.xz) + max(left, 0) + 60 + LAG_FRAMES)
+    budget = _Budget(limit, delay, unavoided if drawn is not None and p.path is drawn else None)
     fixed.bind(p.path, sc)
     other = fixed.tracks[j]
     thr = r + other.radius + MARGIN_CM
@@ -67,7 +82,7 @@ def nudge(p, track: Track, j: int, others, limit: int, delay: float, wait_points
     for cut in NUDGE_CUTS_CM:
         for w in range(SHIFT_STEP, left + 1, SHIFT_STEP):  # at its start
             if fixed.first_conflict(np.vstack([np.repeat(xz[:1], w, 0), xz]), set(), margin_cut=cut) is None:
-                got = _realise(p, track, fixed, _stand(p, 0.0, float(w)), delay, left, cut)
+                got = _realise(p, track, fixed, _stand(p, 0.0, float(w)), budget, cut)
                 if got is not None:
                     return got
                 break
@@ -78,7 +93,7 @@ def nudge(p, track: Track, j: int, others, limit: int, delay: float, wait_points
             if float(sq(other.xz - at_xz).min()) >= (thr - cut) ** 2:
                 continue
             got = _moved(
-                p, track, fixed, k, wait_points(p.path, p.plan, sc, sg.start_cm, other, thr - cut), delay, left, cut
+                p, track, fixed, k, wait_points(p.path, p.plan, sc, sg.start_cm, other, thr - cut), budget, cut
             )
             if got is not None:
                 return got
@@ -91,32 +106,32 @@ def nudge(p, track: Track, j: int, others, limit: int, delay: float, wait_points
                 continue
             stand = max(w - 0.5 * ay.stop_frames(ay.speed_before(dist, t_w)), 4.0)
             for extra in RETRY_FRAMES:
-                got = _realise(p, track, fixed, _stand(p, at, stand + extra), delay, left, cut)
+                got = _realise(p, track, fixed, _stand(p, at, stand + extra), budget, cut)
                 if got is not None:
                     return got
         if corridor > 0 and drawn is not None and p.path is drawn:
-            got = _give(p, track, fixed, j, thr - cut, corridor, delay, left, cut)
+            got = _give(p, track, fixed, j, thr - cut, corridor, budget, cut)
             if got is not None:
                 return got
     return None
 
 
-def _moved(p, track: Track, fixed: Fixed, k: int, points, delay: float, left: int, cut: float):
+def _moved(p, track: Track, fixed: Fixed, k: int, points, budget: _Budget, cut: float):
     """`p` with its stand `k` taken out and a wait at one of `points` (eased distances before it) held until
     the rest keeps clear of `fixed`: as long as the old one first, then as long as needed."""
     sg = p.segments[k]
     segs, dirs, _, _ = _stand(p, 0.0, 0.0, drop=k, add=False)
     base = ay.replan(p, segs, p.path, dirs)[0]
     xz = plan_xz(p.path.xz, p.path.s, base.distance_cm, p.spec.scale)
-    budget = left + sg.stand_frames
+    most = budget.limit - budget.delay + sg.stand_frames
     for at in points:
         t_w = int(np.searchsorted(base.distance_cm, at))
         if at <= ay.MIN_STOP_CM or t_w >= base.frames - 1:
             continue
-        w = fixed.needed_wait(xz, base.distance_cm, t_w, max(budget, 0), lag=LAG_FRAMES)
+        w = fixed.needed_wait(xz, base.distance_cm, t_w, int(max(most, 0)), lag=LAG_FRAMES)
         cost = 0.5 * ay.stop_frames(ay.speed_before(base.distance_cm, t_w))
         for frames in [sg.stand_frames] + ([] if w is None else [max(w - cost, 4.0) + e for e in RETRY_FRAMES]):
-            got = _realise(p, track, fixed, _stand(p, at, frames, drop=k), delay, left, cut)
+            got = _realise(p, track, fixed, _stand(p, at, frames, drop=k), budget, cut)
             if got is not None:
                 return got
     return None
@@ -136,7 +151,7 @@ def _stand(p, at: float, frames: float, drop: int | None = None, add: bool = Tru
     return segs, d, p.path, None
 
 
-def _give(p, track: Track, fixed: Fixed, j: int, thr: float, corridor: float, delay: float, left: int, cut: float):
+def _give(p, track: Track, fixed: Fixed, j: int, thr: float, corridor: float, budget: _Budget, cut: float):
     """`p`'s path given sideways away from `j` over the stretch where their tracks come within `thr`."""
     hit, d = _close_frames(track.xz, fixed.tracks[j].xz, thr)
     if not len(hit):
@@ -159,21 +174,25 @@ def _give(p, track: Track, fixed: Fixed, j: int, thr: float, corridor: float, de
         )
         for sg in p.segments
     ]
-    return _realise(p, track, fixed, (segs, p.directing, new.path, new), delay, left, cut)
+    return _realise(p, track, fixed, (segs, p.directing, new.path, new), budget, cut)
 
 
-def _realise(p, track: Track, fixed: Fixed, change, delay: float, left: int, cut: float):
+def _realise(p, track: Track, fixed: Fixed, change, budget: _Budget, cut: float):
     """`p` with `change` (`(segments, directing, path, Given or None)`), rebuilt; `(Prepared, Track, delay)`
     when it keeps clear of `fixed` (less `cut`) within the delay left, else None."""
     segs, dirs, path, given = change
     plan, notes = ay.replan(p, segs, path, dirs)
-    before = p.plan.distance_cm if given is None else given.from_drawn(p.plan.distance_cm)
-    more = ay.delay_frames(before, plan.distance_cm)
-    if more > left:
+    base = budget.unavoided
+    if base is not None:  # against the plan without avoidance (a moved wait can cost less than before)
+        total = ay.delay_frames(base if given is None else given.from_drawn(base), plan.distance_cm)
+    else:
+        before = p.plan.distance_cm if given is None else given.from_drawn(p.plan.distance_cm)
+        total = budget.delay + ay.delay_frames(before, plan.distance_cm)
+    if total > budget.limit:
         return None
     xz = plan_xz(path.xz, path.s, plan.distance_cm, p.spec.scale)
     if fixed.first_conflict(xz, set(), margin_cut=cut) is not None:
         return None
     done = dataclasses.replace(p, path=path, plan=plan, segments=segs, directing=dirs)
     done.warnings = p.warnings + ay.arrival_notes(notes, "the crowd")
-    return done, Track(xz, track.radius, track.reach), delay + more
+    return done, Track(xz, track.radius, track.reach), total
