@@ -118,3 +118,11 @@ def test_a_close_stretch_of_nearly_parallel_paths_gives_sideways():
     lateral = new.path.xz[:, 1]  # the drawn path is the line z = 0
     assert lateral.min() >= -90.0 - 1e-6 and lateral.max() <= 1e-6  # away from the other, within the corridor
     assert abs(lateral[0]) < 1e-6 and abs(lateral[-1]) < 1e-6  # its ends stay put
+
+
+def test_a_pair_that_ends_closer_than_their_radii_is_left_as_it_is():
+    """crowd_64's c13/c27: paths ending 30 cm apart; no change along them parts the two (said at the ends)."""
+    chars, spec = prepared([[[0, 0], [800, 0]], [[800, -600], [800, 30]]])
+    mine, theirs = avoid.track_of(chars[0], spec), avoid.track_of(chars[1], spec)
+    assert apart(mine, theirs) < RADII_CM
+    assert avoid_nudge.nudge(chars[0], mine, 1, [(1, theirs)], 600, 0.0, avoid._wait_points) is None

@@ -47,6 +47,15 @@ class _Budget:
     unavoided: np.ndarray | None
 
 
+def _at_ends(a: Track, b: Track) -> bool:
+    """Whether no change along the paths can part the two: they start or end closer than their radii, or each
+    one's end lies on the other's path (whoever stands there first is in the other's way for good)."""
+    radii = a.radius + b.radius
+    if float(sq(a.xz[0] - b.xz[0])) < radii**2 or float(sq(a.xz[-1] - b.xz[-1])) < radii**2:
+        return True
+    return float(sq(b.xz - a.xz[-1]).min()) < radii**2 and float(sq(a.xz - b.xz[-1]).min()) < radii**2
+
+
 def _close_frames(a: np.ndarray, b: np.ndarray, thr: float) -> tuple[np.ndarray, np.ndarray]:
     """The frames two tracks (standing at their ends after) are within `thr`, and their distances."""
     n = max(len(a), len(b))
@@ -69,6 +78,8 @@ def nudge(
     if j not in dict(others):
         return None
     r, sc = track.radius, p.spec.scale
+    if _at_ends(track, dict(others)[j]):
+        return None
     fixed = Fixed(others, r, len(track.xz) + max(left, 0) + 60 + LAG_FRAMES)
     budget = _Budget(limit, delay, unavoided if drawn is not None and p.path is drawn else None)
     fixed.bind(p.path, sc)
