@@ -125,4 +125,7 @@ def test_a_pair_that_ends_closer_than_their_radii_is_left_as_it_is():
     chars, spec = prepared([[[0, 0], [800, 0]], [[800, -600], [800, 30]]])
     mine, theirs = avoid.track_of(chars[0], spec), avoid.track_of(chars[1], spec)
     assert apart(mine, theirs) < RADII_CM
+    assert avoid_nudge._at_ends(mine, theirs)  # so no change is searched for (it would cost the whole budget)
     assert avoid_nudge.nudge(chars[0], mine, 1, [(1, theirs)], 600, 0.0, avoid._wait_points) is None
+    chars, spec = prepared([[[0, 0], [800, 0]], [[400, -600], [400, 600]]])  # a crossing is no such pair
+    assert not avoid_nudge._at_ends(avoid.track_of(chars[0], spec), avoid.track_of(chars[1], spec))
