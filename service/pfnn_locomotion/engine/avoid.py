@@ -197,12 +197,17 @@ def _drop_parted(done: dict, nbrs, prepared: list[Prepared]) -> None:
     """Take back the CLOSE_NOTE warnings of pairs the final check has parted (their final tracks keep their
     radii apart), in place."""
     for k, (p, tr, delay) in list(done.items()):
+        if not p.warnings:
+            continue
+        said = set(p.warnings)
         parted = {
-            CLOSE_NOTE.format(prepared[j].spec.id)
+            note
             for j in nbrs.get(k, ())
-            if j in done and apart(tr, done[j][1]) >= tr.radius + done[j][1].radius
+            if j in done
+            and (note := CLOSE_NOTE.format(prepared[j].spec.id)) in said
+            and apart(tr, done[j][1]) >= tr.radius + done[j][1].radius
         }
-        if parted & set(p.warnings):
+        if parted:
             done[k] = (dataclasses.replace(p, warnings=[w for w in p.warnings if w not in parted]), tr, delay)
 
 
