@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks" / "scenes"))
 
@@ -19,6 +20,7 @@ from pfnn_locomotion.engine.avoid_fixed import Fixed
 from pfnn_locomotion.engine.avoid_graph import MARGIN_CM
 from pfnn_locomotion.engine.avoid_verify import apart
 from pfnn_locomotion.engine.geometry.terrain import FlatTerrain
+from pfnn_locomotion.engine.plan import PlanTooLong, build_plan
 from pfnn_locomotion.engine.prepare import prepare_character
 from pfnn_locomotion.engine.specs import Limits
 from pfnn_locomotion.proto import locomotion_pb2 as pb
@@ -129,3 +131,18 @@ def test_a_pair_that_ends_closer_than_their_radii_is_left_as_it_is():
     assert avoid_nudge.nudge(chars[0], mine, 1, [(1, theirs)], 600, 0.0, avoid._wait_points) is None
     chars, spec = prepared([[[0, 0], [800, 0]], [[400, -600], [400, 600]]])  # a crossing is no such pair
     assert not avoid_nudge._at_ends(avoid.track_of(chars[0], spec), avoid.track_of(chars[1], spec))
+
+
+def test_a_yield_past_any_budget_is_dropped_before_its_plan_is_made():
+    """A rebuilt plan may take `avoid_yield.most_frames` frames at most: a longer one (a crawl between stops
+    stacked centimetres apart once asked for 4 million frames) is refused before any per-frame array exists,
+    and the planner drops that yield; the request's own plan says its limit in the field's words."""
+    (p,), _ = prepared([[(0.0, 0.0), (0.0, 300.0)]])
+    most = ay.most_frames(p)
+    ok = ay.with_yield(p, p.path, p.segments, p.directing, "stand", 100.0, 60.0, 0.0)
+    assert ay.replan_within(p, ok[0], p.path, ok[1]) is not None
+    long = ay.with_yield(p, p.path, p.segments, p.directing, "stand", 100.0, float(most), 0.0)
+    assert ay.replan_within(p, long[0], p.path, long[1]) is None
+    settle = int(round(p.spec.settle_seconds * 60))
+    with pytest.raises(PlanTooLong, match=r"characters\[0\]\.path_xz_cm: needs about \d+ frames .* limit is 50"):
+        build_plan(p.path, p.segments, settle, p.spec.field, max_frames=50)

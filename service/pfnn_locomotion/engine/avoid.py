@@ -50,9 +50,8 @@ HEAD_ON_COS = -0.7  # directions closer to opposite than ~135 degrees meet head-
 # Reorderings per part, x its size: a character that cannot give way to one planned before it is planned
 # before that one instead (at most once per pair), and the part is resumed from there.
 RESTARTS_PER_CHARACTER = 1
-# And at most this many per part (each replans the part from the moved one on): plaza_64 plans 19 pairs closer
-# than their radii at 8, 5 at 24, 12 at 40 (which pairs are left is sensitive to the order; chosen).
-MAX_REORDERS = 24
+# At most this many per part (each replans the part from the moved one on): plaza_64 planned 19 pairs closer
+MAX_REORDERS = 24  # than their radii at 8, 5 at 24, 12 at 40 (which pairs are left is sensitive to the order)
 MAX_GIVES = 8  # sideways gives per character (one per character met head-on)
 CLOSE_NOTE = "avoidance: cannot give way to {} (they come closer than their radii)"
 
@@ -359,9 +358,10 @@ def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, or
     for kind, at, frames, length in tries:
         for extra in RETRY_FRAMES:
             segs2, dir2 = ay.with_yield(p, path, segs, directing, kind, at, frames + extra, length + extra * 1.8)
-            plan2, notes = ay.replan(p, segs2, path, dir2)
-            if ay.delay_frames(orig_dist, plan2.distance_cm) > limit:
+            got = ay.replan_within(p, segs2, path, dir2)
+            if got is None or ay.delay_frames(orig_dist, got[0].distance_cm) > limit:
                 break
+            plan2, notes = got
             xz2 = plan_xz(path.xz, path.s, plan2.distance_cm, sc)
             c2 = fixed.first_conflict(xz2, skip)
             at_c2 = np.inf if c2 is None else float(plan2.distance_cm[min(c2[0], plan2.frames - 1)])

@@ -36,11 +36,11 @@ from .specs import AvoidanceSpec, Progress
 ROUNDS = 2  # check-replan-rerun rounds at most
 MAX_REPLANS = 8  # characters re-planned per part and round at most (each is one character's planning)
 GAP_WINDOW_FRAMES = 60  # the plan-vs-animation gap is measured this many frames either side of the closest
-GAP_MARGIN_MAX_CM = 40.0
+GAP_MARGIN_MAX_CM = 40.0  # the margin learned from that gap, at most (world cm, beyond MARGIN_CM)
 # A further yield is added to a current plan with at most this many stops inside its path: stops stacked a few
-# cm apart make `build_plan` crawl between them (bench_crowd's crowd: a 4-million-frame plan, 1.4 GB, from a
-# plan with 3 such stops, which `_give_way` then rejects; a planner matter, avoided here).
-MAX_INNER_STANDS = 1  # the margin learned from that gap, at most (world cm, beyond MARGIN_CM)
+# cm apart make `build_plan` crawl between them (bench_crowd's crowd: a 4-million-frame plan from a plan with 3
+# such stops; `avoid_yield.most_frames` now stops such a plan before it is made, and the yield is dropped).
+MAX_INNER_STANDS = 1
 
 
 def rerunner(run, network, loop_terrain, progress, cancel, first: LoopResult) -> Callable[[list], LoopResult]:

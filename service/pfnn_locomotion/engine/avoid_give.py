@@ -108,7 +108,10 @@ def give_sideways(p, corridor_cm: float, fixed, state, t_c: int, j: int, thr: fl
         )
         for sg in segs
     ]
-    plan2, notes = ay.replan(p, segs2, new.path, directing)
+    got = ay.replan_within(p, segs2, new.path, directing)
+    if got is None:
+        return None
+    plan2, notes = got
     xz2 = plan_xz(new.path.xz, new.path.s, plan2.distance_cm, sc)
     c2 = fixed.first_conflict(xz2, set(fixed.ids) - {j})  # new conflicts with others come next
     if c2 is not None and float(plan2.distance_cm[min(c2[0], plan2.frames - 1)]) <= float(remap(given, new, s_c)):

@@ -192,7 +192,10 @@ def _realise(p, track: Track, fixed: Fixed, change, budget: _Budget, cut: float)
     """`p` with `change` (`(segments, directing, path, Given or None)`), rebuilt; `(Prepared, Track, delay)`
     when it keeps clear of `fixed` (less `cut`) within the delay left, else None."""
     segs, dirs, path, given = change
-    plan, notes = ay.replan(p, segs, path, dirs)
+    got = ay.replan_within(p, segs, path, dirs)
+    if got is None:
+        return None
+    plan, notes = got
     base = budget.unavoided
     if base is not None:  # against the plan without avoidance (a moved wait can cost less than before)
         total = ay.delay_frames(base if given is None else given.from_drawn(base), plan.distance_cm)

@@ -104,5 +104,8 @@ def plan_waits(p, fixed, limit: int, path, segments, directing):
             # half of braking and setting off again
             cost = 0.5 * ay.stop_frames(ay.speed_before(base.distance_cm, frame))
         segs, dirs = ay.with_yield(p, path, segs, dirs, "stand", at, max(frames - cost, 4.0), 0.0)
-    plan, notes = ay.replan(p, segs, path, dirs)
+    got = ay.replan_within(p, segs, path, dirs)
+    if got is None:
+        return None
+    plan, notes = got
     return segs, dirs, plan, plan_xz(path.xz, path.s, plan.distance_cm, sc), notes

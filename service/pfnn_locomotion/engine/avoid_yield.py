@@ -11,7 +11,7 @@ import numpy as np
 from ..client.contract import INTERNAL_FPS
 from .errors import RequestError
 from .facing import ALONG_PATH, Directing
-from .plan import Plan, Segment, build_plan
+from .plan import Plan, PlanTooLong, Segment, build_plan
 from .prepare import Prepared
 
 SLOW_SCALE = 0.6  # speed of a slower stretch, x the segment's; within the gaits' response curves (>= 0.6 walk)
@@ -32,22 +32,39 @@ def stop_frames(v: float) -> float:
     return v / PLAN_ACCEL_CM if v > 0 else 0.0
 
 
+def most_frames(p: Prepared) -> int:
+    """The most frames a plan of `p` rebuilt with yields may take: twice its own and a minute (every delay
+    budget is far less), so a yield can never cost memory out of proportion to the character."""
+    return 2 * p.plan.frames + 60 * INTERNAL_FPS
+
+
 def replan(p: Prepared, segments: list[Segment], path, directing) -> tuple[Plan, list[str]]:
     """The plan of `segments` along `path`; arrival frames avoidance has made impossible are dropped (the
-    rest kept) and said."""
+    rest kept) and said. Raises PlanTooLong past `most_frames(p)` (a yield that long is past any delay
+    budget: the callers drop it)."""
     settle = int(round(p.spec.settle_seconds * INTERNAL_FPS))
     notes: list[str] = []
     segs = list(segments)
     while True:
         try:
-            plan = build_plan(path, segs, settle, p.spec.field, p.spec.output_fps, directing)
+            plan = build_plan(path, segs, settle, p.spec.field, p.spec.output_fps, directing, most_frames(p))
             return plan, notes
+        except PlanTooLong:
+            raise
         except RequestError:
             k = max(i for i, s in enumerate(segs) if s.arrival_frame_60 is not None)
             asked = segs[k].arrival_frame_60 * p.spec.output_fps / INTERNAL_FPS  # type: ignore[operator]
             notes.append(f"segments[{segs[k].index}].arrival_frame {asked:.0f}")
             segs[k] = dataclasses.replace(segs[k], arrival_frame_60=None)
             segments[k] = segs[k]
+
+
+def replan_within(p: Prepared, segments: list[Segment], path, directing) -> tuple[Plan, list[str]] | None:
+    """`replan`, or None when the plan would be longer than `most_frames(p)` (a yield past any budget)."""
+    try:
+        return replan(p, segments, path, directing)
+    except PlanTooLong:
+        return None
 
 
 def _split(segments: list[Segment], specs: list, at: float, length: float) -> int:

@@ -9,6 +9,7 @@ over the distance grid); a stand segment is a pause at its start; gait weights c
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -46,11 +47,16 @@ class Plan:
     gait: np.ndarray  # [T,6] gait input weights per frame
     frames: int  # T
     arrival_frames: dict  # segment index -> plan frame of its end
-    show_gain: np.ndarray  # [T] trajectory speed shown to the network / planned speed (see gaits.shown_speed)
     facing: FacingPlan | None = None  # None: along the path on every frame
     # Per plan frame, the path sample of the stop in force (a stand pause until it ends, then the path end):
     # the frame loop keeps the root from passing it (controller.OVERSHOOT_CM). None: the path end throughout.
     stop_idx: np.ndarray | None = None
+
+    @functools.cached_property
+    def show_gain(self) -> np.ndarray:
+        """[T] trajectory speed shown to the network / planned speed (see gaits.shown_speed): made when the
+        frame loop first asks (avoidance builds many trial plans of which it keeps few)."""
+        return _show_gain(self.distance_cm, self.gait)
 
 
 def _stop_index(s: np.ndarray, d: float) -> int:
@@ -108,7 +114,11 @@ def _timeline(path, segments, scales, settle_frames, directing: Directing | None
     for k, seg in enumerate(segments):
         if seg.gait != "stand":
             face[(path.s >= seg.start_cm) & (path.s < seg.end_cm)] = k
-    spec_of = [d.specs[k] if k >= 0 else ALONG_PATH for k in face]
+    table = np.empty(len(segments) + 1, object)  # each segment's facing spec, looked up per sample in bulk
+    for k, seg in enumerate(segments):
+        table[k] = d.specs[k] if seg.gait != "stand" else ALONG_PATH
+    table[-1] = ALONG_PATH  # face -1: a gap
+    spec_of = table[face].tolist()
     times: list[float] = []
     dists: list[float] = []
     names: list[int] = []
@@ -209,6 +219,10 @@ def solve_speed_scales(
     return scales
 
 
+class PlanTooLong(RequestError):
+    """A plan longer than the frames it may have (`build_plan`'s `max_frames`), found before it is made."""
+
+
 def build_plan(
     path: EasedPath,
     segments: list[Segment],
@@ -216,13 +230,22 @@ def build_plan(
     field: str,
     output_fps: int = layout.INTERNAL_FPS,
     directing: Directing | None = None,
+    max_frames: int | None = None,
 ) -> Plan:
     """The per-frame plan of one character along `path` (its segments' distances on the eased path, cm),
     ending with `settle_frames` of standing; raises RequestError, naming `field`, when an arrival frame
-    cannot be met (the message counts in output frames at `output_fps`, as the request does)."""
+    cannot be met (the message counts in output frames at `output_fps`, as the request does), and
+    PlanTooLong when it would take more than `max_frames` frames (checked before any per-frame array is
+    made: a few stops stacked centimetres apart once asked for 4 million frames, 1.4 GB)."""
     scales = solve_speed_scales(path, segments, settle_frames, field, output_fps, directing)
     times, dists, names, specs, spans, grid_t = _timeline(path, segments, scales, settle_frames, directing)
     T = int(np.ceil(times[-1])) + 1
+    if max_frames is not None and max_frames < T:
+        raise PlanTooLong(
+            f"{field}.path_xz_cm",
+            f"needs about {T} frames at {layout.INTERNAL_FPS} fps, the limit is {max_frames}; "
+            "shorten the path or split it",
+        )
     frame_t = np.arange(T, dtype=np.float64)
     distance = np.interp(frame_t, times, dists)
     # Gait per frame: the gait of the interval each frame falls in, then a linear transition.
@@ -249,7 +272,6 @@ def build_plan(
         gait=gait,
         frames=T,
         arrival_frames=arrivals,
-        show_gain=_show_gain(distance, gait),
         facing=None if directing is None or directing.default else facing_plan(T, times, specs, spans),
         stop_idx=stop_idx if pauses else None,
     )

@@ -14,7 +14,6 @@ import numpy as np
 from ..client.contract import INTERNAL_FPS
 from . import facing as facing_mod
 from . import gaits, layout
-from .errors import RequestError
 from .geometry import path as path_mod
 from .geometry import terrain as terrain_mod
 from .plan import Plan, Segment, build_plan
@@ -108,15 +107,8 @@ def prepare_character(spec: CharacterSpec, terrain: Terrain, limits: Limits, neu
         for s, (a, b) in zip(spec.segments, net.segment_bounds)
     ]
     directing, yaw = _directing(spec, eased, plan_segments, yaw, has_pose)
-    plan = build_plan(
-        eased, plan_segments, int(round(spec.settle_seconds * INTERNAL_FPS)), spec.field, spec.output_fps, directing
-    )
-    if plan.frames > limits.max_frames:
-        raise RequestError(
-            f"{spec.field}.path_xz_cm",
-            f"needs about {plan.frames} frames at {INTERNAL_FPS} fps, the limit is {limits.max_frames}; "
-            "shorten the path or split it",
-        )
+    settle = int(round(spec.settle_seconds * INTERNAL_FPS))
+    plan = build_plan(eased, plan_segments, settle, spec.field, spec.output_fps, directing, limits.max_frames)
     warns = facing_mod.jog_off_path_warnings(
         directing.specs, plan_segments, eased.xz, eased.tangent, eased.s, spec.field
     )
