@@ -116,3 +116,54 @@ def test_the_final_check_keeps_plans_it_cannot_improve():
 
     assert verify(order, done, nbrs, replan) == 0
     assert done == before and 0 < len(calls) <= VERIFY_ROUNDS * VERIFY_TRIES
+
+
+def _first_numpy(fixed: Fixed, xz: np.ndarray, skip: set[int], margin_cut: float):
+    """`Fixed._first` as numpy (every row at every frame, then the first hit): the compiled scan must agree."""
+    from pfnn_locomotion.engine import avoid_fixed as af
+
+    live = [n for n, j in enumerate(fixed.row_ids) if j not in skip]
+    if not live:
+        return None
+    n = max(len(xz), fixed.h)
+    mine = Track(xz, 0.0).at(n)
+    theirs = np.stack([Track(fixed.xz[i], 0.0).at(n) for i in live])
+    d2 = af.sq(theirs[:, :n] - mine[None])
+    still = np.r_[af.sq(np.diff(mine, axis=0)) < af.STILL_CM2, True]
+    s = fixed.still[live]
+    rows_still = s[:, :n] if n <= fixed.h else np.concatenate([s, np.ones((len(live), n - fixed.h), bool)], 1)
+    both = still[None] & rows_still
+    m = af.MARGIN_CM
+    cut = np.where(both, m - af.BOTH_STILL_MARGIN_CM, np.where(still, m - af.STAND_MARGIN_CM, 0.0)[None])
+    hit = d2 < np.maximum((fixed.thr[live] - margin_cut)[:, None] - cut, 0.0) ** 2
+    frames = np.flatnonzero(hit.any(0))
+    return None if not len(frames) else (int(frames[0]), fixed.row_ids[live[int(np.argmax(hit[:, frames[0]]))]])
+
+
+def test_the_compiled_first_conflict_equals_the_numpy_scan():
+    rng = np.random.default_rng(3)
+    for trial in range(60):
+        others = []
+        for j in range(int(rng.integers(1, 5))):
+            start = rng.uniform(-200, 200, 2)
+            heading = rng.normal(size=2)
+            xz = walk(
+                start,
+                heading / np.linalg.norm(heading),
+                int(rng.integers(50, 400)),
+                stand_at=int(rng.integers(0, 40)),
+                stand_frames=int(rng.integers(0, 50)),
+            )
+            others.append((10 + j, Track(xz, float(rng.uniform(20, 40)))))
+        heading = rng.normal(size=2)
+        mine = walk(
+            rng.uniform(-200, 200, 2),
+            heading / np.linalg.norm(heading),
+            int(rng.integers(50, 500)),
+            stand_at=int(rng.integers(0, 60)),
+            stand_frames=int(rng.integers(0, 80)),
+        )
+        fixed = Fixed(others, 30.0, int(rng.integers(100, 600)))
+        for skip in (set(), {10}):
+            for cut in (0.0, 15.0):
+                assert fixed._first(mine, skip, cut) == _first_numpy(fixed, mine, skip, cut), trial

@@ -317,9 +317,7 @@ def _resolve(
 
 def _met(fixed: Fixed, xz: np.ndarray) -> list[int]:
     """The fixed characters track `xz` still comes within a threshold of."""
-    if fixed.first_conflict(xz, set()) is None:
-        return []
-    return [j for j in fixed.ids if fixed.first_conflict(xz, set(fixed.ids) - {j}) is not None]
+    return fixed.met(xz)
 
 
 def _give_way(p: Prepared, fixed: Fixed, j: int, t_c: int, thr: float, state, orig_dist, skip, limit: int, later=()):

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import avoid_kernels
 from .avoid_graph import MARGIN_CM, Track
 
 PATH_STRIDE = 4  # path samples (2 cm apart) per cell of the near-stretch table (`Fixed.bind`)
@@ -116,25 +117,33 @@ class Fixed:
         c = self._first(lg[0], skip, margin_cut)
         return None if c is None else (int(lg[1][min(c[0], len(lg[1]) - 1)]), c[1])
 
+    def met(self, xz: np.ndarray) -> list[int]:
+        """The characters (`ids` order) whose rows track `xz` comes within a threshold of at some frame, as
+        `first_conflict` sees it (lagged after its stops: the lag worked out once for them all)."""
+        lg = lagged(xz)
+        seen = xz if lg is None else lg[0]
+        if self._first(seen, set(), 0.0) is None:
+            return []
+        ids = set(self.ids)
+        return [j for j in self.ids if self._first(seen, ids - {j}, 0.0) is not None]
+
     def _first(self, xz: np.ndarray, skip: set[int], margin_cut: float):
         """`first_conflict` of `xz` as given. Where it stands still the margin is STAND_MARGIN_CM."""
         live = [n for n, j in enumerate(self.row_ids) if j not in skip]
         if not live:
             return None
-        n = max(len(xz), self.h)
-        mine = Track(xz, 0.0).at(n)
-        theirs = self.xz[live] if n <= self.h else np.stack([Track(self.xz[i], 0.0).at(n) for i in live])
-        d2 = sq(theirs[:, :n] - mine[None])
-        still = np.r_[sq(np.diff(mine, axis=0)) < STILL_CM2, True]
-        both = still[None] & self.still_at(live, n)
-        cut = np.where(both, MARGIN_CM - BOTH_STILL_MARGIN_CM, np.where(still, MARGIN_CM - STAND_MARGIN_CM, 0.0)[None])
-        thr = (self.thr[live] - margin_cut)[:, None] - cut
-        hit = d2 < np.maximum(thr, 0.0) ** 2
-        frames = np.flatnonzero(hit.any(0))
-        if not len(frames):
-            return None
-        t = int(frames[0])
-        return t, self.row_ids[live[int(np.argmax(hit[:, t]))]]
+        t, k = avoid_kernels.first_hit(
+            np.ascontiguousarray(xz, np.float64),
+            self.xz,
+            self.still,
+            np.asarray(live, np.int64),
+            self.thr,
+            float(margin_cut),
+            MARGIN_CM - BOTH_STILL_MARGIN_CM,
+            MARGIN_CM - STAND_MARGIN_CM,
+            STILL_CM2,
+        )
+        return None if t < 0 else (int(t), self.row_ids[live[k]])
 
     def needed_wait(self, xz, dist, t_w: int, limit: int, stand: bool = True, only=None, lag: int = 0):
         """Frames to hold track `xz [T,2]` at its frame-`t_w` point (a pure time shift of the rest, SHIFT_STEP
