@@ -70,10 +70,7 @@ class Fixed:
     `tracks` their planned tracks."""
 
     def __init__(self, others, radius: float, horizon: int, margin: float = MARGIN_CM):
-        rows = []
-        for j, tr in others:
-            lg = None if tr.followed else lagged(tr.xz)
-            rows.append((j, tr.xz if lg is None else lg[0], tr.radius))
+        rows = [(j, tr.as_followed, tr.radius) for j, tr in others]
         self.ids = [j for j, _ in others]
         self.row_ids = [j for j, _, _ in rows]
         self.tracks = dict(others)

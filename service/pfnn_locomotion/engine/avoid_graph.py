@@ -13,6 +13,7 @@ Job shard by parts. All lengths here are world cm (the tracks are at the charact
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 from scipy.sparse import coo_matrix
@@ -45,6 +46,15 @@ class Track:
     radius: float
     reach: float = 0.0
     followed: bool = False  # `xz` is where a root really went (animated): not lagged again (`avoid_fixed`)
+
+    @functools.cached_property
+    def as_followed(self) -> np.ndarray:
+        """`xz` as the network follows it after its stops (`avoid_fixed.lagged`; `xz` itself when it has none or
+        is `followed`), worked out once per track: every neighbour planned after it compares this."""
+        from .avoid_fixed import lagged  # avoid_fixed builds on this module
+
+        lg = None if self.followed else lagged(self.xz)
+        return self.xz if lg is None else lg[0]
 
     def at(self, frames: int) -> np.ndarray:
         """`[frames, 2]`: the track padded with its last point (a finished character stands at its end)."""
