@@ -67,16 +67,29 @@ def _stand_in_the_way(a, b, apart: float) -> bool:
 YIELD_SPEED_CM = 0.1  # a plan frame whose speed differs from the unavoided plan's by this (cm/frame) yields
 
 
-def planned_paths(request: pb.AnimateRequest) -> tuple[list, list]:
-    """Per character, what avoidance planned (the engine's own prepare and `avoid.apply`; flat ground places
-    nothing but a start height): the path it was planned along when that is not its drawn path (world cm
-    `[N,2]`, the eased path given sideways within `avoid_corridor_cm` at a head-on meeting) else None, and the
-    stretches `[(from_cm, to_cm)]` along its path where it yields (moves slower or stops: its planned speed is
-    not the speed it would have without avoidance)."""
+def planned_paths(request: pb.AnimateRequest, avoided: list | None = None) -> tuple[list, list]:
+    """Per character, what avoidance planned: the path it was planned along when that is not its drawn path
+    (world cm `[N,2]`, the eased path given sideways within `avoid_corridor_cm` at a head-on meeting) else
+    None, and the stretches `[(from_cm, to_cm)]` along its path where it yields (moves slower or stops: its
+    planned speed is not the speed it would have without avoidance). `avoided`: the engine's own
+    `AnimateResult.avoided` (`(drawn, animated)` plans, the animated check's replans included); without it
+    the plans are made again here (prepare and `avoid.apply`; flat ground places nothing but a start height)."""
     n = len(request.characters)
     avoid = decode_avoidance(request)
     if n < 2 or not avoid.enabled:
         return [None] * n, [[] for _ in range(n)]
+    if avoided is not None:
+        given: list = []
+        stretches: list = []
+        for pair in avoided:
+            if pair is None:  # its plan unchanged
+                given.append(None)
+                stretches.append([])
+                continue
+            drawn, animated = pair
+            given.append(None if animated.path is drawn.path else animated.path.xz * animated.spec.scale)
+            stretches.append(_yield_stretches(drawn, animated))
+        return given, stretches
     specs = validate_request(request, Limits(max_characters=n))
     prepared = [prepare_character(s, FlatTerrain(0.0), Limits(), np.zeros((31, 3))) for s in specs]
     out, _ = avoid_mod.apply(prepared, avoid)

@@ -43,6 +43,7 @@ sys.path.insert(0, str(HERE))
 
 from make_scenes import ROUGH, rough_request  # noqa: E402
 from pfnn_locomotion.codec import Locomotion  # noqa: E402
+from pfnn_locomotion.codec import response as codec_response  # noqa: E402
 from pfnn_locomotion.codec.request import decode_terrain  # noqa: E402
 from pfnn_locomotion.engine import weights as weights_mod  # noqa: E402
 from pfnn_locomotion.io.preview import render_preview  # noqa: E402
@@ -105,8 +106,9 @@ def with_ik(request: pb.AnimateRequest, on: bool) -> pb.AnimateRequest:
 def run_scene(engine, name, request, out_dir, ik):
     req = with_ik(request, ik)
     t0 = time.perf_counter()
-    resp = engine.animate(req)
-    row = evaluate(name, req, resp, ik)
+    res = engine.animate_result(req)
+    resp = codec_response.animate_response(res)
+    row = evaluate(name, req, resp, ik, res.avoided)
     row["seconds"] = time.perf_counter() - t0
     if out_dir is not None:
         terrain = decode_terrain(req.terrain if req.HasField("terrain") else None)

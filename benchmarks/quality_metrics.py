@@ -247,12 +247,13 @@ def aggregate(rows: list[dict]) -> dict:
     return out
 
 
-def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse, ik) -> dict:
-    """The table row of one engine run: metrics per character, aggregated, and the target checks."""
+def evaluate(name: str, request: pb.AnimateRequest, response: pb.AnimateResponse, ik, avoided=None) -> dict:
+    """The table row of one engine run: metrics per character, aggregated, and the target checks. `avoided`:
+    the run's `AnimateResult.avoided` (else avoidance's plans are made again, without the animated check)."""
     specs = validate_request(request)
     terrain = decode_terrain(request.terrain if request.HasField("terrain") else None)
     parents = sk_mod.default_skeleton().parents
-    paths, yields = planned_paths(request)
+    paths, yields = planned_paths(request, avoided)
     per = [
         character_metrics(s, r, terrain, parents, g, y) for s, r, g, y in zip(specs, response.characters, paths, yields)
     ]

@@ -90,7 +90,12 @@ def two_head_on() -> pb.AnimateRequest:
 def test_gives_sideways_at_every_head_on_meeting(engine):
     """The lower-priority `c` gives way to both: it steps aside at each meeting (not only its first), the
     higher-priority `a` and `b` keep their motion exactly, and no two roots come closer than their radii."""
-    on = engine.animate(two_head_on())
+    result = engine.animate_result(two_head_on())
+    on = response.animate_response(result)
+    assert result.avoided is not None  # the plans it animated: only c's changed, along a path given sideways
+    assert result.avoided[:2] == [None, None]
+    drawn, animated = result.avoided[2]
+    assert animated.path is not drawn.path and animated.plan.frames > 0
     off_req = two_head_on()
     off_req.avoidance.enabled = False
     off = engine.animate(off_req)

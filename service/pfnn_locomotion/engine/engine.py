@@ -106,6 +106,9 @@ class Engine:
         prepared, first = avoid_animated.refine(
             prepared, drawn, first, spec.avoidance, avoidance, rerun, check_cancel(cancel)
         )
+        avoided = None
+        if avoidance.planned:
+            avoided = [None if p is d else (d, p) for d, p in zip(drawn, prepared)]
         del drawn
         done = loop.refine_arrivals(self.network, prepared, first, loop_terrain, progress, cancel, runner=run)
         del first
@@ -121,6 +124,7 @@ class Engine:
             weights_sha256=self.weights_sha256,
             loop_seconds=done.loop_seconds,
             avoidance=avoidance,
+            avoided=avoided,
         )
 
     def finish(

@@ -157,3 +157,7 @@ class AnimateResult:
     weights_sha256: str
     loop_seconds: float = 0.0  # the frame loop (network calls included), both passes
     avoidance: AvoidanceReport | None = None  # what avoidance did to this job (None: not planned)
+    # Per character, `(drawn, animated)` `prepare.Prepared` when avoidance changed its plan, else None (None
+    # throughout when it did not run): the path and speed it was really animated along (`benchmarks/quality.py`
+    # measures path deviation and steady gaits against them, the animated check's replans included).
+    avoided: list | None = None
