@@ -1,10 +1,13 @@
 """The default thread count follows the CPUs the process may use (affinity, cgroup v1/v2 quota), at least 1;
-PFNN_THREADS overrides it; sessions never spin. Never timing."""
+PFNN_THREADS overrides it; sessions never spin; a network of two threads spreads a batch's calls over them with
+one thread's bits. Never timing."""
 
 from __future__ import annotations
 
 import os
+import threading
 
+import numpy as np
 import pytest
 
 from pfnn_locomotion.engine import network, threads
@@ -71,3 +74,83 @@ def test_sessions_do_not_spin():
 def test_network_takes_the_thread_count(weights_dir):
     net = network.Network(weights_dir, modes=("cubic",), threads=1, precision="fp32")
     assert net.threads == 1
+
+
+@pytest.fixture(scope="module")
+def nets(weights_dir):
+    return network.Network(weights_dir, threads=1, precision="int8"), network.Network(weights_dir, threads=2)
+
+
+def _batch(net, rows, seed=0):
+    rng = np.random.default_rng(seed)
+    w = net.weights
+    x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((rows, len(w.Xmean)))).astype(np.float32)
+    return x, rng.uniform(0, 2 * np.pi, rows)
+
+
+def test_a_batch_spread_over_two_threads_equals_one_thread(nets):
+    """Two threads share a batch's session calls (bins, pairs, cubic chunks); every row's bits are those of one
+    thread, at the sizes that split and those that do not."""
+    one, two = nets
+    assert two.threads == 2 and two._pool is not None and one._pool is None
+    for rows in (2, 3, 5, 16, 17, 64):
+        x, phase = _batch(one, rows, rows)
+        for mode in network.MODES:
+            np.testing.assert_array_equal(one.evaluate(x, phase, mode), two.evaluate(x, phase, mode), err_msg=mode)
+
+
+def test_a_busy_helper_never_holds_a_batch_back(nets):
+    """While the only helper is busy with someone else's work, a batch runs whole on its caller's thread and
+    returns (the helper's late start takes nothing); the same bits."""
+    one, two = nets
+    x, phase = _batch(one, 64)
+    release = threading.Event()
+    busy = two._pool.submit(release.wait, 30)
+    try:
+        for mode in network.MODES:
+            np.testing.assert_array_equal(one.evaluate(x, phase, mode), two.evaluate(x, phase, mode), err_msg=mode)
+        assert not busy.done()
+    finally:
+        release.set()
+    busy.result(30)
+
+
+def test_concurrent_callers_share_the_helpers(nets):
+    """Four threads evaluating at once on one two-thread network each get their own rows' bits."""
+    one, two = nets
+    inputs = [_batch(one, 40, s) for s in range(4)]
+    want = [one.evaluate(x, p, "constant") for x, p in inputs]
+    got: dict[int, np.ndarray] = {}
+
+    def work(k):
+        for _ in range(5):
+            got[k] = two.evaluate(*inputs[k], "constant")
+
+    workers = [threading.Thread(target=work, args=(k,)) for k in range(4)]
+    for t in workers:
+        t.start()
+    for t in workers:
+        t.join(120)
+    for k in range(4):
+        np.testing.assert_array_equal(got[k], want[k])
+
+
+def test_a_failing_call_reaches_the_caller(nets):
+    """A task failing on either thread is raised to the caller, and no task runs on after it returns."""
+    one, two = nets
+    done: list[int] = []
+
+    def task(i):
+        if i == 3:
+            raise RuntimeError("task 3")
+        done.append(i)
+
+    for _ in range(20):
+        with pytest.raises(RuntimeError, match="task 3"):
+            two._spread(8, task)
+        after = len(done)
+        assert 3 not in done and set(done) <= {0, 1, 2, 4, 5, 6, 7}
+        assert two._pool.submit(len, done).result(30) == after  # the helper is idle: nothing ran on
+        done.clear()
+    x, phase = _batch(one, 8)
+    np.testing.assert_array_equal(one.evaluate(x, phase, "linear"), two.evaluate(x, phase, "linear"))

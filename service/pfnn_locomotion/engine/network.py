@@ -3,7 +3,8 @@
 `Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]` (`evaluate_into`: the frame loop's unchecked form
 into its own buffer). Constant and linear mode group the batch by phase bin (one call per distinct bin or pair);
 cubic mode is one call whatever the phases. Models are float32 or int8
-(`precision`, `onnx_int8`); thread pools never spin (`threads`). `evaluate_reference` is
+(`precision`, `onnx_int8`); a session call runs on its caller's thread alone, and a batch's calls are shared
+with the network's helper threads (`Network._spread`, `threads`). `evaluate_reference` is
 the float64 numpy definition every mode is tested against.
 """
 
@@ -13,6 +14,7 @@ import functools
 import math
 import os
 import threading
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -29,13 +31,15 @@ DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/
 # batches through the wide cubic product (about 2x faster at batch 64, but its bits differ from the per-bin
 # models'), and float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
 # Which precisions' rows are also independent of the rest of *one call* (whatever rows share the session run,
-# with 1 or 2 onnxruntime threads): int8 quantizes activations per row (`onnx_int8`; tests/test_precision.py).
-# float32 cubic rows with 2 threads differ in the last bits with the batch (about 1 row in 2,400), so lanes of
-# different requests share a call only at int8 (`controller.Controller._evaluate`).
+# and whichever thread runs it): int8 quantizes activations per row (`onnx_int8`; tests/test_precision.py).
+# float32 cubic rows differ in the last bits with the batch (measured with 2 onnxruntime threads: about 1 row in
+# 2,400), so lanes of different requests share a call only at int8 (`controller.Controller._evaluate`).
 ROWS_INDEPENDENT = frozenset({"int8"})
 # I/O bindings kept per thread (`Network._bound`): one per session and row count; buffers of at most this many rows
 MAX_BINDINGS, MAX_BUFFER_ROWS = 4096, 4096
 SMALL_BATCH = 16  # up to this many rows, constant/linear bins are found and grouped in Python (`_evaluate_small`)
+# from this many rows a cubic batch is cut into one chunk per thread (`Network._spread`); below, one call
+SPLIT_CUBIC_ROWS = 4
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -135,7 +139,8 @@ class Network:
     ):
         """Load the weights (`weights_mod.resolve_weights_dir` order), export the ONNX models on first use
         (`progress(done, total, name)` reports it) and open a session per model of each of `modes`;
-        `threads` intra-op threads per session (default `threads.default_threads()`, never spinning);
+        `threads` threads a batch's session calls are spread over (default `threads.default_threads()`): the
+        caller's and `threads - 1` helpers; every session runs on its caller's thread alone (no onnxruntime pool);
         `precision` one of `onnx_export.PRECISIONS` (default `default_precision()`)."""
         import onnxruntime as ort
 
@@ -151,7 +156,7 @@ class Network:
         # each model read once and checked against the sha256 recorded at export, then loaded from those bytes
         models = onnx_export.verified_models(self.weights, loaded, progress, self.precision)
         self.model_dir = onnx_export.onnx_cache_dir(self.weights)
-        so = threads_mod.session_options(self.threads)
+        so = threads_mod.session_options(1)
 
         def session(data):
             return ort.InferenceSession(data, so, providers=["CPUExecutionProvider"])
@@ -159,6 +164,9 @@ class Network:
         self.sessions: dict[str, list] = {mode: [session(d) for d in models[mode]] for mode in loaded}
         self.modes = tuple(modes)
         self._local = threading.local()
+        self._pool = (
+            ThreadPoolExecutor(self.threads - 1, thread_name_prefix="pfnn-network") if self.threads > 1 else None
+        )
 
     @property
     def weights_sha256(self) -> str:
@@ -230,7 +238,8 @@ class Network:
 
     def evaluate_into(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
         """`evaluate` into `out [B,311]` float32, unchecked (the frame loop's own buffers): `x [B,342]` float32
-        C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`."""
+        C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`. A batch's session calls (one per
+        bin or pair, or cubic chunks of rows) are shared with the network's helper threads (`_spread`)."""
         sessions = self.sessions[mode]
         B = len(x)
         if B == 1 and mode != "cubic":
@@ -251,14 +260,9 @@ class Network:
             np.copyto(out, yb)
             return out
         if mode == "cubic":
-            run, xb, cb, yb = self._bound(sessions[0], B, "coef")
-            np.copyto(xb, x)
-            if B <= SMALL_BATCH:
-                spline_coefficients_into(cb, phase_rad.tolist())
-            else:
-                kernels.spline_coefficients(phase_rad, cb)  # compiled, the same bits
-            run()
-            np.copyto(out, yb)
+            n = self.threads if self._pool is not None and B >= SPLIT_CUBIC_ROWS else 1
+            cuts = [B * i // n for i in range(n + 1)]
+            self._spread(n, lambda i: self._cubic_rows(sessions[0], x, phase_rad, out, cuts[i], cuts[i + 1]))
             return out
         if B <= SMALL_BATCH:
             return self._evaluate_small(x, phase_rad, mode, out)
@@ -271,7 +275,10 @@ class Network:
         order = np.argsort(groups, kind="stable")
         sg = groups[order].tolist()
         starts = [0] + [i for i in range(1, B) if sg[i] != sg[i - 1]]  # Python: np.r_ & co cost ~20 us here
-        for s, e in zip(starts, starts[1:] + [B]):
+        ends = starts[1:] + [B]
+
+        def group(i: int) -> None:
+            s, e = starts[i], ends[i]
             rows = order[s:e]
             run, xb, mb, yb = self._bound(sessions[sg[s]], e - s, second)
             x.take(rows, 0, out=xb, mode="clip")  # rows are valid: "raise" would buffer `out`
@@ -279,7 +286,45 @@ class Network:
                 mix.take(rows, 0, out=mb, mode="clip")
             run()
             out[rows] = yb
+
+        self._spread(len(starts), group)
         return out
+
+    def _cubic_rows(self, sess, x: np.ndarray, phase_rad: np.ndarray, out: np.ndarray, a: int, b: int) -> None:
+        """Rows `a:b` of a cubic batch through the cubic model: spline coefficients in Python floats for a few
+        rows, compiled for more (the same bits)."""
+        run, xb, cb, yb = self._bound(sess, b - a, "coef")
+        np.copyto(xb, x[a:b])
+        if b - a <= SMALL_BATCH:
+            spline_coefficients_into(cb, phase_rad[a:b].tolist())
+        else:
+            kernels.spline_coefficients(phase_rad[a:b], cb)
+        run()
+        np.copyto(out[a:b], yb)
+
+    def _spread(self, n: int, task) -> None:
+        """`task(i)` for every `i < n`: on this thread, or with the network's helper threads taking the next
+        task not yet taken (`threads - 1` of them, onnxruntime releasing the GIL inside each session call).
+        A helper that starts late, busy with another caller's batch, takes none. Which thread runs a task never
+        changes its bits: a session call runs on its caller's thread alone (`session_options(1)`)."""
+        pool = self._pool
+        if pool is None or n < 2:
+            for i in range(n):
+                task(i)
+            return
+        todo = iter(range(n))  # a range iterator's next is atomic under the GIL
+
+        def work() -> None:
+            for i in todo:
+                task(i)
+
+        helpers = [pool.submit(work) for _ in range(min(self.threads, n) - 1)]
+        try:
+            work()
+        finally:
+            for h in helpers:
+                if not h.cancel():
+                    h.result()
 
     def _evaluate_small(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
         """`evaluate_into` for a few rows in constant or linear mode (the scheduler's batch of single characters):
@@ -299,20 +344,25 @@ class Network:
                 mixes.append(s - math.floor(s))
                 groups.setdefault(int(math.floor(s)) % n, []).append(r)
         second = None if mode == "constant" else "mix2"
-        for g, rows in groups.items():
+        items = list(groups.items())
+
+        def group(i: int) -> None:
+            g, rows = items[i]
             run, xb, mb, yb = self._bound(sessions[g], len(rows), second)
             if len(rows) == len(x):
                 np.copyto(xb, x)
             else:
                 x.take(rows, 0, out=xb)
             if mb is not None:
-                for i, r in enumerate(rows):
-                    mb[i, 0], mb[i, 1] = 1.0 - mixes[r], mixes[r]
+                for j, r in enumerate(rows):
+                    mb[j, 0], mb[j, 1] = 1.0 - mixes[r], mixes[r]
             run()
             if len(rows) == len(x):
                 np.copyto(out, yb)
             else:
                 out[rows] = yb
+
+        self._spread(len(items), group)
         return out
 
 

@@ -1,14 +1,16 @@
-"""How many onnxruntime threads the network uses, and session options that never spin.
+"""How many threads the network's session calls use, and session options that never spin.
 
 The default follows the CPUs the process may really use: its affinity mask (`os.sched_getaffinity`: taskset,
 a container's cpuset) and its CPU quota (cgroup v2 `cpu.max`, v1 `cpu.cfs_quota_us / cpu.cfs_period_us`,
 rounded up), at least 1 and at most `MAX_DEFAULT_THREADS`; `PFNN_THREADS` overrides it.
 
-Each session has its own intra-op pool with spinning off (`session.intra_op.allow_spinning = 0`): a worker
-waiting for work sleeps instead of burning a core another process (Blender, Maya, a pod sharing the node)
-needs. The previous process-wide pool (`onnxruntime.set_global_thread_pool_sizes`) cannot turn spinning off
-from Python (onnxruntime 1.32 exposes only the sizes) and collapsed under load (issue 14: constant mode,
-batch 1, 392-544 us against 93 quiet). With one thread a session runs on the calling thread: no pool at all.
+A session runs on its caller's thread alone (one intra-op thread, spinning off, `session_options(1)`); the
+`Network` spreads a batch's session calls (one per bin or pair, cubic chunks of rows) over the caller and
+`threads - 1` helper threads that sleep on a queue between batches (`network.Network._spread`). Measured on this
+2-core machine (docs/engine.md), onnxruntime's own 2-thread pools with spinning off lost to one thread at batch 1 in
+every mode (waking a sleeping worker per node) and at a spread constant batch of 64 (about 40 one-bin calls a
+frame); the process-wide pool (`onnxruntime.set_global_thread_pool_sizes`) cannot turn spinning off from Python
+and collapsed under load (issue 14: constant mode, batch 1, 392-544 us against 93 quiet).
 """
 
 from __future__ import annotations
@@ -17,7 +19,7 @@ import math
 import os
 from pathlib import Path
 
-MAX_DEFAULT_THREADS = 2  # measured on 2-core machines only: 2 threads halve batch-1 latency when quiet
+MAX_DEFAULT_THREADS = 2  # measured on 2-core machines only
 CGROUP_ROOT = Path("/sys/fs/cgroup")
 
 
