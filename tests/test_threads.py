@@ -4,8 +4,10 @@ one thread's bits. Never timing."""
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -92,7 +94,7 @@ def test_a_batch_spread_over_two_threads_equals_one_thread(nets):
     """Two threads share a batch's session calls (bins, pairs, cubic chunks); every row's bits are those of one
     thread, at the sizes that split and those that do not."""
     one, two = nets
-    assert two.threads == 2 and two._pool is not None and one._pool is None
+    assert two.threads == 2 and two._spread._pool is not None and one._spread._pool is None
     for rows in (2, 3, 5, 16, 17, 64):
         x, phase = _batch(one, rows, rows)
         for mode in network.MODES:
@@ -105,7 +107,7 @@ def test_a_busy_helper_never_holds_a_batch_back(nets):
     one, two = nets
     x, phase = _batch(one, 64)
     release = threading.Event()
-    busy = two._pool.submit(release.wait, 30)
+    busy = two._spread._pool.submit(release.wait, 30)
     try:
         for mode in network.MODES:
             np.testing.assert_array_equal(one.evaluate(x, phase, mode), two.evaluate(x, phase, mode), err_msg=mode)
@@ -135,22 +137,47 @@ def test_concurrent_callers_share_the_helpers(nets):
         np.testing.assert_array_equal(got[k], want[k])
 
 
-def test_a_failing_call_reaches_the_caller(nets):
-    """A task failing on either thread is raised to the caller, and no task runs on after it returns."""
+def test_a_failing_task_reaches_the_caller(nets):
+    """A task failing on either thread is raised to the caller, and nothing is written after it returns."""
     one, two = nets
-    done: list[int] = []
+    written: list[int] = []
 
     def task(i):
         if i == 3:
             raise RuntimeError("task 3")
-        done.append(i)
+        return functools.partial(written.append, i)
 
     for _ in range(20):
         with pytest.raises(RuntimeError, match="task 3"):
-            two._spread(8, task)
-        after = len(done)
-        assert 3 not in done and set(done) <= {0, 1, 2, 4, 5, 6, 7}
-        assert two._pool.submit(len, done).result(30) == after  # the helper is idle: nothing ran on
-        done.clear()
+            two._spread.run(8, task)
+        after = list(written)
+        assert 3 not in after and len(set(after)) == len(after)
+        assert two._spread._pool.submit(list, written).result(30) == after  # the helper is idle: nothing came later
+        written.clear()
     x, phase = _batch(one, 8)
     np.testing.assert_array_equal(one.evaluate(x, phase, "linear"), two.evaluate(x, phase, "linear"))
+
+
+def test_a_stalled_helper_is_not_waited_for():
+    """A helper stalled mid-task (as when the machine deschedules it): the caller computes that task itself and
+    returns; every result is written once, and the helper's late one is dropped."""
+    spread = threads.Spread(2)
+    caller = threading.get_ident()
+    computed: list[tuple[int, bool]] = []
+    written: list[int] = []
+
+    def task(i):
+        on_helper = threading.get_ident() != caller
+        time.sleep(0.5 if on_helper else 0.05)  # the helper stalled ten times as long as the caller's task
+        computed.append((i, on_helper))
+        return functools.partial(written.append, i)
+
+    for n in (2, 5):
+        computed.clear(), written.clear()
+        spread.run(n, task)
+        returned = list(written)
+        assert sorted(returned) == list(range(n))
+        stale = spread._pool.submit(lambda: None)
+        stale.result(30)  # the helper has finished its stalled task by now
+        assert written == returned  # its late result was not written
+        assert any(on_helper for _, on_helper in computed)  # it did take a task, computed twice

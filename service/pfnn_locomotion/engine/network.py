@@ -4,7 +4,7 @@
 into its own buffer). Constant and linear mode group the batch by phase bin (one call per distinct bin or pair);
 cubic mode is one call whatever the phases. Models are float32 or int8
 (`precision`, `onnx_int8`); a session call runs on its caller's thread alone, and a batch's calls are shared
-with the network's helper threads (`Network._spread`, `threads`). `evaluate_reference` is
+with the network's helper threads (`threads.Spread`). `evaluate_reference` is
 the float64 numpy definition every mode is tested against.
 """
 
@@ -14,7 +14,6 @@ import functools
 import math
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
@@ -38,8 +37,10 @@ ROWS_INDEPENDENT = frozenset({"int8"})
 # I/O bindings kept per thread (`Network._bound`): one per session and row count; buffers of at most this many rows
 MAX_BINDINGS, MAX_BUFFER_ROWS = 4096, 4096
 SMALL_BATCH = 16  # up to this many rows, constant/linear bins are found and grouped in Python (`_evaluate_small`)
-# from this many rows a cubic batch is cut into one chunk per thread (`Network._spread`); below, one call
-SPLIT_CUBIC_ROWS = 4
+# A batch's calls are spread over the network's threads (`threads.Spread`) from this many one-bin (pair) calls, and a
+# cubic batch is cut into one chunk per thread from this many rows: below, waking a helper and handing the GIL back
+# and forth cost more than the second core gives (measured on 2 cores: 2 bins or 4 cubic rows 0.6-0.8x one thread)
+SPREAD_MIN_CALLS, SPREAD_MIN_CUBIC_ROWS = 4, 16
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -164,9 +165,7 @@ class Network:
         self.sessions: dict[str, list] = {mode: [session(d) for d in models[mode]] for mode in loaded}
         self.modes = tuple(modes)
         self._local = threading.local()
-        self._pool = (
-            ThreadPoolExecutor(self.threads - 1, thread_name_prefix="pfnn-network") if self.threads > 1 else None
-        )
+        self._spread = threads_mod.Spread(self.threads)
 
     @property
     def weights_sha256(self) -> str:
@@ -239,7 +238,7 @@ class Network:
     def evaluate_into(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
         """`evaluate` into `out [B,311]` float32, unchecked (the frame loop's own buffers): `x [B,342]` float32
         C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`. A batch's session calls (one per
-        bin or pair, or cubic chunks of rows) are shared with the network's helper threads (`_spread`)."""
+        bin or pair, or cubic chunks of rows) are shared with the network's helper threads (`threads.Spread`)."""
         sessions = self.sessions[mode]
         B = len(x)
         if B == 1 and mode != "cubic":
@@ -260,9 +259,11 @@ class Network:
             np.copyto(out, yb)
             return out
         if mode == "cubic":
-            n = self.threads if self._pool is not None and B >= SPLIT_CUBIC_ROWS else 1
+            n = self.threads if B >= SPREAD_MIN_CUBIC_ROWS else 1
             cuts = [B * i // n for i in range(n + 1)]
-            self._spread(n, lambda i: self._cubic_rows(sessions[0], x, phase_rad, out, cuts[i], cuts[i + 1]))
+            self._spread.run(
+                n, lambda i: self._cubic_rows(sessions[0], x, phase_rad, out, cuts[i], cuts[i + 1]), 2, B.bit_length()
+            )
             return out
         if B <= SMALL_BATCH:
             return self._evaluate_small(x, phase_rad, mode, out)
@@ -277,7 +278,7 @@ class Network:
         starts = [0] + [i for i in range(1, B) if sg[i] != sg[i - 1]]  # Python: np.r_ & co cost ~20 us here
         ends = starts[1:] + [B]
 
-        def group(i: int) -> None:
+        def group(i: int):
             s, e = starts[i], ends[i]
             rows = order[s:e]
             run, xb, mb, yb = self._bound(sessions[sg[s]], e - s, second)
@@ -285,14 +286,14 @@ class Network:
             if mix is not None:
                 mix.take(rows, 0, out=mb, mode="clip")
             run()
-            out[rows] = yb
+            return functools.partial(out.__setitem__, rows, yb)
 
-        self._spread(len(starts), group)
+        self._spread.run(len(starts), group, SPREAD_MIN_CALLS, mode)
         return out
 
-    def _cubic_rows(self, sess, x: np.ndarray, phase_rad: np.ndarray, out: np.ndarray, a: int, b: int) -> None:
-        """Rows `a:b` of a cubic batch through the cubic model: spline coefficients in Python floats for a few
-        rows, compiled for more (the same bits)."""
+    def _cubic_rows(self, sess, x: np.ndarray, phase_rad: np.ndarray, out: np.ndarray, a: int, b: int):
+        """Rows `a:b` of a cubic batch through the cubic model (spline coefficients in Python floats for a few
+        rows, compiled for more: the same bits); returns the write of its result into `out` (`threads.Spread`)."""
         run, xb, cb, yb = self._bound(sess, b - a, "coef")
         np.copyto(xb, x[a:b])
         if b - a <= SMALL_BATCH:
@@ -300,31 +301,7 @@ class Network:
         else:
             kernels.spline_coefficients(phase_rad[a:b], cb)
         run()
-        np.copyto(out[a:b], yb)
-
-    def _spread(self, n: int, task) -> None:
-        """`task(i)` for every `i < n`: on this thread, or with the network's helper threads taking the next
-        task not yet taken (`threads - 1` of them, onnxruntime releasing the GIL inside each session call).
-        A helper that starts late, busy with another caller's batch, takes none. Which thread runs a task never
-        changes its bits: a session call runs on its caller's thread alone (`session_options(1)`)."""
-        pool = self._pool
-        if pool is None or n < 2:
-            for i in range(n):
-                task(i)
-            return
-        todo = iter(range(n))  # a range iterator's next is atomic under the GIL
-
-        def work() -> None:
-            for i in todo:
-                task(i)
-
-        helpers = [pool.submit(work) for _ in range(min(self.threads, n) - 1)]
-        try:
-            work()
-        finally:
-            for h in helpers:
-                if not h.cancel():
-                    h.result()
+        return functools.partial(np.copyto, out[a:b], yb)
 
     def _evaluate_small(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
         """`evaluate_into` for a few rows in constant or linear mode (the scheduler's batch of single characters):
@@ -346,7 +323,7 @@ class Network:
         second = None if mode == "constant" else "mix2"
         items = list(groups.items())
 
-        def group(i: int) -> None:
+        def group(i: int):
             g, rows = items[i]
             run, xb, mb, yb = self._bound(sessions[g], len(rows), second)
             if len(rows) == len(x):
@@ -358,11 +335,10 @@ class Network:
                     mb[j, 0], mb[j, 1] = 1.0 - mixes[r], mixes[r]
             run()
             if len(rows) == len(x):
-                np.copyto(out, yb)
-            else:
-                out[rows] = yb
+                return functools.partial(np.copyto, out, yb)
+            return functools.partial(out.__setitem__, rows, yb)
 
-        self._spread(len(items), group)
+        self._spread.run(len(items), group, SPREAD_MIN_CALLS, mode)
         return out
 
 

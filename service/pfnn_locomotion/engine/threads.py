@@ -6,7 +6,7 @@ rounded up), at least 1 and at most `MAX_DEFAULT_THREADS`; `PFNN_THREADS` overri
 
 A session runs on its caller's thread alone (one intra-op thread, spinning off, `session_options(1)`); the
 `Network` spreads a batch's session calls (one per bin or pair, cubic chunks of rows) over the caller and
-`threads - 1` helper threads that sleep on a queue between batches (`network.Network._spread`). Measured on this
+`threads - 1` helper threads that sleep on a queue between batches (`Spread`). Measured on this
 2-core machine (docs/engine.md), onnxruntime's own 2-thread pools with spinning off lost to one thread at batch 1 in
 every mode (waking a sleeping worker per node) and at a spread constant batch of 64 (about 40 one-bin calls a
 frame); the process-wide pool (`onnxruntime.set_global_thread_pool_sizes`) cannot turn spinning off from Python
@@ -17,6 +17,10 @@ from __future__ import annotations
 
 import math
 import os
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 MAX_DEFAULT_THREADS = 2  # measured on 2-core machines only
@@ -127,3 +131,92 @@ def limit_blas_threads(n: int = 1) -> int | None:
                 set_fn(max(1, int(n)))
                 return before
     return None
+
+
+class Spread:
+    """Runs a batch's tasks on the caller's thread and `threads - 1` helper threads (daemon, sleeping on a queue
+    between batches), where that is measured to pay, never waiting long on a helper the machine has descheduled.
+
+    `run(n, task, least, key)`: `task(i)` computes task `i` (reading its inputs, a session call) and returns the
+    write of its result (a no-argument callable). Tasks must give the same result on any thread (a session call
+    on its caller's thread alone) and may be computed twice.
+
+    - Shared: each thread takes the next task not yet taken. A result is written once, by whichever thread
+      finishes its task first, and never after `run` returns. When the caller has run out of tasks and a helper's
+      is still unwritten, it waits about one and a half of its own tasks' time for it, then computes it itself:
+      a helper woken onto a core another process holds, or preempted mid-task, costs a task, not a time slice.
+    - Whether to share: per `key` and size class (`n`'s power of two), the seconds per task of either way are
+      followed (a moving mean); a batch goes the faster way, every `EXPLORE`-th the other. On a busy machine, where
+      the second core is not free (two threads then share one core and lose to one), the batches go serial; when
+      it frees, the exploring batches find sharing faster again. Which way never changes a result's bits."""
+
+    WAIT_TASKS = 1.5  # how many of the caller's own task times it waits for a helper's before computing it itself
+    EXPLORE = 16  # every this many batches of a size class go the way that was slower
+    ALPHA = 0.2  # weight of a batch's seconds per task in the moving mean
+
+    def __init__(self, threads: int):
+        self.threads = max(1, int(threads))
+        self._pool = (
+            ThreadPoolExecutor(self.threads - 1, thread_name_prefix="pfnn-network") if self.threads > 1 else None
+        )
+        self._ways: dict[tuple, list] = {}  # (key, size class) -> [batches, serial s/task, shared s/task]
+
+    def run(self, n: int, task: Callable[[int], Callable[[], object]], least: int = 2, key: object = None) -> None:
+        """The `n` tasks; shared with the helpers only from `least` of them, and then as measured (above)."""
+        if self._pool is None or n < max(2, least):
+            for i in range(n):
+                task(i)()
+            return
+        ways = self._ways.setdefault((key, n.bit_length()), [0, None, None])
+        ways[0] += 1
+        serial_s, shared_s = ways[1], ways[2]
+        shared = shared_s is None or (serial_s is not None and (shared_s <= serial_s) != (ways[0] % self.EXPLORE == 0))
+        t0 = time.perf_counter()
+        if shared:
+            self._shared(n, task)
+        else:
+            for i in range(n):
+                task(i)()
+        dt = (time.perf_counter() - t0) / n
+        slot = 2 if shared else 1
+        mean = ways[slot]
+        ways[slot] = dt if mean is None else mean + self.ALPHA * (dt - mean)
+
+    def _shared(self, n: int, task: Callable[[int], Callable[[], object]]) -> None:
+        pool = self._pool
+        assert pool is not None
+        todo = iter(range(n))  # a range iterator's next is atomic under the GIL
+        lock = threading.Lock()
+        written = [False] * n
+        state = {"left": n, "open": True}
+        all_written = threading.Event()
+
+        def finish(i: int, write: Callable[[], object]) -> None:
+            with lock:
+                if state["open"] and not written[i]:
+                    write()
+                    written[i] = True
+                    state["left"] -= 1
+                    if not state["left"]:
+                        all_written.set()
+
+        def work() -> int:
+            done = 0
+            for i in todo:
+                finish(i, task(i))
+                done += 1
+            return done
+
+        helpers = [pool.submit(work) for _ in range(min(self.threads, n) - 1)]
+        try:
+            t0 = time.perf_counter()
+            mine = work()
+            if not all_written.wait(self.WAIT_TASKS * (time.perf_counter() - t0) / max(1, mine)):
+                for i in range(n):
+                    if not written[i]:
+                        finish(i, task(i))
+        finally:
+            with lock:
+                state["open"] = False
+            for h in helpers:
+                h.cancel()
