@@ -3,8 +3,8 @@
 `Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]` (`evaluate_into`: the frame loop's unchecked form
 into its own buffer). Constant and linear mode group the batch by phase bin (one call per distinct bin or pair);
 cubic mode is one call whatever the phases. Models are float32 or int8
-(`precision`, `onnx_int8`); a session call runs on its caller's thread alone, and a batch's calls are shared
-with the network's helper threads (`threads.Spread`). `evaluate_reference` is
+(`precision`, `onnx_int8`); a constant or linear batch's calls are shared with the network's helper threads
+(`threads.Spread`), a wide cubic batch runs on onnxruntime's own non-spinning pool (`threads`). `evaluate_reference` is
 the float64 numpy definition every mode is tested against.
 """
 
@@ -37,10 +37,13 @@ ROWS_INDEPENDENT = frozenset({"int8"})
 # I/O bindings kept per thread (`Network._bound`): one per session and row count; buffers of at most this many rows
 MAX_BINDINGS, MAX_BUFFER_ROWS = 4096, 4096
 SMALL_BATCH = 16  # up to this many rows, constant/linear bins are found and grouped in Python (`_evaluate_small`)
-# A batch's calls are spread over the network's threads (`threads.Spread`) from this many one-bin (pair) calls, and a
-# cubic batch is cut into one chunk per thread from this many rows: below, waking a helper and handing the GIL back
-# and forth cost more than the second core gives (measured on 2 cores: 2 bins or 4 cubic rows 0.6-0.8x one thread)
-SPREAD_MIN_CALLS, SPREAD_MIN_CUBIC_ROWS = 4, 16
+# A constant or linear batch's one-bin (pair) calls are spread over the network's threads (`threads.Spread`) from
+# this many calls: below, waking a helper and handing the GIL back and forth cost more than the second core gives
+# (measured on 2 cores: 2 bins 0.75x one thread). A cubic batch of this many rows runs the cubic session with
+# onnxruntime's own pool of `threads` (one call, no GIL between its threads: in a server process, where other
+# requests' Python holds the GIL, cut into chunks on `Spread` it lost to that pool, 128 rows 4.96 against 3.73 s);
+# fewer rows, the one-thread session (batch 1: 186-257 us against 184-320 with 2 threads).
+SPREAD_MIN_CALLS, WIDE_CUBIC_ROWS = 4, 8
 
 
 def phase_bin(phase_rad: np.ndarray, n_bins: int) -> np.ndarray:
@@ -140,8 +143,9 @@ class Network:
     ):
         """Load the weights (`weights_mod.resolve_weights_dir` order), export the ONNX models on first use
         (`progress(done, total, name)` reports it) and open a session per model of each of `modes`;
-        `threads` threads a batch's session calls are spread over (default `threads.default_threads()`): the
-        caller's and `threads - 1` helpers; every session runs on its caller's thread alone (no onnxruntime pool);
+        `threads` (default `threads.default_threads()`): a constant or linear batch's calls are spread over the
+        caller's and `threads - 1` helper threads, each session on its caller's thread alone, and a wide cubic
+        batch runs a cubic session with onnxruntime's own pool of `threads` (never spinning);
         `precision` one of `onnx_export.PRECISIONS` (default `default_precision()`)."""
         import onnxruntime as ort
 
@@ -157,12 +161,15 @@ class Network:
         # each model read once and checked against the sha256 recorded at export, then loaded from those bytes
         models = onnx_export.verified_models(self.weights, loaded, progress, self.precision)
         self.model_dir = onnx_export.onnx_cache_dir(self.weights)
-        so = threads_mod.session_options(1)
+        one = threads_mod.session_options(1)
 
-        def session(data):
+        def session(data, so=one):
             return ort.InferenceSession(data, so, providers=["CPUExecutionProvider"])
 
         self.sessions: dict[str, list] = {mode: [session(d) for d in models[mode]] for mode in loaded}
+        # the cubic model once more with onnxruntime's own pool of `threads` for wide batches (`WIDE_CUBIC_ROWS`)
+        wide = self.threads > 1 and "cubic" in loaded
+        self._cubic_wide = session(models["cubic"][0], threads_mod.session_options(self.threads)) if wide else None
         self.modes = tuple(modes)
         self._local = threading.local()
         self._spread = threads_mod.Spread(self.threads)
@@ -237,8 +244,9 @@ class Network:
 
     def evaluate_into(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
         """`evaluate` into `out [B,311]` float32, unchecked (the frame loop's own buffers): `x [B,342]` float32
-        C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`. A batch's session calls (one per
-        bin or pair, or cubic chunks of rows) are shared with the network's helper threads (`threads.Spread`)."""
+        C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`. A constant or linear batch's session
+        calls (one per bin or pair) are shared with the network's helper threads (`threads.Spread`); a cubic batch
+        of `WIDE_CUBIC_ROWS` or more runs on the cubic session of `threads` onnxruntime threads."""
         sessions = self.sessions[mode]
         B = len(x)
         if B == 1 and mode != "cubic":
@@ -259,11 +267,15 @@ class Network:
             np.copyto(out, yb)
             return out
         if mode == "cubic":
-            n = self.threads if B >= SPREAD_MIN_CUBIC_ROWS else 1
-            cuts = [B * i // n for i in range(n + 1)]
-            self._spread.run(
-                n, lambda i: self._cubic_rows(sessions[0], x, phase_rad, out, cuts[i], cuts[i + 1]), 2, B.bit_length()
-            )
+            wide = self._cubic_wide is not None and B >= WIDE_CUBIC_ROWS
+            run, xb, cb, yb = self._bound(self._cubic_wide if wide else sessions[0], B, "coef")
+            np.copyto(xb, x)
+            if B <= SMALL_BATCH:
+                spline_coefficients_into(cb, phase_rad.tolist())
+            else:
+                kernels.spline_coefficients(phase_rad, cb)  # compiled, the same bits
+            run()
+            np.copyto(out, yb)
             return out
         if B <= SMALL_BATCH:
             return self._evaluate_small(x, phase_rad, mode, out)
@@ -290,18 +302,6 @@ class Network:
 
         self._spread.run(len(starts), group, SPREAD_MIN_CALLS, mode)
         return out
-
-    def _cubic_rows(self, sess, x: np.ndarray, phase_rad: np.ndarray, out: np.ndarray, a: int, b: int):
-        """Rows `a:b` of a cubic batch through the cubic model (spline coefficients in Python floats for a few
-        rows, compiled for more: the same bits); returns the write of its result into `out` (`threads.Spread`)."""
-        run, xb, cb, yb = self._bound(sess, b - a, "coef")
-        np.copyto(xb, x[a:b])
-        if b - a <= SMALL_BATCH:
-            spline_coefficients_into(cb, phase_rad[a:b].tolist())
-        else:
-            kernels.spline_coefficients(phase_rad[a:b], cb)
-        run()
-        return functools.partial(np.copyto, out[a:b], yb)
 
     def _evaluate_small(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
         """`evaluate_into` for a few rows in constant or linear mode (the scheduler's batch of single characters):

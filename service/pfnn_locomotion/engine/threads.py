@@ -4,13 +4,14 @@ The default follows the CPUs the process may really use: its affinity mask (`os.
 a container's cpuset) and its CPU quota (cgroup v2 `cpu.max`, v1 `cpu.cfs_quota_us / cpu.cfs_period_us`,
 rounded up), at least 1 and at most `MAX_DEFAULT_THREADS`; `PFNN_THREADS` overrides it.
 
-A session runs on its caller's thread alone (one intra-op thread, spinning off, `session_options(1)`); the
-`Network` spreads a batch's session calls (one per bin or pair, cubic chunks of rows) over the caller and
-`threads - 1` helper threads that sleep on a queue between batches (`Spread`). Measured on this
-2-core machine (docs/engine.md), onnxruntime's own 2-thread pools with spinning off lost to one thread at batch 1 in
-every mode (waking a sleeping worker per node) and at a spread constant batch of 64 (about 40 one-bin calls a
-frame); the process-wide pool (`onnxruntime.set_global_thread_pool_sizes`) cannot turn spinning off from Python
-and collapsed under load (issue 14: constant mode, batch 1, 392-544 us against 93 quiet).
+Every session's pool has spinning off (`session.intra_op.allow_spinning = 0`): a worker waiting for work sleeps
+instead of burning a core another process (Blender, Maya, a pod sharing the node) needs. Waking a sleeping worker
+per node costs more than a second core gives a small call (measured on 2 cores: batch 1 slower with 2 threads in
+every mode, a spread constant batch of 64 too), so the `Network` runs its per-bin and per-pair sessions on one
+thread and spreads a batch's calls over the caller and `threads - 1` helper threads (`Spread`, which also
+measures whether that pays); only a wide cubic batch, one large call, uses onnxruntime's pool of `threads`.
+The process-wide pool (`onnxruntime.set_global_thread_pool_sizes`) cannot turn spinning off from Python and
+collapsed under load (issue 14: constant mode, batch 1, 392-544 us against 93 quiet).
 """
 
 from __future__ import annotations
