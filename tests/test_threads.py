@@ -91,8 +91,8 @@ def _batch(net, rows, seed=0):
 
 
 def test_a_batch_spread_over_two_threads_equals_one_thread(nets):
-    """Two threads share a batch's session calls (bins, pairs; a wide cubic batch on two onnxruntime threads); every row's bits are those of one
-    thread, at the sizes that split and those that do not."""
+    """Two threads share a batch's session calls (bins, pairs; a wide cubic batch runs on two onnxruntime
+    threads); every row's bits are those of one thread, at the sizes that split and those that do not."""
     one, two = nets
     assert two.threads == 2 and two._spread._pool is not None and one._spread._pool is None
     for rows in (2, 3, 5, 16, 17, 64):
