@@ -108,15 +108,6 @@ def test_small_batches_find_the_same_bins_as_the_numpy_path(fp32, inputs, mode, 
         np.testing.assert_array_equal(y[0], fp32.evaluate(x[:1].repeat(2, 0), phase[[r, r]], mode)[0])
 
 
-def test_spline_coefficients_in_python_floats_equal_numpys():
-    rng = np.random.default_rng(5)
-    phase = np.concatenate([np.pi / 2 * np.arange(-4, 9), rng.uniform(-7, 14, 200), [-1e-12, 2 * np.pi - 1e-12]])
-    got = np.full((len(phase), 4), np.nan, np.float32)
-    network.spline_coefficients_into(got, phase.tolist())
-    want = W.catmull_rom_coefficients(phase).astype(np.float32)
-    assert got.tobytes() == want.tobytes()
-
-
 def test_compiled_bins_and_coefficients_equal_numpys():
     # the batch path's compiled phase look-ups (kernels.phase_groups, kernels.spline_coefficients) to the bit
     rng = np.random.default_rng(6)

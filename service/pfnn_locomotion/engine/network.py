@@ -36,7 +36,9 @@ DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/
 ROWS_INDEPENDENT = frozenset({"int8"})
 # I/O bindings kept per thread (`Network._bound`): one per session and row count; buffers of at most this many rows
 MAX_BINDINGS, MAX_BUFFER_ROWS = 4096, 4096
-SMALL_BATCH = 16  # up to this many rows, constant/linear bins are found and grouped in Python (`_evaluate_small`)
+# up to this many rows, constant/linear bins are found and grouped in Python (`_evaluate_small`); from 4 rows the
+# compiled grouping costs less (measured without the session calls: 8 rows 72 against 93 us, 16 rows 101 against 140)
+SMALL_BATCH = 3
 # A constant or linear batch's one-bin (pair) calls are spread over the network's threads (`threads.Spread`) from
 # this many calls: below, waking a helper and handing the GIL back and forth cost more than the second core gives
 # (measured on 2 cores: 2 bins 0.75x one thread). A cubic batch of this many rows runs the cubic session with
@@ -58,25 +60,6 @@ def linear_mix(phase_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     idx = np.floor(p).astype(np.int64) % len(onnx_export.LINEAR_BINS)
     m = p - np.floor(p)
     return idx, np.stack([1.0 - m, m], axis=-1)
-
-
-def spline_coefficients_into(coef: np.ndarray, phases: list[float]) -> None:
-    """`weights.catmull_rom_coefficients(phases)` into `coef [len(phases), 4]` (float32), in Python floats: the
-    same operations in the same order (each column is one basis value: the four offsets reach four columns),
-    without numpy's per-call cost at a few rows."""
-    for r, p in enumerate(phases):
-        s = p % (2 * np.pi) / (2 * np.pi) * 4.0
-        fs = math.floor(s)
-        k1, mu = int(fs) % 4, s - fs
-        mu2, mu3 = mu * mu, mu * mu * mu
-        basis = (
-            -0.5 * mu3 + mu2 - 0.5 * mu,
-            1.5 * mu3 - 2.5 * mu2 + 1.0,
-            -1.5 * mu3 + 2.0 * mu2 + 0.5 * mu,
-            0.5 * mu3 - 0.5 * mu2,
-        )
-        for j, off in enumerate((-1, 0, 1, 2)):
-            coef[r, (k1 + off) % 4] = 0.0 + basis[j]  # numpy's sum starts from zeros (-0.0 becomes 0.0)
 
 
 def _elu(v):
@@ -270,10 +253,7 @@ class Network:
             wide = self._cubic_wide is not None and B >= WIDE_CUBIC_ROWS
             run, xb, cb, yb = self._bound(self._cubic_wide if wide else sessions[0], B, "coef")
             np.copyto(xb, x)
-            if B <= SMALL_BATCH:
-                spline_coefficients_into(cb, phase_rad.tolist())
-            else:
-                kernels.spline_coefficients(phase_rad, cb)  # compiled, the same bits
+            kernels.spline_coefficients(phase_rad, cb)  # compiled: 0.6 us at 1 row, 0.8 at 8 (Python floats 3.4, 22)
             run()
             np.copyto(out, yb)
             return out
