@@ -149,7 +149,7 @@ def test_a_failing_task_reaches_the_caller(nets):
 
     for _ in range(20):
         with pytest.raises(RuntimeError, match="task 3"):
-            two._spread.run(8, task)
+            two._spread._shared(8, task)
         after = list(written)
         assert 3 not in after and len(set(after)) == len(after)
         assert two._spread._pool.submit(list, written).result(30) == after  # the helper is idle: nothing came later
@@ -174,10 +174,36 @@ def test_a_stalled_helper_is_not_waited_for():
 
     for n in (2, 5):
         computed.clear(), written.clear()
-        spread.run(n, task)
+        spread._shared(n, task)
         returned = list(written)
         assert sorted(returned) == list(range(n))
         stale = spread._pool.submit(lambda: None)
         stale.result(30)  # the helper has finished its stalled task by now
         assert written == returned  # its late result was not written
         assert any(on_helper for _, on_helper in computed)  # it did take a task, computed twice
+
+
+@pytest.mark.parametrize("helper_slow", [False, True])
+def test_the_faster_way_is_taken_between_the_pairs(helper_slow):
+    """Tasks that sleep (as a session call releases the GIL) run twice as fast shared, and the batches between
+    the comparing pairs are shared; when a helper's task takes ten times the caller's (a core taken by another
+    process), sharing loses and those batches run on the caller alone."""
+    spread = threads.Spread(2)
+    caller = threading.get_ident()
+    used_helper: list[bool] = []
+
+    def task(i):
+        on_helper, batch = threading.get_ident() != caller, len(used_helper) - 1  # a late helper's batch is its own
+        if on_helper:
+            used_helper[batch] = True
+        time.sleep(0.02 if on_helper and helper_slow else 0.002)
+        return lambda: None
+
+    ways = []
+    for b in range(1, 4 * threads.Spread.EXPLORE + 1):
+        used_helper.append(False)
+        spread.run(6, task)
+        if b % threads.Spread.EXPLORE not in (1, 2):
+            ways.append(used_helper[-1])
+    later = ways[threads.Spread.EXPLORE :]  # after the first pairs
+    assert (not any(later)) if helper_slow else (sum(later) >= 0.8 * len(later))

@@ -146,21 +146,23 @@ class Spread:
       finishes its task first, and never after `run` returns. When the caller has run out of tasks and a helper's
       is still unwritten, it waits about one and a half of its own tasks' time for it, then computes it itself:
       a helper woken onto a core another process holds, or preempted mid-task, costs a task, not a time slice.
-    - Whether to share: per `key` and size class (`n`'s power of two), the seconds per task of either way are
-      followed (a moving mean); a batch goes the faster way, every `EXPLORE`-th the other. On a busy machine, where
-      the second core is not free (two threads then share one core and lose to one), the batches go serial; when
-      it frees, the exploring batches find sharing faster again. Which way never changes a result's bits."""
+    - Whether to share: per `key` and size class (`n`'s power of two), every `EXPLORE` batches two run back to
+      back, one each way (in turn which first), and the moving mean of their difference in seconds per task picks
+      the way of the batches between. A pair compares under the same load, so a machine whose load moves (another
+      process taking the second core, where two threads share one core and lose to one) is followed within a few
+      pairs, and one slow batch does not decide. Which way never changes a result's bits."""
 
     WAIT_TASKS = 1.5  # how many of the caller's own task times it waits for a helper's before computing it itself
-    EXPLORE = 16  # every this many batches of a size class go the way that was slower
-    ALPHA = 0.2  # weight of a batch's seconds per task in the moving mean
+    EXPLORE = 8  # every this many batches of a size class, a pair compares the two ways
+    ALPHA = 0.25  # weight of a pair's difference in its moving mean
 
     def __init__(self, threads: int):
         self.threads = max(1, int(threads))
         self._pool = (
             ThreadPoolExecutor(self.threads - 1, thread_name_prefix="pfnn-network") if self.threads > 1 else None
         )
-        self._ways: dict[tuple, list] = {}  # (key, size class) -> [batches, serial s/task, shared s/task]
+        # (key, size class) -> [batches, the pair's first batch's s/task, moving mean of shared minus serial s/task]
+        self._ways: dict[tuple, list] = {}
 
     def run(self, n: int, task: Callable[[int], Callable[[], object]], least: int = 2, key: object = None) -> None:
         """The `n` tasks; shared with the helpers only from `least` of them, and then as measured (above)."""
@@ -170,8 +172,11 @@ class Spread:
             return
         ways = self._ways.setdefault((key, n.bit_length()), [0, None, None])
         ways[0] += 1
-        serial_s, shared_s = ways[1], ways[2]
-        shared = shared_s is None or (serial_s is not None and (shared_s <= serial_s) != (ways[0] % self.EXPLORE == 0))
+        turn, flip = ways[0] % self.EXPLORE, (ways[0] // self.EXPLORE) % 2 == 1
+        if turn in (1, 2):  # the pair: serial then shared, or shared then serial
+            shared = (turn == 2) != flip
+        else:
+            shared = ways[2] is None or ways[2] < 0.0
         t0 = time.perf_counter()
         if shared:
             self._shared(n, task)
@@ -179,9 +184,11 @@ class Spread:
             for i in range(n):
                 task(i)()
         dt = (time.perf_counter() - t0) / n
-        slot = 2 if shared else 1
-        mean = ways[slot]
-        ways[slot] = dt if mean is None else mean + self.ALPHA * (dt - mean)
+        if turn == 1:
+            ways[1] = dt
+        elif turn == 2 and ways[1] is not None:
+            diff = dt - ways[1] if shared else ways[1] - dt
+            ways[2] = diff if ways[2] is None else ways[2] + self.ALPHA * (diff - ways[2])
 
     def _shared(self, n: int, task: Callable[[int], Callable[[], object]]) -> None:
         pool = self._pool
