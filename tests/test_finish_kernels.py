@@ -188,3 +188,19 @@ def test_finish_buffers_reuse_memory_and_never_change_a_result(monkeypatch):
         for name in list(fb._POOL):
             fb._POOL[name][...] = np.nan  # whatever a pooled array held before is never read
     assert runs[0] == runs[1] == runs[2]
+
+
+def test_spread_animations_equal_scipy_per_animation_bit_for_bit():
+    """One compiled pass over every animation gives each animation's scipy filters exactly (lengths 1..300,
+    contacts, lifts, the hip drop's one column), nothing crossing an animation's bounds."""
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        lens = rng.integers(1, 300, size=int(rng.integers(1, 7)))
+        ends = np.cumsum(lens)
+        bounds = list(zip((ends - lens).tolist(), ends.tolist()))
+        cols, half = int(rng.integers(1, 3)), int(rng.choice([3, 5]))
+        v = rng.random((int(ends[-1]), cols))
+        v = v > 0.6 if trial % 2 else np.maximum(rng.normal(size=v.shape), 0.0) * 4
+        got = ik.spread_animations(v, bounds, half)
+        want = np.concatenate([ik._spread(v[a:b], half) for a, b in bounds])
+        assert got.dtype == np.float64 and np.array_equal(got.view(np.int64), want.view(np.int64))

@@ -207,7 +207,7 @@ def solve(
         on = (contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD) | (
             contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
         )
-        planted = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), on, bounds)
+        planted = spread_animations(on, bounds, FADE_FRAMES // 2)
         for _ in range(2):
             ground_heel = heights_fn((heel + off)[..., [0, 2]])
             ground_toe = heights_fn((heel + v_p + off)[..., [0, 2]])
@@ -239,15 +239,13 @@ def solve(
         ),
         0.0,
     )
-    lift = _per_animation(lambda x: _spread(x, SPREAD_HALF_FRAMES), lift, bounds)
+    lift = spread_animations(lift, bounds, SPREAD_HALF_FRAMES)
     target_heel[..., 1] += lift
     # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).
     reach = np.stack([sk.bone_lengths_cm[knee] + sk.bone_lengths_cm[heel_j] for _, knee, heel_j, *_ in LEGS])
     hip_pos = g_pos[:, [S.HIP_L, S.HIP_R]]
     excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - MAX_REACH * reach[None]
-    drop = _per_animation(
-        lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0), bounds
-    )[:, 0]
+    drop = spread_animations(np.maximum(excess.max(1, keepdims=True), 0.0), bounds, SPREAD_HALF_FRAMES)[:, 0]
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = _fk_legs(sk, hips, local, "ik_pre")  # the first FK's results are all copied out
@@ -339,20 +337,29 @@ def hold_feet(
     contact fade). Each animation of `bounds` on its own: nothing reaches across them, so a character's
     result never depends on which characters share its block."""
     out_heel, out_rot = heel.copy(), rot.copy()
+    spread = spread_animations(hold, bounds, FADE_FRAMES // 2)  # [N,2] every animation's at once
     for a, b in bounds:
         for leg in range(2):
             h = hold[a:b, leg]
             if b > a and h.any():  # one compiled pass per leg (ik_kernels.hold_leg)
-                w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
+                w = np.ascontiguousarray(spread[a:b, leg])
                 ik_kernels.hold_leg(
                     heel[a:b, leg], rot[a:b, leg], h, w, FADE_FRAMES, out_heel[a:b, leg], out_rot[a:b, leg]
                 )
     return out_heel, out_rot
 
 
-def _per_animation(fn, values, bounds):
-    """Apply a time filter to each animation's frames separately."""
-    return np.concatenate([fn(values[a:b]) for a, b in bounds])
+def spread_animations(values: np.ndarray, bounds: list[tuple[int, int]], half: int) -> np.ndarray:
+    """`_spread(values[a:b], half)` of every animation `(a, b)` of `bounds` (which cover `values [N,...]` in
+    order), float64, in one compiled call (`ik_kernels.spread`: the same bits as scipy's filters, without their
+    per-call cost, which was paid about ten times per character)."""
+    v = np.asarray(values, np.float64)
+    flat = np.ascontiguousarray(v.reshape(len(v), -1))
+    out = flat.copy()
+    if bounds:
+        ab = np.array(bounds, np.int64).reshape(-1, 2)
+        ik_kernels.spread(flat, np.ascontiguousarray(ab[:, 0]), np.ascontiguousarray(ab[:, 1]), half, out)
+    return out.reshape(v.shape)
 
 
 def _spread(values, half: int):

@@ -267,3 +267,41 @@ def pitch_to_ground(v, rise, weight, max_pitch, max_sine, out):
         q = _axis_angle(ax, ay, az, angle)
         for c in range(4):
             out[n, c] = q[c]
+
+
+@njit(cache=True, nogil=True)
+def spread(values, starts, ends, half, out):
+    """`ik._spread` of every animation `starts[k]:ends[k]` of `values [N,C]` (float64) at once, into `out [N,C]`:
+    per column a running max then a box filter, both `2*half+1` frames wide, the edges extended by the nearest
+    value (scipy.ndimage's `maximum_filter1d` then `uniform_filter1d`, mode "nearest", the box's running sum
+    in its order of operations: the same bits); animations shorter than 3 frames are copied."""
+    size = 2 * half + 1
+    C = values.shape[1]
+    for k in range(starts.shape[0]):
+        a, e = starts[k], ends[k]
+        n = e - a
+        if n < 3:
+            for f in range(a, e):
+                for c in range(C):
+                    out[f, c] = values[f, c]
+            continue
+        ext = np.empty(n + 2 * half)
+        mx = np.empty(n + 2 * half)
+        for c in range(C):
+            for i in range(n + 2 * half):
+                ext[i] = values[a + min(max(i - half, 0), n - 1), c]
+            for i in range(n):
+                m = ext[i]
+                for w in range(1, size):
+                    m = max(m, ext[i + w])
+                mx[half + i] = m
+            for i in range(half):
+                mx[i] = mx[half]
+                mx[half + n + i] = mx[half + n - 1]
+            tmp = 0.0
+            for w in range(size):
+                tmp += mx[w]
+            out[a, c] = tmp / size
+            for i in range(1, n):
+                tmp += mx[i + size - 1] - mx[i - 1]
+                out[a + i, c] = tmp / size

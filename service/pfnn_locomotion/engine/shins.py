@@ -54,7 +54,7 @@ def _events(mask: np.ndarray, bounds) -> list[tuple[int, int]]:
 def heel_moves(g_pos: np.ndarray, contacts: np.ndarray, bounds) -> np.ndarray | None:
     """Moves `[N,2,3]` (left, right leg) of the heel targets that open the shins to `MIN_SHIN_GAP_CM`, from the
     solved pose's joint positions `g_pos [N,>=11,3]` and `contacts [N,4]`; None where nothing is too close."""
-    from .ik import _per_animation, _spread  # the foot IK's time filters (imported late: ik imports this module)
+    from .ik import spread_animations  # the foot IK's time filter (imported late: ik imports this module)
 
     kl, hl, kr, hr = (g_pos[:, j] for j in (layout.KNEE_L, layout.HEEL_L, layout.KNEE_R, layout.HEEL_R))
     gap, s, t, cp, cq = closest_points(kl, hl, kr, hr)
@@ -76,7 +76,7 @@ def heel_moves(g_pos: np.ndarray, contacts: np.ndarray, bounds) -> np.ndarray | 
         amount = need[a:b] / lever
         push[a:b, 0] = np.where(left_swings[a:b], side * amount, 0.0)
         push[a:b, 1] = np.where(left_swings[a:b], 0.0, -side * amount)
-    spread = _per_animation(lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(push, 0.0), bounds) - _per_animation(
-        lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(-push, 0.0), bounds
+    spread = spread_animations(np.maximum(push, 0.0), bounds, SPREAD_HALF_FRAMES) - spread_animations(
+        np.maximum(-push, 0.0), bounds, SPREAD_HALF_FRAMES
     )
     return spread[..., None] * fwd[:, None, :]
