@@ -194,13 +194,18 @@ def settled_feet(j_xz: np.ndarray, j_y: np.ndarray, stand: np.ndarray, ends: np.
     frames, to the run's end; not in the stand a character starts in. `ends` are the characters' frame ends
     (runs and windows never cross them)."""
     N = len(stand)
-    feet = list(layout.FOOT_JOINTS)
-    p = np.stack([j_xz[:, feet].real, j_y[:, feet], j_xz[:, feet].imag], -1)  # [N,4,3]
+    full = stand >= STAND_FULL
+    if not full.any():
+        return np.zeros((N, 2), bool)
     starts = np.r_[0, ends[:-1]]
     char_start = np.repeat(starts, np.diff(np.r_[0, ends]))
     back = np.maximum(np.arange(N) - SETTLE_WINDOW, char_start)
-    moved = np.linalg.norm(p - p[back], axis=-1).reshape(N, 2, 2).max(-1)  # [N,2]
-    full = stand >= STAND_FULL
+    # how far each foot moved over the window, on the fully standing frames only (no other frame reads it)
+    rows = np.flatnonzero(full)
+    moved = np.full((N, 2), np.inf)
+    moved[rows] = (
+        np.linalg.norm(_feet(j_xz, j_y, rows) - _feet(j_xz, j_y, back[rows]), axis=-1).reshape(-1, 2, 2).max(-1)
+    )
     run_start = full & ~np.r_[False, full[:-1]]
     run_start[starts] = full[starts]
     first = np.maximum.accumulate(np.where(run_start, np.arange(N), 0))  # each frame's run start
@@ -217,13 +222,22 @@ def plant_standing_feet(
     """Contacts `[N,4]` with the feet of fully standing frames (`stand [N]` weight) that barely move
     planted: the foot joints' speed from `j_xz` (complex `[N,31]`) and `j_y` `[N,31]` (network cm);
     `ends` are the characters' frame ends (a character's first frame has no speed)."""
-    feet = list(layout.FOOT_JOINTS)
-    p = np.stack([j_xz[:, feet].real, j_y[:, feet], j_xz[:, feet].imag], -1)  # [N,4,3]
-    speed = np.zeros((len(p), 4))
-    speed[1:] = np.linalg.norm(np.diff(p, axis=0), axis=-1)
+    full = stand >= STAND_FULL
+    rows = np.flatnonzero(full[1:]) + 1  # the foot speeds of fully standing frames (no other frame reads them)
+    if not len(rows):
+        return contacts.copy()
+    speed = np.zeros((len(stand), 4))
+    speed[rows] = np.linalg.norm(_feet(j_xz, j_y, rows) - _feet(j_xz, j_y, rows - 1), axis=-1)
     speed[ends[:-1]] = 0.0
-    still = (stand[:, None] >= STAND_FULL) & (speed < STAND_FOOT_SPEED_CM)
+    still = full[:, None] & (speed < STAND_FOOT_SPEED_CM)
     return np.where(still, np.maximum(contacts, 1.0), contacts)
+
+
+def _feet(j_xz: np.ndarray, j_y: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The foot joints' positions `[len(rows),4,3]` (x, y, z) on frames `rows` of `j_xz` (complex `[N,31]`), `j_y`."""
+    feet = list(layout.FOOT_JOINTS)
+    c, y = j_xz[rows][:, feet], j_y[rows][:, feet]
+    return np.stack([c.real, y, c.imag], -1)
 
 
 def _motion(

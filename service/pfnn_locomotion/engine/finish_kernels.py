@@ -264,17 +264,24 @@ def fk_out(local, first, parents, rest_t, scale, hips, joints, rotations):
 @njit(cache=True, nogil=True)
 def path_distances(root_xz, path_xz, out):
     """`metrics.path_deviation`'s distances: per frame `f`, the horizontal distance from `root_xz [F,2]` to the
-    nearest point of the polyline `path_xz [S,2]`, into `out [F]`."""
+    nearest point of the polyline `path_xz [S,2]`, into `out [F]`. The square root is taken of the least squared
+    distance (it is monotonic and correctly rounded: the least of the roots, bit for bit), not per segment; the
+    segments' vectors and squared lengths are worked out once, not per frame."""
+    S = path_xz.shape[0] - 1
+    seg = np.empty((max(S, 0), 5))
+    for s in range(S):
+        ax, az = path_xz[s, 0], path_xz[s, 1]
+        abx, abz = path_xz[s + 1, 0] - ax, path_xz[s + 1, 1] - az
+        seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3], seg[s, 4] = ax, az, abx, abz, max(abx * abx + abz * abz, 1e-12)
     for f in range(root_xz.shape[0]):
         rx, rz = root_xz[f, 0], root_xz[f, 1]
         best = np.inf
-        for s in range(path_xz.shape[0] - 1):
-            ax, az = path_xz[s, 0], path_xz[s, 1]
-            abx, abz = path_xz[s + 1, 0] - ax, path_xz[s + 1, 1] - az
-            t = min(max(((rx - ax) * abx + (rz - az) * abz) / max(abx * abx + abz * abz, 1e-12), 0.0), 1.0)
+        for s in range(S):
+            ax, az, abx, abz = seg[s, 0], seg[s, 1], seg[s, 2], seg[s, 3]
+            t = min(max(((rx - ax) * abx + (rz - az) * abz) / seg[s, 4], 0.0), 1.0)
             dx, dz = rx - (ax + t * abx), rz - (az + t * abz)
-            best = min(best, math.sqrt(dx * dx + dz * dz))
-        out[f] = best
+            best = min(best, dx * dx + dz * dz)
+        out[f] = math.sqrt(best)
 
 
 _TABLES: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
