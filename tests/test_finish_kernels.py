@@ -204,3 +204,30 @@ def test_spread_animations_equal_scipy_per_animation_bit_for_bit():
         got = ik.spread_animations(v, bounds, half)
         want = np.concatenate([ik._spread(v[a:b], half) for a, b in bounds])
         assert got.dtype == np.float64 and np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
+def test_ik_rotate_equals_quat_rotate_bit_for_bit():
+    rng = np.random.default_rng(8)
+    q = quat.normalize(rng.standard_normal((500, 2, 4)))
+    for v in (rng.standard_normal((500, 2, 3)) * 30, np.array([[1.0, -2.0, 14.0], [0.5, 0.0, 13.0]])):
+        got, want = ik._rotate(q, v), quat.rotate(q, v)
+        assert got.shape == want.shape and np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
+def test_ground_pitch_equals_the_numpy_steps_bit_for_bit():
+    """ik_kernels.ground_pitch: ik._planted_heights, the rise, ik.pitch_to_ground and quat.rotate as one pass."""
+    rng = np.random.default_rng(9)
+    N = 400
+    heel_y = rng.uniform(5, 12, (N, 2))
+    v = np.stack([rng.normal(0, 3, (N, 2)), rng.normal(-4, 3, (N, 2)), rng.uniform(10, 16, (N, 2))], -1)
+    gh, gt, ref = rng.normal(0, 8, (N, 2)), rng.normal(0, 8, (N, 2)), rng.normal(0, 5, N)
+    planted = np.clip(rng.uniform(-0.5, 1.5, (N, 2)), 0, 1)
+    heel_up, toe_up = ik._planted_heights(heel_y, heel_y + v[..., 1], gh, gt, ref[:, None])
+    want_pitch = ik.pitch_to_ground(v, gt + toe_up - gh - heel_up - v[..., 1], planted)
+    want_v = quat.rotate(want_pitch, v)
+    pitch, v_p = np.empty((N, 2, 4)), np.empty((N, 2, 3))
+    ik_kernels.ground_pitch(
+        heel_y, v, gh, gt, ref, planted, ik.NETWORK_TERRAIN_GAIN, ik.MAX_PITCH_RAD, ik.MAX_PITCH_SINE, pitch, v_p
+    )
+    assert np.array_equal(pitch.view(np.int64), want_pitch.view(np.int64))
+    assert np.array_equal(v_p.view(np.int64), want_v.view(np.int64))

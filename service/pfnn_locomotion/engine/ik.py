@@ -20,7 +20,7 @@ import threading
 
 import numpy as np
 
-from . import finish_buffers, ik_kernels, layout, quat, shins
+from . import finish_buffers, ik_kernels, layout, shins
 from . import skeleton as S
 
 CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
@@ -191,7 +191,7 @@ def solve(
     foot_rot = g_rot[:, [S.HEEL_L, S.HEEL_R]]
     if hold is not None and np.any(hold):
         heel, foot_rot = hold_feet(heel, foot_rot, np.asarray(hold, bool), bounds)
-        v = quat.rotate(foot_rot, np.stack([sk.rest_translation_cm[S.TOE_L], sk.rest_translation_cm[S.TOE_R]]))
+        v = _rotate(foot_rot, np.stack([sk.rest_translation_cm[S.TOE_L], sk.rest_translation_cm[S.TOE_R]]))
     else:
         v = g_pos[:, [S.TOE_L, S.TOE_R]] - heel  # heel -> toe, [N,2,3]
     pitch = np.zeros(v.shape[:-1] + (4,))
@@ -208,14 +208,17 @@ def solve(
             contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
         )
         planted = spread_animations(on, bounds, FADE_FRAMES // 2)
+        heel_y, v64 = np.ascontiguousarray(heel[..., 1]), np.ascontiguousarray(v, np.float64)
+        ref, weight = np.ascontiguousarray(ground_ref, np.float64), np.ascontiguousarray(planted, np.float64)
         for _ in range(2):
-            ground_heel = heights_fn((heel + off)[..., [0, 2]])
-            ground_toe = heights_fn((heel + v_p + off)[..., [0, 2]])
-            heel_up, toe_up = _planted_heights(
-                heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe, ground_ref[:, None]
-            )
-            pitch = pitch_to_ground(v, ground_toe + toe_up - ground_heel - heel_up - v[..., 1], planted)
-            v_p = quat.rotate(pitch, v)
+            ground_heel = np.ascontiguousarray(heights_fn((heel + off)[..., [0, 2]]), np.float64)
+            ground_toe = np.ascontiguousarray(heights_fn((heel + v_p + off)[..., [0, 2]]), np.float64)
+            # _planted_heights, the rise, pitch_to_ground and the pitched vector in one compiled pass
+            pitch, v_p = np.empty(v.shape[:-1] + (4,)), np.empty(v.shape)
+            ik_kernels.ground_pitch(
+                heel_y, v64, ground_heel, ground_toe, ref, weight, NETWORK_TERRAIN_GAIN, MAX_PITCH_RAD,
+                MAX_PITCH_SINE, pitch, v_p,
+            )  # fmt: skip
             off = foot_anchor_offsets(heel, heel + v_p, contacts, bounds)
     target_heel = heel + off
     target_toe = heel + v_p + off
@@ -347,6 +350,17 @@ def hold_feet(
                     heel[a:b, leg], rot[a:b, leg], h, w, FADE_FRAMES, out_heel[a:b, leg], out_rot[a:b, leg]
                 )
     return out_heel, out_rot
+
+
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """`quat.rotate(q, v)` for rotations `q [...,4]` and vectors `v` broadcasting to `[...,3]`, compiled per row
+    (`ik_kernels.rotate`, the same bits): one pass instead of about twenty numpy passes."""
+    shape = q.shape[:-1]
+    qr = np.ascontiguousarray(q, np.float64).reshape(-1, 4)
+    vr = np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), shape + (3,))).reshape(-1, 3)
+    out = np.empty((len(qr), 3))
+    ik_kernels.rotate(qr, vr, out)
+    return out.reshape(shape + (3,))
 
 
 def spread_animations(values: np.ndarray, bounds: list[tuple[int, int]], half: int) -> np.ndarray:

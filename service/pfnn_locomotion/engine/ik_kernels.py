@@ -305,3 +305,36 @@ def spread(values, starts, ends, half, out):
             for i in range(1, n):
                 tmp += mx[i + size - 1] - mx[i - 1]
                 out[a + i, c] = tmp / size
+
+
+@njit(cache=True, nogil=True)
+def rotate(q, v, out):
+    """`quat.rotate` per row: vectors `v [M,3]` rotated by `q [M,4]` into `out [M,3]` (`quat_scalar.qrot`: the same
+    operations in the same order as the numpy form, so the same bits)."""
+    for m in range(q.shape[0]):
+        out[m, 0], out[m, 1], out[m, 2] = qrot(q[m, 0], q[m, 1], q[m, 2], q[m, 3], v[m, 0], v[m, 1], v[m, 2])
+
+
+@njit(cache=True, nogil=True)
+def ground_pitch(heel_y, v, ground_heel, ground_toe, ground_ref, planted, gain, max_pitch, max_sine, pitch, v_p):
+    """One pass of `ik.solve`'s ground following per frame `n` and leg: the planted heel's and toe's heights over
+    the ground the network assumed (`ik._planted_heights`, `gain` its NETWORK_TERRAIN_GAIN), the rise of the ground
+    line from heel to toe (`ground_heel`, `ground_toe [N,2]`), the foot vector `v [N,2,3]` pitched to it by
+    `planted [N,2]` (`pitch_to_ground`) into `pitch [N,2,4]` and the pitched vector into `v_p [N,2,3]`; the numpy
+    form's operations in its order (the same bits)."""
+    for n in range(v.shape[0]):
+        gr = ground_ref[n]
+        for leg in range(2):
+            vx, vy, vz = v[n, leg, 0], v[n, leg, 1], v[n, leg, 2]
+            gh, gt, hy = ground_heel[n, leg], ground_toe[n, leg], heel_y[n, leg]
+            heel_up = hy - (gr + gain * (gh - gr))
+            toe_up = (hy + vy) - (gr + gain * (gt - gr))
+            rise = gt + toe_up - gh - heel_up - vy
+            L = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-6)
+            old = math.asin(min(max(vy / L, -1.0), 1.0))
+            new = math.asin(min(max((vy + rise) / L, -max_sine), max_sine))
+            angle = planted[n, leg] * min(max(new - old, -max_pitch), max_pitch)
+            ax, ay, az = _unit3(vy * 0.0 - vz * 1.0, vz * 0.0 - vx * 0.0, vx * 1.0 - vy * 0.0)  # v x up
+            w, x, y, z = _axis_angle(ax, ay, az, angle)
+            pitch[n, leg, 0], pitch[n, leg, 1], pitch[n, leg, 2], pitch[n, leg, 3] = w, x, y, z
+            v_p[n, leg, 0], v_p[n, leg, 1], v_p[n, leg, 2] = qrot(w, x, y, z, vx, vy, vz)
