@@ -113,3 +113,19 @@ def test_the_cli_prints_each_characters_report(tmp_path, weights_dir):
     assert r.returncode == 0, r.stderr
     assert "Good: on the path" in r.stdout or "Check: " in r.stdout
     assert "path deviation" in r.stdout and "foot skate heel" in r.stdout
+
+
+def test_the_reports_penetration_is_metrics_penetration_exactly():
+    """report._penetration (foot joints only, one terrain query) gives metrics.penetration's number bit for bit."""
+    import numpy as np
+
+    from pfnn_locomotion.engine import metrics, report
+    from pfnn_locomotion.engine.geometry.terrain import HeightfieldTerrain
+
+    rng = np.random.default_rng(3)
+    terrain = HeightfieldTerrain(-500.0, -500.0, 25.0, rng.normal(0, 6, (41, 41)))
+    for scale in (1.0, 0.8, 1.37):
+        joints = rng.normal(0, 150, (300, 11, 3))
+        joints[..., 1] = rng.uniform(-10, 20, (300, 11))
+        want = metrics.penetration(joints / scale, lambda xz: terrain.heights(xz * scale) / scale)["max_cm"] * scale
+        assert report._penetration(joints, terrain, scale) == want
