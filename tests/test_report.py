@@ -127,5 +127,9 @@ def test_the_reports_penetration_is_metrics_penetration_exactly():
     for scale in (1.0, 0.8, 1.37):
         joints = rng.normal(0, 150, (300, 11, 3))
         joints[..., 1] = rng.uniform(-10, 20, (300, 11))
-        want = metrics.penetration(joints / scale, lambda xz: terrain.heights(xz * scale) / scale)["max_cm"] * scale
+
+        def heights(xz, scale=scale):
+            return terrain.heights(xz * scale) / scale
+
+        want = metrics.penetration(joints / scale, heights)["max_cm"] * scale
         assert report._penetration(joints, terrain, scale) == want
