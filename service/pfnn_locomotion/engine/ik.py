@@ -253,7 +253,10 @@ def solve(
         hips[:, 1] -= drop
         g_rot, g_pos = _fk_legs(sk, hips, local, "ik_pre")  # the first FK's results are all copied out
     # Both legs at once: they are separate chains below the hips.
-    pre_rot, pre_pos, pre_hip_knee = g_rot, g_pos, {j: local[:, j].copy() for leg in LEGS for j in leg[:2]}
+    # the hips' and knees' local rotations before the solve: one gather of the four joints, each a view of it
+    hk = [j for leg in LEGS for j in leg[:2]]
+    before = local[:, hk]
+    pre_rot, pre_pos, pre_hip_knee = g_rot, g_pos, {j: before[:, i] for i, j in enumerate(hk)}
 
     def solve_legs(targets: np.ndarray) -> None:
         for leg, (hip, knee, heel_j, _, _, _) in enumerate(LEGS):
