@@ -100,20 +100,21 @@ def finish_all(
         else:
             local[:, :, rows] = np.asarray(ik_local).T
     # Per character: output frame rate (linear / slerp resampling of the few not at 60 fps).
+    # World size for the whole block at once (each row times its character's scale: the same numbers).
+    root_w = to_world(np.stack([cat["root"].real, cat["root_h"], cat["root"].imag], -1), scale[:, None])
+    hips_w, progress_w = to_world(hips, scale[:, None]), to_world(cat["progress"], scale)
     series = []
     for i, p in enumerate(prepared):
         a, b = bounds[i]
-        sc = p.spec.scale
-        root = np.stack([cat["root"][a:b].real, cat["root_h"][a:b], cat["root"][a:b].imag], -1)
         series.append(
             resample(
                 {
-                    "root": to_world(root, sc),
-                    "hips": to_world(hips[a:b], sc),
+                    "root": root_w[a:b],
+                    "hips": hips_w[a:b],
                     "yaw": np.unwrap(cat["yaw"][a:b]),
                     "contacts": cat["contacts"][a:b],
                     "phase": np.unwrap(cat["phase"][a:b]),
-                    "progress": to_world(cat["progress"][a:b], sc),
+                    "progress": progress_w[a:b],
                     "local": local[:, :, a:b],
                 },
                 p.spec.output_fps,
@@ -121,7 +122,8 @@ def finish_all(
         )
     out_len = np.array([len(s["yaw"]) for s in series])
     out_end = np.cumsum(out_len)
-    if all(p.spec.output_fps == INTERNAL_FPS for p in prepared):
+    all_60 = all(p.spec.output_fps == INTERNAL_FPS for p in prepared)
+    if all_60:
         out_local = local
     else:
         out_local = np.concatenate([s["local"] for s in series], -1)
@@ -133,7 +135,7 @@ def finish_all(
     out_scale = np.repeat([p.spec.scale for p in prepared], out_len)
     joints = np.empty((len(first), 31, 3), np.float32)
     rotations = np.empty((len(first), 31, 4), np.float32)
-    out_hips = np.concatenate([s["hips"] for s in series])
+    out_hips = hips_w if all_60 else np.concatenate([s["hips"] for s in series])
     fk.fk_out(out_local.T, first, sk.parents, sk.rest_translation_cm, out_scale, out_hips, joints, rotations)
     motions = [
         _motion(sk, p, s, joints[e - n : e], rotations[e - n : e], bool(t))
