@@ -231,3 +231,42 @@ def test_ground_pitch_equals_the_numpy_steps_bit_for_bit():
     )
     assert np.array_equal(pitch.view(np.int64), want_pitch.view(np.int64))
     assert np.array_equal(v_p.view(np.int64), want_v.view(np.int64))
+
+
+def test_plant_lift_equals_the_numpy_steps():
+    """ik_kernels.plant_lift: ik.solve's planted vertical move of the targets and the clearance lift, one pass."""
+    rng = np.random.default_rng(10)
+    N = 400
+    heel_y, gh, gt, ref = (
+        rng.uniform(4, 12, (N, 2)),
+        rng.normal(0, 8, (N, 2)),
+        rng.normal(0, 8, (N, 2)),
+        rng.normal(0, 5, N),
+    )
+    v = rng.normal(0, 4, (N, 2, 3))
+    th, tt = rng.normal(0, 10, (N, 2, 3)), rng.normal(0, 10, (N, 2, 3))
+    planted = np.clip(rng.uniform(-0.5, 1.5, (N, 2)), 0, 1)
+    heel_up, toe_up = ik._planted_heights(heel_y, heel_y + v[..., 1], gh, gt, ref[:, None])
+    want_h, want_t = th.copy(), tt.copy()
+    delta = planted * np.minimum(gh + heel_up - want_h[..., 1], gt + toe_up - want_t[..., 1])
+    want_h[..., 1] += delta
+    want_t[..., 1] += delta
+    want_lift = np.maximum(
+        np.maximum(gh + ik.HEEL_CLEARANCE_CM - want_h[..., 1], gt + ik.TOE_CLEARANCE_CM - want_t[..., 1]), 0.0
+    )
+    lift = np.empty((N, 2))
+    ik_kernels.plant_lift(
+        heel_y,
+        v,
+        th,
+        tt,
+        gh,
+        gt,
+        ref,
+        planted,
+        ik.NETWORK_TERRAIN_GAIN,
+        ik.HEEL_CLEARANCE_CM,
+        ik.TOE_CLEARANCE_CM,
+        lift,
+    )
+    assert np.array_equal(th, want_h) and np.array_equal(tt, want_t) and np.array_equal(lift, want_lift)

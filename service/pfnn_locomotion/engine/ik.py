@@ -226,22 +226,22 @@ def solve(
     ground_toe = heights_fn(target_toe[..., [0, 2]])
     if ground_ref is not None:
         # Heel and toe each ask for a vertical move (equal unless the pitch was limited): the foot takes the
-        # lower, so neither floats because of the other; the clearance lift below raises it where needed.
-        heel_up, toe_up = _planted_heights(
-            heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe, ground_ref[:, None]
+        # lower, so neither floats because of the other; the clearance lift below raises it where needed. With
+        # the lift that keeps heel and toe above the ground, one compiled pass (ik_kernels.plant_lift).
+        lift = np.empty(ground_heel.shape)
+        ik_kernels.plant_lift(
+            heel_y, v64, target_heel, target_toe, np.ascontiguousarray(ground_heel, np.float64),
+            np.ascontiguousarray(ground_toe, np.float64), ref, weight, NETWORK_TERRAIN_GAIN, HEEL_CLEARANCE_CM,
+            TOE_CLEARANCE_CM, lift,
+        )  # fmt: skip
+    else:  # keep heel and toe above the ground
+        lift = np.maximum(
+            np.maximum(
+                ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
+                ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1],
+            ),
+            0.0,
         )
-        delta = planted * np.minimum(
-            ground_heel + heel_up - target_heel[..., 1], ground_toe + toe_up - target_toe[..., 1]
-        )
-        target_heel[..., 1] += delta
-        target_toe[..., 1] += delta
-    # Keep heel and toe above the ground.
-    lift = np.maximum(
-        np.maximum(
-            ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1], ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]
-        ),
-        0.0,
-    )
     lift = spread_animations(lift, bounds, SPREAD_HALF_FRAMES)
     target_heel[..., 1] += lift
     # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).

@@ -338,3 +338,28 @@ def ground_pitch(heel_y, v, ground_heel, ground_toe, ground_ref, planted, gain, 
             w, x, y, z = _axis_angle(ax, ay, az, angle)
             pitch[n, leg, 0], pitch[n, leg, 1], pitch[n, leg, 2], pitch[n, leg, 3] = w, x, y, z
             v_p[n, leg, 0], v_p[n, leg, 1], v_p[n, leg, 2] = qrot(w, x, y, z, vx, vy, vz)
+
+
+@njit(cache=True, nogil=True)
+def plant_lift(heel_y, v, target_heel, target_toe, ground_heel, ground_toe, ground_ref, planted, gain, heel_clear,
+               toe_clear, lift):  # fmt: skip
+    """`ik.solve`'s vertical move of the targets per frame `n` and leg: a planted foot's heel and toe targets
+    (`target_heel`, `target_toe [N,2,3]`, their heights moved in place) take the lower of the two moves that keep
+    each joint's animated height over its ground (`ik._planted_heights`, `gain` its NETWORK_TERRAIN_GAIN), times
+    `planted [N,2]`; then the lift `lift [N,2]` that keeps them `heel_clear`, `toe_clear` above their ground
+    (before its spread). The numpy form's operations in its order."""
+    for n in range(v.shape[0]):
+        gr = ground_ref[n]
+        for leg in range(2):
+            gh, gt, hy = ground_heel[n, leg], ground_toe[n, leg], heel_y[n, leg]
+            heel_up = hy - (gr + gain * (gh - gr))
+            toe_up = (hy + v[n, leg, 1]) - (gr + gain * (gt - gr))
+            a = gh + heel_up - target_heel[n, leg, 1]
+            b = gt + toe_up - target_toe[n, leg, 1]
+            delta = planted[n, leg] * (a if a <= b else b)
+            th = target_heel[n, leg, 1] + delta
+            tt = target_toe[n, leg, 1] + delta
+            target_heel[n, leg, 1], target_toe[n, leg, 1] = th, tt
+            c, d = gh + heel_clear - th, gt + toe_clear - tt
+            m = c if c >= d else d
+            lift[n, leg] = m if m >= 0.0 else 0.0
