@@ -188,3 +188,85 @@ def test_finish_buffers_reuse_memory_and_never_change_a_result(monkeypatch):
         for name in list(fb._POOL):
             fb._POOL[name][...] = np.nan  # whatever a pooled array held before is never read
     assert runs[0] == runs[1] == runs[2]
+
+
+def test_spread_animations_equal_scipy_per_animation_bit_for_bit():
+    """One compiled pass over every animation gives each animation's scipy filters exactly (lengths 1..300,
+    contacts, lifts, the hip drop's one column), nothing crossing an animation's bounds."""
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        lens = rng.integers(1, 300, size=int(rng.integers(1, 7)))
+        ends = np.cumsum(lens)
+        bounds = list(zip((ends - lens).tolist(), ends.tolist()))
+        cols, half = int(rng.integers(1, 3)), int(rng.choice([3, 5]))
+        v = rng.random((int(ends[-1]), cols))
+        v = v > 0.6 if trial % 2 else np.maximum(rng.normal(size=v.shape), 0.0) * 4
+        got = ik.spread_animations(v, bounds, half)
+        want = np.concatenate([ik._spread(v[a:b], half) for a, b in bounds])
+        assert got.dtype == np.float64 and np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
+def test_ik_rotate_equals_quat_rotate_bit_for_bit():
+    rng = np.random.default_rng(8)
+    q = quat.normalize(rng.standard_normal((500, 2, 4)))
+    for v in (rng.standard_normal((500, 2, 3)) * 30, np.array([[1.0, -2.0, 14.0], [0.5, 0.0, 13.0]])):
+        got, want = ik._rotate(q, v), quat.rotate(q, v)
+        assert got.shape == want.shape and np.array_equal(got.view(np.int64), want.view(np.int64))
+
+
+def test_ground_pitch_equals_the_numpy_steps_bit_for_bit():
+    """ik_kernels.ground_pitch: ik._planted_heights, the rise, ik.pitch_to_ground and quat.rotate as one pass."""
+    rng = np.random.default_rng(9)
+    N = 400
+    heel_y = rng.uniform(5, 12, (N, 2))
+    v = np.stack([rng.normal(0, 3, (N, 2)), rng.normal(-4, 3, (N, 2)), rng.uniform(10, 16, (N, 2))], -1)
+    gh, gt, ref = rng.normal(0, 8, (N, 2)), rng.normal(0, 8, (N, 2)), rng.normal(0, 5, N)
+    planted = np.clip(rng.uniform(-0.5, 1.5, (N, 2)), 0, 1)
+    heel_up, toe_up = ik._planted_heights(heel_y, heel_y + v[..., 1], gh, gt, ref[:, None])
+    want_pitch = ik.pitch_to_ground(v, gt + toe_up - gh - heel_up - v[..., 1], planted)
+    want_v = quat.rotate(want_pitch, v)
+    pitch, v_p = np.empty((N, 2, 4)), np.empty((N, 2, 3))
+    ik_kernels.ground_pitch(
+        heel_y, v, gh, gt, ref, planted, ik.NETWORK_TERRAIN_GAIN, ik.MAX_PITCH_RAD, ik.MAX_PITCH_SINE, pitch, v_p
+    )
+    assert np.array_equal(pitch.view(np.int64), want_pitch.view(np.int64))
+    assert np.array_equal(v_p.view(np.int64), want_v.view(np.int64))
+
+
+def test_plant_lift_equals_the_numpy_steps():
+    """ik_kernels.plant_lift: ik.solve's planted vertical move of the targets and the clearance lift, one pass."""
+    rng = np.random.default_rng(10)
+    N = 400
+    heel_y, gh, gt, ref = (
+        rng.uniform(4, 12, (N, 2)),
+        rng.normal(0, 8, (N, 2)),
+        rng.normal(0, 8, (N, 2)),
+        rng.normal(0, 5, N),
+    )
+    v = rng.normal(0, 4, (N, 2, 3))
+    th, tt = rng.normal(0, 10, (N, 2, 3)), rng.normal(0, 10, (N, 2, 3))
+    planted = np.clip(rng.uniform(-0.5, 1.5, (N, 2)), 0, 1)
+    heel_up, toe_up = ik._planted_heights(heel_y, heel_y + v[..., 1], gh, gt, ref[:, None])
+    want_h, want_t = th.copy(), tt.copy()
+    delta = planted * np.minimum(gh + heel_up - want_h[..., 1], gt + toe_up - want_t[..., 1])
+    want_h[..., 1] += delta
+    want_t[..., 1] += delta
+    want_lift = np.maximum(
+        np.maximum(gh + ik.HEEL_CLEARANCE_CM - want_h[..., 1], gt + ik.TOE_CLEARANCE_CM - want_t[..., 1]), 0.0
+    )
+    lift = np.empty((N, 2))
+    ik_kernels.plant_lift(
+        heel_y,
+        v,
+        th,
+        tt,
+        gh,
+        gt,
+        ref,
+        planted,
+        ik.NETWORK_TERRAIN_GAIN,
+        ik.HEEL_CLEARANCE_CM,
+        ik.TOE_CLEARANCE_CM,
+        lift,
+    )
+    assert np.array_equal(th, want_h) and np.array_equal(tt, want_t) and np.array_equal(lift, want_lift)

@@ -100,20 +100,21 @@ def finish_all(
         else:
             local[:, :, rows] = np.asarray(ik_local).T
     # Per character: output frame rate (linear / slerp resampling of the few not at 60 fps).
+    # World size for the whole block at once (each row times its character's scale: the same numbers).
+    root_w = to_world(np.stack([cat["root"].real, cat["root_h"], cat["root"].imag], -1), scale[:, None])
+    hips_w, progress_w = to_world(hips, scale[:, None]), to_world(cat["progress"], scale)
     series = []
     for i, p in enumerate(prepared):
         a, b = bounds[i]
-        sc = p.spec.scale
-        root = np.stack([cat["root"][a:b].real, cat["root_h"][a:b], cat["root"][a:b].imag], -1)
         series.append(
             resample(
                 {
-                    "root": to_world(root, sc),
-                    "hips": to_world(hips[a:b], sc),
+                    "root": root_w[a:b],
+                    "hips": hips_w[a:b],
                     "yaw": np.unwrap(cat["yaw"][a:b]),
                     "contacts": cat["contacts"][a:b],
                     "phase": np.unwrap(cat["phase"][a:b]),
-                    "progress": to_world(cat["progress"][a:b], sc),
+                    "progress": progress_w[a:b],
                     "local": local[:, :, a:b],
                 },
                 p.spec.output_fps,
@@ -121,7 +122,8 @@ def finish_all(
         )
     out_len = np.array([len(s["yaw"]) for s in series])
     out_end = np.cumsum(out_len)
-    if all(p.spec.output_fps == INTERNAL_FPS for p in prepared):
+    all_60 = all(p.spec.output_fps == INTERNAL_FPS for p in prepared)
+    if all_60:
         out_local = local
     else:
         out_local = np.concatenate([s["local"] for s in series], -1)
@@ -133,7 +135,7 @@ def finish_all(
     out_scale = np.repeat([p.spec.scale for p in prepared], out_len)
     joints = np.empty((len(first), 31, 3), np.float32)
     rotations = np.empty((len(first), 31, 4), np.float32)
-    out_hips = np.concatenate([s["hips"] for s in series])
+    out_hips = hips_w if all_60 else np.concatenate([s["hips"] for s in series])
     fk.fk_out(out_local.T, first, sk.parents, sk.rest_translation_cm, out_scale, out_hips, joints, rotations)
     motions = [
         _motion(sk, p, s, joints[e - n : e], rotations[e - n : e], bool(t))
@@ -194,13 +196,18 @@ def settled_feet(j_xz: np.ndarray, j_y: np.ndarray, stand: np.ndarray, ends: np.
     frames, to the run's end; not in the stand a character starts in. `ends` are the characters' frame ends
     (runs and windows never cross them)."""
     N = len(stand)
-    feet = list(layout.FOOT_JOINTS)
-    p = np.stack([j_xz[:, feet].real, j_y[:, feet], j_xz[:, feet].imag], -1)  # [N,4,3]
+    full = stand >= STAND_FULL
+    if not full.any():
+        return np.zeros((N, 2), bool)
     starts = np.r_[0, ends[:-1]]
     char_start = np.repeat(starts, np.diff(np.r_[0, ends]))
     back = np.maximum(np.arange(N) - SETTLE_WINDOW, char_start)
-    moved = np.linalg.norm(p - p[back], axis=-1).reshape(N, 2, 2).max(-1)  # [N,2]
-    full = stand >= STAND_FULL
+    # how far each foot moved over the window, on the fully standing frames only (no other frame reads it)
+    rows = np.flatnonzero(full)
+    moved = np.full((N, 2), np.inf)
+    moved[rows] = (
+        np.linalg.norm(_feet(j_xz, j_y, rows) - _feet(j_xz, j_y, back[rows]), axis=-1).reshape(-1, 2, 2).max(-1)
+    )
     run_start = full & ~np.r_[False, full[:-1]]
     run_start[starts] = full[starts]
     first = np.maximum.accumulate(np.where(run_start, np.arange(N), 0))  # each frame's run start
@@ -217,13 +224,22 @@ def plant_standing_feet(
     """Contacts `[N,4]` with the feet of fully standing frames (`stand [N]` weight) that barely move
     planted: the foot joints' speed from `j_xz` (complex `[N,31]`) and `j_y` `[N,31]` (network cm);
     `ends` are the characters' frame ends (a character's first frame has no speed)."""
-    feet = list(layout.FOOT_JOINTS)
-    p = np.stack([j_xz[:, feet].real, j_y[:, feet], j_xz[:, feet].imag], -1)  # [N,4,3]
-    speed = np.zeros((len(p), 4))
-    speed[1:] = np.linalg.norm(np.diff(p, axis=0), axis=-1)
+    full = stand >= STAND_FULL
+    rows = np.flatnonzero(full[1:]) + 1  # the foot speeds of fully standing frames (no other frame reads them)
+    if not len(rows):
+        return contacts.copy()
+    speed = np.zeros((len(stand), 4))
+    speed[rows] = np.linalg.norm(_feet(j_xz, j_y, rows) - _feet(j_xz, j_y, rows - 1), axis=-1)
     speed[ends[:-1]] = 0.0
-    still = (stand[:, None] >= STAND_FULL) & (speed < STAND_FOOT_SPEED_CM)
+    still = full[:, None] & (speed < STAND_FOOT_SPEED_CM)
     return np.where(still, np.maximum(contacts, 1.0), contacts)
+
+
+def _feet(j_xz: np.ndarray, j_y: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """The foot joints' positions `[len(rows),4,3]` (x, y, z) on frames `rows` of `j_xz` (complex `[N,31]`), `j_y`."""
+    feet = list(layout.FOOT_JOINTS)
+    c, y = j_xz[rows][:, feet], j_y[rows][:, feet]
+    return np.stack([c.real, y, c.imag], -1)
 
 
 def _motion(

@@ -20,7 +20,7 @@ import threading
 
 import numpy as np
 
-from . import finish_buffers, ik_kernels, layout, quat, shins
+from . import finish_buffers, ik_kernels, layout, shins
 from . import skeleton as S
 
 CONTACT_THRESHOLD = 0.5  # the contact outputs were trained on 0/1 labels: the midpoint
@@ -191,7 +191,7 @@ def solve(
     foot_rot = g_rot[:, [S.HEEL_L, S.HEEL_R]]
     if hold is not None and np.any(hold):
         heel, foot_rot = hold_feet(heel, foot_rot, np.asarray(hold, bool), bounds)
-        v = quat.rotate(foot_rot, np.stack([sk.rest_translation_cm[S.TOE_L], sk.rest_translation_cm[S.TOE_R]]))
+        v = _rotate(foot_rot, np.stack([sk.rest_translation_cm[S.TOE_L], sk.rest_translation_cm[S.TOE_R]]))
     else:
         v = g_pos[:, [S.TOE_L, S.TOE_R]] - heel  # heel -> toe, [N,2,3]
     pitch = np.zeros(v.shape[:-1] + (4,))
@@ -207,15 +207,18 @@ def solve(
         on = (contacts[:, layout.CONTACT_HEELS] > CONTACT_THRESHOLD) | (
             contacts[:, layout.CONTACT_TOES] > CONTACT_THRESHOLD
         )
-        planted = _per_animation(lambda x: _spread(x, FADE_FRAMES // 2), on, bounds)
+        planted = spread_animations(on, bounds, FADE_FRAMES // 2)
+        heel_y, v64 = np.ascontiguousarray(heel[..., 1]), np.ascontiguousarray(v, np.float64)
+        ref, weight = np.ascontiguousarray(ground_ref, np.float64), np.ascontiguousarray(planted, np.float64)
         for _ in range(2):
-            ground_heel = heights_fn((heel + off)[..., [0, 2]])
-            ground_toe = heights_fn((heel + v_p + off)[..., [0, 2]])
-            heel_up, toe_up = _planted_heights(
-                heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe, ground_ref[:, None]
-            )
-            pitch = pitch_to_ground(v, ground_toe + toe_up - ground_heel - heel_up - v[..., 1], planted)
-            v_p = quat.rotate(pitch, v)
+            ground_heel = np.ascontiguousarray(heights_fn((heel + off)[..., [0, 2]]), np.float64)
+            ground_toe = np.ascontiguousarray(heights_fn((heel + v_p + off)[..., [0, 2]]), np.float64)
+            # _planted_heights, the rise, pitch_to_ground and the pitched vector in one compiled pass
+            pitch, v_p = np.empty(v.shape[:-1] + (4,)), np.empty(v.shape)
+            ik_kernels.ground_pitch(
+                heel_y, v64, ground_heel, ground_toe, ref, weight, NETWORK_TERRAIN_GAIN, MAX_PITCH_RAD,
+                MAX_PITCH_SINE, pitch, v_p,
+            )  # fmt: skip
             off = foot_anchor_offsets(heel, heel + v_p, contacts, bounds)
     target_heel = heel + off
     target_toe = heel + v_p + off
@@ -223,36 +226,37 @@ def solve(
     ground_toe = heights_fn(target_toe[..., [0, 2]])
     if ground_ref is not None:
         # Heel and toe each ask for a vertical move (equal unless the pitch was limited): the foot takes the
-        # lower, so neither floats because of the other; the clearance lift below raises it where needed.
-        heel_up, toe_up = _planted_heights(
-            heel[..., 1], heel[..., 1] + v[..., 1], ground_heel, ground_toe, ground_ref[:, None]
+        # lower, so neither floats because of the other; the clearance lift below raises it where needed. With
+        # the lift that keeps heel and toe above the ground, one compiled pass (ik_kernels.plant_lift).
+        lift = np.empty(ground_heel.shape)
+        ik_kernels.plant_lift(
+            heel_y, v64, target_heel, target_toe, np.ascontiguousarray(ground_heel, np.float64),
+            np.ascontiguousarray(ground_toe, np.float64), ref, weight, NETWORK_TERRAIN_GAIN, HEEL_CLEARANCE_CM,
+            TOE_CLEARANCE_CM, lift,
+        )  # fmt: skip
+    else:  # keep heel and toe above the ground
+        lift = np.maximum(
+            np.maximum(
+                ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1],
+                ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1],
+            ),
+            0.0,
         )
-        delta = planted * np.minimum(
-            ground_heel + heel_up - target_heel[..., 1], ground_toe + toe_up - target_toe[..., 1]
-        )
-        target_heel[..., 1] += delta
-        target_toe[..., 1] += delta
-    # Keep heel and toe above the ground.
-    lift = np.maximum(
-        np.maximum(
-            ground_heel + HEEL_CLEARANCE_CM - target_heel[..., 1], ground_toe + TOE_CLEARANCE_CM - target_toe[..., 1]
-        ),
-        0.0,
-    )
-    lift = _per_animation(lambda x: _spread(x, SPREAD_HALF_FRAMES), lift, bounds)
+    lift = spread_animations(lift, bounds, SPREAD_HALF_FRAMES)
     target_heel[..., 1] += lift
     # Lower the hips where a leg cannot reach its target (a foot on lower ground than the network assumed).
     reach = np.stack([sk.bone_lengths_cm[knee] + sk.bone_lengths_cm[heel_j] for _, knee, heel_j, *_ in LEGS])
     hip_pos = g_pos[:, [S.HIP_L, S.HIP_R]]
     excess = np.linalg.norm(target_heel - hip_pos, axis=-1) - MAX_REACH * reach[None]
-    drop = _per_animation(
-        lambda x: _spread(x, SPREAD_HALF_FRAMES), np.maximum(excess.max(1, keepdims=True), 0.0), bounds
-    )[:, 0]
+    drop = spread_animations(np.maximum(excess.max(1, keepdims=True), 0.0), bounds, SPREAD_HALF_FRAMES)[:, 0]
     if np.any(drop > 0):
         hips[:, 1] -= drop
         g_rot, g_pos = _fk_legs(sk, hips, local, "ik_pre")  # the first FK's results are all copied out
     # Both legs at once: they are separate chains below the hips.
-    pre_rot, pre_pos, pre_hip_knee = g_rot, g_pos, {j: local[:, j].copy() for leg in LEGS for j in leg[:2]}
+    # the hips' and knees' local rotations before the solve: one gather of the four joints, each a view of it
+    hk = [j for leg in LEGS for j in leg[:2]]
+    before = local[:, hk]
+    pre_rot, pre_pos, pre_hip_knee = g_rot, g_pos, {j: before[:, i] for i, j in enumerate(hk)}
 
     def solve_legs(targets: np.ndarray) -> None:
         for leg, (hip, knee, heel_j, _, _, _) in enumerate(LEGS):
@@ -339,20 +343,40 @@ def hold_feet(
     contact fade). Each animation of `bounds` on its own: nothing reaches across them, so a character's
     result never depends on which characters share its block."""
     out_heel, out_rot = heel.copy(), rot.copy()
+    spread = spread_animations(hold, bounds, FADE_FRAMES // 2)  # [N,2] every animation's at once
     for a, b in bounds:
         for leg in range(2):
             h = hold[a:b, leg]
             if b > a and h.any():  # one compiled pass per leg (ik_kernels.hold_leg)
-                w = _spread(h.astype(np.float64), FADE_FRAMES // 2)
+                w = np.ascontiguousarray(spread[a:b, leg])
                 ik_kernels.hold_leg(
                     heel[a:b, leg], rot[a:b, leg], h, w, FADE_FRAMES, out_heel[a:b, leg], out_rot[a:b, leg]
                 )
     return out_heel, out_rot
 
 
-def _per_animation(fn, values, bounds):
-    """Apply a time filter to each animation's frames separately."""
-    return np.concatenate([fn(values[a:b]) for a, b in bounds])
+def _rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """`quat.rotate(q, v)` for rotations `q [...,4]` and vectors `v` broadcasting to `[...,3]`, compiled per row
+    (`ik_kernels.rotate`, the same bits): one pass instead of about twenty numpy passes."""
+    shape = q.shape[:-1]
+    qr = np.ascontiguousarray(q, np.float64).reshape(-1, 4)
+    vr = np.ascontiguousarray(np.broadcast_to(np.asarray(v, np.float64), shape + (3,))).reshape(-1, 3)
+    out = np.empty((len(qr), 3))
+    ik_kernels.rotate(qr, vr, out)
+    return out.reshape(shape + (3,))
+
+
+def spread_animations(values: np.ndarray, bounds: list[tuple[int, int]], half: int) -> np.ndarray:
+    """`_spread(values[a:b], half)` of every animation `(a, b)` of `bounds` (which cover `values [N,...]` in
+    order), float64, in one compiled call (`ik_kernels.spread`: the same bits as scipy's filters, without their
+    per-call cost, which was paid about ten times per character)."""
+    v = np.asarray(values, np.float64)
+    flat = np.ascontiguousarray(v.reshape(len(v), -1))
+    out = flat.copy()
+    if bounds:
+        ab = np.array(bounds, np.int64).reshape(-1, 2)
+        ik_kernels.spread(flat, np.ascontiguousarray(ab[:, 0]), np.ascontiguousarray(ab[:, 1]), half, out)
+    return out.reshape(v.shape)
 
 
 def _spread(values, half: int):

@@ -267,3 +267,99 @@ def pitch_to_ground(v, rise, weight, max_pitch, max_sine, out):
         q = _axis_angle(ax, ay, az, angle)
         for c in range(4):
             out[n, c] = q[c]
+
+
+@njit(cache=True, nogil=True)
+def spread(values, starts, ends, half, out):
+    """`ik._spread` of every animation `starts[k]:ends[k]` of `values [N,C]` (float64) at once, into `out [N,C]`:
+    per column a running max then a box filter, both `2*half+1` frames wide, the edges extended by the nearest
+    value (scipy.ndimage's `maximum_filter1d` then `uniform_filter1d`, mode "nearest", the box's running sum
+    in its order of operations: the same bits); animations shorter than 3 frames are copied."""
+    size = 2 * half + 1
+    C = values.shape[1]
+    for k in range(starts.shape[0]):
+        a, e = starts[k], ends[k]
+        n = e - a
+        if n < 3:
+            for f in range(a, e):
+                for c in range(C):
+                    out[f, c] = values[f, c]
+            continue
+        ext = np.empty(n + 2 * half)
+        mx = np.empty(n + 2 * half)
+        for c in range(C):
+            for i in range(n + 2 * half):
+                ext[i] = values[a + min(max(i - half, 0), n - 1), c]
+            for i in range(n):
+                m = ext[i]
+                for w in range(1, size):
+                    m = max(m, ext[i + w])
+                mx[half + i] = m
+            for i in range(half):
+                mx[i] = mx[half]
+                mx[half + n + i] = mx[half + n - 1]
+            tmp = 0.0
+            for w in range(size):
+                tmp += mx[w]
+            out[a, c] = tmp / size
+            for i in range(1, n):
+                tmp += mx[i + size - 1] - mx[i - 1]
+                out[a + i, c] = tmp / size
+
+
+@njit(cache=True, nogil=True)
+def rotate(q, v, out):
+    """`quat.rotate` per row: vectors `v [M,3]` rotated by `q [M,4]` into `out [M,3]` (`quat_scalar.qrot`: the same
+    operations in the same order as the numpy form, so the same bits)."""
+    for m in range(q.shape[0]):
+        out[m, 0], out[m, 1], out[m, 2] = qrot(q[m, 0], q[m, 1], q[m, 2], q[m, 3], v[m, 0], v[m, 1], v[m, 2])
+
+
+@njit(cache=True, nogil=True)
+def ground_pitch(heel_y, v, ground_heel, ground_toe, ground_ref, planted, gain, max_pitch, max_sine, pitch, v_p):
+    """One pass of `ik.solve`'s ground following per frame `n` and leg: the planted heel's and toe's heights over
+    the ground the network assumed (`ik._planted_heights`, `gain` its NETWORK_TERRAIN_GAIN), the rise of the ground
+    line from heel to toe (`ground_heel`, `ground_toe [N,2]`), the foot vector `v [N,2,3]` pitched to it by
+    `planted [N,2]` (`pitch_to_ground`) into `pitch [N,2,4]` and the pitched vector into `v_p [N,2,3]`; the numpy
+    form's operations in its order (the same bits)."""
+    for n in range(v.shape[0]):
+        gr = ground_ref[n]
+        for leg in range(2):
+            vx, vy, vz = v[n, leg, 0], v[n, leg, 1], v[n, leg, 2]
+            gh, gt, hy = ground_heel[n, leg], ground_toe[n, leg], heel_y[n, leg]
+            heel_up = hy - (gr + gain * (gh - gr))
+            toe_up = (hy + vy) - (gr + gain * (gt - gr))
+            rise = gt + toe_up - gh - heel_up - vy
+            L = max(math.sqrt(vx * vx + vy * vy + vz * vz), 1e-6)
+            old = math.asin(min(max(vy / L, -1.0), 1.0))
+            new = math.asin(min(max((vy + rise) / L, -max_sine), max_sine))
+            angle = planted[n, leg] * min(max(new - old, -max_pitch), max_pitch)
+            ax, ay, az = _unit3(vy * 0.0 - vz * 1.0, vz * 0.0 - vx * 0.0, vx * 1.0 - vy * 0.0)  # v x up
+            w, x, y, z = _axis_angle(ax, ay, az, angle)
+            pitch[n, leg, 0], pitch[n, leg, 1], pitch[n, leg, 2], pitch[n, leg, 3] = w, x, y, z
+            v_p[n, leg, 0], v_p[n, leg, 1], v_p[n, leg, 2] = qrot(w, x, y, z, vx, vy, vz)
+
+
+@njit(cache=True, nogil=True)
+def plant_lift(heel_y, v, target_heel, target_toe, ground_heel, ground_toe, ground_ref, planted, gain, heel_clear,
+               toe_clear, lift):  # fmt: skip
+    """`ik.solve`'s vertical move of the targets per frame `n` and leg: a planted foot's heel and toe targets
+    (`target_heel`, `target_toe [N,2,3]`, their heights moved in place) take the lower of the two moves that keep
+    each joint's animated height over its ground (`ik._planted_heights`, `gain` its NETWORK_TERRAIN_GAIN), times
+    `planted [N,2]`; then the lift `lift [N,2]` that keeps them `heel_clear`, `toe_clear` above their ground
+    (before its spread). The numpy form's operations in its order."""
+    for n in range(v.shape[0]):
+        gr = ground_ref[n]
+        for leg in range(2):
+            gh, gt, hy = ground_heel[n, leg], ground_toe[n, leg], heel_y[n, leg]
+            heel_up = hy - (gr + gain * (gh - gr))
+            toe_up = (hy + v[n, leg, 1]) - (gr + gain * (gt - gr))
+            a = gh + heel_up - target_heel[n, leg, 1]
+            b = gt + toe_up - target_toe[n, leg, 1]
+            delta = planted[n, leg] * (a if a <= b else b)
+            th = target_heel[n, leg, 1] + delta
+            tt = target_toe[n, leg, 1] + delta
+            target_heel[n, leg, 1], target_toe[n, leg, 1] = th, tt
+            c, d = gh + heel_clear - th, gt + toe_clear - tt
+            m = c if c >= d else d
+            lift[n, leg] = m if m >= 0.0 else 0.0
