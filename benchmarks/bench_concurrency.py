@@ -1,6 +1,6 @@
 """Concurrent artists against one real server: continuous batching (issue 14).
 
-    python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 5] [--rounds 3]
+    python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 15] [--rounds 3]
                                            [--mode constant|linear|cubic]
 
 Two servers run side by side: the default (continuous batching) and `--no-batching` (each job steps its own
@@ -85,7 +85,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json")
     ap.add_argument("--clients", type=int, default=8)
-    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--repeats", type=int, default=15)
     ap.add_argument("--large", type=int, default=128)
     ap.add_argument("--rounds", type=int, default=3, help="sequential / concurrent rounds (the median is reported)")
     ap.add_argument("--mode", choices=sorted(MODES), default="constant", help="the requests' phase mode")
