@@ -135,7 +135,7 @@ def limit_blas_threads(n: int = 1) -> int | None:
 
 
 class Spread:
-    """Runs a batch's tasks on the caller's thread and `threads - 1` helper threads (daemon, sleeping on a queue
+    """Runs a batch's tasks on the caller's thread and `threads - 1` helper threads (a pool sleeping on its queue
     between batches), where that is measured to pay, never waiting long on a helper the machine has descheduled.
 
     `run(n, task, least, key)`: `task(i)` computes task `i` (reading its inputs, a session call) and returns the
