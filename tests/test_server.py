@@ -304,3 +304,19 @@ def test_serve_refuses_unsafe_or_broken_options_before_listening(args, needs):
     )
     assert proc.returncode == 2
     assert needs in proc.stderr and "listening" not in proc.stderr
+
+
+def test_the_warm_up_fits_the_servers_limits(weights_dir):
+    """The full warm-up (five characters, every kernel) fits `FULL_FRAMES`; a server allowing less warms up with
+    one short walker, which fits the smallest limits the tests start servers with (120 frames, 2 characters)."""
+    from pfnn_locomotion.codec import Locomotion
+    from pfnn_locomotion.engine.specs import Limits
+    from pfnn_locomotion.server.warmup import FULL_FRAMES, FULL_MODES, warmup_request
+
+    full = Locomotion(weights=weights_dir, limits=Limits(max_frames=FULL_FRAMES)).animate(warmup_request(Limits()))
+    assert len(full.characters) == len(FULL_MODES)
+    assert all(c.frame_count <= FULL_FRAMES for c in full.characters)
+    small_limits = Limits(max_frames=120, max_characters=2)
+    small = warmup_request(small_limits)
+    assert len(small.characters) == 1
+    assert Locomotion(weights=weights_dir, limits=small_limits).animate(small).characters[0].frame_count <= 120

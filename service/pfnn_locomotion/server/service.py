@@ -165,7 +165,7 @@ class LocomotionService(pb_grpc.LocomotionServicer):
         started = time.monotonic()
         limit_blas_threads()  # numpy's idle BLAS workers busy-wait against the jobs' threads (threads.py)
         engine = Locomotion(weights=weights, limits=self.limits)
-        engine.animate(warmup_request())
+        engine.animate(warmup_request(self.limits))
         self.engine = engine
         log_event("engine_ready", seconds=round(time.monotonic() - started, 2), weights_sha256=engine.weights_sha256)
 
