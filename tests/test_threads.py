@@ -196,7 +196,7 @@ def test_the_faster_way_is_taken_between_the_pairs(helper_slow):
         on_helper, batch = threading.get_ident() != caller, len(used_helper) - 1  # a late helper's batch is its own
         if on_helper:
             used_helper[batch] = True
-        time.sleep(0.02 if on_helper and helper_slow else 0.002)
+        time.sleep(0.1 if on_helper and helper_slow else 0.01)  # 10 ms: scheduling jitter small beside it
         return lambda: None
 
     ways = []
