@@ -42,13 +42,12 @@ def foot_skate(joints: np.ndarray, contacts: np.ndarray) -> dict:
 
 def penetration(joints: np.ndarray, heights_fn, scale: float = 1.0) -> dict:
     """Largest depth (cm) of a heel/toe below terrain + clearance (heel 5, toe 2 cm, x `scale`), and the
-    share of frames with any: joints `[F,31,3]` (cm), `heights_fn(xz [F,2]) -> [F]` (cm) ->
-    `{"max_cm", "frames_share"}`."""
-    per_joint = []
-    for j, clear in zip(FOOT_JOINTS, (HEEL_CLEAR, TOE_CLEAR, HEEL_CLEAR, TOE_CLEAR)):
-        ground = heights_fn(joints[:, j, [0, 2]])
-        per_joint.append(ground + clear * scale - joints[:, j, 1])
-    depth = np.stack(per_joint, 1)
+    share of frames with any: joints `[F,31,3]` (cm), `heights_fn(xz [n,2]) -> [n]` (cm) ->
+    `{"max_cm", "frames_share"}`. The four foot joints' ground in one query (heights are per point)."""
+    feet = np.asarray(joints)[:, list(FOOT_JOINTS)]  # [F,4,3]
+    ground = np.asarray(heights_fn(feet[..., [0, 2]].reshape(-1, 2))).reshape(feet.shape[:2])
+    clear = np.array([HEEL_CLEAR, TOE_CLEAR, HEEL_CLEAR, TOE_CLEAR]) * scale
+    depth = ground + clear - feet[..., 1]
     return {"max_cm": float(max(depth.max(), 0.0)), "frames_share": float(np.mean((depth > 0).any(1)))}
 
 

@@ -301,24 +301,20 @@ class Network:
                 mixes.append(s - math.floor(s))
                 groups.setdefault(int(math.floor(s)) % n, []).append(r)
         second = None if mode == "constant" else "mix2"
-        items = list(groups.items())
-
-        def group(i: int):
-            g, rows = items[i]
+        for g, rows in groups.items():  # at most SMALL_BATCH groups: below SPREAD_MIN_CALLS, never shared
             run, xb, mb, yb = self._bound(sessions[g], len(rows), second)
             if len(rows) == len(x):
                 np.copyto(xb, x)
             else:
                 x.take(rows, 0, out=xb)
             if mb is not None:
-                for j, r in enumerate(rows):
-                    mb[j, 0], mb[j, 1] = 1.0 - mixes[r], mixes[r]
+                for i, r in enumerate(rows):
+                    mb[i, 0], mb[i, 1] = 1.0 - mixes[r], mixes[r]
             run()
             if len(rows) == len(x):
-                return functools.partial(np.copyto, out, yb)
-            return functools.partial(out.__setitem__, rows, yb)
-
-        self._spread.run(len(items), group, SPREAD_MIN_CALLS, mode)
+                np.copyto(out, yb)
+            else:
+                out[rows] = yb
         return out
 
 

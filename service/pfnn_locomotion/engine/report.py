@@ -53,14 +53,12 @@ class QualityReport:
 
 
 def _penetration(joints: np.ndarray, terrain: Terrain, scale: float) -> float:
-    """`metrics.penetration(joints / scale, lambda xz: terrain.heights(xz * scale) / scale)["max_cm"] * scale` (at
-    network size, back in world cm), the same numbers: the foot joints only, all four in one terrain query
-    (heights are per point; the maximum is the same in any order)."""
-    feet = joints[:, list(metrics.FOOT_JOINTS)] / scale  # [F,4,3]
-    ground = terrain.heights(feet[..., [0, 2]] * scale) / scale
-    clear = np.array([metrics.HEEL_CLEAR, metrics.TOE_CLEAR, metrics.HEEL_CLEAR, metrics.TOE_CLEAR])
-    depth = ground + clear * 1.0 - feet[..., 1]
-    return float(max(depth.max(), 0.0)) * scale
+    """`metrics.penetration` at network size (joints and heights / scale), back in world cm."""
+
+    def heights(xz: np.ndarray) -> np.ndarray:
+        return terrain.heights(xz * scale) / scale
+
+    return metrics.penetration(joints / scale, heights)["max_cm"] * scale
 
 
 # With an end facing, the segments' facing is judged until the root is this close to the path end (cm x scale,
