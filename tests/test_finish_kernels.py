@@ -171,9 +171,14 @@ def test_finish_buffers_reuse_memory_and_never_change_a_result(monkeypatch):
     assert b.shape == (60, 31, 4) and np.shares_memory(a, b)
     c = fb.take("t", 60, (31, 4))  # taken already: a fresh one
     assert not np.shares_memory(b, c)
+    d = fb.take("t", 60, (31, 4))
     fb.give("t", b)
-    fb.give("t", fb.take("t", fb.MAX_FRAMES + 1, (31, 3), 1), 1)  # too long to keep: the pool keeps the old one
-    assert np.shares_memory(fb.take("t", 10, (31, 4)), a)
+    fb.give("t", c)  # two threads' blocks: both kept
+    fb.give("t", d)  # a third: not kept (no larger than those)
+    fb.give("t", fb.take("t", fb.MAX_FRAMES + 1, (31, 3), 1), 1)  # too long to keep: the pool keeps the old ones
+    got = [fb.take("t", 10, (31, 4)) for _ in range(3)]
+    assert np.shares_memory(got[0], a) and np.shares_memory(got[1], c)
+    assert not any(np.shares_memory(got[2], x) for x in (a, c, d))
     # foot IK over two animations, with an empty pool and with pooled (dirty) memory: the same bytes
     rng = np.random.default_rng(4)
     n = 120
@@ -185,8 +190,9 @@ def test_finish_buffers_reuse_memory_and_never_change_a_result(monkeypatch):
     for _ in range(3):
         got_local, got_hips = ik.solve(SK, hips, local, contacts, heights, [(0, 70), (70, n)], hips[:, 1] - 90.0)
         runs.append((got_local.tobytes(), got_hips.tobytes()))
-        for name in list(fb._POOL):
-            fb._POOL[name][...] = np.nan  # whatever a pooled array held before is never read
+        for kept in fb._POOL.values():
+            for buf in kept:
+                buf[...] = np.nan  # whatever a pooled array held before is never read
     assert runs[0] == runs[1] == runs[2]
 
 

@@ -207,3 +207,57 @@ def test_the_faster_way_is_taken_between_the_pairs(helper_slow):
             ways.append(used_helper[-1])
     later = ways[threads.Spread.EXPLORE :]  # after the first pairs
     assert (not any(later)) if helper_slow else (sum(later) >= 0.8 * len(later))
+
+
+def test_each_keeps_order_uses_two_threads_and_raises_a_tasks_error():
+    seen: set[str] = set()
+
+    def task(i: int) -> int:
+        seen.add(threading.current_thread().name)
+        time.sleep(0.02)  # long enough that the helper takes some tasks
+        return i * i
+
+    assert threads.each(6, task, 2) == [i * i for i in range(6)]
+    assert len(seen) == 2 and any(name.startswith("pfnn-finish") for name in seen)
+    assert threads.each(3, task, 1) == [0, 1, 4]
+
+    def failing(i: int) -> int:
+        if i == 4:
+            raise ValueError("task 4")
+        time.sleep(0.01)
+        return i
+
+    with pytest.raises(ValueError, match="task 4"):
+        threads.each(8, failing, 2)
+
+
+def test_finish_blocks_on_two_threads_equal_one_thread(engine, monkeypatch):
+    """17 characters are three finish blocks: on two threads, the same bytes as on one, every block's
+    characters in request order."""
+    from pfnn_locomotion.engine import engine as engine_mod
+    from pfnn_locomotion.proto import locomotion_pb2 as pb
+    from pfnn_locomotion.scenes import character
+
+    assert 2 * engine_mod.FINISH_BLOCK < 17
+    chars = [
+        character([[150.0 * i, 0.0], [150.0 * i, 120.0 + 7.0 * i]], [("walk", 0, 120.0 + 7.0 * i)], id=f"c{i}")
+        for i in range(17)
+    ]
+    req = pb.AnimateRequest(characters=chars)
+    names: set[str] = set()
+    finish_all = engine_mod.finish_all
+
+    def recording(*args, **kwargs):
+        names.add(threading.current_thread().name)
+        return finish_all(*args, **kwargs)
+
+    monkeypatch.setattr(engine_mod, "finish_all", recording)
+    out = {}
+    for workers in (1, 2):
+        monkeypatch.setattr(engine_mod, "finish_workers", lambda w=workers: w)
+        names.clear()
+        resp = engine.animate(req)
+        out[workers] = [c.SerializeToString(deterministic=True) for c in resp.characters]
+        assert [c.id for c in resp.characters] == [f"c{i}" for i in range(17)]
+        assert 1 <= len(names) <= workers  # (a helper descheduled on a loaded machine may take no block)
+    assert out[1] == out[2]

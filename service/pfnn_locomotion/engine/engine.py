@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 
 from ..client.contract import INTERNAL_FPS
-from . import avoid, avoid_animated, gaits, layout, loop
+from . import avoid, avoid_animated, gaits, layout, loop, threads
 from . import skeleton as sk_mod
 from .errors import RequestError, check_cancel
 from .finish import finish_all
@@ -30,6 +30,10 @@ from .specs import AnimateResult, AnimateSpec, CharacterMotion, Limits, Progress
 # step is per frame or per character). Measured, 256 x 600 frames: peak 2.2 KB per character-frame with 8, 2.6
 # with 16 (one block's working memory is about 6 KB per character-frame of the block).
 FINISH_BLOCK = 8
+# A request's finish blocks run on this many threads at most (`finish_workers`): two blocks in flight cost one
+# more block's working memory. Measured, 64 characters x 400 frames: 10.5 us per character-frame on one thread,
+# 8.2 on two (the kernels and large numpy operations release the GIL, the Python between them does not).
+MAX_FINISH_WORKERS = 2
 Runner = Callable[..., loop.LoopResult]  # loop.run's signature: (network, prepared, terrain, progress, cancel)
 
 
@@ -128,26 +132,43 @@ class Engine:
         )
 
     def finish(
-        self, prepared: list, done: loop.LoopResult, spec: AnimateSpec, avoidance: avoid.Report | None = None
+        self,
+        prepared: list,
+        done: loop.LoopResult,
+        spec: AnimateSpec,
+        avoidance: avoid.Report | None = None,
+        workers: int | None = None,
     ) -> list[CharacterMotion]:
-        """Post-processing in blocks of `FINISH_BLOCK` characters; `done.raws` entries are emptied as used.
-        `avoidance`: what it did (each report's `yield_delay_seconds` when it ran)."""
+        """Post-processing in blocks of `FINISH_BLOCK` characters, on up to `workers` threads (default
+        `finish_workers()`; each block's result is the same on any thread); `done.raws` entries are emptied as
+        used. `avoidance`: what it did (each report's `yield_delay_seconds` when it ran)."""
         ran = avoidance is not None and spec.avoidance is not None and spec.avoidance.enabled  # (a shard's too)
-        motions: list[CharacterMotion] = []
-        for a in range(0, len(prepared), FINISH_BLOCK):
+        starts = range(0, len(prepared), FINISH_BLOCK)
+
+        def block(j: int) -> list[CharacterMotion]:
+            a = starts[j]
             b = min(a + FINISH_BLOCK, len(prepared))
             raws = done.raws[a:b]
             done.raws[a:b] = [{} for _ in raws]
-            block = finish_all(self.skeleton, prepared[a:b], raws, spec.terrain, done.timed_out[a:b])
+            motions = finish_all(self.skeleton, prepared[a:b], raws, spec.terrain, done.timed_out[a:b])
             del raws
-            for k, (character, motion, p) in enumerate(zip(spec.characters[a:b], block, prepared[a:b]), a):
+            for k, (character, motion, p) in enumerate(zip(spec.characters[a:b], motions, prepared[a:b]), a):
                 motion.warnings.extend(p.warnings)  # avoidance's, before the report copies them
                 motion.quality = quality_report(character, motion, spec.terrain)
                 if ran and avoidance is not None:
                     delay = avoidance.delay_frames.get(k, 0.0) / INTERNAL_FPS
                     motion.quality.yield_delay_seconds = round(delay, 3)
-            motions += block
-        return motions
+            return motions
+
+        blocks = threads.each(len(starts), block, finish_workers() if workers is None else workers)
+        return [m for motions in blocks for m in motions]
+
+
+def finish_workers() -> int:
+    """Threads a request's finish may use: the CPUs this process may use (`threads.usable_cpus`: affinity, cgroup
+    quota), at most `MAX_FINISH_WORKERS`. Not `PFNN_THREADS`, which sizes the network's own pool: with one
+    network thread the second CPU post-processes (the scheduler passes one while it steps other jobs)."""
+    return min(threads.usable_cpus(), MAX_FINISH_WORKERS)
 
 
 def _with_planning(progress: Callable[[Progress], None], total: int) -> Callable[[Progress], None]:

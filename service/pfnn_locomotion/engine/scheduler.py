@@ -191,7 +191,7 @@ class Scheduler:
                 k, group = 0, FinishGroup(key, [(arrival, prepared, done, spec)], n)
                 self._finishing[key] = group
         if group is None:
-            return engine.finish(prepared, done, spec, avoidance)
+            return engine.finish(prepared, done, spec, avoidance, workers=self._finish_workers())
         if k:  # the first one's thread finishes the group
             group.ready.wait()
             return engine.finish(prepared, done, spec) if group.motions is None else group.motions[k]
@@ -212,6 +212,13 @@ class Scheduler:
         finally:
             group.ready.set()
         return engine.finish(prepared, done, spec) if group.motions is None else group.motions[0]
+
+    def _finish_workers(self) -> int | None:
+        """A job's finish runs on one thread while other jobs step (the scheduler's thread needs the second core),
+        else on the engine's default (`engine.finish_workers`)."""
+        with self._cond:
+            busy = bool(self._batches or self._incoming or self._waiting)
+        return 1 if busy else None
 
     def _ending_soon(self) -> bool:
         """Some announced small job, not post-processing yet, has ended its frame loop or will within

@@ -134,6 +134,40 @@ def limit_blas_threads(n: int = 1) -> int | None:
     return None
 
 
+_HELPERS: list[ThreadPoolExecutor] = []
+_HELPERS_LOCK = threading.Lock()
+
+
+def each(n: int, task: Callable[[int], object], workers: int) -> list:
+    """`[task(0), ..., task(n - 1)]` computed on the caller's thread and up to `workers - 1` helper threads (a
+    process-wide pool, sleeping between calls), each taking the next task not yet taken. For a few large
+    independent tasks that release the GIL for much of their time (the finish's blocks: compiled kernels and
+    large numpy operations). The first exception is raised once every task begun has ended."""
+    workers = max(1, min(int(workers), n))
+    if workers == 1:
+        return [task(i) for i in range(n)]
+    with _HELPERS_LOCK:
+        if not _HELPERS or _HELPERS[0]._max_workers < workers - 1:
+            _HELPERS[:] = [ThreadPoolExecutor(workers - 1, thread_name_prefix="pfnn-finish")]
+        pool = _HELPERS[0]
+    todo = iter(range(n))  # a range iterator's next is atomic under the GIL
+    out: list = [None] * n
+
+    def work() -> None:
+        for i in todo:
+            out[i] = task(i)
+
+    helpers = [pool.submit(work) for _ in range(workers - 1)]
+    try:
+        work()
+    finally:
+        for h in helpers:
+            h.exception()  # waits for it; its error, if any, is raised below
+    for h in helpers:
+        h.result()
+    return out
+
+
 class Spread:
     """Runs a batch's tasks on the caller's thread and `threads - 1` helper threads (a pool sleeping on its queue
     between batches), where that is measured to pay, never waiting long on a helper the machine has descheduled.
