@@ -344,7 +344,7 @@ class Controller:
         old_root = self.root.copy() if blending else self.root
         kernels.back(
             y, root_h, sf, sc, self.state_i, self.gait_now, jc, jf, lookup, scr_f, scr_c, row_i, row_f,
-            self.path_seg_flat, plan_f, plan_c, self.plan_gait_flat, hc, hf, self.hist_gait, self.head, k, rec, rec32,
+            self.path_xz_flat, plan_f, plan_c, self.plan_gait_flat, hc, hf, self.hist_gait, self.head, k, rec, rec32,
         )  # fmt: skip
         self.head = (self.head + 1) % HISTORY
         if blending:

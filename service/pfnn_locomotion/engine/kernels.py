@@ -174,7 +174,7 @@ def front(
 
 @njit(cache=True)
 def back(
-    y, root_h, sf, sc, si, gait_now, jc, jf, lookup_idx, scr_f, scr_c, row_i, row_f, path_seg, plan_f, plan_c,
+    y, root_h, sf, sc, si, gait_now, jc, jf, lookup_idx, scr_f, scr_c, row_i, row_f, path_xz, plan_f, plan_c,
     plan_gait, hc, hf, hist_gait, head, k, rec, rec32,
 ):  # fmt: skip
     """Per row, after the network (`y`; `root_h` the root height of the frame, the heading in `scr_c`):
@@ -223,7 +223,7 @@ def back(
         path_idx = si[SI_PATH_IDX, b]
         for w in range(-back_n, ahead_n + 1):
             i = min(max(path_idx + w, 0), last)
-            off = new - path_seg[i + base, 0]
+            off = new - path_xz[i + base]
             d2 = off.real**2 + off.imag**2
             if w == -back_n or d2 < best_d2:  # the first nearest, as argmin
                 best_i, best_d2, best_off = i, d2, off
