@@ -261,3 +261,11 @@ def test_finish_blocks_on_two_threads_equal_one_thread(engine, monkeypatch):
         assert [c.id for c in resp.characters] == [f"c{i}" for i in range(17)]
         assert 1 <= len(names) <= workers  # (a helper descheduled on a loaded machine may take no block)
     assert out[1] == out[2]
+
+
+def test_malloc_arenas_are_limited_unless_the_user_set_them(monkeypatch):
+    monkeypatch.setenv("MALLOC_ARENA_MAX", "4")
+    assert threads.limit_malloc_arenas() is False  # the user's
+    monkeypatch.delenv("MALLOC_ARENA_MAX")
+    glibc = os.confstr("CS_GNU_LIBC_VERSION") if hasattr(os, "confstr") else None
+    assert threads.limit_malloc_arenas() is bool(glibc)

@@ -16,6 +16,7 @@ collapsed under load (issue 14: constant mode, batch 1, 392-544 us against 93 qu
 
 from __future__ import annotations
 
+import ctypes
 import math
 import os
 import threading
@@ -109,8 +110,6 @@ def limit_blas_threads(n: int = 1) -> int | None:
     measured in a server process on this 2-core machine, a lone 600-frame walk took 0.25-0.39 s of CPU with
     one thread against 0.40-0.47 s with two (faster too), and 8 concurrent walks 0.7-0.86 s against 1.1-1.4 s;
     results are bit-identical (the golden hashes). Finds the library among those mapped (Linux)."""
-    import ctypes
-
     import numpy  # noqa: F401  (loads its OpenBLAS)
 
     if os.environ.get("OPENBLAS_NUM_THREADS"):
@@ -136,18 +135,38 @@ def limit_blas_threads(n: int = 1) -> int | None:
 
 _HELPERS: list[ThreadPoolExecutor] = []
 _HELPERS_LOCK = threading.Lock()
+M_ARENA_MAX = -8  # glibc's mallopt parameter
+
+
+def limit_malloc_arenas(n: int = 1) -> bool:
+    """glibc's malloc to at most `n` arenas for threads that allocate from now on, unless `MALLOC_ARENA_MAX` is set
+    (then it is the user's); False where that is not glibc. A thread gets an arena of its own by default, and
+    memory freed into it serves that thread alone: the finish's helper kept its blocks' freed working memory
+    beside the caller's (measured, 256 characters x 600 frames, peak over the loaded engine: 1.94 KB per
+    character-frame on one thread, 2.35-2.58 on two with an arena each, 1.98-2.07 with one arena)."""
+    if os.environ.get("MALLOC_ARENA_MAX"):
+        return False
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+    except OSError:
+        return False
+    mallopt = getattr(libc, "mallopt", None)
+    return mallopt is not None and bool(mallopt(M_ARENA_MAX, max(1, int(n))))
 
 
 def each(n: int, task: Callable[[int], object], workers: int) -> list:
     """`[task(0), ..., task(n - 1)]` computed on the caller's thread and up to `workers - 1` helper threads (a
     process-wide pool, sleeping between calls), each taking the next task not yet taken. For a few large
     independent tasks that release the GIL for much of their time (the finish's blocks: compiled kernels and
-    large numpy operations). The first exception is raised once every task begun has ended."""
+    large numpy operations). The first exception is raised once every task begun has ended. The pool's first
+    use limits malloc's arenas (`limit_malloc_arenas`)."""
     workers = max(1, min(int(workers), n))
     if workers == 1:
         return [task(i) for i in range(n)]
     with _HELPERS_LOCK:
         if not _HELPERS or _HELPERS[0]._max_workers < workers - 1:
+            if not _HELPERS:
+                limit_malloc_arenas()  # before the helpers first allocate
             _HELPERS[:] = [ThreadPoolExecutor(workers - 1, thread_name_prefix="pfnn-finish")]
         pool = _HELPERS[0]
     todo = iter(range(n))  # a range iterator's next is atomic under the GIL
