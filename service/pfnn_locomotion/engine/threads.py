@@ -158,7 +158,8 @@ def each(n: int, task: Callable[[int], object], workers: int) -> list:
     """`[task(0), ..., task(n - 1)]` computed on the caller's thread and up to `workers - 1` helper threads (a
     process-wide pool, sleeping between calls), each taking the next task not yet taken. For a few large
     independent tasks that release the GIL for much of their time (the finish's blocks: compiled kernels and
-    large numpy operations). The first exception is raised once every task begun has ended. The pool's first
+    large numpy operations). After a task fails no other begins; its exception is raised once every task begun
+    has ended. The pool's first
     use limits malloc's arenas (`limit_malloc_arenas`)."""
     workers = max(1, min(int(workers), n))
     if workers == 1:
@@ -171,10 +172,17 @@ def each(n: int, task: Callable[[int], object], workers: int) -> list:
         pool = _HELPERS[0]
     todo = iter(range(n))  # a range iterator's next is atomic under the GIL
     out: list = [None] * n
+    failed: list[bool] = []  # once a task fails, no thread begins another
 
     def work() -> None:
         for i in todo:
-            out[i] = task(i)
+            if failed:
+                return
+            try:
+                out[i] = task(i)
+            except BaseException:
+                failed.append(True)
+                raise
 
     helpers = [pool.submit(work) for _ in range(workers - 1)]
     try:
