@@ -6,15 +6,17 @@ alone.
 Rows: 1 character x 1000 frames per mode (frames per second), and 16/64/256 characters on different paths
 (character-frames per second). JSON:
 `{"rows": [{"mode", "characters", "frames", "char_frames_per_s", "network_only_char_frames_per_s", "threads",
-"share_network_only"}, ...]}` (share = char_frames_per_s / network_only of the same run), then the rows
+"share_network_only", "share_runs"}, ...]}` (share = char_frames_per_s / network_only of the same run), then the rows
 {"case": "latency_600", "latency_600_ms", "network_600_ms"} (one 600-frame character, median of 10),
 {"case": "loaded", "loaded_ratio"} (64 characters beside two busy-loop processes over quiet, interleaved) and
 {"case": "memory", "rss_kb_per_char_frame"} (256 x 600 in a fresh process, peak RSS over the warm engine; see
 `memory_child`).
-`network_only` is the time spent inside `Network.evaluate` during the same run (same batch, same phases);
+`network_only` is the time spent inside `Network.evaluate` during the same run (same batch, same phases); each
+mode row is timed `--repeats` times (default 3) and reports the run of the median share (`share_runs`: all of
+them, sorted: one run swings by about 0.03 on these shared machines);
 `loop` adds the rest of the frame loop; the remainder of `char_frames_per_s` is validation, planning and
 post-processing (rotation fitting, foot IK, FK, message building). Each configuration runs once to warm
-up (onnxruntime plans every new batch shape on its first call), then is timed.
+up (onnxruntime plans every new batch shape on its first call) before it is timed.
 """
 
 from __future__ import annotations
@@ -182,6 +184,7 @@ def main():
     ap.add_argument("--modes", default="constant,linear,cubic")
     ap.add_argument("--batches", default="16,64,256")
     ap.add_argument("--cases", default="modes,latency,loaded,memory")
+    ap.add_argument("--repeats", type=int, default=3, help="timed runs per mode row (the median share's is reported)")
     ap.add_argument("--memory-child", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.memory_child:
@@ -199,10 +202,14 @@ def main():
     for mode, n, frames in plans:
         req = request(n, frames, mode)
         engine.animate(req)  # warm: onnxruntime plans each new batch shape on its first call
-        t0 = time.perf_counter()
-        result = engine.animate_result(req)
-        resp = response.animate_response(result)
-        el = time.perf_counter() - t0
+        runs = []
+        for _ in range(args.repeats):
+            t0 = time.perf_counter()
+            result = engine.animate_result(req)
+            resp = response.animate_response(result)
+            runs.append((result.network_seconds / (time.perf_counter() - t0), time.perf_counter() - t0, result, resp))
+        runs.sort(key=lambda r: r[0])
+        _, el, result, resp = runs[len(runs) // 2]  # the run of the median share: its fields agree
         cf = resp.stats.character_frames
         steps = max(c.frame_count for c in resp.characters)
         rows.append(
@@ -215,6 +222,7 @@ def main():
                 "network_only_char_frames_per_s": round(cf / result.network_seconds, 1),
                 "threads": threads,
                 "share_network_only": round(result.network_seconds / el, 3),
+                "share_runs": [round(r[0], 3) for r in runs],
             }
         )
     print(
