@@ -64,8 +64,7 @@ def with_give(g: Given, corridor_cm: float, scale: float, s_meet: float, side: f
     moved = drawn.xz + (corridor_cm / scale) * total[:, None] * right
     cum = path_mod.polyline_length(moved)
     pts, s_new = path_mod.resample(moved)
-    tan = np.gradient(pts, axis=0)
-    tan = tan / np.maximum(np.linalg.norm(tan, axis=-1, keepdims=True), 1e-12)
+    tan = path_mod.tangents(pts)
     orig_at = np.interp(s_new, cum, drawn.original_at)
     new = path_mod.EasedPath(xz=pts, s=s_new, tangent=tan, radius_cm=drawn.radius_cm, original_at=orig_at)
     return Given(drawn=drawn, path=new, gives=gives, cum=cum)

@@ -13,37 +13,28 @@ import dataclasses
 
 import numpy as np
 
+from .. import path_kernels
+
 SPACING_CM = 2.0
+
+
+def _xz(points_xz) -> np.ndarray:
+    return np.ascontiguousarray(np.asarray(points_xz, np.float64).reshape(-1, 2))
 
 
 def polyline_length(points_xz: np.ndarray) -> np.ndarray:
     """Cumulative arc length `[N]` of a polyline `[N,2]`."""
-    seg = np.linalg.norm(np.diff(points_xz, axis=0), axis=-1)
-    return np.concatenate([[0.0], np.cumsum(seg)])
+    return path_kernels.polyline_length(_xz(points_xz))
 
 
 def resample(points_xz: np.ndarray, spacing_cm: float = SPACING_CM) -> tuple[np.ndarray, np.ndarray]:
     """Points `[M,2]` at even arc length `spacing_cm` (last point exactly at the end) and their distances."""
-    pts = np.asarray(points_xz, np.float64)
-    cum = polyline_length(pts)
-    keep = np.r_[True, np.diff(cum) > 1e-9]
-    pts, cum = pts[keep], cum[keep]
-    n = max(int(np.ceil(cum[-1] / spacing_cm)), 1)
-    s = np.linspace(0.0, cum[-1], n + 1)
-    return np.stack([np.interp(s, cum, pts[:, 0]), np.interp(s, cum, pts[:, 1])], -1), s
+    return path_kernels.resample(_xz(points_xz), float(spacing_cm))
 
 
-def _box_filter(pts: np.ndarray, half: int) -> np.ndarray:
-    """Moving average of `2*half+1` samples, ends extended along their tangents (so ends stay put)."""
-    if half < 1 or len(pts) < 3:
-        return pts
-    d0 = pts[1] - pts[0]
-    d1 = pts[-1] - pts[-2]
-    k = np.arange(half, 0, -1)[:, None]
-    padded = np.concatenate([pts[0] - k * d0, pts, pts[-1] + k[::-1] * d1])
-    c = np.cumsum(np.vstack([np.zeros((1, 2)), padded]), axis=0)
-    w = 2 * half + 1
-    return (c[w:] - c[:-w]) / w
+def tangents(points_xz: np.ndarray) -> np.ndarray:
+    """Unit tangents `[M,2]` of evenly spaced points `[M >= 2, 2]` (central differences)."""
+    return path_kernels.tangents(_xz(points_xz))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,15 +64,8 @@ class EasedPath:
 
 def ease(points_xz: np.ndarray, radius_cm: float) -> EasedPath:
     """Resample and round the corners of a polyline `[N,2]` (world x,z, cm) within `radius_cm` of it."""
-    orig, s0 = resample(points_xz)
+    # Resampled, two box filters of `half` samples each side, resampled again at even eased arc length (the frame
+    # loop indexes it directly); each sample's distance along the user's path. Compiled (`path_kernels.ease`).
     half = int(round(radius_cm / SPACING_CM / 2))
-    filtered = _box_filter(_box_filter(orig, half), half)
-    # Resample the eased curve at even arc length too (the frame loop indexes it directly).
-    fs = polyline_length(filtered)
-    fs = np.maximum.accumulate(fs + np.arange(len(fs)) * 1e-9)
-    pts, s = resample(filtered)
-    orig_at_eased = np.interp(s, fs, s0)  # distance along the user's path for each eased sample
-    tan = np.gradient(pts, axis=0)
-    norm = np.linalg.norm(tan, axis=-1, keepdims=True)
-    tan = tan / np.maximum(norm, 1e-12)
+    pts, s, tan, orig_at_eased = path_kernels.ease(_xz(points_xz), SPACING_CM, half)
     return EasedPath(xz=pts, s=s, tangent=tan, radius_cm=float(radius_cm), original_at=orig_at_eased)
