@@ -207,7 +207,8 @@ def main():
             t0 = time.perf_counter()
             result = engine.animate_result(req)
             resp = response.animate_response(result)
-            runs.append((result.network_seconds / (time.perf_counter() - t0), time.perf_counter() - t0, result, resp))
+            el = time.perf_counter() - t0
+            runs.append((result.network_seconds / el, el, result, resp))
         runs.sort(key=lambda r: r[0])
         _, el, result, resp = runs[len(runs) // 2]  # the run of the median share: its fields agree
         cf = resp.stats.character_frames

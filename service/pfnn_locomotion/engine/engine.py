@@ -10,6 +10,7 @@ the server, the CLI and the in-process API all go through it.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from collections.abc import Callable
 
@@ -160,14 +161,18 @@ class Engine:
                     motion.quality.yield_delay_seconds = round(delay, 3)
             return motions
 
-        blocks = threads.each(len(starts), block, finish_workers() if workers is None else workers)
+        if workers is None:
+            workers = finish_workers() if len(starts) > 1 else 1
+        blocks = threads.each(len(starts), block, workers)
         return [m for motions in blocks for m in motions]
 
 
+@functools.lru_cache(maxsize=1)
 def finish_workers() -> int:
     """Threads a request's finish may use: the CPUs this process may use (`threads.usable_cpus`: affinity, cgroup
     quota), at most `MAX_FINISH_WORKERS`. Not `PFNN_THREADS`, which sizes the network's own pool: with one
-    network thread the second CPU post-processes (the scheduler passes one while it steps other jobs)."""
+    network thread the second CPU post-processes (the scheduler passes one while it steps other jobs). Read once
+    per process, as the network's thread count is."""
     return min(threads.usable_cpus(), MAX_FINISH_WORKERS)
 
 

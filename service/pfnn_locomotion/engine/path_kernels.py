@@ -45,8 +45,6 @@ def interp(x, xp, fp):
             continue
         while j + 1 < m and xp[j + 1] <= v:
             j += 1
-        while j > 0 and xp[j] > v:  # (x is ascending: only for a NaN-free restart)
-            j -= 1
         if v < xp[0]:
             out[i] = fp[0]
         elif v > xp[m - 1]:
@@ -77,10 +75,10 @@ def resample(pts, spacing):
     kp, kc = pts[keep], cum[keep]
     total = kc[kc.shape[0] - 1]
     m = max(int(math.ceil(total / spacing)), 1)
-    step = total / m
+    step = total / m  # (0 for a path of one point: every sample 0, as numpy's zero-step case)
     s = np.empty(m + 1)
     for i in range(m + 1):
-        s[i] = (i / m) * total if step == 0.0 else i * step + 0.0
+        s[i] = i * step
     s[m] = total
     out = np.empty((m + 1, 2))
     out[:, 0] = interp(s, kc, np.ascontiguousarray(kp[:, 0]))
@@ -124,9 +122,9 @@ def tangents(pts):
     out = np.empty((n, 2))
     for i in range(n):
         if i == 0:
-            tx, tz = (pts[1, 0] - pts[0, 0]) / 1.0, (pts[1, 1] - pts[0, 1]) / 1.0
+            tx, tz = pts[1, 0] - pts[0, 0], pts[1, 1] - pts[0, 1]
         elif i == n - 1:
-            tx, tz = (pts[i, 0] - pts[i - 1, 0]) / 1.0, (pts[i, 1] - pts[i - 1, 1]) / 1.0
+            tx, tz = pts[i, 0] - pts[i - 1, 0], pts[i, 1] - pts[i - 1, 1]
         else:
             tx, tz = (pts[i + 1, 0] - pts[i - 1, 0]) / 2.0, (pts[i + 1, 1] - pts[i - 1, 1]) / 2.0
         norm = max(math.sqrt(tx * tx + tz * tz), 1e-12)

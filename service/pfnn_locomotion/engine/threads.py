@@ -133,7 +133,7 @@ def limit_blas_threads(n: int = 1) -> int | None:
     return None
 
 
-_HELPERS: list[ThreadPoolExecutor] = []
+_HELPERS: dict[int, ThreadPoolExecutor] = {}  # `each`'s pool by its size (one size in use: the finish's)
 _HELPERS_LOCK = threading.Lock()
 M_ARENA_MAX = -8  # glibc's mallopt parameter
 
@@ -159,17 +159,16 @@ def each(n: int, task: Callable[[int], object], workers: int) -> list:
     process-wide pool, sleeping between calls), each taking the next task not yet taken. For a few large
     independent tasks that release the GIL for much of their time (the finish's blocks: compiled kernels and
     large numpy operations). After a task fails no other begins; its exception is raised once every task begun
-    has ended. The pool's first
-    use limits malloc's arenas (`limit_malloc_arenas`)."""
+    has ended. The pool's first use limits malloc's arenas (`limit_malloc_arenas`)."""
     workers = max(1, min(int(workers), n))
     if workers == 1:
         return [task(i) for i in range(n)]
     with _HELPERS_LOCK:
-        if not _HELPERS or _HELPERS[0]._max_workers < workers - 1:
+        pool = _HELPERS.get(workers - 1)
+        if pool is None:
             if not _HELPERS:
                 limit_malloc_arenas()  # before the helpers first allocate
-            _HELPERS[:] = [ThreadPoolExecutor(workers - 1, thread_name_prefix="pfnn-finish")]
-        pool = _HELPERS[0]
+            pool = _HELPERS[workers - 1] = ThreadPoolExecutor(workers - 1, thread_name_prefix="pfnn-finish")
     todo = iter(range(n))  # a range iterator's next is atomic under the GIL
     out: list = [None] * n
     failed: list[bool] = []  # once a task fails, no thread begins another
