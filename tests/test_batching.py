@@ -174,3 +174,33 @@ def test_cancel_leaves_others_identical(engine, requests, alone):
     other.join(120)
     assert type(result["exc"]).__name__ == "Cancelled"
     assert result["other"] == alone[1]
+
+
+def test_a_cancelled_lone_job_stops_stepping(engine):
+    """A lone batch steps without the lock (`Scheduler._alone`); a cancel still drops it at the next frame."""
+    sched = Scheduler()
+    stop = threading.Event()
+    long_walk = character([[0, 0], [0, 12_000]], [("walk", 0, 12_000)], id="long")  # ~7,000 frames: over a second
+    err: list[BaseException] = []
+
+    def work() -> None:
+        try:
+            engine.animate(pb.AnimateRequest(characters=[long_walk]), runner=sched.run, cancel=stop.is_set)
+        except BaseException as exc:  # noqa: BLE001
+            err.append(exc)
+
+    t = threading.Thread(target=work)
+    t.start()
+    for _ in range(200):  # until its batch steps
+        if sched.stepping:
+            break
+        threading.Event().wait(0.02)
+    assert sched.stepping, "the job never reached the scheduler"
+    stop.set()
+    t.join(30)
+    assert type(err[0]).__name__ == "Cancelled"
+    for _ in range(25):
+        if not sched.stepping:
+            break
+        threading.Event().wait(0.01)
+    assert not sched.stepping, "the cancelled lone job's batch still steps"

@@ -100,10 +100,16 @@ class Scheduler:
         self._finishing: dict[tuple, FinishGroup] = {}  # open finish groups by (engine, terrain)
         self._waiting: list[_Job] = []  # small jobs held at the door until those arriving with them came (_held)
         self._waiting_since = self._last_came = 0.0
+        self._cancelled = False  # some job was cancelled since the loop last dropped cancelled lanes
         self.widest = 0  # most lanes a batch has held (for tests and metrics)
         self.shared_steps = 0  # steps whose network calls served several lanes at once (for tests and metrics)
         self.gathered = 0  # most small jobs admitted at one frame boundary (for tests and metrics)
         self.finished_together = 0  # most jobs post-processed in one block (for tests and metrics)
+
+    @property
+    def stepping(self) -> int:
+        """Batches stepping now (for tests and metrics)."""
+        return len(self._batches)
 
     def run(
         self,
@@ -128,7 +134,8 @@ class Scheduler:
         sent = None
         while not job.done.wait(POLL_SECONDS):
             if cancel is not None and cancel():
-                job.cancelled = True
+                with self._cond:
+                    job.cancelled = self._cancelled = True
                 raise Cancelled("cancelled")
             if progress is not None and job.progress is not None and job.progress is not sent:
                 sent = job.progress
@@ -252,20 +259,36 @@ class Scheduler:
                 elif not self._batches and not admit:
                     self._cond.wait(self._held())
                     continue
+                drop, self._cancelled = self._cancelled, False
             for job in admit:
                 if not job.cancelled:
                     self._admit(job)
-            self._drop_cancelled()
+            if drop:
+                self._drop_cancelled()
             if not self._batches:
                 continue
             batch = min(self._batches, key=lambda b: b.vtime)
             try:
                 self._step(batch)
+                while self._alone(batch):  # no lock per frame while nothing else can happen (a tenth of a lone step)
+                    self._step(batch)
             except BaseException as exc:  # noqa: BLE001  (handed to every job of the batch, which re-raise it)
                 for job, _ in batch.members:
                     job.error = exc
                     job.done.set()
                 self._batches.remove(batch)
+
+    def _alone(self, batch: _Batch) -> bool:
+        """`batch` is the only one, and no job came, waits at the door or was cancelled: it steps again at once.
+        Read without the lock (each read is atomic; one that is a frame late only delays a join by a frame)."""
+        batches = self._batches
+        return (
+            len(batches) == 1
+            and batches[0] is batch
+            and not self._incoming
+            and not self._waiting
+            and not self._cancelled
+        )
 
     def _admit(self, job: _Job) -> None:
         """The job's lanes join a batch of their mode (the shared small one) or a new one of their own."""
