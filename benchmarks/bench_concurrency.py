@@ -1,6 +1,6 @@
 """Concurrent artists against one real server: continuous batching (issue 14).
 
-    python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 15] [--rounds 3]
+    python benchmarks/bench_concurrency.py [--json FILE] [--clients 8] [--repeats 25] [--rounds 3]
                                            [--mode constant|linear|cubic]
 
 Two servers run side by side: the default (continuous batching) and `--no-batching` (each job steps its own
@@ -8,7 +8,8 @@ frame loop in its thread, the old way). Cases, each measured in this run:
 - `sequential`: the `--clients` single-character 600-frame requests one at a time (batching server);
 - `concurrent`: the same requests all at once from one thread each (batching server); both `--rounds` times,
   interleaved, the median round of each reported (the 2-core machines are shared: one round is noise);
-- `lone` / `lone_no_batching`: one such request alone, `--repeats` times, on each server;
+- `lone` / `lone_no_batching`: one such request alone, `--repeats` times on each server, interleaved (the host's
+  speed swings within seconds: 15 repeats once gave a p50 ratio of 1.28 where their means differed by 5%);
 - `large_128`: a 128-character request alone; `small_during_large`: a 1-character request sent while the
   128-character one runs.
 JSON `{"mode", "rows": [{"case", "seconds", "char_frames_per_s", "p50_ms", "p99_ms"}], "speedup",
@@ -85,7 +86,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json")
     ap.add_argument("--clients", type=int, default=8)
-    ap.add_argument("--repeats", type=int, default=15)
+    ap.add_argument("--repeats", type=int, default=25)
     ap.add_argument("--large", type=int, default=128)
     ap.add_argument("--rounds", type=int, default=3, help="sequential / concurrent rounds (the median is reported)")
     ap.add_argument("--mode", choices=sorted(MODES), default="constant", help="the requests' phase mode")
