@@ -85,10 +85,11 @@ def _samples(tracks: list[Track]):
         n = len(tr.xz)
         t = np.arange(0, n, SAMPLE_FRAMES)
         if t[-1] != n - 1:
-            t = np.r_[t, n - 1]
+            t = np.append(t, n - 1)
         step = np.linalg.norm(np.diff(tr.xz, axis=0), axis=-1).max() if n > 1 else 0.0
-        a = np.r_[-np.inf, 0.5 * (t[1:] + t[:-1])]  # each sample covers the frames nearest to it...
-        b = np.r_[0.5 * (t[1:] + t[:-1]), np.inf]  # ...and the first and last all time before and after
+        mid = 0.5 * (t[1:] + t[:-1])
+        a = np.concatenate(([-np.inf], mid))  # each sample covers the frames nearest to it...
+        b = np.concatenate((mid, [np.inf]))  # ...and the first and last all time before and after
         who.append(np.full(len(t), i))
         lo.append(a)
         hi.append(b)

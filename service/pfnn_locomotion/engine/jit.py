@@ -1,5 +1,6 @@
 """How the engine compiles its kernels (numba): `njit` for `kernels.py`, `finish_kernels.py`, `ik_kernels.py`,
-`avoid_kernels.py`, `path_kernels.py` and the scalar quaternion helpers they share (`quat_scalar.py`).
+`avoid_kernels.py`, `path_kernels.py`, `plan_kernels.py` and the scalar quaternion helpers they share
+(`quat_scalar.py`).
 
 numba caches each compiled function by its own file's timestamp alone: a kernel compiled with a helper from
 another file keeps that helper's old code after an edit. So the cache directory is keyed by the sources of every
@@ -18,7 +19,7 @@ from . import weights as _weights
 
 KERNEL_SOURCES = (
     "kernels.py", "finish_kernels.py", "ik_kernels.py", "quat_scalar.py", "avoid_kernels.py", "path_kernels.py",
-    "jit.py",
+    "plan_kernels.py", "jit.py",
 )  # fmt: skip
 
 

@@ -13,9 +13,9 @@ import functools
 
 import numpy as np
 
-from . import gaits, layout
+from . import gaits, layout, plan_kernels
 from .errors import RequestError
-from .facing import ALONG_PATH, Directing, FacingPlan, Spec, facing_plan
+from .facing import ALONG_PATH, Directing, FacingPlan, facing_plan
 from .geometry.path import EasedPath
 
 # Every plan begins standing this long (a fifth of a second) before it moves; chosen, not measured (the
@@ -24,6 +24,9 @@ START_STAND_FRAMES = 12
 # Below this planned speed (cm/frame: starting and stopping) the future trajectory is shown as planned:
 # the measured response curves (gaits.RESPONSE) begin at 0.6. Chosen, not measured.
 MIN_COMPENSATED_SPEED = 0.3
+
+
+GAIT_ROWS = np.stack([gaits.WEIGHTS[g] for g in gaits.NAMES])  # [5, N_GAITS]: each gait's input weights, by index
 
 
 @dataclasses.dataclass
@@ -66,34 +69,30 @@ def _stop_index(s: np.ndarray, d: float) -> int:
     return min(int(np.searchsorted(s, d - half)), len(s) - 1)
 
 
-def _speed_profile(path: EasedPath, segments: list[Segment], scale_per_segment: np.ndarray):
-    """Target speed and gait name per distance-grid sample, plus the indices where the character stops."""
+def _grid(path: EasedPath, segments: list[Segment], scale_per_segment: np.ndarray, base: int):
+    """Per distance-grid sample: the time it is passed (frames from `base`, pauses included), the gait index
+    and the facing segment (-1: a gap); and the stops `(grid index, stand frames)`. Target speeds come from the
+    gait segments (walk in gaps), starting and ending at 0 and at each stop, squared speed changing by at most
+    2 x `gaits.ACCELERATION` x the step (`plan_kernels.limit_acceleration`); compiled, `plan_kernels.grid`."""
     s = path.s
-    speed = np.full(len(s), gaits.NATURAL_SPEED["walk"])
-    gait_idx = np.full(len(s), 1)  # walk in gaps
-    stops: list[tuple[int, int]] = []  # (grid index, stand frames)
-    for k, seg in enumerate(segments):
-        if seg.gait == "stand":
-            stops.append((_stop_index(s, seg.start_cm), seg.stand_frames))
-            continue
-        m = (s >= seg.start_cm) & (s < seg.end_cm)
-        speed[m] = gaits.NATURAL_SPEED[seg.gait] * seg.speed_scale * scale_per_segment[k]
-        gait_idx[m] = gaits.NAMES.index(seg.gait)
-    return speed, gait_idx, stops
-
-
-def _limit_acceleration(speed: np.ndarray, ds: np.ndarray, stop_idx: list[int], accel: float) -> np.ndarray:
-    """Speeds `[M]` along the distance grid that start and end at 0 (and at each stop) and change by at
-    most `accel` cm/frame^2. In squared speed the limit is additive, `u_i <= u_{i-1} + 2 a ds`, so each pass
-    is a running minimum: `u_i = C_i + min_{j<=i} (T_j - C_j)` with `C` the cumulative `2 a ds`."""
-    target = speed.astype(np.float64) ** 2
-    target[0] = target[-1] = 0.0
-    target[np.minimum(np.asarray(stop_idx, np.int64), len(target) - 1)] = 0.0
-    c = np.concatenate([[0.0], np.cumsum(2.0 * accel * ds)])
-    u = np.minimum.accumulate(target - c) + c  # forward: accelerate from each stop
-    rc = c[-1] - c  # distance-cost to the end, for the backward pass
-    u = np.minimum(u, (np.minimum.accumulate((u - rc)[::-1]) + rc[::-1])[::-1])  # backward: brake
-    return np.sqrt(np.maximum(u, 0.0))
+    moving = [(k, seg) for k, seg in enumerate(segments) if seg.gait != "stand"]
+    stops = [(_stop_index(s, seg.start_cm), seg.stand_frames) for seg in segments if seg.gait == "stand"]
+    t, gait_idx, face = plan_kernels.grid(
+        np.asarray(s, np.float64),
+        np.array([seg.start_cm for _, seg in moving], np.float64),
+        np.array([seg.end_cm for _, seg in moving], np.float64),
+        np.array(
+            [gaits.NATURAL_SPEED[seg.gait] * seg.speed_scale * scale_per_segment[k] for k, seg in moving], np.float64
+        ),
+        np.array([gaits.NAMES.index(seg.gait) for _, seg in moving], np.int64),
+        np.array([k for k, _ in moving], np.int64),
+        gaits.NATURAL_SPEED["walk"],
+        np.array([i for i, _ in stops], np.int64),
+        np.array([f for _, f in stops], np.float64),
+        float(base),
+        2.0 * gaits.ACCELERATION,
+    )
+    return t, gait_idx, face, stops
 
 
 def _timeline(path, segments, scales, settle_frames, directing: Directing | None = None):
@@ -102,59 +101,47 @@ def _timeline(path, segments, scales, settle_frames, directing: Directing | None
     (segments, the settle at the end) and turns in place are entries of zero motion; `grid times` are the
     times the character passes each path sample (for arrival frames)."""
     d = directing or Directing(specs=tuple(ALONG_PATH for _ in segments))
-    speed, gait_idx, stops = _speed_profile(path, segments, scales)
-    ds = np.diff(path.s)
-    v = _limit_acceleration(speed, ds, [i for i, _ in stops], gaits.ACCELERATION)
-    dt = 2.0 * ds / np.maximum(v[1:] + v[:-1], 1e-6)
-    t = START_STAND_FRAMES + d.turn_start_frames + np.concatenate([[0.0], np.cumsum(dt)])
-    # Pauses: every grid time after a stop is pushed back by its stand time.
-    for i, frames in stops:
-        t[i + 1 :] += frames
-    face = np.full(len(path.s), -1)  # facing segment per grid sample (-1: a gap, along the path)
-    for k, seg in enumerate(segments):
-        if seg.gait != "stand":
-            face[(path.s >= seg.start_cm) & (path.s < seg.end_cm)] = k
+    # grid times (every one after a stop pushed back by its stand time), gaits, facing segment per sample
+    t, gait_idx, face, stops = _grid(path, segments, scales, START_STAND_FRAMES + d.turn_start_frames)
     table = np.empty(len(segments) + 1, object)  # each segment's facing spec, looked up per sample in bulk
     for k, seg in enumerate(segments):
         table[k] = d.specs[k] if seg.gait != "stand" else ALONG_PATH
     table[-1] = ALONG_PATH  # face -1: a gap
     spec_of = table[face].tolist()
-    times: list[float] = []
-    dists: list[float] = []
-    names: list[int] = []
-    specs: list[Spec] = []
-
-    def add(time: float, dist: float, gait: int, spec: Spec) -> None:
-        times.append(float(time))
-        dists.append(float(dist))
-        names.append(int(gait))
-        specs.append(spec)
-
-    add(0.0, 0.0, gaits.STAND, d.start)  # stand before starting
     spans: dict[int, tuple[float, float]] = {}
-    if d.turn_start_frames:
-        add(START_STAND_FRAMES, 0.0, gaits.WALK, d.start)  # turn on the spot in walking steps
-        spans[len(times)] = (float(START_STAND_FRAMES), float(START_STAND_FRAMES + d.turn_start_blend))
+    head_t, head_n, specs = [0.0], [gaits.STAND], [d.start]  # stand before starting
+    if d.turn_start_frames:  # turn on the spot in walking steps
+        head_t.append(float(START_STAND_FRAMES))
+        head_n.append(gaits.WALK)
+        specs.append(d.start)
+        spans[len(head_t)] = (float(START_STAND_FRAMES), float(START_STAND_FRAMES + d.turn_start_blend))
+    # One entry per grid sample; a pause's sample is two: stand still here, facing as it arrived, then go on.
     pause_after = dict(stops)
-    base = len(times)  # one entry per grid sample (in bulk), then each pause's two entries in its place
-    times += t.tolist()
-    dists += path.s.astype(np.float64).tolist()
-    names += np.asarray(gait_idx).astype(int).tolist()
-    specs += spec_of
-    for i in sorted(pause_after, reverse=True):  # stand still here, facing as it arrived, then go on
-        k = base + i
-        times[k : k + 1] = [float(t[i]), float(t[i] + 1e-6 + pause_after[i])]
-        dists[k : k + 1] = [float(path.s[i])] * 2
-        names[k : k + 1] = [int(gaits.STAND), int(gait_idx[i])]
-        specs[k : k + 1] = [spec_of[i - 1] if i else spec_of[0], spec_of[i]]
+    at = np.array(sorted(pause_after), np.int64)
+    frames = np.array([pause_after[i] for i in at.tolist()], np.float64)
+    grid_t = np.insert(t, at + 1, t[at] + 1e-6 + frames)
+    grid_d = np.insert(path.s.astype(np.float64), at + 1, path.s[at])
+    grid_n = np.insert(np.asarray(gait_idx, np.int64), at + 1, np.asarray(gait_idx, np.int64)[at])
+    grid_n[at + np.arange(len(at))] = gaits.STAND
+    grid_s = list(spec_of)
+    for i in reversed(at.tolist()):
+        grid_s[i : i + 1] = [spec_of[i - 1] if i else spec_of[0], spec_of[i]]
+    specs += grid_s
+    names = np.concatenate([np.array(head_n, np.int64), grid_n])
     names[-1] = gaits.STAND  # arrived: stand (the settle)
-    specs[-1] = specs[-2] if len(specs) > 1 else specs[-1]  # the end sample is in no segment
+    specs[-1] = specs[-2]  # the end sample is in no segment
+    tail_t: list[float] = []
     if d.end is not None and d.turn_end_frames:
         names[-1] = gaits.WALK  # turn on the spot in walking steps
-        add(t[-1] + d.turn_end_frames, path.s[-1], gaits.STAND, d.end)
-        spans[len(times) - 1] = (float(t[-1]), float(t[-1] + d.turn_end_blend))
-    add(times[-1] + settle_frames, path.s[-1], gaits.STAND, specs[-1])
-    return np.array(times), np.array(dists), np.array(names), specs, spans, t
+        tail_t.append(float(t[-1] + d.turn_end_frames))
+        specs.append(d.end)
+        spans[len(names)] = (float(t[-1]), float(t[-1] + d.turn_end_blend))
+    tail_t.append((tail_t[-1] if tail_t else float(grid_t[-1])) + settle_frames)
+    specs.append(specs[-1])
+    times = np.concatenate([head_t, grid_t, tail_t])
+    dists = np.concatenate([np.zeros(len(head_t)), grid_d, np.full(len(tail_t), float(path.s[-1]))])
+    names = np.concatenate([names, np.full(len(tail_t), gaits.STAND, np.int64)])
+    return times, dists, names, specs, spans, t
 
 
 def solve_speed_scales(
@@ -248,14 +235,11 @@ def build_plan(
         )
     frame_t = np.arange(T, dtype=np.float64)
     distance = np.interp(frame_t, times, dists)
-    # Gait per frame: the gait of the interval each frame falls in, then a linear transition.
-    which = np.clip(np.searchsorted(times, frame_t, side="right") - 1, 0, len(names) - 1)
-    onehot = np.stack([gaits.WEIGHTS[g] for g in gaits.NAMES])[names[which]]  # one row per frame
-    w = gaits.TRANSITION_FRAMES
-    pad = np.concatenate([np.repeat(onehot[:1], w, 0), onehot, np.repeat(onehot[-1:], w, 0)])
-    cum = np.cumsum(np.vstack([np.zeros((1, layout.N_GAITS)), pad]), 0)
-    smooth = (cum[w:] - cum[:-w]) / w  # box of w frames, centred (half before, half after)
-    gait = smooth[w // 2 : w // 2 + T]
+    # Gait per frame: the gait of the interval each frame falls in, then a linear transition (a centred box of
+    # TRANSITION_FRAMES frames; compiled, `plan_kernels.gait_weights`).
+    gait = np.empty((T, layout.N_GAITS))
+    at = np.searchsorted(times, frame_t, side="right")
+    plan_kernels.gait_weights(at, names, GAIT_ROWS, gaits.TRANSITION_FRAMES, gait)
     arrivals = {
         seg.index: float(np.interp(seg.end_cm, path.s, grid_t)) for seg in segments if seg.arrival_frame_60 is not None
     }
