@@ -118,11 +118,13 @@ def _timeline(path, segments, scales, settle_frames, directing: Directing | None
     # One entry per grid sample; a pause's sample is two: stand still here, facing as it arrived, then go on.
     pause_after = dict(stops)
     at = np.array(sorted(pause_after), np.int64)
-    frames = np.array([pause_after[i] for i in at.tolist()], np.float64)
-    grid_t = np.insert(t, at + 1, t[at] + 1e-6 + frames)
-    grid_d = np.insert(path.s.astype(np.float64), at + 1, path.s[at])
-    grid_n = np.insert(np.asarray(gait_idx, np.int64), at + 1, np.asarray(gait_idx, np.int64)[at])
-    grid_n[at + np.arange(len(at))] = gaits.STAND
+    grid_t, grid_d, grid_n = t, np.asarray(path.s, np.float64), np.asarray(gait_idx, np.int64)
+    if len(at):  # (np.insert costs about 15 us a call)
+        frames = np.array([pause_after[i] for i in at.tolist()], np.float64)
+        grid_t = np.insert(grid_t, at + 1, t[at] + 1e-6 + frames)
+        grid_d = np.insert(grid_d, at + 1, grid_d[at])
+        grid_n = np.insert(grid_n, at + 1, grid_n[at])
+        grid_n[at + np.arange(len(at))] = gaits.STAND
     grid_s = list(spec_of)
     for i in reversed(at.tolist()):
         grid_s[i : i + 1] = [spec_of[i - 1] if i else spec_of[0], spec_of[i]]
