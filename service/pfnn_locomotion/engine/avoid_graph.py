@@ -20,6 +20,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 from ..client.contract import INTERNAL_FPS
+from . import avoid_kernels
 from .specs import AvoidanceSpec
 
 # Frames between the samples of a track for the graph (the yields are checked every frame): fine enough that
@@ -32,8 +33,6 @@ REFINE_SLACK_FRAMES = 30
 # sway about 2 cm, the root kept within 10 cm of the path, a lag of a frame or two), so a plan that keeps this
 # much more apart keeps the real roots apart. Chosen, then checked on the quality scenes (min separation).
 MARGIN_CM = 15.0
-# Sample pairs joined per block when building the graph (bounds the join's memory, about 100 MB).
-JOIN_BLOCK = 4_000_000
 
 
 @dataclasses.dataclass(frozen=True)
@@ -79,23 +78,17 @@ def slack_frames(avoid: AvoidanceSpec) -> int:
 
 
 def _samples(tracks: list[Track]):
-    """Every track sampled every SAMPLE_FRAMES: character index, time interval it stands for, position, pad."""
-    who, lo, hi, pts, pad = [], [], [], [], []
-    for i, tr in enumerate(tracks):
-        n = len(tr.xz)
-        t = np.arange(0, n, SAMPLE_FRAMES)
-        if t[-1] != n - 1:
-            t = np.append(t, n - 1)
-        step = np.linalg.norm(np.diff(tr.xz, axis=0), axis=-1).max() if n > 1 else 0.0
-        mid = 0.5 * (t[1:] + t[:-1])
-        a = np.concatenate(([-np.inf], mid))  # each sample covers the frames nearest to it...
-        b = np.concatenate((mid, [np.inf]))  # ...and the first and last all time before and after
-        who.append(np.full(len(t), i))
-        lo.append(a)
-        hi.append(b)
-        pts.append(tr.xz[t])
-        pad.append(np.full(len(t), 0.5 * SAMPLE_FRAMES * step + tr.reach))
-    return (np.concatenate(who), np.concatenate(lo), np.concatenate(hi), np.vstack(pts), np.concatenate(pad))
+    """Every track sampled every SAMPLE_FRAMES: character index, time interval it stands for, position, pad
+    (compiled, `avoid_kernels.track_samples`)."""
+    lengths = [len(tr.xz) for tr in tracks]
+    starts = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+    size = sum(n // SAMPLE_FRAMES + 2 for n in lengths)
+    who, lo, hi, pad = np.empty(size, np.int64), np.empty(size), np.empty(size), np.empty(size)
+    pts = np.empty((size, 2))
+    xz = np.concatenate([np.asarray(tr.xz, np.float64) for tr in tracks])
+    reach = np.array([tr.reach for tr in tracks], np.float64)
+    r = avoid_kernels.track_samples(xz, starts, reach, SAMPLE_FRAMES, who, lo, hi, pts, pad)
+    return who[:r], lo[:r], hi[:r], pts[:r], pad[:r]
 
 
 def interaction_pairs(tracks: list[Track], slack: int) -> np.ndarray:
@@ -110,26 +103,10 @@ def interaction_pairs(tracks: list[Track], slack: int) -> np.ndarray:
     ij = np.floor(pts / cell).astype(np.int64)
     key = ij[:, 0] * (1 << 32) + ij[:, 1]
     order = np.argsort(key, kind="stable")
-    skey = key[order]
-    found = []
-    for dx, dz in ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1)):  # half the 3x3 neighbourhood: each pair once
-        nkey = key + dx * (1 << 32) + dz
-        first = np.searchsorted(skey, nkey, "left")
-        count = np.searchsorted(skey, nkey, "right") - first
-        for a_idx in np.array_split(np.arange(len(key)), max(1, int(count.sum()) // JOIN_BLOCK + 1)):
-            c = count[a_idx]
-            a = np.repeat(a_idx, c)
-            starts = np.repeat(first[a_idx] - np.concatenate([[0], np.cumsum(c)[:-1]]), c)
-            b = order[starts + np.arange(len(a))]
-            keep = who[a] != who[b]
-            a, b = a[keep], b[keep]
-            near = (lo[a] - slack <= hi[b]) & (lo[b] - slack <= hi[a])
-            a, b = a[near], b[near]
-            thr = radius[a] + radius[b] + MARGIN_CM + pad[a] + pad[b]
-            close = np.einsum("ij,ij->i", pts[a] - pts[b], pts[a] - pts[b]) < thr * thr
-            wa, wb = who[a[close]], who[b[close]]
-            found.append(np.unique(np.minimum(wa, wb) * len(tracks) + np.maximum(wa, wb)))  # pair keys
-    keys = np.unique(np.concatenate(found)) if found else np.zeros(0, np.int64)
+    found = avoid_kernels.close_pairs(
+        key, order, key[order], who, lo, hi, pts, radius, pad, float(slack), MARGIN_CM, len(tracks)
+    )  # compiled: the same comparisons as numpy's, sample by sample
+    keys = np.unique(found)
     return np.stack([keys // len(tracks), keys % len(tracks)], -1).astype(np.int64)
 
 
