@@ -129,20 +129,19 @@ def _timeline(path, segments, scales, settle_frames, directing: Directing | None
     for i in reversed(at.tolist()):
         grid_s[i : i + 1] = [spec_of[i - 1] if i else spec_of[0], spec_of[i]]
     specs += grid_s
-    names = np.concatenate([np.array(head_n, np.int64), grid_n])
-    names[-1] = gaits.STAND  # arrived: stand (the settle)
-    specs[-1] = specs[-2]  # the end sample is in no segment
-    tail_t: list[float] = []
-    if d.end is not None and d.turn_end_frames:
-        names[-1] = gaits.WALK  # turn on the spot in walking steps
-        tail_t.append(float(t[-1] + d.turn_end_frames))
-        specs.append(d.end)
-        spans[len(names)] = (float(t[-1]), float(t[-1] + d.turn_end_blend))
-    tail_t.append((tail_t[-1] if tail_t else float(grid_t[-1])) + settle_frames)
-    specs.append(specs[-1])
+    last = len(head_t) + len(grid_t) - 1  # the path end's entry
+    end = d.end if d.turn_end_frames else None  # a turn on the spot after arriving
+    tail_t = [] if end is None else [float(t[-1] + d.turn_end_frames)]
+    tail_t.append((tail_t[-1] if tail_t else float(grid_t[-1])) + settle_frames)  # the settle
     times = np.concatenate([head_t, grid_t, tail_t])
     dists = np.concatenate([np.zeros(len(head_t)), grid_d, np.full(len(tail_t), float(path.s[-1]))])
-    names = np.concatenate([names, np.full(len(tail_t), gaits.STAND, np.int64)])
+    names = np.concatenate([np.array(head_n, np.int64), grid_n, np.full(len(tail_t), gaits.STAND, np.int64)])
+    names[last] = gaits.STAND if end is None else gaits.WALK  # arrived: stand, or turn on the spot in walking steps
+    specs[-1] = specs[-2]  # the end sample is in no segment
+    if end is not None:
+        specs.append(end)
+        spans[last + 1] = (float(t[-1]), float(t[-1] + d.turn_end_blend))
+    specs.append(specs[-1])
     return times, dists, names, specs, spans, t
 
 
