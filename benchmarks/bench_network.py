@@ -18,6 +18,7 @@ default, default precision.
 
 JSON `{"rows": [{"mode", "batch", "phase", "threads", "precision", "us_per_char_frame",
 "bound_us_per_char_frame", ["bound_1t_us_per_char_frame"]}], "loaded": [...], "targets": [...],
+"default_precision", "int8_mixed_form" (`onnx_int8.mixed_form`: the int8 linear and cubic models' form on this CPU),
 "peak_rss_mb"}`.
 """
 
@@ -36,7 +37,7 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion.engine import layout, network, onnx_export, threads
+from pfnn_locomotion.engine import layout, network, onnx_export, onnx_int8, threads
 from pfnn_locomotion.engine import weights as W
 
 WALK_PHASE_STEP = 2 * np.pi * 0.0146  # rad per frame at 1.75 steps/s (two steps per cycle)
@@ -299,6 +300,7 @@ def main():
             f"(<= {c['target']}) {'PASS' if c['pass'] else 'FAIL'}  [{default}]"
         )
     print(
+        f"int8 linear and cubic form on this CPU: {onnx_int8.mixed_form()}; "
         f"peak RSS {peak:.0f} MB; reference C++ predict() (quoted, batch 1, 1 thread): "
         + ", ".join(f"{m} {v * 1000:.0f} us" for m, v in REFERENCE_CPP_MS.items())
     )
@@ -310,6 +312,7 @@ def main():
                     "loaded": loaded,
                     "targets": checks,
                     "default_precision": default,
+                    "int8_mixed_form": onnx_int8.mixed_form(),
                     "peak_rss_mb": round(peak, 1),
                 },
                 f,

@@ -56,12 +56,14 @@ def test_input_gain_keeps_layer_0s_product():
 
 def test_int8_forms_per_mode(pfnn_weights):
     """constant: MatMulNBits (the cheapest at batch 1); linear and cubic: per-row quantized integer products,
-    cheaper per row at batch 8 and 64, layer 0 uint8 x uint8 and the hidden layers 7-bit activations x int8 (no
-    int16 saturation on AVX2); see onnx_int8's docstring."""
+    cheaper per row at batch 8 and 64, in this CPU's form (`onnx_int8.mixed_form`): "integer" (layer 0 uint8 x
+    uint8, the hidden layers 7-bit activations x int8: no int16 saturation on AVX2) or, with VNNI, "vnni" (every
+    layer 8-bit activations x int8); see onnx_int8's docstring."""
     import onnx
-    from onnx import numpy_helper
 
     models = onnx_export.verified_models(pfnn_weights, network.MODES, precision="int8")
+    vnni = onnx_int8.mixed_form() == "vnni"
+    assert vnni == onnx_int8.has_vnni()
     for mode, ops in (
         ("constant", {"MatMulNBits"}),
         ("linear", {"MatMulIntegerToFloat"}),
@@ -71,10 +73,54 @@ def test_int8_forms_per_mode(pfnn_weights):
         found = {n.op_type for n in graph.node} & {"MatMulNBits", "MatMulIntegerToFloat", "MatMulInteger", "Gemm"}
         assert found == ops, mode
         if mode != "constant":
-            types = {t.name: t.data_type for t in graph.initializer if t.name.startswith("Wq")}
-            assert types == {"Wq0": onnx.TensorProto.UINT8, "Wq1": onnx.TensorProto.INT8, "Wq2": onnx.TensorProto.INT8}
-            levels = {t.name: numpy_helper.to_array(t) for t in graph.initializer if t.name in ("q255", "qhidden")}
-            assert levels["q255"] == 255 and 2 * levels["qhidden"] * 127 <= 32767  # vpmaddubsw's int16
+            _check_integer_form(graph, vnni)
+
+
+def _check_integer_form(graph, vnni: bool) -> None:
+    """The weights' types and the activation levels each layer's `Div` reads, as `onnx_int8._int_layer` builds
+    them for the form."""
+    import onnx
+    from onnx import numpy_helper
+
+    types = {t.name: t.data_type for t in graph.initializer if t.name.startswith("Wq")}
+    first = onnx.TensorProto.INT8 if vnni else onnx.TensorProto.UINT8
+    assert types == {"Wq0": first, "Wq1": onnx.TensorProto.INT8, "Wq2": onnx.TensorProto.INT8}
+    consts = {
+        t.name: float(numpy_helper.to_array(t).item()) for t in graph.initializer if t.name in ("q255", "qhidden")
+    }
+    levels = [consts[n.input[0]] for n in graph.node if n.op_type == "Div"]
+    assert levels == ([255.0] * 3 if vnni else [255.0, consts["qhidden"], consts["qhidden"]])
+    if not vnni:
+        assert 2 * consts["qhidden"] * 127 <= 32767  # vpmaddubsw's int16
+
+
+@pytest.mark.parametrize("form", ["integer", "vnni"])
+def test_both_integer_forms_build_and_stay_close(pfnn_weights, weights_dir, inputs, form):
+    """Each integer form as built (whatever this CPU runs): its layers, and where this CPU can run it exactly
+    ("integer" anywhere, "vnni" with VNNI) one step against float32 and rows independent of the batch."""
+    import onnxruntime as ort
+
+    from pfnn_locomotion.engine import threads, weights
+
+    w = pfnn_weights
+    cp = weights.recover_control_points(w)
+    model = onnx_int8.mixed_model(
+        onnx_int8.fold_output(cp.layers, w.Ystd, w.Ymean), w.Xmean, w.Xstd, 4, "coef", "k", form
+    )
+    _check_integer_form(model.graph, form == "vnni")
+    if form == "vnni" and not onnx_int8.has_vnni():
+        pytest.skip("this CPU has no VNNI: the vnni form's 8-bit products would saturate here")
+    sess = ort.InferenceSession(
+        model.SerializeToString(), threads.session_options(1), providers=["CPUExecutionProvider"]
+    )
+    x, phase = inputs
+    coef = np.asarray(weights.catmull_rom_coefficients(phase), np.float32)
+    got = sess.run(None, {"x": x, "coef": coef})[0]
+    ref = network.shared_network(weights_dir, precision="fp32").evaluate(x, phase, "cubic")
+    jp = np.abs(got - ref)[:, layout.Y_JOINT_POS]
+    assert jp.mean() < STEP_MEAN_CM and jp.max() < STEP_MAX_CM
+    alone = np.concatenate([sess.run(None, {"x": x[r : r + 1], "coef": coef[r : r + 1]})[0] for r in range(0, 64, 9)])
+    np.testing.assert_array_equal(got[::9], alone)
 
 
 @pytest.mark.parametrize("precision", REDUCED)
@@ -148,7 +194,9 @@ def test_reduced_models_are_exported_and_verified_like_float32(monkeypatch, tmp_
     monkeypatch.setenv("PFNN_CACHE", str(tmp_path / "cache"))
     models = onnx_export.verified_models(pfnn_weights, ("cubic",), precision=precision)
     out_dir = onnx_export.onnx_cache_dir(pfnn_weights)
-    name = f"{precision}_cubic.onnx"
+    name = onnx_export.model_paths(out_dir, precision)["cubic"][0].name
+    form = onnx_int8.mixed_form() if precision == "int8" else "integer"
+    assert name == f"{precision}_cubic.onnx" if form == "integer" else f"{precision}_{form}_cubic.onnx"
     assert onnx_export.read_export(out_dir)["sha256"].keys() == {name}
     assert models["cubic"] == [(out_dir / name).read_bytes()]
     (out_dir / name).write_bytes(b"swapped")

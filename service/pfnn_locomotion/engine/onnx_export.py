@@ -10,7 +10,8 @@ Three model families, all with a dynamic batch axis `B`:
   `coef[B,4]` (spline coefficients of each row's phase); each layer is one `[in, 4*out]` product, then a
   per-row weighted sum over the 4 blocks: the exact spline at any mix of phases in one call (1 file).
 
-int8 versions of all three (`onnx_int8`, `PRECISIONS`) sit beside them with an `int8_` prefix.
+int8 versions of all three (`onnx_int8`, `PRECISIONS`) sit beside them with an `int8_` prefix (`int8_vnni_` for
+the linear and cubic ones of a CPU with VNNI: `onnx_int8.mixed_form`).
 
 `export.json` records the sha256 of every model written; `verified_models` reads each cached model once,
 checks it against that record and re-exports a missing, modified or unrecorded one (a cache is
@@ -134,12 +135,16 @@ def check_precision(precision: str) -> str:
 
 def model_paths(out_dir: Path, precision: str = "fp32") -> dict[str, list[Path]]:
     """Model files per mode in `out_dir`: 50 constant (by bin), 10 linear (by LINEAR_BINS pair), 1 cubic;
-    float32 names unprefixed, the others prefixed by their precision (`int8_constant_000.onnx`)."""
+    float32 names unprefixed, the others prefixed by their precision (`int8_constant_000.onnx`), the int8
+    linear and cubic ones also by their form where it is not "integer" (`onnx_int8.mixed_form`:
+    `int8_vnni_cubic.onnx`)."""
     pre = "" if check_precision(precision) == "fp32" else f"{precision}_"
+    form = onnx_int8.mixed_form() if precision == "int8" else "integer"
+    mixed = pre if form == "integer" else f"{pre}{form}_"
     return {
         "constant": [out_dir / f"{pre}constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
-        "linear": [out_dir / f"{pre}linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
-        "cubic": [out_dir / f"{pre}cubic.onnx"],
+        "linear": [out_dir / f"{mixed}linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
+        "cubic": [out_dir / f"{mixed}cubic.onnx"],
     }
 
 
@@ -169,7 +174,7 @@ def _jobs(w: weights_mod.PFNNWeights, paths: dict[str, list[Path]], precision: s
             return onnx_int8.constant_model([(W[i], b[i]) for W, b in bins], *xn, f"pfnn_int8_constant_{i:03d}")
 
         def mixed(layers, n, coef, name):
-            return onnx_int8.mixed_model(layers, *xn, n, coef, name)
+            return onnx_int8.mixed_model(layers, *xn, n, coef, name, onnx_int8.mixed_form())
     else:
         norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
         bins = fold_normalisation(raw, *norm)

@@ -1,6 +1,6 @@
 """int8 versions of the ONNX models (`onnx_export`): 8-bit weights, int8 arithmetic, rows never sharing a scale.
 
-Two layer forms (`FORMS`), both quantizing each row's activations on its own, so a character's row never
+Three layer forms (`FORMS`), all quantizing each row's activations on its own, so a character's row never
 depends on the other rows of the batch nor on their number (a plain `quantize_dynamic` model shares one
 activation scale over the whole batch: measured 4.5 cm between a row alone and in a batch of 64):
 
@@ -17,6 +17,14 @@ activation scale over the whole batch: measured 4.5 cm between a row alone and i
   scaled by `input_gain` first (folded into the normalisation); layers 1, 2: ELU outputs on 0..127 from -1
   x int8: neither can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`). Its dozen small nodes
   per layer cost about 11 us at one bin's batch 1, which the wide models earn back and one bin does not.
+* "vnni", the linear and cubic models on a CPU with VNNI or AMX (`mixed_form`, `has_vnni`): "integer" with
+  every layer on 0..255 against int8 weights. VNNI's `vpdpbusd` sums uint8 x int8 in int32 (no saturation),
+  while onnxruntime's uint8 x uint8 there is the slow path (one layer, `MatMulInteger` alone, M = 8: 103 against
+  56 us); onnxruntime's AMX kernels are uint8 x int8 too. Measured on an AMD EPYC with AVX-512 VNNI (one
+  thread, `Network.evaluate` with advancing phases, both forms interleaved in one process, median): cubic
+  0.95 / 0.89 / 0.82 of "integer" at 1 / 8 / 64 rows, linear 0.91 / 0.94 / 0.93; one step against float32
+  (cm, mean / max) cubic 0.089 / 0.70 against 0.108 / 0.80, linear 0.170 / 1.47 against 0.209 / 1.91. Exact
+  only with VNNI: on AVX2 its products would saturate, so there the models stay "integer".
 
 The input normalisation is *not* folded into layer 0's weights: the raw inputs mix centimetres (hundreds)
 with gait weights (0-1), and quantizing them per block lost the gaits (measured with the normalisation
@@ -51,7 +59,9 @@ and weights 811 us at M = 64 but saturating (0.354 / 4.4 cm instead of 0.304); i
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
 import onnx
@@ -63,8 +73,35 @@ BITS = 8
 BLOCK = 32  # weights per scale along the input axis (see the module docstring for 16)
 ACCURACY_LEVEL = 4  # onnxruntime: int8 activations per block, integer dot products (VNNI / AMX)
 MS_DOMAIN = "com.microsoft"
-FORMS = ("blocks", "integer")  # MatMulNBits layers (`_qlayer`), per-row quantized MatMulInteger layers (`_int_layer`)
-HIDDEN_LEVELS = 127  # `_int_layer`'s layers 1, 2: activations on 0..127 (7 bits) x int8 weights: no saturation
+# MatMulNBits layers (`_qlayer`); per-row quantized MatMulInteger layers (`_int_layer`): "integer" safe on
+# every x86 CPU, "vnni" (8-bit activations x int8 weights on every layer) exact only with VNNI (`has_vnni`)
+FORMS = ("blocks", "integer", "vnni")
+HIDDEN_LEVELS = 127  # "integer" layers 1, 2: activations on 0..127 (7 bits) x int8 weights: no saturation
+VNNI_FLAGS = ("avx512_vnni", "avx_vnni", "amx_int8")  # /proc/cpuinfo: uint8 x int8 summed in int32 (vpdpbusd)
+
+
+@functools.lru_cache(maxsize=1)
+def cpu_flags() -> frozenset[str]:
+    """The CPU's feature flags (`/proc/cpuinfo`; empty where it cannot be read)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                return frozenset(line.split(":", 1)[1].split())
+    except OSError:
+        pass
+    return frozenset()
+
+
+def has_vnni() -> bool:
+    """Whether onnxruntime's uint8 x int8 products sum in int32 directly (VNNI or AMX), so 8-bit activations
+    against int8 weights never saturate (AVX2's `vpmaddubsw` saturates pairs at int16)."""
+    return any(f in cpu_flags() for f in VNNI_FLAGS)
+
+
+def mixed_form() -> str:
+    """The form of the int8 linear and cubic models on this CPU: "vnni" where it has VNNI (faster wide products:
+    onnxruntime's uint8 x uint8 path there is emulated), else "integer"."""
+    return "vnni" if has_vnni() else "integer"
 
 
 def quantize_blocks(W: np.ndarray, block: int = BLOCK) -> tuple[np.ndarray, np.ndarray]:
@@ -154,7 +191,8 @@ def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list, C
     W0, b0 = layers[0]
     gain = input_gain(W0.reshape(-1, W0.shape[-1]))
     nodes, inits = _normalise(Xmean, Xstd, gain)
-    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants(), _int_layer
+    layer = functools.partial(_int_layer, vnni=form == "vnni")
+    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants(), layer
 
 
 def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -> onnx.ModelProto:
@@ -195,15 +233,18 @@ def _row_constants() -> list:
     ]
 
 
-def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tuple[list, list]:
+def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str, vnni: bool = False) -> tuple[list, list]:
     """One `y = W h + b` layer, `W [N, K]`, with per-row dynamic activation quantization written in the graph and
     exact integer products: (nodes, initializers).
 
     Layer 0 maps each row's activations onto 0..255 between its own `lo` and `hi` (`ReduceMin`/`ReduceMax` over
-    the row), `q = Round((h - lo) * 255 / (hi - lo))` as uint8, against uint8 weights with zero point 128.
-    Layers 1 and 2 read ELU outputs (`>= -1`): `lo = -1` (its term folded into the bias), 0..127 (`HIDDEN_LEVELS`)
-    against int8 weights, so neither product can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`:
-    2 x 127 x 127 < 32767; 255 x 127 pairs saturate). Weights have one scale per output (`quantize_columns`).
+    the row), `q = Round((h - lo) * 255 / (hi - lo))` as uint8. Layers 1 and 2 read ELU outputs (`>= -1`): `lo =
+    -1` (its term folded into the bias). Weights have one scale per output (`quantize_columns`).
+    - "integer" (`vnni` False, safe on every x86 CPU): layer 0 against uint8 weights with zero point 128, layers
+      1 and 2 on 0..127 (`HIDDEN_LEVELS`) against int8 weights, so no product can reach AVX2's int16 saturation
+      of uint8 x int8 (`vpmaddubsw`: 2 x 127 x 127 < 32767; 255 x 127 pairs saturate).
+    - "vnni" (`vnni` True): every layer on 0..255 against int8 weights: with VNNI (`vpdpbusd`) the products sum
+      in int32 directly, and onnxruntime's uint8 x uint8 path there is the slow one.
     `MatMulIntegerToFloat` gives `(q . Wq) * scale` (the int32 sum is exact), then `* row step + lo * colsum + b`.
     Every float operation is elementwise or a max/min over one row: a row's bits never depend on the other rows
     nor on their number."""
@@ -211,15 +252,17 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tup
     colsum = scale * q.sum(1)  # sum_k W~[n, k]: the product of a row of `lo`s
     p = f"l{k}_"
     inits = [_f32(scale, f"Ws{k}")]
-    if k == 0:
+    if k == 0 and not vnni:
         weights = [f"Wq{k}", "one", f"Ws{k}", "", f"Wz{k}"]
         inits += [
             numpy_helper.from_array((q.T + 128).astype(np.uint8), f"Wq{k}"),
             numpy_helper.from_array(np.array(128, np.uint8), f"Wz{k}"),
-            _f32(colsum, f"Wc{k}"),
-            _f32(b, f"b{k}"),
         ]
-        levels, inv_levels = "q255", "inv255"
+    else:
+        weights = [f"Wq{k}", "one", f"Ws{k}"]
+        inits.append(numpy_helper.from_array(q.T.astype(np.int8), f"Wq{k}"))
+    if k == 0:
+        inits += [_f32(colsum, f"Wc{k}"), _f32(b, f"b{k}")]
         nodes = [
             helper.make_node("ReduceMin", [prev], [p + "lo"], axes=[1], keepdims=1),
             helper.make_node("ReduceMax", [prev], [p + "hi"], axes=[1], keepdims=1),
@@ -228,18 +271,14 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tup
             helper.make_node("Sub", [prev, p + "lo"], [p + "shifted"]),
         ]
     else:
-        weights = [f"Wq{k}", "one", f"Ws{k}"]
-        inits += [
-            numpy_helper.from_array(q.T.astype(np.int8), f"Wq{k}"),
-            _f32(np.asarray(b, np.float64) - colsum, f"b{k}"),  # + lo * colsum, lo = -1
-        ]
-        levels, inv_levels = "qhidden", "invhidden"
+        inits.append(_f32(np.asarray(b, np.float64) - colsum, f"b{k}"))  # + lo * colsum, lo = -1
         nodes = [
             helper.make_node("ReduceMax", [prev], [p + "hi0"], axes=[1], keepdims=1),
             helper.make_node("Max", [p + "hi0", "elu_floor"], [p + "hi"]),
             helper.make_node("Add", [p + "hi", "one"], [p + "span"]),
             helper.make_node("Add", [prev, "one"], [p + "shifted"]),
         ]
+    levels, inv_levels = ("q255", "inv255") if k == 0 or vnni else ("qhidden", "invhidden")
     nodes += [
         helper.make_node("Div", [levels, p + "span"], [p + "inv"]),
         helper.make_node("Mul", [p + "span", inv_levels], [p + "step"]),
@@ -259,13 +298,13 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tup
 
 
 def mixed_model(
-    layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: str, form: str = "integer"
+    layers: list, Xmean, Xstd, n_points: int, coef_name: str, name: str, form: str | None = None
 ) -> onnx.ModelProto:
     """`n_points` weight sets side by side (`[n*out, in]`, block-major rows), mixed per row by
     `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded; `form` one
-    of FORMS (the models use "integer")."""
+    of FORMS (default `mixed_form()`, as the models)."""
     coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
-    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
+    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form or mixed_form())
     nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
     inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
     inits += [numpy_helper.from_array(np.array([1], np.int64), "axis1")]
