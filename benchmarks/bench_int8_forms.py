@@ -5,7 +5,8 @@
 Forms (`onnx_int8.FORMS`, built here from the same code as the cached models): `blocks` (MatMulNBits, weights
 in blocks of 32, activations per row and block), `integer` (per-row quantization in the graph feeding
 MatMulIntegerToFloat) and `vnni` (the same with 8-bit activations x int8 weights on every layer: exact only on a
-CPU with VNNI, `onnx_int8.has_vnni`; elsewhere its products saturate and its error shows it), beside float32 (`onnx_export`); constant mode is bin 7, linear the pair of bins 5 and
+CPU with VNNI, `onnx_int8.has_vnni`; elsewhere its products saturate and its error shows it), beside float32
+(`onnx_export`); constant mode is bin 7, linear the pair of bins 5 and
 10 with mix 0.5, cubic the 4 control points at equal weights. Each call goes through an I/O binding as
 `Network` does, the forms interleaved, the best call of each kept (load from other processes only adds).
 Also per form: joint positions (`layout.Y_JOINT_POS`, cm) against float32 on 64 inputs Xmean + 0.5 Xstd noise,
