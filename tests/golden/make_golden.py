@@ -112,13 +112,20 @@ JOINT_STRIDE = 15  # reference.npz keeps every 15th frame's joints (the roots ev
 
 def platform() -> str:
     """What the exact bytes depend on: the CPU's widest vector ISA (onnxruntime's MLAS picks kernels by it) and
-    whether it has VNNI (so do the int8 models: `onnx_int8.mixed_form`), onnxruntime's major.minor and the network
-    precision."""
+    whether onnxruntime sums uint8 x int8 exactly there (the int8 models' form follows it: `onnx_int8.has_vnni`,
+    `mixed_form`), onnxruntime's major.minor and the network precision."""
     import onnxruntime
 
     from pfnn_locomotion.engine import network, onnx_int8
 
-    flags = onnx_int8.cpu_flags()
+    flags: set[str] = set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("flags"):
+                flags = set(line.split(":", 1)[1].split())
+                break
+    except OSError:
+        pass
     isa = "avx512" if "avx512f" in flags else "avx2" if "avx2" in flags else "other"
     isa += "vnni" if onnx_int8.has_vnni() else ""
     ort = ".".join(onnxruntime.__version__.split(".")[:2])

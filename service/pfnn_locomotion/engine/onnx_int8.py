@@ -17,14 +17,14 @@ activation scale over the whole batch: measured 4.5 cm between a row alone and i
   scaled by `input_gain` first (folded into the normalisation); layers 1, 2: ELU outputs on 0..127 from -1
   x int8: neither can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`). Its dozen small nodes
   per layer cost about 11 us at one bin's batch 1, which the wide models earn back and one bin does not.
-* "vnni", the linear and cubic models on a CPU with VNNI or AMX (`mixed_form`, `has_vnni`): "integer" with
-  every layer on 0..255 against int8 weights. VNNI's `vpdpbusd` sums uint8 x int8 in int32 (no saturation),
-  while onnxruntime's uint8 x uint8 there is the slow path (one layer, `MatMulInteger` alone, M = 8: 103 against
-  56 us); onnxruntime's AMX kernels are uint8 x int8 too. Measured on an AMD EPYC with AVX-512 VNNI (one
-  thread, `Network.evaluate` with advancing phases, both forms interleaved in one process, median): cubic
-  0.95 / 0.89 / 0.82 of "integer" at 1 / 8 / 64 rows, linear 0.91 / 0.94 / 0.93; one step against float32
-  (cm, mean / max) cubic 0.089 / 0.70 against 0.108 / 0.80, linear 0.170 / 1.47 against 0.209 / 1.91. Exact
-  only with VNNI: on AVX2 its products would saturate, so there the models stay "integer".
+* "vnni", the linear and cubic models where onnxruntime sums uint8 x int8 exactly (VNNI or AMX: `has_vnni`
+  measures it; `mixed_form`): "integer" with every layer on 0..255 against int8 weights. VNNI's `vpdpbusd`
+  sums uint8 x int8 in int32 (no saturation), while onnxruntime's uint8 x uint8 is the slow path there (a
+  3-layer `MatMulInteger` chain at M = 8: 103 against 56 us); its AMX kernels are uint8 x int8 too. Measured
+  on an AMD EPYC with AVX-512 VNNI (one thread, `Network.evaluate` with advancing phases, both forms
+  interleaved in one process, median): cubic 0.95 / 0.89 / 0.82 of "integer" at 1 / 8 / 64 rows, linear 0.91
+  / 0.94 / 0.93; one step against float32 (cm, mean / max) cubic 0.089 / 0.70 against 0.108 / 0.80, linear
+  0.170 / 1.47 against 0.209 / 1.91. Where the products would saturate (AVX2) the models stay "integer".
 
 The input normalisation is *not* folded into layer 0's weights: the raw inputs mix centimetres (hundreds)
 with gait weights (0-1), and quantizing them per block lost the gaits (measured with the normalisation
@@ -61,7 +61,6 @@ from __future__ import annotations
 
 import functools
 from collections.abc import Callable
-from pathlib import Path
 
 import numpy as np
 import onnx
@@ -74,28 +73,34 @@ BLOCK = 32  # weights per scale along the input axis (see the module docstring f
 ACCURACY_LEVEL = 4  # onnxruntime: int8 activations per block, integer dot products (VNNI / AMX)
 MS_DOMAIN = "com.microsoft"
 # MatMulNBits layers (`_qlayer`); per-row quantized MatMulInteger layers (`_int_layer`): "integer" safe on
-# every x86 CPU, "vnni" (8-bit activations x int8 weights on every layer) exact only with VNNI (`has_vnni`)
+# every x86 CPU, "vnni" (8-bit activations x int8 weights on every layer) exact only where `has_vnni`
 FORMS = ("blocks", "integer", "vnni")
 HIDDEN_LEVELS = 127  # "integer" layers 1, 2: activations on 0..127 (7 bits) x int8 weights: no saturation
-VNNI_FLAGS = ("avx512_vnni", "avx_vnni", "amx_int8")  # /proc/cpuinfo: uint8 x int8 summed in int32 (vpdpbusd)
+PROBE_K, PROBE_N = 64, 16  # `has_vnni`'s product: 64 pairs of 255 x 127 per output
 
 
 @functools.lru_cache(maxsize=1)
-def cpu_flags() -> frozenset[str]:
-    """The CPU's feature flags (`/proc/cpuinfo`; empty where it cannot be read)."""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("flags"):
-                return frozenset(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return frozenset()
-
-
 def has_vnni() -> bool:
-    """Whether onnxruntime's uint8 x int8 products sum in int32 directly (VNNI or AMX), so 8-bit activations
-    against int8 weights never saturate (AVX2's `vpmaddubsw` saturates pairs at int16)."""
-    return any(f in cpu_flags() for f in VNNI_FLAGS)
+    """Whether onnxruntime's uint8 x int8 products sum exactly in int32 on this machine (VNNI's `vpdpbusd`, AMX),
+    so 8-bit activations against int8 weights never saturate (AVX2's `vpmaddubsw` saturates pairs at int16).
+    Measured, not read from the CPU's flags (it is what onnxruntime's kernels do that counts): one
+    `MatMulInteger` of 255s by 127s at 1 and 8 rows, once per process (a few ms)."""
+    import onnxruntime as ort
+
+    graph = helper.make_graph(
+        [helper.make_node("MatMulInteger", ["a", "w"], ["y"])],
+        "probe",
+        [helper.make_tensor_value_info("a", TensorProto.UINT8, ["M", PROBE_K])],
+        [helper.make_tensor_value_info("y", TensorProto.INT32, ["M", PROBE_N])],
+        [numpy_helper.from_array(np.full((PROBE_K, PROBE_N), 127, np.int8), "w")],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    sess = ort.InferenceSession(model.SerializeToString(), options, providers=["CPUExecutionProvider"])
+    exact = PROBE_K * 255 * 127
+    return all(bool((sess.run(None, {"a": np.full((m, PROBE_K), 255, np.uint8)})[0] == exact).all()) for m in (1, 8))
 
 
 def mixed_form() -> str:
