@@ -204,3 +204,19 @@ def test_a_cancelled_lone_job_stops_stepping(engine):
             break
         threading.Event().wait(0.01)
     assert not sched.stepping, "the cancelled lone job's batch still steps"
+
+
+def test_merge_helpers_equal_numpy():
+    """`lanes._padded_rows` and `lanes._turned` (a merge's jump tables and history rings) give `np.pad` and
+    `np.roll`'s arrays: widths 0 to 3 and mixed dtypes, every shift of a ring."""
+    from pfnn_locomotion.engine import lanes
+
+    rng = np.random.default_rng(5)
+    arrs = [rng.standard_normal((2, 3)), np.zeros((3, 0)), rng.integers(0, 9, (1, 1))]
+    want = np.concatenate([np.pad(a, ((0, 0), (0, 4 - a.shape[1]))) for a in arrs])
+    got = lanes._padded_rows(arrs, 4)
+    assert got.dtype == want.dtype and np.array_equal(got, want)
+    ring = rng.standard_normal((3, 2, 64))
+    for shift in (-65, -64, -1, 0, 1, 63, 64, 130):
+        np.testing.assert_array_equal(lanes._turned(ring, shift, -1), np.roll(ring, shift, axis=-1))
+        np.testing.assert_array_equal(lanes._turned(ring, shift % 2, 1), np.roll(ring, shift % 2, axis=1))

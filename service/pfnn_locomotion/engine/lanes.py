@@ -95,18 +95,17 @@ def merge(parts: list):
     for name in ROW_FIELDS:
         arrs = [getattr(p, name) for p in parts]
         if name.startswith("hist_"):
-            arrs = [np.roll(a, c.head - p.head, axis=1) for a, p in zip(arrs, parts)]
+            arrs = [_turned(a, c.head - p.head, 1) for a, p in zip(arrs, parts)]
         setattr(c, name, np.concatenate(arrs))
     for name in PACKED:
         arrs = [getattr(p, name) for p in parts]
         if name.startswith("hist_"):
-            arrs = [np.roll(a, c.head - p.head, axis=-1) for a, p in zip(arrs, parts)]
+            arrs = [_turned(a, c.head - p.head, -1) for a, p in zip(arrs, parts)]
         setattr(c, name, np.concatenate(arrs, axis=1))
     state_views(c)
     K = max(getattr(p, JUMP_FIELDS[0]).shape[1] for p in parts)
     for name in JUMP_FIELDS:
-        arrs = [getattr(p, name) for p in parts]
-        setattr(c, name, np.concatenate([np.pad(a, ((0, 0), (0, K - a.shape[1]))) for a in arrs]))
+        setattr(c, name, _padded_rows([getattr(p, name) for p in parts], K))
     c.B = c.state_f.shape[1]
     c.rows = np.arange(c.B)
     c.lanes, c.bounds, c.flat_ranges = [], [], []
@@ -143,6 +142,22 @@ def merge(parts: list):
     flats = [p.flat_heights for p in parts]
     c.flat_heights = None if any(f is None for f in flats) else tuple(np.concatenate(v) for v in zip(*flats))
     return c
+
+
+def _turned(a: np.ndarray, shift: int, axis: int) -> np.ndarray:
+    """`np.roll(a, shift, axis)`, or `a` itself when nothing turns (the caller concatenates: a copy either way)."""
+    return a if shift % a.shape[axis] == 0 else np.roll(a, shift, axis=axis)
+
+
+def _padded_rows(arrs: list, width: int) -> np.ndarray:
+    """`arrs` (`[B_i, K_i]`) stacked by rows, each zero-padded on the right to `width` columns (as `np.pad`, whose
+    per-call cost was most of a merge of a few single-character lanes)."""
+    out = np.zeros((sum(len(a) for a in arrs), width), np.result_type(*arrs))
+    r = 0
+    for a in arrs:
+        out[r : r + len(a), : a.shape[1]] = a
+        r += len(a)
+    return out
 
 
 def split(self) -> list:
