@@ -64,6 +64,8 @@ def row(case: str, seconds: float, char_frames: int, latencies: list[float]) -> 
 def concurrent(server, requests) -> tuple[float, int, list[float]]:
     out: list[tuple[float, int]] = [(0.0, 0)] * len(requests)
     clients = [server.client(timeout=600) for _ in requests]
+    for c in clients:  # connected before the round, as an artist's open session is (`sequential`'s client is too)
+        c.health()
     barrier = threading.Barrier(len(requests))
 
     def work(i: int) -> None:

@@ -269,3 +269,16 @@ def test_malloc_arenas_are_limited_unless_the_user_set_them(monkeypatch):
     monkeypatch.delenv("MALLOC_ARENA_MAX")
     glibc = os.confstr("CS_GNU_LIBC_VERSION") if hasattr(os, "confstr") else None
     assert threads.limit_malloc_arenas() is bool(glibc)
+
+
+@pytest.mark.parametrize(
+    ("n", "workers", "size"),
+    [(1, 2, 1), (2, 2, 1), (8, 2, 4), (9, 2, 5), (16, 2, 8), (64, 2, 8), (8, 1, 8), (3, 1, 3), (100, 1, 8)],
+)
+def test_finish_blocks_give_each_thread_a_block(n, workers, size):
+    """`engine.finish_blocks`: FINISH_BLOCK characters a block, fewer where a thread would otherwise have none (8
+    single-character jobs finishing together run as two blocks of 4 on two threads)."""
+    from pfnn_locomotion.engine import engine
+
+    assert engine.FINISH_BLOCK == 8
+    assert engine.finish_blocks(n, workers) == size

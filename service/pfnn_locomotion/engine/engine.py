@@ -140,15 +140,19 @@ class Engine:
         avoidance: avoid.Report | None = None,
         workers: int | None = None,
     ) -> list[CharacterMotion]:
-        """Post-processing in blocks of `FINISH_BLOCK` characters, on up to `workers` threads (default
-        `finish_workers()`; each block's result is the same on any thread); `done.raws` entries are emptied as
-        used. `avoidance`: what it did (each report's `yield_delay_seconds` when it ran)."""
+        """Post-processing in blocks of `FINISH_BLOCK` characters (fewer where that gives every thread a block:
+        `finish_blocks`), on up to `workers` threads (default `finish_workers()`; each block's result is the same
+        on any thread and in any block); `done.raws` entries are emptied as used. `avoidance`: what it did (each
+        report's `yield_delay_seconds` when it ran)."""
         ran = avoidance is not None and spec.avoidance is not None and spec.avoidance.enabled  # (a shard's too)
-        starts = range(0, len(prepared), FINISH_BLOCK)
+        if workers is None:
+            workers = finish_workers()
+        size = finish_blocks(len(prepared), workers)
+        starts = range(0, len(prepared), size)
 
         def block(j: int) -> list[CharacterMotion]:
             a = starts[j]
-            b = min(a + FINISH_BLOCK, len(prepared))
+            b = min(a + size, len(prepared))
             raws = done.raws[a:b]
             done.raws[a:b] = [{} for _ in raws]
             motions = finish_all(self.skeleton, prepared[a:b], raws, spec.terrain, done.timed_out[a:b])
@@ -161,10 +165,14 @@ class Engine:
                     motion.quality.yield_delay_seconds = round(delay, 3)
             return motions
 
-        if workers is None:
-            workers = finish_workers() if len(starts) > 1 else 1
-        blocks = threads.each(len(starts), block, workers)
+        blocks = threads.each(len(starts), block, min(workers, len(starts)))
         return [m for motions in blocks for m in motions]
+
+
+def finish_blocks(n: int, workers: int) -> int:
+    """Characters per finish block for `n` characters on `workers` threads: FINISH_BLOCK, or fewer so that each
+    thread has one (8 single-character jobs finishing together: two blocks of 4 on two threads, not one of 8)."""
+    return max(1, min(FINISH_BLOCK, -(-n // max(1, workers))))
 
 
 @functools.lru_cache(maxsize=1)

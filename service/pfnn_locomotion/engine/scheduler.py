@@ -213,7 +213,7 @@ class Scheduler:
             if self._finishing.get(key) is group:
                 del self._finishing[key]
         try:
-            group.motions = finish_together(engine, group.members)
+            group.motions = finish_together(engine, group.members, self._finish_workers())
         except Exception:  # noqa: BLE001  (then each job finishes alone: its own error, never another's)
             group.motions = None
         finally:

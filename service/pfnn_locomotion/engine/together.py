@@ -80,13 +80,14 @@ def terrain_key(terrain) -> tuple:
     return ("same", id(terrain))
 
 
-def finish_together(engine, members: list) -> list[list]:
-    """One `engine.finish` over the members' characters side by side; each member's motions."""
+def finish_together(engine, members: list, workers: int | None = None) -> list[list]:
+    """One `engine.finish` over the members' characters side by side (on `workers` threads, default the engine's);
+    each member's motions."""
     prepared = [p for _, ps, _, _ in members for p in ps]
     raws = [r for _, _, d, _ in members for r in d.raws]
     timed_out = np.concatenate([d.timed_out for _, _, d, _ in members])
     spec = dataclasses.replace(members[0][3], characters=tuple(c for _, _, _, sp in members for c in sp.characters))
-    motions = engine.finish(prepared, loop.LoopResult(raws, timed_out, 0.0, 0.0), spec)
+    motions = engine.finish(prepared, loop.LoopResult(raws, timed_out, 0.0, 0.0), spec, workers=workers)
     out, a = [], 0
     for _, ps, d, _ in members:
         out.append(motions[a : a + len(ps)])
