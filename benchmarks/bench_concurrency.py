@@ -6,7 +6,9 @@
 Two servers run side by side: the default (continuous batching) and `--no-batching` (each job steps its own
 frame loop in its thread, the old way). Cases, each measured in this run:
 - `sequential`: the `--clients` single-character 600-frame requests one at a time (batching server);
-- `concurrent`: the same requests all at once from one thread each (batching server); both `--rounds` times,
+- `concurrent`: the same requests all at once from one thread each (batching server; each thread's channel
+  connected by a Health call first, as `sequential`'s one client is: a fresh channel's connection let the first
+  request in 36 ms before the others, to run alone in its own phase bin); both `--rounds` times,
   interleaved, the median round of each reported (the 2-core machines are shared: one round is noise);
 - `lone` / `lone_no_batching`: one such request alone, `--repeats` times on each server, interleaved (the host's
   speed swings within seconds: 15 repeats once gave a p50 ratio of 1.28 where their means differed by 5%);
