@@ -215,21 +215,9 @@ def test_has_vnni_says_whether_uint8_by_int8_products_are_exact():
     """`onnx_int8.has_vnni` (the vnni form's condition) against numpy's integer product on a layer-sized random
     uint8 x int8 product (K = 342, rows 1 and 8): exact where it says so; where it does not, its probe's
     255 x 127 sums really saturate."""
-    import onnxruntime as ort
-    from onnx import TensorProto, helper, numpy_helper
-
     rng = np.random.default_rng(4)
     w = rng.integers(-127, 128, (342, 64)).astype(np.int8)
-    graph = helper.make_graph(
-        [helper.make_node("MatMulInteger", ["a", "w"], ["y"])],
-        "t",
-        [helper.make_tensor_value_info("a", TensorProto.UINT8, ["M", 342])],
-        [helper.make_tensor_value_info("y", TensorProto.INT32, ["M", 64])],
-        [numpy_helper.from_array(w, "w")],
-    )
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    sess = ort.InferenceSession(model.SerializeToString(), providers=["CPUExecutionProvider"])
+    sess = onnx_int8.matmul_integer_session(w)
     exact = []
     for m in (1, 8):
         a = rng.integers(0, 256, (m, 342)).astype(np.uint8)

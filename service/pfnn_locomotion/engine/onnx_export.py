@@ -174,7 +174,7 @@ def _jobs(w: weights_mod.PFNNWeights, paths: dict[str, list[Path]], precision: s
             return onnx_int8.constant_model([(W[i], b[i]) for W, b in bins], *xn, f"pfnn_int8_constant_{i:03d}")
 
         def mixed(layers, n, coef, name):
-            return onnx_int8.mixed_model(layers, *xn, n, coef, name, onnx_int8.mixed_form())
+            return onnx_int8.mixed_model(layers, *xn, n, coef, name)  # this CPU's form, as model_paths names it
     else:
         norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
         bins = fold_normalisation(raw, *norm)

@@ -79,26 +79,33 @@ HIDDEN_LEVELS = 127  # "integer" layers 1, 2: activations on 0..127 (7 bits) x i
 PROBE_K, PROBE_N = 64, 16  # `has_vnni`'s product: 64 pairs of 255 x 127 per output
 
 
+def matmul_integer_session(w: np.ndarray):
+    """An onnxruntime session (one thread) of one `MatMulInteger`: uint8 `a [M, K]` times the int8 `w [K, N]` ->
+    int32 `y [M, N]` (`has_vnni`'s probe; the tests check it against numpy on a layer-sized product)."""
+    import onnxruntime as ort
+
+    K, N = w.shape
+    graph = helper.make_graph(
+        [helper.make_node("MatMulInteger", ["a", "w"], ["y"])],
+        "matmul_integer",
+        [helper.make_tensor_value_info("a", TensorProto.UINT8, ["M", K])],
+        [helper.make_tensor_value_info("y", TensorProto.INT32, ["M", N])],
+        [numpy_helper.from_array(np.asarray(w, np.int8), "w")],
+    )
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
+    model.ir_version = 8
+    options = ort.SessionOptions()
+    options.intra_op_num_threads = options.inter_op_num_threads = 1
+    return ort.InferenceSession(model.SerializeToString(), options, providers=["CPUExecutionProvider"])
+
+
 @functools.lru_cache(maxsize=1)
 def has_vnni() -> bool:
     """Whether onnxruntime's uint8 x int8 products sum exactly in int32 on this machine (VNNI's `vpdpbusd`, AMX),
     so 8-bit activations against int8 weights never saturate (AVX2's `vpmaddubsw` saturates pairs at int16).
     Measured, not read from the CPU's flags (it is what onnxruntime's kernels do that counts): one
     `MatMulInteger` of 255s by 127s at 1 and 8 rows, once per process (a few ms)."""
-    import onnxruntime as ort
-
-    graph = helper.make_graph(
-        [helper.make_node("MatMulInteger", ["a", "w"], ["y"])],
-        "probe",
-        [helper.make_tensor_value_info("a", TensorProto.UINT8, ["M", PROBE_K])],
-        [helper.make_tensor_value_info("y", TensorProto.INT32, ["M", PROBE_N])],
-        [numpy_helper.from_array(np.full((PROBE_K, PROBE_N), 127, np.int8), "w")],
-    )
-    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 17)])
-    model.ir_version = 8
-    options = ort.SessionOptions()
-    options.intra_op_num_threads = options.inter_op_num_threads = 1
-    sess = ort.InferenceSession(model.SerializeToString(), options, providers=["CPUExecutionProvider"])
+    sess = matmul_integer_session(np.full((PROBE_K, PROBE_N), 127, np.int8))
     exact = PROBE_K * 255 * 127
     return all(bool((sess.run(None, {"a": np.full((m, PROBE_K), 255, np.uint8)})[0] == exact).all()) for m in (1, 8))
 
