@@ -165,7 +165,7 @@ class Engine:
                     motion.quality.yield_delay_seconds = round(delay, 3)
             return motions
 
-        blocks = threads.each(len(starts), block, min(workers, len(starts)))
+        blocks = threads.each(len(starts), block, workers)  # (`each` uses at most one thread a block)
         return [m for motions in blocks for m in motions]
 
 
