@@ -14,10 +14,14 @@ frame loop in its thread, the old way). Cases, each measured in this run:
   speed swings within seconds: 15 repeats once gave a p50 ratio of 1.28 where their means differed by 5%);
 - `large_128`: a 128-character request alone; `small_during_large`: a 1-character request sent while the
   128-character one runs.
-JSON `{"mode", "rows": [{"case", "seconds", "char_frames_per_s", "p50_ms", "p99_ms"}], "speedup",
-"lone_p50_ratio", "small_during_large_ratio"}`: `speedup` is concurrent over sequential throughput (target >= 3),
-`lone_p50_ratio` the lone p50 with batching over without (<= 1.15), `small_during_large_ratio` the small
-request's latency during the large one over its lone p50 (<= 3). `mode`: the requests' phase mode (default
+JSON `{"mode", "rows": [{"case", "seconds", "char_frames_per_s", "p50_ms", "p99_ms", "network_seconds"}], "speedup",
+"lone_p50_ratio", "small_during_large_ratio", "network_bound_speedup"}`: `speedup` is concurrent over sequential
+throughput (target >= 3), `lone_p50_ratio` the lone p50 with batching over without (<= 1.15),
+`small_during_large_ratio` the small request's latency during the large one over its lone p50 (<= 3).
+`network_seconds`: the server's own count (`AnimateStats`, summed over the case's requests; a shared batch's calls
+shared out by rows); `network_bound_speedup`: the sequential seconds over the concurrent round's network seconds,
+the speedup the round would reach if nothing but its network calls took time (the 8-row calls' cost against one
+row's bounds `speedup` from above). `mode`: the requests' phase mode (default
 constant, the product's default). Batching pays per bin: constant mode's rows share a product only when their
 phases fall in one of its 50 bins (8 walkers: about 8 bins), linear and cubic rows always share theirs.
 """
@@ -47,24 +51,27 @@ def percentile(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
 
 
-def timed(client, request) -> tuple[float, int]:
+def timed(client, request) -> tuple[float, int, float]:
+    """Seconds, character-frames, and the server's network seconds of one request (`AnimateStats`: in a shared
+    batch, the request's share of its calls by rows)."""
     t0 = time.perf_counter()
     resp = client.animate(request)
-    return time.perf_counter() - t0, sum(c.frame_count for c in resp.characters)
+    return time.perf_counter() - t0, sum(c.frame_count for c in resp.characters), resp.stats.network_seconds
 
 
-def row(case: str, seconds: float, char_frames: int, latencies: list[float]) -> dict:
+def row(case: str, seconds: float, char_frames: int, latencies: list[float], network_seconds: float) -> dict:
     return {
         "case": case,
         "seconds": round(seconds, 3),
         "char_frames_per_s": round(char_frames / seconds, 1),
         "p50_ms": round(1000 * statistics.median(latencies), 1),
         "p99_ms": round(1000 * percentile(latencies, 0.99), 1),
+        "network_seconds": round(network_seconds, 3),
     }
 
 
-def concurrent(server, requests) -> tuple[float, int, list[float]]:
-    out: list[tuple[float, int]] = [(0.0, 0)] * len(requests)
+def concurrent(server, requests) -> tuple[float, int, list[float], float]:
+    out: list[tuple[float, int, float]] = [(0.0, 0, 0.0)] * len(requests)
     clients = [server.client(timeout=600) for _ in requests]
     for c in clients:  # connected before the round, as an artist's open session is (`sequential`'s client is too)
         c.health()
@@ -83,7 +90,7 @@ def concurrent(server, requests) -> tuple[float, int, list[float]]:
     wall = time.perf_counter() - t0
     for c in clients:
         c.close()
-    return wall, sum(cf for _, cf in out), [s for s, _ in out]
+    return wall, sum(o[1] for o in out), [o[0] for o in out], sum(o[2] for o in out)
 
 
 def main() -> None:
@@ -108,32 +115,35 @@ def main() -> None:
             for _ in range(args.repeats):  # interleaved
                 lone.append(timed(bc, lone_req)[0])
                 lone_plain.append(timed(pc, lone_req)[0])
-            cf_lone = timed(bc, lone_req)[1]
-            rows.append(row("lone", sum(lone), cf_lone * len(lone), lone))
-            rows.append(row("lone_no_batching", sum(lone_plain), cf_lone * len(lone_plain), lone_plain))
+            _, cf_lone, net_lone = timed(bc, lone_req)
+            rows.append(row("lone", sum(lone), cf_lone * len(lone), lone, net_lone * len(lone)))
+            rows.append(row("lone_no_batching", sum(lone_plain), cf_lone * len(lone_plain), lone_plain, 0.0))
             seqs, concs = [], []
             for _ in range(args.rounds):  # interleaved; the median round of each is reported (noise)
                 seqs.append([timed(bc, r) for r in requests])
                 concs.append(concurrent(batched, requests))
-            seq = sorted(seqs, key=lambda q: sum(s for s, _ in q))[len(seqs) // 2]
-            rows.append(row("sequential", sum(s for s, _ in seq), sum(cf for _, cf in seq), [s for s, _ in seq]))
-            wall, cf, lat = sorted(concs, key=lambda c: c[0])[len(concs) // 2]
-            rows.append(row("concurrent", wall, cf, lat))
-            wall_p, cf_p, lat_p = concurrent(plain, requests)
-            rows.append(row("concurrent_no_batching", wall_p, cf_p, lat_p))
+            seq = sorted(seqs, key=lambda q: sum(o[0] for o in q))[len(seqs) // 2]
+            rows.append(
+                row("sequential", sum(o[0] for o in seq), sum(o[1] for o in seq), [o[0] for o in seq],
+                    sum(o[2] for o in seq))
+            )  # fmt: skip
+            wall, cf, lat, net = sorted(concs, key=lambda c: c[0])[len(concs) // 2]
+            rows.append(row("concurrent", wall, cf, lat, net))
+            wall_p, cf_p, lat_p, net_p = concurrent(plain, requests)
+            rows.append(row("concurrent_no_batching", wall_p, cf_p, lat_p, net_p))
             large_req = walk_request(WALK_600_CM, characters=args.large, mode=mode)
             timed(bc, large_req)  # warm the large batch shapes
-            large_out: dict[str, tuple[float, int]] = {}
+            large_out: dict[str, tuple[float, int, float]] = {}
             t = threading.Thread(
                 target=lambda: large_out.setdefault("large", timed(batched.client(timeout=600), large_req))
             )
             t.start()
             time.sleep(0.5)  # the large request is stepping
-            small_s, small_cf = timed(bc, lone_req)
+            small_s, small_cf, small_net = timed(bc, lone_req)
             t.join()
-            large_s, large_cf = large_out["large"]
-            rows.append(row(f"large_{args.large}", large_s, large_cf, [large_s]))
-            rows.append(row("small_during_large", small_s, small_cf, [small_s]))
+            large_s, large_cf, large_net = large_out["large"]
+            rows.append(row(f"large_{args.large}", large_s, large_cf, [large_s], large_net))
+            rows.append(row("small_during_large", small_s, small_cf, [small_s], small_net))
     by = {r["case"]: r for r in rows}
     result = {
         "mode": args.mode,
@@ -141,6 +151,8 @@ def main() -> None:
         "speedup": round(by["concurrent"]["char_frames_per_s"] / by["sequential"]["char_frames_per_s"], 3),
         "lone_p50_ratio": round(by["lone"]["p50_ms"] / by["lone_no_batching"]["p50_ms"], 3),
         "small_during_large_ratio": round(by["small_during_large"]["p50_ms"] / by["lone"]["p50_ms"], 3),
+        # the speedup were the concurrent round nothing but its network calls: the most batching can give here
+        "network_bound_speedup": round(by["sequential"]["seconds"] / by["concurrent"]["network_seconds"], 3),
     }
     print(f"{'case':24} {'seconds':>8} {'char-frames/s':>14} {'p50 ms':>8} {'p99 ms':>8}")
     for r in rows:

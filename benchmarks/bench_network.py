@@ -11,15 +11,18 @@ all of them alike (the median round counts). The bound is numpy's float32 matmul
 (one weight set for constant, 2 side by side for linear, 4 for cubic), measured in the same run with
 numpy's default threads; rows with one thread, batch 1, phase advancing also carry `bound_1t_us_per_char_frame`:
 the same chain on one OpenBLAS thread through the same bin sequence (a new bin's weights each frame).
+`model_calls`: the session calls one `evaluate` of the row makes (distinct bins or pairs of its phases, the
+advancing walk's mean; cubic 1), and `us_per_model_call` its time per call: a spread constant batch of 64 makes
+about 36 calls, each streaming one bin's weights whatever its rows.
 
 `loaded`: constant and cubic mode, batch 1 and 64, phase advancing, quiet and then with two busy-loop
 processes running (started and ended here, each ends itself after 120 s at the latest), 1 thread and the
 default, default precision.
 
 JSON `{"rows": [{"mode", "batch", "phase", "threads", "precision", "us_per_char_frame",
-"bound_us_per_char_frame", ["bound_1t_us_per_char_frame"]}], "loaded": [...], "targets": [...],
-"default_precision", "int8_mixed_form" (`onnx_int8.mixed_form`: the int8 linear and cubic models' form on this CPU),
-"peak_rss_mb"}`.
+"bound_us_per_char_frame", "model_calls", "us_per_model_call", ["bound_1t_us_per_char_frame"]}], "loaded": [...],
+"targets": [...], "default_precision", "int8_mixed_form" (`onnx_int8.mixed_form`: the int8 linear and cubic models'
+form on this CPU), "peak_rss_mb"}`.
 """
 
 from __future__ import annotations
@@ -140,6 +143,21 @@ def _caller(net, x, start, mode, phase_kind):
     return call
 
 
+def model_calls(start: np.ndarray, mode: str, phase_kind: str, frames: int = 120) -> float:
+    """Session calls per `Network.evaluate` of the batch with phases `start`: its distinct bins (constant) or pairs
+    (linear), one for cubic; the mean over `frames` frames of the advancing walk (each call streams its model's
+    weights, whatever its rows)."""
+    if mode == "cubic":
+        return 1.0
+    steps = range(frames if phase_kind == "advancing" else 1)
+    counts = []
+    for f in steps:
+        p = np.mod(start + f * WALK_PHASE_STEP, 2 * np.pi)
+        groups = network.phase_bin(p, W.N_BINS) if mode == "constant" else network.linear_mix(p)[0]
+        counts.append(len(np.unique(groups)))
+    return float(np.mean(counts))
+
+
 def interleaved(fns: dict, seconds: float) -> dict:
     """Median over ROUNDS rounds of each of `fns` (name -> fn), timed one after another in every round."""
     times: dict = {k: [] for k in fns}
@@ -165,6 +183,7 @@ def measure(w, nets, args, rng, blas) -> list[dict]:
                 blas[1](before)
             for phase_kind in ("advancing", "held"):
                 fns = {cfg: _caller(net, x, start, mode, phase_kind) for cfg, net in nets.items()}
+                calls = model_calls(start, mode, phase_kind)
                 for (n_threads, precision), t in interleaved(fns, args.seconds).items():
                     row = {
                         "mode": mode,
@@ -174,6 +193,8 @@ def measure(w, nets, args, rng, blas) -> list[dict]:
                         "precision": precision,
                         "us_per_char_frame": round(t / batch * 1e6, 2),
                         "bound_us_per_char_frame": round(bound, 2),
+                        "model_calls": round(calls, 2),
+                        "us_per_model_call": round(t / calls * 1e6, 1),
                     }
                     if bound_1t is not None and n_threads == 1 and phase_kind == "advancing":
                         row["bound_1t_us_per_char_frame"] = round(bound_1t, 2)
