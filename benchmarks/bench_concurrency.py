@@ -113,11 +113,13 @@ def main() -> None:
                 concurrent(batched if c is bc else plain, requests[:2])
             lone, lone_plain = [], []
             for _ in range(args.repeats):  # interleaved
-                lone.append(timed(bc, lone_req)[0])
-                lone_plain.append(timed(pc, lone_req)[0])
-            _, cf_lone, net_lone = timed(bc, lone_req)
-            rows.append(row("lone", sum(lone), cf_lone * len(lone), lone, net_lone * len(lone)))
-            rows.append(row("lone_no_batching", sum(lone_plain), cf_lone * len(lone_plain), lone_plain, 0.0))
+                lone.append(timed(bc, lone_req))
+                lone_plain.append(timed(pc, lone_req))
+            for case, runs in (("lone", lone), ("lone_no_batching", lone_plain)):
+                rows.append(
+                    row(case, sum(o[0] for o in runs), sum(o[1] for o in runs), [o[0] for o in runs],
+                        sum(o[2] for o in runs))
+                )  # fmt: skip
             seqs, concs = [], []
             for _ in range(args.rounds):  # interleaved; the median round of each is reported (noise)
                 seqs.append([timed(bc, r) for r in requests])
@@ -151,7 +153,7 @@ def main() -> None:
         "speedup": round(by["concurrent"]["char_frames_per_s"] / by["sequential"]["char_frames_per_s"], 3),
         "lone_p50_ratio": round(by["lone"]["p50_ms"] / by["lone_no_batching"]["p50_ms"], 3),
         "small_during_large_ratio": round(by["small_during_large"]["p50_ms"] / by["lone"]["p50_ms"], 3),
-        # the speedup were the concurrent round nothing but its network calls: the most batching can give here
+        # the speedup if the concurrent round were nothing but its network calls: the most batching gives here
         "network_bound_speedup": round(by["sequential"]["seconds"] / by["concurrent"]["network_seconds"], 3),
     }
     print(f"{'case':24} {'seconds':>8} {'char-frames/s':>14} {'p50 ms':>8} {'p99 ms':>8}")

@@ -13,7 +13,7 @@ numpy's default threads; rows with one thread, batch 1, phase advancing also car
 the same chain on one OpenBLAS thread through the same bin sequence (a new bin's weights each frame).
 `model_calls`: the session calls one `evaluate` of the row makes (distinct bins or pairs of its phases, the
 advancing walk's mean; cubic 1), and `us_per_model_call` its time per call: a spread constant batch of 64 makes
-about 36 calls, each streaming one bin's weights whatever its rows.
+about 34 calls, each streaming one bin's weights whatever its rows.
 
 `loaded`: constant and cubic mode, batch 1 and 64, phase advancing, quiet and then with two busy-loop
 processes running (started and ended here, each ends itself after 120 s at the latest), 1 thread and the
