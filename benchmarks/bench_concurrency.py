@@ -20,10 +20,10 @@ throughput (target >= 3), `lone_p50_ratio` the lone p50 with batching over witho
 `small_during_large_ratio` the small request's latency during the large one over its lone p50 (<= 3).
 `network_seconds`: the server's own count (`AnimateStats`, summed over the case's requests; a shared batch's calls
 shared out by rows); `network_bound_speedup`: the sequential seconds over the concurrent round's network seconds,
-the speedup the round would reach if nothing but its network calls took time (the 8-row calls' cost against one
-row's bounds `speedup` from above). `mode`: the requests' phase mode (default
-constant, the product's default). Batching pays per bin: constant mode's rows share a product only when their
-phases fall in one of its 50 bins (8 walkers: about 8 bins), linear and cubic rows always share theirs.
+the speedup the round would reach if nothing but its network calls took time (an upper bound on `speedup`).
+`mode`: the requests' phase mode (default constant, the product's default). Batching pays per bin: constant mode's
+rows share a product only when their phases fall in one of its 50 bins (8 walkers: about 8 bins), linear and cubic
+rows always share theirs.
 """
 
 from __future__ import annotations
@@ -51,7 +51,10 @@ def percentile(values: list[float], q: float) -> float:
     return s[min(len(s) - 1, int(round(q * (len(s) - 1))))]
 
 
-def timed(client, request) -> tuple[float, int, float]:
+Run = tuple[float, int, float]  # `timed`: seconds, character-frames, network seconds
+
+
+def timed(client, request) -> Run:
     """Seconds, character-frames, and the server's network seconds of one request (`AnimateStats`: in a shared
     batch, the request's share of its calls by rows)."""
     t0 = time.perf_counter()
@@ -59,19 +62,23 @@ def timed(client, request) -> tuple[float, int, float]:
     return time.perf_counter() - t0, sum(c.frame_count for c in resp.characters), resp.stats.network_seconds
 
 
-def row(case: str, seconds: float, char_frames: int, latencies: list[float], network_seconds: float) -> dict:
+def row(case: str, runs: list[Run], seconds: float | None = None) -> dict:
+    """A case's row from its requests' `timed` runs; `seconds` the case's wall time (default: the runs' sum)."""
+    latencies = [r[0] for r in runs]
+    seconds = sum(latencies) if seconds is None else seconds
     return {
         "case": case,
         "seconds": round(seconds, 3),
-        "char_frames_per_s": round(char_frames / seconds, 1),
+        "char_frames_per_s": round(sum(r[1] for r in runs) / seconds, 1),
         "p50_ms": round(1000 * statistics.median(latencies), 1),
         "p99_ms": round(1000 * percentile(latencies, 0.99), 1),
-        "network_seconds": round(network_seconds, 3),
+        "network_seconds": round(sum(r[2] for r in runs), 3),
     }
 
 
-def concurrent(server, requests) -> tuple[float, int, list[float], float]:
-    out: list[tuple[float, int, float]] = [(0.0, 0, 0.0)] * len(requests)
+def concurrent(server, requests) -> tuple[float, list[Run]]:
+    """The requests all at once, one thread each: the round's wall time and each request's run."""
+    out: list[Run] = [(0.0, 0, 0.0)] * len(requests)
     clients = [server.client(timeout=600) for _ in requests]
     for c in clients:  # connected before the round, as an artist's open session is (`sequential`'s client is too)
         c.health()
@@ -90,7 +97,7 @@ def concurrent(server, requests) -> tuple[float, int, list[float], float]:
     wall = time.perf_counter() - t0
     for c in clients:
         c.close()
-    return wall, sum(o[1] for o in out), [o[0] for o in out], sum(o[2] for o in out)
+    return wall, out
 
 
 def main() -> None:
@@ -115,37 +122,28 @@ def main() -> None:
             for _ in range(args.repeats):  # interleaved
                 lone.append(timed(bc, lone_req))
                 lone_plain.append(timed(pc, lone_req))
-            for case, runs in (("lone", lone), ("lone_no_batching", lone_plain)):
-                rows.append(
-                    row(case, sum(o[0] for o in runs), sum(o[1] for o in runs), [o[0] for o in runs],
-                        sum(o[2] for o in runs))
-                )  # fmt: skip
+            rows += [row("lone", lone), row("lone_no_batching", lone_plain)]
             seqs, concs = [], []
             for _ in range(args.rounds):  # interleaved; the median round of each is reported (noise)
                 seqs.append([timed(bc, r) for r in requests])
                 concs.append(concurrent(batched, requests))
-            seq = sorted(seqs, key=lambda q: sum(o[0] for o in q))[len(seqs) // 2]
-            rows.append(
-                row("sequential", sum(o[0] for o in seq), sum(o[1] for o in seq), [o[0] for o in seq],
-                    sum(o[2] for o in seq))
-            )  # fmt: skip
-            wall, cf, lat, net = sorted(concs, key=lambda c: c[0])[len(concs) // 2]
-            rows.append(row("concurrent", wall, cf, lat, net))
-            wall_p, cf_p, lat_p, net_p = concurrent(plain, requests)
-            rows.append(row("concurrent_no_batching", wall_p, cf_p, lat_p, net_p))
+            rows.append(row("sequential", sorted(seqs, key=lambda q: sum(r[0] for r in q))[len(seqs) // 2]))
+            wall, runs = sorted(concs, key=lambda c: c[0])[len(concs) // 2]
+            rows.append(row("concurrent", runs, wall))
+            wall_p, runs_p = concurrent(plain, requests)
+            rows.append(row("concurrent_no_batching", runs_p, wall_p))
             large_req = walk_request(WALK_600_CM, characters=args.large, mode=mode)
             timed(bc, large_req)  # warm the large batch shapes
-            large_out: dict[str, tuple[float, int, float]] = {}
+            large_out: dict[str, Run] = {}
             t = threading.Thread(
                 target=lambda: large_out.setdefault("large", timed(batched.client(timeout=600), large_req))
             )
             t.start()
             time.sleep(0.5)  # the large request is stepping
-            small_s, small_cf, small_net = timed(bc, lone_req)
+            small = timed(bc, lone_req)
             t.join()
-            large_s, large_cf, large_net = large_out["large"]
-            rows.append(row(f"large_{args.large}", large_s, large_cf, [large_s], large_net))
-            rows.append(row("small_during_large", small_s, small_cf, [small_s], small_net))
+            rows.append(row(f"large_{args.large}", [large_out["large"]]))
+            rows.append(row("small_during_large", [small]))
     by = {r["case"]: r for r in rows}
     result = {
         "mode": args.mode,
