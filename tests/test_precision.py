@@ -54,26 +54,23 @@ def test_input_gain_keeps_layer_0s_product():
     np.testing.assert_allclose((W0 / g) @ (g * x), W0 @ x, rtol=1e-12)
 
 
-def test_int8_forms_per_mode(pfnn_weights):
-    """constant: MatMulNBits (the cheapest at batch 1); linear and cubic: per-row quantized integer products,
-    cheaper per row at batch 8 and 64, in this CPU's form (`onnx_int8.mixed_form`): "integer" (layer 0 uint8 x
-    uint8, the hidden layers 7-bit activations x int8: no int16 saturation on AVX2) or, with VNNI, "vnni" (every
-    layer 8-bit activations x int8); see onnx_int8's docstring."""
+def test_int8_is_the_cubic_model_in_every_mode(pfnn_weights, weights_dir):
+    """int8 exports the control-point (cubic) model alone, per-row quantized integer products in this CPU's form
+    (`onnx_int8.mixed_form`): "integer" (layer 0 uint8 x uint8, the hidden layers 7-bit activations x int8: no
+    int16 saturation on AVX2) or, with VNNI, "vnni" (every layer 8-bit activations x int8); see onnx_int8's
+    docstring. Every mode runs it (`onnx_export.CONTROL_POINT_PRECISIONS`)."""
     import onnx
 
     models = onnx_export.verified_models(pfnn_weights, network.MODES, precision="int8")
     vnni = onnx_int8.mixed_form() == "vnni"
     assert vnni == onnx_int8.has_vnni()
-    for mode, ops in (
-        ("constant", {"MatMulNBits"}),
-        ("linear", {"MatMulIntegerToFloat"}),
-        ("cubic", {"MatMulIntegerToFloat"}),
-    ):
-        graph = onnx.load_from_string(models[mode][0]).graph
-        found = {n.op_type for n in graph.node} & {"MatMulNBits", "MatMulIntegerToFloat", "MatMulInteger", "Gemm"}
-        assert found == ops, mode
-        if mode != "constant":
-            _check_integer_form(graph, vnni)
+    assert list(models) == ["cubic"] and len(models["cubic"]) == 1
+    graph = onnx.load_from_string(models["cubic"][0]).graph
+    found = {n.op_type for n in graph.node} & {"MatMulNBits", "MatMulIntegerToFloat", "MatMulInteger", "Gemm"}
+    assert found == {"MatMulIntegerToFloat"}
+    _check_integer_form(graph, vnni)
+    net = network.shared_network(weights_dir, precision="int8")
+    assert all(net.sessions[mode] == net.sessions["cubic"] for mode in network.MODES)
 
 
 def _check_integer_form(graph, vnni: bool) -> None:

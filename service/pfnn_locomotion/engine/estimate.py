@@ -7,7 +7,8 @@ once the root has arrived; the clock holds while the root lags (`controller.py`)
 the frames held. Where they are held, measured on the benchmark scenes and on straight paths of 3-16 m
 (result - (plan - 1), 60 fps):
 - at the path end, by the gait arriving there and the stretch since the last stand (`STOP_HOLD_60`): walk
-  1 under 6 m, 2-5 over (4), crouch 0-3 (1), jog 0; none
+  1 under 6 m, 2-5 over (4), crouch 0-3 (1), jog 0, a walk from a stand on the way one more
+  (`AFTER_STAND_HOLD_60`); none
   when the character turns in place after arriving (its loop ends with the plan) and none at stands on the
   way (the clock waits there inside the stand's own frames);
 - walking backwards the network is slower than planned: the clock is simulated with the root at the
@@ -43,6 +44,9 @@ from .prepare import Prepared
 # LONG_STRETCH_CM at network size (measured on straight paths of 3-16 m: walk 1 / 2-5, crouch 0-2 / 0-3)
 STOP_HOLD_60 = {"walk": (1, 4), "crouch": (1, 1), "jog": (0, 0), "jump": (0, 0)}
 LONG_STRETCH_CM = 600.0
+# ...one more walking a stretch that starts from a stand on the way (measured with int8's control-point model on
+# 2-3 m walks, a 3 s stand, then 2-5.5 m: 1-4 frames over the walk's hold, mean 1.6; the stand_still scene 3)
+AFTER_STAND_HOLD_60 = {"walk": 1}
 # ...facing a fixed direction or a target off the path, by the angle off it at the stop (degrees; measured)
 OFF_PATH_DEG = (45.0, 69.0, 80.0, 90.0, 100.0, 112.0, 126.0, 135.0, 180.0)
 OFF_PATH_HOLD_60 = (3.0, 3.0, 18.0, 22.0, 15.0, 10.0, 7.0, 10.0, 10.0)
@@ -160,13 +164,15 @@ def estimated_frames_60(p: Prepared, off_path: np.ndarray) -> int:
         moving = np.flatnonzero(np.diff(p.plan.distance_cm) > 0)
         at_end = moving[-1] if moving.size else 0
         stands = [sg.start_cm for sg in p.segments if sg.gait == "stand" and sg.stand_frames > 0]
-        stretch = p.path.length - max([0.0] + [c for c in stands if c < p.path.length - ARRIVED_CM])
+        stretch_start = max([0.0] + [c for c in stands if c < p.path.length - ARRIVED_CM])
+        stretch = p.path.length - stretch_start
         if backward[at_end]:
             # walking backwards the network stops short of the end (more than ARRIVE_HOLD_CM): the clock
             # waits its full ARRIVE_HOLD_FRAMES (measured 120 on 3, 4, 6 and 8 m)
             held += ARRIVE_HOLD_FRAMES
         elif off_path[at_end] <= SIDEWAYS_RAD:
             held += STOP_HOLD_60[last.gait][int(stretch >= LONG_STRETCH_CM)]
+            held += AFTER_STAND_HOLD_60.get(last.gait, 0) if stretch_start > 0 else 0
         else:
             held += int(round(np.interp(np.degrees(off_path[at_end]), OFF_PATH_DEG, OFF_PATH_HOLD_60)))
     if backward.any():

@@ -1,23 +1,27 @@
 """int8 versions of the ONNX models (`onnx_export`): 8-bit weights, int8 arithmetic, rows never sharing a scale.
 
-Three layer forms (`FORMS`), all quantizing each row's activations on its own, so a character's row never
-depends on the other rows of the batch nor on their number (a plain `quantize_dynamic` model shares one
-activation scale over the whole batch: measured 4.5 cm between a row alone and in a batch of 64):
+The engine's int8 model is the cubic one (`mixed_model`, 4 control points, in `mixed_form()`), which runs every
+mode (`onnx_export.CONTROL_POINT_PRECISIONS`); one-bin models (`constant_model`) and the "blocks" form stay for
+`benchmarks/bench_int8_forms.py`, which measures why. Three layer forms (`FORMS`), all quantizing each row's
+activations on its own, so a character's row never depends on the other rows of the batch nor on their number
+(a plain `quantize_dynamic` model shares one activation scale over the whole batch: measured 4.5 cm between a
+row alone and in a batch of 64):
 
-* "blocks", constant models (one bin): one `com.microsoft.MatMulNBits` node per layer (bits 8,
+* "blocks" (the constant models until session 14): one `com.microsoft.MatMulNBits` node per layer (bits 8,
   `accuracy_level` 4: onnxruntime quantizes each row's activations per block of `BLOCK` to int8), weights
   symmetric per block of `BLOCK` along the input axis, one float32 scale per block and output, default zero
   point 128. The cheapest form at batch 1 (one node per layer), but its M > 1 path costs about 25 us per
   extra row of one bin (8 rows 5x one row).
-* "integer", linear and cubic models (2 and 4 weight sets side by side): `_int_layer`, per-row dynamic
+* "integer", the wide models (2 and 4 weight sets side by side): `_int_layer`, per-row dynamic
   quantization written in the graph feeding `MatMulIntegerToFloat` with one weight scale per output
-  (`quantize_columns`), then float32 `Mul` by the row's step and `Add` of the row offset's product and the
-  bias. The integer sums are exact and every float operation is elementwise or a min/max over one row, so
-  M = 1 equals M = 64 by construction. Layer 0: 0..255 between the row's min and max, uint8 x uint8, inputs
-  scaled by `input_gain` first (folded into the normalisation); layers 1, 2: ELU outputs on 0..127 from -1
-  x int8: neither can reach AVX2's int16 saturation of uint8 x int8 (`vpmaddubsw`). Its dozen small nodes
-  per layer cost about 11 us at one bin's batch 1, which the wide models earn back and one bin does not.
-* "vnni", the linear and cubic models where onnxruntime sums uint8 x int8 exactly (VNNI or AMX: `has_vnni`
+  (`quantize_columns`), the blocks mixed by the row's coefficients times its step and the offsets and biases
+  by one small product (`_int_layer`). The integer sums are exact and every float operation is elementwise, a
+  min/max or a product over one row, so M = 1 equals M = 64 by construction. Layer 0: 0..255 between the row's
+  min and max, uint8 x uint8, inputs scaled by `input_gain` first (folded into the normalisation); layers 1, 2:
+  ELU outputs on 0..127 from -1 (`_shifted_elu`) x int8: neither can reach AVX2's int16 saturation of uint8 x
+  int8 (`vpmaddubsw`). Its dozen small nodes per layer cost about 11 us at one bin's batch 1, which the wide
+  models earn back and one bin does not.
+* "vnni", the wide models where onnxruntime sums uint8 x int8 exactly (VNNI or AMX: `has_vnni`
   measures it; `mixed_form`): "integer" with every layer on 0..255 against int8 weights. VNNI's `vpdpbusd`
   sums uint8 x int8 in int32 (no saturation), while onnxruntime's uint8 x uint8 is the slow path there (a
   3-layer `MatMulInteger` chain at M = 8: 103 against 56 us); its AMX kernels are uint8 x int8 too. Measured
@@ -207,9 +211,23 @@ def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list, C
     return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants(), layer
 
 
+def _shifted_elu(z: str, out: str) -> list:
+    """`out = ELU(z) + 1 = max(z + 1, exp(min(z, 0)))` (>= 0: the next integer layer's activations less their
+    floor of -1; `exp(x) >= 1 + x`, so the max picks `z + 1` where `z > 0`): four elementwise nodes, measured
+    cheaper than onnxruntime's `Elu` and the `Add` after it (64 rows of the cubic model: 185 against 10 us a
+    layer)."""
+    return [
+        helper.make_node("Min", [z, "zero"], [z + "_neg"]),
+        helper.make_node("Exp", [z + "_neg"], [z + "_exp"]),
+        helper.make_node("Add", [z, "one"], [z + "_up"]),
+        helper.make_node("Max", [z + "_up", z + "_exp"], [out]),
+    ]
+
+
 def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -> onnx.ModelProto:
     """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded;
-    `form` one of FORMS (the models use "blocks")."""
+    `form` one of FORMS (`benchmarks/bench_int8_forms.py` compares them; the engine's int8 constant mode runs
+    the cubic model, `network`)."""
     layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
     prev = "xn"
     for k, (W, b) in enumerate(layers):
@@ -217,7 +235,10 @@ def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -
         n, i = layer(prev, W, b, k, out)
         nodes, inits = nodes + n, inits + i
         if k < 2:
-            nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
+            if form == "blocks":
+                nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
+            else:
+                nodes += _shifted_elu(out, f"h{k}")
             prev = f"h{k}"
     x = helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", layout.X_DIM])
     return _model(nodes, [x], inits, name)
@@ -233,33 +254,41 @@ def quantize_columns(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _row_constants() -> list:
-    """Scalars the per-row activation quantization of `_int_layer` shares."""
+    """Scalars the per-row activation quantization of `_int_layer` and `_shifted_elu` share."""
     return [
         _f32(np.array(255.0), "q255"),
         _f32(np.array(1.0 / 255.0), "inv255"),
         _f32(np.array(float(HIDDEN_LEVELS)), "qhidden"),
         _f32(np.array(1.0 / HIDDEN_LEVELS), "invhidden"),
         _f32(np.array(1e-30), "tiny"),
+        _f32(np.array(0.0), "zero"),
         _f32(np.array(1.0), "one"),
-        _f32(np.array(-1.0 + 2.0**-23), "elu_floor"),  # hi + 1 >= 2^-23 > 0
+        _f32(np.array(2.0**-23), "span_floor"),  # a row of ELU outputs all at -1 still spans 2^-23
     ]
 
 
-def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str, vnni: bool = False) -> tuple[list, list]:
-    """One `y = W h + b` layer, `W [N, K]`, with per-row dynamic activation quantization written in the graph and
-    exact integer products: (nodes, initializers).
+def _int_layer(
+    prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str, vnni: bool = False, coef: str | None = None, n: int = 1
+) -> tuple[list, list]:
+    """One `y = W h + b` layer, `W [n * N, K]`, with per-row dynamic activation quantization written in the graph
+    and exact integer products: (nodes, initializers). With `coef` (`[B, n]`), `n` weight sets side by side
+    (block-major rows, `b [n * N]`) mixed per row: `out [B, N] = sum_j coef[:, j] * (W_j h + b_j)`.
 
     Layer 0 maps each row's activations onto 0..255 between its own `lo` and `hi` (`ReduceMin`/`ReduceMax` over
-    the row), `q = Round((h - lo) * 255 / (hi - lo))` as uint8. Layers 1 and 2 read ELU outputs (`>= -1`): `lo =
-    -1` (its term folded into the bias). Weights have one scale per output (`quantize_columns`).
+    the row), `q = Round((h - lo) * 255 / (hi - lo))` as uint8. Layers 1 and 2 read shifted ELU outputs `h + 1
+    >= 0` (`_shifted_elu`: `lo = -1`, its term folded into the bias). Weights have one scale per output
+    (`quantize_columns`).
     - "integer" (`vnni` False, safe on every x86 CPU): layer 0 against uint8 weights with zero point 128, layers
       1 and 2 on 0..127 (`HIDDEN_LEVELS`) against int8 weights, so no product can reach AVX2's int16 saturation
       of uint8 x int8 (`vpmaddubsw`: 2 x 127 x 127 < 32767; 255 x 127 pairs saturate).
     - "vnni" (`vnni` True): every layer on 0..255 against int8 weights: with VNNI (`vpdpbusd`) the products sum
       in int32 directly, and onnxruntime's uint8 x uint8 path there is the slow one.
-    `MatMulIntegerToFloat` gives `(q . Wq) * scale` (the int32 sum is exact), then `* row step + lo * colsum + b`.
-    Every float operation is elementwise or a max/min over one row: a row's bits never depend on the other rows
-    nor on their number."""
+    `MatMulIntegerToFloat` gives `(q . Wq) * scale` (the int32 sum is exact). One set: `* row step + lo * colsum +
+    b`. Mixed: the row's step folded into its coefficients first (`[B, n]`), the blocks summed by a batched
+    `[1, n] x [n, N]` product per row, and the offsets and biases mixed by one `[B, n] x [n, N]` product (`[B,
+    2n]` with layer 0's `lo`): none of the `[B, n * N]` elementwise passes (64 rows of the cubic model: 1186
+    against 1522 us a call with the ELUs, measured interleaved). Every float operation is elementwise, a max/min
+    over one row or a product of one row: a row's bits never depend on the other rows nor on their number."""
     q, scale = quantize_columns(W)
     colsum = scale * q.sum(1)  # sum_k W~[n, k]: the product of a row of `lo`s
     p = f"l{k}_"
@@ -274,7 +303,6 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str, vnni: 
         weights = [f"Wq{k}", "one", f"Ws{k}"]
         inits.append(numpy_helper.from_array(q.T.astype(np.int8), f"Wq{k}"))
     if k == 0:
-        inits += [_f32(colsum, f"Wc{k}"), _f32(b, f"b{k}")]
         nodes = [
             helper.make_node("ReduceMin", [prev], [p + "lo"], axes=[1], keepdims=1),
             helper.make_node("ReduceMax", [prev], [p + "hi"], axes=[1], keepdims=1),
@@ -282,31 +310,58 @@ def _int_layer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str, vnni: 
             helper.make_node("Max", [p + "span0", "tiny"], [p + "span"]),
             helper.make_node("Sub", [prev, p + "lo"], [p + "shifted"]),
         ]
+        shifted = p + "shifted"
     else:
-        inits.append(_f32(np.asarray(b, np.float64) - colsum, f"b{k}"))  # + lo * colsum, lo = -1
         nodes = [
-            helper.make_node("ReduceMax", [prev], [p + "hi0"], axes=[1], keepdims=1),
-            helper.make_node("Max", [p + "hi0", "elu_floor"], [p + "hi"]),
-            helper.make_node("Add", [p + "hi", "one"], [p + "span"]),
-            helper.make_node("Add", [prev, "one"], [p + "shifted"]),
+            helper.make_node("ReduceMax", [prev], [p + "hi"], axes=[1], keepdims=1),
+            helper.make_node("Max", [p + "hi", "span_floor"], [p + "span"]),
         ]
+        shifted = prev
     levels, inv_levels = ("q255", "inv255") if k == 0 or vnni else ("qhidden", "invhidden")
     nodes += [
         helper.make_node("Div", [levels, p + "span"], [p + "inv"]),
         helper.make_node("Mul", [p + "span", inv_levels], [p + "step"]),
-        helper.make_node("Mul", [p + "shifted", p + "inv"], [p + "scaled"]),
+        helper.make_node("Mul", [shifted, p + "inv"], [p + "scaled"]),
         helper.make_node("Round", [p + "scaled"], [p + "rounded"]),
         helper.make_node("Cast", [p + "rounded"], [p + "q"], to=TensorProto.UINT8),
         helper.make_node("MatMulIntegerToFloat", [p + "q", *weights], [p + "prod"], domain=MS_DOMAIN),
-        helper.make_node("Mul", [p + "prod", p + "step"], [p + "stepped" if k == 0 else p + "z"]),
+    ]
+    bias = np.asarray(b, np.float64) - (0.0 if k == 0 else colsum)  # layers 1, 2: + lo * colsum, lo = -1
+    if coef is None:
+        nodes.append(helper.make_node("Mul", [p + "prod", p + "step"], [p + "stepped"]))
+        z = p + "stepped"
+        if k == 0:
+            inits.append(_f32(colsum, f"Wc{k}"))
+            nodes += [
+                helper.make_node("Mul", [p + "lo", f"Wc{k}"], [p + "offset"]),
+                helper.make_node("Add", [p + "stepped", p + "offset"], [p + "z"]),
+            ]
+            z = p + "z"
+        inits.append(_f32(bias, f"b{k}"))
+        return nodes + [helper.make_node("Add", [z, f"b{k}"], [out])], inits
+    N = len(bias) // n
+    inits += [
+        numpy_helper.from_array(np.array([-1, n, N], np.int64), f"shape{k}"),
+        numpy_helper.from_array(np.array([-1, N], np.int64), f"flat{k}"),
+    ]
+    nodes += [
+        helper.make_node("Mul", [coef, p + "step"], [p + "cs"]),
+        helper.make_node("Unsqueeze", [p + "cs", "axis1"], [p + "cs3"]),
+        helper.make_node("Reshape", [p + "prod", f"shape{k}"], [p + "blocks"]),
+        helper.make_node("MatMul", [p + "cs3", p + "blocks"], [p + "mixed3"]),
+        helper.make_node("Reshape", [p + "mixed3", f"flat{k}"], [p + "mixed"]),
     ]
     if k == 0:
+        inits.append(_f32(np.concatenate([colsum.reshape(n, N), bias.reshape(n, N)]), f"b{k}"))
         nodes += [
-            helper.make_node("Mul", [p + "lo", f"Wc{k}"], [p + "offset"]),
-            helper.make_node("Add", [p + "stepped", p + "offset"], [p + "z"]),
+            helper.make_node("Mul", [coef, p + "lo"], [p + "clo"]),
+            helper.make_node("Concat", [p + "clo", coef], [p + "cc"], axis=1),
+            helper.make_node("MatMul", [p + "cc", f"b{k}"], [p + "offset"]),
         ]
-    nodes.append(helper.make_node("Add", [p + "z", f"b{k}"], [out]))
-    return nodes, inits
+    else:
+        inits.append(_f32(bias.reshape(n, N), f"b{k}"))
+        nodes.append(helper.make_node("MatMul", [coef, f"b{k}"], [p + "offset"]))
+    return nodes + [helper.make_node("Add", [p + "mixed", p + "offset"], [out])], inits
 
 
 def mixed_model(
@@ -316,24 +371,32 @@ def mixed_model(
     `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded; `form` one
     of FORMS (default `mixed_form()`, as the models)."""
     coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
-    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form or mixed_form())
-    nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
-    inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
+    form = form or mixed_form()
+    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
     inits += [numpy_helper.from_array(np.array([1], np.int64), "axis1")]
+    if form == "blocks":  # MatMulNBits layers, mixed after each (bench_int8_forms measures it)
+        inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
+        nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
     prev = "xn"
     for k, (W, b) in enumerate(layers):
         n, out_dim, in_dim = W.shape
-        qn, qi = layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
-        nodes, inits = nodes + qn, inits + qi
-        inits.append(numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}"))
         out = "y" if k == 2 else f"z{k}"
-        nodes += [
-            helper.make_node("Reshape", [f"wide{k}", f"shape{k}"], [f"blocks{k}"]),
-            helper.make_node("Mul", [f"blocks{k}", "coef3"], [f"weighted{k}"]),
-            helper.make_node("ReduceSum", [f"weighted{k}", "axis1"], [out], keepdims=0),
-        ]
+        if form == "blocks":
+            qn, qi = layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
+            inits.append(numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}"))
+            qn += [
+                helper.make_node("Reshape", [f"wide{k}", f"shape{k}"], [f"blocks{k}"]),
+                helper.make_node("Mul", [f"blocks{k}", "coef3"], [f"weighted{k}"]),
+                helper.make_node("ReduceSum", [f"weighted{k}", "axis1"], [out], keepdims=0),
+            ]
+        else:
+            qn, qi = layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, out, coef=coef_name, n=n)
+        nodes, inits = nodes + qn, inits + qi
         if k < 2:
-            nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
+            if form == "blocks":
+                nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
+            else:
+                nodes += _shifted_elu(out, f"h{k}")
             prev = f"h{k}"
     x = helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", layout.X_DIM])
     return _model(nodes, [x, coef], inits, name)
