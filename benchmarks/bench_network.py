@@ -11,9 +11,9 @@ all of them alike (the median round counts). The bound is numpy's float32 matmul
 (one weight set for constant, 2 side by side for linear, 4 for cubic), measured in the same run with
 numpy's default threads; rows with one thread, batch 1, phase advancing also carry `bound_1t_us_per_char_frame`:
 the same chain on one OpenBLAS thread through the same bin sequence (a new bin's weights each frame).
-`model_calls`: the session calls one `evaluate` of the row makes (1 at int8 and in cubic mode; at float32 the
-distinct bins or pairs of its phases, the advancing walk's mean), and `us_per_model_call` its time per call: a
-spread float32 constant batch of 64 makes about 34 calls, each streaming one bin's weights whatever its rows.
+`model_calls`: the session calls one `evaluate` of the row makes (1 in cubic mode and at int8 in linear mode,
+else the distinct bins or pairs of its phases, the advancing walk's mean), and `us_per_model_call` its time per
+call: a spread constant batch of 64 makes about 34 calls, each streaming one bin's weights whatever its rows.
 
 `loaded`: constant and cubic mode, batch 1 and 64, phase advancing, quiet and then with two busy-loop
 processes running (started and ended here, each ends itself after 120 s at the latest), 1 thread and the
@@ -144,10 +144,11 @@ def _caller(net, x, start, mode, phase_kind):
 
 
 def model_calls(start: np.ndarray, mode: str, phase_kind: str, precision: str, frames: int = 120) -> float:
-    """Session calls per `Network.evaluate` of the batch with phases `start`: one for cubic and at int8
-    (`onnx_export.CONTROL_POINT_PRECISIONS`), else its distinct bins (constant) or pairs (linear), the mean over
-    `frames` frames of the advancing walk (each call streams its model's weights, whatever its rows)."""
-    if mode == "cubic" or precision in onnx_export.CONTROL_POINT_PRECISIONS:
+    """Session calls per `Network.evaluate` of the batch with phases `start`: one where the mode runs the
+    control-point model (`onnx_export.CONTROL_POINT_MODES`: cubic, and at int8 linear), else its distinct bins
+    (constant) or pairs (linear), the mean over `frames` frames of the advancing walk (each call streams its
+    model's weights, whatever its rows)."""
+    if mode in onnx_export.CONTROL_POINT_MODES[precision]:
         return 1.0
     steps = range(frames if phase_kind == "advancing" else 1)
     counts = []

@@ -10,9 +10,9 @@ Three model families, all with a dynamic batch axis `B`:
   `coef[B,4]` (spline coefficients of each row's phase); each layer is one `[in, 4*out]` product, then a
   per-row weighted sum over the 4 blocks: the exact spline at any mix of phases in one call (1 file).
 
-At int8 (`onnx_int8`, `PRECISIONS`) there is the cubic model alone, with an `int8_` prefix (`int8_vnni_` on a
-CPU with VNNI: `onnx_int8.mixed_form`): every mode runs it (`CONTROL_POINT_PRECISIONS`, `model_modes`), constant
-and linear mode with the coefficients of their bins (`network`).
+At int8 (`onnx_int8`, `PRECISIONS`) there are the 50 constant models and the cubic one, with an `int8_` prefix
+(`int8_vnni_cubic` on a CPU with VNNI: `onnx_int8.mixed_form`): linear mode runs the cubic model with the
+coefficients of its pair's mix (`CONTROL_POINT_MODES`, `model_modes`, `network`).
 
 `export.json` records the sha256 of every model written; `verified_models` reads each cached model once,
 checks it against that record and re-exports a missing, modified or unrecorded one (a cache is
@@ -37,17 +37,19 @@ from . import layout, onnx_int8
 from . import weights as weights_mod
 
 OPSET = 17
-# 2: int8 linear and cubic models are MatMulInteger layers (onnx_int8._int_layer); 3: int8 is the cubic model
-# alone, its blocks mixed by products and its ELUs shifted (`onnx_int8._int_layer`, `_shifted_elu`)
+# 2: int8 linear and cubic models are MatMulInteger layers (onnx_int8._int_layer); 3: int8 linear mode runs the
+# cubic model, whose blocks are mixed by products and its ELUs shifted (`onnx_int8._int_layer`, `_shifted_elu`)
 FORMAT_VERSION = 3
 LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
 MODES = ("constant", "linear", "cubic")
 PRECISIONS = ("fp32", "int8")  # float32 (the release's own numbers) and onnx_int8's int8
-# Precisions whose every mode runs the one control-point (cubic) model: a constant or linear row is the spline at
-# its bin's phase (or the mix of its pair's), equal to the bins to 3e-6 (`weights.recover_control_points`), so a
-# batch is one call whatever its phases. At int8 the 4 control points' weights are 2.4 MB, one fp32 bin's size,
-# and a spread batch of 64 no longer streams 34 bins (measured: docs/engine.md "Session 14").
-CONTROL_POINT_PRECISIONS = frozenset({"int8"})
+# The modes that run the control-point (cubic) model, by precision: a linear row is the mix of its pair's
+# splines (the bins are the spline at 2 pi i / 50 to 3e-6: `weights.recover_control_points`), so a spread batch
+# is one call, not one per pair, and at int8 the 4 control points' 2.4 MB cost one row no more than a pair's 1.2
+# MB model did. Constant mode keeps its one-bin models: its lone character (the live edit) streams 0.6 MB a frame
+# at int8 where the control points stream 2.4 (measured 1.25-2x the network time in the frame loop; a spread
+# batch of 64 would be 2-3x faster: docs/engine.md "Session 14").
+CONTROL_POINT_MODES = {"fp32": frozenset({"cubic"}), "int8": frozenset({"linear", "cubic"})}
 EXPORT_JSON = "export.json"
 
 
@@ -143,21 +145,22 @@ def check_precision(precision: str) -> str:
 
 
 def model_modes(modes, precision: str) -> tuple[str, ...]:
-    """The model families that evaluate `modes` at `precision`: the modes themselves, or the cubic model alone
-    (`CONTROL_POINT_PRECISIONS`)."""
-    modes = tuple(modes)
-    if check_precision(precision) in CONTROL_POINT_PRECISIONS:
-        return ("cubic",) if modes else ()
-    return modes
+    """The model families that evaluate `modes` at `precision`: each mode's own, or "cubic" for the modes that run
+    the control-point model (`CONTROL_POINT_MODES`)."""
+    points = CONTROL_POINT_MODES[check_precision(precision)]
+    return tuple(dict.fromkeys("cubic" if m in points else m for m in modes))
 
 
 def model_paths(out_dir: Path, precision: str = "fp32") -> dict[str, list[Path]]:
     """Model files per family in `out_dir`: float32 50 constant (by bin), 10 linear (by LINEAR_BINS pair), 1
-    cubic, names unprefixed; int8 the cubic one, prefixed by its precision and by its form where that is not
-    "integer" (`onnx_int8.mixed_form`: `int8_vnni_cubic.onnx`)."""
-    if check_precision(precision) in CONTROL_POINT_PRECISIONS:
+    cubic, names unprefixed; int8 50 constant and the cubic one, prefixed by their precision, the cubic one also
+    by its form where that is not "integer" (`onnx_int8.mixed_form`: `int8_vnni_cubic.onnx`)."""
+    if check_precision(precision) == "int8":
         form = onnx_int8.mixed_form()
-        return {"cubic": [out_dir / f"{precision}_{'' if form == 'integer' else form + '_'}cubic.onnx"]}
+        return {
+            "constant": [out_dir / f"int8_constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
+            "cubic": [out_dir / f"int8_{'' if form == 'integer' else form + '_'}cubic.onnx"],
+        }
     return {
         "constant": [out_dir / f"constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
         "linear": [out_dir / f"linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
@@ -181,12 +184,19 @@ def read_export(out_dir: Path) -> dict:
 def _jobs(w: weights_mod.PFNNWeights, paths: dict[str, list[Path]], precision: str, cp) -> list:
     """(file, build its model) for every model of `paths`; each job builds its model when it runs (one model
     in memory at a time)."""
-    if precision == "int8":  # the cubic model alone (CONTROL_POINT_PRECISIONS), in this CPU's form as model_paths names
-        layers = onnx_int8.fold_output(cp.layers, w.Ystd, w.Ymean)
-        model = functools.partial(onnx_int8.mixed_model, layers, w.Xmean, w.Xstd, 4, "coef", "pfnn_int8_cubic")
-        return [(paths["cubic"][0], model)]
-    norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
     raw = [(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()]
+    if precision == "int8":  # one-bin models and the cubic one (in this CPU's form, as model_paths names it)
+        bins8 = onnx_int8.fold_output(raw, w.Ystd, w.Ymean)
+        xn = (w.Xmean, w.Xstd)
+
+        def constant8(i: int) -> Callable[[], onnx.ModelProto]:
+            name = f"pfnn_int8_constant_{i:03d}"
+            return lambda: onnx_int8.constant_model([(W[i], b[i]) for W, b in bins8], *xn, name)
+
+        layers = onnx_int8.fold_output(cp.layers, w.Ystd, w.Ymean)
+        cubic8 = functools.partial(onnx_int8.mixed_model, layers, *xn, 4, "coef", "pfnn_int8_cubic")
+        return [(p, constant8(i)) for i, p in enumerate(paths["constant"])] + [(paths["cubic"][0], cubic8)]
+    norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
     bins = fold_normalisation(raw, *norm)
     cubic_layers = fold_normalisation(cp.layers, *norm)
 

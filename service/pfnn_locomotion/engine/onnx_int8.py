@@ -1,13 +1,14 @@
 """int8 versions of the ONNX models (`onnx_export`): 8-bit weights, int8 arithmetic, rows never sharing a scale.
 
-The engine's int8 model is the cubic one (`mixed_model`, 4 control points, in `mixed_form()`), which runs every
-mode (`onnx_export.CONTROL_POINT_PRECISIONS`); one-bin models (`constant_model`) and the "blocks" form stay for
-`benchmarks/bench_int8_forms.py`, which measures why. Three layer forms (`FORMS`), all quantizing each row's
+The engine's int8 models: the 50 one-bin ones of constant mode (`constant_model`, "blocks") and the cubic one
+(`mixed_model`, 4 control points, in `mixed_form()`), which linear mode runs too
+(`onnx_export.CONTROL_POINT_MODES`; `benchmarks/bench_int8_forms.py` still builds a pair's model, to compare).
+Three layer forms (`FORMS`), all quantizing each row's
 activations on its own, so a character's row never depends on the other rows of the batch nor on their number
 (a plain `quantize_dynamic` model shares one activation scale over the whole batch: measured 4.5 cm between a
 row alone and in a batch of 64):
 
-* "blocks" (the constant models until session 14): one `com.microsoft.MatMulNBits` node per layer (bits 8,
+* "blocks", constant models (one bin): one `com.microsoft.MatMulNBits` node per layer (bits 8,
   `accuracy_level` 4: onnxruntime quantizes each row's activations per block of `BLOCK` to int8), weights
   symmetric per block of `BLOCK` along the input axis, one float32 scale per block and output, default zero
   point 128. The cheapest form at batch 1 (one node per layer), but its M > 1 path costs about 25 us per
@@ -226,8 +227,7 @@ def _shifted_elu(z: str, out: str) -> list:
 
 def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -> onnx.ModelProto:
     """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded;
-    `form` one of FORMS (`benchmarks/bench_int8_forms.py` compares them; the engine's int8 constant mode runs
-    the cubic model, `network`)."""
+    `form` one of FORMS (the models use "blocks"; `benchmarks/bench_int8_forms.py` compares them)."""
     layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
     prev = "xn"
     for k, (W, b) in enumerate(layers):
