@@ -11,9 +11,9 @@ all of them alike (the median round counts). The bound is numpy's float32 matmul
 (one weight set for constant, 2 side by side for linear, 4 for cubic), measured in the same run with
 numpy's default threads; rows with one thread, batch 1, phase advancing also carry `bound_1t_us_per_char_frame`:
 the same chain on one OpenBLAS thread through the same bin sequence (a new bin's weights each frame).
-`model_calls`: the session calls one `evaluate` of the row makes (1 in cubic mode and at int8 in linear mode,
-else the distinct bins or pairs of its phases, the advancing walk's mean), and `us_per_model_call` its time per
-call: a spread constant batch of 64 makes about 34 calls, each streaming one bin's weights whatever its rows.
+`model_calls`: the session calls one `evaluate` of the row makes (distinct bins or pairs of its phases, the
+advancing walk's mean; cubic 1), and `us_per_model_call` its time per call: a spread constant batch of 64 makes
+about 34 calls, each streaming one bin's weights whatever its rows.
 
 `loaded`: constant and cubic mode, batch 1 and 64, phase advancing, quiet and then with two busy-loop
 processes running (started and ended here, each ends itself after 120 s at the latest), 1 thread and the
@@ -143,12 +143,11 @@ def _caller(net, x, start, mode, phase_kind):
     return call
 
 
-def model_calls(start: np.ndarray, mode: str, phase_kind: str, precision: str, frames: int = 120) -> float:
-    """Session calls per `Network.evaluate` of the batch with phases `start`: one where the mode runs the
-    control-point model (`onnx_export.CONTROL_POINT_MODES`: cubic, and at int8 linear), else its distinct bins
-    (constant) or pairs (linear), the mean over `frames` frames of the advancing walk (each call streams its
-    model's weights, whatever its rows)."""
-    if mode in onnx_export.CONTROL_POINT_MODES[precision]:
+def model_calls(start: np.ndarray, mode: str, phase_kind: str, frames: int = 120) -> float:
+    """Session calls per `Network.evaluate` of the batch with phases `start`: its distinct bins (constant) or pairs
+    (linear), one for cubic; the mean over `frames` frames of the advancing walk (each call streams its model's
+    weights, whatever its rows)."""
+    if mode == "cubic":
         return 1.0
     steps = range(frames if phase_kind == "advancing" else 1)
     counts = []
@@ -184,8 +183,8 @@ def measure(w, nets, args, rng, blas) -> list[dict]:
                 blas[1](before)
             for phase_kind in ("advancing", "held"):
                 fns = {cfg: _caller(net, x, start, mode, phase_kind) for cfg, net in nets.items()}
+                calls = model_calls(start, mode, phase_kind)
                 for (n_threads, precision), t in interleaved(fns, args.seconds).items():
-                    calls = model_calls(start, mode, phase_kind, precision)
                     row = {
                         "mode": mode,
                         "batch": batch,

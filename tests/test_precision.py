@@ -54,25 +54,26 @@ def test_input_gain_keeps_layer_0s_product():
     np.testing.assert_allclose((W0 / g) @ (g * x), W0 @ x, rtol=1e-12)
 
 
-def test_int8_models_per_mode(pfnn_weights, weights_dir):
-    """constant: one-bin `MatMulNBits` models (the cheapest at batch 1); linear and cubic mode run the one
-    control-point model (`onnx_export.CONTROL_POINT_MODES`), per-row quantized integer products in this CPU's form
-    (`onnx_int8.mixed_form`): "integer" (layer 0 uint8 x uint8, the hidden layers 7-bit activations x int8: no
-    int16 saturation on AVX2) or, with VNNI, "vnni" (every layer 8-bit activations x int8); see onnx_int8's
-    docstring."""
+def test_int8_forms_per_mode(pfnn_weights):
+    """constant: MatMulNBits (the cheapest at batch 1); linear and cubic: per-row quantized integer products,
+    cheaper per row at batch 8 and 64, in this CPU's form (`onnx_int8.mixed_form`): "integer" (layer 0 uint8 x
+    uint8, the hidden layers 7-bit activations x int8: no int16 saturation on AVX2) or, with VNNI, "vnni" (every
+    layer 8-bit activations x int8); see onnx_int8's docstring."""
     import onnx
 
     models = onnx_export.verified_models(pfnn_weights, network.MODES, precision="int8")
     vnni = onnx_int8.mixed_form() == "vnni"
     assert vnni == onnx_int8.has_vnni()
-    assert sorted(models) == ["constant", "cubic"] and len(models["constant"]) == 50 and len(models["cubic"]) == 1
-    for mode, ops in (("constant", {"MatMulNBits"}), ("cubic", {"MatMulIntegerToFloat"})):
+    for mode, ops in (
+        ("constant", {"MatMulNBits"}),
+        ("linear", {"MatMulIntegerToFloat"}),
+        ("cubic", {"MatMulIntegerToFloat"}),
+    ):
         graph = onnx.load_from_string(models[mode][0]).graph
         found = {n.op_type for n in graph.node} & {"MatMulNBits", "MatMulIntegerToFloat", "MatMulInteger", "Gemm"}
         assert found == ops, mode
-    _check_integer_form(onnx.load_from_string(models["cubic"][0]).graph, vnni)
-    net = network.shared_network(weights_dir, precision="int8")
-    assert net.sessions["linear"] == net.sessions["cubic"] and len(net.sessions["constant"]) == 50
+        if mode != "constant":
+            _check_integer_form(graph, vnni)
 
 
 def _check_integer_form(graph, vnni: bool) -> None:

@@ -241,8 +241,7 @@ class Controller:
     def _evaluate(self, x: np.ndarray, y: np.ndarray) -> None:
         """The network's `y [B,311]` float32, into `y`. Where the network's rows never depend on the rest of a
         call (`Network.rows_independent`: int8), one `Network.evaluate` for all lanes: lanes needing the same
-        model share its session calls (at int8 one call of the control-point model); the time is shared out by
-        rows.
+        model (constant bin, linear pair, cubic) share its session calls; the time is shared out by rows.
         Otherwise one `Network.evaluate` per lane (the calls a lane alone makes)."""
         net = self.net
         into = getattr(net, "evaluate_into", None)

@@ -45,7 +45,7 @@ from .prepare import Prepared
 STOP_HOLD_60 = {"walk": (1, 4), "crouch": (1, 1), "jog": (0, 0), "jump": (0, 0)}
 LONG_STRETCH_CM = 600.0
 # ...one more walking a stretch that starts from a stand on the way (measured on 2-3 m walks, a 3 s stand, then
-# 2-5.5 m: -1 to 4 frames over the walk's hold, mean 1.5; the stand_still scene 2)
+# 2-5.5 m: -1 to 4 frames over the walk's hold, mean 1.4; the stand_still scene 2)
 AFTER_STAND_HOLD_60 = {"walk": 1}
 # ...facing a fixed direction or a target off the path, by the angle off it at the stop (degrees; measured)
 OFF_PATH_DEG = (45.0, 69.0, 80.0, 90.0, 100.0, 112.0, 126.0, 135.0, 180.0)

@@ -293,19 +293,3 @@ def phase_groups(phase, n, linear, group, mix):
             mix[b, 0], mix[b, 1] = np.float32(1.0 - m), np.float32(m)
         else:
             group[b] = np.int64(math.floor(p / TWO_PI * n)) % n
-
-
-@njit(cache=True)
-def pair_coefficients(phase, table, coef):
-    """Linear mode's control-point coefficients into `coef [B,4]` (float32), per row: `(1-m) table[g] + m
-    table[g+1]` of its pair `g` and mix `m` among `table`'s `n` bins (`network.linear_mix`'s arithmetic; `table
-    [n,4]` float64, the bins' rows of `weights.bin_spline_matrix()`: bin `i` = the spline at `2 pi i / 50`),
-    summed in float64. A row's coefficients never depend on the others."""
-    n = table.shape[0]
-    for b in range(phase.shape[0]):
-        s = phase[b] % TWO_PI / TWO_PI * n
-        f = math.floor(s)
-        g = np.int64(f) % n
-        m = s - f
-        for k in range(4):
-            coef[b, k] = (1.0 - m) * table[g, k] + m * table[(g + 1) % n, k]

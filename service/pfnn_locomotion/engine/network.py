@@ -1,12 +1,11 @@
 """The PFNN forward pass on onnxruntime (CPU), in three phase modes, for a batch of characters.
 
 `Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]` (`evaluate_into`: the frame loop's unchecked form
-into its own buffer). Models are float32 or int8 (`precision`, `onnx_int8`). Cubic mode, and at int8 linear mode
-(`onnx_export.CONTROL_POINT_MODES`), is one call of the control-point model whatever the phases (linear rows carry
-their pair's mix of spline coefficients: `kernels.pair_coefficients`); the other modes group the batch by phase bin
-(one call of the bin's (pair's) model per distinct bin or pair, shared with the network's helper threads:
-`threads.Spread`). A wide call of the cubic model runs on onnxruntime's own non-spinning pool (`threads`).
-`evaluate_reference` is the float64 numpy definition every mode is tested against.
+into its own buffer). Constant and linear mode group the batch by phase bin (one call per distinct bin or pair);
+cubic mode is one call whatever the phases. Models are float32 or int8
+(`precision`, `onnx_int8`); a constant or linear batch's calls are shared with the network's helper threads
+(`threads.Spread`), a wide cubic batch runs on onnxruntime's own non-spinning pool (`threads`). `evaluate_reference` is
+the float64 numpy definition every mode is tested against.
 """
 
 from __future__ import annotations
@@ -27,10 +26,9 @@ TWO_PI = 2.0 * np.pi
 DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/engine.md "Reduced precision")
 # A character's numbers never depend on which other rows share its batch (a request run alone, sharded across
 # servers, or stepping beside other requests): the model a row runs is chosen by its mode and the precision
-# alone, never by the batch's size or spread. Measured, and given up for it: running spread constant batches
-# through the wide cubic product (2-3x faster at batch 64, but its bits differ from the one-bin models', which a
-# lone character needs: docs/engine.md "Session 14"; int8 linear mode takes that product at every batch size), and
-# float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
+# alone, never by the batch's size or spread. Measured, and given up for it: running spread constant/linear
+# batches through the wide cubic product (about 2x faster at batch 64, but its bits differ from the per-bin
+# models'), and float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
 # Which precisions' rows are also independent of the rest of *one call* (whatever rows share the session run,
 # and whichever thread runs it): int8 quantizes activations per row (`onnx_int8`; tests/test_precision.py).
 # float32 cubic rows differ in the last bits with the batch (measured with 2 onnxruntime threads: about 1 row in
@@ -128,9 +126,9 @@ class Network:
     ):
         """Load the weights (`weights_mod.resolve_weights_dir` order), export the ONNX models on first use
         (`progress(done, total, name)` reports it) and open a session per model of each of `modes`;
-        `threads` (default `threads.default_threads()`): a batch's one-bin (pair) calls are spread over the
-        caller's and `threads - 1` helper threads, each session on its caller's thread alone, and a wide call of
-        the cubic model runs a cubic session with onnxruntime's own pool of `threads` (never spinning);
+        `threads` (default `threads.default_threads()`): a constant or linear batch's calls are spread over the
+        caller's and `threads - 1` helper threads, each session on its caller's thread alone, and a wide cubic
+        batch runs a cubic session with onnxruntime's own pool of `threads` (never spinning);
         `precision` one of `onnx_export.PRECISIONS` (default `default_precision()`)."""
         import onnxruntime as ort
 
@@ -151,15 +149,10 @@ class Network:
         def session(data, so=one):
             return ort.InferenceSession(data, so, providers=["CPUExecutionProvider"])
 
-        families = {kind: [session(d) for d in data] for kind, data in models.items()}
-        # the modes on the cubic session (`onnx_export.CONTROL_POINT_MODES`)
-        self.control_point_modes = onnx_export.CONTROL_POINT_MODES[self.precision]
-        self.sessions: dict[str, list] = {m: families["cubic" if m in self.control_point_modes else m] for m in loaded}
+        self.sessions: dict[str, list] = {mode: [session(d) for d in models[mode]] for mode in loaded}
         # the cubic model once more with onnxruntime's own pool of `threads` for wide batches (`WIDE_CUBIC_ROWS`)
-        wide = self.threads > 1 and "cubic" in models
+        wide = self.threads > 1 and "cubic" in loaded
         self._cubic_wide = session(models["cubic"][0], threads_mod.session_options(self.threads)) if wide else None
-        # linear rows' control-point coefficients come from the 10 linear bins' rows of the spline
-        self._pair_table = np.ascontiguousarray(weights_mod.bin_spline_matrix()[onnx_export.LINEAR_BINS])
         self.modes = tuple(modes)
         self._local = threading.local()
         self._spread = threads_mod.Spread(self.threads)
@@ -222,8 +215,8 @@ class Network:
     def evaluate(self, x: np.ndarray, phase_rad: np.ndarray, mode: str = "constant") -> np.ndarray:
         """`x[B,342]` float, `phase_rad[B]` (radians) -> `y[B,311]` float32.
 
-        Cubic mode, and at int8 linear mode, one call of the control-point model; the others one model per
-        distinct bin (pair) of the batch. A row's result does not depend on the rest of the batch."""
+        Constant and linear mode run one model per distinct bin (pair) of the batch, cubic mode the one cubic
+        model, all at the network's precision: a row's result does not depend on the rest of the batch."""
         if mode not in self.modes:
             raise ValueError(f"mode: {mode!r} not loaded; loaded modes are {sorted(self.modes)}")
         x = np.ascontiguousarray(x, np.float32)
@@ -234,23 +227,12 @@ class Network:
 
     def evaluate_into(self, x: np.ndarray, phase_rad: np.ndarray, mode: str, out: np.ndarray) -> np.ndarray:
         """`evaluate` into `out [B,311]` float32, unchecked (the frame loop's own buffers): `x [B,342]` float32
-        C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`. A constant (float32: or linear)
-        batch's session calls (one per bin or pair) are shared with the network's helper threads (`threads.Spread`);
-        a call of the cubic model on `WIDE_CUBIC_ROWS` or more rows runs on its session of `threads` threads."""
+        C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`. A constant or linear batch's session
+        calls (one per bin or pair) are shared with the network's helper threads (`threads.Spread`); a cubic batch
+        of `WIDE_CUBIC_ROWS` or more runs on the cubic session of `threads` onnxruntime threads."""
         sessions = self.sessions[mode]
         B = len(x)
-        if mode in self.control_point_modes:
-            wide = self._cubic_wide is not None and B >= WIDE_CUBIC_ROWS
-            run, xb, cb, yb = self._bound(self._cubic_wide if wide else sessions[0], B, "coef")
-            np.copyto(xb, x)
-            if mode == "cubic":
-                kernels.spline_coefficients(phase_rad, cb)  # 0.6 us at 1 row, 0.8 at 8 (Python floats 3.4, 22)
-            else:
-                kernels.pair_coefficients(phase_rad, self._pair_table, cb)
-            run()
-            np.copyto(out, yb)
-            return out
-        if B == 1:
+        if B == 1 and mode != "cubic":
             # the bin (pair) in Python floats (`phase_bin` / `linear_mix` to the bit: Python's float `%` and
             # numpy's `mod` both take the divisor's sign)
             p = float(phase_rad[0]) % TWO_PI
@@ -264,6 +246,14 @@ class Network:
                 run, xb, mb, yb = self._bound(sess, 1, "mix2")
                 mb[0, 0], mb[0, 1] = 1.0 - m, m  # as np.array([[1 - m, m]], np.float32)
             np.copyto(xb, x)
+            run()
+            np.copyto(out, yb)
+            return out
+        if mode == "cubic":
+            wide = self._cubic_wide is not None and B >= WIDE_CUBIC_ROWS
+            run, xb, cb, yb = self._bound(self._cubic_wide if wide else sessions[0], B, "coef")
+            np.copyto(xb, x)
+            kernels.spline_coefficients(phase_rad, cb)  # compiled: 0.6 us at 1 row, 0.8 at 8 (Python floats 3.4, 22)
             run()
             np.copyto(out, yb)
             return out

@@ -10,9 +10,8 @@ Three model families, all with a dynamic batch axis `B`:
   `coef[B,4]` (spline coefficients of each row's phase); each layer is one `[in, 4*out]` product, then a
   per-row weighted sum over the 4 blocks: the exact spline at any mix of phases in one call (1 file).
 
-At int8 (`onnx_int8`, `PRECISIONS`) there are the 50 constant models and the cubic one, with an `int8_` prefix
-(`int8_vnni_cubic` on a CPU with VNNI: `onnx_int8.mixed_form`): linear mode runs the cubic model with the
-coefficients of its pair's mix (`CONTROL_POINT_MODES`, `model_modes`, `network`).
+int8 versions of all three (`onnx_int8`, `PRECISIONS`) sit beside them with an `int8_` prefix (`int8_vnni_` for
+the linear and cubic ones of a CPU with VNNI: `onnx_int8.mixed_form`).
 
 `export.json` records the sha256 of every model written; `verified_models` reads each cached model once,
 checks it against that record and re-exports a missing, modified or unrecorded one (a cache is
@@ -22,7 +21,6 @@ user-writable: a model swapped there would otherwise run as the network), then f
 
 from __future__ import annotations
 
-import functools
 import hashlib
 import json
 import os
@@ -37,19 +35,12 @@ from . import layout, onnx_int8
 from . import weights as weights_mod
 
 OPSET = 17
-# 2: int8 linear and cubic models are MatMulInteger layers (onnx_int8._int_layer); 3: int8 linear mode runs the
-# cubic model, whose blocks are mixed by products and its ELUs shifted (`onnx_int8._int_layer`, `_shifted_elu`)
+# 2: int8 linear and cubic models are MatMulInteger layers (onnx_int8._int_layer); 3: their blocks mixed by
+# products and their ELUs shifted (`onnx_int8._int_layer`, `_shifted_elu`)
 FORMAT_VERSION = 3
 LINEAR_BINS = list(range(0, weights_mod.N_BINS, 5))
 MODES = ("constant", "linear", "cubic")
-PRECISIONS = ("fp32", "int8")  # float32 (the release's own numbers) and onnx_int8's int8
-# The modes that run the control-point (cubic) model, by precision: a linear row is the mix of its pair's
-# splines (the bins are the spline at 2 pi i / 50 to 3e-6: `weights.recover_control_points`), so a spread batch
-# is one call, not one per pair, and at int8 the 4 control points' 2.4 MB cost one row no more than a pair's 1.2
-# MB model did. Constant mode keeps its one-bin models: its lone character (the live edit) streams 0.6 MB a frame
-# at int8 where the control points stream 2.4 (measured 1.25-2x the network time in the frame loop; a spread
-# batch of 64 would be 2-3x faster: docs/engine.md "Session 14").
-CONTROL_POINT_MODES = {"fp32": frozenset({"cubic"}), "int8": frozenset({"linear", "cubic"})}
+PRECISIONS = ("fp32", "int8")  # float32 (the release's own numbers) and onnx_int8's blocked int8
 EXPORT_JSON = "export.json"
 
 
@@ -144,27 +135,18 @@ def check_precision(precision: str) -> str:
     return precision
 
 
-def model_modes(modes, precision: str) -> tuple[str, ...]:
-    """The model families that evaluate `modes` at `precision`: each mode's own, or "cubic" for the modes that run
-    the control-point model (`CONTROL_POINT_MODES`)."""
-    points = CONTROL_POINT_MODES[check_precision(precision)]
-    return tuple(dict.fromkeys("cubic" if m in points else m for m in modes))
-
-
 def model_paths(out_dir: Path, precision: str = "fp32") -> dict[str, list[Path]]:
-    """Model files per family in `out_dir`: float32 50 constant (by bin), 10 linear (by LINEAR_BINS pair), 1
-    cubic, names unprefixed; int8 50 constant and the cubic one, prefixed by their precision, the cubic one also
-    by its form where that is not "integer" (`onnx_int8.mixed_form`: `int8_vnni_cubic.onnx`)."""
-    if check_precision(precision) == "int8":
-        form = onnx_int8.mixed_form()
-        return {
-            "constant": [out_dir / f"int8_constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
-            "cubic": [out_dir / f"int8_{'' if form == 'integer' else form + '_'}cubic.onnx"],
-        }
+    """Model files per mode in `out_dir`: 50 constant (by bin), 10 linear (by LINEAR_BINS pair), 1 cubic;
+    float32 names unprefixed, the others prefixed by their precision (`int8_constant_000.onnx`), the int8
+    linear and cubic ones also by their form where it is not "integer" (`onnx_int8.mixed_form`:
+    `int8_vnni_cubic.onnx`)."""
+    pre = "" if check_precision(precision) == "fp32" else f"{precision}_"
+    form = onnx_int8.mixed_form() if precision == "int8" else "integer"
+    mixed = pre if form == "integer" else f"{pre}{form}_"
     return {
-        "constant": [out_dir / f"constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
-        "linear": [out_dir / f"linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
-        "cubic": [out_dir / "cubic.onnx"],
+        "constant": [out_dir / f"{pre}constant_{i:03d}.onnx" for i in range(weights_mod.N_BINS)],
+        "linear": [out_dir / f"{mixed}linear_{i:02d}.onnx" for i in range(len(LINEAR_BINS))],
+        "cubic": [out_dir / f"{mixed}cubic.onnx"],
     }
 
 
@@ -185,32 +167,40 @@ def _jobs(w: weights_mod.PFNNWeights, paths: dict[str, list[Path]], precision: s
     """(file, build its model) for every model of `paths`; each job builds its model when it runs (one model
     in memory at a time)."""
     raw = [(W.astype(np.float64), b.astype(np.float64)) for W, b in w.layers()]
-    if precision == "int8":  # one-bin models and the cubic one (in this CPU's form, as model_paths names it)
-        bins8 = onnx_int8.fold_output(raw, w.Ystd, w.Ymean)
+    if precision == "int8":
+        bins = onnx_int8.fold_output(raw, w.Ystd, w.Ymean)
+        cubic_layers = onnx_int8.fold_output(cp.layers, w.Ystd, w.Ymean)
         xn = (w.Xmean, w.Xstd)
 
-        def constant8(i: int) -> Callable[[], onnx.ModelProto]:
-            name = f"pfnn_int8_constant_{i:03d}"
-            return lambda: onnx_int8.constant_model([(W[i], b[i]) for W, b in bins8], *xn, name)
+        def constant(i):
+            return onnx_int8.constant_model([(W[i], b[i]) for W, b in bins], *xn, f"pfnn_int8_constant_{i:03d}")
 
-        layers = onnx_int8.fold_output(cp.layers, w.Ystd, w.Ymean)
-        cubic8 = functools.partial(onnx_int8.mixed_model, layers, *xn, 4, "coef", "pfnn_int8_cubic")
-        return [(p, constant8(i)) for i, p in enumerate(paths["constant"])] + [(paths["cubic"][0], cubic8)]
-    norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
-    bins = fold_normalisation(raw, *norm)
-    cubic_layers = fold_normalisation(cp.layers, *norm)
+        def mixed(layers, n, coef, name):
+            return onnx_int8.mixed_model(layers, *xn, n, coef, name)  # this CPU's form, as model_paths names it
+    else:
+        norm = (w.Xmean, w.Xstd, w.Ymean, w.Ystd)
+        bins = fold_normalisation(raw, *norm)
+        cubic_layers = fold_normalisation(cp.layers, *norm)
+
+        def constant(i):
+            return constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")
+
+        def mixed(layers, n, coef, name):
+            return mixed_model(layers, n, coef, name)
+
+    tag = "" if precision == "fp32" else f"{precision}_"
 
     def linear(j: int) -> Callable[[], onnx.ModelProto]:
         a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
-        return lambda: mixed_model([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_linear_{j:02d}")
+        return lambda: mixed([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_{tag}linear_{j:02d}")
 
-    def constant(i: int) -> Callable[[], onnx.ModelProto]:
-        return lambda: constant_model([(W[i], b[i]) for W, b in bins], f"pfnn_constant_{i:03d}")
+    def constant_job(i: int) -> Callable[[], onnx.ModelProto]:
+        return lambda: constant(i)
 
     jobs: list[tuple[Path, Callable[[], onnx.ModelProto]]] = []
-    jobs += [(p, constant(i)) for i, p in enumerate(paths["constant"])]
+    jobs += [(p, constant_job(i)) for i, p in enumerate(paths["constant"])]
     jobs += [(p, linear(j)) for j, p in enumerate(paths["linear"])]
-    jobs.append((paths["cubic"][0], lambda: mixed_model(cubic_layers, 4, "coef", "pfnn_cubic")))
+    jobs.append((paths["cubic"][0], lambda: mixed(cubic_layers, 4, "coef", f"pfnn_{tag}cubic")))
     return jobs
 
 
@@ -228,7 +218,6 @@ def export_all(
     if unknown:
         raise ValueError(f"modes: unknown {unknown}; use some of {MODES}")
     out_dir.mkdir(parents=True, exist_ok=True)
-    modes = model_modes(modes, precision)
     paths = model_paths(out_dir, precision)
     X = f"x[B,{layout.X_DIM}]"
     cp = weights_mod.recover_control_points(w)
@@ -270,7 +259,6 @@ def _read_verified(
     """The bytes of each model of `modes` at `precision`, and the names that are missing or do not match
     `export.json`."""
     recorded = read_export(out_dir).get("sha256") or {}
-    modes = model_modes(modes, precision)
     models: dict[str, list[bytes]] = {}
     bad = []
     for mode in modes:
@@ -289,10 +277,11 @@ def _read_verified(
 def verified_models(
     w: weights_mod.PFNNWeights, modes=MODES, progress=None, precision: str = "fp32"
 ) -> dict[str, list[bytes]]:
-    """The serialized models that evaluate `modes` at `precision`, by family (`model_modes`), from the cache keyed
-    by the weights' hash, each checked against the sha256 recorded at export. Exports on first use; re-exports
-    the families of a missing, modified or unrecorded model; OnnxCacheError if they still do not match."""
-    modes = model_modes(modes, precision)
+    """The serialized models of `modes` at `precision` from the cache keyed by the weights' hash, each checked
+    against the
+    sha256 recorded at export. Exports on first use; re-exports the modes of a missing, modified or
+    unrecorded model; OnnxCacheError if they still do not match."""
+    modes = tuple(modes)
     out_dir = onnx_cache_dir(w)
     record = read_export(out_dir)
     if record and record.get("weights_sha256") not in (None, w.sha256):

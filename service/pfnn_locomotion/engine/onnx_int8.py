@@ -1,12 +1,8 @@
 """int8 versions of the ONNX models (`onnx_export`): 8-bit weights, int8 arithmetic, rows never sharing a scale.
 
-The engine's int8 models: the 50 one-bin ones of constant mode (`constant_model`, "blocks") and the cubic one
-(`mixed_model`, 4 control points, in `mixed_form()`), which linear mode runs too
-(`onnx_export.CONTROL_POINT_MODES`; `benchmarks/bench_int8_forms.py` still builds a pair's model, to compare).
-Three layer forms (`FORMS`), all quantizing each row's
-activations on its own, so a character's row never depends on the other rows of the batch nor on their number
-(a plain `quantize_dynamic` model shares one activation scale over the whole batch: measured 4.5 cm between a
-row alone and in a batch of 64):
+Three layer forms (`FORMS`), all quantizing each row's activations on its own, so a character's row never
+depends on the other rows of the batch nor on their number (a plain `quantize_dynamic` model shares one
+activation scale over the whole batch: measured 4.5 cm between a row alone and in a batch of 64):
 
 * "blocks", constant models (one bin): one `com.microsoft.MatMulNBits` node per layer (bits 8,
   `accuracy_level` 4: onnxruntime quantizes each row's activations per block of `BLOCK` to int8), weights

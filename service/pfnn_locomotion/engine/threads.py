@@ -7,10 +7,9 @@ rounded up), at least 1 and at most `MAX_DEFAULT_THREADS`; `PFNN_THREADS` overri
 Every session's pool has spinning off (`session.intra_op.allow_spinning = 0`): a worker waiting for work sleeps
 instead of burning a core another process (Blender, Maya, a pod sharing the node) needs. Waking a sleeping worker
 per node costs more than a second core gives a small call (measured on 2 cores: batch 1 slower with 2 threads in
-every mode, a spread constant batch of 64 too), so the `Network` runs its float32 per-bin and per-pair sessions
-on one thread and spreads a batch's calls over the caller and `threads - 1` helper threads (`Spread`, which also
-measures whether that pays); only a wide call of the cubic model (every int8 mode's), one large call, uses
-onnxruntime's pool of `threads`.
+every mode, a spread constant batch of 64 too), so the `Network` runs its per-bin and per-pair sessions on one
+thread and spreads a batch's calls over the caller and `threads - 1` helper threads (`Spread`, which also
+measures whether that pays); only a wide cubic batch, one large call, uses onnxruntime's pool of `threads`.
 The process-wide pool (`onnxruntime.set_global_thread_pool_sizes`) cannot turn spinning off from Python and
 collapsed under load (issue 14: constant mode, batch 1, 392-544 us against 93 quiet).
 """

@@ -12,11 +12,10 @@ FULL_MODES = (pb.PHASE_MODE_CONSTANT,) * 4 + (pb.PHASE_MODE_CUBIC,)
 
 def warmup_request(limits: Limits | None = None) -> pb.AnimateRequest:
     """The small request run once before health turns SERVING, so the first real one neither loads nor compiles
-    a kernel: four constant-mode walkers side by side (the batch path's bin coefficients or, at float32, bin
-    grouping; avoidance's check) and one cubic facing a fixed way (its spline coefficients, the facing plan's
-    kernels), 60 cm each, settling 1 s (a settled foot held: the IK's hold kernels). Where the server's `limits`
-    do not allow that much (a server started with a few characters or frames per request), one constant walker
-    settling 0.1 s."""
+    a kernel: four constant-mode walkers side by side (the batch path's bin grouping, avoidance's check) and one
+    cubic facing a fixed way (its spline coefficients, the facing plan's kernels), 60 cm each, settling 1 s (a
+    settled foot held: the IK's hold kernels). Where the server's `limits` do not allow that much (a server
+    started with a few characters or frames per request), one constant walker settling 0.1 s."""
     full = limits is None or (
         limits.max_characters >= len(FULL_MODES)
         and limits.max_frames >= FULL_FRAMES
