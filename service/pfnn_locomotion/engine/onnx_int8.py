@@ -211,8 +211,8 @@ def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list, C
 def _shifted_elu(z: str, out: str) -> list:
     """`out = ELU(z) + 1 = max(z + 1, exp(min(z, 0)))` (>= 0: the next integer layer's activations less their
     floor of -1; `exp(x) >= 1 + x`, so the max picks `z + 1` where `z > 0`): four elementwise nodes, measured
-    cheaper than onnxruntime's `Elu` and the `Add` after it (64 rows of the cubic model: 185 against 10 us a
-    layer)."""
+    cheaper than onnxruntime's `Elu` and the `Add` after it (onnxruntime's profile, 64 rows of the cubic model:
+    `Elu` 185 us a layer, the four nodes together under 40)."""
     return [
         helper.make_node("Min", [z, "zero"], [z + "_neg"]),
         helper.make_node("Exp", [z + "_neg"], [z + "_exp"]),
