@@ -140,23 +140,46 @@ def _f32(arr, name):
     return numpy_helper.from_array(np.ascontiguousarray(arr, dtype=np.float32), name)
 
 
-def _qlayer(prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str) -> tuple[list, list]:
-    """One `y = W h + b` layer, `W [N, K]`, as MatMulNBits: (nodes, initializers)."""
-    N, K = W.shape
+def _qlayer(
+    prev: str, W: np.ndarray, b: np.ndarray, k: int, out: str, coef: str | None = None, n: int = 1
+) -> tuple[list, list]:
+    """One `y = W h + b` layer, `W [n * N, K]`, as MatMulNBits: (nodes, initializers); with `coef` (`[B, n]`), the
+    `n` weight sets' outputs mixed per row (`_mix`)."""
+    NN, K = W.shape
     blob, scale = quantize_blocks(W)
     inits = [numpy_helper.from_array(blob, f"Wq{k}"), _f32(scale, f"Ws{k}"), _f32(b, f"b{k}")]
     node = helper.make_node(
         "MatMulNBits",
         [prev, f"Wq{k}", f"Ws{k}", "", "", f"b{k}"],
-        [out],
+        [out if coef is None else f"l{k}_wide"],
         domain=MS_DOMAIN,
         K=K,
-        N=N,
+        N=NN,
         bits=BITS,
         block_size=BLOCK,
         accuracy_level=ACCURACY_LEVEL,
     )
-    return [node], inits
+    if coef is None:
+        return [node], inits
+    mix_nodes, mix_inits = _mix(f"l{k}_wide", coef, k, n, NN // n, out)
+    return [node] + mix_nodes, inits + mix_inits
+
+
+def _mix(wide: str, coef: str, k: int, n: int, N: int, out: str) -> tuple[list, list]:
+    """`out [B, N] = sum_j coef[:, j] * wide[:, j*N:(j+1)*N]` (`wide [B, n * N]`, `coef [B, n]`): a batched `[1, n]
+    x [n, N]` product per row, none of the `[B, n * N]` elementwise passes (nodes, initializers)."""
+    p = f"l{k}_"
+    inits = [
+        numpy_helper.from_array(np.array([-1, n, N], np.int64), f"shape{k}"),
+        numpy_helper.from_array(np.array([-1, N], np.int64), f"flat{k}"),
+    ]
+    nodes = [
+        helper.make_node("Unsqueeze", [coef, "axis1"], [p + "coef3"]),
+        helper.make_node("Reshape", [wide, f"shape{k}"], [p + "blocks"]),
+        helper.make_node("MatMul", [p + "coef3", p + "blocks"], [p + "mixed3"]),
+        helper.make_node("Reshape", [p + "mixed3", f"flat{k}"], [out]),
+    ]
+    return nodes, inits
 
 
 def _normalise(Xmean: np.ndarray, Xstd: np.ndarray, gain: np.ndarray | None = None) -> tuple[list, list]:
@@ -194,18 +217,43 @@ def fold_output(layers: list, Ystd: np.ndarray, Ymean: np.ndarray) -> list:
     return [(W0, b0), (W1, b1), (W2 * ys[:, None], b2 * ys + np.asarray(Ymean, np.float64))]
 
 
-def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list, Callable]:
-    """(layers, nodes, initializers, the layer builder) before the first layer: the normalisation, and for the
-    "integer" form layer 0's `input_gain` folded into it and the shared constants."""
+def _prologue(layers: list, Xmean, Xstd, form: str) -> tuple[list, list, list, Callable, Callable]:
+    """(layers, nodes, initializers, the layer builder, the hidden activation) before the first layer: the
+    normalisation, and for the integer forms layer 0's `input_gain` folded into it and the shared constants.
+    MatMulNBits layers read the ELU itself, integer layers its shifted form (`_shifted_elu`)."""
     if form not in FORMS:
         raise ValueError(f"form: unknown {form!r}; use one of {FORMS}")
     if form == "blocks":
-        return layers, *_normalise(Xmean, Xstd), _qlayer
+        return layers, *_normalise(Xmean, Xstd), _qlayer, _elu
     W0, b0 = layers[0]
     gain = input_gain(W0.reshape(-1, W0.shape[-1]))
     nodes, inits = _normalise(Xmean, Xstd, gain)
     layer = functools.partial(_int_layer, vnni=form == "vnni")
-    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants(), layer
+    return [(W0 / gain, b0)] + list(layers[1:]), nodes, inits + _row_constants(), layer, _shifted_elu
+
+
+def _elu(z: str, out: str) -> list:
+    return [helper.make_node("Elu", [z], [out], alpha=1.0)]
+
+
+def _build(layers: list, Xmean, Xstd, form: str, name: str, coef: str | None = None, n: int = 1) -> onnx.ModelProto:
+    """The model of `layers` ([(W [n * out, in], b [n * out]) x 3], output normalisation folded) in `form`: the
+    normalisation, the three layers with the form's activation between them, and with `coef` (`[B, n]`) each
+    layer's `n` weight sets mixed per row."""
+    layers, nodes, inits, layer, activation = _prologue(layers, Xmean, Xstd, form)
+    inputs = [helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", layout.X_DIM])]
+    if coef is not None:
+        inputs.append(helper.make_tensor_value_info(coef, TensorProto.FLOAT, ["B", n]))
+        inits.append(numpy_helper.from_array(np.array([1], np.int64), "axis1"))
+    prev = "xn"
+    for k, (W, b) in enumerate(layers):
+        out = "y" if k == 2 else f"z{k}"
+        lnodes, linits = layer(prev, W, b, k, out) if coef is None else layer(prev, W, b, k, out, coef=coef, n=n)
+        nodes, inits = nodes + lnodes, inits + linits
+        if k < 2:
+            nodes += activation(out, f"h{k}")
+            prev = f"h{k}"
+    return _model(nodes, inputs, inits, name)
 
 
 def _shifted_elu(z: str, out: str) -> list:
@@ -224,20 +272,7 @@ def _shifted_elu(z: str, out: str) -> list:
 def constant_model(layers: list, Xmean, Xstd, name: str, form: str = "blocks") -> onnx.ModelProto:
     """One bin, int8: `layers` = [(W [out, in], b [out]) x 3] with only the output normalisation folded;
     `form` one of FORMS (the models use "blocks"; `benchmarks/bench_int8_forms.py` compares them)."""
-    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
-    prev = "xn"
-    for k, (W, b) in enumerate(layers):
-        out = "y" if k == 2 else f"z{k}"
-        n, i = layer(prev, W, b, k, out)
-        nodes, inits = nodes + n, inits + i
-        if k < 2:
-            if form == "blocks":
-                nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
-            else:
-                nodes += _shifted_elu(out, f"h{k}")
-            prev = f"h{k}"
-    x = helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", layout.X_DIM])
-    return _model(nodes, [x], inits, name)
+    return _build(layers, Xmean, Xstd, form, name)
 
 
 def quantize_columns(W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -336,17 +371,9 @@ def _int_layer(
         inits.append(_f32(bias, f"b{k}"))
         return nodes + [helper.make_node("Add", [z, f"b{k}"], [out])], inits
     N = len(bias) // n
-    inits += [
-        numpy_helper.from_array(np.array([-1, n, N], np.int64), f"shape{k}"),
-        numpy_helper.from_array(np.array([-1, N], np.int64), f"flat{k}"),
-    ]
-    nodes += [
-        helper.make_node("Mul", [coef, p + "step"], [p + "cs"]),
-        helper.make_node("Unsqueeze", [p + "cs", "axis1"], [p + "cs3"]),
-        helper.make_node("Reshape", [p + "prod", f"shape{k}"], [p + "blocks"]),
-        helper.make_node("MatMul", [p + "cs3", p + "blocks"], [p + "mixed3"]),
-        helper.make_node("Reshape", [p + "mixed3", f"flat{k}"], [p + "mixed"]),
-    ]
+    nodes.append(helper.make_node("Mul", [coef, p + "step"], [p + "cs"]))
+    mix_nodes, mix_inits = _mix(p + "prod", p + "cs", k, n, N, p + "mixed")
+    nodes, inits = nodes + mix_nodes, inits + mix_inits
     if k == 0:
         inits.append(_f32(np.concatenate([colsum.reshape(n, N), bias.reshape(n, N)]), f"b{k}"))
         nodes += [
@@ -366,33 +393,5 @@ def mixed_model(
     """`n_points` weight sets side by side (`[n*out, in]`, block-major rows), mixed per row by
     `coef[B, n_points]`; `layers` = [(W [n, out, in], b [n, out]) x 3], output normalisation folded; `form` one
     of FORMS (default `mixed_form()`, as the models)."""
-    coef = helper.make_tensor_value_info(coef_name, TensorProto.FLOAT, ["B", n_points])
-    form = form or mixed_form()
-    layers, nodes, inits, layer = _prologue(layers, Xmean, Xstd, form)
-    inits += [numpy_helper.from_array(np.array([1], np.int64), "axis1")]
-    if form == "blocks":  # MatMulNBits layers, mixed after each (bench_int8_forms measures it)
-        inits += [numpy_helper.from_array(np.array([2], np.int64), "axis2")]
-        nodes.append(helper.make_node("Unsqueeze", [coef_name, "axis2"], ["coef3"]))
-    prev = "xn"
-    for k, (W, b) in enumerate(layers):
-        n, out_dim, in_dim = W.shape
-        out = "y" if k == 2 else f"z{k}"
-        if form == "blocks":
-            qn, qi = layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, f"wide{k}")
-            inits.append(numpy_helper.from_array(np.array([-1, n, out_dim], np.int64), f"shape{k}"))
-            qn += [
-                helper.make_node("Reshape", [f"wide{k}", f"shape{k}"], [f"blocks{k}"]),
-                helper.make_node("Mul", [f"blocks{k}", "coef3"], [f"weighted{k}"]),
-                helper.make_node("ReduceSum", [f"weighted{k}", "axis1"], [out], keepdims=0),
-            ]
-        else:
-            qn, qi = layer(prev, W.reshape(n * out_dim, in_dim), b.reshape(n * out_dim), k, out, coef=coef_name, n=n)
-        nodes, inits = nodes + qn, inits + qi
-        if k < 2:
-            if form == "blocks":
-                nodes.append(helper.make_node("Elu", [out], [f"h{k}"], alpha=1.0))
-            else:
-                nodes += _shifted_elu(out, f"h{k}")
-            prev = f"h{k}"
-    x = helper.make_tensor_value_info("x", TensorProto.FLOAT, ["B", layout.X_DIM])
-    return _model(nodes, [x, coef], inits, name)
+    flat = [(W.reshape(-1, W.shape[-1]), b.reshape(-1)) for W, b in layers]
+    return _build(flat, Xmean, Xstd, form or mixed_form(), name, coef_name, n_points)
