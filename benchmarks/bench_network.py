@@ -13,14 +13,17 @@ numpy's default threads; rows with one thread, batch 1, phase advancing also car
 the same chain on one OpenBLAS thread through the same bin sequence (a new bin's weights each frame).
 `model_calls`: the session calls one `evaluate` of the row makes (distinct bins or pairs of its phases, the
 advancing walk's mean; cubic 1), and `us_per_model_call` its time per call: a spread constant batch of 64 makes
-about 34 calls, each streaming one bin's weights whatever its rows.
+about 34 calls, each streaming one bin's weights whatever its rows. Constant mode is measured on both its routes
+(`route`: "bins", "control_points", `routes.py`); its targets count the route a request of `batch` constant-mode
+characters takes (`routes.route_for`; `auto_route: true` on those rows).
 
 `loaded`: constant and cubic mode, batch 1 and 64, phase advancing, quiet and then with two busy-loop
 processes running (started and ended here, each ends itself after 120 s at the latest), 1 thread and the
 default, default precision.
 
 JSON `{"rows": [{"mode", "batch", "phase", "threads", "precision", "us_per_char_frame",
-"bound_us_per_char_frame", "model_calls", "us_per_model_call", ["bound_1t_us_per_char_frame"]}], "loaded": [...],
+"bound_us_per_char_frame", "model_calls", "us_per_model_call", ["bound_1t_us_per_char_frame"], ["route",
+"auto_route"]}], "loaded": [...],
 "targets": [...], "default_precision", "int8_mixed_form" (`onnx_int8.mixed_form`: the int8 linear and cubic models'
 form on this CPU), "peak_rss_mb"}`.
 """
@@ -40,7 +43,7 @@ import time
 
 import numpy as np
 
-from pfnn_locomotion.engine import layout, network, onnx_export, onnx_int8, threads
+from pfnn_locomotion.engine import layout, network, onnx_export, onnx_int8, routes, threads
 from pfnn_locomotion.engine import weights as W
 
 WALK_PHASE_STEP = 2 * np.pi * 0.0146  # rad per frame at 1.75 steps/s (two steps per cycle)
@@ -144,10 +147,10 @@ def _caller(net, x, start, mode, phase_kind):
 
 
 def model_calls(start: np.ndarray, mode: str, phase_kind: str, frames: int = 120) -> float:
-    """Session calls per `Network.evaluate` of the batch with phases `start`: its distinct bins (constant) or pairs
-    (linear), one for cubic; the mean over `frames` frames of the advancing walk (each call streams its model's
-    weights, whatever its rows)."""
-    if mode == "cubic":
+    """Session calls per `Network.evaluate` of the batch with phases `start` (`mode` a network key): its distinct
+    bins (constant) or pairs (linear), one for cubic and constant's control points; the mean over `frames` frames
+    of the advancing walk (each call streams its model's weights, whatever its rows)."""
+    if mode in ("cubic", routes.CONSTANT_CONTROL):
         return 1.0
     steps = range(frames if phase_kind == "advancing" else 1)
     counts = []
@@ -170,7 +173,9 @@ def interleaved(fns: dict, seconds: float) -> dict:
 def measure(w, nets, args, rng, blas) -> list[dict]:
     """The table's rows: every mode x batch x phase x (threads, precision)."""
     rows = []
-    for mode in network.MODES:
+    keys = [(m, None) for m in network.MODES if m != "constant"] + [("constant", r) for r in routes.ROUTES]
+    for mode, route in sorted(keys, key=lambda k: network.MODES.index(k[0])):
+        key = routes.network_key(mode, route or "bins")
         for batch in [int(b) for b in args.batches.split(",")]:
             x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((batch, layout.X_DIM))).astype(np.float32)
             start = rng.uniform(0, 2 * np.pi, batch)
@@ -182,8 +187,8 @@ def measure(w, nets, args, rng, blas) -> list[dict]:
                 bound_1t = timeit(bound_1t_fn(w, mode, rng, start[0]), args.seconds) * 1e6
                 blas[1](before)
             for phase_kind in ("advancing", "held"):
-                fns = {cfg: _caller(net, x, start, mode, phase_kind) for cfg, net in nets.items()}
-                calls = model_calls(start, mode, phase_kind)
+                fns = {cfg: _caller(net, x, start, key, phase_kind) for cfg, net in nets.items()}
+                calls = model_calls(start, key, phase_kind)
                 for (n_threads, precision), t in interleaved(fns, args.seconds).items():
                     row = {
                         "mode": mode,
@@ -198,6 +203,8 @@ def measure(w, nets, args, rng, blas) -> list[dict]:
                     }
                     if bound_1t is not None and n_threads == 1 and phase_kind == "advancing":
                         row["bound_1t_us_per_char_frame"] = round(bound_1t, 2)
+                    if route is not None:
+                        row["route"], row["auto_route"] = route, route == routes.route_for("auto", batch)
                     rows.append(row)
     return rows
 
@@ -251,7 +258,7 @@ def targets(rows: list[dict], precision: str) -> list[dict]:
     """issue 14's ratios at `precision` (the default): batch 1 / 1 thread / advancing and batch 64 / advancing."""
     out = []
     for r in rows:
-        if r["precision"] != precision or r["phase"] != "advancing":
+        if r["precision"] != precision or r["phase"] != "advancing" or not r.get("auto_route", True):
             continue
         if r["batch"] == 1 and "bound_1t_us_per_char_frame" in r:
             ratio, limit, over = (
@@ -266,6 +273,7 @@ def targets(rows: list[dict], precision: str) -> list[dict]:
         out.append(
             {
                 "mode": r["mode"],
+                **({"route": r["route"]} if "route" in r else {}),
                 "batch": r["batch"],
                 "threads": r["threads"],
                 "over": over,
@@ -275,6 +283,11 @@ def targets(rows: list[dict], precision: str) -> list[dict]:
             }
         )
     return out
+
+
+def _label(r: dict) -> str:
+    """A row's mode, with constant mode's route."""
+    return f"{r['mode']} ({r['route']})" if "route" in r else r["mode"]
 
 
 def main():
@@ -297,11 +310,11 @@ def main():
     loaded = [] if args.no_load else measure_loaded(w, nets, default, args.seconds, rng)
     checks = targets(rows, default)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    head = f"{'mode':9} {'batch':>5} {'phase':10} {'thr':>3} {'prec':5} {'us/char-frame':>14} {'bound':>8} {'ratio':>6}"
-    print(head + f" {'bound_1t':>9} {'ratio_1t':>8}")
+    head = f"{'mode (route)':25} {'batch':>5} {'phase':10} {'thr':>3} {'prec':5} {'us/char-frame':>14} {'bound':>8}"
+    print(head + f" {'ratio':>6} {'bound_1t':>9} {'ratio_1t':>8}")
     for r in rows:
         line = (
-            f"{r['mode']:9} {r['batch']:5d} {r['phase']:10} {r['threads']:3d} {r['precision']:5} "
+            f"{_label(r):25} {r['batch']:5d} {r['phase']:10} {r['threads']:3d} {r['precision']:5} "
             f"{r['us_per_char_frame']:14.2f} {r['bound_us_per_char_frame']:8.2f} "
             f"{r['us_per_char_frame'] / r['bound_us_per_char_frame']:6.2f}"
         )
@@ -317,7 +330,7 @@ def main():
         )
     for c in checks:
         print(
-            f"target {c['mode']:9} batch {c['batch']:3d} threads {c['threads']}: {c['ratio']:.2f} over {c['over']} "
+            f"target {_label(c):25} batch {c['batch']:3d} threads {c['threads']}: {c['ratio']:.2f} over {c['over']} "
             f"(<= {c['target']}) {'PASS' if c['pass'] else 'FAIL'}  [{default}]"
         )
     print(

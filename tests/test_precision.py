@@ -8,10 +8,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pfnn_locomotion.engine import layout, network, onnx_export, onnx_int8
+from pfnn_locomotion.engine import layout, network, onnx_export, onnx_int8, routes
 from pfnn_locomotion.scenes import demo_request
 
 REDUCED = [p for p in onnx_export.PRECISIONS if p != "fp32"]
+KEYS = (*network.MODES, routes.CONSTANT_CONTROL)  # every model path: constant mode on both its routes
 # one step, inputs Xmean + 0.5 Xstd noise, joint positions (cm): int8 measured mean 0.12-0.14, max 1.8-2.4
 STEP_MEAN_CM, STEP_MAX_CM = 0.3, 5.0
 # whole animations (world cm, every joint and frame of the demo's characters): measured in
@@ -124,14 +125,15 @@ def test_both_integer_forms_build_and_stay_close(pfnn_weights, weights_dir, inpu
 
 
 @pytest.mark.parametrize("precision", REDUCED)
-@pytest.mark.parametrize("mode", network.MODES)
+@pytest.mark.parametrize("mode", KEYS)
 def test_one_step_against_float32(weights_dir, inputs, precision, mode):
     x, phase = inputs
     ref = network.shared_network(weights_dir, precision="fp32")
     net = network.shared_network(weights_dir, precision=precision)
     assert net.precision == precision
+    defined = "constant" if mode == routes.CONSTANT_CONTROL else mode  # against float32's bins: the mode's definition
     for rows in (slice(0, 1), slice(0, 8)):  # batch 1 and a small batch: the reduced models themselves
-        d = np.abs(net.evaluate(x[rows], phase[rows], mode) - ref.evaluate(x[rows], phase[rows], mode))
+        d = np.abs(net.evaluate(x[rows], phase[rows], mode) - ref.evaluate(x[rows], phase[rows], defined))
         jp = d[:, layout.Y_JOINT_POS]
         assert jp.mean() < STEP_MEAN_CM and jp.max() < STEP_MAX_CM
         assert jp.max() > 0  # really another model
@@ -160,7 +162,7 @@ def test_a_rows_bits_never_depend_on_which_rows_share_its_batch(weights_dir, inp
     x, phase = inputs
     net = network.Network(weights_dir, precision=precision, threads=threads)
     assert net.rows_independent == (precision in network.ROWS_INDEPENDENT)
-    for mode in network.MODES:
+    for mode in KEYS:
         together = net.evaluate(x, phase, mode)
         sliced = np.concatenate([net.evaluate(x[a:b], phase[a:b], mode) for a, b in ((0, 5), (5, 21), (21, 64))])
         alone = np.concatenate([net.evaluate(x[r : r + 1], phase[r : r + 1], mode) for r in range(0, 64, 9)])

@@ -18,6 +18,9 @@ OUTPUT_FPS = (24, 25, 30, 50, 60)
 # Phase modes: name -> PhaseMode enum value (0, UNSPECIFIED, means constant).
 MODES = {"constant": 1, "linear": 2, "cubic": 3}
 MODE_BY_VALUE = {0: "constant", **{v: k for k, v in MODES.items()}}
+# Constant mode's routes through the network: name -> ConstantRoute enum value (0, AUTO: by the request's size).
+CONSTANT_ROUTES = {"auto": 0, "bins": 1, "control_points": 2}
+CONSTANT_ROUTE_BY_VALUE = {v: k for k, v in CONSTANT_ROUTES.items()}
 
 # Gaits: name -> Gait enum value, in the order the service lists them.
 GAITS = {"stand": 1, "walk": 2, "jog": 3, "crouch": 4, "jump": 5}

@@ -7,7 +7,8 @@ send the shards concurrently, retry a failed shard on another target, and merge 
 Sharding (`plan_shards`) uses the engine's own plans and interaction graph (`engine.avoid.crowd_parts`):
 the connected parts of the space-time graph are packed, largest first, into the lightest shard (cost =
 planned character-frames), each shard at most `max_characters`; a shard lists its characters in request
-order and carries the request's terrain and its avoidance options with `enabled` made explicit. A part is
+order and carries the request's terrain, its avoidance options with `enabled` made explicit and the whole
+request's constant-mode route (`engine.routes`: a shard of fewer characters would take another). A part is
 never split, so every character is planned, yielded and stepped exactly as in the whole request: with one
 onnxruntime thread per server (`PFNN_THREADS=1`) the merged characters are byte-identical to one server's.
 The Kubernetes crowd Job (`deploy/k8s/crowd-job.yaml`, `pfnn-locomotion crowd run/merge`) uses the same
@@ -57,15 +58,17 @@ def plan_shards(request: pb.AnimateRequest, shards: int, max_characters: int = D
     """Split `request` into at least `shards` shards (more when a shard would exceed `max_characters`),
     never splitting a part of characters that can meet. Deterministic: the same request gives the same
     shards everywhere (client, Job pods, merge). Empty shards are dropped."""
-    from ..codec.request import decode_avoidance, validate_request
+    from ..codec.request import decode_avoidance, decode_constant_route, validate_request
     from ..engine import avoid
     from ..engine.errors import RequestError
+    from ..engine.routes import route_for
     from ..engine.specs import Limits
 
     n = len(request.characters)
     limits = Limits(max_characters=max(n, 1), max_character_frames=1 << 62)
     specs = validate_request(request, limits)
     avoidance = decode_avoidance(request)
+    route = route_for(decode_constant_route(request), sum(s.mode == "constant" for s in specs))
     parts, frames = avoid.crowd_parts(specs, avoidance, limits)
     big = max(len(p) for p in parts)
     if big > max_characters:
@@ -92,6 +95,7 @@ def plan_shards(request: pb.AnimateRequest, shards: int, max_characters: int = D
             sub.terrain.CopyFrom(request.terrain)
         sub.avoidance.CopyFrom(request.avoidance)
         sub.avoidance.enabled = avoidance.enabled  # the whole request's default, not the shard's size
+        sub.constant_route = pb.CONSTANT_ROUTE_CONTROL_POINTS if route == "control_points" else pb.CONSTANT_ROUTE_BINS
         out.append(Shard(len(out), idx, sub, c))
     return out
 

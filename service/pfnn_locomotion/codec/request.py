@@ -10,6 +10,7 @@ from collections.abc import Callable
 
 import numpy as np
 
+from ..client import contract
 from ..client.contract import FACING_BY_VALUE, GAIT_BY_VALUE, INTERNAL_FPS, MODE_BY_VALUE, OUTPUT_FPS
 from ..engine import gaits
 from ..engine.errors import RequestError
@@ -272,6 +273,16 @@ def decode_avoidance(request) -> AvoidanceSpec:
     )
 
 
+ROUTE_NAMES = "CONSTANT_ROUTE_AUTO (the default), CONSTANT_ROUTE_BINS or CONSTANT_ROUTE_CONTROL_POINTS"
+
+
+def decode_constant_route(request) -> str:
+    """The request's `constant_route` as a name of `contract.CONSTANT_ROUTES`."""
+    if request.constant_route not in contract.CONSTANT_ROUTE_BY_VALUE:
+        raise RequestError("constant_route", f"unknown value {request.constant_route}; use {ROUTE_NAMES}")
+    return contract.CONSTANT_ROUTE_BY_VALUE[request.constant_route]
+
+
 def validate_request(request, limits: Limits | None = None) -> list[CharacterSpec]:
     """All characters of a request as specs; raises RequestError naming the first bad field."""
     limits = limits or Limits()
@@ -368,6 +379,7 @@ def decode_request(
     and the terrain sampler; a `terrain_id` is looked up with `terrain_resolver(id) -> sampler` (the
     server's cache of uploaded terrains). `check()` may raise to stop a long mesh preparation."""
     specs = characters if characters is not None else validate_request(request, limits)
+    route, avoidance = decode_constant_route(request), decode_avoidance(request)
     msg = request.terrain if request.HasField("terrain") else None
     if msg is not None and msg.WhichOneof("kind") == "terrain_id":
         if terrain_resolver is None:
@@ -376,8 +388,7 @@ def decode_request(
                 f"{msg.terrain_id!r} is not known here; send the terrain itself in-process",
                 code="NOT_FOUND",
             )
-        return AnimateSpec(
-            characters=tuple(specs), terrain=terrain_resolver(msg.terrain_id), avoidance=decode_avoidance(request)
-        )
-    terrain = decode_terrain(msg, limits.max_mesh_triangles, check=check)
-    return AnimateSpec(characters=tuple(specs), terrain=terrain, avoidance=decode_avoidance(request))
+        terrain = terrain_resolver(msg.terrain_id)
+    else:
+        terrain = decode_terrain(msg, limits.max_mesh_triangles, check=check)
+    return AnimateSpec(characters=tuple(specs), terrain=terrain, avoidance=avoidance, constant_route=route)

@@ -24,6 +24,7 @@ from .finish import finish_all
 from .network import MODES, shared_network
 from .prepare import loop_terrain_for, prepare_character
 from .report import quality_report
+from .routes import CONSTANT_CONTROL, route_for
 from .specs import AnimateResult, AnimateSpec, CharacterMotion, Limits, Progress
 
 # Post-processing runs over this many characters at a time, each block's frame records freed once its motions
@@ -78,6 +79,9 @@ class Engine:
         check = check_cancel(cancel)
         loop_terrain = loop_terrain_for(spec.terrain, spec.characters, check)
         drawn = [prepare_character(s, spec.terrain, self.limits, self.neutral_pos) for s in spec.characters]
+        route = self.constant_route(spec)
+        for p in drawn:  # avoidance's and the re-runs' characters are copies: they keep it
+            p.route = route
         n = len(drawn)
         estimate = max((p.plan.frames for p in drawn), default=0)
         planning = None if progress is None else (lambda d, t: progress(Progress(0, estimate, 0, n, d, t)))
@@ -90,6 +94,20 @@ class Engine:
                 f"{self.limits.max_character_frames} per request; split the request",
             )
         return prepared, loop_terrain, report, drawn
+
+    def constant_route(self, spec: AnimateSpec) -> str:
+        """Constant mode's route for the request (`routes.route_for` over all its constant-mode characters);
+        "auto" takes the bins when this network has no cubic model to run the control points on."""
+        route = route_for(spec.constant_route, sum(c.mode == "constant" for c in spec.characters))
+        if route == "control_points" and CONSTANT_CONTROL not in getattr(self.network, "keys", ()):
+            if spec.constant_route != "auto":
+                raise RequestError(
+                    "constant_route",
+                    "CONSTANT_ROUTE_CONTROL_POINTS runs the cubic model, which this server did not load; "
+                    "use CONSTANT_ROUTE_AUTO or CONSTANT_ROUTE_BINS",
+                )
+            route = "bins"
+        return route
 
     def animate(
         self,

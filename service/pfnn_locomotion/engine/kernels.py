@@ -279,6 +279,16 @@ def spline_coefficients(phase, coef):
 
 
 @njit(cache=True)
+def bin_coefficients(phase, n, bins, coef):
+    """Per row the control-point coefficients of its constant-mode bin of `n` (`network.phase_bin`, the same
+    arithmetic): row `bins[bin]` of `weights.bin_spline_matrix()` (float32 `[n, 4]`) into `coef [B,4]`."""
+    for b in range(phase.shape[0]):
+        i = np.int64(math.floor(phase[b] % TWO_PI / TWO_PI * n)) % n
+        for k in range(4):
+            coef[b, k] = bins[i, k]
+
+
+@njit(cache=True)
 def phase_groups(phase, n, linear, group, mix):
     """Per row the constant mode's bin of `n` (`network.phase_bin`) or the linear mode's pair and mix
     (`network.linear_mix`: `mix [B,2]` float32 `(1-m, m)`), into `group [B]`; the same arithmetic in the same

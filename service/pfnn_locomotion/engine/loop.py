@@ -188,10 +188,10 @@ class ModeRun:
 
 
 def mode_runs(network, prepared: list[Prepared], loop_terrain: GridTerrain) -> list[ModeRun]:
-    """The request's characters as one lane per phase mode."""
+    """The request's characters as one lane per phase mode (per network key: constant mode on its route)."""
     groups: dict[str, list[int]] = {}
     for i, p in enumerate(prepared):
-        groups.setdefault(p.spec.mode, []).append(i)
+        groups.setdefault(p.network_key, []).append(i)
     return [ModeRun(network, mode, idx, [prepared[i] for i in idx], loop_terrain) for mode, idx in groups.items()]
 
 

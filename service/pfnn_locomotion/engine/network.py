@@ -20,6 +20,7 @@ import numpy as np
 from . import kernels, layout, onnx_export
 from . import threads as threads_mod
 from . import weights as weights_mod
+from .routes import CONSTANT_CONTROL
 
 MODES = ("constant", "linear", "cubic")
 TWO_PI = 2.0 * np.pi
@@ -154,6 +155,9 @@ class Network:
         wide = self.threads > 1 and "cubic" in loaded
         self._cubic_wide = session(models["cubic"][0], threads_mod.session_options(self.threads)) if wide else None
         self.modes = tuple(modes)
+        # the network keys `evaluate` takes: the loaded modes, and constant mode's control-point route with cubic
+        self.keys = self.modes + ((CONSTANT_CONTROL,) if "cubic" in loaded else ())
+        self._bin_coef = weights_mod.bin_spline_matrix().astype(np.float32)
         self._local = threading.local()
         self._spread = threads_mod.Spread(self.threads)
 
@@ -216,9 +220,10 @@ class Network:
         """`x[B,342]` float, `phase_rad[B]` (radians) -> `y[B,311]` float32.
 
         Constant and linear mode run one model per distinct bin (pair) of the batch, cubic mode the one cubic
-        model, all at the network's precision: a row's result does not depend on the rest of the batch."""
-        if mode not in self.modes:
-            raise ValueError(f"mode: {mode!r} not loaded; loaded modes are {sorted(self.modes)}")
+        model, `CONSTANT_CONTROL` (constant mode's control-point route) the cubic model with each row's bin's
+        coefficients, all at the network's precision: a row's result does not depend on the rest of the batch."""
+        if mode not in self.keys:
+            raise ValueError(f"mode: {mode!r} not loaded; loaded are {sorted(self.keys)}")
         x = np.ascontiguousarray(x, np.float32)
         phase_rad = np.asarray(phase_rad, np.float64).reshape(-1)
         if x.ndim != 2 or x.shape[1] != layout.X_DIM or len(phase_rad) != len(x):
@@ -230,9 +235,20 @@ class Network:
         C-contiguous, `phase_rad [B]` float64, `mode` a loaded mode. Returns `out`. A constant or linear batch's session
         calls (one per bin or pair) are shared with the network's helper threads (`threads.Spread`); a cubic batch
         of `WIDE_CUBIC_ROWS` or more runs on the cubic session of `threads` onnxruntime threads."""
-        sessions = self.sessions[mode]
         B = len(x)
-        if B == 1 and mode != "cubic":
+        if mode == "cubic" or mode == CONSTANT_CONTROL:
+            wide = self._cubic_wide is not None and B >= WIDE_CUBIC_ROWS
+            run, xb, cb, yb = self._bound(self._cubic_wide if wide else self.sessions["cubic"][0], B, "coef")
+            np.copyto(xb, x)
+            if mode == "cubic":  # compiled: 0.6 us at 1 row, 0.8 at 8 (Python floats 3.4, 22)
+                kernels.spline_coefficients(phase_rad, cb)
+            else:
+                kernels.bin_coefficients(phase_rad, weights_mod.N_BINS, self._bin_coef, cb)
+            run()
+            np.copyto(out, yb)
+            return out
+        sessions = self.sessions[mode]
+        if B == 1:
             # the bin (pair) in Python floats (`phase_bin` / `linear_mix` to the bit: Python's float `%` and
             # numpy's `mod` both take the divisor's sign)
             p = float(phase_rad[0]) % TWO_PI
@@ -246,14 +262,6 @@ class Network:
                 run, xb, mb, yb = self._bound(sess, 1, "mix2")
                 mb[0, 0], mb[0, 1] = 1.0 - m, m  # as np.array([[1 - m, m]], np.float32)
             np.copyto(xb, x)
-            run()
-            np.copyto(out, yb)
-            return out
-        if mode == "cubic":
-            wide = self._cubic_wide is not None and B >= WIDE_CUBIC_ROWS
-            run, xb, cb, yb = self._bound(self._cubic_wide if wide else sessions[0], B, "coef")
-            np.copyto(xb, x)
-            kernels.spline_coefficients(phase_rad, cb)  # compiled: 0.6 us at 1 row, 0.8 at 8 (Python floats 3.4, 22)
             run()
             np.copyto(out, yb)
             return out

@@ -17,6 +17,7 @@ from . import gaits, layout
 from .geometry import path as path_mod
 from .geometry import terrain as terrain_mod
 from .plan import Plan, Segment, build_plan
+from .routes import network_key
 from .specs import CharacterSpec, GridTerrain, Limits, Terrain
 from .units import to_network
 
@@ -43,6 +44,12 @@ class Prepared:
     segments: list[Segment] = dataclasses.field(default_factory=list)  # eased distances
     directing: facing_mod.Directing | None = None  # facings and turns in place (None: along the path)
     warnings: list[str] = dataclasses.field(default_factory=list)  # said in the result (e.g. by avoidance)
+    route: str = "bins"  # constant mode's route through the network (`network.ROUTES`), the request's
+
+    @property
+    def network_key(self) -> str:
+        """What the frame loop asks `Network.evaluate` to run for this character (`network.network_key`)."""
+        return network_key(self.spec.mode, self.route)
 
 
 def auto_corner_radius(spec: CharacterSpec) -> float:

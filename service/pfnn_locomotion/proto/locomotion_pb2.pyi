@@ -30,6 +30,12 @@ class Facing(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
     FACING_FIXED: _ClassVar[Facing]
     FACING_BACKWARD: _ClassVar[Facing]
     FACING_TARGET: _ClassVar[Facing]
+
+class ConstantRoute(int, metaclass=_enum_type_wrapper.EnumTypeWrapper):
+    __slots__ = ()
+    CONSTANT_ROUTE_AUTO: _ClassVar[ConstantRoute]
+    CONSTANT_ROUTE_BINS: _ClassVar[ConstantRoute]
+    CONSTANT_ROUTE_CONTROL_POINTS: _ClassVar[ConstantRoute]
 PHASE_MODE_UNSPECIFIED: PhaseMode
 PHASE_MODE_CONSTANT: PhaseMode
 PHASE_MODE_LINEAR: PhaseMode
@@ -45,6 +51,9 @@ FACING_ALONG_PATH: Facing
 FACING_FIXED: Facing
 FACING_BACKWARD: Facing
 FACING_TARGET: Facing
+CONSTANT_ROUTE_AUTO: ConstantRoute
+CONSTANT_ROUTE_BINS: ConstantRoute
+CONSTANT_ROUTE_CONTROL_POINTS: ConstantRoute
 
 class GroundPoint(_message.Message):
     __slots__ = ("x_cm", "z_cm")
@@ -275,14 +284,16 @@ class AvoidanceOptions(_message.Message):
     def __init__(self, enabled: _Optional[bool] = ..., radius_cm: _Optional[float] = ..., avoid_corridor_cm: _Optional[float] = ..., max_yield_seconds: _Optional[float] = ...) -> None: ...
 
 class AnimateRequest(_message.Message):
-    __slots__ = ("characters", "terrain", "avoidance")
+    __slots__ = ("characters", "terrain", "avoidance", "constant_route")
     CHARACTERS_FIELD_NUMBER: _ClassVar[int]
     TERRAIN_FIELD_NUMBER: _ClassVar[int]
     AVOIDANCE_FIELD_NUMBER: _ClassVar[int]
+    CONSTANT_ROUTE_FIELD_NUMBER: _ClassVar[int]
     characters: _containers.RepeatedCompositeFieldContainer[CharacterRequest]
     terrain: Terrain
     avoidance: AvoidanceOptions
-    def __init__(self, characters: _Optional[_Iterable[_Union[CharacterRequest, _Mapping]]] = ..., terrain: _Optional[_Union[Terrain, _Mapping]] = ..., avoidance: _Optional[_Union[AvoidanceOptions, _Mapping]] = ...) -> None: ...
+    constant_route: ConstantRoute
+    def __init__(self, characters: _Optional[_Iterable[_Union[CharacterRequest, _Mapping]]] = ..., terrain: _Optional[_Union[Terrain, _Mapping]] = ..., avoidance: _Optional[_Union[AvoidanceOptions, _Mapping]] = ..., constant_route: _Optional[_Union[ConstantRoute, str]] = ...) -> None: ...
 
 class CharacterResult(_message.Message):
     __slots__ = ("id", "fps", "frame_count", "root_position_cm", "root_yaw_rad", "joint_positions_cm", "joint_rotations", "contacts", "phase_rad", "path_distance_cm", "warnings", "bone_offsets_cm", "quality")
