@@ -2,7 +2,7 @@
 
 `Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]` (`evaluate_into`: the frame loop's unchecked form
 into its own buffer). Constant and linear mode group the batch by phase bin (one call per distinct bin or pair);
-cubic mode is one call whatever the phases. Models are float32 or int8
+cubic mode is one call whatever the phases, and so is constant mode's control-point route (`routes.py`). Models are float32 or int8
 (`precision`, `onnx_int8`); a constant or linear batch's calls are shared with the network's helper threads
 (`threads.Spread`), a wide cubic batch runs on onnxruntime's own non-spinning pool (`threads`). `evaluate_reference` is
 the float64 numpy definition every mode is tested against.
@@ -26,10 +26,10 @@ MODES = ("constant", "linear", "cubic")
 TWO_PI = 2.0 * np.pi
 DEFAULT_PRECISION = "int8"  # passes the whole quality table like float32 (docs/engine.md "Reduced precision")
 # A character's numbers never depend on which other rows share its batch (a request run alone, sharded across
-# servers, or stepping beside other requests): the model a row runs is chosen by its mode and the precision
-# alone, never by the batch's size or spread. Measured, and given up for it: running spread constant/linear
-# batches through the wide cubic product (about 2x faster at batch 64, but its bits differ from the per-bin
-# models'), and float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
+# servers, or stepping beside other requests): the model a row runs is chosen by its mode, its request's
+# constant-mode route (`routes.py`: a crowd's constant rows take the wide cubic product at their bins' phases,
+# pinned per request) and the precision alone, never by the batch's size or spread. Measured, and given up for
+# it: float32 for int8 cubic batches of 16+ rows (58 against 46 us per row at batch 64).
 # Which precisions' rows are also independent of the rest of *one call* (whatever rows share the session run,
 # and whichever thread runs it): int8 quantizes activations per row (`onnx_int8`; tests/test_precision.py).
 # float32 cubic rows differ in the last bits with the batch (measured with 2 onnxruntime threads: about 1 row in
