@@ -6,7 +6,9 @@ alone.
 Rows: 1 character x 1000 frames per mode (frames per second), and 16/64/256 characters on different paths
 (character-frames per second). JSON:
 `{"rows": [{"mode", "characters", "frames", "char_frames_per_s", "network_only_char_frames_per_s", "threads",
-"share_network_only", "share_runs"}, ...]}` (share = char_frames_per_s / network_only of the same run), then the rows
+"share_network_only", "share_runs", ["route"]}, ...]}` (share = char_frames_per_s / network_only of the same run;
+`route`: constant mode's, as the request takes it, `engine/routes.py`: 8 or more characters the control points),
+then the rows
 {"case": "latency_600", "latency_600_ms", "network_600_ms"} (one 600-frame character, median of 10),
 {"case": "loaded", "loaded_ratio"} (64 characters beside two busy-loop processes over quiet, interleaved) and
 {"case": "memory", "rss_kb_per_char_frame"} (256 x 600 in a fresh process, peak RSS over the warm engine; see
@@ -34,6 +36,7 @@ import time
 import numpy as np
 
 from pfnn_locomotion.codec import Locomotion, response
+from pfnn_locomotion.engine import routes
 from pfnn_locomotion.engine.threads import default_threads
 from pfnn_locomotion.proto import locomotion_pb2 as pb
 from pfnn_locomotion.scenes import character
@@ -224,6 +227,7 @@ def main():
                 "threads": threads,
                 "share_network_only": round(result.network_seconds / el, 3),
                 "share_runs": [round(r[0], 3) for r in runs],
+                **({"route": routes.route_for("auto", n)} if mode == "constant" else {}),
             }
         )
     print(

@@ -2,7 +2,8 @@
 
 `Network.evaluate(x[B,342], phase_rad[B], mode) -> y[B,311]` (`evaluate_into`: the frame loop's unchecked form
 into its own buffer). Constant and linear mode group the batch by phase bin (one call per distinct bin or pair);
-cubic mode is one call whatever the phases, and so is constant mode's control-point route (`routes.py`). Models are float32 or int8
+cubic mode is one call whatever the phases, and so is constant mode's control-point route (`routes.py`).
+Models are float32 or int8
 (`precision`, `onnx_int8`); a constant or linear batch's calls are shared with the network's helper threads
 (`threads.Spread`), a wide cubic batch runs on onnxruntime's own non-spinning pool (`threads`). `evaluate_reference` is
 the float64 numpy definition every mode is tested against.
