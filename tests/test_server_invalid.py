@@ -85,6 +85,7 @@ INVALID = [
         "characters[0].segments[0]",
     ),
     ("unknown mode", _set(("characters", 0, "options", "mode"), 42), "characters[0].options.mode"),
+    ("unknown constant route", _set(("constant_route",), 9), "constant_route"),
     ("bad output fps", _set(("characters", 0, "options", "output_fps"), 23), "characters[0].options.output_fps"),
     ("empty mesh", _terrain(pb.Terrain(mesh=pb.TriangleMesh())), "terrain.mesh"),
     (
