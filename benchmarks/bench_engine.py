@@ -7,7 +7,7 @@ Rows: 1 character x 1000 frames per mode (frames per second), and 16/64/256 char
 (character-frames per second). JSON:
 `{"rows": [{"mode", "characters", "frames", "char_frames_per_s", "network_only_char_frames_per_s", "threads",
 "share_network_only", "share_runs", ["route"]}, ...]}` (share = char_frames_per_s / network_only of the same run;
-`route`: constant mode's, as the request takes it, `engine/routes.py`: 8 or more characters the control points),
+`route`: constant mode's, as the request takes it, `engine/routes.py`: 4 or more characters the control points),
 then the rows
 {"case": "latency_600", "latency_600_ms", "network_600_ms"} (one 600-frame character, median of 10),
 {"case": "loaded", "loaded_ratio"} (64 characters beside two busy-loop processes over quiet, interleaved) and

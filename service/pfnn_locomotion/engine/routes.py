@@ -12,10 +12,11 @@ from __future__ import annotations
 
 ROUTES = ("bins", "control_points")
 CONSTANT_CONTROL = "constant_control"
-# A request with this many constant-mode characters or more takes the control points by default (measured,
-# docs/engine.md "Routes"): a lone character streams one bin a frame (a quarter of the control points' bytes), a
-# crowd's spread phases one bin per character.
-CONTROL_POINTS_CHARACTERS = 8
+# A request with this many constant-mode characters or more takes the control points by default (measured end
+# to end, docs/engine.md "Constant mode's routes": 2 characters about even, 4 and more 1.3-2.2x): a lone
+# character streams one bin a frame (a quarter of the control points' bytes), a crowd's spread phases one bin
+# per character.
+CONTROL_POINTS_CHARACTERS = 4
 
 
 def route_for(requested: str, constant_characters: int) -> str:
