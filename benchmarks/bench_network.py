@@ -171,11 +171,11 @@ def interleaved(fns: dict, seconds: float) -> dict:
 
 
 def measure(w, nets, args, rng, blas) -> list[dict]:
-    """The table's rows: every mode x batch x phase x (threads, precision)."""
+    """The table's rows: every mode (constant on each of its routes) x batch x phase x (threads, precision); a
+    mode's routes share its bound and are timed interleaved."""
     rows = []
-    keys = [(m, None) for m in network.MODES if m != "constant"] + [("constant", r) for r in routes.ROUTES]
-    for mode, route in sorted(keys, key=lambda k: network.MODES.index(k[0])):
-        key = routes.network_key(mode, route or "bins")
+    for mode in network.MODES:
+        mode_routes = routes.ROUTES if mode == "constant" else (None,)
         for batch in [int(b) for b in args.batches.split(",")]:
             x = (w.Xmean + 0.5 * w.Xstd * rng.standard_normal((batch, layout.X_DIM))).astype(np.float32)
             start = rng.uniform(0, 2 * np.pi, batch)
@@ -186,10 +186,16 @@ def measure(w, nets, args, rng, blas) -> list[dict]:
                 blas[1](1)
                 bound_1t = timeit(bound_1t_fn(w, mode, rng, start[0]), args.seconds) * 1e6
                 blas[1](before)
+            keys = {route: routes.network_key(mode, route or "bins") for route in mode_routes}
             for phase_kind in ("advancing", "held"):
-                fns = {cfg: _caller(net, x, start, key, phase_kind) for cfg, net in nets.items()}
-                calls = model_calls(start, key, phase_kind)
-                for (n_threads, precision), t in interleaved(fns, args.seconds).items():
+                fns = {
+                    (cfg, route): _caller(net, x, start, key, phase_kind)
+                    for route, key in keys.items()
+                    for cfg, net in nets.items()
+                }
+                calls_of = {route: model_calls(start, key, phase_kind) for route, key in keys.items()}
+                for ((n_threads, precision), route), t in interleaved(fns, args.seconds).items():
+                    calls = calls_of[route]
                     row = {
                         "mode": mode,
                         "batch": batch,

@@ -21,6 +21,7 @@ user-writable: a model swapped there would otherwise run as the network), then f
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import os
@@ -194,11 +195,8 @@ def _jobs(w: weights_mod.PFNNWeights, paths: dict[str, list[Path]], precision: s
         a, c = LINEAR_BINS[j], LINEAR_BINS[(j + 1) % len(LINEAR_BINS)]
         return lambda: mixed([(W[[a, c]], b[[a, c]]) for W, b in bins], 2, "mix2", f"pfnn_{tag}linear_{j:02d}")
 
-    def constant_job(i: int) -> Callable[[], onnx.ModelProto]:
-        return lambda: constant(i)
-
     jobs: list[tuple[Path, Callable[[], onnx.ModelProto]]] = []
-    jobs += [(p, constant_job(i)) for i, p in enumerate(paths["constant"])]
+    jobs += [(p, functools.partial(constant, i)) for i, p in enumerate(paths["constant"])]
     jobs += [(p, linear(j)) for j, p in enumerate(paths["linear"])]
     jobs.append((paths["cubic"][0], lambda: mixed(cubic_layers, 4, "coef", f"pfnn_{tag}cubic")))
     return jobs
@@ -278,8 +276,7 @@ def verified_models(
     w: weights_mod.PFNNWeights, modes=MODES, progress=None, precision: str = "fp32"
 ) -> dict[str, list[bytes]]:
     """The serialized models of `modes` at `precision` from the cache keyed by the weights' hash, each checked
-    against the
-    sha256 recorded at export. Exports on first use; re-exports the modes of a missing, modified or
+    against the sha256 recorded at export. Exports on first use; re-exports the modes of a missing, modified or
     unrecorded model; OnnxCacheError if they still do not match."""
     modes = tuple(modes)
     out_dir = onnx_cache_dir(w)

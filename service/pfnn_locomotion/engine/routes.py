@@ -10,7 +10,9 @@ calls with another key's). No numpy, no onnxruntime: the crowd client resolves a
 
 from __future__ import annotations
 
-ROUTES = ("bins", "control_points")
+from ..client.contract import CONSTANT_ROUTES
+
+ROUTES = tuple(r for r in CONSTANT_ROUTES if r != "auto")  # ("bins", "control_points"), the wire's names
 CONSTANT_CONTROL = "constant_control"
 # A request with this many constant-mode characters or more takes the control points by default (measured end
 # to end, docs/engine.md "Constant mode's routes": 2 characters about even, 4 and more 1.3-2.2x): a lone

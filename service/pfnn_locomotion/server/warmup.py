@@ -12,10 +12,11 @@ FULL_MODES = (pb.PHASE_MODE_CONSTANT,) * 4 + (pb.PHASE_MODE_CUBIC,)
 
 def warmup_request(limits: Limits | None = None) -> pb.AnimateRequest:
     """The small request run once before health turns SERVING, so the first real one neither loads nor compiles
-    a kernel: four constant-mode walkers side by side (the batch path's bin grouping, avoidance's check) and one
-    cubic facing a fixed way (its spline coefficients, the facing plan's kernels), 60 cm each, settling 1 s (a
-    settled foot held: the IK's hold kernels). Where the server's `limits` do not allow that much (a server
-    started with a few characters or frames per request), one constant walker settling 0.1 s."""
+    a kernel: four constant-mode walkers side by side on the bins' route (the batch path's bin grouping, which a
+    request of four would otherwise leave to the control points; avoidance's check) and one cubic facing a fixed
+    way (its spline coefficients, the facing plan's kernels), 60 cm each, settling 1 s (a settled foot held: the
+    IK's hold kernels). Where the server's `limits` do not allow that much (a server started with a few
+    characters or frames per request), one constant walker settling 0.1 s."""
     full = limits is None or (
         limits.max_characters >= len(FULL_MODES)
         and limits.max_frames >= FULL_FRAMES
@@ -24,6 +25,7 @@ def warmup_request(limits: Limits | None = None) -> pb.AnimateRequest:
     modes, settle = (FULL_MODES, 1.0) if full else ((pb.PHASE_MODE_CONSTANT,), 0.1)
     fixed = pb.GaitSegment(gait=pb.GAIT_WALK, start_cm=0.0, end_cm=60.0, facing=pb.FACING_FIXED, facing_yaw_rad=0.0)
     return pb.AnimateRequest(
+        constant_route=pb.CONSTANT_ROUTE_BINS,
         characters=[
             pb.CharacterRequest(
                 id=f"warmup{i}",
@@ -32,5 +34,5 @@ def warmup_request(limits: Limits | None = None) -> pb.AnimateRequest:
                 segments=[fixed] if mode == pb.PHASE_MODE_CUBIC else [],
             )
             for i, mode in enumerate(modes)
-        ]
+        ],
     )
