@@ -99,7 +99,8 @@ class Scheduler:
         self._arrivals: set[Arrival] = set()  # announced jobs (`arriving`) not ended yet
         self._finishing: dict[tuple, FinishGroup] = {}  # open finish groups by (engine, terrain)
         self._waiting: list[_Job] = []  # small jobs held at the door until those arriving with them came (_held)
-        self._waiting_since = self._last_came = 0.0
+        self._waiting_since = 0.0
+        self._last_announced = 0.0  # time.monotonic() of the latest announcement (or unannounced job's coming)
         self._cancelled = False  # some job was cancelled since the loop last dropped cancelled lanes
         self.widest = 0  # most lanes a batch has held (for tests and metrics)
         self.shared_steps = 0  # steps whose network calls served several lanes at once (for tests and metrics)
@@ -126,6 +127,8 @@ class Scheduler:
         with self._cond:
             if arrival is not None:
                 arrival.here, arrival.job = True, job
+            else:
+                self._last_announced = time.monotonic()
             self._incoming.append(job)
             if self._thread is None:
                 self._thread = threading.Thread(target=self._loop, name="pfnn-scheduler", daemon=True)
@@ -155,6 +158,7 @@ class Scheduler:
         token = Arrival(time.monotonic())
         with self._cond:
             self._arrivals.add(token)
+            self._last_announced = max(self._last_announced, token.since)
         try:
             yield JobRunner(self, token)
         finally:
@@ -165,15 +169,17 @@ class Scheduler:
     def _held(self) -> float:
         """Seconds the small jobs that came hold their admission for (0: admit them now). Jobs announced
         (`arriving`) but not here yet hold it, up to `GATHER_SECONDS` after the first came; once two or more
-        came, so does `LINGER_SECONDS` after the last (the next caller may not have announced its job yet).
-        Called holding `_cond`."""
+        came, so does `LINGER_SECONDS` after the latest announcement (the next caller may not have announced its
+        job yet; counted from the announcements, not from the jobs' coming, which follows each announcement by
+        its validation, planning and controller: 8 concurrent walkers in-process announced over 1-6 ms and were
+        here by 13-20 ms, so they stepped from 27-36 ms instead of 40-47). Called holding `_cond`."""
         if not self._waiting:
             return 0.0
         now = time.monotonic()
         coming = (a.since + GATHER_SECONDS for a in self._arrivals if not a.here)
         held = min(self._waiting_since + GATHER_SECONDS, max(coming, default=0.0))
         if len(self._waiting) > 1:
-            held = max(held, min(self._last_came + LINGER_SECONDS, self._waiting_since + GATHER_SECONDS))
+            held = max(held, min(self._last_announced + LINGER_SECONDS, self._waiting_since + GATHER_SECONDS))
         return max(0.0, held - now)
 
     def finish(
@@ -250,7 +256,6 @@ class Scheduler:
                     if job.small:
                         self._waiting_since = self._waiting_since if self._waiting else now
                         self._waiting.append(job)
-                        self._last_came = now
                 admit = [job for job in incoming if not job.small]
                 if not self._held():  # small jobs that came together join at one frame boundary (same phases)
                     self.gathered = max(self.gathered, len(self._waiting))
