@@ -220,3 +220,26 @@ def test_merge_helpers_equal_numpy():
     for shift in (-65, -64, -1, 0, 1, 63, 64, 130):
         np.testing.assert_array_equal(lanes._turned(ring, shift, -1), np.roll(ring, shift, axis=-1))
         np.testing.assert_array_equal(lanes._turned(ring, shift % 2, 1), np.roll(ring, shift % 2, axis=1))
+
+
+def test_the_door_lingers_after_the_latest_announcement_not_after_the_last_coming():
+    """Small jobs wait at the door `LINGER_SECONDS` after the latest announcement: jobs announced together that
+    come later (each after its own validation and planning) are admitted as soon as all have come."""
+    import time
+    from types import SimpleNamespace
+
+    from pfnn_locomotion.engine.together import LINGER_SECONDS
+
+    sched = Scheduler()
+    with sched.arriving() as first, sched.arriving() as second:
+        time.sleep(LINGER_SECONDS + 0.01)  # their validation and planning took longer than the linger
+        with sched._cond:
+            for runner in (first, second):
+                runner.arrival.here = True
+            assert sched._intake([SimpleNamespace(small=True), SimpleNamespace(small=True)], time.monotonic()) == []
+            assert sched._held() == 0.0  # admitted now: the old rule held them LINGER_SECONDS after this coming
+        with sched.arriving(), sched._cond:  # a third caller announces: the door waits for it (at most GATHER_SECONDS)
+            assert sched._held() > 0.0
+        with sched._cond:  # ... and, once it has gone, still LINGER_SECONDS after its announcement
+            assert 0.0 < sched._held() <= LINGER_SECONDS
+            sched._waiting = []

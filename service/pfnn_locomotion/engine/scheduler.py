@@ -251,12 +251,7 @@ class Scheduler:
                 while not self._incoming and not self._batches and not self._waiting:
                     self._cond.wait()
                 incoming, self._incoming = self._incoming, []
-                now = time.monotonic()
-                for job in incoming:
-                    if job.small:
-                        self._waiting_since = self._waiting_since if self._waiting else now
-                        self._waiting.append(job)
-                admit = [job for job in incoming if not job.small]
+                admit = self._intake(incoming, time.monotonic())
                 if not self._held():  # small jobs that came together join at one frame boundary (same phases)
                     self.gathered = max(self.gathered, len(self._waiting))
                     admit += self._waiting
@@ -280,6 +275,15 @@ class Scheduler:
                     job.error = exc
                     job.done.set()
                 self._batches.remove(batch)
+
+    def _intake(self, incoming: list, now: float) -> list:
+        """The small jobs of `incoming` (come at `now`) wait at the door (`_held`); the others, returned, are admitted
+        at once. Called holding `_cond`."""
+        for job in incoming:
+            if job.small:
+                self._waiting_since = self._waiting_since if self._waiting else now
+                self._waiting.append(job)
+        return [job for job in incoming if not job.small]
 
     def _alone(self, batch: _Batch) -> bool:
         """`batch` is the only one, and no job came, waits at the door or was cancelled: it steps again at once.
