@@ -26,6 +26,7 @@ import time
 from collections.abc import Callable
 
 from ..proto import locomotion_pb2 as pb
+from .contract import CONSTANT_ROUTES
 from .remote import LocomotionClient, RemoteError
 
 # Status codes after which a shard is sent again to another target (the server went away, was draining,
@@ -95,7 +96,8 @@ def plan_shards(request: pb.AnimateRequest, shards: int, max_characters: int = D
             sub.terrain.CopyFrom(request.terrain)
         sub.avoidance.CopyFrom(request.avoidance)
         sub.avoidance.enabled = avoidance.enabled  # the whole request's default, not the shard's size
-        sub.constant_route = pb.CONSTANT_ROUTE_CONTROL_POINTS if route == "control_points" else pb.CONSTANT_ROUTE_BINS
+        # the enum's int value (protoc's .pyi types the field as the enum class; protobuf takes its ints)
+        sub.constant_route = CONSTANT_ROUTES[route]  # type: ignore[assignment]
         out.append(Shard(len(out), idx, sub, c))
     return out
 

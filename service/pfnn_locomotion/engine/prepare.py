@@ -44,11 +44,11 @@ class Prepared:
     segments: list[Segment] = dataclasses.field(default_factory=list)  # eased distances
     directing: facing_mod.Directing | None = None  # facings and turns in place (None: along the path)
     warnings: list[str] = dataclasses.field(default_factory=list)  # said in the result (e.g. by avoidance)
-    route: str = "bins"  # constant mode's route through the network (`network.ROUTES`), the request's
+    route: str = "bins"  # constant mode's route through the network (`routes.ROUTES`), the request's
 
     @property
     def network_key(self) -> str:
-        """What the frame loop asks `Network.evaluate` to run for this character (`network.network_key`)."""
+        """What the frame loop asks `Network.evaluate` to run for this character (`routes.network_key`)."""
         return network_key(self.spec.mode, self.route)
 
 

@@ -108,7 +108,7 @@ class AnimateSpec:
     characters: tuple[CharacterSpec, ...]
     terrain: Terrain
     avoidance: AvoidanceSpec | None = None  # None: off (the codec turns it on for two or more characters)
-    constant_route: str = "auto"  # constant mode's route through the network: "auto" or one of network.ROUTES
+    constant_route: str = "auto"  # constant mode's route through the network: "auto" or one of routes.ROUTES
 
 
 @dataclasses.dataclass(frozen=True)
